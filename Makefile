@@ -1,0 +1,30 @@
+# uav-duel: every target sets the workspace up first (setup/setup.sh is idempotent and fast when nothing changed).
+SHELL := /bin/bash
+.SHELLFLAGS := -eo pipefail -c
+ENV := source setup/env.sh
+PYTEST_ARGS ?=
+DEMO_ARGS ?=
+SWARM_ARGS ?=
+
+.PHONY: setup demo test swarm lint bench clean
+
+setup:
+	@bash setup/setup.sh
+
+demo: setup  ## the main job: online CM-MADDPG training across ROS nodes, then bag, report, policy file
+	@$(ENV) && python -m uav_duel_learner.demo $(DEMO_ARGS)
+
+test: setup  ## the whole test suite
+	@$(ENV) && python -m pytest tests $(PYTEST_ARGS)
+
+swarm: setup  ## fly the shipped red policy against a blue team, record, print win rate and hits
+	@$(ENV) && python -m uav_duel_agents.swarm ros2_ws/src/uav_duel_agents/config/swarm.yaml $(SWARM_ARGS)
+
+lint: setup
+	@$(ENV) && ruff check . && ruff format --check .
+
+bench: setup
+	@$(ENV) && for b in benchmarks/bench_*.py; do echo "== $$b"; python "$$b"; done
+
+clean:
+	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log

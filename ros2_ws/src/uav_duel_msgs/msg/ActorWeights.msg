@@ -1,0 +1,14 @@
+# The parameters of one decentralised actor, pushed by the learner on a reliable, transient-local topic.
+# data is the concatenation of every tensor in `tensors` order, each flattened in row-major order.
+# auth_tag: HMAC-SHA256 over the canonical payload (see uav_duel_agents.weights), empty when no key is set.
+
+std_msgs/Header header
+string agent                  # UAV these weights are for (adv1..)
+uint32 version                # rises with every publication, across learner restarts
+string algorithm              # maddpg | critic-maddpg | meta-maddpg | cm-maddpg
+string architecture           # e.g. "mlp-relu"
+uint32 obs_dim
+uint32 n_actions
+TensorInfo[] tensors
+float32[] data
+uint8[<=32] auth_tag

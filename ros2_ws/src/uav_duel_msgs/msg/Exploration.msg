@@ -1,0 +1,5 @@
+# Exploration temperature set by the learner: agents sample actions from softmax(logits / tau_exp).
+std_msgs/Header header
+uint32 sequence               # rises with every publication
+float32 tau_exp               # > 0
+uint8[<=32] auth_tag          # HMAC-SHA256 over the canonical payload, empty when no key is set

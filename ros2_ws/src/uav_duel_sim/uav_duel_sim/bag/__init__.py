@@ -1,0 +1,1 @@
+"""Episodes to MCAP: recorder and replay nodes, re-simulation check, analysis."""

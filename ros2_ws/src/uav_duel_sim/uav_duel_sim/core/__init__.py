@@ -1,0 +1,1 @@
+"""The pure arena core: numpy only, no ROS imports (docs/arena-spec.md)."""
