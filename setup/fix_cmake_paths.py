@@ -20,7 +20,9 @@ BUILDER = re.compile(r"/opt/python/cp3\d+-cp3\d+(?:t)?/")
 def fix(prefix: Path) -> int:
     include = sysconfig.get_paths()["include"]
     numpy_include = numpy.get_include()
-    builder_numpy = re.compile(r"/opt/python/cp3\d+-cp3\d+t?/lib/python3\.\d+/site-packages/numpy/(?:_core|core)/include")
+    builder_numpy = re.compile(
+        r"/opt/python/cp3\d+-cp3\d+t?/lib/python3\.\d+/site-packages/numpy/(?:_core|core)/include"
+    )
     builder_include = re.compile(r"/opt/python/cp3\d+-cp3\d+t?/include/python3\.\d+t?")
     changed = 0
     for path in (prefix / "share").glob("*/cmake/*.cmake"):
@@ -31,7 +33,9 @@ def fix(prefix: Path) -> int:
         if new != text:
             path.write_text(new, encoding="utf-8", errors="surrogateescape")
             changed += 1
-    leftover = [p for p in (prefix / "share").glob("*/cmake/*.cmake") if BUILDER.search(p.read_text(errors="ignore"))]
+    leftover = [
+        p for p in (prefix / "share").glob("*/cmake/*.cmake") if BUILDER.search(p.read_text(errors="ignore"))
+    ]
     for path in leftover:
         print(f"fix_cmake_paths: warning: unrecognised builder path left in {path}", file=sys.stderr)
     print(f"fix_cmake_paths: rewrote {changed} CMake file(s) under {prefix}")

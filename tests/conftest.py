@@ -10,7 +10,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from support.ros_procs import RosProcesses  # noqa: E402
+from support.ros_procs import RosProcesses
 
 
 @pytest.fixture

@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 
 import pytest
+
 from support.msg_fill import fill, to_plain
 from support.ros_procs import RosProcesses, ros_context
 
@@ -35,7 +36,9 @@ def test_every_message_type_round_trips_between_processes(ros: RosProcesses) -> 
             cls = getattr(m, name)
             sent[name] = fill(cls(), seed)
             pubs[name] = node.create_publisher(cls, f"/echo_in/{name}", qos)
-            node.create_subscription(cls, f"/echo_out/{name}", lambda msg, n=name: got.setdefault(n, msg), qos)
+            node.create_subscription(
+                cls, f"/echo_out/{name}", lambda msg, n=name: got.setdefault(n, msg), qos
+            )
         executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
         deadline = time.monotonic() + 30

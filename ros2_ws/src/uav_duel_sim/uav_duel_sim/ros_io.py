@@ -1,0 +1,294 @@
+"""The ROS side of uav-duel in one place: topic names, QoS profiles and message <-> numpy conversion.
+
+Every node imports its topics, QoS and conversions from here, so that the arena, the agents, the learner,
+the recorder and the tests cannot drift apart. Topic names are relative: a node started in a namespace
+(``--ros-args -r __ns:=/arena1``) gets its own copy of every arena topic, so several arenas run side by
+side. The learner's topics live under one absolute prefix (default ``/learner``) because one learner serves
+many arenas.
+
+Conversions validate what they read: a malformed message raises ``MessageError`` with the reason, and the
+caller counts and logs it (nothing is applied from a message that failed validation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from uav_duel_msgs.msg import ArenaState, EpisodeResult, TransitionBatch, UavState
+
+# --- topic names --------------------------------------------------------------------------------------
+ARENA_STATE_TOPIC = "arena/state"  # ArenaState: all UAVs, one message per step (what agents use)
+ARENA_STATUS_TOPIC = "arena/status"  # NodeStatus: the arena's counters (timeouts, rejections)
+ACTIONS_TOPIC = "actions"  # UavAction: every agent of the arena publishes here
+TRANSITIONS_TOPIC = "transitions"  # TransitionBatch: for the learner
+EPISODE_RESULT_TOPIC = "episode_result"  # EpisodeResult: one per finished episode
+MARKERS_TOPIC = "arena/markers"  # visualization_msgs/MarkerArray for RViz / Foxglove
+CLOCK_TOPIC = "clock"  # rosgraph_msgs/Clock: "/clock" in the root namespace
+DEFAULT_LEARNER_PREFIX = "/learner"
+
+
+def uav_state_topic(name: str) -> str:
+    """Per-UAV state topic (UavState), e.g. ``uav/adv1/state``."""
+    return f"uav/{name}/state"
+
+
+def weights_topic(name: str, learner_prefix: str = DEFAULT_LEARNER_PREFIX) -> str:
+    """ActorWeights for one UAV, published by the learner, e.g. ``/learner/weights/adv1``."""
+    return f"{learner_prefix.rstrip('/')}/weights/{name}"
+
+
+def exploration_topic(learner_prefix: str = DEFAULT_LEARNER_PREFIX) -> str:
+    return f"{learner_prefix.rstrip('/')}/exploration"
+
+
+def training_status_topic(learner_prefix: str = DEFAULT_LEARNER_PREFIX) -> str:
+    return f"{learner_prefix.rstrip('/')}/status"
+
+
+def learner_node_status_topic(learner_prefix: str = DEFAULT_LEARNER_PREFIX) -> str:
+    return f"{learner_prefix.rstrip('/')}/node_status"
+
+
+def agent_status_topic(name: str) -> str:
+    """NodeStatus of one agent node (its counters: weights accepted/rejected, actions sent)."""
+    return f"uav/{name}/agent_status"
+
+
+# --- QoS, stated on purpose ---------------------------------------------------------------------------
+# Lockstep traffic is reliable: a lost state or action costs a whole timeout.
+STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+ACTION_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+# Learning data: reliable with a deep queue, so a busy learner does not lose batches (gaps are counted).
+TRANSITIONS_QOS = QoSProfile(
+    depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
+)
+RESULT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+# Latched: a late or restarted agent gets the newest weights / temperature at once.
+LATCHED_QOS = QoSProfile(
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    history=HistoryPolicy.KEEP_LAST,
+)
+STATUS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+MARKERS_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+
+
+class MessageError(ValueError):
+    """A message that failed validation; the text says which field and why."""
+
+
+# --- time ---------------------------------------------------------------------------------------------
+def sim_time(step: int, dt: float, episode_offset_s: float = 0.0) -> Time:
+    """Sim time of a step as builtin_interfaces/Time."""
+    ns = round((episode_offset_s + step * dt) * 1e9)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+# --- arena state --------------------------------------------------------------------------------------
+@dataclass
+class StateArrays:
+    """One arena's UAV states as arrays in arena order (see docs/arena-spec.md)."""
+
+    episode: int
+    step: int
+    names: list[str]
+    pos: np.ndarray  # (A, 2)
+    yaw: np.ndarray  # (A,)
+    speed: np.ndarray  # (A,)
+    cooldown: np.ndarray  # (A,)
+
+
+def make_state_msgs(
+    names: list[str],
+    n_red: int,
+    t_max: int,
+    episode: int,
+    step: int,
+    stamp: Time,
+    pos: np.ndarray,
+    yaw: np.ndarray,
+    speed: np.ndarray,
+    cooldown: np.ndarray,
+    returns: np.ndarray,
+    hits: np.ndarray,
+    times_hit: np.ndarray,
+) -> ArenaState:
+    """Build the packed ArenaState; its ``uavs`` are the per-UAV UavState messages too."""
+    packed = ArenaState()
+    packed.header.stamp = stamp
+    packed.header.frame_id = "arena"
+    packed.episode = episode
+    packed.step = step
+    packed.t_max = t_max
+    pos_l, yaw_l, speed_l = pos.tolist(), yaw.tolist(), speed.tolist()
+    cool_l, ret_l, hits_l, hit_l = cooldown.tolist(), returns.tolist(), hits.tolist(), times_hit.tolist()
+    uavs = []
+    for i, name in enumerate(names):
+        s = UavState()
+        s.header = packed.header
+        s.episode = episode
+        s.step = step
+        s.name = name
+        s.team = UavState.TEAM_RED if i < n_red else UavState.TEAM_BLUE
+        s.index = i
+        s.pose.x, s.pose.y = pos_l[i]
+        s.pose.theta = yaw_l[i]
+        s.speed = speed_l[i]
+        s.cooldown = int(cool_l[i])
+        s.episode_return = ret_l[i]
+        s.hits = int(hits_l[i])
+        s.times_hit = int(hit_l[i])
+        uavs.append(s)
+    packed.uavs = uavs
+    return packed
+
+
+def state_from_msg(msg: ArenaState, expected_names: list[str] | None = None) -> StateArrays:
+    """Arrays from a packed ArenaState, validated (count, order, finite values)."""
+    uavs = msg.uavs
+    names = [u.name for u in uavs]
+    if expected_names is not None and names != expected_names:
+        raise MessageError(f"ArenaState.uavs names {names} != expected {expected_names}")
+    if any(u.index != i for i, u in enumerate(uavs)):
+        raise MessageError("ArenaState.uavs are not in arena order (index field)")
+    pos = np.array([(u.pose.x, u.pose.y) for u in uavs], dtype=np.float64).reshape(len(uavs), 2)
+    yaw = np.array([u.pose.theta for u in uavs], dtype=np.float64)
+    speed = np.array([u.speed for u in uavs], dtype=np.float64)
+    if not (np.isfinite(pos).all() and np.isfinite(yaw).all() and np.isfinite(speed).all()):
+        raise MessageError("ArenaState holds a non-finite pose or speed")
+    cooldown = np.array([u.cooldown for u in uavs], dtype=np.int64)
+    return StateArrays(msg.episode, msg.step, names, pos, yaw, speed, cooldown)
+
+
+# --- transitions --------------------------------------------------------------------------------------
+@dataclass
+class TransitionArrays:
+    """A TransitionBatch as arrays: S steps of the joint (all-UAV) view."""
+
+    arena: str
+    seq: int
+    episode: int
+    first_step: int
+    obs: np.ndarray  # (S, A, O) float32
+    actions: np.ndarray  # (S, A) int64
+    rewards: np.ndarray  # (S, A) float32
+    next_obs: np.ndarray  # (S, A, O) float32
+    terminated: np.ndarray  # (S,) bool
+    truncated: np.ndarray  # (S,) bool
+    policy_versions: np.ndarray  # (S, A) uint32
+    defaulted: np.ndarray  # (S, A) bool
+
+    @property
+    def n_steps(self) -> int:
+        return int(self.actions.shape[0])
+
+
+def transitions_to_msg(t: TransitionArrays, stamp: Time | None = None) -> TransitionBatch:
+    msg = TransitionBatch()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    s, a, o = t.obs.shape
+    msg.arena = t.arena
+    msg.seq = t.seq
+    msg.episode = t.episode
+    msg.first_step = t.first_step
+    msg.n_steps, msg.n_agents, msg.obs_dim = s, a, o
+    msg.obs = np.ascontiguousarray(t.obs, dtype=np.float32).ravel()
+    msg.actions = np.ascontiguousarray(t.actions, dtype=np.uint8).ravel().tobytes()
+    msg.rewards = np.ascontiguousarray(t.rewards, dtype=np.float32).ravel()
+    msg.next_obs = np.ascontiguousarray(t.next_obs, dtype=np.float32).ravel()
+    msg.terminated = [bool(x) for x in t.terminated]
+    msg.truncated = [bool(x) for x in t.truncated]
+    msg.policy_versions = np.ascontiguousarray(t.policy_versions, dtype=np.uint32).ravel()
+    msg.defaulted = [bool(x) for x in np.asarray(t.defaulted).ravel()]
+    return msg
+
+
+def transitions_from_msg(
+    msg: TransitionBatch, n_agents: int | None = None, obs_dim: int | None = None, n_actions: int = 6
+) -> TransitionArrays:
+    """Arrays from a TransitionBatch; every size, range and value is checked (MessageError otherwise)."""
+    s, a, o = int(msg.n_steps), int(msg.n_agents), int(msg.obs_dim)
+    if s == 0 or a == 0 or o == 0:
+        raise MessageError(f"TransitionBatch has an empty dimension (n_steps={s}, n_agents={a}, obs_dim={o})")
+    if n_agents is not None and a != n_agents:
+        raise MessageError(f"TransitionBatch.n_agents={a}, expected {n_agents}")
+    if obs_dim is not None and o != obs_dim:
+        raise MessageError(f"TransitionBatch.obs_dim={o}, expected {obs_dim}")
+    sizes = {
+        "obs": (len(msg.obs), s * a * o),
+        "next_obs": (len(msg.next_obs), s * a * o),
+        "actions": (len(msg.actions), s * a),
+        "rewards": (len(msg.rewards), s * a),
+        "policy_versions": (len(msg.policy_versions), s * a),
+        "defaulted": (len(msg.defaulted), s * a),
+        "terminated": (len(msg.terminated), s),
+        "truncated": (len(msg.truncated), s),
+    }
+    for field, (got, want) in sizes.items():
+        if got != want:
+            raise MessageError(f"TransitionBatch.{field} has {got} values, expected {want}")
+    obs = np.asarray(msg.obs, dtype=np.float32).reshape(s, a, o)
+    next_obs = np.asarray(msg.next_obs, dtype=np.float32).reshape(s, a, o)
+    rewards = np.asarray(msg.rewards, dtype=np.float32).reshape(s, a)
+    for field, arr in (("obs", obs), ("next_obs", next_obs), ("rewards", rewards)):
+        if not np.isfinite(arr).all():
+            raise MessageError(f"TransitionBatch.{field} holds NaN or inf")
+    actions = np.frombuffer(bytes(msg.actions), dtype=np.uint8).astype(np.int64).reshape(s, a)
+    if actions.max(initial=0) >= n_actions:
+        raise MessageError(f"TransitionBatch.actions has a value >= {n_actions}")
+    return TransitionArrays(
+        arena=msg.arena,
+        seq=int(msg.seq),
+        episode=int(msg.episode),
+        first_step=int(msg.first_step),
+        obs=obs,
+        actions=actions,
+        rewards=rewards,
+        next_obs=next_obs,
+        terminated=np.asarray(msg.terminated, dtype=bool),
+        truncated=np.asarray(msg.truncated, dtype=bool),
+        policy_versions=np.asarray(msg.policy_versions, dtype=np.uint32).reshape(s, a),
+        defaulted=np.asarray(msg.defaulted, dtype=bool).reshape(s, a),
+    )
+
+
+# --- episode results ----------------------------------------------------------------------------------
+def episode_result_to_msg(
+    arena: str,
+    episode: int,
+    steps: int,
+    names: list[str],
+    n_red: int,
+    returns: np.ndarray,
+    hits: np.ndarray,
+    misses: np.ndarray,
+    times_hit: np.ndarray,
+    defaulted: np.ndarray,
+    winner: int,
+    stamp: Time | None = None,
+) -> EpisodeResult:
+    """EpisodeResult; `winner` comes from the core (BatchArena.winner(): the one win rule)."""
+    msg = EpisodeResult()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.arena = arena
+    msg.episode = episode
+    msg.steps = steps
+    msg.names = list(names)
+    msg.returns = np.asarray(returns, dtype=np.float32)
+    msg.hits = [int(x) for x in hits]
+    msg.misses = [int(x) for x in misses]
+    msg.times_hit = [int(x) for x in times_hit]
+    msg.defaulted_actions = [int(x) for x in defaulted]
+    msg.red_return = float(np.sum(returns[:n_red], dtype=np.float64))
+    msg.blue_return = float(np.sum(returns[n_red:], dtype=np.float64))
+    if winner not in (EpisodeResult.WINNER_RED, EpisodeResult.WINNER_BLUE, EpisodeResult.DRAW):
+        raise ValueError(f"winner={winner} is not one of EpisodeResult's constants")
+    msg.winner = int(winner)
+    return msg
