@@ -6,6 +6,9 @@
 #   3. `colcon build` of ros2_ws/src and learner/.
 # Each step is skipped when its inputs did not change, so a second run on an up-to-date tree takes seconds.
 # Any failure stops here with the name of the step that failed.
+#
+# UAV_DUEL_ROS=system (the docker image): use a sourced ROS 2 Jazzy distribution instead of the wheels;
+# the ros-jazzy-*/colcon pins are skipped, the rest of setup/requirements.txt is installed the same way.
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -13,13 +16,14 @@ VENV="${UAV_DUEL_VENV:-$ROOT/.venv}"
 WS="$ROOT/ros2_ws"
 STAMPS="$VENV/.uav_duel"
 STEP="start"
+MODE="${UAV_DUEL_ROS:-pip}"
 
 fail() { echo "setup: FAILED at step '$STEP'${1:+: $1}" >&2; exit 1; }
 trap 'fail "command exited with status $? (see the output above)"' ERR
 say() { echo "setup: $*"; }
 # Drop known-harmless noise lines; the pipeline's status stays the producer's (pipefail).
 quiet() { grep -v -- "$1" || true; }
-hash_of() { sha256sum "$@" | sha256sum | cut -c1-16; }
+hash_of() { cat "$@" | sha256sum | cut -c1-16; }
 
 # --- 1. interpreter -----------------------------------------------------------------------------
 STEP="find Python 3.10-3.13"
@@ -32,31 +36,45 @@ for cand in ${UAV_DUEL_PYTHON:-} python3.11 python3.12 python3.10 python3.13 pyt
   fi
 done
 [ -n "$PY" ] || fail "no Python 3.10-3.13 found (the ROS 2 Jazzy wheels exist for CPython 3.10-3.13 only)"
+case "$MODE" in
+  pip) ;;
+  system)
+    [ "${ROS_DISTRO:-}" = jazzy ] || fail "UAV_DUEL_ROS=system needs a sourced ROS 2 Jazzy (source /opt/ros/jazzy/setup.bash)"
+    PY="$(command -v python3)" ;;  # the distribution's interpreter: its rclpy is built for it
+  *) fail "UAV_DUEL_ROS must be 'pip' or 'system', not '$MODE'" ;;
+esac
+REQS="${UAV_DUEL_REQUIREMENTS:-$ROOT/setup/requirements.txt}"
+[ -f "$REQS" ] || fail "no requirements file at $REQS"
+if [ "$MODE" = system ]; then
+  all_reqs="$REQS"; REQS="$(mktemp)"; trap 'rm -f "$REQS"' EXIT
+  grep -vE '^(ros-jazzy-|colcon-)' "$all_reqs" > "$REQS"
+fi
 
 # --- 2. virtual environment ---------------------------------------------------------------------
 STEP="create the virtual environment $VENV"
 if [ ! -x "$VENV/bin/python" ]; then
   say "creating $VENV with $PY"
-  "$PY" -m venv "$VENV"
+  if [ "$MODE" = system ]; then "$PY" -m venv --system-site-packages "$VENV"; else "$PY" -m venv "$VENV"; fi
 fi
 mkdir -p "$STAMPS"
 
 STEP="install setup/requirements.txt into $VENV"
-req_hash="$(hash_of "$ROOT/setup/requirements.txt")"
+req_hash="$(hash_of "$REQS")"
 if [ "$(cat "$STAMPS/requirements" 2>/dev/null)" != "$req_hash" ]; then
   say "installing pinned packages (about a minute on a fresh machine)"
   rm -f "$STAMPS/requirements" "$STAMPS/cmake-fix" "$STAMPS/build"
-  "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r "$ROOT/setup/requirements.txt" 2>&1 \
+  "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r "$REQS" 2>&1 \
     | quiet "is ignored: it is neither a file nor a directory" || fail "pip could not install the pins"
   "$VENV/bin/python" -m pip check >/dev/null || fail "pip check: $("$VENV/bin/python" -m pip check | head -3)"
-  "$VENV/bin/python" -c 'import rclpy, numpy, torch, mcap, rosbags, colcon_core' \
+  "$VENV/bin/python" -c 'import numpy, torch, mcap, rosbags, safetensors, yaml' \
     || fail "a pinned package does not import"
+  if [ "$MODE" = pip ]; then "$VENV/bin/python" -c 'import rclpy, colcon_core' || fail "rclpy/colcon do not import"; fi
   echo "$req_hash" > "$STAMPS/requirements"
 fi
 
 # --- 3. CMake path fix --------------------------------------------------------------------------
 STEP="rewrite the wheel builder's Python paths in the CMake export files"
-if [ ! -f "$STAMPS/cmake-fix" ]; then
+if [ "$MODE" = pip ] && [ ! -f "$STAMPS/cmake-fix" ]; then
   "$VENV/bin/python" "$ROOT/setup/fix_cmake_paths.py" "$VENV"
   touch "$STAMPS/cmake-fix"
 fi
@@ -77,7 +95,7 @@ if [ "$(cat "$STAMPS/build" 2>/dev/null)" != "$build_hash" ] || [ ! -f "$WS/inst
   (
     set +u
     export VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH"
-    export AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV"
+    if [ "$MODE" = pip ]; then export AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV"; fi
     cd "$WS"
     colcon --log-base "$WS/log" build --symlink-install --base-paths "$WS/src" "$ROOT/learner" \
       --build-base "$WS/build" --install-base "$WS/install" \
