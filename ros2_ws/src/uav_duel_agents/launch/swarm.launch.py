@@ -1,0 +1,77 @@
+"""`ros2 launch uav_duel_agents swarm.launch.py swarm_file:=FILE.yaml` on a full ROS 2 install.
+
+The nodes come from uav_duel_agents.swarm.parse_swarm, the very function behind `ros2 run uav_duel_agents
+swarm FILE.yaml`, so that the launch file and the swarm runner read the swarm file the same way. launch and
+launch_ros are imported inside generate_launch_description only: the pip ROS wheels do not ship them, and
+the rest of the package (and its tests) must import without them.
+
+Behaviour as in the swarm runner: launch ends when every arena has finished its episodes; with
+`on_failure: stop` any other node that exits also ends the launch.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+def generate_launch_description() -> Any:
+    from launch import LaunchDescription
+    from launch.actions import DeclareLaunchArgument, EmitEvent, LogInfo, OpaqueFunction, RegisterEventHandler
+    from launch.event_handlers import OnProcessExit
+    from launch.events import Shutdown
+    from launch.substitutions import LaunchConfiguration
+    from launch_ros.actions import Node
+
+    from uav_duel_agents.swarm import default_swarm_file, load_swarm_file
+
+    def setup(context: Any) -> list[Any]:
+        config = load_swarm_file(LaunchConfiguration("swarm_file").perform(context))
+        actions: list[Any] = []
+        arenas: list[Any] = []
+        finished: set[int] = set()
+        for spec in config.processes:
+            node = Node(
+                package=spec.package,
+                executable=spec.executable,
+                name=spec.node_name,
+                namespace=spec.namespace or None,
+                parameters=[dict(spec.params)],
+                output="screen",
+                emulate_tty=False,
+            )
+            actions.append(node)
+            if spec.role == "arena":
+                arenas.append(node)
+            elif config.on_failure == "stop":
+                actions.append(
+                    RegisterEventHandler(
+                        OnProcessExit(
+                            target_action=node,
+                            on_exit=[
+                                LogInfo(msg=f"[swarm] {spec.name} exited: stopping (on_failure: stop)"),
+                                EmitEvent(event=Shutdown(reason=f"{spec.name} exited")),
+                            ],
+                        )
+                    )
+                )
+
+        def arena_done(event: Any, _context: Any) -> list[Any]:
+            finished.add(id(event.action))
+            if event.returncode != 0 and config.on_failure == "stop":
+                return [EmitEvent(event=Shutdown(reason=f"an arena exited with code {event.returncode}"))]
+            if len(finished) == len(arenas):
+                return [EmitEvent(event=Shutdown(reason="every arena has finished"))]
+            return []
+
+        for node in arenas:
+            actions.append(RegisterEventHandler(OnProcessExit(target_action=node, on_exit=arena_done)))
+        return actions
+
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(
+                "swarm_file", default_value=str(default_swarm_file()), description="the YAML swarm file"
+            ),
+            OpaqueFunction(function=setup),
+        ]
+    )

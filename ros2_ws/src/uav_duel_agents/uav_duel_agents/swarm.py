@@ -1,0 +1,581 @@
+"""Swarm execution: one command starts a whole swarm from a YAML swarm file, each node its own process.
+
+    ros2 run uav_duel_agents swarm FILE.yaml          (or: python -m uav_duel_agents.swarm FILE.yaml)
+    ros2 run uav_duel_agents swarm FILE.yaml --print  (validate and print the command lines, start nothing)
+
+Launch / launch_ros are absent from the pip ROS wheels, so this runner is the tested path; the launch file
+``launch/swarm.launch.py`` builds its nodes from the same ``parse_swarm`` so that the two cannot drift apart.
+The format is documented in docs/agents.md and in config/swarm.yaml (the default swarm).
+
+Process handling, and why:
+- every child is started from the install tree exactly as ``ros2 run PKG EXE`` would (its prefix from
+  ament_index), in a session of its own, so that the terminal's Ctrl-C reaches only the swarm and the swarm
+  stops the children in order; on Linux each child also gets PR_SET_PDEATHSIG=SIGTERM, so that even a
+  swarm killed with SIGKILL leaves no orphan nodes behind;
+- each child's output is prefixed with its name (``[arena1/adv2] ...``);
+- Ctrl-C / SIGTERM: SIGINT to every child's process group, SIGKILL after ``grace_s``, every child reaped;
+- a child that dies unexpectedly is reported with its exit code; ``on_failure: stop`` stops the swarm,
+  ``continue`` keeps the rest flying; either way the swarm then exits 1;
+- the swarm exits (0) when every arena has finished its episodes (exit code 0).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import logging
+import math
+import os
+import shlex
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import yaml
+
+from uav_duel_sim.core.params import uav_names
+
+log = logging.getLogger("uav_duel_agents.swarm")
+
+POLICIES = ("actor", "random", "scripted", "idle")
+ON_FAILURE = ("stop", "continue")
+
+# Executables of the swarm's node kinds: (package, executable), as `ros2 run` names them.
+ARENA_EXE = ("uav_duel_sim", "arena")
+AGENT_EXE = ("uav_duel_agents", "agent")
+LEARNER_EXE = ("uav_duel_learner", "learner")
+RECORDER_EXE = ("uav_duel_sim", "recorder")
+
+_TOP_KEYS = {"episodes", "on_failure", "grace_s", "learner_prefix", "key_file", "arenas", "learner"}
+_ARENA_KEYS = {"namespace", "seed", "n_red", "n_blue", "params", "red", "blue", "agents", "recorder"}
+_AGENT_KEYS = {"policy", "policy_file", "actor_name", "live_weights", "explore", "tau_default", "seed"}
+_NODE_KEYS = {"params"}
+
+# A ROS parameter value: a scalar or a homogeneous list of scalars.
+ParamValue = bool | int | float | str | list[Any]
+
+
+class SwarmFileError(ValueError):
+    """A swarm file that is not valid; the text names the field (e.g. ``arenas[0].agents.adv1.policy``)."""
+
+
+@dataclass(frozen=True)
+class ProcessSpec:
+    """One node process of the swarm: what to run, where, with which parameters."""
+
+    name: str  # label for the output prefix and reports, e.g. "arena1/adv2"
+    role: str  # arena | agent | learner | recorder
+    package: str
+    executable: str
+    namespace: str = ""  # "" (root) or "/arena1"
+    node_name: str | None = None
+    params: dict[str, ParamValue] = field(default_factory=dict)
+
+    def ros_args(self) -> list[str]:
+        """The ``--ros-args`` part of the command line (namespace, node name, parameters)."""
+        out = ["--ros-args"]
+        if self.namespace:
+            out += ["-r", f"__ns:={self.namespace}"]
+        if self.node_name:
+            out += ["-r", f"__node:={self.node_name}"]
+        for key, value in self.params.items():
+            out += ["-p", f"{key}:={param_literal(value)}"]
+        return out
+
+    def argv(self, executable_path: str | os.PathLike[str]) -> list[str]:
+        return [str(executable_path), *self.ros_args()]
+
+
+@dataclass(frozen=True)
+class SwarmConfig:
+    processes: list[ProcessSpec]
+    on_failure: str = "stop"
+    grace_s: float = 5.0
+    source: str = ""
+
+
+def param_literal(value: ParamValue) -> str:
+    """A parameter value as the YAML literal that ``--ros-args -p name:=VALUE`` parses back to it.
+
+    Strings are always quoted, so that "true" or "3" stay strings; floats always carry a dot, so that
+    they are not read back as integers or (``1e-05``) as strings.
+    """
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        text = repr(value)
+        if "e" in text and "." not in text:
+            mantissa, exponent = text.split("e")
+            text = f"{mantissa}.0e{exponent}"
+        elif "." not in text and "e" not in text:
+            text += ".0"
+        return text
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, list):
+        return "[" + ", ".join(param_literal(v) for v in value) + "]"
+    raise TypeError(f"unsupported parameter value {value!r}")
+
+
+# --- validation helpers -------------------------------------------------------------------------------
+def _mapping(value: Any, where: str, allowed: set[str]) -> dict[str, Any]:
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise SwarmFileError(f"{where}: expected a mapping, got {type(value).__name__}")
+    for key in value:
+        if not isinstance(key, str):
+            raise SwarmFileError(f"{where}: key {key!r} is not a string")
+        if key not in allowed:
+            raise SwarmFileError(f"{where}.{key}: unknown key (allowed: {', '.join(sorted(allowed))})")
+    return value
+
+
+def _int(value: Any, where: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise SwarmFileError(f"{where}: expected an integer >= {minimum}, got {value!r}")
+    return value
+
+
+def _float(value: Any, where: str, positive: bool = True) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise SwarmFileError(f"{where}: expected a number, got {value!r}")
+    if positive and value <= 0:
+        raise SwarmFileError(f"{where}: must be > 0, got {value!r}")
+    return float(value)
+
+
+def _bool(value: Any, where: str) -> bool:
+    if not isinstance(value, bool):
+        raise SwarmFileError(f"{where}: expected true or false, got {value!r}")
+    return value
+
+
+def _str(value: Any, where: str) -> str:
+    if not isinstance(value, str) or not value:
+        raise SwarmFileError(f"{where}: expected a non-empty string, got {value!r}")
+    return value
+
+
+def _choice(value: Any, where: str, choices: tuple[str, ...]) -> str:
+    if value not in choices:
+        raise SwarmFileError(f"{where}: {value!r} is not one of {', '.join(choices)}")
+    return value
+
+
+def _params(value: Any, where: str) -> dict[str, ParamValue]:
+    """Free-form node parameters: names to scalars or lists of scalars (what a ROS parameter can hold)."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise SwarmFileError(f"{where}: expected a mapping of parameter names to values")
+    out: dict[str, ParamValue] = {}
+    for key, v in value.items():
+        if not isinstance(key, str) or not key:
+            raise SwarmFileError(f"{where}: parameter name {key!r} is not a string")
+        here = f"{where}.{key}"
+        if isinstance(v, float) and not math.isfinite(v):
+            raise SwarmFileError(f"{here}: {v!r} is not a finite number")
+        if isinstance(v, list):
+            if not v or not all(isinstance(x, bool | int | float | str) for x in v):
+                raise SwarmFileError(f"{here}: a list parameter must be a non-empty list of scalars")
+            if len({type(x) for x in v}) != 1:
+                raise SwarmFileError(f"{here}: a list parameter must hold values of one type")
+        elif not isinstance(v, bool | int | float | str):
+            raise SwarmFileError(f"{here}: {v!r} is not a scalar or a list of scalars")
+        out[key] = v
+    return out
+
+
+def _namespace(value: Any, where: str) -> str:
+    ns = _str(value, where).strip("/")
+    parts = ns.split("/")
+    if not all(p and (p[0].isalpha() or p[0] == "_") and p.replace("_", "a").isalnum() for p in parts):
+        raise SwarmFileError(f"{where}: {value!r} is not a valid ROS namespace (letters, digits, _ and /)")
+    return "/" + ns
+
+
+def _resolve_path(path: str, base_dir: Path) -> str:
+    p = Path(os.path.expanduser(path))
+    return str(p if p.is_absolute() else (base_dir / p).resolve())
+
+
+# --- the swarm file -> process specs (pure, shared with launch/swarm.launch.py) -------------------------
+def parse_swarm(data: Any, base_dir: str | os.PathLike[str] = ".", source: str = "") -> SwarmConfig:
+    """Validate a loaded swarm file and return the processes it starts (see docs/agents.md).
+
+    Relative paths (policy files, key file) are taken relative to ``base_dir``, the swarm file's folder.
+    Raises SwarmFileError naming the first invalid field.
+    """
+    base = Path(base_dir)
+    top = _mapping(data, "swarm file", _TOP_KEYS)
+    if not top:
+        raise SwarmFileError("swarm file: empty (it needs at least `arenas:`)")
+    episodes = _int(top.get("episodes", 1), "episodes", 1)
+    on_failure = _choice(top.get("on_failure", "stop"), "on_failure", ON_FAILURE)
+    grace_s = _float(top.get("grace_s", 5.0), "grace_s")
+    learner_prefix = "/" + _str(top.get("learner_prefix", "/learner"), "learner_prefix").strip("/")
+    key_file = top.get("key_file")
+    if key_file is not None:
+        key_file = _resolve_path(_str(key_file, "key_file"), base)
+    arenas = top.get("arenas")
+    if not isinstance(arenas, list) or not arenas:
+        raise SwarmFileError("arenas: expected a non-empty list of arenas")
+
+    procs: list[ProcessSpec] = []
+    seen_ns: set[str] = set()
+    for i, arena_data in enumerate(arenas):
+        where = f"arenas[{i}]"
+        arena = _mapping(arena_data, where, _ARENA_KEYS)
+        ns = _namespace(arena.get("namespace", f"arena{i + 1}"), f"{where}.namespace")
+        if ns in seen_ns:
+            raise SwarmFileError(f"{where}.namespace: {ns} is used by two arenas")
+        seen_ns.add(ns)
+        label = ns.strip("/")
+        n_red = _int(arena.get("n_red", 3), f"{where}.n_red", 1)
+        n_blue = _int(arena.get("n_blue", 3), f"{where}.n_blue", 1)
+        seed = _int(arena.get("seed", i), f"{where}.seed", 0)
+        arena_params: dict[str, ParamValue] = {
+            "episodes": episodes,
+            "seed": seed,
+            "n_red": n_red,
+            "n_blue": n_blue,
+        }
+        extra = _params(arena.get("params"), f"{where}.params")
+        for key in extra:
+            if key in arena_params:
+                raise SwarmFileError(f"{where}.params.{key}: set it as {where}.{key} (or top-level episodes)")
+        arena_params.update(extra)
+        procs.append(ProcessSpec(f"{label}/arena", "arena", *ARENA_EXE, ns, "arena", arena_params))
+
+        names = uav_names(n_red, n_blue)
+        team_default = {
+            "red": _agent(arena.get("red", {"policy": "scripted"}), f"{where}.red", base, team_level=True),
+            "blue": _agent(arena.get("blue", {"policy": "random"}), f"{where}.blue", base, team_level=True),
+        }
+        overrides = arena.get("agents") or {}
+        if not isinstance(overrides, dict):
+            raise SwarmFileError(f"{where}.agents: expected a mapping of UAV names to agent settings")
+        for uav in overrides:
+            if uav not in names:
+                raise SwarmFileError(
+                    f"{where}.agents.{uav}: no such UAV in this arena (UAVs: {', '.join(names)})"
+                )
+        for k, uav in enumerate(names):
+            team = "red" if k < n_red else "blue"
+            settings = dict(team_default[team])
+            where_uav = f"{where}.{team}"
+            if uav in overrides:
+                where_uav = f"{where}.agents.{uav}"
+                own = _agent(overrides[uav], where_uav, base, team_level=False)
+                if own.get("policy", settings["policy"]) != settings["policy"]:
+                    settings = {}  # another policy: the team's settings for its policy do not apply
+                settings.update(own)
+            _check_agent(settings, where_uav)
+            params: dict[str, ParamValue] = {"uav": uav, "n_red": n_red, "n_blue": n_blue}
+            # A distinct, reproducible seed per UAV unless one is given (equal seeds would fly in unison).
+            params["seed"] = seed * 1000 + k + 1
+            params.update(settings)
+            if settings["policy"] == "actor":
+                params["learner_prefix"] = learner_prefix
+                if key_file is not None:
+                    params["key_file"] = key_file
+            procs.append(ProcessSpec(f"{label}/{uav}", "agent", *AGENT_EXE, ns, f"agent_{uav}", params))
+
+        if arena.get("recorder") is not None:
+            rec = _mapping(arena["recorder"], f"{where}.recorder", _NODE_KEYS)
+            rec_params = _params(rec.get("params"), f"{where}.recorder.params")
+            procs.append(
+                ProcessSpec(f"{label}/recorder", "recorder", *RECORDER_EXE, ns, "recorder", rec_params)
+            )
+
+    if top.get("learner") is not None:
+        learner = _mapping(top["learner"], "learner", _NODE_KEYS)
+        l_params: dict[str, ParamValue] = {"prefix": learner_prefix}
+        if key_file is not None:
+            l_params["key_file"] = key_file
+        extra = _params(learner.get("params"), "learner.params")
+        for key in extra:
+            if key in l_params:
+                raise SwarmFileError(
+                    f"learner.params.{key}: set it at the top level ({'learner_prefix' if key == 'prefix' else key})"
+                )
+        l_params.update(extra)
+        procs.append(ProcessSpec("learner", "learner", *LEARNER_EXE, "", "learner", l_params))
+    return SwarmConfig(procs, on_failure, grace_s, source)
+
+
+def _agent(value: Any, where: str, base: Path, team_level: bool) -> dict[str, Any]:
+    """One agent's (or a team's default) settings, types validated; _check_agent checks the combination."""
+    a = _mapping(value, where, _AGENT_KEYS)
+    out: dict[str, Any] = {}
+    if "policy" in a:
+        out["policy"] = _choice(a["policy"], f"{where}.policy", POLICIES)
+    elif team_level:
+        raise SwarmFileError(f"{where}.policy: missing (one of {', '.join(POLICIES)})")
+    if "policy_file" in a:
+        out["policy_file"] = _resolve_path(_str(a["policy_file"], f"{where}.policy_file"), base)
+    if "actor_name" in a:
+        out["actor_name"] = _str(a["actor_name"], f"{where}.actor_name")
+    for key in ("live_weights", "explore"):
+        if key in a:
+            out[key] = _bool(a[key], f"{where}.{key}")
+    if "tau_default" in a:
+        out["tau_default"] = _float(a["tau_default"], f"{where}.tau_default")
+    if "seed" in a:
+        if team_level:
+            raise SwarmFileError(f"{where}.seed: seeds are per UAV (under agents:), a team seed would repeat")
+        out["seed"] = _int(a["seed"], f"{where}.seed", 0)
+    return out
+
+
+def _check_agent(settings: dict[str, Any], where: str) -> None:
+    if settings["policy"] != "actor":
+        for key in ("policy_file", "actor_name", "live_weights", "explore", "tau_default"):
+            if key in settings:
+                raise SwarmFileError(
+                    f"{where}.{key}: only for policy: actor (this UAV flies {settings['policy']})"
+                )
+    elif not settings.get("policy_file") and settings.get("live_weights") is False:
+        raise SwarmFileError(f"{where}.policy_file: policy actor needs a policy_file or live_weights: true")
+
+
+def load_swarm_file(path: str | os.PathLike[str]) -> SwarmConfig:
+    """Read and validate a swarm file (yaml.safe_load: no objects are built from the file)."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as e:
+        raise SwarmFileError(f"{path}: cannot read the swarm file ({e.strerror})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise SwarmFileError(f"{path}: not valid YAML ({e})") from None
+    try:
+        return parse_swarm(data, p.resolve().parent, str(p))
+    except SwarmFileError as e:
+        raise SwarmFileError(f"{path}: {e}") from None
+
+
+def default_swarm_file() -> Path:
+    """config/swarm.yaml as installed (share/uav_duel_agents/config), else the source tree's copy."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        installed = Path(get_package_share_directory("uav_duel_agents")) / "config" / "swarm.yaml"
+        if installed.exists():
+            return installed
+    except (ImportError, LookupError, ValueError):
+        pass
+    return Path(__file__).resolve().parents[1] / "config" / "swarm.yaml"
+
+
+def executable_path(package: str, executable: str) -> Path:
+    """What `ros2 run PACKAGE EXECUTABLE` runs: <prefix>/lib/<package>/<executable> (prefix from ament_index)."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    try:
+        prefix = get_package_prefix(package)
+    except PackageNotFoundError:
+        raise SwarmFileError(
+            f"package {package} is not installed (source setup/env.sh, or build the workspace)"
+        ) from None
+    path = Path(prefix) / "lib" / package / executable
+    if not os.access(path, os.X_OK):
+        raise SwarmFileError(f"{path}: executable {executable} of package {package} is missing")
+    return path
+
+
+# --- running the swarm --------------------------------------------------------------------------------
+def _pdeathsig() -> Callable[[], None] | None:
+    """A preexec_fn making the child get SIGTERM when the swarm dies (Linux), else None."""
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
+
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    pr_set_pdeathsig = 1
+
+    def preexec() -> None:
+        prctl(pr_set_pdeathsig, signal.SIGTERM, 0, 0, 0)
+
+    return preexec
+
+
+class _Child:
+    def __init__(self, spec: ProcessSpec, argv: list[str], env: Mapping[str, str]) -> None:
+        self.spec = spec
+        self.argv = argv
+        self.popen = subprocess.Popen(
+            argv,
+            env=dict(env),
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,  # its own process group: signals reach the node and anything it started
+            preexec_fn=_pdeathsig(),
+        )
+        self.reader: threading.Thread | None = None
+        self.reported = False
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def signal_group(self, sig: int) -> None:
+        with contextlib.suppress(ProcessLookupError):  # the group is gone already
+            os.killpg(self.popen.pid, sig)
+
+
+class Swarm:
+    """Runs the processes of a SwarmConfig (see the module docstring for the behaviour)."""
+
+    def __init__(
+        self, config: SwarmConfig, out: IO[str] | None = None, env: Mapping[str, str] | None = None
+    ) -> None:
+        self.config = config
+        self.out = out or sys.stdout
+        self.env = dict(os.environ if env is None else env)
+        self.env.setdefault("PYTHONUNBUFFERED", "1")
+        self.children: list[_Child] = []
+        self._lock = threading.Lock()
+        self._stop_signal: int | None = None
+        self.failed: list[str] = []
+
+    def _write(self, text: str) -> None:
+        with self._lock:
+            self.out.write(text)
+            self.out.flush()
+
+    def _pump(self, child: _Child) -> None:
+        prefix = f"[{child.spec.name}] "
+        stream = child.popen.stdout
+        assert stream is not None
+        for raw in iter(stream.readline, b""):
+            self._write(prefix + raw.decode("utf-8", "replace").rstrip("\n") + "\n")
+        stream.close()
+
+    def start(self) -> None:
+        """Resolve every executable first (nothing starts if one is missing), then start all children."""
+        argvs = [spec.argv(executable_path(spec.package, spec.executable)) for spec in self.config.processes]
+        try:
+            for spec, argv in zip(self.config.processes, argvs, strict=True):
+                child = _Child(spec, argv, self.env)
+                self.children.append(child)
+                log.info("started %s (pid %d): %s", spec.name, child.pid, shlex.join(argv))
+        finally:
+            # Readers start after the last fork, so that no thread runs while a child's preexec_fn does.
+            for child in self.children:
+                child.reader = threading.Thread(target=self._pump, args=(child,), daemon=True)
+                child.reader.start()
+
+    def _on_signal(self, signum: int, _frame: Any) -> None:
+        if self._stop_signal is None:
+            self._stop_signal = signum
+
+    def run(self) -> int:
+        """Start, supervise, stop; returns the swarm's exit code (0: arenas done or stopped on request)."""
+        old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            self.start()
+            return self._supervise()
+        finally:
+            self.stop()
+            for s, handler in old.items():
+                signal.signal(s, handler)
+
+    def _supervise(self) -> int:
+        arenas = [c for c in self.children if c.spec.role == "arena"]
+        while True:
+            if self._stop_signal is not None:
+                log.info("%s: stopping the swarm", signal.Signals(self._stop_signal).name)
+                return 1 if self.failed else 0
+            for child in self.children:
+                rc = child.popen.poll()
+                if rc is None or child.reported:
+                    continue
+                child.reported = True
+                if child.spec.role == "arena" and rc == 0:
+                    log.info("%s finished its episodes", child.spec.name)
+                    continue
+                self.failed.append(child.spec.name)
+                log.error("%s (pid %d) died unexpectedly with exit code %d", child.spec.name, child.pid, rc)
+                if self.config.on_failure == "stop":
+                    log.error("on_failure: stop -> stopping the swarm")
+                    return 1
+            if arenas and all(c.popen.poll() is not None for c in arenas):
+                log.info("every arena has finished: stopping the swarm")
+                return 1 if self.failed else 0
+            if all(c.popen.poll() is not None for c in self.children):
+                log.info("every child has exited")
+                return 1 if self.failed else 0
+            time.sleep(0.1)
+
+    def stop(self) -> None:
+        """SIGINT to every live child's process group, SIGKILL after the grace period; reap them all."""
+        live = [c for c in self.children if c.popen.poll() is None]
+        for child in live:
+            child.signal_group(signal.SIGINT)
+        deadline = time.monotonic() + self.config.grace_s
+        for child in live:
+            try:
+                child.popen.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                log.warning(
+                    "%s (pid %d) ignored SIGINT for %.1f s: SIGKILL",
+                    child.spec.name,
+                    child.pid,
+                    self.config.grace_s,
+                )
+                child.signal_group(signal.SIGKILL)
+                child.popen.wait()
+        for child in self.children:
+            child.popen.wait()  # reaped (no zombies)
+            # Anything the node started in its group (it should have stopped it): no orphan survives.
+            child.signal_group(signal.SIGKILL)
+            if child.reader is not None:
+                child.reader.join(timeout=2.0)
+        if live:
+            codes = ", ".join(f"{c.spec.name}={c.popen.returncode}" for c in live)
+            log.info("stopped %d children (exit codes: %s)", len(live), codes)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="swarm", description="Start a uav-duel swarm from a YAML swarm file."
+    )
+    parser.add_argument(
+        "swarm_file", nargs="?", help="the swarm file (default: the installed config/swarm.yaml)"
+    )
+    parser.add_argument(
+        "--print", action="store_true", help="validate, print the command lines, start nothing"
+    )
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="[swarm] %(message)s", stream=sys.stdout)
+    path = args.swarm_file or str(default_swarm_file())
+    try:
+        config = load_swarm_file(path)
+        if args.print:
+            for spec in config.processes:
+                print(f"{spec.name}: {shlex.join(spec.argv(executable_path(spec.package, spec.executable)))}")
+            return 0
+        return Swarm(config).run()
+    except SwarmFileError as e:
+        log.error("%s", e)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

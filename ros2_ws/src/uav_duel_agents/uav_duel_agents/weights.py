@@ -1,0 +1,323 @@
+"""Validation and HMAC authentication of the learner's live updates (ActorWeights and Exploration).
+
+An agent flies whatever weights arrive on its weights topic, and the Fast DDS of the pip wheels has no DDS
+security: anyone who can reach the DDS domain could publish to that topic. So every update is checked
+before it is flown, and nothing of a rejected update is applied (the agent keeps its last good policy):
+
+- ``wrong_agent``: the message names another UAV;
+- ``untagged`` / ``bad_tag``: a key is configured and the message has no tag, or a tag that is not the
+  HMAC-SHA256 of the canonical payload under that key (compared with ``hmac.compare_digest``);
+- ``stale_version``: the version is not newer than the one flown (also stops replays of old updates);
+- ``architecture``: an unknown architecture, or obs_dim / n_actions other than the agent's;
+- ``size``: the data length is not the sum of the tensor shapes' sizes (or exceeds the limits below);
+- ``nan``: a NaN or infinite value;
+- ``shape``: the tensors do not form the actor network (names, order, chained shapes);
+- ``tau``: an exploration temperature that is not finite and > 0.
+
+The canonical payload is a deterministic byte string over every field that decides what is flown (see
+``weights_payload`` / ``exploration_payload``): length-prefixed UTF-8 strings, little-endian integers and the
+little-endian float32 data, after a domain tag, so that one message type's tag can never verify another's.
+The header (stamp) is not covered: it decides nothing.
+
+The key comes from a file (``key_file`` parameter, or the path in ``UAV_DUEL_HMAC_KEY_FILE``) or from the
+``UAV_DUEL_HMAC_KEY`` environment variable, never from a command-line value (command lines are visible to
+every user of the machine through ``ps``). See docs/agents.md.
+
+Pure: imports no rclpy; messages are duck-typed (anything with the fields works), and ``uav_duel_msgs`` is
+imported only where a message is built.
+"""
+
+from __future__ import annotations
+
+import array
+import hashlib
+import hmac
+import math
+import os
+import struct
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uav_duel_agents.policy_file import NumpyActor
+
+# The architectures an agent can fly; "mlp-relu" is policy_file.NumpyActor: fc0..fc{L-1}, ReLU between.
+ARCHITECTURE_MLP_RELU = "mlp-relu"
+SUPPORTED_ARCHITECTURES = frozenset({ARCHITECTURE_MLP_RELU})
+
+TAG_SIZE = 32  # bytes of an HMAC-SHA256 tag (the messages' auth_tag is uint8[<=32])
+MIN_KEY_BYTES = 16
+MAX_TENSORS = 64
+MAX_NDIM = 4
+MAX_FLOATS = 16 * 1024 * 1024  # 64 MiB of float32: far above any actor, far below what hurts a drone
+MAX_STRING = 256
+
+KEY_ENV = "UAV_DUEL_HMAC_KEY"
+KEY_FILE_ENV = "UAV_DUEL_HMAC_KEY_FILE"
+
+_WEIGHTS_DOMAIN = b"uav_duel/ActorWeights/v1\x00"
+_EXPLORATION_DOMAIN = b"uav_duel/Exploration/v1\x00"
+
+REASONS = (
+    "wrong_agent",
+    "untagged",
+    "bad_tag",
+    "stale_version",
+    "architecture",
+    "size",
+    "nan",
+    "shape",
+    "tau",
+)
+
+
+class WeightsRejected(ValueError):
+    """An update that failed validation; ``reason`` is one of ``REASONS``, the text says why."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+        self.detail = detail
+
+
+# --- keys ---------------------------------------------------------------------------------------------
+def load_key(
+    key_file: str | os.PathLike[str] | None = None, env: Mapping[str, str] | None = None
+) -> bytes | None:
+    """The HMAC key, or None when none is configured.
+
+    Order: ``key_file`` if given (non-empty), else the file named by ``UAV_DUEL_HMAC_KEY_FILE``, else the
+    value of ``UAV_DUEL_HMAC_KEY``. A key file's surrounding whitespace (a trailing newline) is stripped.
+    A configured key shorter than 16 bytes is an error, not a silent downgrade to no authentication.
+    """
+    env = os.environ if env is None else env
+    source: str
+    if key_file:
+        key, source = Path(key_file).read_bytes().strip(), f"key file {key_file}"
+    elif env.get(KEY_FILE_ENV):
+        path = env[KEY_FILE_ENV]
+        key, source = Path(path).read_bytes().strip(), f"key file {path} (from {KEY_FILE_ENV})"
+    elif env.get(KEY_ENV):
+        key, source = env[KEY_ENV].strip().encode(), KEY_ENV
+    else:
+        return None
+    if len(key) < MIN_KEY_BYTES:
+        raise ValueError(
+            f"HMAC key from {source} has {len(key)} bytes, at least {MIN_KEY_BYTES} are required"
+        )
+    return key
+
+
+def tag(key: bytes, payload: bytes) -> bytes:
+    """HMAC-SHA256 of a canonical payload."""
+    return hmac.new(key, payload, hashlib.sha256).digest()
+
+
+def _check_tag(key: bytes | None, payload_fn: Any, msg: Any) -> None:
+    if key is None:
+        return  # no key configured: tags are neither required nor checked (docs/agents.md)
+    got = bytes(msg.auth_tag)
+    if not got:
+        raise WeightsRejected("untagged", "a key is configured but the message has no auth_tag")
+    if not hmac.compare_digest(got, tag(key, payload_fn(msg))):
+        raise WeightsRejected(
+            "bad_tag", "auth_tag is not the HMAC-SHA256 of the payload under the configured key"
+        )
+
+
+# --- canonical payloads -------------------------------------------------------------------------------
+def _str(s: str) -> bytes:
+    b = s.encode("utf-8")
+    return struct.pack("<I", len(b)) + b
+
+
+def _data_bytes(data: Any) -> bytes:
+    """The float32 data as little-endian bytes, whatever container holds it (array.array, numpy, list)."""
+    if isinstance(data, array.array) and data.typecode == "f":
+        arr = np.frombuffer(data, dtype=np.float32)
+    else:
+        arr = np.asarray(data, dtype=np.float32)
+    return arr.astype("<f4", copy=False).tobytes()
+
+
+def weights_payload(msg: Any) -> bytes:
+    """The canonical byte string of an ActorWeights message (what its auth_tag authenticates)."""
+    parts = [
+        _WEIGHTS_DOMAIN,
+        _str(msg.agent),
+        struct.pack("<I", int(msg.version)),
+        _str(msg.algorithm),
+        _str(msg.architecture),
+        struct.pack("<II", int(msg.obs_dim), int(msg.n_actions)),
+        struct.pack("<I", len(msg.tensors)),
+    ]
+    for t in msg.tensors:
+        shape = [int(d) for d in t.shape]
+        parts.append(_str(t.name))
+        parts.append(struct.pack(f"<I{len(shape)}I", len(shape), *shape))
+    data = _data_bytes(msg.data)
+    parts.append(struct.pack("<Q", len(data) // 4))
+    parts.append(data)
+    return b"".join(parts)
+
+
+def exploration_payload(msg: Any) -> bytes:
+    """The canonical byte string of an Exploration message: sequence and the float32 bits of tau_exp."""
+    return _EXPLORATION_DOMAIN + struct.pack("<If", int(msg.sequence), float(msg.tau_exp))
+
+
+# --- ActorWeights -------------------------------------------------------------------------------------
+def weights_to_msg(
+    agent: str,
+    version: int,
+    algorithm: str,
+    tensors: Mapping[str, np.ndarray],
+    key: bytes | None = None,
+    architecture: str = ARCHITECTURE_MLP_RELU,
+    stamp: Any = None,
+) -> Any:
+    """An ActorWeights message for one actor (tensors in network order: fc0.weight, fc0.bias, ...).
+
+    obs_dim and n_actions are read off the network itself, and the tensors are validated like a receiver
+    would, so that a learner cannot publish what every agent would reject. Tagged when ``key`` is given.
+    """
+    from uav_duel_msgs.msg import ActorWeights, TensorInfo
+
+    if not 0 < int(version) < 2**32:
+        raise ValueError(f"version={version} must be in [1, 2**32)")
+    arrays = {name: np.ascontiguousarray(t, dtype=np.float32) for name, t in tensors.items()}
+    actor = NumpyActor(arrays)  # ValueError for a malformed network or non-finite values
+    msg = ActorWeights()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.agent = agent
+    msg.version = int(version)
+    msg.algorithm = algorithm
+    msg.architecture = architecture
+    msg.obs_dim = int(actor.obs_dim)
+    msg.n_actions = int(actor.n_actions)
+    msg.tensors = [TensorInfo(name=name, shape=[int(d) for d in a.shape]) for name, a in arrays.items()]
+    data = array.array("f")
+    for a in arrays.values():
+        data.frombytes(a.astype("<f4", copy=False).tobytes())
+    msg.data = data
+    if key is not None:
+        msg.auth_tag = array.array("B", tag(key, weights_payload(msg)))
+    return msg
+
+
+def weights_from_msg(
+    msg: Any,
+    expected_agent: str,
+    expected_obs_dim: int,
+    expected_n_actions: int,
+    current_version: int = 0,
+    key: bytes | None = None,
+) -> tuple[int, dict[str, np.ndarray]]:
+    """Validate an ActorWeights message; returns (version, tensors) or raises WeightsRejected.
+
+    The tensors are fresh arrays (the message's buffer is not aliased) in the message's order, and they
+    build a ``NumpyActor`` of the expected observation and action sizes.
+    """
+    if msg.agent != expected_agent:
+        raise WeightsRejected(
+            "wrong_agent", f"weights are for {msg.agent!r}, this agent is {expected_agent!r}"
+        )
+    _check_tag(key, weights_payload, msg)
+    version = int(msg.version)
+    if version <= current_version:
+        raise WeightsRejected(
+            "stale_version", f"version {version} is not newer than the flown {current_version}"
+        )
+    if msg.architecture not in SUPPORTED_ARCHITECTURES:
+        raise WeightsRejected(
+            "architecture",
+            f"architecture {msg.architecture!r} is not one of {sorted(SUPPORTED_ARCHITECTURES)}",
+        )
+    if len(msg.algorithm) > MAX_STRING:
+        raise WeightsRejected("architecture", f"algorithm name is {len(msg.algorithm)} characters long")
+    if int(msg.obs_dim) != expected_obs_dim or int(msg.n_actions) != expected_n_actions:
+        raise WeightsRejected(
+            "architecture",
+            f"obs_dim={msg.obs_dim}, n_actions={msg.n_actions}; "
+            f"this agent needs obs_dim={expected_obs_dim}, n_actions={expected_n_actions}",
+        )
+    infos: Sequence[Any] = msg.tensors
+    if not 0 < len(infos) <= MAX_TENSORS:
+        raise WeightsRejected("shape", f"{len(infos)} tensors (1..{MAX_TENSORS} allowed)")
+    names = [t.name for t in infos]
+    if len(set(names)) != len(names):
+        raise WeightsRejected("shape", f"duplicate tensor names in {names}")
+    shapes = []
+    total = 0
+    for t in infos:
+        shape = tuple(int(d) for d in t.shape)
+        if not 0 < len(shape) <= MAX_NDIM or min(shape) < 1:
+            raise WeightsRejected("shape", f"tensor {t.name!r} has shape {list(shape)}")
+        shapes.append(shape)
+        total += math.prod(shape)
+        if total > MAX_FLOATS:
+            raise WeightsRejected("size", f"tensors hold more than {MAX_FLOATS} values")
+    n_data = len(msg.data)
+    if n_data != total:
+        raise WeightsRejected("size", f"data has {n_data} values, the tensor shapes need {total}")
+    if isinstance(msg.data, array.array) and msg.data.typecode == "f":
+        flat = np.frombuffer(msg.data, dtype=np.float32).copy()
+    else:
+        flat = np.asarray(msg.data, dtype=np.float32).copy()
+    if not np.isfinite(flat).all():
+        raise WeightsRejected("nan", f"data holds {int((~np.isfinite(flat)).sum())} NaN or infinite values")
+    tensors: dict[str, np.ndarray] = {}
+    offset = 0
+    for name, shape in zip(names, shapes, strict=True):
+        n = math.prod(shape)
+        tensors[name] = flat[offset : offset + n].reshape(shape)
+        offset += n
+    try:
+        actor = NumpyActor(tensors)
+    except ValueError as e:
+        raise WeightsRejected("shape", f"tensors do not form a {msg.architecture} actor: {e}") from None
+    if actor.obs_dim != expected_obs_dim or actor.n_actions != expected_n_actions:
+        raise WeightsRejected(
+            "architecture",
+            f"the network maps {actor.obs_dim} -> {actor.n_actions}, "
+            f"this agent needs {expected_obs_dim} -> {expected_n_actions}",
+        )
+    return version, tensors
+
+
+# --- Exploration --------------------------------------------------------------------------------------
+def exploration_to_msg(sequence: int, tau_exp: float, key: bytes | None = None, stamp: Any = None) -> Any:
+    """An Exploration message, tagged when ``key`` is given."""
+    from uav_duel_msgs.msg import Exploration
+
+    if not (math.isfinite(tau_exp) and tau_exp > 0):
+        raise ValueError(f"tau_exp={tau_exp} must be finite and > 0")
+    if not 0 < int(sequence) < 2**32:
+        raise ValueError(f"sequence={sequence} must be in [1, 2**32)")
+    msg = Exploration()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.sequence = int(sequence)
+    msg.tau_exp = float(tau_exp)
+    if key is not None:
+        msg.auth_tag = array.array("B", tag(key, exploration_payload(msg)))
+    return msg
+
+
+def exploration_from_msg(msg: Any, current_sequence: int = 0, key: bytes | None = None) -> tuple[int, float]:
+    """Validate an Exploration message; returns (sequence, tau_exp) or raises WeightsRejected."""
+    _check_tag(key, exploration_payload, msg)
+    sequence = int(msg.sequence)
+    if sequence <= current_sequence:
+        raise WeightsRejected(
+            "stale_version",
+            f"exploration sequence {sequence} is not newer than the applied {current_sequence}",
+        )
+    tau = float(msg.tau_exp)
+    if not (math.isfinite(tau) and tau > 0):
+        raise WeightsRejected("tau", f"tau_exp={tau} must be finite and > 0")
+    # The float32 that the tag covers, not a float64 that differs in the last bits.
+    return sequence, float(np.float32(tau))

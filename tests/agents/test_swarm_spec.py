@@ -1,0 +1,221 @@
+"""The swarm file -> process specs function shared by the swarm runner and the launch file (pure tests)."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+import types
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from uav_duel_agents.swarm import (
+    SwarmFileError,
+    load_swarm_file,
+    param_literal,
+    parse_swarm,
+)
+
+PKG = Path(__file__).resolve().parents[2] / "ros2_ws" / "src" / "uav_duel_agents"
+DEFAULT = PKG / "config" / "swarm.yaml"
+
+
+def minimal(**top: Any) -> dict[str, Any]:
+    data: dict[str, Any] = {"episodes": 2, "arenas": [{"namespace": "a1"}]}
+    data.update(top)
+    return data
+
+
+def test_default_swarm_file_is_one_arena_with_six_agents() -> None:
+    cfg = load_swarm_file(DEFAULT)
+    roles = [p.role for p in cfg.processes]
+    assert roles == ["arena"] + ["agent"] * 6
+    arena = cfg.processes[0]
+    assert (arena.package, arena.executable, arena.namespace) == ("uav_duel_sim", "arena", "/arena1")
+    assert arena.params["episodes"] == 10 and arena.params["n_red"] == 3
+    agents = {p.params["uav"]: p for p in cfg.processes[1:]}
+    assert sorted(agents) == ["adv1", "adv2", "adv3", "agt1", "agt2", "agt3"]
+    assert {agents[u].params["policy"] for u in ("adv1", "adv2", "adv3")} == {"scripted"}
+    assert {agents[u].params["policy"] for u in ("agt1", "agt2", "agt3")} == {"random"}
+    assert all(a.namespace == "/arena1" and a.executable == "agent" for a in agents.values())
+    # distinct seeds: three random pilots with one seed would fly in unison
+    assert len({a.params["seed"] for a in agents.values()}) == 6
+
+
+def test_several_arenas_get_their_own_namespaces_and_one_learner(tmp_path: Path) -> None:
+    data = {
+        "episodes": 3,
+        "key_file": "key.txt",
+        "arenas": [
+            {"namespace": "arena1", "red": {"policy": "actor", "explore": True}},
+            {"namespace": "arena2", "n_red": 2, "n_blue": 1, "recorder": {"params": {"path": "x.mcap"}}},
+        ],
+        "learner": {"params": {"algorithm": "cm-maddpg"}},
+    }
+    cfg = parse_swarm(data, tmp_path)
+    names = [p.name for p in cfg.processes]
+    assert names == [
+        "arena1/arena", "arena1/adv1", "arena1/adv2", "arena1/adv3", "arena1/agt1", "arena1/agt2", "arena1/agt3",
+        "arena2/arena", "arena2/adv1", "arena2/adv2", "arena2/agt1", "arena2/recorder", "learner",
+    ]  # fmt: skip
+    by = {p.name: p for p in cfg.processes}
+    assert by["arena1/adv1"].params["explore"] is True
+    assert by["arena1/adv1"].params["key_file"] == str(tmp_path / "key.txt")
+    assert by["arena1/adv1"].params["learner_prefix"] == "/learner"
+    assert "key_file" not in by["arena1/agt1"].params  # random pilots take no weights
+    assert by["arena2/recorder"].namespace == "/arena2" and by["arena2/recorder"].params == {"path": "x.mcap"}
+    assert by["learner"].namespace == "" and by["learner"].params["algorithm"] == "cm-maddpg"
+    assert by["arena2/arena"].params["n_blue"] == 1
+
+
+def test_per_uav_override_and_relative_policy_file(tmp_path: Path) -> None:
+    f = tmp_path / "s.yaml"
+    f.write_text(
+        yaml.safe_dump(
+            minimal(
+                arenas=[
+                    {"agents": {"adv2": {"policy": "actor", "policy_file": "p/red.safetensors", "seed": 7}}}
+                ]
+            )
+        )
+    )
+    by = {p.name: p for p in load_swarm_file(f).processes}
+    assert by["arena1/adv2"].params["policy_file"] == str(tmp_path / "p" / "red.safetensors")
+    assert by["arena1/adv2"].params["seed"] == 7
+    assert by["arena1/adv1"].params["policy"] == "scripted"
+
+
+@pytest.mark.parametrize(
+    ("data", "field"),
+    [
+        (minimal(episodez=3), "episodez: unknown key"),
+        (minimal(episodes=0), "episodes: expected an integer >= 1"),
+        (minimal(on_failure="explode"), "on_failure"),
+        ({"episodes": 1}, "arenas"),
+        (minimal(arenas=[{"namespace": "a"}, {"namespace": "a"}]), "arenas[1].namespace"),
+        (minimal(arenas=[{"namespace": "bad ns!"}]), "arenas[0].namespace"),
+        (minimal(arenas=[{"red": {"policy": "kamikaze"}}]), "arenas[0].red.policy"),
+        (minimal(arenas=[{"blue": {"polcy": "random"}}]), "arenas[0].blue.polcy: unknown key"),
+        (minimal(arenas=[{"agents": {"agt9": {"policy": "idle"}}}]), "arenas[0].agents.agt9: no such UAV"),
+        (
+            minimal(arenas=[{"agents": {"adv1": {"policy": "idle", "explore": True}}}]),
+            "arenas[0].agents.adv1.explore",
+        ),
+        (minimal(arenas=[{"red": {"policy": "actor", "live_weights": False}}]), "arenas[0].red.policy_file"),
+        (minimal(arenas=[{"red": {"policy": "actor", "tau_default": -1}}]), "arenas[0].red.tau_default"),
+        (minimal(arenas=[{"red": {"policy": "random", "seed": 3}}]), "arenas[0].red.seed"),
+        (minimal(arenas=[{"n_red": 0}]), "arenas[0].n_red"),
+        (minimal(arenas=[{"params": {"episodes": 4}}]), "arenas[0].params.episodes"),
+        (minimal(arenas=[{"params": {"t_max": {"a": 1}}}]), "arenas[0].params.t_max"),
+        (minimal(learner={"parms": {}}), "learner.parms: unknown key"),
+        (minimal(grace_s="soon"), "grace_s"),
+    ],
+)
+def test_invalid_swarm_files_name_the_field(data: dict[str, Any], field: str) -> None:
+    with pytest.raises(SwarmFileError) as err:
+        parse_swarm(data)
+    assert field in str(err.value)
+
+
+def test_unreadable_or_broken_yaml_is_one_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(SwarmFileError, match="cannot read"):
+        load_swarm_file(tmp_path / "missing.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("arenas: [\n")
+    with pytest.raises(SwarmFileError, match="not valid YAML"):
+        load_swarm_file(bad)
+    evil = tmp_path / "evil.yaml"
+    evil.write_text("!!python/object/apply:os.system ['true']\n")
+    with pytest.raises(SwarmFileError):
+        load_swarm_file(evil)  # safe_load: no objects are built from a file
+
+
+@pytest.mark.parametrize(
+    "value", [True, False, 0, -3, 1.0, 1e-5, 2.5e20, -0.25, "adv1", "true", "3", "", [1, 2], ["a", "b"]]
+)
+def test_param_literals_parse_back_to_the_same_value_and_type(value: Any) -> None:
+    back = yaml.safe_load(param_literal(value))
+    assert back == value and type(back) is type(value)
+
+
+def test_ros_args_carry_namespace_node_name_and_parameters() -> None:
+    spec = parse_swarm(minimal()).processes[1]
+    args = spec.ros_args()
+    assert args[:5] == ["--ros-args", "-r", "__ns:=/a1", "-r", "__node:=agent_adv1"]
+    assert "-p" in args and 'uav:="adv1"' in args and 'policy:="scripted"' in args
+
+
+class _Recorder:
+    """Stand-in for a launch class: remembers its constructor arguments."""
+
+    made: list[_Recorder] = []  # noqa: RUF012
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self.args, self.kwargs = args, kwargs
+        _Recorder.made.append(self)
+
+
+def test_launch_file_builds_the_same_nodes_as_the_runner(monkeypatch: pytest.MonkeyPatch) -> None:
+    """launch is not installed here: stub its classes and check the nodes the launch file asks for."""
+    names = {
+        "launch": ["LaunchDescription"],
+        "launch.actions": [
+            "DeclareLaunchArgument",
+            "EmitEvent",
+            "LogInfo",
+            "OpaqueFunction",
+            "RegisterEventHandler",
+        ],
+        "launch.event_handlers": ["OnProcessExit"],
+        "launch.events": ["Shutdown"],
+        "launch_ros.actions": ["Node"],
+    }
+    for mod, classes in names.items():
+        m = types.ModuleType(mod)
+        for c in classes:
+            setattr(m, c, type(c, (_Recorder,), {}))
+        monkeypatch.setitem(sys.modules, mod, m)
+    subs = types.ModuleType("launch.substitutions")
+
+    class LaunchConfiguration:
+        def __init__(self, name: str) -> None:
+            self.name = name
+
+        def perform(self, context: Any) -> str:
+            return context[self.name]
+
+    subs.LaunchConfiguration = LaunchConfiguration  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "launch.substitutions", subs)
+    monkeypatch.setitem(sys.modules, "launch_ros", types.ModuleType("launch_ros"))
+
+    spec = importlib.util.spec_from_file_location("swarm_launch", PKG / "launch" / "swarm.launch.py")
+    assert spec and spec.loader
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    _Recorder.made.clear()
+    ld = module.generate_launch_description()
+    opaque = next(a for a in ld.args[0] if type(a).__name__ == "OpaqueFunction")
+    actions = opaque.kwargs["function"]({"swarm_file": str(DEFAULT)})
+    nodes = [a for a in actions if type(a).__name__ == "Node"]
+    expected = load_swarm_file(DEFAULT).processes
+    got = [
+        (
+            n.kwargs["package"],
+            n.kwargs["executable"],
+            n.kwargs["name"],
+            n.kwargs["namespace"],
+            n.kwargs["parameters"][0],
+        )
+        for n in nodes
+    ]
+    assert got == [(p.package, p.executable, p.node_name, p.namespace, p.params) for p in expected]
+
+
+def test_launch_file_imports_without_launch_installed() -> None:
+    spec = importlib.util.spec_from_file_location("swarm_launch2", PKG / "launch" / "swarm.launch.py")
+    assert spec and spec.loader
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert callable(module.generate_launch_description)
