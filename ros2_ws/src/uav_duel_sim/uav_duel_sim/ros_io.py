@@ -12,6 +12,7 @@ caller counts and logs it (nothing is applied from a message that failed validat
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +20,7 @@ from builtin_interfaces.msg import Time
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from uav_duel_msgs.msg import ArenaState, EpisodeResult, TransitionBatch, UavState
+from uav_duel_sim.core.observation import STATE_SPEED, STATE_X, STATE_Y, STATE_YAW
 
 # --- topic names --------------------------------------------------------------------------------------
 ARENA_STATE_TOPIC = "arena/state"  # ArenaState: all UAVs, one message per step (what agents use)
@@ -163,6 +165,31 @@ def state_from_msg(msg: ArenaState, expected_names: list[str] | None = None) -> 
         raise MessageError("ArenaState holds a non-finite pose or speed")
     cooldown = np.array([u.cooldown for u in uavs], dtype=np.int64)
     return StateArrays(msg.episode, msg.step, names, pos, yaw, speed, cooldown)
+
+
+def pack_state_into(msg: ArenaState, out: np.ndarray, expected_names: Sequence[str]) -> None:
+    """Fill a preallocated (A, >=4) float64 array with each UAV's x, y, yaw, speed, validated.
+
+    The columns are the core's packed-state layout (core.observation.STATE_X/Y/YAW/SPEED), so the result
+    feeds ``gather_observations`` directly. This is the per-step path of the agent nodes: the same checks
+    as ``state_from_msg`` (names in arena order, finite values) without allocating arrays per message.
+    """
+    uavs = msg.uavs
+    if len(uavs) != len(expected_names):
+        raise MessageError(f"ArenaState has {len(uavs)} UAVs, expected {len(expected_names)}")
+    for k, u in enumerate(uavs):
+        if u.name != expected_names[k] or u.index != k:
+            raise MessageError(
+                f"ArenaState.uavs[{k}] is {u.name!r} (index {u.index}), expected {expected_names[k]!r}"
+            )
+        pose = u.pose
+        row = out[k]
+        row[STATE_X] = pose.x
+        row[STATE_Y] = pose.y
+        row[STATE_YAW] = pose.theta
+        row[STATE_SPEED] = u.speed
+    if not np.isfinite(out[: len(uavs)]).all():
+        raise MessageError("ArenaState holds a non-finite pose or speed")
 
 
 # --- transitions --------------------------------------------------------------------------------------
