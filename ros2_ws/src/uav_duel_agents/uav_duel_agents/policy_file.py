@@ -1,0 +1,276 @@
+"""The actor policy file: trained red actors in one safetensors file, flown with numpy alone.
+
+Pure (numpy + safetensors, no torch, no ROS): an agent that only flies never imports torch. The format is
+documented for users in docs/policy-file.md (with a numpy-only loader); in short:
+
+- a safetensors file (8-byte little-endian header length, JSON header, raw little-endian data), so
+  loading it never executes code from the file (unlike pickle / torch.load);
+- tensor keys "<actor>/fc<l>.weight" (out, in) and "<actor>/fc<l>.bias" (out,), float32, for l = 0..L-1:
+  a ReLU MLP from the local observation to action logits ("mlp-relu", the naming contract shared with the
+  learner's `export_actor_tensors` and the ActorWeights messages);
+- `__metadata__`: every value a JSON string. Required: "format" ("uav-duel-policy"), "format_version" (1),
+  "actors" (the actor names in order), "architecture"; written by the learner's exporter: "algorithm",
+  "obs_layout", "action_map", "provenance" (command, seed, episodes, git commit, date) and any other
+  JSON-able entries.
+
+Every malformed input (not safetensors, wrong format/version, unknown keys, shapes that do not chain,
+non-float32 or non-finite values, bad metadata) raises `PolicyFileError` (a ValueError) naming what is wrong.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FORMAT_NAME = "uav-duel-policy"
+FORMAT_VERSION = 1
+ARCHITECTURE = "mlp-relu"
+MAX_FILE_BYTES = 256 * 1024 * 1024  # far above any actor; refuses to read an absurd file into memory
+MAX_LAYERS = 16
+MAX_WIDTH = 65536
+
+_ACTOR_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_\-]{0,63}$")
+_TENSOR_NAME = re.compile(r"^fc(0|[1-9][0-9]?)\.(weight|bias)$")
+
+
+class PolicyFileError(ValueError):
+    """A policy file or actor tensor set that cannot be flown (the message says what and where)."""
+
+
+class NumpyActor:
+    """A ReLU MLP actor: local observation -> action logits, forward pass in numpy.
+
+    `tensors` maps "fc0.weight" (h0, obs_dim), "fc0.bias" (h0,), ..., "fc{L-1}.weight" (n_actions, h_{L-2}),
+    "fc{L-1}.bias" (n_actions,). Validated on construction (names, chained shapes, finite float values);
+    copies are kept transposed and C-contiguous so one forward pass is L small matmuls.
+    """
+
+    def __init__(self, tensors: dict[str, np.ndarray]) -> None:
+        if not isinstance(tensors, dict) or not tensors:
+            raise PolicyFileError("actor tensors: expected a non-empty dict of name -> array")
+        for name in tensors:
+            if not isinstance(name, str) or not _TENSOR_NAME.match(name):
+                raise PolicyFileError(
+                    f"actor tensors: unexpected name {name!r} (want fc<l>.weight / fc<l>.bias)"
+                )
+        n_layers = len(tensors) // 2
+        expected = {f"fc{l}.{k}" for l in range(n_layers) for k in ("weight", "bias")}  # noqa: E741
+        if len(tensors) % 2 or set(tensors) != expected:
+            missing = sorted(expected - set(tensors))
+            raise PolicyFileError(
+                f"actor tensors: names must be fc0..fc{n_layers - 1} weight+bias; missing {missing}"
+            )
+        if n_layers > MAX_LAYERS:
+            raise PolicyFileError(f"actor tensors: {n_layers} layers, at most {MAX_LAYERS}")
+        self._wt: list[np.ndarray] = []  # (in, out), C-contiguous: h @ wt
+        self._b: list[np.ndarray] = []
+        prev: int | None = None
+        for layer in range(n_layers):
+            w = _as_float32(tensors[f"fc{layer}.weight"], f"fc{layer}.weight")
+            b = _as_float32(tensors[f"fc{layer}.bias"], f"fc{layer}.bias")
+            if w.ndim != 2 or min(w.shape) < 1 or max(w.shape) > MAX_WIDTH:
+                raise PolicyFileError(f"fc{layer}.weight: shape {w.shape}, expected (out, in)")
+            if b.shape != (w.shape[0],):
+                raise PolicyFileError(f"fc{layer}.bias: shape {b.shape}, expected ({w.shape[0]},)")
+            if prev is not None and w.shape[1] != prev:
+                raise PolicyFileError(f"fc{layer}.weight: input size {w.shape[1]} != previous output {prev}")
+            prev = w.shape[0]
+            self._wt.append(np.ascontiguousarray(w.T))
+            self._b.append(b.copy())
+        self._hidden = list(zip(self._wt[:-1], self._b[:-1], strict=True))
+        self._out_wt, self._out_b = self._wt[-1], self._b[-1]
+        self.obs_dim = int(self._wt[0].shape[0])
+        self._obs_shape = (self.obs_dim,)
+        self.n_actions = int(self._wt[-1].shape[1])
+        self.sizes = (self.obs_dim, *(int(w.shape[1]) for w in self._wt))
+
+    def tensors(self) -> dict[str, np.ndarray]:
+        """The network under the naming contract (fresh float32 copies)."""
+        out: dict[str, np.ndarray] = {}
+        for layer, (wt, b) in enumerate(zip(self._wt, self._b, strict=True)):
+            out[f"fc{layer}.weight"] = np.ascontiguousarray(wt.T)
+            out[f"fc{layer}.bias"] = b.copy()
+        return out
+
+    def logits(self, obs: np.ndarray) -> np.ndarray:
+        """Logits for one observation (obs_dim,) -> (n_actions,) or a batch (N, obs_dim) -> (N, n_actions)."""
+        h = np.asarray(obs, dtype=np.float32)
+        if h.shape != self._obs_shape and (h.ndim != 2 or h.shape[1] != self.obs_dim):
+            raise ValueError(f"obs: shape {h.shape}, expected ({self.obs_dim},) or (N, {self.obs_dim})")
+        dot, add, maximum = np.dot, np.add, np.maximum  # locals: this loop is the agent's hot path
+        for wt, b in self._hidden:
+            h = dot(h, wt)
+            add(h, b, out=h)
+            maximum(h, 0.0, out=h)
+        h = dot(h, self._out_wt)
+        add(h, self._out_b, out=h)
+        return h
+
+    def greedy(self, obs: np.ndarray) -> int | np.ndarray:
+        """argmax of the logits: an int for one observation, an int64 array for a batch."""
+        lg = self.logits(obs)
+        return int(lg.argmax()) if lg.ndim == 1 else lg.argmax(-1)
+
+    def sample(self, obs: np.ndarray, tau: float, rng: np.random.Generator) -> int | np.ndarray:
+        """A sample of softmax(logits / tau) (Gumbel-max): an int for one observation, an array for a batch."""
+        if not (isinstance(tau, int | float) and math.isfinite(tau) and tau > 0):
+            raise ValueError(f"tau: {tau!r} must be a finite number > 0")
+        lg = self.logits(obs)
+        g = -np.log(-np.log(rng.random(lg.shape, dtype=np.float32).clip(1e-12, None)))
+        a = (lg / np.float32(tau) + g).argmax(-1)
+        return int(a) if lg.ndim == 1 else a
+
+
+def _as_float32(a: Any, name: str) -> np.ndarray:
+    arr = np.asarray(a)
+    if arr.dtype.kind != "f":
+        raise PolicyFileError(f"{name}: dtype {arr.dtype}, expected floating point (float32)")
+    arr = arr.astype(np.float32, copy=False)
+    if not np.isfinite(arr).all():
+        raise PolicyFileError(f"{name}: non-finite values (NaN or inf)")
+    return arr
+
+
+@dataclass
+class PolicyFile:
+    """A loaded policy file: actors by name, in file order, and the decoded metadata."""
+
+    actors: dict[str, NumpyActor]
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+
+def save_policy(path: str | Path, actors: dict[str, dict[str, np.ndarray]], metadata: dict[str, Any]) -> None:
+    """Write actors (name -> contract tensors) and metadata (JSON-able values) as a policy file.
+
+    "format", "format_version", "actors" and "architecture" are filled in here (a caller's value for them
+    is refused rather than silently replaced). Written to a temporary name and renamed, so a crash never
+    leaves a half-written policy under the final name.
+    """
+    from safetensors.numpy import save_file
+
+    if not isinstance(actors, dict) or not actors:
+        raise PolicyFileError("actors: expected a non-empty dict of name -> tensors")
+    reserved = {"format", "format_version", "actors", "architecture"}
+    clash = sorted(reserved & set(metadata))
+    if clash:
+        raise PolicyFileError(f"metadata: {clash} are written by save_policy itself")
+    flat: dict[str, np.ndarray] = {}
+    arch: dict[str, Any] = {}
+    for name, tensors in actors.items():
+        if not isinstance(name, str) or not _ACTOR_NAME.match(name):
+            raise PolicyFileError(f"actor name {name!r}: letters, digits, '_' or '-', starting with a letter")
+        actor = NumpyActor(tensors)  # validates
+        arch[name] = {"type": ARCHITECTURE, "sizes": list(actor.sizes)}
+        for k, v in actor.tensors().items():
+            flat[f"{name}/{k}"] = v
+    meta = {
+        "format": FORMAT_NAME,
+        "format_version": FORMAT_VERSION,
+        "actors": list(actors),
+        "architecture": arch,
+        **metadata,
+    }
+    try:
+        header = {str(k): json.dumps(v, sort_keys=True, allow_nan=False) for k, v in meta.items()}
+    except (TypeError, ValueError) as e:
+        raise PolicyFileError(f"metadata: not JSON-able: {e}") from None
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    save_file(flat, str(tmp), metadata=header)
+    tmp.replace(path)
+
+
+def load_policy(path: str | Path) -> PolicyFile:
+    """Read and validate a policy file; PolicyFileError on anything malformed (never executes file content)."""
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+    except OSError as e:
+        raise PolicyFileError(f"{path}: cannot read: {e.strerror}") from None
+    if size > MAX_FILE_BYTES:
+        raise PolicyFileError(f"{path}: {size} bytes, larger than the {MAX_FILE_BYTES} a policy may have")
+    data = path.read_bytes()
+    return parse_policy(data, str(path))
+
+
+def parse_policy(data: bytes, where: str = "policy") -> PolicyFile:
+    """Validate and decode policy-file bytes (see `load_policy`)."""
+    from safetensors import SafetensorError
+    from safetensors.numpy import load
+
+    if len(data) < 8:
+        raise PolicyFileError(f"{where}: {len(data)} bytes, too short for a safetensors file")
+    n = int.from_bytes(data[:8], "little")
+    if n < 2 or 8 + n > len(data):
+        raise PolicyFileError(f"{where}: header length {n} does not fit the {len(data)}-byte file")
+    try:
+        header = json.loads(data[8 : 8 + n])
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise PolicyFileError(f"{where}: header is not JSON: {e}") from None
+    if not isinstance(header, dict):
+        raise PolicyFileError(f"{where}: header is not a JSON object")
+    raw_meta = header.get("__metadata__")
+    if not isinstance(raw_meta, dict) or not all(isinstance(v, str) for v in raw_meta.values()):
+        raise PolicyFileError(f"{where}: no __metadata__ of strings: not a {FORMAT_NAME} file")
+    meta: dict[str, Any] = {}
+    for k, v in raw_meta.items():
+        try:
+            meta[k] = json.loads(v)
+        except json.JSONDecodeError:
+            raise PolicyFileError(f"{where}: metadata {k!r} is not a JSON string") from None
+    if meta.get("format") != FORMAT_NAME:
+        raise PolicyFileError(f"{where}: format {meta.get('format')!r}, expected {FORMAT_NAME!r}")
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise PolicyFileError(
+            f"{where}: format_version {meta.get('format_version')!r}, this reader knows {FORMAT_VERSION}"
+        )
+    names = meta.get("actors")
+    if (
+        not isinstance(names, list)
+        or not names
+        or not all(isinstance(a, str) and _ACTOR_NAME.match(a) for a in names)
+    ):
+        raise PolicyFileError(f"{where}: metadata 'actors' must be a non-empty list of actor names")
+    if len(set(names)) != len(names):
+        raise PolicyFileError(f"{where}: metadata 'actors' has duplicates")
+    for key, info in header.items():
+        if key == "__metadata__":
+            continue
+        if not isinstance(info, dict) or info.get("dtype") != "F32":
+            raise PolicyFileError(f"{where}: tensor {key!r} is not float32")
+    try:
+        arrays = load(data)
+    except (SafetensorError, ValueError, TypeError) as e:
+        raise PolicyFileError(f"{where}: not a valid safetensors file: {e}") from None
+    grouped: dict[str, dict[str, np.ndarray]] = {a: {} for a in names}
+    for key, arr in arrays.items():
+        actor, sep, tname = key.partition("/")
+        if not sep or actor not in grouped:
+            raise PolicyFileError(f"{where}: tensor {key!r} belongs to no listed actor {names}")
+        grouped[actor][tname] = arr
+    actors: dict[str, NumpyActor] = {}
+    arch = meta.get("architecture")
+    if not isinstance(arch, dict):
+        raise PolicyFileError(f"{where}: metadata 'architecture' must be an object per actor")
+    for name in names:
+        try:
+            actor = NumpyActor(grouped[name])
+        except PolicyFileError as e:
+            raise PolicyFileError(f"{where}: actor {name!r}: {e}") from None
+        info = arch.get(name)
+        if (
+            not isinstance(info, dict)
+            or info.get("type") != ARCHITECTURE
+            or info.get("sizes") != list(actor.sizes)
+        ):
+            raise PolicyFileError(
+                f"{where}: actor {name!r}: architecture {info!r} does not match its tensors {list(actor.sizes)}"
+            )
+        actors[name] = actor
+    return PolicyFile(actors=actors, metadata=meta)
