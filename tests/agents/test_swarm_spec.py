@@ -50,7 +50,7 @@ def test_several_arenas_get_their_own_namespaces_and_one_learner(tmp_path: Path)
         "key_file": "key.txt",
         "arenas": [
             {"namespace": "arena1", "red": {"policy": "actor", "explore": True}},
-            {"namespace": "arena2", "n_red": 2, "n_blue": 1, "recorder": {"params": {"path": "x.mcap"}}},
+            {"namespace": "arena2", "recorder": {"params": {"path": "x.mcap"}}},
         ],
         "learner": {"params": {"algorithm": "cm-maddpg"}},
     }
@@ -58,7 +58,8 @@ def test_several_arenas_get_their_own_namespaces_and_one_learner(tmp_path: Path)
     names = [p.name for p in cfg.processes]
     assert names == [
         "arena1/arena", "arena1/adv1", "arena1/adv2", "arena1/adv3", "arena1/agt1", "arena1/agt2", "arena1/agt3",
-        "arena2/arena", "arena2/adv1", "arena2/adv2", "arena2/agt1", "arena2/recorder", "learner",
+        "arena2/arena", "arena2/adv1", "arena2/adv2", "arena2/adv3", "arena2/agt1", "arena2/agt2", "arena2/agt3",
+        "arena2/recorder", "learner",
     ]  # fmt: skip
     by = {p.name: p for p in cfg.processes}
     assert by["arena1/adv1"].params["explore"] is True
@@ -67,7 +68,17 @@ def test_several_arenas_get_their_own_namespaces_and_one_learner(tmp_path: Path)
     assert "key_file" not in by["arena1/agt1"].params  # random pilots take no weights
     assert by["arena2/recorder"].namespace == "/arena2" and by["arena2/recorder"].params == {"path": "x.mcap"}
     assert by["learner"].namespace == "" and by["learner"].params["algorithm"] == "cm-maddpg"
-    assert by["arena2/arena"].params["n_blue"] == 1
+    assert by["learner"].params["arena_namespaces"] == ["/arena1", "/arena2"]
+    assert by["learner"].params["learner_prefix"] == "/learner"
+    assert by["learner"].params["key_file"] == str(tmp_path / "key.txt")
+
+
+def test_arenas_of_other_team_sizes_and_a_learner_cannot_mix() -> None:
+    cfg = parse_swarm(minimal(arenas=[{"n_red": 2, "n_blue": 1}]))
+    assert [p.name for p in cfg.processes] == ["arena1/arena", "arena1/adv1", "arena1/adv2", "arena1/agt1"]
+    assert cfg.processes[0].params["n_blue"] == 1 and cfg.processes[3].params["n_red"] == 2
+    with pytest.raises(SwarmFileError, match="learner: one learner"):
+        parse_swarm(minimal(arenas=[{"namespace": "a"}, {"namespace": "b", "n_red": 2}], learner={}))
 
 
 def test_per_uav_override_and_relative_policy_file(tmp_path: Path) -> None:
@@ -110,6 +121,7 @@ def test_per_uav_override_and_relative_policy_file(tmp_path: Path) -> None:
         (minimal(arenas=[{"params": {"episodes": 4}}]), "arenas[0].params.episodes"),
         (minimal(arenas=[{"params": {"t_max": {"a": 1}}}]), "arenas[0].params.t_max"),
         (minimal(learner={"parms": {}}), "learner.parms: unknown key"),
+        (minimal(learner={"params": {"arena_namespaces": ["x"]}}), "learner.params.arena_namespaces"),
         (minimal(grace_s="soon"), "grace_s"),
     ],
 )

@@ -300,14 +300,25 @@ def parse_swarm(data: Any, base_dir: str | os.PathLike[str] = ".", source: str =
 
     if top.get("learner") is not None:
         learner = _mapping(top["learner"], "learner", _NODE_KEYS)
-        l_params: dict[str, ParamValue] = {"prefix": learner_prefix}
+        sizes = {(p.params["n_red"], p.params["n_blue"]) for p in procs if p.role == "arena"}
+        if len(sizes) != 1:
+            raise SwarmFileError(
+                f"learner: one learner needs arenas of one team size, these have {sorted(sizes)}"
+            )
+        ((n_red, n_blue),) = sizes
+        l_params: dict[str, ParamValue] = {
+            "learner_prefix": learner_prefix,
+            "arena_namespaces": [p.namespace for p in procs if p.role == "arena"],
+            "n_red": n_red,
+            "n_blue": n_blue,
+        }
         if key_file is not None:
             l_params["key_file"] = key_file
         extra = _params(learner.get("params"), "learner.params")
         for key in extra:
             if key in l_params:
                 raise SwarmFileError(
-                    f"learner.params.{key}: set it at the top level ({'learner_prefix' if key == 'prefix' else key})"
+                    f"learner.params.{key}: the swarm sets it (from the top level and the arenas)"
                 )
         l_params.update(extra)
         procs.append(ProcessSpec("learner", "learner", *LEARNER_EXE, "", "learner", l_params))
@@ -507,8 +518,9 @@ class Swarm:
                 if rc is None or child.reported:
                     continue
                 child.reported = True
-                if child.spec.role == "arena" and rc == 0:
-                    log.info("%s finished its episodes", child.spec.name)
+                if child.spec.role != "agent" and rc == 0:
+                    # an arena done with its episodes, a learner at max_updates: finished, not failed
+                    log.info("%s finished (exit code 0)", child.spec.name)
                     continue
                 self.failed.append(child.spec.name)
                 log.error("%s (pid %d) died unexpectedly with exit code %d", child.spec.name, child.pid, rc)

@@ -41,10 +41,10 @@ from typing import Any
 
 import numpy as np
 
+from uav_duel_agents.policy_file import ARCHITECTURE as ARCHITECTURE_MLP_RELU
 from uav_duel_agents.policy_file import NumpyActor
 
 # The architectures an agent can fly; "mlp-relu" is policy_file.NumpyActor: fc0..fc{L-1}, ReLU between.
-ARCHITECTURE_MLP_RELU = "mlp-relu"
 SUPPORTED_ARCHITECTURES = frozenset({ARCHITECTURE_MLP_RELU})
 
 TAG_SIZE = 32  # bytes of an HMAC-SHA256 tag (the messages' auth_tag is uint8[<=32])

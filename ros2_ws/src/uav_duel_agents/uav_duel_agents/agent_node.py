@@ -1,0 +1,382 @@
+"""`ros2 run uav_duel_agents agent`: one decentralised actor, one process per UAV (docs/agents.md).
+
+The agent knows only its own UAV's name and the team sizes. For every ArenaState it builds its own local
+observation with the core's observation table (the one definition of the layout, core.observation), picks
+an action, and publishes a UavAction tagged with the state's episode and step and the version of the
+weights that chose it. Everything happens in the subscription callback, on preallocated buffers: the arena
+steps in lockstep and waits for all agents, so the agent's per-step work bounds the whole swarm's rate.
+
+Policies: ``actor`` (a numpy MLP from a policy file and/or live weights from the learner; torch is never
+imported), ``random``, ``scripted``, ``idle`` (the core's pilots, on this agent's observation).
+
+Live weights arrive on a reliable transient-local topic, so that a late or restarted agent gets the newest
+weights at once. Every update goes through uav_duel_agents.weights: a rejected update is logged with its
+reason and counted (NodeStatus on uav/<uav>/agent_status) and the agent keeps flying its last good policy.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any
+
+import numpy as np
+import rclpy
+import rclpy.experimental
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from uav_duel_agents import weights as wmod
+from uav_duel_agents.policy_file import NumpyActor, load_policy
+from uav_duel_msgs.msg import ActorWeights, ArenaState, Exploration, NodeStatus, UavAction
+from uav_duel_sim import ros_io
+from uav_duel_sim.core.observation import STATE_YAW, gather_observations, observation_index, wrap_angle
+from uav_duel_sim.core.params import N_ACTIONS, Action, uav_names
+from uav_duel_sim.core.pilots import PILOTS
+
+POLICIES = ("actor", "random", "scripted", "idle")
+
+# Counters published on the agent's NodeStatus topic, in this order (docs/agents.md).
+COUNTERS = (
+    "states_received",
+    "states_rejected",
+    "states_repeated",
+    "actions_sent",
+    "actions_without_policy",
+    "weights_accepted",
+    "weights_rejected",
+    *(f"weights_rejected_{r}" for r in wmod.REASONS),
+    "exploration_accepted",
+    "exploration_rejected",
+    "policy_version",
+    "exploration_sequence",
+    "act_ns_total",
+    "act_ns_max",
+)
+
+
+def observe(
+    msg: ArenaState, names: list[str], packed: np.ndarray, index: np.ndarray, out: np.ndarray
+) -> np.ndarray:
+    """One UAV's observation from an ArenaState, into preallocated buffers (raises ros_io.MessageError).
+
+    ``packed`` is (A, 4) float64, ``index`` this UAV's row of ``observation_index(n_red, n_blue, 4)`` (shape
+    (1, obs_dim)), ``out`` (1, obs_dim) float32. The result equals this UAV's row of
+    ``core.observation.local_observations`` (the same gather table and yaw wrapping), without its allocations.
+    """
+    ros_io.pack_state_into(msg, packed, names)
+    yaw = packed[:, STATE_YAW]
+    wrap_angle(yaw, out=yaw)
+    return gather_observations(packed, index, out=out)
+
+
+def _descriptor(text: str, ptype: int, read_only: bool = True) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text, type=ptype, read_only=read_only)
+
+
+class AgentNode(Node):
+    """One UAV's actor: ArenaState in, UavAction out."""
+
+    def __init__(self, node_name: str = "agent", **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        t = ParameterType
+        p = {
+            "uav": ("", "this agent's UAV (adv1..advN red, agt1..agtM blue)", t.PARAMETER_STRING),
+            "n_red": (3, "red team size (for the observation layout)", t.PARAMETER_INTEGER),
+            "n_blue": (3, "blue team size (for the observation layout)", t.PARAMETER_INTEGER),
+            "policy": ("scripted", "actor | random | scripted | idle", t.PARAMETER_STRING),
+            "policy_file": (
+                "",
+                "actor: policy file to fly until newer live weights arrive",
+                t.PARAMETER_STRING,
+            ),
+            "actor_name": (
+                "",
+                "actor: which actor of the policy file to fly (default: uav)",
+                t.PARAMETER_STRING,
+            ),
+            "live_weights": (True, "actor: take live weights from the learner", t.PARAMETER_BOOL),
+            "learner_prefix": (
+                ros_io.DEFAULT_LEARNER_PREFIX,
+                "the learner's topic prefix",
+                t.PARAMETER_STRING,
+            ),
+            "explore": (False, "actor: sample softmax(logits/tau_exp) instead of greedy", t.PARAMETER_BOOL),
+            "tau_default": (
+                1.0,
+                "actor+explore: tau_exp until the learner publishes one",
+                t.PARAMETER_DOUBLE,
+            ),
+            "seed": (-1, "RNG seed for sampling and random pilots (-1: from the OS)", t.PARAMETER_INTEGER),
+            "key_file": (
+                "",
+                "HMAC key file for weights (else UAV_DUEL_HMAC_KEY[_FILE] env)",
+                t.PARAMETER_STRING,
+            ),
+            "executor": (
+                "events",
+                "events (EventsExecutor, fast) | single (SingleThreadedExecutor)",
+                t.PARAMETER_STRING,
+            ),
+            "status_period": (1.0, "seconds between NodeStatus publications", t.PARAMETER_DOUBLE),
+        }
+        for name, (default, text, ptype) in p.items():
+            self.declare_parameter(name, default, _descriptor(text, ptype))
+        g = self.get_parameter
+        self.uav: str = g("uav").value
+        n_red, n_blue = int(g("n_red").value), int(g("n_blue").value)
+        self.policy: str = g("policy").value
+        self.explore: bool = bool(g("explore").value)
+        self.tau: float = float(g("tau_default").value)
+        seed = int(g("seed").value)
+        status_period = float(g("status_period").value)
+
+        self.names = uav_names(n_red, n_blue)
+        if self.uav not in self.names:
+            raise ValueError(f"parameter uav={self.uav!r} is not one of {self.names}")
+        if self.policy not in POLICIES:
+            raise ValueError(f"parameter policy={self.policy!r} is not one of {', '.join(POLICIES)}")
+        if not (math.isfinite(self.tau) and self.tau > 0):
+            raise ValueError(f"parameter tau_default={self.tau} must be finite and > 0")
+        if g("executor").value not in ("events", "single"):
+            raise ValueError(f"parameter executor={g('executor').value!r} is not events or single")
+        if not (math.isfinite(status_period) and status_period > 0):
+            raise ValueError(f"parameter status_period={status_period} must be > 0")
+        self.index = self.names.index(self.uav)
+        self.rng = np.random.default_rng(None if seed < 0 else seed)
+
+        # Per-step buffers: packed state (A, 4) in the core's columns, and this UAV's row of the gather table.
+        self._packed = np.zeros((len(self.names), 4), dtype=np.float64)
+        self._index = observation_index(n_red, n_blue, 4)[self.index : self.index + 1]
+        self.obs_dim = int(self._index.shape[1])
+        self._obs2 = np.zeros((1, self.obs_dim), dtype=np.float32)
+        self.obs = self._obs2[0]
+
+        self.counters = dict.fromkeys(COUNTERS, 0)
+        self.last_rejection = ""
+        self.actor: NumpyActor | None = None
+        self.version = 0
+        self.exploration_sequence = 0
+        self._last_key: tuple[int, int] | None = None
+        self._last_action = int(Action.HOLD)
+        self._pilot = None if self.policy == "actor" else PILOTS[self.policy]
+        self._key: bytes | None = None
+        self._log_gate: dict[tuple[str, str], tuple[float, int]] = {}
+
+        self._action = UavAction()
+        self._action.name = self.uav
+        self._pub = self.create_publisher(UavAction, ros_io.ACTIONS_TOPIC, ros_io.ACTION_QOS)
+        self._status_pub = self.create_publisher(
+            NodeStatus, ros_io.agent_status_topic(self.uav), ros_io.STATUS_QOS
+        )
+
+        if self.policy == "actor":
+            self._setup_actor(g("policy_file").value, g("actor_name").value or self.uav)
+            prefix = g("learner_prefix").value
+            key_file = g("key_file").value
+            self._key = wmod.load_key(key_file or None)
+            if bool(g("live_weights").value):
+                self.create_subscription(
+                    ActorWeights, ros_io.weights_topic(self.uav, prefix), self._on_weights, ros_io.LATCHED_QOS
+                )
+            if self.explore:
+                self.create_subscription(
+                    Exploration, ros_io.exploration_topic(prefix), self._on_exploration, ros_io.LATCHED_QOS
+                )
+            if self.actor is None and not bool(g("live_weights").value):
+                raise ValueError("policy actor needs a policy_file or live_weights:=true")
+        self.create_subscription(ArenaState, ros_io.ARENA_STATE_TOPIC, self._on_state, ros_io.STATE_QOS)
+        self.create_timer(status_period, self.publish_status)
+        self.get_logger().info(
+            f"{self.uav}: policy {self.policy}"
+            + (
+                f" (version {self.version}, explore={self.explore}, hmac={'on' if self._key else 'off'})"
+                if self.policy == "actor"
+                else ""
+            )
+        )
+
+    # --- policy ---------------------------------------------------------------------------------------
+    def _setup_actor(self, policy_file: str, actor_name: str) -> None:
+        if not policy_file:
+            self.get_logger().info(f"{self.uav}: no policy file, flying idle until live weights arrive")
+            return
+        pf = load_policy(policy_file)
+        if actor_name not in pf.actors:
+            raise ValueError(
+                f"policy file {policy_file} has no actor {actor_name!r} (it has {sorted(pf.actors)})"
+            )
+        actor = pf.actors[actor_name]
+        if actor.obs_dim != self.obs_dim or actor.n_actions != N_ACTIONS:
+            raise ValueError(
+                f"policy file {policy_file}: actor {actor_name} maps {actor.obs_dim} -> {actor.n_actions}, "
+                f"this arena needs {self.obs_dim} -> {N_ACTIONS}"
+            )
+        self.actor = actor
+        version = pf.metadata.get("policy_version", 0)  # written by the learner's exporter
+        if isinstance(version, bool) or not isinstance(version, int) or not 0 <= version < 2**32:
+            self.get_logger().warning(
+                f"policy file {policy_file}: policy_version {version!r} unusable, flying as 0"
+            )
+            version = 0
+        self.version = version
+        self.counters["policy_version"] = self.version
+
+    def _choose(self) -> int:
+        """This UAV's action for the observation in self.obs."""
+        if self.actor is not None:
+            if self.explore:
+                return int(self.actor.sample(self.obs, self.tau, self.rng))
+            return int(self.actor.greedy(self.obs))
+        if self._pilot is None:  # actor without weights yet
+            self.counters["actions_without_policy"] += 1
+            return int(Action.HOLD)
+        return int(self._pilot(self._obs2, self.rng)[0])
+
+    # --- callbacks ------------------------------------------------------------------------------------
+    def _on_state(self, msg: ArenaState) -> None:
+        t0 = time.perf_counter_ns()
+        c = self.counters
+        c["states_received"] += 1
+        step, episode = msg.step, msg.episode
+        if step >= msg.t_max:
+            return  # the episode's last state: there is no step left to act on
+        key = (episode, step)
+        if key == self._last_key:
+            # The same state again (the arena re-sent it): send the same action, do not re-sample.
+            c["states_repeated"] += 1
+        else:
+            try:
+                observe(msg, self.names, self._packed, self._index, self._obs2)
+            except ros_io.MessageError as e:
+                c["states_rejected"] += 1
+                self.last_rejection = f"state: {e}"
+                self.get_logger().warning(f"rejected ArenaState: {e}", throttle_duration_sec=1.0)
+                return
+            self._last_action = self._choose()
+            self._last_key = key
+        a = self._action
+        a.episode = episode
+        a.step = step
+        a.action = self._last_action
+        a.policy_version = self.version if self.actor is not None else 0
+        ns = time.time_ns()
+        a.header.stamp.sec, a.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+        self._pub.publish(a)
+        c["actions_sent"] += 1
+        dt = time.perf_counter_ns() - t0
+        c["act_ns_total"] += dt
+        if dt > c["act_ns_max"]:
+            c["act_ns_max"] = dt
+
+    def _reject(self, kind: str, reason: str, err: Exception) -> None:
+        c = self.counters
+        c[f"{kind}_rejected"] += 1
+        if kind == "weights":
+            c[f"weights_rejected_{reason}"] += 1
+        self.last_rejection = f"{kind}: {err}"
+        # Every rejection is logged, but a flood of one reason at most once a second (the counters are exact).
+        now = time.monotonic()
+        last, suppressed = self._log_gate.get((kind, reason), (-math.inf, 0))
+        if now - last < 1.0:
+            self._log_gate[(kind, reason)] = (last, suppressed + 1)
+            return
+        self._log_gate[(kind, reason)] = (now, 0)
+        more = f" ({suppressed} more of this reason not logged)" if suppressed else ""
+        self.get_logger().warning(
+            f"rejected {kind} update ({reason}): {err.detail if isinstance(err, wmod.WeightsRejected) else err}; "
+            f"still flying version {self.version}{more}"
+        )
+
+    def _on_weights(self, msg: ActorWeights) -> None:
+        try:
+            version, tensors = wmod.weights_from_msg(
+                msg, self.uav, self.obs_dim, N_ACTIONS, current_version=self.version, key=self._key
+            )
+            actor = NumpyActor(tensors)
+        except wmod.WeightsRejected as e:
+            self._reject("weights", e.reason, e)
+            self.publish_status()
+            return
+        self.actor, self.version = actor, version  # swapped between two state callbacks: no torn policy
+        self.counters["weights_accepted"] += 1
+        self.counters["policy_version"] = version
+        self.get_logger().info(f"flying weights version {version} ({msg.algorithm})")
+        self.publish_status()
+
+    def _on_exploration(self, msg: Exploration) -> None:
+        try:
+            seq, tau = wmod.exploration_from_msg(msg, self.exploration_sequence, key=self._key)
+        except wmod.WeightsRejected as e:
+            self._reject("exploration", e.reason, e)
+            return
+        self.exploration_sequence, self.tau = seq, tau
+        self.counters["exploration_accepted"] += 1
+        self.counters["exploration_sequence"] = seq
+
+    def status_msg(self) -> NodeStatus:
+        msg = NodeStatus()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.node = self.get_fully_qualified_name()
+        msg.counter_names = list(self.counters)
+        msg.counter_values = [int(v) for v in self.counters.values()]
+        msg.last_rejection = self.last_rejection
+        return msg
+
+    def publish_status(self) -> None:
+        self._status_pub.publish(self.status_msg())
+
+    def summary(self) -> str:
+        c = self.counters
+        mean_us = c["act_ns_total"] / max(1, c["actions_sent"]) / 1e3
+        return (
+            f"{self.uav}: {c['actions_sent']} actions, act {mean_us:.1f} us mean / {c['act_ns_max'] / 1e3:.0f} us max, "
+            f"weights {c['weights_accepted']} accepted / {c['weights_rejected']} rejected, version {self.version}"
+        )
+
+
+def _node_name_from_args(argv: list[str]) -> str:
+    """`agent_<uav>` when `-p uav:=X` is on the command line (unless `__node:=` renames it)."""
+    uav = ""
+    for k, arg in enumerate(argv[:-1]):
+        if arg in ("-p", "--param") and argv[k + 1].startswith("uav:="):
+            uav = argv[k + 1][len("uav:=") :].strip("'\"")
+    return f"agent_{uav}" if uav.isidentifier() else "agent"
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv if argv is None else argv
+    rclpy.init(args=argv)
+    node: AgentNode | None = None
+    try:
+        node = AgentNode(_node_name_from_args(argv))
+        if node.get_parameter("executor").value == "events":
+            executor: rclpy.executors.Executor = rclpy.experimental.EventsExecutor()
+        else:
+            executor = rclpy.executors.SingleThreadedExecutor()
+        executor.add_node(node)
+        # Not executor.spin(): the Jazzy wheels' EventsExecutor.spin() runs no callback at all (seen with
+        # rclpy 7.1.x), while its spin_once() works; the context's shutdown wakes spin_once at once.
+        while rclpy.ok(context=node.context):
+            executor.spin_once(timeout_sec=0.5)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, OSError) as e:
+        if node is None:
+            rclpy.logging.get_logger("agent").fatal(f"cannot start: {e}")
+            rclpy.try_shutdown()
+            return 2
+        raise
+    finally:
+        if node is not None:
+            # Not the node's logger: the context may already be shut down (no rosout publisher left).
+            rclpy.logging.get_logger(node.get_name()).info(node.summary())
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

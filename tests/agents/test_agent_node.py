@@ -1,0 +1,220 @@
+"""The agent node as a real process over DDS, driven by the test process acting as its arena.
+
+The test process publishes the ArenaState of each step itself (agent_harness.Probe), so that a weights
+update can be placed exactly in the middle of an episode; tests/agents/test_agent_in_arena.py flies agents
+in the real arena process.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from agent_harness import NAMES, Probe, biased_tensors, state_msg
+
+from support.ros_procs import Proc, RosProcesses, ros_context
+from uav_duel_agents import weights as wmod
+from uav_duel_agents.agent_node import observe
+from uav_duel_sim.core.observation import local_observations, observation_index
+from uav_duel_sim.core.params import Action
+
+KEY = b"test-key-0123456789abcdef"
+
+
+def start_agent(ros: RosProcesses, uav: str, *params: str, env: dict[str, str] | None = None) -> Proc:
+    args = ["--ros-args", "-p", f"uav:={uav}", "-p", "status_period:=0.2"]
+    for p in params:
+        args += ["-p", p]
+    return ros.run("uav_duel_agents", "agent", *args, name=f"agent_{uav}", env=env)
+
+
+def mapped_files(pid: int) -> str:
+    return Path(f"/proc/{pid}/maps").read_text()
+
+
+def test_observation_is_the_cores_local_observation() -> None:
+    """The agent's allocation-free observation equals local_observations' row for every UAV."""
+    msg = state_msg(3, 17)
+    st = __import__("uav_duel_sim.ros_io", fromlist=["state_from_msg"]).state_from_msg(msg, NAMES)
+    want = local_observations(st.pos, st.yaw + 4 * np.pi, st.speed, 3)  # unwrapped yaw in: both wrap it
+    for u in msg.uavs:
+        u.pose.theta += 4 * np.pi
+    table = observation_index(3, 3, 4)
+    for i in range(len(NAMES)):
+        got = observe(msg, NAMES, np.zeros((6, 4)), table[i : i + 1], np.zeros((1, 14), np.float32))
+        np.testing.assert_array_equal(got[0], want[i])
+
+
+def test_an_agent_that_only_flies_imports_no_torch() -> None:
+    code = (
+        "import sys, uav_duel_agents.agent_node, uav_duel_agents.policy_file, uav_duel_agents.weights; "
+        "sys.exit(3 if 'torch' in sys.modules else 0)"
+    )
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
+
+
+@pytest.mark.ros
+def test_pilot_agent_answers_every_state_with_version_zero(ros: RosProcesses) -> None:
+    agent = start_agent(ros, "agt2", "policy:=scripted", "n_red:=3", "n_blue:=3")
+    with ros_context(ros.domain_id) as ctx:
+        probe = Probe(ctx, ["agt2"])
+        acts = [probe.step("agt2", 1, k) for k in range(5)]
+        # a re-sent state gets the very same action again
+        again = len(probe.actions)
+        probe.state_pub.publish(state_msg(1, 4))
+        probe.spin_until(lambda: len(probe.actions) > again, 10, "the answer to a re-sent state")
+        # the last state of the episode needs no action
+        n = len(probe.actions)
+        probe.state_pub.publish(state_msg(1, 100, t_max=100))
+        probe.spin_until(lambda: probe.counters("agt2").get("states_received", 0) >= 7, 10, "status")
+        probe.close()
+    assert [a.step for a in acts] == list(range(5))
+    assert all(a.episode == 1 and a.name == "agt2" and a.policy_version == 0 for a in acts)
+    assert all(0 <= a.action < len(Action) for a in acts)
+    assert probe.actions[again].action == acts[4].action and probe.actions[again].step == 4
+    assert len(probe.actions) == n
+    assert agent.alive(), agent.output()
+
+
+@pytest.mark.ros
+def test_weights_update_is_picked_up_mid_episode(ros: RosProcesses) -> None:
+    agent = start_agent(ros, "adv1", "policy:=actor")
+    with ros_context(ros.domain_id) as ctx:
+        probe = Probe(ctx, ["adv1"])
+        before = [probe.step("adv1", 7, k) for k in range(3)]  # no weights yet: HOLD, version 0
+        probe.weights_pubs["adv1"].publish(
+            wmod.weights_to_msg("adv1", 1, "maddpg", biased_tensors(Action.ACCELERATE))
+        )
+        probe.spin_until(
+            lambda: probe.counters("adv1").get("weights_accepted") == 1, 20, "weights v1 accepted"
+        )
+        mid = [probe.step("adv1", 7, k) for k in range(3, 6)]
+        probe.weights_pubs["adv1"].publish(
+            wmod.weights_to_msg("adv1", 2, "maddpg", biased_tensors(Action.TURN_LEFT))
+        )
+        probe.spin_until(lambda: probe.counters("adv1").get("policy_version") == 2, 20, "weights v2 flown")
+        after = [probe.step("adv1", 7, k) for k in range(6, 9)]
+        probe.close()
+    assert [(a.action, a.policy_version) for a in before] == [(Action.HOLD, 0)] * 3
+    assert [(a.action, a.policy_version) for a in mid] == [(Action.ACCELERATE, 1)] * 3
+    assert [(a.action, a.policy_version) for a in after] == [(Action.TURN_LEFT, 2)] * 3
+    assert "torch" not in mapped_files(agent.pid)  # the flying agent never loaded libtorch
+    assert agent.alive(), agent.output()
+
+
+@pytest.mark.ros
+def test_restarted_agent_receives_the_latest_weights_at_once(ros: RosProcesses) -> None:
+    with ros_context(ros.domain_id) as ctx:
+        probe = Probe(ctx, ["adv2"])
+        for version, action in ((1, Action.DECELERATE), (2, Action.FIRE)):
+            probe.weights_pubs["adv2"].publish(
+                wmod.weights_to_msg("adv2", version, "cm-maddpg", biased_tensors(action))
+            )
+        for life in range(2):
+            agent = start_agent(ros, "adv2", "policy:=actor")
+            probe.status.pop("adv2", None)
+            probe.spin_until(
+                lambda: probe.counters("adv2").get("weights_accepted", 0) >= 1, 30, "latched weights"
+            )
+            first = probe.step("adv2", 1 + life, 0)
+            counters = probe.counters("adv2")
+            # transient local, depth 1: only the newest weights are delivered, the first state is already flown with them
+            assert counters["weights_accepted"] == 1 and counters["policy_version"] == 2, counters
+            assert (first.action, first.policy_version) == (Action.FIRE, 2)
+            agent.kill9()  # a crash, not a clean stop: the next life starts from nothing
+        probe.close()
+
+
+@pytest.mark.ros
+def test_rejected_updates_are_counted_and_the_agent_keeps_flying(ros: RosProcesses) -> None:
+    agent = start_agent(ros, "adv3", "policy:=actor", env={"UAV_DUEL_HMAC_KEY": KEY.decode()})
+    good = wmod.weights_to_msg("adv3", 5, "cm-maddpg", biased_tensors(Action.TURN_RIGHT), key=KEY)
+
+    def retag(m):
+        m.auth_tag = list(wmod.tag(KEY, wmod.weights_payload(m)))
+        return m
+
+    nan = wmod.weights_to_msg("adv3", 9, "cm-maddpg", biased_tensors(Action.HOLD), key=KEY)
+    nan.data[0] = float("nan")
+    shape = wmod.weights_to_msg("adv3", 9, "cm-maddpg", biased_tensors(Action.HOLD), key=KEY)
+    shape.tensors[0].shape = [14, 8]
+    older = wmod.weights_to_msg("adv3", 4, "cm-maddpg", biased_tensors(Action.HOLD), key=KEY)
+    forged = wmod.weights_to_msg(
+        "adv3", 9, "cm-maddpg", biased_tensors(Action.HOLD), key=b"stranger-key-0123456789"
+    )
+    untagged = wmod.weights_to_msg("adv3", 9, "cm-maddpg", biased_tensors(Action.HOLD))
+    wrong = wmod.weights_to_msg("adv1", 9, "cm-maddpg", biased_tensors(Action.HOLD), key=KEY)
+    bad = [("nan", retag(nan)), ("shape", retag(shape)), ("stale_version", older), ("bad_tag", forged),
+           ("untagged", untagged), ("wrong_agent", wrong)]  # fmt: skip
+    with ros_context(ros.domain_id) as ctx:
+        probe = Probe(ctx, ["adv3"])
+        probe.weights_pubs["adv3"].publish(good)
+        probe.spin_until(lambda: probe.counters("adv3").get("policy_version") == 5, 30, "good weights flown")
+        for k, (reason, msg) in enumerate(bad, start=1):
+            probe.weights_pubs["adv3"].publish(msg)
+            probe.spin_until(
+                lambda k=k: probe.counters("adv3").get("weights_rejected") == k, 20, f"rejection {reason}"
+            )
+            assert probe.counters("adv3")[f"weights_rejected_{reason}"] == 1, (reason, probe.counters("adv3"))
+            assert probe.last_rejection["adv3"].startswith(f"weights: {reason}")
+            act = probe.step("adv3", 2, k)
+            assert (act.action, act.policy_version) == (Action.TURN_RIGHT, 5), reason  # still the good policy
+        probe.close()
+    counters = probe.counters("adv3")
+    assert counters["weights_accepted"] == 1 and counters["weights_rejected"] == len(bad)
+    log = agent.output()
+    assert all(f"({reason})" in log for reason, _ in bad), log
+    assert agent.alive(), log
+
+
+@pytest.mark.ros
+def test_agent_flies_a_policy_file_and_takes_only_newer_live_weights(
+    ros: RosProcesses, tmp_path: Path
+) -> None:
+    from uav_duel_agents.policy_file import save_policy
+
+    path = tmp_path / "red.safetensors"
+    save_policy(path, {"adv1": biased_tensors(Action.FIRE)}, {"policy_version": 12, "algorithm": "cm-maddpg"})
+    # a blue UAV flying red adv1's network from the file (actor_name), with live weights on
+    agent = start_agent(ros, "agt1", "policy:=actor", f"policy_file:={path}", "actor_name:=adv1")
+    with ros_context(ros.domain_id) as ctx:
+        probe = Probe(ctx, ["agt1"])
+        first = probe.step("agt1", 1, 0)
+        probe.weights_pubs["agt1"].publish(
+            wmod.weights_to_msg("agt1", 11, "maddpg", biased_tensors(Action.HOLD))
+        )
+        probe.spin_until(
+            lambda: probe.counters("agt1").get("weights_rejected_stale_version") == 1, 20, "stale"
+        )
+        still = probe.step("agt1", 1, 1)
+        probe.weights_pubs["agt1"].publish(
+            wmod.weights_to_msg("agt1", 13, "maddpg", biased_tensors(Action.TURN_LEFT))
+        )
+        probe.spin_until(lambda: probe.counters("agt1").get("policy_version") == 13, 20, "v13 flown")
+        newer = probe.step("agt1", 1, 2)
+        probe.close()
+    assert [(a.action, a.policy_version) for a in (first, still, newer)] == [
+        (Action.FIRE, 12), (Action.FIRE, 12), (Action.TURN_LEFT, 13)
+    ]  # fmt: skip
+    assert agent.alive(), agent.output()
+
+
+@pytest.mark.ros
+def test_bad_parameters_stop_the_agent_with_a_clear_error(ros: RosProcesses, tmp_path: Path) -> None:
+    bad = [
+        ("uav:=adv9",),
+        ("uav:=adv1", "policy:=kamikaze"),
+        ("uav:=adv1", "policy:=actor", f"policy_file:={tmp_path / 'missing.safetensors'}"),
+    ]
+    procs = []
+    for params in bad:
+        args = ["--ros-args"]
+        for p in params:
+            args += ["-p", p]
+        procs.append(ros.run("uav_duel_agents", "agent", *args, name="bad_agent"))
+    for proc, want in zip(procs, ("adv9", "kamikaze", "missing.safetensors"), strict=True):
+        rc = proc.popen.wait(60)
+        assert rc == 2 and want in proc.output(), proc.output()

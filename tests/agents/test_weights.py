@@ -1,0 +1,208 @@
+"""Validation and HMAC of live weights / exploration updates (uav_duel_agents.weights, pure)."""
+
+from __future__ import annotations
+
+import array
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uav_duel_agents.weights import (
+    REASONS,
+    WeightsRejected,
+    exploration_from_msg,
+    exploration_payload,
+    exploration_to_msg,
+    load_key,
+    weights_from_msg,
+    weights_payload,
+    weights_to_msg,
+)
+
+KEY = b"k" * 32
+OBS, ACT = 14, 6
+
+
+def tensors(seed: int = 0, hidden: int = 16) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return {
+        "fc0.weight": rng.normal(size=(hidden, OBS)).astype(np.float32),
+        "fc0.bias": rng.normal(size=(hidden,)).astype(np.float32),
+        "fc1.weight": rng.normal(size=(ACT, hidden)).astype(np.float32),
+        "fc1.bias": rng.normal(size=(ACT,)).astype(np.float32),
+    }
+
+
+def check(msg, current: int = 0, key: bytes | None = None, agent: str = "adv1"):
+    return weights_from_msg(msg, agent, OBS, ACT, current_version=current, key=key)
+
+
+def rejected(msg, **kw) -> str:
+    with pytest.raises(WeightsRejected) as err:
+        check(msg, **kw)
+    assert err.value.reason in REASONS and str(err.value).startswith(err.value.reason)
+    return err.value.reason
+
+
+def test_round_trip_gives_back_the_same_tensors_untagged_and_tagged() -> None:
+    t = tensors()
+    for key in (None, KEY):
+        msg = weights_to_msg("adv1", 3, "cm-maddpg", t, key=key)
+        assert (msg.obs_dim, msg.n_actions, len(msg.data)) == (OBS, ACT, sum(a.size for a in t.values()))
+        version, got = check(msg, key=key)
+        assert version == 3 and list(got) == list(t)
+        for name in t:
+            np.testing.assert_array_equal(got[name], t[name])
+        assert not np.shares_memory(got["fc0.weight"], np.frombuffer(msg.data, dtype=np.float32))
+
+
+def test_nan_and_inf_are_rejected() -> None:
+    for bad in (math.nan, math.inf):
+        t = tensors()
+        msg = weights_to_msg("adv1", 1, "maddpg", t)
+        msg.data[5] = bad
+        assert rejected(msg) == "nan"
+
+
+def test_wrong_shapes_are_rejected() -> None:
+    msg = weights_to_msg("adv1", 1, "maddpg", tensors())
+    # declared shapes that do not chain (fc0 maps 14 -> 16, fc1 expects 15 inputs); same total size
+    msg.tensors[0].shape = [15, OBS]
+    msg.tensors[1].shape = [15]
+    msg.tensors[2].shape = [ACT, 16]
+    msg.tensors[3].shape = [ACT + 1]
+    assert rejected(msg) in ("shape", "size")
+    # same sizes, transposed layer: the layers no longer chain
+    transposed = weights_to_msg("adv1", 1, "maddpg", tensors())
+    transposed.tensors[2].shape = [16, ACT]
+    assert rejected(transposed) == "shape"
+    # tensor names that are not the actor's
+    renamed = weights_to_msg("adv1", 1, "maddpg", tensors())
+    renamed.tensors[0].name = "net.0.weight"
+    assert rejected(renamed) == "shape"
+    # a network for another observation size
+    other = weights_to_msg("adv1", 1, "maddpg", tensors())
+    t = tensors()
+    t["fc0.weight"] = t["fc0.weight"][:, :10].copy()
+    wrong_obs = weights_to_msg("adv1", 1, "maddpg", t)
+    assert rejected(wrong_obs) == "architecture"
+    # the header claims the right obs_dim but the tensors disagree
+    wrong_obs.obs_dim = OBS
+    assert rejected(wrong_obs) == "architecture"
+    # an empty dimension
+    other.tensors[1].shape = [0]
+    assert rejected(other) == "shape"
+
+
+def test_data_length_must_be_the_sum_of_the_shapes() -> None:
+    msg = weights_to_msg("adv1", 1, "maddpg", tensors())
+    msg.data = array.array("f", list(msg.data)[:-1])
+    assert rejected(msg) == "size"
+    msg.data = array.array("f", [*list(weights_to_msg("adv1", 1, "m", tensors()).data), 0.0])
+    assert rejected(msg) == "size"
+
+
+def test_older_or_equal_version_is_rejected() -> None:
+    msg = weights_to_msg("adv1", 5, "maddpg", tensors())
+    assert rejected(msg, current=5) == "stale_version"
+    assert rejected(msg, current=9) == "stale_version"
+    assert check(msg, current=4)[0] == 5
+
+
+def test_weights_for_another_uav_are_rejected() -> None:
+    msg = weights_to_msg("adv2", 1, "maddpg", tensors())
+    assert rejected(msg, agent="adv1") == "wrong_agent"
+
+
+def test_unknown_architecture_is_rejected() -> None:
+    msg = weights_to_msg("adv1", 1, "maddpg", tensors())
+    msg.architecture = "transformer"
+    assert rejected(msg) == "architecture"
+
+
+def test_bad_tag_is_rejected_and_any_change_to_the_payload_breaks_the_tag() -> None:
+    good = weights_to_msg("adv1", 2, "maddpg", tensors(), key=KEY)
+    assert rejected(good, key=b"x" * 32) == "bad_tag"  # a stranger's key
+    for mutate in (
+        lambda m: setattr(m, "version", 3),
+        lambda m: setattr(m, "algorithm", "other"),
+        lambda m: setattr(m, "agent", "adv1 "),
+        lambda m: m.data.__setitem__(0, m.data[0] + 1.0),
+        lambda m: setattr(m.tensors[0], "name", "fc9.weight"),
+    ):
+        msg = weights_to_msg("adv1", 2, "maddpg", tensors(), key=KEY)
+        mutate(msg)
+        reason = rejected(msg, key=KEY, agent=msg.agent)
+        assert reason == "bad_tag", reason
+    # shapes are covered too: a reshape with the same total size changes the payload
+    msg = weights_to_msg("adv1", 2, "maddpg", tensors(), key=KEY)
+    p0 = weights_payload(msg)
+    msg.tensors[0].shape = [OBS, 16]
+    assert weights_payload(msg) != p0
+
+
+def test_untagged_update_is_rejected_when_a_key_is_set() -> None:
+    msg = weights_to_msg("adv1", 1, "maddpg", tensors())
+    assert rejected(msg, key=KEY) == "untagged"
+    assert check(msg)[0] == 1  # no key configured: accepted
+
+
+def test_payload_is_deterministic() -> None:
+    a = weights_to_msg("adv1", 7, "cm-maddpg", tensors(3))
+    b = weights_to_msg("adv1", 7, "cm-maddpg", tensors(3))
+    assert weights_payload(a) == weights_payload(b)
+    assert weights_payload(a) != weights_payload(weights_to_msg("adv1", 7, "cm-maddpg", tensors(4)))
+
+
+def test_sender_refuses_to_build_what_receivers_reject() -> None:
+    t = tensors()
+    t["fc1.bias"][0] = np.nan
+    with pytest.raises(ValueError):
+        weights_to_msg("adv1", 1, "maddpg", t)
+    with pytest.raises(ValueError):
+        weights_to_msg("adv1", 0, "maddpg", tensors())
+
+
+def test_exploration_round_trip_and_rejections() -> None:
+    msg = exploration_to_msg(4, 0.3, key=KEY)
+    seq, tau = exploration_from_msg(msg, 3, key=KEY)
+    assert seq == 4 and tau == pytest.approx(0.3)
+    with pytest.raises(WeightsRejected, match="stale_version"):
+        exploration_from_msg(msg, 4, key=KEY)
+    with pytest.raises(WeightsRejected, match="untagged"):
+        exploration_from_msg(exploration_to_msg(5, 0.3), 0, key=KEY)
+    forged = exploration_to_msg(5, 0.3, key=KEY)
+    forged.tau_exp = 50.0
+    with pytest.raises(WeightsRejected, match="bad_tag"):
+        exploration_from_msg(forged, 0, key=KEY)
+    for tau_bad in (0.0, -1.0, math.nan, math.inf):
+        m = exploration_to_msg(6, 1.0)
+        m.tau_exp = tau_bad
+        with pytest.raises(WeightsRejected) as err:
+            exploration_from_msg(m, 0)
+        assert err.value.reason == "tau"
+    with pytest.raises(ValueError):
+        exploration_to_msg(1, 0.0)
+    # the two payload kinds never collide (domain separation)
+    assert exploration_payload(msg)[:10] != weights_payload(weights_to_msg("adv1", 4, "m", tensors()))[:10]
+
+
+def test_key_from_file_or_environment(tmp_path: Path) -> None:
+    f = tmp_path / "hmac.key"
+    f.write_bytes(KEY + b"\n")
+    assert load_key(f, env={}) == KEY
+    assert load_key(None, env={"UAV_DUEL_HMAC_KEY_FILE": str(f)}) == KEY
+    assert load_key(None, env={"UAV_DUEL_HMAC_KEY": "s" * 20}) == b"s" * 20
+    assert load_key(None, env={}) is None
+    with pytest.raises(ValueError, match="at least 16"):
+        load_key(None, env={"UAV_DUEL_HMAC_KEY": "short"})
+
+
+def test_weights_module_imports_no_ros() -> None:
+    import subprocess
+
+    code = "import sys, uav_duel_agents.weights; sys.exit(1 if 'rclpy' in sys.modules else 0)"
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
