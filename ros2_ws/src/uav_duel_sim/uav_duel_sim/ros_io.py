@@ -319,3 +319,36 @@ def episode_result_to_msg(
         raise ValueError(f"winner={winner} is not one of EpisodeResult's constants")
     msg.winner = int(winner)
     return msg
+
+
+@dataclass
+class EpisodeOutcome:
+    """What a learner needs of an EpisodeResult: which arena, which episode, how long, who won."""
+
+    arena: str
+    episode: int
+    steps: int
+    winner: int  # EpisodeResult.WINNER_RED / WINNER_BLUE / DRAW
+
+    @property
+    def red_won(self) -> bool:
+        return self.winner == EpisodeResult.WINNER_RED
+
+
+def episode_outcome_from_msg(
+    msg: EpisodeResult, expected_names: Sequence[str] | None = None
+) -> EpisodeOutcome:
+    """The outcome of an EpisodeResult, validated (names, per-UAV array sizes, winner constant)."""
+    names = list(msg.names)
+    if expected_names is not None and names != list(expected_names):
+        raise MessageError(f"EpisodeResult.names {names} != expected {list(expected_names)}")
+    for field in ("returns", "hits", "misses", "times_hit", "defaulted_actions"):
+        if len(getattr(msg, field)) != len(names):
+            raise MessageError(
+                f"EpisodeResult.{field} has {len(getattr(msg, field))} values, expected {len(names)}"
+            )
+    if msg.winner not in (EpisodeResult.WINNER_RED, EpisodeResult.WINNER_BLUE, EpisodeResult.DRAW):
+        raise MessageError(f"EpisodeResult.winner={msg.winner} is not one of its constants")
+    return EpisodeOutcome(
+        arena=msg.arena, episode=int(msg.episode), steps=int(msg.steps), winner=int(msg.winner)
+    )

@@ -1,0 +1,33 @@
+# Default parameters of the learner node: ros2 run uav_duel_learner learner --ros-args --params-file THIS
+# (installed as share/uav_duel_learner/config/learner.yaml). docs/learner.md, "The learner node".
+/**:
+  ros__parameters:
+    # The algorithm: a LearnerConfig YAML (or the headless trainer's config with a learner: section, so the
+    # distributed run follows the same schedule) and/or one of maddpg | critic-maddpg | meta-maddpg | cm-maddpg.
+    config_file: ""
+    algorithm: cm-maddpg
+    updates_per_step: -1.0          # < 0: the config's updates_per_step (gradient updates per stored transition)
+    # Where the data comes from: one entry per arena namespace ("" = the root namespace).
+    arena_namespaces: [""]
+    n_red: 3
+    n_blue: 3
+    # What goes out.
+    learner_prefix: /learner
+    publish_every_updates: 50       # every red actor's weights, latched, with a rising version
+    key_file: ""                    # HMAC key file (else UAV_DUEL_HMAC_KEY[_FILE]); none: untagged weights
+    status_period: 1.0
+    # Data rules.
+    max_policy_lag: 0               # 0: keep every valid transition (MADDPG is off-policy)
+    max_update_backlog: 1000        # update credit kept when the CPU cannot keep up (0: unbounded lag)
+    # Checkpoints: resumed from at start, versions keep rising across restarts.
+    checkpoint_dir: ""              # "" = no checkpoints
+    checkpoint_every_updates: 5000
+    checkpoint_every_s: 300.0
+    checkpoint_buffer: false
+    # Stopping (0 = run until stopped): final checkpoint + policy file export, exit 0.
+    max_updates: 0
+    max_episodes: 0
+    export_path: ""
+    # CPU: the arena and the agents need the same cores.
+    torch_threads: 1
+    seed: 0

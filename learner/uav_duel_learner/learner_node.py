@@ -1,0 +1,489 @@
+"""`ros2 run uav_duel_learner learner`: the central learner of a distributed run (docs/learner.md).
+
+Transitions in, weights out. The node subscribes to the TransitionBatch and EpisodeResult topics of one or
+more arenas, stores the joint view in the replay buffer, runs gradient updates of the red team with the
+headless trainer's algorithm code (MADDPG over LearnerConfig: the same config file gives the same
+schedule), and publishes every red actor's weights every `publish_every_updates` updates with a rising
+version on a latched topic, plus the exploration temperature (whenever it changes), training status and
+its counters. The rules a distributed run needs (sequence gaps, stale data, the update ratio, versions
+across restarts) live in `node_core.DistributedLearner`; this module is the ROS adapter.
+
+Threads: ROS callbacks (a single-threaded executor) only validate messages and append to the buffer under
+a lock; one worker thread does every gradient update, episode-end schedule step, Reptile step, publication
+of weights and checkpoint, so the algorithm has a single writer and the subscriptions are never starved by
+torch work (torch releases the GIL; `torch_threads` caps its intra-op threads because the arena and the
+agents need the same few cores).
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import threading
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+import rclpy
+import torch
+import yaml
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from uav_duel_agents import weights as wmod
+from uav_duel_msgs.msg import (
+    ActorWeights,
+    EpisodeResult,
+    Exploration,
+    NodeStatus,
+    TrainingStatus,
+    TransitionBatch,
+)
+from uav_duel_sim import ros_io
+from uav_duel_sim.core.observation import observation_index
+from uav_duel_sim.core.params import N_ACTIONS, uav_names
+
+from .config import ALGORITHMS, LearnerConfig
+from .node_core import (
+    DistributedLearner,
+    NodeSettings,
+    export_policy,
+    latest_checkpoint,
+    load_checkpoint,
+    read_versions_file,
+    save_checkpoint,
+    write_versions_file,
+)
+
+EXIT_OK, EXIT_FAILURE, EXIT_BAD_CONFIG = 0, 1, 2
+
+
+# --- configuration ------------------------------------------------------------------------------------
+def load_learner_config(config_file: str, algorithm: str, updates_per_step: float) -> LearnerConfig:
+    """LearnerConfig from a YAML file and/or an algorithm name; ValueError naming the field otherwise.
+
+    The file is either a LearnerConfig mapping (its fields at the top level) or a headless trainer config
+    (`algo:` and a `learner:` section, as `python -m uav_duel_learner.train --config` reads), so one file
+    drives both. `algorithm` (if given) must agree with the file's switches; `updates_per_step` >= 0
+    overrides the file's value.
+    """
+    data: dict[str, Any] = {}
+    file_algo = ""
+    if config_file:
+        try:
+            raw = yaml.safe_load(Path(config_file).read_text())
+        except OSError as e:
+            raise ValueError(f"config_file: cannot read {config_file}: {e.strerror}") from None
+        except yaml.YAMLError as e:
+            raise ValueError(f"config_file: {config_file} is not valid YAML: {e}") from None
+        raw = {} if raw is None else raw
+        if not isinstance(raw, dict):
+            raise ValueError(f"config_file: {config_file} must hold a mapping at the top level")
+        if "learner" in raw or "algo" in raw:  # a headless trainer config: take its learner part
+            section = raw.get("learner") or {}
+            if not isinstance(section, dict):
+                raise ValueError(f"config_file: {config_file}: learner: must be a mapping")
+            data = dict(section)
+            file_algo = raw.get("algo", "")
+            if file_algo and file_algo not in ALGORITHMS:
+                raise ValueError(f"algo: {file_algo!r} in {config_file} is not one of {sorted(ALGORITHMS)}")
+        else:
+            data = dict(raw)
+    if updates_per_step >= 0:
+        data["updates_per_step"] = float(updates_per_step)
+    if algorithm and file_algo and algorithm != file_algo:
+        raise ValueError(f"algorithm: {algorithm!r} contradicts algo: {file_algo!r} of {config_file}")
+    name = algorithm or file_algo
+    try:
+        if name:
+            return LearnerConfig.for_algorithm(name, data)
+        return LearnerConfig.from_dict(data)
+    except ValueError as e:
+        where = f" (in {config_file})" if config_file else ""
+        raise ValueError(f"{e}{where}") from None
+
+
+def arena_topic(namespace: str, topic: str) -> str:
+    """Absolute topic of one arena: "" is the root namespace, "arena1" and "/arena1/" mean "/arena1"."""
+    ns = namespace.strip().strip("/")
+    return f"/{ns}/{topic}" if ns else f"/{topic}"
+
+
+def _descriptor(text: str, ptype: int) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text, type=ptype, read_only=True)
+
+
+T = ParameterType
+PARAMETERS: dict[str, tuple[Any, str, int]] = {
+    "config_file": ("", "LearnerConfig YAML (or a headless trainer config with a learner: section)", T.PARAMETER_STRING),
+    "algorithm": ("", "maddpg | critic-maddpg | meta-maddpg | cm-maddpg ('' = from config_file, else cm-maddpg)", T.PARAMETER_STRING),
+    "updates_per_step": (-1.0, "gradient updates per stored transition (< 0: the config's value)", T.PARAMETER_DOUBLE),
+    "arena_namespaces": ([""], "namespaces of the arenas to learn from ('' = root namespace)", T.PARAMETER_STRING_ARRAY),
+    "n_red": (3, "red (learned) team size", T.PARAMETER_INTEGER),
+    "n_blue": (3, "blue team size", T.PARAMETER_INTEGER),
+    "learner_prefix": (ros_io.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics", T.PARAMETER_STRING),
+    "publish_every_updates": (50, "publish every red actor's weights every K updates", T.PARAMETER_INTEGER),
+    "max_policy_lag": (0, "drop transitions whose red weights are > L versions old (0: keep all)", T.PARAMETER_INTEGER),
+    "max_update_backlog": (1000, "update credit kept when updates fall behind the data (0: unbounded)", T.PARAMETER_INTEGER),
+    "key_file": ("", "HMAC key file for weights/exploration (else UAV_DUEL_HMAC_KEY[_FILE] env; none: untagged)", T.PARAMETER_STRING),
+    "checkpoint_dir": ("", "checkpoints are written here and resumed from at start ('' = no checkpoints)", T.PARAMETER_STRING),
+    "checkpoint_every_updates": (5000, "checkpoint every N updates (0: off)", T.PARAMETER_INTEGER),
+    "checkpoint_every_s": (300.0, "checkpoint every S seconds of wall time (0: off)", T.PARAMETER_DOUBLE),
+    "checkpoint_buffer": (False, "include the replay buffer in checkpoints (large)", T.PARAMETER_BOOL),
+    "max_updates": (0, "stop after this many updates: final checkpoint + policy export, exit 0 (0: forever)", T.PARAMETER_INTEGER),
+    "max_episodes": (0, "stop after this many episodes, like max_updates (0: forever)", T.PARAMETER_INTEGER),
+    "export_path": ("", "policy file written when max_updates/max_episodes is reached ('' = none)", T.PARAMETER_STRING),
+    "torch_threads": (1, "torch intra-op threads for the updates", T.PARAMETER_INTEGER),
+    "seed": (0, "seed of the networks' init, Gumbel noise and batch sampling", T.PARAMETER_INTEGER),
+    "status_period": (1.0, "seconds between TrainingStatus/NodeStatus publications", T.PARAMETER_DOUBLE),
+}  # fmt: skip
+
+
+class LearnerNode(Node):
+    """TransitionBatch/EpisodeResult in, ActorWeights/Exploration/TrainingStatus/NodeStatus out."""
+
+    def __init__(self, node_name: str = "learner", **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        for name, (default, text, ptype) in PARAMETERS.items():
+            self.declare_parameter(name, default, _descriptor(text, ptype))
+        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self._check_params(p)
+        self.p = p
+        torch.set_num_threads(int(p["torch_threads"]))
+        self.cfg = load_learner_config(p["config_file"], p["algorithm"], float(p["updates_per_step"]))
+        n_red, n_blue = int(p["n_red"]), int(p["n_blue"])
+        self.names = uav_names(n_red, n_blue)
+        self.red_names = self.names[:n_red]
+        self.obs_dim = int(observation_index(n_red, n_blue).shape[1])
+        settings = NodeSettings(
+            publish_every_updates=int(p["publish_every_updates"]),
+            max_policy_lag=int(p["max_policy_lag"]),
+            max_update_backlog=int(p["max_update_backlog"]),
+            max_updates=int(p["max_updates"]),
+            max_episodes=int(p["max_episodes"]),
+        )
+        self.core = DistributedLearner(
+            self.cfg, n_red, n_blue, self.obs_dim, N_ACTIONS, settings, int(p["seed"])
+        )
+        self.key = wmod.load_key(p["key_file"] or None)
+        self.ckpt_dir = Path(p["checkpoint_dir"]) if p["checkpoint_dir"] else None
+        prefix = p["learner_prefix"]
+        if not prefix.startswith("/"):
+            raise ValueError(f"learner_prefix: {prefix!r} must be absolute (start with '/')")
+
+        self._weights_pubs = {
+            name: self.create_publisher(ActorWeights, ros_io.weights_topic(name, prefix), ros_io.LATCHED_QOS)
+            for name in self.red_names
+        }
+        self._exploration_pub = self.create_publisher(
+            Exploration, ros_io.exploration_topic(prefix), ros_io.LATCHED_QOS
+        )
+        self._training_pub = self.create_publisher(
+            TrainingStatus, ros_io.training_status_topic(prefix), ros_io.STATUS_QOS
+        )
+        self._status_pub = self.create_publisher(
+            NodeStatus, ros_io.learner_node_status_topic(prefix), ros_io.STATUS_QOS
+        )
+
+        self.resumed_from = self._resume()
+        self._publish_lock = threading.Lock()
+        self._publish_weights()  # at once: version 1 on a fresh start, last + 1 after a resume
+        self._publish_exploration()
+
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self.done = threading.Event()
+        self.exit_code = EXIT_OK
+        self._last_ckpt_time = time.monotonic()
+        self._last_ckpt_updates = self.core.algo.updates
+        self._t_start = time.monotonic()
+        self._updates_at_start = self.core.algo.updates
+        namespaces = list(p["arena_namespaces"]) or [""]
+        for ns in namespaces:
+            self.create_subscription(
+                TransitionBatch,
+                arena_topic(ns, ros_io.TRANSITIONS_TOPIC),
+                lambda msg, ns=ns: self._on_transitions(msg, ns),
+                ros_io.TRANSITIONS_QOS,
+            )
+            self.create_subscription(
+                EpisodeResult,
+                arena_topic(ns, ros_io.EPISODE_RESULT_TOPIC),
+                lambda msg, ns=ns: self._on_episode_result(msg, ns),
+                ros_io.RESULT_QOS,
+            )
+        self.create_timer(float(p["status_period"]), self.publish_status)
+        self._worker = threading.Thread(target=self._work, name="learner-updates", daemon=True)
+        c = self.cfg
+        self.get_logger().info(
+            f"{c.algorithm} for {self.red_names} from arenas {[arena_topic(ns, '') for ns in namespaces]}: "
+            f"batch {c.batch_size}, warm-up {c.warmup_steps}, {c.updates_per_step} updates/transition, "
+            f"weights every {settings.publish_every_updates} updates (version {self.core.version}), "
+            f"hmac {'on' if self.key else 'off'}, "
+            + (f"resumed from {self.resumed_from}" if self.resumed_from else "fresh start")
+        )
+
+    @staticmethod
+    def _check_params(p: dict[str, Any]) -> None:
+        def need(ok: bool, name: str, why: str) -> None:
+            if not ok:
+                raise ValueError(f"parameter {name}={p[name]!r} {why}")
+
+        for name in ("publish_every_updates", "torch_threads"):
+            need(p[name] >= 1, name, "must be >= 1")
+        for name in (
+            "max_policy_lag",
+            "max_update_backlog",
+            "checkpoint_every_updates",
+            "max_updates",
+            "max_episodes",
+        ):
+            need(p[name] >= 0, name, "must be >= 0")
+        need(p["n_red"] >= 1 and p["n_blue"] >= 1, "n_red", "and n_blue must be >= 1")
+        need(p["seed"] >= 0, "seed", "must be >= 0")
+        need(math.isfinite(p["status_period"]) and p["status_period"] > 0, "status_period", "must be > 0")
+        need(
+            math.isfinite(p["checkpoint_every_s"]) and p["checkpoint_every_s"] >= 0,
+            "checkpoint_every_s",
+            "must be >= 0",
+        )
+        need(math.isfinite(p["updates_per_step"]), "updates_per_step", "must be finite")
+        need(p["algorithm"] in ("", *ALGORITHMS), "algorithm", f"must be one of {sorted(ALGORITHMS)}")
+
+    # --- resume / checkpoint ------------------------------------------------------------------------
+    def _resume(self) -> str:
+        """Load the newest checkpoint of checkpoint_dir (if any) and raise versions above the sidecar's."""
+        if self.ckpt_dir is None:
+            return ""
+        path = latest_checkpoint(self.ckpt_dir)
+        if path is not None:
+            load_checkpoint(path, self.core)
+        v, e = read_versions_file(self.ckpt_dir)
+        self.core.raise_versions_to(v, e)
+        return str(path) if path is not None else ""
+
+    def checkpoint(self, reason: str) -> Path | None:
+        if self.ckpt_dir is None:
+            return None
+        t0 = time.perf_counter()
+        path = save_checkpoint(self.ckpt_dir, self.core, include_buffer=bool(self.p["checkpoint_buffer"]))
+        with self.core.lock:
+            self.core.counters["checkpoints_written"] += 1
+        self._last_ckpt_time = time.monotonic()
+        self._last_ckpt_updates = self.core.algo.updates
+        self.get_logger().info(
+            f"checkpoint ({reason}) at update {self.core.algo.updates}, version {self.core.version}: "
+            f"{path} ({time.perf_counter() - t0:.2f} s)"
+        )
+        return path
+
+    # --- publications -------------------------------------------------------------------------------
+    def _publish_weights(self) -> None:
+        with self._publish_lock:
+            version = self.core.next_version()
+            stamp = self.get_clock().now().to_msg()
+            msgs = [
+                wmod.weights_to_msg(name, version, self.cfg.algorithm, tensors, key=self.key, stamp=stamp)
+                for name, tensors in zip(self.red_names, self.core.actor_tensors(), strict=True)
+            ]
+            if self.ckpt_dir is not None:  # before the messages leave: a crash can never reuse this version
+                write_versions_file(self.ckpt_dir, version, self.core.exploration_sequence)
+            for name, msg in zip(self.red_names, msgs, strict=True):
+                self._weights_pubs[name].publish(msg)
+            self.core.mark_published(version)
+
+    def _publish_exploration(self) -> None:
+        with self._publish_lock:
+            seq, tau = self.core.next_exploration()
+            msg = wmod.exploration_to_msg(seq, tau, key=self.key, stamp=self.get_clock().now().to_msg())
+            if self.ckpt_dir is not None:
+                write_versions_file(self.ckpt_dir, self.core.version, seq)
+            self._exploration_pub.publish(msg)
+            self.core.mark_exploration(seq, tau)
+
+    def training_status_msg(self) -> TrainingStatus:
+        counters, _ = self.core.snapshot()
+        algo = self.core.algo
+        msg = TrainingStatus()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.algorithm = self.cfg.algorithm
+        msg.episodes = algo.episodes
+        msg.env_steps = self.core.env_steps
+        msg.updates = algo.updates
+        wr = algo.schedule.win_rate
+        msg.win_rate = float(wr) if math.isfinite(wr) else 0.0  # 0 with episodes == 0: no data yet
+        msg.win_window = self.cfg.win_window
+        msg.tau_exp = float(algo.tau_exp)
+        msg.agents = list(self.red_names)
+        msg.policy_versions = [int(self.core.version)] * len(self.red_names)
+        msg.batches_received = counters["batches_received"]
+        msg.batches_lost = counters["batches_lost"]
+        msg.batches_rejected = counters["batches_rejected"]
+        msg.transitions_stale = counters["transitions_stale"]
+        return msg
+
+    def node_status_msg(self) -> NodeStatus:
+        counters, last = self.core.snapshot()
+        msg = NodeStatus()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.node = self.get_fully_qualified_name()
+        msg.counter_names = list(counters)
+        msg.counter_values = [int(v) for v in counters.values()]
+        msg.last_rejection = last
+        return msg
+
+    def publish_status(self) -> None:
+        self._training_pub.publish(self.training_status_msg())
+        self._status_pub.publish(self.node_status_msg())
+
+    # --- callbacks (executor thread) ----------------------------------------------------------------
+    def _on_transitions(self, msg: TransitionBatch, ns: str) -> None:
+        try:
+            t = ros_io.transitions_from_msg(
+                msg, n_agents=len(self.names), obs_dim=self.obs_dim, n_actions=N_ACTIONS
+            )
+        except ros_io.MessageError as e:
+            reason = f"TransitionBatch from {msg.arena or arena_topic(ns, '')!r} seq {msg.seq}: {e}"
+            self.core.reject("batches_rejected", reason)
+            with self.core.lock:
+                self.core.counters["batches_received"] += 1
+            self.get_logger().warning(f"rejected {reason}", throttle_duration_sec=1.0)
+            return
+        if not t.arena:
+            t.arena = arena_topic(ns, "")
+        res = self.core.ingest(t)
+        if res.status == "rejected":
+            self.get_logger().warning(f"rejected {res.reason}", throttle_duration_sec=1.0)
+        self._wake.set()
+
+    def _on_episode_result(self, msg: EpisodeResult, ns: str) -> None:
+        try:
+            out = ros_io.episode_outcome_from_msg(msg, self.names)
+        except ros_io.MessageError as e:
+            self.core.reject("episode_results_rejected", f"EpisodeResult: {e}")
+            self.get_logger().warning(f"rejected EpisodeResult: {e}", throttle_duration_sec=1.0)
+            return
+        self.core.add_episode_result(out.arena or arena_topic(ns, ""), out.episode, out.steps, out.red_won)
+        self._wake.set()
+
+    # --- worker thread ------------------------------------------------------------------------------
+    def start(self) -> None:
+        self._worker.start()
+
+    def stop(self, timeout: float = 30.0) -> None:
+        self._stop.set()
+        self._wake.set()
+        if self._worker.is_alive():
+            self._worker.join(timeout)
+
+    def _work(self) -> None:
+        try:
+            while not self._stop.is_set():
+                if self._work_once():
+                    self._finish()
+                    return
+        except Exception:
+            self.get_logger().fatal(f"learner worker failed:\n{traceback.format_exc()}")
+            self.exit_code = EXIT_FAILURE
+            self.done.set()
+
+    def _work_once(self) -> bool:
+        """One round of the worker loop; True when max_updates/max_episodes is reached."""
+        core, did = self.core, False
+        for red_won in core.pop_episode_results():
+            if core.end_episode(red_won):
+                self._publish_weights()  # a Reptile step moved the actors: let the agents fly them
+            if core.exploration_due():
+                self._publish_exploration()
+            self._training_pub.publish(self.training_status_msg())
+            did = True
+            if core.finished():
+                return True
+        if core.update_ready():
+            core.update_once()
+            did = True
+            if core.publish_due():
+                self._publish_weights()
+            if core.finished():
+                return True
+            every = int(self.p["checkpoint_every_updates"])
+            if every and core.algo.updates - self._last_ckpt_updates >= every:
+                self.checkpoint("every_updates")
+        every_s = float(self.p["checkpoint_every_s"])
+        if every_s and time.monotonic() - self._last_ckpt_time >= every_s:
+            self.checkpoint("every_s")
+        if not did:
+            self._wake.wait(0.1)
+            self._wake.clear()
+        return False
+
+    def _finish(self) -> None:
+        """max_updates/max_episodes reached: newest weights out, final checkpoint, policy export, exit 0."""
+        algo = self.core.algo
+        self.get_logger().info(f"done: {algo.updates} updates, {algo.episodes} episodes")
+        self._publish_weights()
+        self.checkpoint("final")
+        if self.p["export_path"]:
+            path = export_policy(Path(self.p["export_path"]), self.core, self.red_names)
+            self.get_logger().info(f"exported the red actors (version {self.core.version}) to {path}")
+        self.publish_status()
+        self.done.set()
+
+    def summary(self) -> str:
+        c, _ = self.core.snapshot()
+        dt = max(time.monotonic() - self._t_start, 1e-9)
+        mean_ms = c["update_ns_total"] / max(1, c["updates"] - self._updates_at_start) / 1e6
+        return (
+            f"{c['updates']} updates ({(c['updates'] - self._updates_at_start) / dt:.1f}/s, {mean_ms:.1f} ms mean), "
+            f"{c['updates_skipped']} skipped, {c['episodes']} episodes, {self.core.env_steps} transitions, "
+            f"batches {c['batches_received']} received / {c['batches_lost']} lost / {c['batches_rejected']} "
+            f"rejected, {c['transitions_stale']} stale, weights version {self.core.version}"
+        )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the node; exit 0 when stopped (SIGINT/SIGTERM: final checkpoint) or done, 2 on a bad config."""
+    argv = sys.argv if argv is None else argv
+    # Our own SIGINT/SIGTERM handling: stop the worker and write the shutdown checkpoint while the
+    # context is still valid (rclpy's handler would shut the context down under the worker's feet).
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    node: LearnerNode | None = None
+    code = EXIT_OK
+    try:
+        try:
+            node = LearnerNode()
+        except (ValueError, OSError) as e:
+            rclpy.logging.get_logger("learner").fatal(f"cannot start: {e}")
+            return EXIT_BAD_CONFIG
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        node.start()
+        while rclpy.ok() and not node.done.is_set() and not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+        code = node.exit_code
+    except ExternalShutdownException:
+        pass
+    finally:
+        if node is not None:
+            node.stop()
+            if not node.done.is_set() and node.exit_code == EXIT_OK:
+                try:
+                    node.checkpoint("shutdown")
+                except Exception as e:
+                    node.get_logger().error(f"shutdown checkpoint failed: {e}")
+                    code = EXIT_FAILURE
+            node.get_logger().info(node.summary())
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,553 @@
+"""The learner node's logic without ROS: ingest transition batches, rate-limit updates, version the weights.
+
+`learner_node.py` is a thin adapter around `DistributedLearner`: it turns messages into arrays (with
+`uav_duel_sim.ros_io`, which validates them) and publishes what this class decides. Keeping the logic here
+makes every rule below testable without DDS and keeps torch work out of the ROS callbacks.
+
+The algorithm is the headless trainer's (`MADDPG` over `LearnerConfig`, `ReplayBuffer`); the rules the
+node adds, because a distributed run has problems a headless one does not (docs/learner.md, "The learner
+node"):
+
+- **Sequence numbers** per arena (keyed by the batch's `arena` field): a gap counts the missing batches as
+  lost, an old sequence number is a duplicate and is dropped, sequence 0 after a higher one is an arena
+  restart (tracking starts again).
+- **Staleness**: MADDPG is off-policy, so every valid transition is stored by default. With
+  `max_policy_lag = L > 0`, a transition one of whose red actions came from weights more than L versions
+  older than the newest published ones is counted as stale and dropped. Version 0 (a scripted or random
+  pilot, or an actor without weights yet) is not a learned policy and is never stale.
+- **Update ratio**: every stored transition earns `updates_per_step` update credits once the buffer holds
+  `warmup_steps` transitions (no credit during warm-up, so there is no burst when it ends); one gradient
+  update spends one credit. The node therefore never updates ahead of the data. When the data comes
+  faster than the CPU can update, the unspent credit (the backlog) grows; beyond `max_update_backlog`
+  (0: unbounded) the excess is written off and counted as `updates_skipped`, so the policy the agents fly
+  does not fall ever further behind the data. Both are reported in the node's status.
+- **Versions** rise across restarts: the last published version is stored in every checkpoint and, at every
+  publication, in a small sidecar file (`versions.json`) next to the checkpoints, so that a learner killed
+  between two checkpoints still resumes above every version it ever published. If red transitions carry a
+  version above the newest published one (agents still flying weights of an earlier learner run), the next
+  publication jumps above it so that the agents accept the new weights.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import threading
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .buffer import ReplayBuffer
+from .config import LearnerConfig
+from .maddpg import MADDPG
+
+log = logging.getLogger(__name__)
+
+MAX_VERSION = 2**32 - 1  # ActorWeights.version / Exploration.sequence are uint32
+# Versions seen in transitions above this are not honoured when choosing the next version (a forged
+# batch must not push the learner's version counter to its end).
+MAX_HONOURED_SEEN_VERSION = 2**31
+MAX_TRACKED_ARENAS = 1024
+VERSIONS_FILE = "versions.json"
+
+#: Counters of the node, in the order they are published in NodeStatus (docs/learner.md).
+COUNTERS = (
+    "batches_received",
+    "batches_accepted",
+    "batches_rejected",
+    "batches_lost",
+    "batches_duplicate",
+    "arena_restarts",
+    "transitions_received",
+    "transitions_accepted",
+    "transitions_stale",
+    "transitions_future_version",
+    "transitions_defaulted_actions",
+    "episode_results_received",
+    "episode_results_rejected",
+    "episode_results_duplicate",
+    "episodes",
+    "updates",
+    "updates_skipped",
+    "update_backlog",
+    "meta_updates",
+    "weights_published",
+    "policy_version",
+    "exploration_sequence",
+    "checkpoints_written",
+    "buffer_size",
+    "update_ns_total",
+    "update_ns_max",
+)
+
+
+@dataclass(frozen=True)
+class NodeSettings:
+    """What the node adds to LearnerConfig (all ROS parameters of the same names)."""
+
+    publish_every_updates: int = 50
+    max_policy_lag: int = 0  # 0: accept every valid transition
+    max_update_backlog: int = 1000  # 0: never write off update credit
+    max_updates: int = 0  # 0: forever
+    max_episodes: int = 0  # 0: forever
+
+    def __post_init__(self) -> None:
+        if self.publish_every_updates < 1:
+            raise ValueError(f"publish_every_updates: {self.publish_every_updates} must be >= 1")
+        for name in ("max_policy_lag", "max_update_backlog", "max_updates", "max_episodes"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name}: {getattr(self, name)} must be >= 0")
+
+
+class SeqTracker:
+    """Per-arena sequence numbers: counts gaps (lost batches), drops duplicates, notices arena restarts."""
+
+    def __init__(self, max_arenas: int = MAX_TRACKED_ARENAS) -> None:
+        self.next_seq: dict[str, int] = {}
+        self.max_arenas = max_arenas
+
+    def check(self, arena: str, seq: int) -> tuple[str, int]:
+        """("new" | "ok" | "restart" | "duplicate" | "too_many_arenas", number of batches lost)."""
+        expected = self.next_seq.get(arena)
+        if expected is None:
+            if len(self.next_seq) >= self.max_arenas:
+                return "too_many_arenas", 0
+            self.next_seq[arena] = seq + 1
+            return "new", 0  # a learner (re)started mid-run: what came before is not ours to count
+        if seq >= expected:
+            self.next_seq[arena] = seq + 1
+            return "ok", seq - expected
+        if seq == 0:
+            self.next_seq[arena] = 1
+            return "restart", 0
+        return "duplicate", 0
+
+
+@dataclass
+class IngestResult:
+    status: str  # "ok" | "duplicate" | "rejected"
+    accepted: int = 0
+    stale: int = 0
+    reason: str = ""
+
+
+class DistributedLearner:
+    """Replay buffer + MADDPG + the node's rules. Thread use: `ingest`/`add_episode_result` from ROS
+    callbacks, everything else from one worker thread; `lock` guards the buffer and the counters."""
+
+    def __init__(
+        self,
+        cfg: LearnerConfig,
+        n_red: int,
+        n_blue: int,
+        obs_dim: int,
+        n_actions: int,
+        settings: NodeSettings,
+        seed: int = 0,
+    ) -> None:
+        self.cfg, self.settings = cfg, settings
+        self.n_red, self.n_blue, self.obs_dim, self.n_actions = n_red, n_blue, obs_dim, n_actions
+        self.algo = MADDPG(cfg, n_red, n_blue, obs_dim, n_actions, seed=seed)
+        self.buffer = ReplayBuffer(cfg.buffer_size, n_red + n_blue, obs_dim)
+        self.rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
+        self.lock = threading.Lock()
+        self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)
+        self.last_rejection = ""
+        self.seq = SeqTracker()
+        self.version = 0  # last published weights version
+        self.exploration_sequence = 0
+        self.max_seen_version = 0
+        self.credit = 0.0  # update credit not yet spent (see module docstring)
+        self.env_steps = 0  # transitions stored, over the whole run (restored on resume)
+        self.recent_episode_steps: deque[int] = deque(maxlen=cfg.meta_recent_episodes)
+        self._pending_results: deque[bool] = deque()
+        self._seen_results: deque[tuple[str, int]] = deque(maxlen=4096)
+        self._seen_results_set: set[tuple[str, int]] = set()
+        self.last_tau_published: float | None = None
+
+    # --- ingest (ROS callback thread) ---------------------------------------------------------------
+    def reject(self, counter: str, reason: str) -> None:
+        with self.lock:
+            self.counters[counter] += 1
+            self.last_rejection = reason
+
+    def ingest(self, t: Any) -> IngestResult:
+        """Store one validated batch (`ros_io.TransitionArrays`); sequence and staleness rules applied."""
+        a = self.n_red + self.n_blue
+        if t.obs.shape[1:] != (a, self.obs_dim):
+            reason = (
+                f"batch of {t.arena!r} has shape {t.obs.shape[1:]}, this learner needs {(a, self.obs_dim)}"
+            )
+            self.reject("batches_rejected", reason)
+            return IngestResult("rejected", reason=reason)
+        with self.lock:
+            c = self.counters
+            c["batches_received"] += 1
+            status, lost = self.seq.check(t.arena, t.seq)
+            if status == "too_many_arenas":
+                c["batches_rejected"] += 1
+                self.last_rejection = f"more than {MAX_TRACKED_ARENAS} arenas: batch of {t.arena!r} dropped"
+                return IngestResult("rejected", reason=self.last_rejection)
+            if status == "duplicate":
+                c["batches_duplicate"] += 1
+                return IngestResult("duplicate")
+            c["batches_lost"] += lost
+            c["arena_restarts"] += status == "restart"
+            s = t.n_steps
+            c["transitions_received"] += s
+            red_versions = t.policy_versions[:, : self.n_red].astype(np.int64)
+            keep = np.ones(s, dtype=bool)
+            lag = self.settings.max_policy_lag
+            if lag > 0 and self.version > 0:
+                learned = red_versions > 0
+                too_old = (self.version - red_versions > lag) & learned
+                keep = ~too_old.any(axis=1)
+            n_stale = int(s - keep.sum())
+            c["transitions_stale"] += n_stale
+            future = red_versions > self.version
+            c["transitions_future_version"] += int(future.any(axis=1).sum())
+            top = int(red_versions.max(initial=0))
+            if top <= MAX_HONOURED_SEEN_VERSION:
+                self.max_seen_version = max(self.max_seen_version, top)
+            c["transitions_defaulted_actions"] += int(t.defaulted.sum())
+            n = int(keep.sum())
+            if n:
+                sel = slice(None) if n == s else keep
+                self.buffer.add(
+                    t.obs[sel], t.actions[sel], t.rewards[sel], t.next_obs[sel],
+                    t.terminated[sel], t.truncated[sel], t.policy_versions[sel],
+                )  # fmt: skip
+                self._earn_credit(n)
+            c["transitions_accepted"] += n
+            c["batches_accepted"] += 1
+            c["buffer_size"] = len(self.buffer)
+        return IngestResult("ok", accepted=n, stale=n_stale)
+
+    def _earn_credit(self, n: int) -> None:
+        """n transitions were stored (lock held): they earn update credit once warm-up is over.
+
+        Like a headless step: after storing, if the buffer holds warmup_steps rows, the new rows count.
+        """
+        self.env_steps += n
+        if len(self.buffer) >= self.cfg.warmup_steps:
+            self.credit += self.cfg.updates_per_step * n
+        cap = self.settings.max_update_backlog
+        if cap > 0 and self.credit > cap:
+            skipped = math.floor(self.credit - cap)
+            self.credit -= skipped
+            self.counters["updates_skipped"] += skipped
+        self.counters["update_backlog"] = math.floor(self.credit)
+
+    def add_episode_result(self, arena: str, episode: int, steps: int, red_won: bool) -> bool:
+        """Queue one episode's outcome for the worker; False for a duplicate (same arena and episode)."""
+        key = (arena, int(episode))
+        with self.lock:
+            self.counters["episode_results_received"] += 1
+            if key in self._seen_results_set:
+                self.counters["episode_results_duplicate"] += 1
+                return False
+            if len(self._seen_results) == self._seen_results.maxlen:
+                self._seen_results_set.discard(self._seen_results[0])
+            self._seen_results.append(key)
+            self._seen_results_set.add(key)
+            self.recent_episode_steps.append(max(int(steps), 1))
+            self._pending_results.append(bool(red_won))
+        return True
+
+    # --- worker thread ------------------------------------------------------------------------------
+    def update_ready(self) -> bool:
+        """Whether one gradient update may run now (credit left, warm-up done)."""
+        with self.lock:
+            return self.credit >= 1.0 and len(self.buffer) >= max(self.cfg.warmup_steps, 1)
+
+    def sample(self, recent: int | None = None) -> dict[str, Any]:
+        with self.lock:
+            return self.buffer.sample(self.cfg.batch_size, self.rng, recent=recent)
+
+    def update_once(self) -> dict[str, float]:
+        """One gradient update on a fresh batch; spends one credit."""
+        import time
+
+        batch = self.sample()
+        t0 = time.perf_counter_ns()
+        stats = self.algo.update(batch)
+        dt = time.perf_counter_ns() - t0
+        with self.lock:
+            self.credit -= 1.0
+            c = self.counters
+            c["updates"] = self.algo.updates
+            c["update_backlog"] = max(math.floor(self.credit), 0)
+            c["update_ns_total"] += dt
+            c["update_ns_max"] = max(c["update_ns_max"], dt)
+        return stats
+
+    def publish_due(self) -> bool:
+        return self.algo.updates > 0 and self.algo.updates % self.settings.publish_every_updates == 0
+
+    def next_version(self) -> int:
+        """The version of the next publication: above everything published and everything agents fly."""
+        v = max(self.version, self.max_seen_version) + 1
+        if v > MAX_VERSION:
+            raise RuntimeError("weights version counter exhausted (2**32 - 1)")
+        return v
+
+    def actor_tensors(self) -> list[dict[str, np.ndarray]]:
+        return [self.algo.export_actor_tensors(i) for i in range(self.n_red)]
+
+    def mark_published(self, version: int) -> None:
+        with self.lock:
+            self.version = version
+            self.counters["weights_published"] += 1
+            self.counters["policy_version"] = version
+
+    def pop_episode_results(self) -> list[bool]:
+        with self.lock:
+            out = list(self._pending_results)
+            self._pending_results.clear()
+        return out
+
+    def end_episode(self, red_won: bool) -> bool:
+        """Feed one outcome to the schedule (Eq. 25) and run the Reptile step when due; True if it ran."""
+        self.algo.end_episode(red_won)
+        with self.lock:
+            self.counters["episodes"] = self.algo.episodes
+            recent = int(sum(self.recent_episode_steps))
+            have_data = len(self.buffer) > 0
+        ran = False
+        if have_data:
+            ran = self.algo.maybe_meta_update(lambda: self.sample(recent=recent))
+        with self.lock:
+            self.counters["meta_updates"] = self.algo.meta_updates
+        return ran
+
+    def exploration_due(self) -> bool:
+        """tau_exp changed (as the float32 the message carries) since the last publication."""
+        tau = float(np.float32(self.algo.tau_exp))
+        return self.last_tau_published is None or tau != self.last_tau_published
+
+    def next_exploration(self) -> tuple[int, float]:
+        seq = self.exploration_sequence + 1
+        if seq > MAX_VERSION:
+            raise RuntimeError("exploration sequence exhausted (2**32 - 1)")
+        return seq, float(np.float32(self.algo.tau_exp))
+
+    def mark_exploration(self, seq: int, tau: float) -> None:
+        with self.lock:
+            self.exploration_sequence = seq
+            self.last_tau_published = tau
+            self.counters["exploration_sequence"] = seq
+
+    def finished(self) -> bool:
+        s = self.settings
+        return (s.max_updates > 0 and self.algo.updates >= s.max_updates) or (
+            s.max_episodes > 0 and self.algo.episodes >= s.max_episodes
+        )
+
+    def snapshot(self) -> tuple[dict[str, int], str]:
+        with self.lock:
+            self.counters["buffer_size"] = len(self.buffer)
+            return dict(self.counters), self.last_rejection
+
+    # --- checkpoint state ---------------------------------------------------------------------------
+    def node_state(self) -> dict[str, Any]:
+        """JSON-able state of the node's rules (the algorithm's own state is MADDPG.state_json())."""
+        with self.lock:
+            return {
+                "version": self.version,
+                "exploration_sequence": self.exploration_sequence,
+                "credit": self.credit,
+                "env_steps": self.env_steps,
+                "counters": dict(self.counters),
+                "recent_episode_steps": list(self.recent_episode_steps),
+                "rng": self.rng.bit_generator.state,
+                "n_red": self.n_red,
+                "n_blue": self.n_blue,
+            }
+
+    def load_node_state(self, st: dict[str, Any]) -> None:
+        """Restore `node_state()` (validated); the weights version resumes above the stored one."""
+
+        def nonneg_int(key: str) -> int:
+            v = st.get(key)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"node.{key}: {v!r} is not a non-negative integer")
+            return v
+
+        version = nonneg_int("version")
+        exp_seq = nonneg_int("exploration_sequence")
+        env_steps = nonneg_int("env_steps")
+        credit = st.get("credit")
+        if not isinstance(credit, int | float) or not math.isfinite(credit) or credit < 0:
+            raise ValueError(f"node.credit: {credit!r} is not a finite number >= 0")
+        for key in ("n_red", "n_blue"):
+            if st.get(key) != getattr(self, key):
+                raise ValueError(
+                    f"node.{key}: checkpoint has {st.get(key)!r}, this learner {getattr(self, key)!r}"
+                )
+        counters = st.get("counters", {})
+        if not isinstance(counters, dict):
+            raise ValueError("node.counters: must be a mapping")
+        steps = st.get("recent_episode_steps", [])
+        if not isinstance(steps, list) or not all(isinstance(x, int) and x >= 0 for x in steps):
+            raise ValueError("node.recent_episode_steps: must be a list of non-negative integers")
+        rng = np.random.default_rng()
+        try:
+            rng.bit_generator.state = st["rng"]
+        except (KeyError, TypeError, ValueError) as e:
+            raise ValueError(f"node.rng: not a numpy generator state ({e})") from None
+        with self.lock:
+            self.version = version
+            self.exploration_sequence = exp_seq
+            self.env_steps = env_steps
+            self.credit = float(credit)
+            for k, v in counters.items():
+                if k in self.counters and isinstance(v, int) and not isinstance(v, bool) and v >= 0:
+                    self.counters[k] = v
+            self.counters["updates"] = self.algo.updates
+            self.counters["episodes"] = self.algo.episodes
+            self.counters["meta_updates"] = self.algo.meta_updates
+            self.counters["policy_version"] = version
+            self.counters["exploration_sequence"] = exp_seq
+            self.recent_episode_steps.clear()
+            self.recent_episode_steps.extend(steps)
+            self.rng = rng
+
+    def raise_versions_to(self, version: int, exploration_sequence: int) -> None:
+        """Never publish at or below these (from the versions sidecar file)."""
+        with self.lock:
+            self.version = max(self.version, int(version))
+            self.exploration_sequence = max(self.exploration_sequence, int(exploration_sequence))
+
+
+# --- versions sidecar ---------------------------------------------------------------------------------
+def write_versions_file(directory: Path, version: int, exploration_sequence: int) -> None:
+    """Atomically record the newest published version and exploration sequence (a few bytes per call)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    tmp = directory / (VERSIONS_FILE + ".tmp")
+    tmp.write_text(json.dumps({"version": int(version), "exploration_sequence": int(exploration_sequence)}))
+    os.replace(tmp, directory / VERSIONS_FILE)
+
+
+def read_versions_file(directory: Path) -> tuple[int, int]:
+    """(version, exploration_sequence) from the sidecar, (0, 0) if absent; a damaged file is an error."""
+    path = directory / VERSIONS_FILE
+    if not path.exists():
+        return 0, 0
+    try:
+        data = json.loads(path.read_text())
+        v, e = data["version"], data["exploration_sequence"]
+    except (ValueError, KeyError, TypeError) as err:
+        raise ValueError(f"{path}: not a versions file ({err})") from None
+    for name, val in (("version", v), ("exploration_sequence", e)):
+        if isinstance(val, bool) or not isinstance(val, int) or not 0 <= val <= MAX_VERSION:
+            raise ValueError(f"{path}: {name}={val!r} is not a uint32")
+    return v, e
+
+
+# --- checkpoints and export ---------------------------------------------------------------------------
+# Interim: until the algorithm's checkpoint module (checkpoint.py) lands, the node writes MADDPG's own
+# state_tensors()/state_json() with safetensors + JSON (never pickle), plus its node_state().
+CKPT_PREFIX = "learner-"
+KEEP_CHECKPOINTS = 3
+
+
+def latest_checkpoint(directory: Path) -> Path | None:
+    """The newest complete checkpoint (its JSON exists with its tensors beside it) or None."""
+    if not directory.is_dir():
+        return None
+    done = sorted(p for p in directory.glob(f"{CKPT_PREFIX}*.json") if p.with_suffix(".safetensors").exists())
+    return done[-1] if done else None
+
+
+def save_checkpoint(directory: Path, core: DistributedLearner, include_buffer: bool = False) -> Path:
+    """Write the learner's whole state; tensors first, the JSON (which marks it complete) last, both atomic."""
+    from safetensors.torch import save_file
+
+    directory.mkdir(parents=True, exist_ok=True)
+    stem = directory / f"{CKPT_PREFIX}{core.algo.updates:010d}-{core.version:010d}"
+    tensors = {k: v.contiguous() for k, v in core.algo.state_tensors().items()}
+    meta: dict[str, Any] = {"format": "uav-duel-learner-node-checkpoint", "format_version": 1}
+    meta["algo"] = core.algo.state_json()
+    meta["node"] = core.node_state()
+    if include_buffer:
+        import torch
+
+        with core.lock:
+            arrays = core.buffer.state_arrays()
+            meta["buffer"] = core.buffer.state_meta()
+        for k, v in arrays.items():
+            tensors[f"buffer.{k}"] = torch.from_numpy(v)
+    tmp = stem.with_suffix(".safetensors.tmp")
+    save_file(tensors, str(tmp))
+    os.replace(tmp, stem.with_suffix(".safetensors"))
+    tmp = stem.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(meta, allow_nan=False))
+    os.replace(tmp, stem.with_suffix(".json"))
+    for old in sorted(directory.glob(f"{CKPT_PREFIX}*.json"))[:-KEEP_CHECKPOINTS]:
+        old.unlink(missing_ok=True)
+        old.with_suffix(".safetensors").unlink(missing_ok=True)
+    return stem.with_suffix(".json")
+
+
+def load_checkpoint(path: Path, core: DistributedLearner) -> None:
+    """Restore a checkpoint written by save_checkpoint; ValueError naming the problem otherwise."""
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    try:
+        meta = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise ValueError(f"checkpoint {path}: cannot read its JSON: {e}") from None
+    if not isinstance(meta, dict) or meta.get("format") != "uav-duel-learner-node-checkpoint":
+        raise ValueError(f"checkpoint {path}: not a learner node checkpoint")
+    try:
+        tensors = load_file(str(path.with_suffix(".safetensors")))
+    except (OSError, SafetensorError) as e:
+        raise ValueError(f"checkpoint {path}: cannot read its tensors: {e}") from None
+    algo_meta = meta.get("algo")
+    if not isinstance(algo_meta, dict):
+        raise ValueError(f"checkpoint {path}: no algo section")
+    saved_cfg = algo_meta.get("config")
+    if isinstance(saved_cfg, dict) and saved_cfg != core.cfg.to_dict():
+        diff = sorted(
+            k
+            for k in set(saved_cfg) | set(core.cfg.to_dict())
+            if saved_cfg.get(k) != core.cfg.to_dict().get(k)
+        )
+        raise ValueError(f"checkpoint {path}: written with a different learner config (fields {diff})")
+    buffer_arrays = {k[len("buffer.") :]: v.numpy() for k, v in tensors.items() if k.startswith("buffer.")}
+    algo_tensors = {k: v for k, v in tensors.items() if not k.startswith("buffer.")}
+    try:
+        core.algo.load_state(algo_tensors, algo_meta)
+        core.load_node_state(meta.get("node") or {})
+        if "buffer" in meta:
+            with core.lock:
+                core.buffer.load_state(meta["buffer"], buffer_arrays)
+    except (KeyError, TypeError) as e:
+        raise ValueError(f"checkpoint {path}: malformed ({type(e).__name__}: {e})") from None
+    except ValueError as e:
+        raise ValueError(f"checkpoint {path}: {e}") from None
+
+
+def export_policy(
+    path: Path, core: DistributedLearner, red_names: list[str], extra: dict[str, Any] | None = None
+) -> Path:
+    """The red actors in the agents' policy file format, tagged with the published version."""
+    from uav_duel_agents.policy_file import save_policy
+
+    actors = dict(zip(red_names, core.actor_tensors(), strict=True))
+    meta = {
+        "algorithm": core.cfg.algorithm,
+        "policy_version": int(core.version),
+        "provenance": {"source": "uav_duel_learner learner node", "updates": core.algo.updates,
+                       "episodes": core.algo.episodes, "env_steps": core.env_steps},
+        **(extra or {}),
+    }  # fmt: skip
+    path.parent.mkdir(parents=True, exist_ok=True)
+    save_policy(path, actors, meta)
+    return path

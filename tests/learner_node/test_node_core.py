@@ -1,0 +1,183 @@
+"""The learner node's rules without ROS: sequence gaps, staleness, the update ratio, versions, resume."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uav_duel_learner.config import LearnerConfig
+from uav_duel_learner.node_core import (
+    DistributedLearner,
+    NodeSettings,
+    SeqTracker,
+    latest_checkpoint,
+    load_checkpoint,
+    read_versions_file,
+    save_checkpoint,
+    write_versions_file,
+)
+from uav_duel_sim.ros_io import TransitionArrays
+
+N_RED, N_BLUE, OBS = 3, 3, 14
+A = N_RED + N_BLUE
+
+
+def small_cfg(**kw: object) -> LearnerConfig:
+    base = {"batch_size": 16, "buffer_size": 1000, "warmup_steps": 40, "updates_per_step": 0.5,
+            "actor_hidden": [16], "critic_hidden": [16], "attention_dim": 8, "attention_head_hidden": [16]}  # fmt: skip
+    base.update(kw)
+    return LearnerConfig.for_algorithm("maddpg", base)
+
+
+def batch(
+    seq: int, steps: int = 10, version: int = 0, arena: str = "/arena1/arena", seed: int = 0
+) -> TransitionArrays:
+    rng = np.random.default_rng(seed + seq)
+    return TransitionArrays(
+        arena=arena, seq=seq, episode=0, first_step=seq * steps,
+        obs=rng.normal(size=(steps, A, OBS)).astype(np.float32),
+        actions=rng.integers(0, 6, size=(steps, A)),
+        rewards=rng.normal(size=(steps, A)).astype(np.float32),
+        next_obs=rng.normal(size=(steps, A, OBS)).astype(np.float32),
+        terminated=np.zeros(steps, bool), truncated=np.zeros(steps, bool),
+        policy_versions=np.full((steps, A), version, np.uint32), defaulted=np.zeros((steps, A), bool),
+    )  # fmt: skip
+
+
+def learner(cfg: LearnerConfig | None = None, **settings: int) -> DistributedLearner:
+    return DistributedLearner(cfg or small_cfg(), N_RED, N_BLUE, OBS, 6, NodeSettings(**settings), seed=1)
+
+
+def test_seq_tracker_counts_gaps_drops_duplicates_and_sees_restarts() -> None:
+    t = SeqTracker()
+    assert t.check("a", 5) == ("new", 0)  # a learner that starts mid-run does not count what came before
+    assert t.check("a", 6) == ("ok", 0)
+    assert t.check("a", 9) == ("ok", 2)  # 7 and 8 lost
+    assert t.check("a", 8) == ("duplicate", 0)
+    assert t.check("b", 0) == ("new", 0)  # arenas are tracked apart
+    assert t.check("a", 0) == ("restart", 0)
+    assert t.check("a", 1) == ("ok", 0)
+
+
+def test_ingest_counts_and_stores_the_joint_view() -> None:
+    core = learner()
+    for seq in (0, 1, 3, 3):
+        core.ingest(batch(seq))
+    c = core.counters
+    assert c["batches_received"] == 4 and c["batches_accepted"] == 3
+    assert c["batches_lost"] == 1 and c["batches_duplicate"] == 1
+    assert len(core.buffer) == 30 and core.env_steps == 30
+    np.testing.assert_array_equal(core.buffer.obs[20:30], batch(3).obs)  # all UAVs, red and blue
+
+
+def test_wrong_shape_is_rejected_with_a_reason() -> None:
+    core = learner()
+    t = batch(0)
+    t.obs = t.obs[:, :, :10]
+    res = core.ingest(t)
+    assert res.status == "rejected" and "shape" in res.reason
+    assert core.counters["batches_rejected"] == 1 and len(core.buffer) == 0
+
+
+def test_update_credit_follows_the_ratio_after_warmup_and_never_runs_ahead() -> None:
+    core = learner(small_cfg(updates_per_step=0.5, warmup_steps=40))
+    for seq in range(3):  # 30 transitions: still warming up, no credit
+        core.ingest(batch(seq))
+    assert not core.update_ready() and core.credit == 0
+    core.ingest(batch(3))  # 40 stored: warm-up over, these 10 earn 5 updates
+    assert core.credit == pytest.approx(5.0)
+    done = 0
+    while core.update_ready():
+        core.update_once()
+        done += 1
+    assert done == 5 and core.algo.updates == 5
+    core.ingest(batch(4, steps=3))  # 1.5 credits: one update now, half a credit kept
+    assert core.update_ready()
+    core.update_once()
+    assert not core.update_ready() and core.credit == pytest.approx(0.5)
+
+
+def test_backlog_beyond_the_limit_is_written_off_and_counted() -> None:
+    core = learner(small_cfg(updates_per_step=1.0, warmup_steps=0), max_update_backlog=25)
+    for seq in range(4):
+        core.ingest(batch(seq))  # 40 credits earned, never spent
+    assert core.credit == pytest.approx(25.0)
+    assert core.counters["updates_skipped"] == 15 and core.counters["update_backlog"] == 25
+
+
+def test_stale_transitions_are_dropped_only_with_a_lag_limit_and_version_0_never() -> None:
+    core = learner(max_policy_lag=2)
+    core.mark_published(10)
+    core.ingest(batch(0, version=7))  # 3 versions behind: stale
+    core.ingest(batch(1, version=8))  # 2 behind: kept
+    core.ingest(batch(2, version=0))  # a scripted pilot: not a learned policy, kept
+    assert core.counters["transitions_stale"] == 10 and len(core.buffer) == 20
+    keep_all = learner(max_policy_lag=0)
+    keep_all.mark_published(10)
+    keep_all.ingest(batch(0, version=1))
+    assert keep_all.counters["transitions_stale"] == 0 and len(keep_all.buffer) == 10
+
+
+def test_next_version_jumps_above_versions_the_agents_fly() -> None:
+    core = learner()
+    core.mark_published(3)
+    assert core.next_version() == 4
+    core.ingest(batch(0, version=41))  # agents still fly weights of an earlier learner run
+    assert core.counters["transitions_future_version"] == 10
+    assert core.next_version() == 42
+    core.ingest(batch(1, version=2**31 + 5))  # absurd (forged) versions are not honoured
+    assert core.next_version() == 42
+
+
+def test_episode_results_are_deduplicated_and_drive_the_schedule() -> None:
+    core = learner(small_cfg(), max_episodes=2)
+    assert core.add_episode_result("a", 0, 100, True)
+    assert not core.add_episode_result("a", 0, 100, True)
+    assert core.add_episode_result("b", 0, 100, False)
+    for won in core.pop_episode_results():
+        core.end_episode(won)
+    assert core.algo.episodes == 2 and core.algo.schedule.win_rate == 0.5
+    assert core.counters["episode_results_duplicate"] == 1 and core.finished()
+
+
+def test_versions_file_round_trip_and_damage(tmp_path: Path) -> None:
+    assert read_versions_file(tmp_path) == (0, 0)
+    write_versions_file(tmp_path, 17, 4)
+    assert read_versions_file(tmp_path) == (17, 4)
+    (tmp_path / "versions.json").write_text('{"version": -1, "exploration_sequence": 0}')
+    with pytest.raises(ValueError, match="version"):
+        read_versions_file(tmp_path)
+
+
+def test_checkpoint_resume_restores_networks_counters_and_versions(tmp_path: Path) -> None:
+    core = learner(small_cfg(updates_per_step=1.0, warmup_steps=0))
+    for seq in range(3):
+        core.ingest(batch(seq))
+    for _ in range(7):
+        core.update_once()
+    core.mark_published(9)
+    core.mark_exploration(4, 1.0)
+    path = save_checkpoint(tmp_path, core, include_buffer=True)
+    assert latest_checkpoint(tmp_path) == path
+
+    again = learner(small_cfg(updates_per_step=1.0, warmup_steps=0))
+    load_checkpoint(path, again)
+    assert again.algo.updates == 7 and again.version == 9 and again.next_version() == 10
+    assert again.exploration_sequence == 4 and again.env_steps == 30
+    assert again.credit == pytest.approx(core.credit)
+    for a, b in zip(core.actor_tensors(), again.actor_tensors(), strict=True):
+        for k in a:
+            np.testing.assert_array_equal(a[k], b[k])
+    np.testing.assert_array_equal(again.buffer.state_arrays()["obs"], core.buffer.state_arrays()["obs"])
+    # Continuing both gives the same update (same batch sampling RNG, same Gumbel noise, same Adam state).
+    sa, sb = core.update_once(), again.update_once()
+    assert sa == sb
+
+
+def test_checkpoint_of_another_config_is_refused_naming_the_fields(tmp_path: Path) -> None:
+    path = save_checkpoint(tmp_path, learner())
+    other = learner(small_cfg(gamma=0.9))
+    with pytest.raises(ValueError, match="gamma"):
+        load_checkpoint(path, other)
