@@ -352,3 +352,68 @@ def episode_outcome_from_msg(
     return EpisodeOutcome(
         arena=msg.arena, episode=int(msg.episode), steps=int(msg.steps), winner=int(msg.winner)
     )
+
+
+# --- the system's topics with their types and QoS (recorder, replay, tools) ---------------------------
+RECORDER_STATUS_TOPIC = "recorder/status"  # NodeStatus: the recorder's per-topic received/written counts
+# /clock: best effort and shallow, as rclpy's own time source subscribes; the recorder's request must
+# match any offer, and a reliable request would not match a best-effort clock publisher.
+CLOCK_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """One topic of the system: its name as its publisher uses it, its type and its QoS.
+
+    `group` lets a tool pick topics by role: "states", "actions", "results", "transitions", "status",
+    "markers", "clock", "learner", "weights".
+    """
+
+    name: str
+    type_name: str  # e.g. "uav_duel_msgs/msg/ArenaState"
+    qos: QoSProfile
+    group: str
+
+
+def arena_topic(namespace: str, topic: str) -> str:
+    """Absolute name of an arena topic: "" is the root namespace, "arena1" and "/arena1/" mean "/arena1"."""
+    if topic.startswith("/"):
+        return topic
+    ns = namespace.strip().strip("/")
+    return f"/{ns}/{topic}" if ns else f"/{topic}"
+
+
+def arena_topic_specs(names: Sequence[str]) -> list[TopicSpec]:
+    """Every topic one arena and its agents publish (relative names: resolve them with `arena_topic`)."""
+    state, status = "uav_duel_msgs/msg/UavState", "uav_duel_msgs/msg/NodeStatus"
+    return [
+        TopicSpec(ARENA_STATE_TOPIC, "uav_duel_msgs/msg/ArenaState", STATE_QOS, "states"),
+        *(TopicSpec(uav_state_topic(n), state, STATE_QOS, "states") for n in names),
+        TopicSpec(ACTIONS_TOPIC, "uav_duel_msgs/msg/UavAction", ACTION_QOS, "actions"),
+        TopicSpec(EPISODE_RESULT_TOPIC, "uav_duel_msgs/msg/EpisodeResult", RESULT_QOS, "results"),
+        TopicSpec(TRANSITIONS_TOPIC, "uav_duel_msgs/msg/TransitionBatch", TRANSITIONS_QOS, "transitions"),
+        TopicSpec(ARENA_STATUS_TOPIC, status, STATUS_QOS, "status"),
+        *(TopicSpec(agent_status_topic(n), status, STATUS_QOS, "status") for n in names),
+        TopicSpec(MARKERS_TOPIC, "visualization_msgs/msg/MarkerArray", MARKERS_QOS, "markers"),
+        TopicSpec(CLOCK_TOPIC, "rosgraph_msgs/msg/Clock", CLOCK_QOS, "clock"),
+    ]
+
+
+def learner_topic_specs(
+    names: Sequence[str], learner_prefix: str = DEFAULT_LEARNER_PREFIX
+) -> list[TopicSpec]:
+    """The learner's topics (absolute names); `names` are the UAVs it publishes weights for."""
+    status = "uav_duel_msgs/msg/NodeStatus"
+    return [
+        TopicSpec(
+            training_status_topic(learner_prefix), "uav_duel_msgs/msg/TrainingStatus", STATUS_QOS, "learner"
+        ),
+        TopicSpec(learner_node_status_topic(learner_prefix), status, STATUS_QOS, "learner"),
+        TopicSpec(exploration_topic(learner_prefix), "uav_duel_msgs/msg/Exploration", LATCHED_QOS, "learner"),
+        *(
+            TopicSpec(
+                weights_topic(n, learner_prefix), "uav_duel_msgs/msg/ActorWeights", LATCHED_QOS, "weights"
+            )
+            for n in names
+        ),
+    ]
