@@ -363,10 +363,11 @@ def main(argv: list[str] | None = None) -> int:
             executor.spin_once(timeout_sec=0.5)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, OSError) as e:
-        if node is None:
+    except Exception as e:
+        if not rclpy.ok():
+            return 0  # SIGINT/SIGTERM while starting up: the context went first, a clean stop
+        if node is None and isinstance(e, ValueError | OSError):
             rclpy.logging.get_logger("agent").fatal(f"cannot start: {e}")
-            rclpy.try_shutdown()
             return 2
         raise
     finally:

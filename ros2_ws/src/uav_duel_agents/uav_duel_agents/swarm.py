@@ -454,9 +454,14 @@ class Swarm:
     """Runs the processes of a SwarmConfig (see the module docstring for the behaviour)."""
 
     def __init__(
-        self, config: SwarmConfig, out: IO[str] | None = None, env: Mapping[str, str] | None = None
+        self,
+        config: SwarmConfig,
+        out: IO[str] | None = None,
+        env: Mapping[str, str] | None = None,
+        resolve: Callable[[str, str], str | os.PathLike[str]] = executable_path,
     ) -> None:
         self.config = config
+        self.resolve = resolve  # (package, executable) -> path; executable_path = what `ros2 run` runs
         self.out = out or sys.stdout
         self.env = dict(os.environ if env is None else env)
         self.env.setdefault("PYTHONUNBUFFERED", "1")
@@ -480,7 +485,7 @@ class Swarm:
 
     def start(self) -> None:
         """Resolve every executable first (nothing starts if one is missing), then start all children."""
-        argvs = [spec.argv(executable_path(spec.package, spec.executable)) for spec in self.config.processes]
+        argvs = [spec.argv(self.resolve(spec.package, spec.executable)) for spec in self.config.processes]
         try:
             for spec, argv in zip(self.config.processes, argvs, strict=True):
                 child = _Child(spec, argv, self.env)
