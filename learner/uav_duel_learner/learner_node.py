@@ -347,10 +347,9 @@ class LearnerNode(Node):
                 msg, n_agents=len(self.names), obs_dim=self.obs_dim, n_actions=N_ACTIONS
             )
         except ros_io.MessageError as e:
-            reason = f"TransitionBatch from {msg.arena or arena_topic(ns, '')!r} seq {msg.seq}: {e}"
-            self.core.reject("batches_rejected", reason)
-            with self.core.lock:
-                self.core.counters["batches_received"] += 1
+            arena = msg.arena or arena_topic(ns, "")
+            reason = f"TransitionBatch from {arena!r} seq {msg.seq}: {e}"
+            self.core.reject_batch(arena, int(msg.seq), reason)
             self.get_logger().warning(f"rejected {reason}", throttle_duration_sec=1.0)
             return
         if not t.arena:

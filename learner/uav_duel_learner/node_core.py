@@ -176,6 +176,18 @@ class DistributedLearner:
             self.counters[counter] += 1
             self.last_rejection = reason
 
+    def reject_batch(self, arena: str, seq: int, reason: str) -> None:
+        """A batch that failed validation: counted and dropped. Its sequence number still advances the
+        arena's tracking, so `batches_lost` counts only batches that never arrived."""
+        with self.lock:
+            self.counters["batches_received"] += 1
+            self.counters["batches_rejected"] += 1
+            self.last_rejection = reason
+            status, lost = self.seq.check(arena, seq)
+            if status in ("ok", "restart"):
+                self.counters["batches_lost"] += lost
+                self.counters["arena_restarts"] += status == "restart"
+
     def ingest(self, t: Any) -> IngestResult:
         """Store one validated batch (`ros_io.TransitionArrays`); sequence and staleness rules applied."""
         a = self.n_red + self.n_blue
@@ -183,7 +195,7 @@ class DistributedLearner:
             reason = (
                 f"batch of {t.arena!r} has shape {t.obs.shape[1:]}, this learner needs {(a, self.obs_dim)}"
             )
-            self.reject("batches_rejected", reason)
+            self.reject_batch(t.arena, t.seq, reason)
             return IngestResult("rejected", reason=reason)
         with self.lock:
             c = self.counters
@@ -406,6 +418,8 @@ class DistributedLearner:
             self.env_steps = env_steps
             self.credit = float(credit)
             for k, v in counters.items():
+                if k.startswith("update_ns_"):
+                    continue  # timings are this process's, not the run's
                 if k in self.counters and isinstance(v, int) and not isinstance(v, bool) and v >= 0:
                     self.counters[k] = v
             self.counters["updates"] = self.algo.updates

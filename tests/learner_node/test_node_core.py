@@ -181,3 +181,13 @@ def test_checkpoint_of_another_config_is_refused_naming_the_fields(tmp_path: Pat
     other = learner(small_cfg(gamma=0.9))
     with pytest.raises(ValueError, match="gamma"):
         load_checkpoint(path, other)
+
+
+def test_a_rejected_batch_is_not_counted_as_lost() -> None:
+    core = learner()
+    core.ingest(batch(0))
+    core.reject_batch("/arena1/arena", 1, "NaN in rewards")
+    core.ingest(batch(2))
+    c = core.counters
+    assert c["batches_rejected"] == 1 and c["batches_lost"] == 0 and c["batches_received"] == 3
+    assert core.last_rejection == "NaN in rewards"
