@@ -1,5 +1,5 @@
 # Default parameters of the learner node: ros2 run uav_duel_learner learner --ros-args --params-file THIS
-# (installed as share/uav_duel_learner/config/learner.yaml). docs/learner.md, "The learner node".
+# (installed as share/uav_duel_learner/config/learner.yaml). docs/learner-node.md.
 /**:
   ros__parameters:
     # The algorithm: a LearnerConfig YAML (or the headless trainer's config with a learner: section, so the

@@ -1,4 +1,4 @@
-"""`ros2 run uav_duel_learner learner`: the central learner of a distributed run (docs/learner.md).
+"""`ros2 run uav_duel_learner learner`: the central learner of a distributed run (docs/learner-node.md).
 
 Transitions in, weights out. The node subscribes to the TransitionBatch and EpisodeResult topics of one or
 more arenas, stores the joint view in the replay buffer, runs gradient updates of the red team with the

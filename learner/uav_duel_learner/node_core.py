@@ -5,8 +5,7 @@
 makes every rule below testable without DDS and keeps torch work out of the ROS callbacks.
 
 The algorithm is the headless trainer's (`MADDPG` over `LearnerConfig`, `ReplayBuffer`); the rules the
-node adds, because a distributed run has problems a headless one does not (docs/learner.md, "The learner
-node"):
+node adds, because a distributed run has problems a headless one does not (docs/learner-node.md):
 
 - **Sequence numbers** per arena (keyed by the batch's `arena` field): a gap counts the missing batches as
   lost, an old sequence number is a duplicate and is dropped, sequence 0 after a higher one is an arena
@@ -55,7 +54,7 @@ MAX_HONOURED_SEEN_VERSION = 2**31
 MAX_TRACKED_ARENAS = 1024
 VERSIONS_FILE = "versions.json"
 
-#: Counters of the node, in the order they are published in NodeStatus (docs/learner.md).
+#: Counters of the node, in the order they are published in NodeStatus (docs/learner-node.md).
 COUNTERS = (
     "batches_received",
     "batches_accepted",

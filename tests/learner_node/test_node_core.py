@@ -191,3 +191,25 @@ def test_a_rejected_batch_is_not_counted_as_lost() -> None:
     c = core.counters
     assert c["batches_rejected"] == 1 and c["batches_lost"] == 0 and c["batches_received"] == 3
     assert core.last_rejection == "NaN in rewards"
+
+
+def test_meta_on_runs_reptile_every_k_meta_episodes_and_moves_tau_exp() -> None:
+    cfg = LearnerConfig.for_algorithm(
+        "meta-maddpg",
+        {"batch_size": 16, "buffer_size": 1000, "warmup_steps": 0, "actor_hidden": [16], "critic_hidden": [16],
+         "k_meta": 2, "meta_inner_steps": 2, "meta_recent_episodes": 2},
+    )  # fmt: skip
+    core = learner(cfg)
+    core.ingest(batch(0))
+    seq0 = core.next_exploration()[0]
+    core.mark_exploration(*core.next_exploration())
+    before = core.actor_tensors()[0]["fc0.weight"].copy()
+    ran = []
+    for ep, won in enumerate([True, True, False, True]):
+        core.add_episode_result("a", ep, 10, won)
+        for w in core.pop_episode_results():
+            ran.append(core.end_episode(w))
+    assert ran == [False, True, False, True] and core.algo.meta_updates == 2
+    assert not np.array_equal(before, core.actor_tensors()[0]["fc0.weight"])  # Reptile moved the actors
+    assert core.exploration_due()  # the win rate moved tau_exp (Eq. 25): a new temperature is due
+    assert core.next_exploration()[0] == seq0 + 1
