@@ -592,6 +592,9 @@ def main(argv: list[str] | None = None) -> int:
     except SwarmFileError as e:
         log.error("%s", e)
         return 2
+    except OSError as e:  # a child that cannot be executed at all (the ones started are stopped already)
+        log.error("cannot start the swarm: %s", e)
+        return 2
 
 
 if __name__ == "__main__":
