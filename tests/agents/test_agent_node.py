@@ -72,6 +72,17 @@ def test_pilot_agent_answers_every_state_with_version_zero(ros: RosProcesses) ->
         probe.spin_until(lambda: probe.counters("agt2").get("states_received", 0) >= 7, 10, "status")
         probe.close()
     assert [a.step for a in acts] == list(range(5))
+    # exactly the core's scripted pilot on agt2's own observation
+    from uav_duel_sim.core.params import TEAM_BLUE, ArenaParams
+    from uav_duel_sim.core.pilots import PILOTS
+    from uav_duel_sim.ros_io import state_from_msg
+
+    want = []
+    for k in range(5):
+        st = state_from_msg(state_msg(1, k), NAMES)
+        obs = local_observations(st.pos, st.yaw, st.speed, 3)[NAMES.index("agt2")]
+        want.append(int(PILOTS["scripted"](obs[None], None, ArenaParams(), team=TEAM_BLUE, cooldown=0)[0]))
+    assert [a.action for a in acts] == want and len(set(want)) > 1
     assert all(a.episode == 1 and a.name == "agt2" and a.policy_version == 0 for a in acts)
     assert all(0 <= a.action < len(Action) for a in acts)
     assert probe.actions[again].action == acts[4].action and probe.actions[again].step == 4

@@ -33,7 +33,7 @@ from uav_duel_agents.policy_file import NumpyActor, load_policy
 from uav_duel_msgs.msg import ActorWeights, ArenaState, Exploration, NodeStatus, UavAction
 from uav_duel_sim import ros_io
 from uav_duel_sim.core.observation import STATE_YAW, gather_observations, observation_index, wrap_angle
-from uav_duel_sim.core.params import N_ACTIONS, Action, uav_names
+from uav_duel_sim.core.params import N_ACTIONS, TEAM_BLUE, TEAM_RED, Action, ArenaParams, uav_names
 from uav_duel_sim.core.pilots import PILOTS
 
 POLICIES = ("actor", "random", "scripted", "idle")
@@ -133,6 +133,9 @@ class AgentNode(Node):
         seed = int(g("seed").value)
         status_period = float(g("status_period").value)
 
+        # The pilots read r_hit, c_min and the turn step from the arena's parameters: the team sizes here,
+        # the paper's values otherwise (an arena flown with other constants needs matching pilots).
+        self.arena_params = ArenaParams.from_dict({"n_red": n_red, "n_blue": n_blue})
         self.names = uav_names(n_red, n_blue)
         if self.uav not in self.names:
             raise ValueError(f"parameter uav={self.uav!r} is not one of {self.names}")
@@ -151,6 +154,10 @@ class AgentNode(Node):
         self._packed = np.zeros((len(self.names), 4), dtype=np.float64)
         self._index = observation_index(n_red, n_blue, 4)[self.index : self.index + 1]
         self.obs_dim = int(self._index.shape[1])
+        if self.obs_dim != self.arena_params.obs_dim:
+            raise ValueError(
+                f"observation table gives {self.obs_dim} values, ArenaParams {self.arena_params.obs_dim}"
+            )
         self._obs2 = np.zeros((1, self.obs_dim), dtype=np.float32)
         self.obs = self._obs2[0]
 
@@ -162,6 +169,8 @@ class AgentNode(Node):
         self._last_key: tuple[int, int] | None = None
         self._last_action = int(Action.HOLD)
         self._pilot = None if self.policy == "actor" else PILOTS[self.policy]
+        self._team = TEAM_RED if self.index < n_red else TEAM_BLUE
+        self._cooldown = 0  # own weapon cooldown from the state (the pilots' `cooldown`, not in the obs)
         self._key: bytes | None = None
         self._log_gate: dict[tuple[str, str], tuple[float, int]] = {}
 
@@ -233,7 +242,9 @@ class AgentNode(Node):
         if self._pilot is None:  # actor without weights yet
             self.counters["actions_without_policy"] += 1
             return int(Action.HOLD)
-        return int(self._pilot(self._obs2, self.rng)[0])
+        return int(
+            self._pilot(self._obs2, self.rng, self.arena_params, team=self._team, cooldown=self._cooldown)[0]
+        )  # the batched (1, obs_dim) form: the pilots' 1-D form trips over 0-d arrays in wrap_angle
 
     # --- callbacks ------------------------------------------------------------------------------------
     def _on_state(self, msg: ArenaState) -> None:
@@ -250,6 +261,7 @@ class AgentNode(Node):
         else:
             try:
                 observe(msg, self.names, self._packed, self._index, self._obs2)
+                self._cooldown = msg.uavs[self.index].cooldown
             except ros_io.MessageError as e:
                 c["states_rejected"] += 1
                 self.last_rejection = f"state: {e}"
