@@ -144,7 +144,10 @@ def main() -> int:
     if args.summary:
         with open(args.summary, "w") as fh:
             json.dump(summary, fh)
-    time.sleep(0.5)  # reliable delivery of the tail before the writers go away
+    from rclpy.duration import Duration
+
+    for pub in pubs.values():  # reliable delivery of the tail before the writers go away
+        pub.wait_for_all_acked(Duration(seconds=10))
     node.destroy_node()
     rclpy.try_shutdown()
     return 0

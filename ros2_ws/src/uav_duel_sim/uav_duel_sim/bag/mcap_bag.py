@@ -466,15 +466,23 @@ def bag_topics(bag: str | os.PathLike[str]) -> dict[str, TopicInfo]:
 
 
 def iter_raw_messages(
-    bag: str | os.PathLike[str], topics: Iterable[str] | None = None, log_time_order: bool = True
+    bag: str | os.PathLike[str],
+    topics: Iterable[str] | None = None,
+    log_time_order: bool = True,
+    start_time: int | None = None,
+    end_time: int | None = None,
 ) -> Iterator[RawMessage]:
-    """Every message of the bag (file after file, each in log-time order), optionally only some topics."""
+    """Every message of the bag (file after file, each in log-time order), optionally only some topics
+    and only log times in [start_time, end_time) (ns; read through the chunk index, so cheap)."""
     wanted = set(topics) if topics is not None else None
     for path in bag_files(bag):
         with open(path, "rb") as fh:
             reader = _open_reader(path, fh)
             for schema, channel, msg in reader.iter_messages(
-                topics=sorted(wanted) if wanted is not None else None, log_time_order=log_time_order
+                topics=sorted(wanted) if wanted is not None else None,
+                log_time_order=log_time_order,
+                starting_at=start_time,
+                ending_before=end_time,
             ):
                 yield RawMessage(
                     topic=channel.topic,

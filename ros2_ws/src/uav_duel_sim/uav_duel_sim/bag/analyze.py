@@ -1,0 +1,241 @@
+"""`ros2 run uav_duel_sim analyze BAG`: the episodes of a bag as a table, CSV/JSON, plots and Tacview ACMI.
+
+    python -m uav_duel_sim.bag.analyze BAG [--out DIR] [--episodes 1,5] [--window 200] [--acmi FILE]
+
+Prints the per-episode table (winner, team returns, per-UAV return/hits/misses) and writes into DIR
+(default BAG/analysis): episodes.csv, episodes.json (with a summary), win_rate.png (the paper's
+Figure 1), uav_rewards.png (Figures 6-9) and trajectory_<arena>_ep<N>.png for the chosen episodes
+(default: the first and the last), with shots and hits marked. ``--acmi FILE`` writes those episodes
+for Tacview (see `analysis.write_acmi` and docs/recording.md for the map projection).
+
+The rows come from the EpisodeResult messages, the trajectories from the ArenaState messages and the
+applied actions (TransitionBatch, else UavAction). Only the chosen episodes' states are decoded: each
+episode is read through the chunk index between the previous and its own EpisodeResult.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rclpy.serialization import deserialize_message
+
+from uav_duel_msgs.msg import ArenaState, EpisodeResult, TransitionBatch, UavAction
+from uav_duel_sim import ros_io
+from uav_duel_sim.core.params import Action
+
+from . import analysis
+from .analysis import Shot, Trajectory
+from .mcap_bag import BagError, bag_topics, iter_raw_messages
+from .resim import _suffix_ns
+
+__all__ = ["episode_rows", "main", "trajectories"]
+
+log = logging.getLogger(__name__)
+
+
+def _topics_of(bag: Path, suffix: str, type_name: str) -> dict[str, str]:
+    """{topic: arena namespace} of the bag's `suffix` topics of `type_name`."""
+    out = {}
+    for name, info in bag_topics(bag).items():
+        ns = _suffix_ns(name, suffix)
+        if ns is not None and info.type_name == type_name:
+            out[name] = ns
+    return out
+
+
+def episode_rows(bag: str | Path) -> tuple[list[dict[str, Any]], list[int]]:
+    """One row per EpisodeResult in recorded order (see `analysis` for the columns), and their log times."""
+    bag = Path(bag)
+    topics = _topics_of(bag, ros_io.EPISODE_RESULT_TOPIC, "uav_duel_msgs/msg/EpisodeResult")
+    rows: list[dict[str, Any]] = []
+    times: list[int] = []
+    for m in iter_raw_messages(bag, topics=list(topics)):
+        r = deserialize_message(m.data, EpisodeResult)
+        ros_io.episode_outcome_from_msg(r)  # validates sizes and the winner (MessageError)
+        row: dict[str, Any] = {
+            "index": len(rows),
+            "arena": topics[m.topic],
+            "episode": int(r.episode),
+            "steps": int(r.steps),
+            "winner": analysis.WINNERS[r.winner],
+            "red_win": int(r.winner == EpisodeResult.WINNER_RED),
+            "red_return": float(r.red_return),
+            "blue_return": float(r.blue_return),
+        }
+        for i, name in enumerate(r.names):
+            row[f"return_{name}"] = float(r.returns[i])
+            row[f"hits_{name}"] = int(r.hits[i])
+            row[f"misses_{name}"] = int(r.misses[i])
+            row[f"times_hit_{name}"] = int(r.times_hit[i])
+            row[f"defaulted_{name}"] = int(r.defaulted_actions[i])
+        rows.append(row)
+        times.append(m.log_time)
+    return rows, times
+
+
+def _shots(states: list[ArenaState], actions: dict[int, np.ndarray]) -> list[Shot]:
+    """Shots from the applied FIRE actions: ready -> a shot, hit if the shooter's hit counter rose."""
+    by_step = {int(s.step): s for s in states}
+    out = []
+    for step, act in sorted(actions.items()):
+        before, after = by_step.get(step), by_step.get(step + 1)
+        if before is None or after is None:
+            continue
+        for i, a in enumerate(act):
+            if int(a) != Action.FIRE:
+                continue
+            if before.uavs[i].cooldown > 0:
+                out.append(Shot(step, i, "cooling"))
+            elif after.uavs[i].hits > before.uavs[i].hits:
+                team = before.uavs[i].team
+                victims = [
+                    j
+                    for j, u in enumerate(after.uavs)
+                    if u.team != team and u.times_hit > before.uavs[j].times_hit
+                ]
+                out.append(Shot(step, i, "hit", victims[0] if victims else -1))
+            else:
+                out.append(Shot(step, i, "miss"))
+    return out
+
+
+def trajectories(
+    bag: str | Path,
+    wanted: Iterable[tuple[str, int]],
+    result_times: dict[tuple[str, int], tuple[int | None, int | None]] | None = None,
+    half_size: float = 1.0,
+) -> list[Trajectory]:
+    """Trajectories of the (arena, episode) pairs; `result_times` bounds each episode's log-time window."""
+    bag = Path(bag)
+    wanted = list(wanted)
+    states_t = _topics_of(bag, ros_io.ARENA_STATE_TOPIC, "uav_duel_msgs/msg/ArenaState")
+    trans_t = _topics_of(bag, ros_io.TRANSITIONS_TOPIC, "uav_duel_msgs/msg/TransitionBatch")
+    act_t = _topics_of(bag, ros_io.ACTIONS_TOPIC, "uav_duel_msgs/msg/UavAction")
+    out = []
+    for arena, ep in wanted:
+        lo, hi = (result_times or {}).get((arena, ep), (None, None))
+        states: dict[int, ArenaState] = {}
+        actions: dict[int, np.ndarray] = {}
+        uav_actions: dict[int, dict[str, int]] = {}
+        topics = [t for t, ns in {**states_t, **trans_t, **act_t}.items() if ns == arena]
+        for m in iter_raw_messages(
+            bag, topics=topics, start_time=lo, end_time=None if hi is None else hi + 1
+        ):
+            if m.topic in states_t:
+                s = deserialize_message(m.data, ArenaState)
+                if s.episode == ep:
+                    states[int(s.step)] = s
+            elif m.topic in trans_t:
+                b = deserialize_message(m.data, TransitionBatch)
+                if b.episode == ep:
+                    t = ros_io.transitions_from_msg(b)
+                    for k in range(t.n_steps):
+                        actions[t.first_step + k] = t.actions[k]
+            else:
+                a = deserialize_message(m.data, UavAction)
+                if a.episode == ep:
+                    uav_actions.setdefault(int(a.step), {})[a.name] = int(a.action)
+        if not states:
+            log.warning("no ArenaState recorded for arena %s episode %d: no trajectory", arena, ep)
+            continue
+        seq = [states[k] for k in sorted(states)]
+        names = [u.name for u in seq[0].uavs]
+        if not actions:
+            actions = {
+                st: np.array([given.get(n, int(Action.HOLD)) for n in names])
+                for st, given in uav_actions.items()
+            }
+        t0 = seq[0].header.stamp.sec + seq[0].header.stamp.nanosec * 1e-9
+        out.append(
+            Trajectory(
+                arena=arena,
+                episode=ep,
+                names=names,
+                teams=[int(u.team) for u in seq[0].uavs],
+                steps=np.array([s.step for s in seq]),
+                times=np.array([s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 - t0 for s in seq]),
+                pos=np.array([[(u.pose.x, u.pose.y) for u in s.uavs] for s in seq]),
+                yaw=np.array([[u.pose.theta for u in s.uavs] for s in seq]),
+                shots=_shots(seq, actions),
+                half_size=half_size,
+            )
+        )
+    return out
+
+
+def _chosen(rows: list[dict[str, Any]], spec: str | None) -> list[tuple[str, int]]:
+    if not rows:
+        return []
+    if not spec:
+        picks = [rows[0], rows[-1]] if len(rows) > 1 else [rows[0]]
+        return [(r["arena"], r["episode"]) for r in picks]
+    try:
+        numbers = [int(x) for x in spec.split(",") if x.strip()]
+    except ValueError:
+        raise ValueError(f"--episodes {spec!r}: expected comma-separated integers") from None
+    chosen = [(r["arena"], r["episode"]) for r in rows if r["episode"] in numbers]
+    missing = sorted(set(numbers) - {e for _, e in chosen})
+    if missing:
+        raise ValueError(f"--episodes: no EpisodeResult for episode(s) {missing} in the bag")
+    return chosen
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="analyze", description=__doc__.split("\n\n")[0])
+    ap.add_argument("bag", help="bag directory or .mcap file")
+    ap.add_argument("--out", help="output directory (default BAG/analysis)")
+    ap.add_argument("--episodes", help="episode numbers to draw, e.g. 1,5 (default: first and last)")
+    ap.add_argument("--window", type=int, default=200, help="moving-average window in episodes")
+    ap.add_argument("--acmi", help="write the chosen episodes as Tacview ACMI 2.1 text to this file")
+    ap.add_argument("--acmi-scale", type=float, default=1000.0, help="metres per arena length in the ACMI")
+    ap.add_argument("--half-size", type=float, default=1.0, help="arena half size S (for the plots)")
+    ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--table-limit", type=int, default=60, help="rows printed (0 = all; the CSV has all)")
+    args = ap.parse_args([a for a in (sys.argv[1:] if argv is None else argv) if a != "--ros-args"])
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    bag = Path(args.bag)
+    out = Path(args.out) if args.out else (bag if bag.is_dir() else bag.parent) / "analysis"
+    try:
+        rows, times = episode_rows(bag)
+        chosen = _chosen(rows, args.episodes)
+    except (BagError, ValueError, ros_io.MessageError) as e:
+        log.error("analyze: %s", e)
+        return 2
+    out.mkdir(parents=True, exist_ok=True)
+    print(analysis.format_table(rows, args.table_limit))
+    summ = analysis.summary(rows, args.window)
+    print(" ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in summ.items()))
+    analysis.write_csv(rows, out / "episodes.csv")
+    analysis.write_json(rows, out / "episodes.json")
+    windows: dict[tuple[str, int], tuple[int | None, int | None]] = {}
+    last: dict[str, int] = {}
+    for r, t in zip(rows, times, strict=True):
+        windows[(r["arena"], r["episode"])] = (last.get(r["arena"]), t)
+        last[r["arena"]] = t
+    written = [out / "episodes.csv", out / "episodes.json"]
+    if rows and not args.no_plots:
+        written.append(analysis.plot_win_rate(rows, out / "win_rate.png", args.window, label=bag.name))
+        written.append(analysis.plot_uav_rewards(rows, out / "uav_rewards.png", args.window))
+    trajs = (
+        trajectories(bag, chosen, windows, args.half_size)
+        if (chosen and (not args.no_plots or args.acmi))
+        else []
+    )
+    if not args.no_plots:
+        for tr in trajs:
+            tag = tr.arena.strip("/").replace("/", "_") or "root"
+            written.append(analysis.plot_trajectory(tr, out / f"trajectory_{tag}_ep{tr.episode}.png"))
+    if args.acmi:
+        written.append(analysis.write_acmi(trajs, args.acmi, scale_m=args.acmi_scale))
+    log.info("analyze %s: %d episodes; wrote %s", bag, len(rows), ", ".join(str(p) for p in written))
+    return 0 if rows else 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
