@@ -1,0 +1,303 @@
+"""Learner configuration: Table 3 of the paper as defaults, plus every choice the paper leaves open.
+
+One dataclass (`LearnerConfig`) is shared by the headless trainer and the learner node, so a distributed run
+follows the same schedule as a headless one. Each field that fills a gap of the paper says so in its comment
+and in docs/learner.md ("Choices where the paper is silent"). `from_dict` / `from_yaml` reject unknown keys
+and bad values with a ValueError that names the field: a typo in a YAML file must not silently train with a
+default.
+
+The four algorithms of the paper are names for combinations of the two switches `critic` and `meta`
+(see `ALGORITHMS`); there is one code path, not four copies.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+#: algorithm name -> (critic, meta). The only definition of the four names.
+ALGORITHMS: dict[str, tuple[str, bool]] = {
+    "maddpg": ("mlp", False),
+    "critic-maddpg": ("attention", False),
+    "meta-maddpg": ("mlp", True),
+    "cm-maddpg": ("attention", True),
+}
+
+CRITICS = ("mlp", "attention")
+ACTIVATIONS = ("relu", "leaky_relu", "sigmoid", "tanh")
+
+
+def algorithm_name(critic: str, meta: bool) -> str:
+    """The paper's name of a switch combination (inverse of ALGORITHMS)."""
+    for name, combo in ALGORITHMS.items():
+        if combo == (critic, bool(meta)):
+            return name
+    raise ValueError(f"critic={critic!r}, meta={meta!r} is not one of the four algorithms")
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    """Hyperparameters of the learner. Defaults: Table 3 where the paper gives a value, else our choice."""
+
+    # --- the two switches -------------------------------------------------------------------------------
+    critic: str = "attention"  # "mlp" (MADDPG critic) | "attention" (section 2.2.1, with twin critics)
+    meta: bool = True  # Reptile meta-update + adaptive schedule (section 2.2.2)
+    twin_q: bool | None = None  # None: twin critics iff critic == "attention" (the paper's pairing)
+
+    # --- Table 3 ----------------------------------------------------------------------------------------
+    gamma: float = 0.95
+    tau: float = 0.02  # soft target update: theta_t <- tau*theta + (1-tau)*theta_t
+    batch_size: int = 1024
+    actor_lr: float = 1e-3
+    critic_lr: float = 1e-3
+    attention_dim: int = 32  # d of z_j, q, k, v
+    k_meta: int = 1000  # episodes between Reptile meta-updates (use ~100 in 1,000-episode runs)
+    meta_beta: float = 3e-3  # Reptile outer step size beta
+
+    # --- network sizes (paper silent) -------------------------------------------------------------------
+    actor_hidden: tuple[int, ...] = (64, 64)  # ReLU MLP, logits out
+    critic_hidden: tuple[int, ...] = (64, 64)  # MLP critic hidden layers
+    attention_head_hidden: tuple[int, ...] = (64,)  # f([z_i; c_i]) hidden layers of the attention critic
+    attention_activation: str = "relu"  # the sigma of z_j = sigma(W_o o_j + W_a a_j)
+
+    # --- policy gradient (paper silent) -----------------------------------------------------------------
+    gumbel_tau: float = 1.0  # straight-through Gumbel-softmax temperature (gradient only)
+    entropy_coef: float = 0.01  # lambda of Eq. (22) as we define it: L_actor = -Q - lambda * H(pi)
+    grad_clip: float = 0.5  # per-network (per agent, per twin) gradient norm clip; 0 disables
+
+    # --- exploration schedule, Eq. (25) (paper silent on tau_0, rho, eta) --------------------------------
+    tau0: float = 1.0  # tau_exp when meta is off; the scale of Eq. (25) when on
+    rho: float = 4.0
+    eta: float = 0.5
+    tau_exp_min: float = 0.05  # clip of Eq. (25)'s output, guards against a degenerate rho/eta
+    tau_exp_max: float = 2.0
+    win_window: int = 200  # W200
+
+    # --- loss weights from the TD-error variance (paper names the input, not the rule) -------------------
+    var_ema: float = 0.01  # rate of the running mean of Var(delta) the batch variance is compared to
+    entropy_weight_min: float = 0.5  # lambda_t = entropy_coef * clip(Var(delta)/EMA, min, max)
+    entropy_weight_max: float = 2.0
+
+    # --- Reptile inner loop (paper silent) ---------------------------------------------------------------
+    meta_inner_steps: int = 8  # gradient steps of the inner loop from a copy of theta
+    meta_inner_lr: float = 1e-3  # plain SGD on the same actor + critic losses
+    meta_recent_episodes: int = 100  # inner loop trains on transitions of the most recent episodes
+
+    # --- data flow (paper silent) -----------------------------------------------------------------------
+    buffer_size: int = 200_000  # joint transitions (all UAVs of one arena step)
+    warmup_steps: int = 5_000  # transitions collected before the first update
+    updates_per_step: float = 0.25  # updates per collected joint transition (ratio, not per vector step)
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    # ------------------------------------------------------------------------------------------------
+    @property
+    def twin(self) -> bool:
+        """Whether twin critics with the min target are used."""
+        return self.critic == "attention" if self.twin_q is None else bool(self.twin_q)
+
+    @property
+    def algorithm(self) -> str:
+        """The paper's name of this configuration's switches."""
+        return algorithm_name(self.critic, self.meta)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> LearnerConfig:
+        """Build from a plain dict (e.g. parsed YAML); unknown keys and bad values raise ValueError."""
+        if not isinstance(data, dict):
+            raise ValueError(f"learner config must be a mapping, got {type(data).__name__}")
+        known = {f.name: f for f in fields(cls)}
+        unknown = sorted(set(data) - set(known))
+        if unknown:
+            raise ValueError(f"unknown learner config key(s): {', '.join(map(str, unknown))}")
+        kwargs = {k: _coerce(known[k], v) for k, v in data.items()}
+        return cls(**kwargs)
+
+    @classmethod
+    def for_algorithm(cls, name: str, overrides: dict[str, Any] | None = None) -> LearnerConfig:
+        """Config of one of the four algorithm names; overrides may not contradict the name's switches."""
+        if name not in ALGORITHMS:
+            raise ValueError(f"algorithm: {name!r} is not one of {sorted(ALGORITHMS)}")
+        critic, meta = ALGORITHMS[name]
+        data = dict(overrides or {})
+        for key, val in (("critic", critic), ("meta", meta)):
+            if key in data and data[key] != val:
+                raise ValueError(f"{key}: {data[key]!r} contradicts algorithm {name!r} ({key}={val!r})")
+            data[key] = val
+        return cls.from_dict(data)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON/YAML-able dict (tuples become lists) that from_dict reads back."""
+        out = dataclasses.asdict(self)
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in out.items()}
+
+    def replace(self, **changes: Any) -> LearnerConfig:
+        """A copy with some fields changed (validated)."""
+        return dataclasses.replace(self, **changes)
+
+
+def _coerce(f: dataclasses.Field, value: Any) -> Any:
+    """Convert YAML-natural types (lists for tuples, ints for floats); reject the rest, naming the field."""
+    name = f.name
+    default = f.default
+    if isinstance(default, bool) or name == "meta":
+        if not isinstance(value, bool):
+            raise ValueError(f"{name}: expected true/false, got {value!r}")
+        return value
+    if name == "twin_q":
+        if value is not None and not isinstance(value, bool):
+            raise ValueError(f"{name}: expected true/false/null, got {value!r}")
+        return value
+    if isinstance(default, tuple):
+        if not isinstance(value, list | tuple) or not all(
+            isinstance(v, int) and not isinstance(v, bool) for v in value
+        ):
+            raise ValueError(f"{name}: expected a list of integers, got {value!r}")
+        return tuple(value)
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{name}: expected an integer, got {value!r}")
+        return value
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"{name}: expected a number, got {value!r}")
+        return float(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ValueError(f"{name}: expected a string, got {value!r}")
+        return value
+    return value
+
+
+def _validate(c: LearnerConfig) -> None:
+    def need(cond: bool, name: str, why: str) -> None:
+        if not cond:
+            raise ValueError(f"{name}: {getattr(c, name)!r} {why}")
+
+    for name in (f.name for f in fields(c)):
+        v = getattr(c, name)
+        if isinstance(v, float) and not math.isfinite(v):
+            raise ValueError(f"{name}: {v!r} is not finite")
+    need(c.critic in CRITICS, "critic", f"must be one of {CRITICS}")
+    need(isinstance(c.meta, bool), "meta", "must be true or false")
+    need(c.twin_q is None or isinstance(c.twin_q, bool), "twin_q", "must be true, false or null")
+    need(0.0 <= c.gamma < 1.0, "gamma", "must be in [0, 1)")
+    need(0.0 < c.tau <= 1.0, "tau", "must be in (0, 1]")
+    need(isinstance(c.batch_size, int) and c.batch_size >= 1, "batch_size", "must be a positive integer")
+    for name in ("actor_lr", "critic_lr", "gumbel_tau", "tau0", "meta_inner_lr", "tau_exp_min"):
+        need(getattr(c, name) > 0.0, name, "must be > 0")
+    need(c.attention_dim >= 1, "attention_dim", "must be >= 1")
+    need(c.k_meta >= 1, "k_meta", "must be >= 1")
+    need(0.0 <= c.meta_beta <= 1.0, "meta_beta", "must be in [0, 1]")
+    for name in ("actor_hidden", "critic_hidden", "attention_head_hidden"):
+        v = getattr(c, name)
+        need(isinstance(v, tuple) and all(isinstance(h, int) and h >= 1 for h in v), name,
+             "must be a list of positive integers")  # fmt: skip
+    need(len(c.actor_hidden) >= 1, "actor_hidden", "must have at least one hidden layer")
+    need(c.attention_activation in ACTIVATIONS, "attention_activation", f"must be one of {ACTIVATIONS}")
+    need(c.entropy_coef >= 0.0, "entropy_coef", "must be >= 0")
+    need(c.grad_clip >= 0.0, "grad_clip", "must be >= 0 (0 disables)")
+    need(c.rho >= 0.0, "rho", "must be >= 0")
+    need(c.tau_exp_max >= c.tau_exp_min, "tau_exp_max", "must be >= tau_exp_min")
+    need(c.win_window >= 1, "win_window", "must be >= 1")
+    need(0.0 < c.var_ema <= 1.0, "var_ema", "must be in (0, 1]")
+    need(0.0 < c.entropy_weight_min <= c.entropy_weight_max, "entropy_weight_min",
+         "must be in (0, entropy_weight_max]")  # fmt: skip
+    need(c.meta_inner_steps >= 1, "meta_inner_steps", "must be >= 1")
+    need(c.meta_recent_episodes >= 1, "meta_recent_episodes", "must be >= 1")
+    need(c.buffer_size >= c.batch_size, "buffer_size", "must be >= batch_size")
+    need(c.warmup_steps >= 0, "warmup_steps", "must be >= 0")
+    need(c.updates_per_step >= 0.0, "updates_per_step", "must be >= 0")
+
+
+OPPONENTS = ("random", "scripted", "idle")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Options of the headless trainer (`python -m uav_duel_learner.train`); the CLI flags override them.
+
+    A YAML file for `--config` has the trainer fields at the top level plus two optional sections:
+    `learner:` (LearnerConfig fields) and `arena:` (ArenaParams fields, validated by the core).
+    """
+
+    algo: str = "cm-maddpg"
+    episodes: int = 1000
+    seed: int = 0
+    n_envs: int = 16  # parallel arenas stepped in one BatchArena call
+    opponent: str = "random"  # random | scripted | idle | policy:FILE
+    checkpoint_every: int = 500  # episodes between checkpoints (0: only at the end)
+    keep_buffer_in_checkpoint: bool = False  # the replay buffer is optional in checkpoints (large)
+    torch_threads: int = 1  # intra-op threads; 1 was fastest for batch-1024 updates on 2 shared cores
+    tensorboard: bool = True
+    learner: LearnerConfig = field(default_factory=LearnerConfig)
+    arena: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGORITHMS:
+            raise ValueError(f"algo: {self.algo!r} is not one of {sorted(ALGORITHMS)}")
+        if self.learner.algorithm != self.algo:
+            raise ValueError(f"learner: switches give {self.learner.algorithm!r}, but algo is {self.algo!r}")
+        for name in ("episodes", "n_envs", "torch_threads"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name}: {v!r} must be a positive integer")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed: {self.seed!r} must be a non-negative integer")
+        if not isinstance(self.checkpoint_every, int) or self.checkpoint_every < 0:
+            raise ValueError(f"checkpoint_every: {self.checkpoint_every!r} must be an integer >= 0")
+        if not isinstance(self.opponent, str) or not (
+            self.opponent in OPPONENTS or (self.opponent.startswith("policy:") and len(self.opponent) > 7)
+        ):
+            raise ValueError(f"opponent: {self.opponent!r} must be one of {OPPONENTS} or policy:FILE")
+        if not isinstance(self.arena, dict):
+            raise ValueError("arena: must be a mapping of ArenaParams fields")
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        """Build from a dict with optional `learner:`/`arena:` sections; unknown keys raise ValueError."""
+        if not isinstance(data, dict):
+            raise ValueError(f"train config must be a mapping, got {type(data).__name__}")
+        data = dict(data)
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown train config key(s): {', '.join(map(str, unknown))}")
+        algo = data.get("algo", cls.algo)
+        if not isinstance(algo, str) or algo not in ALGORITHMS:
+            raise ValueError(f"algo: {algo!r} is not one of {sorted(ALGORITHMS)}")
+        learner = data.pop("learner", None) or {}
+        if isinstance(learner, LearnerConfig):
+            learner = learner.to_dict()
+        try:
+            data["learner"] = LearnerConfig.for_algorithm(algo, learner)
+        except ValueError as e:
+            raise ValueError(f"learner.{e}") from None
+        return cls(**data)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path, overrides: dict[str, Any] | None = None) -> TrainConfig:
+        """Read a YAML file (safe_load) and apply CLI overrides on top."""
+        text = Path(path).read_text()
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as e:
+            raise ValueError(f"{path}: not valid YAML: {e}") from None
+        data = {} if data is None else data
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: top level must be a mapping")
+        data.update(overrides or {})
+        return cls.from_dict(data)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able dict that from_dict reads back."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["learner"] = self.learner.to_dict()
+        out["arena"] = dict(self.arena)
+        return out

@@ -1,0 +1,301 @@
+"""Networks of the learners, batched over agents (and twin critics) so an update is a few large ops.
+
+Why batched: at batch 1024 the arithmetic of one CM-MADDPG update is a few ms, but a per-agent Python loop
+over 3 agents x 2 twin attention critics issues hundreds of small torch ops whose fixed overhead dominates
+(~49 ms measured). Here every parameter carries a leading "model" dimension (agents, or twin x agent for
+critics) and one `torch.baddbmm` evaluates all models at once.
+
+Layouts (M = number of stacked models, B = batch):
+- `ActorBank`: M = n_red actors; weight (M, in, out) so that x (M, B, in) @ W -> (M, B, out). The exported
+  per-agent tensors follow the agents' naming contract `fc{l}.weight` (out, in), `fc{l}.bias` (out,).
+- `MLPCritic` / `AttentionCritic`: M = n_twin * n_red, model index c = twin * n_red + agent. Both take the
+  observations of ALL UAVs (B, A, O) and the one-hot actions of the red UAVs (B, n_red, n_actions) or, for
+  the actor loss, one joint action per model (M', B, n_red, n_actions). Blue actions are not inputs: blue is
+  the environment's (random or frozen) opponent, its action is part of the transition noise.
+
+Both critics have the same interface: `forward(obs, act)` -> Q (n_twin*n_red, B) for the critic loss and
+`forward_policy(obs, act, act_pi, params)` -> Q^1 (n_red, B) for the actor loss, where agent i's buffer
+action is replaced by its policy action; `params` (detached weights) keeps the actor loss out of the critic.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import torch
+from torch import Tensor, nn
+
+_ACT = {
+    "relu": torch.relu_,  # only ever applied to a fresh matmul output (safe in place for autograd)
+    "leaky_relu": lambda x: torch.nn.functional.leaky_relu_(x, 0.01),
+    "sigmoid": torch.sigmoid,
+    "tanh": torch.tanh,
+}
+
+
+def _uniform(shape: tuple[int, ...], fan_in: int, gen: torch.Generator | None) -> nn.Parameter:
+    """nn.Linear's default init (U(-1/sqrt(fan_in), 1/sqrt(fan_in))), drawn from an explicit generator."""
+    t = torch.empty(shape)
+    bound = 1.0 / math.sqrt(fan_in)
+    nn.init.uniform_(t, -bound, bound, generator=gen)
+    return nn.Parameter(t)
+
+
+class BatchedMLP(nn.Module):
+    """M independent MLPs of the same shape: x (M, B, in) -> (M, B, out), ReLU between layers."""
+
+    def __init__(self, n_models: int, sizes: tuple[int, ...], gen: torch.Generator | None = None) -> None:
+        super().__init__()
+        self.n_models = n_models
+        self.sizes = tuple(sizes)
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for fin, fout in itertools.pairwise(sizes):
+            self.weights.append(_uniform((n_models, fin, fout), fin, gen))
+            self.biases.append(_uniform((n_models, 1, fout), fin, gen))
+
+    def forward(self, x: Tensor, models: slice = slice(None), params: list[Tensor] | None = None) -> Tensor:
+        ws, bs = self._params(params)
+        n = len(ws)
+        for layer, (w, b) in enumerate(zip(ws, bs, strict=True)):
+            w, b = w[models], b[models]
+            if x.dim() == 2:  # shared input for all models: (B, in)
+                x = x.expand(w.shape[0], *x.shape)
+            x = torch.baddbmm(b, x, w)
+            if layer < n - 1:
+                x = x.relu_()  # in place on the fresh matmul output: one less (M, B, h) buffer
+        return x
+
+    def _params(self, params: list[Tensor] | None) -> tuple[list[Tensor], list[Tensor]]:
+        if params is None:
+            return list(self.weights), list(self.biases)
+        n = len(self.weights)
+        return params[:n], params[n : 2 * n]
+
+    def ordered_params(self) -> list[Tensor]:
+        """Parameters in the order `forward(params=...)` expects."""
+        return [*self.weights, *self.biases]
+
+
+class ActorBank(nn.Module):
+    """The decentralised actors of all red agents: local observation -> action logits, one MLP per agent."""
+
+    def __init__(
+        self,
+        n_agents: int,
+        obs_dim: int,
+        n_actions: int,
+        hidden: tuple[int, ...],
+        gen: torch.Generator | None = None,
+    ) -> None:
+        super().__init__()
+        self.n_agents, self.obs_dim, self.n_actions = n_agents, obs_dim, n_actions
+        self.sizes = (obs_dim, *hidden, n_actions)
+        self.mlp = BatchedMLP(n_agents, self.sizes, gen)
+
+    def forward(self, obs: Tensor) -> Tensor:
+        """obs (n_agents, B, obs_dim) -> logits (n_agents, B, n_actions)."""
+        return self.mlp(obs)
+
+    def export_agent(self, i: int) -> dict[str, Tensor]:
+        """Agent i's tensors under the agents' naming contract (`fc{l}.weight` is (out, in))."""
+        out: dict[str, Tensor] = {}
+        for layer, (w, b) in enumerate(zip(self.mlp.weights, self.mlp.biases, strict=True)):
+            out[f"fc{layer}.weight"] = w[i].detach().t().contiguous()
+            out[f"fc{layer}.bias"] = b[i, 0].detach().clone()
+        return out
+
+    @torch.no_grad()
+    def load_agent(self, i: int, tensors: dict[str, Tensor]) -> None:
+        """Set agent i from contract-named tensors; names and shapes must match exactly."""
+        n_layers = len(self.mlp.weights)
+        expected = {f"fc{l}.{k}" for l in range(n_layers) for k in ("weight", "bias")}  # noqa: E741
+        if set(tensors) != expected:
+            raise ValueError(f"actor tensors: expected names {sorted(expected)}, got {sorted(tensors)}")
+        for layer, (w, b) in enumerate(zip(self.mlp.weights, self.mlp.biases, strict=True)):
+            tw, tb = tensors[f"fc{layer}.weight"], tensors[f"fc{layer}.bias"]
+            if tuple(tw.shape) != (w.shape[2], w.shape[1]) or tuple(tb.shape) != (b.shape[2],):
+                raise ValueError(
+                    f"actor tensors: fc{layer} has shapes {tuple(tw.shape)}/{tuple(tb.shape)}, "
+                    f"expected {(w.shape[2], w.shape[1])}/{(b.shape[2],)}"
+                )
+            if not (torch.isfinite(tw).all() and torch.isfinite(tb).all()):
+                raise ValueError(f"actor tensors: fc{layer} has non-finite values")
+            w[i].copy_(tw.t())
+            b[i, 0].copy_(tb)
+
+
+class MLPCritic(nn.Module):
+    """MADDPG's centralised critic: Q_c([o_1..o_A; a_1..a_R]) for every model c = twin * n_red + i."""
+
+    def __init__(
+        self,
+        n_twin: int,
+        n_agents: int,
+        n_red: int,
+        obs_dim: int,
+        n_actions: int,
+        hidden: tuple[int, ...],
+        gen: torch.Generator | None = None,
+    ) -> None:
+        super().__init__()
+        self.n_twin, self.n_red = n_twin, n_red
+        self.n_models = n_twin * n_red
+        self.clip_groups = self.n_models  # independent networks, one per (twin, agent)
+        self.in_dim = n_agents * obs_dim + n_red * n_actions
+        self.mlp = BatchedMLP(self.n_models, (self.in_dim, *hidden, 1), gen)
+
+    def ordered_params(self) -> list[Tensor]:
+        return self.mlp.ordered_params()
+
+    def forward(
+        self, obs: Tensor, act: Tensor, twins: slice = slice(None), params: list[Tensor] | None = None
+    ) -> Tensor:
+        """obs (B, A, O), act (B, R, n_act) -> Q (T'*R, B), row twin*R + i."""
+        b, r = obs.shape[0], self.n_red
+        x = torch.cat([obs.reshape(b, -1), act.reshape(b, -1)], dim=1)  # (B, in): shared by all models
+        start = 0 if twins.start is None else twins.start * r
+        stop = self.n_models if twins.stop is None else twins.stop * r
+        return self.mlp(x, slice(start, stop), params).squeeze(-1)
+
+    def forward_policy(
+        self, obs: Tensor, act: Tensor, act_pi: Tensor, params: list[Tensor] | None = None
+    ) -> Tensor:
+        """Q^1_i(o, a_1..a~_i..a_R) for every red i (act (B, R, nA) buffer, act_pi (R, B, nA)) -> (R, B)."""
+        b, r = obs.shape[0], self.n_red
+        eye = torch.eye(r, dtype=act.dtype).view(r, 1, r, 1)
+        joint = act.unsqueeze(0) * (1.0 - eye) + act_pi.unsqueeze(2) * eye  # (R, B, R, nA)
+        o = obs.reshape(1, b, -1).expand(r, b, obs.shape[1] * obs.shape[2])
+        x = torch.cat([o, joint.reshape(r, b, -1)], dim=2)
+        return self.mlp(x, slice(0, r), params).squeeze(-1)
+
+
+class AttentionCritic(nn.Module):
+    """The attention critic of section 2.2.1; one network per twin evaluates the Q of every red agent.
+
+    As printed in the paper, W_o, W_a, W_q, W_k, W_v carry no agent index, so they are shared by all agents
+    and all Q_i of one twin come from one pass:
+        z_j = sigma(W_o o_j + W_a a_j + b) for red UAVs j (one matmul on [o_j; onehot(a_j)]),
+        z_j = sigma(W_o^B o_j + b^B)       for blue UAVs (no action input, see the module docstring),
+        q_i = W_q z_i, k_j = W_k z_j, v_j = W_v z_j over all UAVs j (teammates, opponents and i itself),
+        alpha_ij = softmax_j(q_i . k_j / sqrt(d)),  c_i = sum_j alpha_ij v_j,
+        Q_i = f_i([z_i; c_i])  (a ReLU MLP head per red agent i and twin: the agents' rewards differ).
+    Stacked dims: embeddings/attention (n_twin, ...), heads (n_twin * n_red, ...) with c = twin*n_red + i.
+
+    Computed in an equivalent order that never projects the A tokens: q_i . k_j = (z_i W_q W_k^T) . z_j and
+    sum_j alpha_ij W_v z_j = W_v sum_j alpha_ij z_j (row-vector convention). Memory traffic, not FLOPs, is
+    what an update costs on a small shared CPU, and this drops the two (B, A, d) projections and their
+    gradients. For the actor loss (`forward_policy`), Q_i is re-evaluated with only agent i's token
+    re-embedded from its policy action: the other tokens do not depend on a_i and are reused.
+    """
+
+    def __init__(
+        self,
+        n_twin: int,
+        n_agents: int,
+        n_red: int,
+        obs_dim: int,
+        n_actions: int,
+        dim: int,
+        head_hidden: tuple[int, ...],
+        activation: str = "relu",
+        gen: torch.Generator | None = None,
+    ) -> None:
+        super().__init__()
+        self.n_twin, self.n_agents, self.n_red, self.dim = n_twin, n_agents, n_red, dim
+        self.n_models = n_twin * n_red
+        self.clip_groups = n_twin  # one network per twin (shared attention + its agents' heads)
+        self.n_blue = n_agents - n_red
+        self.act = _ACT[activation]
+        fin_r = obs_dim + n_actions
+        self.w_red = _uniform((n_twin, fin_r, dim), fin_r, gen)
+        self.b_red = _uniform((n_twin, 1, dim), fin_r, gen)
+        self.w_blue = _uniform((n_twin, obs_dim, dim), obs_dim, gen)
+        self.b_blue = _uniform((n_twin, 1, dim), obs_dim, gen)
+        self.w_q = _uniform((n_twin, dim, dim), dim, gen)
+        self.w_k = _uniform((n_twin, dim, dim), dim, gen)
+        self.w_v = _uniform((n_twin, dim, dim), dim, gen)
+        self.head = BatchedMLP(self.n_models, (2 * dim, *head_hidden, 1), gen)
+        self.scale = 1.0 / math.sqrt(dim)
+
+    def ordered_params(self) -> list[Tensor]:
+        return [
+            self.w_red, self.b_red, self.w_blue, self.b_blue, self.w_q, self.w_k, self.w_v,
+            *self.head.ordered_params(),
+        ]  # fmt: skip
+
+    def _unpack(self, params: list[Tensor] | None, twins: slice) -> tuple[list[Tensor], list[Tensor] | None]:
+        ps = params if params is not None else self.ordered_params()
+        att = [p[twins] for p in ps[:7]]
+        return att, (ps[7:] if params is not None else None)
+
+    def _embed(self, att: list[Tensor], obs: Tensor, act: Tensor) -> tuple[Tensor, Tensor]:
+        """Red tokens (T, B*R, d) and all tokens (T*B, A, d) from obs (B, A, O), act (B, R, nA)."""
+        w_red, b_red, w_blue, b_blue = att[:4]
+        t, b, r, nb, d = w_red.shape[0], obs.shape[0], self.n_red, self.n_blue, self.dim
+        x_red = torch.cat([obs[:, :r], act], dim=2).reshape(b * r, -1)
+        z_red = self.act(torch.baddbmm(b_red, x_red.expand(t, b * r, x_red.shape[1]), w_red))
+        x_blue = obs[:, r:].reshape(b * nb, -1)
+        z_blue = self.act(torch.baddbmm(b_blue, x_blue.expand(t, b * nb, x_blue.shape[1]), w_blue))
+        z = torch.cat([z_red.view(t, b, r, d), z_blue.view(t, b, nb, d)], dim=2).view(t * b, r + nb, d)
+        return z_red, z
+
+    def _softmax(self, s: Tensor) -> Tensor:
+        # explicit form: torch.softmax over a last dim of 6 was ~10x slower here than these four ops
+        e = torch.exp(s - s.detach().amax(-1, keepdim=True))
+        return e / e.sum(-1, keepdim=True)
+
+    def _heads(self, z_i: Tensor, c: Tensor, models: slice, head: list[Tensor] | None) -> Tensor:
+        """[z_i; c_i] (T, B, R, d) each -> Q (T*R, B) through the per-(twin, agent) heads."""
+        t, b, r, _ = z_i.shape
+        h = torch.cat([z_i, c], dim=3).transpose(1, 2).reshape(t * r, b, 2 * self.dim)
+        return self.head(h, models, head).squeeze(-1)
+
+    def forward(
+        self,
+        obs: Tensor,
+        act: Tensor,
+        twins: slice = slice(None),
+        params: list[Tensor] | None = None,
+        return_alpha: bool = False,
+    ) -> Tensor | tuple[Tensor, Tensor]:
+        """obs (B, A, O), act (B, R, n_act) -> Q (T'*R, B), row twin*R + i; optionally alpha (T', B, R, A)."""
+        att, head = self._unpack(params, twins)
+        w_q, w_k, w_v = att[4], att[5], att[6]
+        t, b, r, a, d = w_q.shape[0], obs.shape[0], self.n_red, self.n_agents, self.dim
+        z_red, z = self._embed(att, obs, act)
+        qk = torch.bmm(w_q, w_k.transpose(1, 2)) * self.scale  # (T, d, d)
+        u = torch.bmm(z_red, qk).view(t * b, r, d)  # q_i W_k^T / sqrt(d)
+        alpha = self._softmax(torch.bmm(u, z.transpose(1, 2)))  # (T*B, R, A)
+        zeta = torch.bmm(alpha, z).view(t, b * r, d)  # sum_j alpha_ij z_j
+        c = torch.bmm(zeta, w_v).view(t, b, r, d)
+        start = 0 if twins.start is None else twins.start * r
+        stop = self.n_models if twins.stop is None else twins.stop * r
+        q_val = self._heads(z_red.view(t, b, r, d), c, slice(start, stop), head)
+        return (q_val, alpha.view(t, b, r, a)) if return_alpha else q_val
+
+    def forward_policy(
+        self, obs: Tensor, act: Tensor, act_pi: Tensor, params: list[Tensor] | None = None
+    ) -> Tensor:
+        """Q^1_i(o, a_1..a~_i..a_R) for every red i: act (B, R, nA) from the buffer, act_pi (R, B, nA) the
+        policies' (differentiable) actions. Returns (R, B). Uses the first twin only."""
+        att, head = self._unpack(params, slice(0, 1))
+        w_red, b_red, w_q, w_k, w_v = att[0], att[1], att[4], att[5], att[6]
+        b, r, a, d = obs.shape[0], self.n_red, self.n_agents, self.dim
+        with torch.no_grad():  # tokens of buffer actions carry no gradient to the actors
+            _, z = self._embed(att, obs, act)  # (B, A, d)
+        x_pi = torch.cat([obs[:, :r], act_pi.transpose(0, 1)], dim=2).reshape(b * r, -1)
+        z_pi = self.act(torch.addmm(b_red[0], x_pi, w_red[0]))  # (B*R, d): agent i with its a~_i
+        qk = (w_q[0] @ w_k[0].t()) * self.scale
+        u = (z_pi @ qk).view(b, r, d)
+        z_pi = z_pi.view(b, r, d)
+        # agent i attends to the buffer tokens with its own slot j = i replaced by its policy token
+        eye = torch.eye(r, a, dtype=z.dtype)
+        s = torch.bmm(u, z.transpose(1, 2)) * (1.0 - eye) + ((u * z_pi).sum(-1, keepdim=True) * eye)
+        alpha = self._softmax(s)  # (B, R, A)
+        zeta = (
+            torch.bmm(alpha * (1.0 - eye), z) + alpha[:, :, :r].diagonal(dim1=1, dim2=2).unsqueeze(-1) * z_pi
+        )
+        c = (zeta.reshape(b * r, d) @ w_v[0]).view(1, b, r, d)
+        return self._heads(z_pi.unsqueeze(0), c, slice(0, r), head)
