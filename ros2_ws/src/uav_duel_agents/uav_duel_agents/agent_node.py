@@ -184,6 +184,8 @@ class AgentNode(Node):
         if self.policy == "actor":
             self._setup_actor(g("policy_file").value, g("actor_name").value or self.uav)
             prefix = g("learner_prefix").value
+            if not prefix.startswith("/"):
+                raise ValueError(f"parameter learner_prefix={prefix!r} must be absolute (start with '/')")
             key_file = g("key_file").value
             self._key = wmod.load_key(key_file or None)
             if bool(g("live_weights").value):
@@ -210,7 +212,7 @@ class AgentNode(Node):
     # --- policy ---------------------------------------------------------------------------------------
     def _setup_actor(self, policy_file: str, actor_name: str) -> None:
         if not policy_file:
-            self.get_logger().info(f"{self.uav}: no policy file, flying idle until live weights arrive")
+            self.get_logger().info(f"{self.uav}: no policy file: HOLD (version 0) until live weights arrive")
             return
         pf = load_policy(policy_file)
         if actor_name not in pf.actors:
