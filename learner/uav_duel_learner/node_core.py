@@ -15,8 +15,8 @@ node adds, because a distributed run has problems a headless one does not (docs/
   older than the newest published ones is counted as stale and dropped. Version 0 (a scripted or random
   pilot, or an actor without weights yet) is not a learned policy and is never stale.
 - **Update ratio**: every stored transition earns `updates_per_step` update credits once the buffer holds
-  `warmup_steps` transitions (no credit during warm-up, so there is no burst when it ends); one gradient
-  update spends one credit. The node therefore never updates ahead of the data. When the data comes
+  max(`warmup_steps`, `batch_size`) transitions, as in the headless trainer (no credit during warm-up, so
+  there is no burst when it ends); one gradient update spends one credit. The node therefore never updates ahead of the data. When the data comes
   faster than the CPU can update, the unspent credit (the backlog) grows; beyond `max_update_backlog`
   (0: unbounded) the excess is written off and counted as `updates_skipped`, so the policy the agents fly
   does not fall ever further behind the data. Both are reported in the node's status.
@@ -29,10 +29,12 @@ node adds, because a distributed run has problems a headless one does not (docs/
 
 from __future__ import annotations
 
+import datetime as _dt
 import json
 import logging
 import math
 import os
+import shutil
 import threading
 from collections import deque
 from dataclasses import dataclass
@@ -41,7 +43,9 @@ from typing import Any
 
 import numpy as np
 
+from . import checkpoint as ckpt
 from .buffer import ReplayBuffer
+from .checkpoint import STATE_FILE
 from .config import LearnerConfig
 from .maddpg import MADDPG
 
@@ -169,6 +173,12 @@ class DistributedLearner:
         self._seen_results_set: set[tuple[str, int]] = set()
         self.last_tau_published: float | None = None
 
+    @property
+    def learning_starts(self) -> int:
+        """Buffer rows before stored transitions earn update credit: the warm-up, and at least one batch
+        (the same rule as the headless trainer's loop)."""
+        return max(self.cfg.warmup_steps, self.cfg.batch_size)
+
     # --- ingest (ROS callback thread) ---------------------------------------------------------------
     def reject(self, counter: str, reason: str) -> None:
         with self.lock:
@@ -242,10 +252,11 @@ class DistributedLearner:
     def _earn_credit(self, n: int) -> None:
         """n transitions were stored (lock held): they earn update credit once warm-up is over.
 
-        Like a headless step: after storing, if the buffer holds warmup_steps rows, the new rows count.
+        The headless trainer's rule (train.Trainer.run_block): after storing, if the buffer holds
+        learning_starts rows, the new rows count.
         """
         self.env_steps += n
-        if len(self.buffer) >= self.cfg.warmup_steps:
+        if len(self.buffer) >= self.learning_starts:
             self.credit += self.cfg.updates_per_step * n
         cap = self.settings.max_update_backlog
         if cap > 0 and self.credit > cap:
@@ -274,7 +285,7 @@ class DistributedLearner:
     def update_ready(self) -> bool:
         """Whether one gradient update may run now (credit left, warm-up done)."""
         with self.lock:
-            return self.credit >= 1.0 and len(self.buffer) >= max(self.cfg.warmup_steps, 1)
+            return self.credit >= 1.0 and len(self.buffer) >= self.learning_starts
 
     def sample(self, recent: int | None = None) -> dict[str, Any]:
         with self.lock:
@@ -463,104 +474,95 @@ def read_versions_file(directory: Path) -> tuple[int, int]:
 
 
 # --- checkpoints and export ---------------------------------------------------------------------------
-# Interim: until the algorithm's checkpoint module (checkpoint.py) lands, the node writes MADDPG's own
-# state_tensors()/state_json() with safetensors + JSON (never pickle), plus its node_state().
-CKPT_PREFIX = "learner-"
+# The algorithm's safe checkpoint module writes them (a directory: safetensors + JSON with SHA-256s, renamed
+# into place, never pickle); the node names them by update count and keeps the newest few.
+CKPT_PREFIX = "ckpt-u"
+CKPT_KIND = "learner-node"
 KEEP_CHECKPOINTS = 3
 
 
-def latest_checkpoint(directory: Path) -> Path | None:
-    """The newest complete checkpoint (its JSON exists with its tensors beside it) or None."""
+def _checkpoint_dirs(directory: Path) -> list[Path]:
     if not directory.is_dir():
-        return None
-    done = sorted(p for p in directory.glob(f"{CKPT_PREFIX}*.json") if p.with_suffix(".safetensors").exists())
-    return done[-1] if done else None
+        return []
+    return sorted(p for p in directory.glob(f"{CKPT_PREFIX}*") if p.is_dir() and (p / STATE_FILE).is_file())
+
+
+def latest_checkpoint(directory: Path) -> Path | None:
+    """The newest checkpoint directory in `directory` (the highest update count), or None."""
+    found = _checkpoint_dirs(directory)
+    return found[-1] if found else None
 
 
 def save_checkpoint(directory: Path, core: DistributedLearner, include_buffer: bool = False) -> Path:
-    """Write the learner's whole state; tensors first, the JSON (which marks it complete) last, both atomic."""
-    from safetensors.torch import save_file
-
-    directory.mkdir(parents=True, exist_ok=True)
-    stem = directory / f"{CKPT_PREFIX}{core.algo.updates:010d}-{core.version:010d}"
-    tensors = {k: v.contiguous() for k, v in core.algo.state_tensors().items()}
-    meta: dict[str, Any] = {"format": "uav-duel-learner-node-checkpoint", "format_version": 1}
-    meta["algo"] = core.algo.state_json()
-    meta["node"] = core.node_state()
+    """Write the learner's whole state as `directory/ckpt-u<updates>`; older ones beyond the newest few go."""
+    state: dict[str, Any] = {
+        "kind": CKPT_KIND,
+        "learner_config": core.cfg.to_dict(),
+        "algo": core.algo.state_json(),
+        "node": core.node_state(),
+        "buffer": None,
+    }
+    buf = None
     if include_buffer:
-        import torch
-
         with core.lock:
-            arrays = core.buffer.state_arrays()
-            meta["buffer"] = core.buffer.state_meta()
-        for k, v in arrays.items():
-            tensors[f"buffer.{k}"] = torch.from_numpy(v)
-    tmp = stem.with_suffix(".safetensors.tmp")
-    save_file(tensors, str(tmp))
-    os.replace(tmp, stem.with_suffix(".safetensors"))
-    tmp = stem.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(meta, allow_nan=False))
-    os.replace(tmp, stem.with_suffix(".json"))
-    for old in sorted(directory.glob(f"{CKPT_PREFIX}*.json"))[:-KEEP_CHECKPOINTS]:
-        old.unlink(missing_ok=True)
-        old.with_suffix(".safetensors").unlink(missing_ok=True)
-    return stem.with_suffix(".json")
+            buf = core.buffer.state_arrays()
+            state["buffer"] = core.buffer.state_meta()
+    path = ckpt.save_checkpoint(
+        directory / f"{CKPT_PREFIX}{core.algo.updates:010d}", core.algo.state_tensors(), state, buf
+    )
+    for old in _checkpoint_dirs(directory)[:-KEEP_CHECKPOINTS]:
+        shutil.rmtree(old, ignore_errors=True)
+    return path
 
 
 def load_checkpoint(path: Path, core: DistributedLearner) -> None:
-    """Restore a checkpoint written by save_checkpoint; ValueError naming the problem otherwise."""
-    from safetensors import SafetensorError
-    from safetensors.torch import load_file
-
+    """Restore a checkpoint written by save_checkpoint; CheckpointError (a ValueError) naming the problem."""
+    ck = ckpt.load_checkpoint(path)
+    st = ck.state
+    if st.get("kind") != CKPT_KIND:
+        raise ckpt.CheckpointError(f"{path}: not a learner node checkpoint (kind={st.get('kind')!r})")
+    saved, mine = st.get("learner_config"), core.cfg.to_dict()
+    if saved != mine:
+        saved = saved if isinstance(saved, dict) else {}
+        diff = sorted(k for k in set(saved) | set(mine) if saved.get(k) != mine.get(k))
+        raise ckpt.CheckpointError(f"{path}: written with another learner config (fields {diff})")
     try:
-        meta = json.loads(path.read_text())
-    except (OSError, ValueError) as e:
-        raise ValueError(f"checkpoint {path}: cannot read its JSON: {e}") from None
-    if not isinstance(meta, dict) or meta.get("format") != "uav-duel-learner-node-checkpoint":
-        raise ValueError(f"checkpoint {path}: not a learner node checkpoint")
-    try:
-        tensors = load_file(str(path.with_suffix(".safetensors")))
-    except (OSError, SafetensorError) as e:
-        raise ValueError(f"checkpoint {path}: cannot read its tensors: {e}") from None
-    algo_meta = meta.get("algo")
-    if not isinstance(algo_meta, dict):
-        raise ValueError(f"checkpoint {path}: no algo section")
-    saved_cfg = algo_meta.get("config")
-    if isinstance(saved_cfg, dict) and saved_cfg != core.cfg.to_dict():
-        diff = sorted(
-            k
-            for k in set(saved_cfg) | set(core.cfg.to_dict())
-            if saved_cfg.get(k) != core.cfg.to_dict().get(k)
-        )
-        raise ValueError(f"checkpoint {path}: written with a different learner config (fields {diff})")
-    buffer_arrays = {k[len("buffer.") :]: v.numpy() for k, v in tensors.items() if k.startswith("buffer.")}
-    algo_tensors = {k: v for k, v in tensors.items() if not k.startswith("buffer.")}
-    try:
-        core.algo.load_state(algo_tensors, algo_meta)
-        core.load_node_state(meta.get("node") or {})
-        if "buffer" in meta:
+        core.algo.load_state(ck.tensors, st["algo"])
+        core.load_node_state(st["node"])
+        if ck.buffer is not None:
+            if not isinstance(st.get("buffer"), dict):
+                raise ValueError("buffer metadata missing")
             with core.lock:
-                core.buffer.load_state(meta["buffer"], buffer_arrays)
-    except (KeyError, TypeError) as e:
-        raise ValueError(f"checkpoint {path}: malformed ({type(e).__name__}: {e})") from None
-    except ValueError as e:
-        raise ValueError(f"checkpoint {path}: {e}") from None
+                core.buffer.load_state(st["buffer"], ck.buffer)
+                core.counters["buffer_size"] = len(core.buffer)
+    except (KeyError, TypeError, ValueError) as e:
+        raise ckpt.CheckpointError(f"{path}: inconsistent checkpoint: {e}") from None
 
 
-def export_policy(
-    path: Path, core: DistributedLearner, red_names: list[str], extra: dict[str, Any] | None = None
-) -> Path:
-    """The red actors in the agents' policy file format, tagged with the published version."""
+def export_policy(path: Path, core: DistributedLearner, red_names: list[str], command: str = "") -> Path:
+    """The red actors in the agents' policy file format (the headless trainer's metadata), tagged with
+    the last published version so that an agent flying the file agrees with the live weights."""
     from uav_duel_agents.policy_file import save_policy
+
+    from .train import ACTION_MAP, OBS_LAYOUT
 
     actors = dict(zip(red_names, core.actor_tensors(), strict=True))
     meta = {
         "algorithm": core.cfg.algorithm,
+        "obs_layout": OBS_LAYOUT,
+        "action_map": ACTION_MAP,
         "policy_version": int(core.version),
-        "provenance": {"source": "uav_duel_learner learner node", "updates": core.algo.updates,
-                       "episodes": core.algo.episodes, "env_steps": core.env_steps},
-        **(extra or {}),
-    }  # fmt: skip
+        "provenance": {
+            "source": "uav_duel_learner learner node",
+            "command": command,
+            "updates": core.algo.updates,
+            "episodes": core.algo.episodes,
+            "env_steps": core.env_steps,
+            "final_win_rate_200": core.algo.schedule.win_rate if core.algo.episodes else None,
+            "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        },
+        "learner_config": core.cfg.to_dict(),
+    }
     path.parent.mkdir(parents=True, exist_ok=True)
     save_policy(path, actors, meta)
     return path

@@ -100,7 +100,7 @@ def test_update_credit_follows_the_ratio_after_warmup_and_never_runs_ahead() -> 
 
 
 def test_backlog_beyond_the_limit_is_written_off_and_counted() -> None:
-    core = learner(small_cfg(updates_per_step=1.0, warmup_steps=0), max_update_backlog=25)
+    core = learner(small_cfg(updates_per_step=1.0, warmup_steps=0, batch_size=10), max_update_backlog=25)
     for seq in range(4):
         core.ingest(batch(seq))  # 40 credits earned, never spent
     assert core.credit == pytest.approx(25.0)
@@ -213,3 +213,26 @@ def test_meta_on_runs_reptile_every_k_meta_episodes_and_moves_tau_exp() -> None:
     assert not np.array_equal(before, core.actor_tensors()[0]["fc0.weight"])  # Reptile moved the actors
     assert core.exploration_due()  # the win rate moved tau_exp (Eq. 25): a new temperature is due
     assert core.next_exploration()[0] == seq0 + 1
+
+
+def test_the_node_follows_the_headless_trainers_update_schedule() -> None:
+    """The same transitions in the same chunks give the node and train.Trainer the same number of updates
+    (warm-up, the batch-size floor and fractional credit included): one schedule, two drivers."""
+    from uav_duel_learner.config import TrainConfig
+    from uav_duel_learner.train import Trainer
+
+    lc = {"batch_size": 32, "buffer_size": 2000, "warmup_steps": 50, "updates_per_step": 0.3,
+          "actor_hidden": [8], "critic_hidden": [8]}  # fmt: skip
+    n_envs = 3
+    tc = TrainConfig.from_dict({"algo": "maddpg", "n_envs": n_envs, "episodes": n_envs, "tensorboard": False,
+                                "learner": lc, "arena": {"t_max": 40}})  # fmt: skip
+    trainer = Trainer(tc)
+    trainer.run_block()
+    core = learner(LearnerConfig.for_algorithm("maddpg", lc))
+    for step in range(40):  # one batch per arena step of the n_envs arenas, as the trainer stores them
+        core.ingest(batch(step, steps=n_envs))
+        while core.update_ready():
+            core.update_once()
+    assert trainer.algo.updates > 0
+    assert core.algo.updates == trainer.algo.updates
+    assert core.credit == pytest.approx(trainer.credit)
