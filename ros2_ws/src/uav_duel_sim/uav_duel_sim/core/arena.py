@@ -139,6 +139,8 @@ class StepInfo(Mapping[str, NDArray[Any]]):
             value = self._align.T
         else:
             raise KeyError(key)
+        # Read-only: dmin and alignment are the arena's references for the next step.
+        value.flags.writeable = False
         self._cache[key] = value
         return value
 
@@ -454,7 +456,9 @@ class BatchArena:
         np.multiply(shot if self._cool_on_shot else hit, self._c_t_cool, out=v.tmp)
         np.maximum(v.cool, v.tmp, out=v.cool)
 
-        rewards = np.dot(self._weights, block[:_N_TERMS].reshape(_N_TERMS, -1)).reshape(victim.shape)
+        # einsum, not BLAS: a BLAS dot sums in an order that depends on N, and a single arena must
+        # give bit-for-bit the rewards it gets as one of N.
+        rewards = np.einsum("k,kan->an", self._weights, block[:_N_TERMS])
         self._returns += rewards
         self._cum += block[_T_HIT:]
         self._t += 1
