@@ -17,7 +17,7 @@ import yaml
 from agent_harness import biased_tensors
 
 from support.ros_procs import RosProcesses, ros_context, wait_for
-from uav_duel_msgs.msg import EpisodeResult, UavAction
+from uav_duel_msgs.msg import EpisodeResult, TransitionBatch, UavAction
 from uav_duel_sim import ros_io
 from uav_duel_sim.core.params import Action
 
@@ -41,7 +41,7 @@ def test_swarm_flies_six_agents_in_the_real_arena_and_exits_with_it(
     from uav_duel_agents.policy_file import save_policy
 
     save_policy(tmp_path / "red.safetensors", {"adv1": biased_tensors(Action.FIRE)}, {"policy_version": 42})
-    episodes = 3
+    episodes = 5
     swarm = {
         "episodes": episodes,
         "grace_s": 5.0,
@@ -58,30 +58,33 @@ def test_swarm_flies_six_agents_in_the_real_arena_and_exits_with_it(
     }
     f = tmp_path / "swarm.yaml"
     f.write_text(yaml.safe_dump(swarm))
+    names = ["adv1", "adv2", "adv3", "agt1", "agt2", "agt3"]
     with ros_context(ros.domain_id) as ctx:
         node = rclpy.create_node("listener", context=ctx)
         results: list[EpisodeResult] = []
+        batches: list[TransitionBatch] = []
         actions: list[UavAction] = []
-        node.create_subscription(
-            EpisodeResult, "/arena1/" + ros_io.EPISODE_RESULT_TOPIC, results.append, ros_io.RESULT_QOS
-        )
-        node.create_subscription(
-            UavAction, "/arena1/" + ros_io.ACTIONS_TOPIC, actions.append, ros_io.ACTION_QOS
-        )
+        for topic, kind, store, qos in (
+            (ros_io.EPISODE_RESULT_TOPIC, EpisodeResult, results, ros_io.RESULT_QOS),
+            (ros_io.TRANSITIONS_TOPIC, TransitionBatch, batches, ros_io.TRANSITIONS_QOS),
+            (ros_io.ACTIONS_TOPIC, UavAction, actions, ros_io.ACTION_QOS),
+        ):
+            node.create_subscription(kind, "/arena1/" + topic, store.append, qos)
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
         proc = ros.run("uav_duel_agents", "swarm", str(f), name="swarm")
         torch_free: dict[str, bool] = {}
 
         def check_maps() -> None:
-            # while the agents fly: none of them has libtorch mapped
+            # once the arena has played an episode, the agents are flying: none has libtorch mapped
+            if torch_free or not (results or batches):
+                return
             for name, pid in re.findall(r"\[swarm\] started arena1/(a\w+\d) \(pid (\d+)\)", proc.output()):
-                if name not in torch_free and any(a.name == name for a in actions):
-                    with contextlib.suppress(FileNotFoundError):
-                        torch_free[name] = "torch" not in Path(f"/proc/{pid}/maps").read_text()
+                with contextlib.suppress(FileNotFoundError):
+                    torch_free[name] = "torch" not in Path(f"/proc/{pid}/maps").read_text()
 
         def done() -> bool:
-            executor.spin_once(timeout_sec=0.05)
+            executor.spin_once(timeout_sec=0.02)
             check_maps()
             return proc.popen.poll() is not None
 
@@ -94,13 +97,19 @@ def test_swarm_flies_six_agents_in_the_real_arena_and_exits_with_it(
     assert "every arena has finished" in out
     pids = [int(p) for p in re.findall(r"\[swarm\] started \S+ \(pid (\d+)\)", out)]
     assert len(pids) == 7 and not [p for p in pids if pid_alive(p)]
-    assert len(results) >= episodes - 1, out  # the first result may precede our subscription's match
+    # every agent answered every step (the arena replaced none of them by the lockstep default)
+    for uav in names:
+        assert re.search(rf"\[arena1/{uav}\] .*{uav}: {episodes * 100} states answered", out), (uav, out)
+    assert results, out  # the listener matches a moment after start: it may miss the first episodes
     for r in results:
-        assert list(r.names) == ["adv1", "adv2", "adv3", "agt1", "agt2", "agt3"]
-        assert list(r.defaulted_actions) == [0] * 6, f"an agent missed the lockstep: {r}"
-    adv1 = [a for a in actions if a.name == "adv1"]
-    assert adv1 and all((a.action, a.policy_version) == (Action.FIRE, 42) for a in adv1)
-    others = [a for a in actions if a.name != "adv1"]
-    assert others and all(a.policy_version == 0 and 0 <= a.action < len(Action) for a in others)
-    assert {a.name for a in actions} == {"adv1", "adv2", "adv3", "agt1", "agt2", "agt3"}
-    assert torch_free and all(torch_free.values()), torch_free
+        assert list(r.names) == names and list(r.defaulted_actions) == [0] * 6, r
+    assert batches, out
+    for b in batches:
+        t = ros_io.transitions_from_msg(b, n_agents=6, obs_dim=14)
+        assert (t.actions[:, 0] == Action.FIRE).all() and (t.policy_versions[:, 0] == 42).all()  # the file
+        assert (t.policy_versions[:, 1:] == 0).all() and not t.defaulted.any()
+    for a in actions:  # whatever the listener saw of the action traffic is consistent with that
+        assert (
+            (a.action, a.policy_version) == (Action.FIRE, 42) if a.name == "adv1" else a.policy_version == 0
+        )
+    assert sorted(torch_free) == names and all(torch_free.values()), torch_free

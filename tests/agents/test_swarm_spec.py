@@ -73,6 +73,16 @@ def test_several_arenas_get_their_own_namespaces_and_one_learner(tmp_path: Path)
     assert by["learner"].params["key_file"] == str(tmp_path / "key.txt")
 
 
+def test_arena_constants_reach_the_agents_and_are_validated() -> None:
+    cfg = parse_swarm(minimal(arenas=[{"params": {"r_hit": 1, "mode": "realtime", "t_max": 50}}]))
+    arena, agent = cfg.processes[0], cfg.processes[1]
+    assert arena.params["r_hit"] == 1.0 and type(arena.params["r_hit"]) is float  # typed as the field
+    assert agent.params["r_hit"] == 1.0 and agent.params["t_max"] == 50
+    assert "mode" not in agent.params and arena.params["mode"] == "realtime"  # node-only parameter
+    with pytest.raises(SwarmFileError, match=r"arenas\[0\]\.params: .*c_min"):
+        parse_swarm(minimal(arenas=[{"params": {"c_min": 5.0}}]))
+
+
 def test_arenas_of_other_team_sizes_and_a_learner_cannot_mix() -> None:
     cfg = parse_swarm(minimal(arenas=[{"n_red": 2, "n_blue": 1}]))
     assert [p.name for p in cfg.processes] == ["arena1/arena", "arena1/adv1", "arena1/adv2", "arena1/agt1"]

@@ -84,8 +84,6 @@ class AgentNode(Node):
         t = ParameterType
         p = {
             "uav": ("", "this agent's UAV (adv1..advN red, agt1..agtM blue)", t.PARAMETER_STRING),
-            "n_red": (3, "red team size (for the observation layout)", t.PARAMETER_INTEGER),
-            "n_blue": (3, "blue team size (for the observation layout)", t.PARAMETER_INTEGER),
             "policy": ("scripted", "actor | random | scripted | idle", t.PARAMETER_STRING),
             "policy_file": (
                 "",
@@ -124,18 +122,30 @@ class AgentNode(Node):
         }
         for name, (default, text, ptype) in p.items():
             self.declare_parameter(name, default, _descriptor(text, ptype))
+        # Every ArenaParams field is a parameter too, with the arena node's names: n_red / n_blue fix the
+        # observation layout, r_hit, c_min and the turn step steer the pilots. They must match the arena's
+        # (the swarm passes the arena's values to its agents).
+        arena_defaults = ArenaParams().to_dict()
+        kinds = {
+            bool: t.PARAMETER_BOOL,
+            int: t.PARAMETER_INTEGER,
+            float: t.PARAMETER_DOUBLE,
+            str: t.PARAMETER_STRING,
+        }
+        for name, default in arena_defaults.items():
+            text = f"ArenaParams.{name}: must match the arena's (docs/arena-spec.md)"
+            self.declare_parameter(name, default, _descriptor(text, kinds[type(default)]))
         g = self.get_parameter
         self.uav: str = g("uav").value
-        n_red, n_blue = int(g("n_red").value), int(g("n_blue").value)
+        arena_values = {name: g(name).value for name in arena_defaults}
+        n_red, n_blue = int(arena_values["n_red"]), int(arena_values["n_blue"])
         self.policy: str = g("policy").value
         self.explore: bool = bool(g("explore").value)
         self.tau: float = float(g("tau_default").value)
         seed = int(g("seed").value)
         status_period = float(g("status_period").value)
 
-        # The pilots read r_hit, c_min and the turn step from the arena's parameters: the team sizes here,
-        # the paper's values otherwise (an arena flown with other constants needs matching pilots).
-        self.arena_params = ArenaParams.from_dict({"n_red": n_red, "n_blue": n_blue})
+        self.arena_params = ArenaParams.from_dict(arena_values)  # ValueError naming a bad field
         self.names = uav_names(n_red, n_blue)
         if self.uav not in self.names:
             raise ValueError(f"parameter uav={self.uav!r} is not one of {self.names}")
@@ -346,7 +356,8 @@ class AgentNode(Node):
         c = self.counters
         mean_us = c["act_ns_total"] / max(1, c["actions_sent"]) / 1e3
         return (
-            f"{self.uav}: {c['actions_sent']} actions, act {mean_us:.1f} us mean / {c['act_ns_max'] / 1e3:.0f} us max, "
+            f"{self.uav}: {c['actions_sent'] - c['states_repeated']} states answered "
+            f"(+{c['states_repeated']} re-sent), act {mean_us:.1f} us mean / {c['act_ns_max'] / 1e3:.0f} us max, "
             f"weights {c['weights_accepted']} accepted / {c['weights_rejected']} rejected, version {self.version}"
         )
 

@@ -40,7 +40,7 @@ from typing import IO, Any
 
 import yaml
 
-from uav_duel_sim.core.params import uav_names
+from uav_duel_sim.core.params import ArenaParams, uav_names
 
 log = logging.getLogger("uav_duel_agents.swarm")
 
@@ -57,6 +57,8 @@ _TOP_KEYS = {"episodes", "on_failure", "grace_s", "learner_prefix", "key_file", 
 _ARENA_KEYS = {"namespace", "seed", "n_red", "n_blue", "params", "red", "blue", "agents", "recorder"}
 _AGENT_KEYS = {"policy", "policy_file", "actor_name", "live_weights", "explore", "tau_default", "seed"}
 _NODE_KEYS = {"params"}
+
+_ARENA_DEFAULTS = ArenaParams().to_dict()  # every ArenaParams field is an arena and an agent parameter
 
 # A ROS parameter value: a scalar or a homogeneous list of scalars.
 ParamValue = bool | int | float | str | list[Any]
@@ -254,6 +256,22 @@ def parse_swarm(data: Any, base_dir: str | os.PathLike[str] = ".", source: str =
         for key in extra:
             if key in arena_params:
                 raise SwarmFileError(f"{where}.params.{key}: set it as {where}.{key} (or top-level episodes)")
+        # ArenaParams fields go to the agents too (their pilots and observation must match the arena's);
+        # an integer written for a float field is taken as that float (ROS parameters are typed).
+        shared: dict[str, ParamValue] = {}
+        for key, value in extra.items():
+            if key in _ARENA_DEFAULTS:
+                if (
+                    isinstance(_ARENA_DEFAULTS[key], float)
+                    and isinstance(value, int)
+                    and not isinstance(value, bool)
+                ):
+                    value = extra[key] = float(value)
+                shared[key] = value
+        try:
+            ArenaParams.from_dict({"n_red": n_red, "n_blue": n_blue, **shared})
+        except ValueError as e:
+            raise SwarmFileError(f"{where}.params: {e}") from None
         arena_params.update(extra)
         procs.append(ProcessSpec(f"{label}/arena", "arena", *ARENA_EXE, ns, "arena", arena_params))
 
@@ -281,7 +299,7 @@ def parse_swarm(data: Any, base_dir: str | os.PathLike[str] = ".", source: str =
                     settings = {}  # another policy: the team's settings for its policy do not apply
                 settings.update(own)
             _check_agent(settings, where_uav)
-            params: dict[str, ParamValue] = {"uav": uav, "n_red": n_red, "n_blue": n_blue}
+            params: dict[str, ParamValue] = {"uav": uav, "n_red": n_red, "n_blue": n_blue, **shared}
             # A distinct, reproducible seed per UAV unless one is given (equal seeds would fly in unison).
             params["seed"] = seed * 1000 + k + 1
             params.update(settings)
