@@ -1,0 +1,685 @@
+"""`ros2 run uav_duel_sim arena`: one arena (core.BatchArena with n_envs=1) stepped in lockstep over DDS.
+
+The node is a thin adapter: the physics, rewards, observation and win rule are the core's
+(docs/arena-spec.md); topic names, QoS and message conversions are ros_io's. What lives here is the
+protocol (docs/arena-node.md):
+
+* Each step t it publishes the packed ``arena/state`` (what agents use) and, unless turned off, every
+  UAV's ``uav/<name>/state``, with episode and step ids; sim time on ``clock``; throttled markers.
+* **Lockstep**: step t advances once a valid ``UavAction`` for (episode, t) of every agent-flown UAV is in.
+  Invalid actions are counted per reason and never applied; the first valid action of a UAV for a step
+  wins. A UAV still missing after ``action_timeout_s`` gets the default action HOLD (counted, logged,
+  flagged ``defaulted`` in the transitions) and the episode goes on. While actions are missing the state
+  is re-sent every ``state_resend_s`` (agents answer a re-sent state with the same action), which covers
+  an agent whose subscription matched a moment after the state went out.
+* **Realtime** (``mode: realtime``): one step per ``dt`` of wall time with whatever actions are in.
+* UAVs can be flown by the arena itself with a core pilot (``red_pilot``, ``blue_pilot``, ``pilot.<uav>``).
+* Transitions of all UAVs go out in ``TransitionBatch`` messages (every ``transition_batch_steps`` steps and
+  at episode end), an ``EpisodeResult`` at each episode end, counters in ``NodeStatus`` on ``arena/status``.
+
+Every ``ArenaParams`` field is a node parameter (derived from the dataclass), plus the node's own below.
+All are read-only. A bad value is one error line naming the parameter and exit code 2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import math
+import re
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import rclpy
+import rclpy.duration
+import rclpy.experimental
+from geometry_msgs.msg import Point
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.exceptions import ParameterException
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
+
+from uav_duel_msgs.msg import ArenaState, EpisodeResult, NodeStatus, TransitionBatch, UavAction, UavState
+from uav_duel_sim import ros_io
+from uav_duel_sim.core.arena import BatchArena
+from uav_duel_sim.core.params import N_ACTIONS, Action, ArenaParams
+from uav_duel_sim.core.pilots import PILOTS
+
+DEFAULT_ACTION = int(Action.HOLD)  # applied for an action missing at the lockstep timeout
+MODES = ("lockstep", "realtime")
+AGENT = "agent"  # pilot value: the UAV is flown by an agent node (alias "none": no internal pilot)
+PILOT_CHOICES = (AGENT, "none", *sorted(PILOTS))
+
+REJECT_REASONS = ("unknown_uav", "out_of_range", "wrong_episode", "wrong_step", "internal_uav", "duplicate")
+COUNTERS = (
+    "steps",
+    "episodes",
+    "actions_accepted",
+    "actions_repeated",  # the same action again for the same step (the answer to a re-sent state)
+    "actions_defaulted",
+    "actions_rejected",
+    *(f"rejected_{r}" for r in REJECT_REASONS),
+    "states_resent",
+    "transition_batches",
+)
+
+
+class ConfigError(ValueError):
+    """A bad parameter value; the text names the parameter."""
+
+
+@dataclass(frozen=True)
+class _Opt:
+    default: Any
+    text: str
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple[str, ...] = ()
+
+
+# The node's own parameters (the ArenaParams fields are added from the dataclass).
+NODE_PARAMS: dict[str, _Opt] = {
+    "seed": _Opt(0, "seed of the spawn generator (and of the internal pilots)", 0, 2**31 - 1),
+    "episodes": _Opt(0, "episodes to play before exiting 0 (0 = forever)", 0, 2**31 - 1),
+    "mode": _Opt(
+        "lockstep", "lockstep: step when all actions are in; realtime: one step per dt", choices=MODES
+    ),
+    "action_timeout_s": _Opt(
+        0.5, "lockstep: a missing action is replaced by HOLD after this (0 = wait forever)", 0.0, 3600.0
+    ),
+    "state_resend_s": _Opt(
+        0.1, "lockstep: re-send the state while actions are missing, this often (0 = never)", 0.0, 3600.0
+    ),
+    "start_wait_s": _Opt(
+        30.0,
+        "wait up to this long for every agent to be matched before the first step (0 = no wait)",
+        0.0,
+        3600.0,
+    ),
+    "transition_batch_steps": _Opt(
+        0, "steps per TransitionBatch (0 = the whole episode, capped at 65535)", 0, 65535
+    ),
+    "publish_uav_topics": _Opt(True, "also publish each UAV's UavState on uav/<name>/state"),
+    "publish_clock": _Opt(True, "publish sim time on clock (rosgraph_msgs/Clock)"),
+    "markers_rate_hz": _Opt(
+        10.0, "MarkerArray publications per second of wall time at most (0 = off)", 0.0, 1000.0
+    ),
+    "status_period_s": _Opt(
+        1.0, "seconds between NodeStatus publications (also at every episode end)", 0.01, 3600.0
+    ),
+    "red_pilot": _Opt(
+        AGENT, "who flies the red UAVs: agent (agent nodes) or a core pilot", choices=PILOT_CHOICES
+    ),
+    "blue_pilot": _Opt(
+        AGENT, "who flies the blue UAVs: agent (agent nodes) or a core pilot", choices=PILOT_CHOICES
+    ),
+}
+PILOT_PARAM_PREFIX = "pilot."  # pilot.<uav>: per-UAV override of red_pilot / blue_pilot ("" = the team's)
+
+
+def _field_comments() -> dict[str, str]:
+    """ArenaParams' inline field comments, used as parameter descriptions (no second copy of them)."""
+    try:
+        src = inspect.getsource(ArenaParams)
+    except (OSError, TypeError):
+        return {}
+    return dict(re.findall(r"^\s+(\w+): [^=\n]+=[^#\n]+#\s*(.+)$", src, flags=re.MULTILINE))
+
+
+def _descriptor(name: str, opt: _Opt) -> ParameterDescriptor:
+    d = ParameterDescriptor(name=name, description=opt.text, read_only=True)
+    if opt.choices:
+        d.additional_constraints = "one of: " + ", ".join(opt.choices)
+    if isinstance(opt.default, bool):
+        d.type = ParameterType.PARAMETER_BOOL
+    elif isinstance(opt.default, int):
+        d.type = ParameterType.PARAMETER_INTEGER
+        if opt.lo is not None:
+            d.integer_range = [IntegerRange(from_value=int(opt.lo), to_value=int(opt.hi), step=1)]
+    elif isinstance(opt.default, float):
+        # Dynamic typing so that `-p action_timeout_s:=1` (an integer) is accepted; checked in _check.
+        d.type = ParameterType.PARAMETER_DOUBLE
+        d.dynamic_typing = True
+        if opt.lo is not None:
+            d.floating_point_range = [FloatingPointRange(from_value=opt.lo, to_value=opt.hi, step=0.0)]
+    else:
+        d.type = ParameterType.PARAMETER_STRING
+    return d
+
+
+def _check(name: str, value: Any, opt: _Opt) -> Any:
+    """The value of a node parameter, validated against its _Opt (ConfigError names the parameter)."""
+    default = opt.default
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(default, float):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        value = float(value) if ok else value
+    else:
+        ok = isinstance(value, str)
+    if not ok:
+        raise ConfigError(f"parameter '{name}': expected a {type(default).__name__}, got {value!r}")
+    if opt.choices and value not in opt.choices:
+        raise ConfigError(f"parameter '{name}': {value!r} is not one of {', '.join(opt.choices)}")
+    if opt.lo is not None and not (opt.lo <= value <= opt.hi):
+        raise ConfigError(f"parameter '{name}': {value!r} is outside [{opt.lo}, {opt.hi}]")
+    return value
+
+
+class _Batch:
+    """Preallocated rows of one TransitionBatch (reused: the message conversion copies them)."""
+
+    def __init__(self, rows: int, n_agents: int, obs_dim: int) -> None:
+        self.obs = np.zeros((rows, n_agents, obs_dim), np.float32)
+        self.next_obs = np.zeros_like(self.obs)
+        self.actions = np.zeros((rows, n_agents), np.int64)
+        self.rewards = np.zeros((rows, n_agents), np.float32)
+        self.versions = np.zeros((rows, n_agents), np.uint32)
+        self.defaulted = np.zeros((rows, n_agents), bool)
+        self.terminated = np.zeros(rows, bool)
+        self.truncated = np.zeros(rows, bool)
+        self.first_step = 0
+        self.n = 0
+
+
+class ArenaNode(Node):
+    """The arena: states out, actions in, transitions and results out (see the module docstring)."""
+
+    def __init__(self, node_name: str = "arena", **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        self._cfg, self.params, self._pilot_of = self._read_parameters()
+        p, cfg = self.params, self._cfg
+        self.names = p.names
+        self.n_agents = n = p.n_agents
+        self.arena_id = self.get_fully_qualified_name()
+        self._index = {name: i for i, name in enumerate(self.names)}
+        self._internal = [self._pilot_of[name] != AGENT for name in self.names]
+        self.n_external = n - sum(self._internal)
+        self._teams = np.asarray(p.teams)
+        self._pilot_groups = [
+            (PILOTS[kind], [i for i, name in enumerate(self.names) if self._pilot_of[name] == kind])
+            for kind in sorted(set(self._pilot_of.values()) - {AGENT})
+        ]
+        self._pilot_rng = np.random.default_rng([cfg["seed"], 1])
+        self._arena = BatchArena(p, n_envs=1, seed=cfg["seed"])
+        self._lockstep = cfg["mode"] == "lockstep"
+        self._timeout = cfg["action_timeout_s"]
+        self._resend = cfg["state_resend_s"]
+
+        # --- publishers and subscriptions (relative names: a namespace keeps arenas apart)
+        self._state_pub = self.create_publisher(ArenaState, ros_io.ARENA_STATE_TOPIC, ros_io.STATE_QOS)
+        self._uav_pubs = (
+            [
+                self.create_publisher(UavState, ros_io.uav_state_topic(nm), ros_io.STATE_QOS)
+                for nm in self.names
+            ]
+            if cfg["publish_uav_topics"]
+            else []
+        )
+        self._clock_pub = (
+            self.create_publisher(Clock, ros_io.CLOCK_TOPIC, ros_io.CLOCK_QOS)
+            if cfg["publish_clock"]
+            else None
+        )
+        self._markers = _Markers(self, p, cfg["markers_rate_hz"]) if cfg["markers_rate_hz"] > 0 else None
+        self._trans_pub = self.create_publisher(
+            TransitionBatch, ros_io.TRANSITIONS_TOPIC, ros_io.TRANSITIONS_QOS
+        )
+        self._result_pub = self.create_publisher(
+            EpisodeResult, ros_io.EPISODE_RESULT_TOPIC, ros_io.RESULT_QOS
+        )
+        self._status_pub = self.create_publisher(NodeStatus, ros_io.ARENA_STATUS_TOPIC, ros_io.STATUS_QOS)
+        self._action_sub = self.create_subscription(
+            UavAction, ros_io.ACTIONS_TOPIC, self._on_action, ros_io.ACTION_QOS
+        )
+
+        # --- episode and step bookkeeping
+        self.counters = dict.fromkeys(COUNTERS, 0)
+        self._last_rejection = ""
+        self.episode = 0
+        self.t = 0
+        self.finished = False  # the run is over (episodes reached or stop requested)
+        self._started = False
+        self._open = False  # a step is waiting for actions
+        self._act = [DEFAULT_ACTION] * n
+        self._ver = [0] * n
+        self._have = [False] * n
+        self._missing = 0
+        self._step_opened = self._last_send = 0.0
+        self._obs = np.zeros((n, p.obs_dim), np.float32)
+        self._ep_defaulted = np.zeros(n, np.int64)
+        self._state_msg: ArenaState | None = None
+        self._cooldown = np.zeros(n, np.int64)  # of the published state (the pilots' input)
+        rows = min(cfg["transition_batch_steps"] or p.t_max, p.t_max, 65535)
+        self._batch = _Batch(rows, n, p.obs_dim)
+        self._seq = 0
+        self._t0 = time.monotonic()
+
+        tick = min([0.05] + [x / 4 for x in (self._timeout, self._resend) if x > 0])
+        self.create_timer(max(tick, 0.002), self._on_tick)
+        self.create_timer(cfg["status_period_s"], self.publish_status)
+        if not self._lockstep:
+            self.create_timer(p.dt, self._on_realtime_step)
+        pilots = ", ".join(f"{nm}={self._pilot_of[nm]}" for nm in self.names if self._pilot_of[nm] != AGENT)
+        self.get_logger().info(
+            f"arena {self.arena_id}: {p.n_red}v{p.n_blue}, t_max={p.t_max}, mode={cfg['mode']}, "
+            f"episodes={cfg['episodes'] or 'forever'}, {self.n_external} agent-flown UAVs"
+            + (f", internal pilots: {pilots}" if pilots else "")
+        )
+
+    # ------------------------------------------------------------------ parameters
+    def _read_parameters(self) -> tuple[dict[str, Any], ArenaParams, dict[str, str]]:
+        comments = _field_comments()
+        defaults = ArenaParams()
+        arena_opts = {
+            f.name: _Opt(
+                getattr(defaults, f.name),
+                f"ArenaParams.{f.name}: {comments.get(f.name, 'see docs/arena-spec.md')}",
+            )
+            for f in dataclasses.fields(ArenaParams)
+        }
+        values: dict[str, Any] = {}
+        try:
+            for name, opt in {**arena_opts, **NODE_PARAMS}.items():
+                values[name] = self.declare_parameter(name, opt.default, _descriptor(name, opt)).value
+        except ParameterException as exc:
+            raise ConfigError(f"parameter error: {exc}") from None
+        try:
+            params = ArenaParams.from_dict({k: values[k] for k in arena_opts})
+        except ValueError as exc:
+            m = re.search(r"ArenaParams\.(\w+)", str(exc))
+            field = m.group(1) if m else "?"
+            raise ConfigError(f"parameter '{field}': {exc}") from None
+        cfg = {name: _check(name, values[name], opt) for name, opt in NODE_PARAMS.items()}
+
+        pilot_of: dict[str, str] = {}
+        for i, uav in enumerate(params.names):
+            team = "red_pilot" if i < params.n_red else "blue_pilot"
+            name = PILOT_PARAM_PREFIX + uav
+            opt = _Opt(
+                "", f"who flies {uav}: '' ({team}), agent, or a core pilot", choices=("", *PILOT_CHOICES)
+            )
+            try:
+                value = self.declare_parameter(name, "", _descriptor(name, opt)).value
+            except ParameterException as exc:
+                raise ConfigError(f"parameter error: {exc}") from None
+            kind = _check(name, value, opt) or cfg[team]
+            pilot_of[uav] = AGENT if kind == "none" else kind
+
+        overrides = set(getattr(self, "_parameter_overrides", {}))
+        unknown = sorted(
+            k for k in overrides if not self.has_parameter(k) and not k.startswith("qos_overrides.")
+        )
+        if unknown:
+            raise ConfigError(f"unknown parameter(s): {', '.join(unknown)} (a typo?)")
+        return cfg, params, pilot_of
+
+    # ------------------------------------------------------------------ the protocol
+    def _on_tick(self) -> None:
+        """Start-up wait, lockstep timeout and state re-send (checked on a timer, off the hot path)."""
+        if self.finished:
+            return
+        now = time.monotonic()
+        if not self._started:
+            ready = (
+                self._action_sub.get_publisher_count() >= self.n_external
+                and self._state_pub.get_subscription_count() >= self.n_external
+            )
+            waited = now - self._t0
+            if ready or waited >= self._cfg["start_wait_s"]:
+                if not ready:
+                    self.get_logger().warning(
+                        f"only {self._action_sub.get_publisher_count()} action publishers and "
+                        f"{self._state_pub.get_subscription_count()} state subscribers of "
+                        f"{self.n_external} agents after {waited:.1f} s: starting anyway"
+                    )
+                self._started = True
+                self._begin_episode()
+            return
+        if not (self._lockstep and self._open):
+            return
+        if self._timeout > 0 and now - self._step_opened >= self._timeout:
+            self._default_missing()
+            self._advance()
+        elif self._resend > 0 and now - self._last_send >= self._resend:
+            self._last_send = now
+            self.counters["states_resent"] += 1
+            self._state_pub.publish(self._state_msg)
+
+    def _on_realtime_step(self) -> None:
+        if self._open and not self.finished:
+            self._default_missing()
+            self._advance()
+
+    def _on_action(self, msg: UavAction) -> None:
+        """Validate one action; the last missing one of a lockstep step advances the arena."""
+        i = self._index.get(msg.name)
+        if i is None:
+            return self._reject("unknown_uav", f"unknown UAV {msg.name!r}")
+        a = msg.action
+        if a >= N_ACTIONS:
+            return self._reject("out_of_range", f"{msg.name}: action {a} is not in [0, {N_ACTIONS})")
+        if msg.episode != self.episode:
+            return self._reject("wrong_episode", f"{msg.name}: episode {msg.episode}, current {self.episode}")
+        if msg.step != self.t or not self._open:
+            return self._reject(
+                "wrong_step", f"{msg.name}: step {msg.step}, current {self.t} (ep {self.episode})"
+            )
+        if self._internal[i]:
+            return self._reject(
+                "internal_uav", f"{msg.name} is flown by the arena's {self._pilot_of[msg.name]} pilot"
+            )
+        if self._have[i]:
+            if self._act[i] == a and self._ver[i] == msg.policy_version:
+                self.counters["actions_repeated"] += 1
+                return None
+            return self._reject("duplicate", f"{msg.name}: a different second action for step {self.t}")
+        self._act[i] = a
+        self._ver[i] = msg.policy_version
+        self._have[i] = True
+        self.counters["actions_accepted"] += 1
+        self._missing -= 1
+        if self._missing == 0 and self._lockstep:
+            self._advance()
+        return None
+
+    def _reject(self, reason: str, text: str) -> None:
+        self.counters["actions_rejected"] += 1
+        self.counters["rejected_" + reason] += 1
+        self._last_rejection = f"{reason}: {text}"
+        self.get_logger().warning(f"action rejected ({reason}): {text}", throttle_duration_sec=1.0)
+
+    def _default_missing(self) -> None:
+        missing = [self.names[i] for i in range(self.n_agents) if not self._have[i]]
+        if not missing:
+            return
+        for nm in missing:
+            i = self._index[nm]
+            self._act[i], self._ver[i], self._have[i] = DEFAULT_ACTION, 0, True
+            self._ep_defaulted[i] += 1
+            self._batch.defaulted[self.t - self._batch.first_step, i] = True
+        self.counters["actions_defaulted"] += len(missing)
+        self._missing = 0
+        if self._lockstep:
+            self.get_logger().warning(
+                f"episode {self.episode} step {self.t}: no action from {', '.join(missing)} after "
+                f"{self._timeout:g} s, HOLD applied ({self.counters['actions_defaulted']} defaulted so far)",
+                throttle_duration_sec=2.0,
+            )
+
+    def _begin_episode(self) -> None:
+        self._obs = self._arena.reset()[0]
+        self.t = 0
+        self._ep_defaulted[:] = 0
+        self._batch.first_step, self._batch.n = 0, 0
+        self._publish_state()
+        self._open_step()
+
+    def _open_step(self) -> None:
+        """Make step self.t wait for its actions; the internal pilots answer at once."""
+        n = self.n_agents
+        self._have = list(self._internal)
+        self._act = [DEFAULT_ACTION] * n
+        self._ver = [0] * n
+        self._batch.defaulted[self.t - self._batch.first_step] = False
+        if self._pilot_groups:
+            for pilot, rows in self._pilot_groups:
+                acts = pilot(
+                    self._obs, self._pilot_rng, self.params, team=self._teams, cooldown=self._cooldown
+                )
+                for i in rows:
+                    self._act[i] = int(acts[i])
+        self._missing = self.n_external
+        self._step_opened = self._last_send = time.monotonic()
+        self._open = True
+
+    def step_internal(self, max_steps: int) -> None:
+        """Lockstep with every UAV flown by the arena: no actions to wait for, step at once."""
+        for _ in range(max_steps):
+            if self.finished or not self._open:
+                return
+            self._advance()
+
+    def _advance(self) -> None:
+        """Apply the actions of step t, record the transition, publish step t + 1."""
+        self._open = False
+        acts = np.array(self._act, dtype=np.int64)
+        res = self._arena.step(acts.reshape(1, self.n_agents))
+        b = self._batch
+        row = self.t - b.first_step
+        b.obs[row] = self._obs
+        b.actions[row] = acts
+        b.rewards[row] = res.rewards[0]
+        b.next_obs[row] = res.obs[0]
+        b.versions[row] = self._ver
+        b.terminated[row] = res.terminated[0]
+        b.truncated[row] = res.truncated[0]
+        b.n = row + 1
+        self._obs = res.obs[0]
+        self.t += 1
+        self.counters["steps"] += 1
+        st = self._arena.state
+        if self._markers is not None:
+            self._markers.note_shots(res.info, st)
+        self._publish_state(st)
+        done = bool(res.truncated[0] or res.terminated[0])
+        if done or b.n == b.obs.shape[0]:
+            self._publish_batch()
+        if done:
+            self._end_episode()
+        else:
+            self._open_step()
+
+    def _publish_state(self, st: Any = None) -> None:
+        p = self.params
+        st = self._arena.state if st is None else st
+        stamp = ros_io.sim_time(self.t, p.dt, self.episode * (p.t_max + 1) * p.dt)
+        msg = ros_io.make_state_msgs(
+            self.names, p.n_red, p.t_max, self.episode, self.t, stamp, st.pos[0], st.yaw[0],
+            st.speed[0], st.cooldown[0], st.returns[0], st.hits[0], st.times_hit[0],
+        )  # fmt: skip
+        self._state_msg = msg
+        self._cooldown = st.cooldown[0]
+        self._state_pub.publish(msg)
+        for pub, uav in zip(self._uav_pubs, msg.uavs, strict=False):
+            pub.publish(uav)
+        if self._clock_pub is not None:
+            self._clock_pub.publish(Clock(clock=stamp))
+        if self._markers is not None:
+            self._markers.maybe_publish(st, stamp)
+
+    def _publish_batch(self) -> None:
+        b = self._batch
+        if b.n == 0:
+            return
+        k = b.n
+        arrays = ros_io.TransitionArrays(
+            arena=self.arena_id, seq=self._seq, episode=self.episode, first_step=b.first_step,
+            obs=b.obs[:k], actions=b.actions[:k], rewards=b.rewards[:k], next_obs=b.next_obs[:k],
+            terminated=b.terminated[:k], truncated=b.truncated[:k], policy_versions=b.versions[:k],
+            defaulted=b.defaulted[:k],
+        )  # fmt: skip
+        self._trans_pub.publish(ros_io.transitions_to_msg(arrays, self._state_msg.header.stamp))
+        self._seq += 1
+        self.counters["transition_batches"] += 1
+        b.first_step, b.n = self.t, 0
+
+    def _end_episode(self) -> None:
+        p, st = self.params, self._arena.state
+        result = ros_io.episode_result_to_msg(
+            self.arena_id, self.episode, self.t, self.names, p.n_red, st.returns[0], st.hits[0],
+            st.misses[0] + st.cooldown_fires[0],  # EpisodeResult.misses counts cooldown shots too
+            st.times_hit[0], self._ep_defaulted, int(self._arena.winner()[0]), self._state_msg.header.stamp,
+        )  # fmt: skip
+        self._result_pub.publish(result)
+        self.counters["episodes"] += 1
+        self.publish_status()
+        self.get_logger().info(
+            f"episode {self.episode} done: red {result.red_return:.3f} blue {result.blue_return:.3f} "
+            f"winner {('red', 'blue', 'draw')[result.winner]}, defaulted {int(self._ep_defaulted.sum())}"
+        )
+        if self._cfg["episodes"] and self.counters["episodes"] >= self._cfg["episodes"]:
+            self.finished = True
+            return
+        self.episode += 1
+        self._begin_episode()
+
+    def publish_status(self) -> None:
+        msg = NodeStatus(node=self.arena_id, counter_names=list(self.counters))
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.counter_values = list(self.counters.values())
+        msg.last_rejection = self._last_rejection
+        self._status_pub.publish(msg)
+
+    def close(self, timeout_s: float = 2.0) -> None:
+        """Stop: publish what is pending (partial transitions, the counters) and wait for it to be acked."""
+        self.finished = True
+        if self._batch.n:
+            self._publish_batch()  # the steps of an interrupted episode are valid transitions too
+        self.publish_status()
+        for pub in (self._trans_pub, self._result_pub, self._status_pub):
+            pub.wait_for_all_acked(rclpy.duration.Duration(seconds=timeout_s))
+
+
+class _Markers:
+    """visualization_msgs/MarkerArray of the fight (frame "arena"), at most `rate_hz` per wall second.
+
+    Per UAV: an arrow (position and heading, team colour), its name, the circle of radius r_hit and the
+    firing cone (half-angle acos(c_min) out to r_hit); shots since the last publication as lines from the
+    shooter to its target (yellow: hit, grey: miss), hit UAVs as orange spheres.
+    """
+
+    TEAM_RGB = ((0.9, 0.15, 0.15), (0.15, 0.35, 0.95))
+
+    def __init__(self, node: ArenaNode, p: ArenaParams, rate_hz: float) -> None:
+        self._node, self._p = node, p
+        self._period = 1.0 / rate_hz
+        self._next = 0.0
+        self._pub = node.create_publisher(MarkerArray, ros_io.MARKERS_TOPIC, ros_io.MARKERS_QOS)
+        ang = np.linspace(0.0, 2 * math.pi, 25)
+        self._circle = p.r_hit * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        half = math.acos(max(-1.0, min(1.0, p.c_min)))
+        self._cone = np.linspace(-half, half, 9)
+        # (shooter x, y, target x, y, hit) of the shots since the last publication
+        self._shots: list[tuple[float, float, float, float, bool]] = []
+        self._listened = False  # a subscriber was matched at the last publication time
+
+    def note_shots(self, info: Any, st: Any) -> None:
+        """Remember this step's shots for the next publication (only while somebody listens)."""
+        if not self._listened:
+            return
+        shot = info["shot"][0]
+        if not shot.any():
+            return
+        hits, target, pos = info["hits"][0], info["target"][0], st.pos[0]
+        for i in np.flatnonzero(shot):
+            j = int(target[i])
+            self._shots.append((*pos[i].tolist(), *pos[j].tolist(), bool(hits[i])))
+
+    def maybe_publish(self, st: Any, stamp: Any) -> None:
+        now = time.monotonic()
+        if now < self._next:
+            return
+        self._next = now + self._period
+        self._listened = self._pub.get_subscription_count() > 0
+        if self._listened:
+            self._pub.publish(self.build(st.pos[0], st.yaw[0], stamp))
+        self._shots.clear()
+
+    def _marker(
+        self, ns: str, mid: int, mtype: int, stamp: Any, rgb: tuple[float, ...], a: float = 1.0
+    ) -> Marker:
+        m = Marker(ns=ns, id=mid, type=mtype, action=Marker.ADD)
+        m.header.frame_id = "arena"
+        m.header.stamp = stamp
+        m.pose.orientation.w = 1.0
+        m.color = ColorRGBA(r=rgb[0], g=rgb[1], b=rgb[2], a=a)
+        return m
+
+    def build(self, pos: np.ndarray, yaw: np.ndarray, stamp: Any) -> MarkerArray:
+        p, out = self._p, []
+        for i, name in enumerate(self._node.names):
+            rgb = self.TEAM_RGB[0 if i < p.n_red else 1]
+            x, y = float(pos[i, 0]), float(pos[i, 1])
+            arrow = self._marker("uav", i, Marker.ARROW, stamp, rgb)
+            arrow.pose.position.x, arrow.pose.position.y = x, y
+            arrow.pose.orientation.z, arrow.pose.orientation.w = math.sin(yaw[i] / 2), math.cos(yaw[i] / 2)
+            arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.1, 0.03, 0.03
+            label = self._marker("label", i, Marker.TEXT_VIEW_FACING, stamp, rgb)
+            label.pose.position.x, label.pose.position.y, label.pose.position.z = x, y + 0.06, 0.02
+            label.scale.z, label.text = 0.05, name
+            ring = self._marker("range", i, Marker.LINE_STRIP, stamp, rgb, 0.4)
+            ring.scale.x = 0.004
+            ring.points = [Point(x=x + cx, y=y + cy) for cx, cy in self._circle.tolist()]
+            cone = self._marker("cone", i, Marker.LINE_STRIP, stamp, rgb, 0.7)
+            cone.scale.x = 0.004
+            edge = [
+                Point(x=x + p.r_hit * math.cos(yaw[i] + d), y=y + p.r_hit * math.sin(yaw[i] + d))
+                for d in self._cone
+            ]
+            cone.points = [Point(x=x, y=y), *edge, Point(x=x, y=y)]
+            out += [arrow, label, ring, cone]
+        shots = self._marker("shots", 0, Marker.LINE_LIST, stamp, (1.0, 1.0, 1.0))
+        hits = self._marker("hits", 0, Marker.SPHERE_LIST, stamp, (1.0, 0.55, 0.0), 0.8)
+        shots.scale.x, hits.scale.x, hits.scale.y, hits.scale.z = 0.006, 0.06, 0.06, 0.06
+        yellow, grey = ColorRGBA(r=1.0, g=0.9, b=0.1, a=1.0), ColorRGBA(r=0.6, g=0.6, b=0.6, a=0.8)
+        for sx, sy, tx, ty, hit in self._shots:
+            shots.points += [Point(x=sx, y=sy), Point(x=tx, y=ty)]
+            shots.colors += [yellow if hit else grey] * 2
+            if hit:
+                hits.points.append(Point(x=tx, y=ty))
+        for m in (shots, hits):
+            if not m.points:
+                m.action = Marker.DELETE
+            out.append(m)
+        return MarkerArray(markers=out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    # Our own SIGINT/SIGTERM handling: the node publishes what is pending before the context goes down.
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = ArenaNode()
+    except ConfigError as exc:
+        rclpy.logging.get_logger("arena").error(str(exc))
+        rclpy.try_shutdown()
+        return 2
+    stop: list[int] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda s, _f: stop.append(s))
+    # EventsExecutor: rclpy's default executor costs about a third of the lockstep rate. Its spin() and
+    # spin_until_future_complete() misbehave in the Jazzy wheels (no callbacks / busy loop), spin_once works.
+    executor = rclpy.experimental.EventsExecutor(context=node.context)
+    executor.add_node(node)
+    internal_only = node.n_external == 0 and node._lockstep
+    try:
+        while not node.finished and not stop:
+            if internal_only:
+                node.step_internal(50)
+                executor.spin_once(timeout_sec=0.0 if node._started else 0.05)
+            else:
+                executor.spin_once(timeout_sec=0.1)
+        node.get_logger().info(
+            ("stopped by signal" if stop else f"played {node.counters['episodes']} episodes")
+            + f": {node.counters['steps']} steps, {node.counters['actions_defaulted']} defaulted, "
+            f"{node.counters['actions_rejected']} rejected actions"
+        )
+        node.close()
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
