@@ -7,8 +7,9 @@ regenerate exactly what was sent (`message_stream`) and compare it with a bag by
 
     python tests/bag/fake_arena.py --episodes 5 --seed 1 [--namespace /a1] [--rate 0] [--summary F.json]
 
-It waits until every topic has a subscriber (the recorder), publishes as fast as it can (or at --rate
-steps/s), prints and writes the per-topic counts, then exits.
+Actions go out through one publisher per UAV, as from six agent nodes. It waits until every topic has a
+subscriber (the recorder), publishes as fast as it can (or at --rate steps/s) - faster than the
+lockstep loop, which waits for the agents every step - prints and writes the per-topic counts, exits.
 """
 
 from __future__ import annotations
@@ -103,13 +104,14 @@ def main() -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
+    from uav_duel_msgs.msg import UavAction
     from uav_duel_sim.bag.schema import message_class
 
     rclpy.init()
     node = rclpy.create_node("fake_arena")
     p = ArenaParams()
     specs = topic_specs(p.names)
-    used = [ros_io.CLOCK_TOPIC, ros_io.ARENA_STATE_TOPIC, ros_io.ACTIONS_TOPIC, ros_io.TRANSITIONS_TOPIC,
+    used = [ros_io.CLOCK_TOPIC, ros_io.ARENA_STATE_TOPIC, ros_io.TRANSITIONS_TOPIC,
             ros_io.EPISODE_RESULT_TOPIC, ros_io.ARENA_STATUS_TOPIC, ros_io.training_status_topic()]  # fmt: skip
     pubs = {}
     for t in used:
@@ -117,21 +119,25 @@ def main() -> int:
         pubs[t] = node.create_publisher(
             message_class(s.type_name), ros_io.arena_topic(args.namespace, t), s.qos
         )
+    # One action publisher per UAV, as each agent node has its own (each with ACTION_QOS's depth).
+    action_topic = ros_io.arena_topic(args.namespace, ros_io.ACTIONS_TOPIC)
+    agent_pubs = {name: node.create_publisher(UavAction, action_topic, ros_io.ACTION_QOS) for name in p.names}
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     deadline = time.monotonic() + args.wait
-    while any(pub.get_subscription_count() == 0 for pub in pubs.values()) and time.monotonic() < deadline:
+    every = [*pubs.values(), *agent_pubs.values()]
+    while any(pub.get_subscription_count() == 0 for pub in every) and time.monotonic() < deadline:
         ex.spin_once(timeout_sec=0.05)
     unmatched = [t for t, pub in pubs.items() if pub.get_subscription_count() == 0]
     if unmatched:
         print(f"fake_arena: no subscriber on {unmatched}", file=sys.stderr)
     time.sleep(0.5)  # let the matching settle on both sides (reliable handshake)
-    counts = {ros_io.arena_topic(args.namespace, t): 0 for t in used}
+    counts = {ros_io.arena_topic(args.namespace, t): 0 for t in [*used, ros_io.ACTIONS_TOPIC]}
     period = 1.0 / args.rate if args.rate > 0 else 0.0
     t0 = time.perf_counter()
     steps = 0
     for topic, msg in message_stream(args.episodes, args.seed):
-        pubs[topic].publish(msg)
+        (agent_pubs[msg.name] if topic == ros_io.ACTIONS_TOPIC else pubs[topic]).publish(msg)
         counts[ros_io.arena_topic(args.namespace, topic)] += 1
         if topic == ros_io.CLOCK_TOPIC:
             steps += 1
@@ -146,7 +152,7 @@ def main() -> int:
             json.dump(summary, fh)
     from rclpy.duration import Duration
 
-    for pub in pubs.values():  # reliable delivery of the tail before the writers go away
+    for pub in every:  # reliable delivery of the tail before the writers go away
         pub.wait_for_all_acked(Duration(seconds=10))
     node.destroy_node()
     rclpy.try_shutdown()

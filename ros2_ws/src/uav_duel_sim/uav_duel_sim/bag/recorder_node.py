@@ -2,19 +2,25 @@
 
 Subscriptions are raw (the serialized CDR bytes are stored as they arrive, nothing is deserialised), so
 a message costs the recorder one take and one append on the executor thread; the MCAP writing and the
-zstd compression run on a writer thread behind an unbounded-but-watched queue. The DDS side never slows
-the lockstep loop: every publisher of the system is keep-last, so a slow reader cannot block it, and the
-recorder's reader history is deep (`depth`) so bursts wait in it rather than being overwritten.
+zstd compression run on a writer thread behind a large queue. The DDS side never slows the lockstep
+loop: every publisher of the system is keep-last, so a slow reader cannot block it; the recorder's
+reader history is keep-all, so a burst the executor has not taken yet waits in it instead of being
+overwritten (what can still be lost is a sample the publisher's own keep-last history dropped before
+the recorder's reader acknowledged it: the publisher's depth bounds how far the recorder may lag).
 
 Counts per topic - received by the callback, written to the bag - are published as NodeStatus on
 ``recorder/status`` and logged at the end; they are equal after a clean stop unless the bag failed.
-SIGINT/SIGTERM: stop taking messages, write everything queued, finish the file and metadata.yaml.
+SIGINT/SIGTERM: take what DDS already delivered, write everything queued, finish the file and
+metadata.yaml. After a kill -9, `uav_duel_sim.bag.recover` gets back every flushed chunk.
 """
 
 from __future__ import annotations
 
 import collections
 import datetime
+import heapq
+import itertools
+import signal
 import sys
 import threading
 import time
@@ -27,6 +33,7 @@ from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from uav_duel_msgs.msg import NodeStatus
 from uav_duel_sim import ros_io
@@ -38,6 +45,8 @@ from .qos import profile_dict
 __all__ = ["RecorderNode", "main"]
 
 EPISODE_RESULT_TYPE = "uav_duel_msgs/msg/EpisodeResult"
+DRAIN_IDLE_S = 0.3  # after a stop signal: keep taking messages until none came for this long
+DRAIN_MAX = 10_000  # messages one callback takes from its subscription at most (then the others' turn)
 
 T = ParameterType
 PARAMETERS: dict[str, tuple[Any, str, int]] = {
@@ -67,8 +76,10 @@ PARAMETERS: dict[str, tuple[Any, str, int]] = {
     "max_bytes": (0, "start a new file when one reaches this many bytes (0 = never)", T.PARAMETER_INTEGER),
     "chunk_size": (1 << 20, "MCAP chunk size in bytes (before compression)", T.PARAMETER_INTEGER),
     "compression": ("zstd", "chunk compression: zstd | lz4 | none", T.PARAMETER_STRING),
+    "reorder_window": (1.0, "s a message may wait for slower topics so the file is in receive-time order", T.PARAMETER_DOUBLE),
     "flush_period": (2.0, "s: a received message reaches the file within this time (and at each episode end)", T.PARAMETER_DOUBLE),
-    "depth": (1000, "reader history depth of every subscription (at least the topic's own QoS depth)", T.PARAMETER_INTEGER),
+    "history": ("keep_all", "reader history: keep_all (nothing delivered is ever overwritten) | keep_last", T.PARAMETER_STRING),
+    "depth": (1000, "keep_last: reader history depth (at least the topic's own QoS depth)", T.PARAMETER_INTEGER),
     "queue_limit": (1_000_000, "writer queue length at which the executor waits for the writer (no drop)", T.PARAMETER_INTEGER),
     "status_period": (1.0, "s between NodeStatus publications", T.PARAMETER_DOUBLE),
     "executor": ("single", "single | events (rclpy's experimental C++ EventsExecutor)", T.PARAMETER_STRING),
@@ -86,15 +97,32 @@ class _Topic:
 
 
 class _Callback:
-    """One subscription's callback; (data, info) so rclpy hands over the DDS message info too."""
+    """One subscription's callback; (data, info) so rclpy hands over the DDS message info too.
 
-    __slots__ = ("node", "topic")
+    After the message the executor took, it takes whatever else that subscription holds: rclpy's
+    executor takes one message per ready subscription per wait, so a topic with six messages a step
+    (the actions) would otherwise fall ever further behind the others, and each wait costs more than
+    a take.
+    """
+
+    __slots__ = ("node", "sub", "topic")
 
     def __init__(self, node: RecorderNode, topic: _Topic) -> None:
         self.node, self.topic = node, topic
+        self.sub: Any = None
 
     def __call__(self, data: bytes, info: dict[str, Any]) -> None:
-        self.node._on_message(self.topic, data, info)
+        on_message, topic = self.node._on_message, self.topic
+        on_message(topic, data, info)
+        sub = self.sub
+        if sub is None:
+            return
+        for _ in range(DRAIN_MAX):
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, True)
+            if taken is None:
+                return
+            on_message(topic, taken[0], taken[1])
 
 
 def _resolve(namespace: str, topic: str, node_ns: str) -> str:
@@ -118,9 +146,13 @@ class RecorderNode(Node):
         if g("flush_period") <= 0 or g("status_period") <= 0:
             raise ValueError("parameters flush_period and status_period must be > 0")
         self.depth = max(1, int(g("depth")))
+        if g("history") not in ("keep_all", "keep_last"):
+            raise ValueError(f"parameter history must be keep_all or keep_last, got {g('history')!r}")
+        self.keep_all = g("history") == "keep_all"
         self.queue_limit = max(1, int(g("queue_limit")))
         self.split_episodes = int(g("split_episodes"))
         self.flush_period = float(g("flush_period"))
+        self.reorder_window = max(0.0, float(g("reorder_window")))
 
         self.topics: dict[str, _Topic] = {}
         self._pending: dict[str, None] = {}  # explicit topics whose type is not known yet
@@ -145,6 +177,7 @@ class RecorderNode(Node):
         self._wake = threading.Event()
         self._stop = threading.Event()
         self.episodes = 0
+        self.flushed = 0  # messages in chunks handed to the OS (they survive a kill -9)
         self.queue_waits = 0
         self.write_error = ""
         self._writer_thread = threading.Thread(target=self._writer_loop, name="bag-writer", daemon=True)
@@ -205,7 +238,7 @@ class RecorderNode(Node):
 
     def _subscription_qos(self, qos: QoSProfile) -> QoSProfile:
         return QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
+            history=HistoryPolicy.KEEP_ALL if self.keep_all else HistoryPolicy.KEEP_LAST,
             depth=max(self.depth, qos.depth),
             reliability=qos.reliability,
             durability=qos.durability,
@@ -214,13 +247,15 @@ class RecorderNode(Node):
     def _subscribe(self, topic: _Topic) -> Any:
         from .schema import message_class
 
-        return self.create_subscription(
+        callback = _Callback(self, topic)
+        callback.sub = self.create_subscription(
             message_class(topic.type_name),
             topic.name,
-            _Callback(self, topic),
+            callback,
             self._subscription_qos(topic.qos),
             raw=True,
         )
+        return callback.sub
 
     def _discover(self) -> None:
         """Subscribe to explicit topics of unknown type once they appear, with QoS matching the offers."""
@@ -301,6 +336,7 @@ class RecorderNode(Node):
             "written": sum(t.written for t in self.topics.values()),
             "queued": len(self._queue),
             "queue_waits": self.queue_waits,
+            "flushed": self.flushed,
             "episodes": self.episodes,
             "files": len(self.bag.files),
             "bytes": self.bag.bytes_written(),
@@ -317,15 +353,27 @@ class RecorderNode(Node):
 
     # ------------------------------------------------------------------ writer thread
     def _writer_loop(self) -> None:
+        """Write queued messages in receive-time order, splitting and flushing at episode ends.
+
+        The executor delivers each topic in order but the topics interleaved by its own schedule, so
+        messages wait in a heap until every topic has been heard from past their receive time (or
+        `reorder_window` has passed): the file is in log-time order, and an episode split falls after
+        the episode's last state and action, not wherever the EpisodeResult happened to be taken.
+        """
         bag, q = self.bag, self._queue
+        heap: list[tuple[int, int, _Topic, bytes, int, int]] = []
+        last_seen: dict[int, int] = {}  # id(topic) -> newest receive time taken from the queue
+        counter = itertools.count()
+        window = int(self.reorder_window * 1e9)
         last_flush = time.monotonic()
         unflushed = 0
         try:
             while True:
+                stopping = self._stop.is_set()
+                if not q and not heap and stopping:
+                    break
                 if not q:
-                    if self._stop.is_set():
-                        break
-                    self._wake.wait(timeout=min(0.1, self.flush_period))
+                    self._wake.wait(timeout=min(0.05, self.flush_period))
                     self._wake.clear()
                 while q:
                     item = q.popleft()
@@ -333,18 +381,29 @@ class RecorderNode(Node):
                     if topic is None:  # a topic's declaration, queued before its first message
                         bag.add_topic(item[1])
                         continue
-                    bag.write(topic.name, item[1], item[2], item[3], item[4])
+                    heapq.heappush(heap, (item[2], next(counter), topic, item[1], item[3], item[4]))
+                    last_seen[id(topic)] = item[2]
+                # Safe to write: older than what every recently active topic has already delivered.
+                floor = time.time_ns() - window
+                mark = min((max(t, floor) for t in last_seen.values()), default=floor)
+                if stopping:
+                    mark = 1 << 63
+                while heap and heap[0][0] <= mark:
+                    log_time, _, topic, data, pub_time, seq = heapq.heappop(heap)
+                    bag.write(topic.name, data, log_time, pub_time, seq)
                     topic.written += 1
                     unflushed += 1
                     if topic.type_name == EPISODE_RESULT_TYPE:
                         self.episodes += 1
                         bag.flush()  # a finished episode survives a kill -9
                         unflushed, last_flush = 0, time.monotonic()
+                        self.flushed = bag.message_count
                         if self.split_episodes and self.episodes % self.split_episodes == 0:
                             bag.split()
                 if unflushed and time.monotonic() - last_flush >= self.flush_period:
                     bag.flush()
                     unflushed, last_flush = 0, time.monotonic()
+                    self.flushed = bag.message_count
         except Exception as e:  # disk full, bad path: say so loudly; the counts show what is missing
             self.write_error = f"bag writer stopped: {type(e).__name__}: {e}"
             rclpy.logging.get_logger("recorder").error(self.write_error)
@@ -371,8 +430,17 @@ class RecorderNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Spin until SIGINT/SIGTERM, then take what DDS already delivered, then close the bag.
+
+    rclpy's own handlers would shut the context at once and leave delivered-but-untaken messages in the
+    reader histories; here a signal only sets a flag, and the executor keeps taking until the
+    subscriptions have been idle for `DRAIN_IDLE_S`, so a clean stop records everything received.
+    """
     argv = sys.argv if argv is None else argv
-    rclpy.init(args=argv)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     node: RecorderNode | None = None
     try:
         node = RecorderNode()
@@ -381,8 +449,14 @@ def main(argv: list[str] | None = None) -> int:
         else:
             executor = rclpy.executors.SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok(context=node.context):
-            executor.spin_once(timeout_sec=0.5)
+        while not stop.is_set() and rclpy.ok(context=node.context):
+            executor.spin_once(timeout_sec=0.1)
+        idle_since, seen = time.monotonic(), -1
+        while rclpy.ok(context=node.context) and time.monotonic() - idle_since < DRAIN_IDLE_S:
+            executor.spin_once(timeout_sec=0.02)
+            received = sum(t.received for t in node.topics.values())
+            if received != seen:
+                seen, idle_since = received, time.monotonic()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (BagError, ValueError) as e:

@@ -34,7 +34,7 @@ PARAMETERS: dict[str, tuple[Any, str, int]] = {
     "namespace": ("", "prefix every topic with this namespace ('' = the recorded names)", T.PARAMETER_STRING),
     "depth": (1000, "history depth of the replay publishers", T.PARAMETER_INTEGER),
     "start_delay": (0.5, "s to wait after creating the publishers (discovery) before the first message", T.PARAMETER_DOUBLE),
-    "wait_for_subscriber": ("", "recorded topic that must have a subscriber before replay starts ('' = none)", T.PARAMETER_STRING),
+    "wait_for": ([""], "recorded topics that must each have a subscriber before replay starts", T.PARAMETER_STRING_ARRAY),
     "wait_timeout": (30.0, "s to wait for that subscriber before giving up", T.PARAMETER_DOUBLE),
     "loop": (False, "start again at the end", T.PARAMETER_BOOL),
 }  # fmt: skip

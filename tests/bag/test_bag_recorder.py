@@ -1,0 +1,196 @@
+"""The recorder node over DDS: a fake arena publishes at full speed, the recorder records it all.
+
+Each test starts the installed `recorder` executable and the fake arena (tests/bag/fake_arena.py: the
+core stepped with random actions on the real topics with ros_io's QoS), then reads the bag back with
+rosbags (types from the bag only) and mcap's ROS 2 decoder and compares it with what was published.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+from collections import Counter
+from pathlib import Path
+
+import pytest
+from bag_helpers import fake_stream, norm
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rclpy.serialization import deserialize_message, serialize_message
+from rosbags.highlevel import AnyReader
+
+from support.ros_procs import Proc, RosProcesses, ros_context, wait_for
+from uav_duel_sim import ros_io
+from uav_duel_sim.bag.mcap_bag import BagError, bag_files, bag_topics, iter_raw_messages, read_metadata
+from uav_duel_sim.bag.recover import recover_bag
+from uav_duel_sim.bag.schema import message_class, type_description_hash
+
+pytestmark = pytest.mark.ros
+
+FAKE = str(Path(__file__).with_name("fake_arena.py"))
+# Steps per second of the fake arena: a fast lockstep loop (state, six agents' actions, a transition,
+# /clock each step). Unpaced, the fake outruns any lockstep loop; on a loaded 2-core machine the DDS
+# history of the depth-10 state publisher then overflows before a reader is even scheduled, which is
+# a publisher-side loss no subscriber can prevent (benchmarks/bench_recorder.py measures that regime).
+LOCKSTEP_RATE = "300"
+
+
+def start_recorder(ros: RosProcesses, bag: Path, *params: str) -> Proc:
+    args = ["--ros-args", "-p", f"output:={bag}"]
+    for p in params:
+        args += ["-p", p]
+    rec = ros.run("uav_duel_sim", "recorder", *args)
+    wait_for(lambda: "recording" in rec.output() or not rec.alive(), 30, "the recorder to start")
+    assert rec.alive(), rec.output()
+    return rec
+
+
+def run_fake(ros: RosProcesses, tmp_path: Path, episodes: int, *args: str) -> dict:
+    summary = tmp_path / f"fake-{len(ros.procs)}.json"
+    fake = ros.python(
+        FAKE,
+        "--episodes",
+        str(episodes),
+        "--summary",
+        str(summary),
+        "--rate",
+        LOCKSTEP_RATE,
+        *args,
+        name="fake_arena",
+    )
+    assert fake.popen.wait(120) == 0, fake.output()
+    data = json.loads(summary.read_text())
+    assert not data["unmatched"], fake.output()
+    return data
+
+
+def recorder_status(domain_id: int, until, timeout: float = 30.0) -> dict[str, int]:  # type: ignore[no-untyped-def]
+    """Counters of the recorder's NodeStatus, once `until(counters)` holds."""
+    import rclpy
+
+    from uav_duel_msgs.msg import NodeStatus
+
+    last: dict[str, int] = {}
+    with ros_context(domain_id) as ctx:
+        node = rclpy.create_node("status_probe", context=ctx)
+
+        def on_status(msg: NodeStatus) -> None:
+            last.clear()
+            last.update(zip(msg.counter_names, msg.counter_values, strict=True))
+
+        node.create_subscription(NodeStatus, "/" + ros_io.RECORDER_STATUS_TOPIC, on_status, ros_io.STATUS_QOS)
+        ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        deadline = time.monotonic() + timeout
+        while not (last and until(last)) and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.1)
+        node.destroy_node()
+    assert last and until(last), f"recorder status never got there: {last}"
+    return dict(last)
+
+
+def test_records_every_message_at_full_rate_and_third_party_readers_agree(
+    ros: RosProcesses, tmp_path: Path
+) -> None:
+    bag = tmp_path / "full"
+    rec = start_recorder(ros, bag)
+    sent = run_fake(ros, tmp_path, episodes=3)
+    assert rec.stop() == 0  # SIGINT: drain, close
+    log = rec.output()
+    info = read_metadata(bag)
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+    # /clock is best effort (as rclpy's time source reads it): the one topic allowed to lose messages.
+    lossy = "/clock"
+    assert {k: v for k, v in counts.items() if k != lossy} == {
+        k: v for k, v in sent["counts"].items() if k != lossy
+    }
+    assert counts[lossy] <= sent["counts"][lossy]
+    total = info["message_count"]
+    assert total == sum(counts.values())
+    assert f"wrote {total} of {total} received" in log, log
+
+    # What the fake arena published, field for field and in publication order per topic. (Not byte for
+    # byte: CDR alignment padding is not initialised by every serialiser, so equal messages can differ
+    # in their padding bytes.)
+    msgs: dict[str, list] = {}
+    for topic, msg in fake_stream(3, seed=1):
+        msgs.setdefault(topic, []).append(msg)
+    if counts[lossy] < sent["counts"][lossy]:  # compare the clock ticks that arrived
+        got_clock = {
+            (m.clock.sec, m.clock.nanosec)
+            for m in (
+                deserialize_message(r.data, message_class(r.type_name))
+                for r in iter_raw_messages(bag, [lossy])
+            )
+        }
+        msgs[lossy] = [m for m in msgs[lossy] if (m.clock.sec, m.clock.nanosec) in got_clock]
+    got: dict[str, list] = {}
+    for r in iter_raw_messages(bag):
+        got.setdefault(r.topic, []).append(norm(deserialize_message(r.data, message_class(r.type_name))))
+    # (The sent messages go through CDR too, which rounds their float32 fields.)
+    expected = {
+        t: [norm(deserialize_message(serialize_message(m), type(m))) for m in ms] for t, ms in msgs.items()
+    }
+    assert got == expected
+
+    # rosbags: types only from the bag's schemas (AnyReader also checks every topic_type_hash).
+    with AnyReader([bag]) as reader:
+        decoded: dict[str, list] = {}
+        for c, _, raw in reader.messages():
+            decoded.setdefault(c.topic, []).append(norm(reader.deserialize(raw, c.msgtype)))
+        qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+    assert decoded == expected
+    state_qos = qos["/arena/state"][0]
+    assert state_qos.reliability.name == "RELIABLE" and state_qos.durability.name == "VOLATILE"
+    assert qos["/clock"][0].reliability.name == "BEST_EFFORT"
+
+    # mcap + the ROS 2 decoder: every message decodes; channel metadata as rosbag2 records it.
+    n = 0
+    for path in bag_files(bag):
+        with open(path, "rb") as fh:
+            for sch, ch, _, dec in make_reader(
+                fh, decoder_factories=[DecoderFactory()]
+            ).iter_decoded_messages():
+                n += 1
+                assert dec is not None and sch.encoding == "ros2msg"
+                assert ch.metadata["topic_type_hash"] == type_description_hash(sch.name)
+                assert "reliability:" in ch.metadata["offered_qos_profiles"]
+    assert n == total
+    for t in bag_topics(bag).values():  # offers as discovery reports them: no history
+        assert t.offered_qos_profiles and t.offered_qos_profiles[0]["history"] in ("unknown", "keep_last")
+
+
+def test_namespaces_splits_by_episode_and_sigterm(ros: RosProcesses, tmp_path: Path) -> None:
+    bag = tmp_path / "split"
+    rec = start_recorder(ros, bag, "arena_namespaces:=[/a1]", "split_episodes:=2")
+    sent = run_fake(ros, tmp_path, 4, "--namespace", "/a1")
+    rec.signal(signal.SIGTERM)
+    assert rec.popen.wait(30) == 0, rec.output()
+    info = read_metadata(bag)
+    assert info["relative_file_paths"] == ["split_0.mcap", "split_1.mcap", "split_2.mcap"]
+    topics = {t["topic_metadata"]["name"] for t in info["topics_with_message_count"]}
+    assert topics and all(t.startswith(("/a1/", "/learner/")) for t in topics)
+    per_file = []
+    for path in bag_files(bag):
+        per_file.append(Counter(r.topic for r in iter_raw_messages(path)))
+    assert [c["/a1/episode_result"] for c in per_file] == [2, 2, 0]
+    assert [c["/a1/arena/state"] for c in per_file] == [202, 202, 0]
+    assert sum(per_file, Counter()) == Counter(sent["counts"])
+    assert [f["message_count"] for f in info["files"]] == [sum(c.values()) for c in per_file]
+
+
+def test_bag_of_a_killed_recorder_is_recovered(ros: RosProcesses, tmp_path: Path) -> None:
+    bag = tmp_path / "killed"
+    rec = start_recorder(ros, bag, "flush_period:=0.2", "status_period:=0.2")
+    sent = run_fake(ros, tmp_path, 2)
+    total = sum(sent["counts"].values())
+    recorder_status(ros.domain_id, lambda c: c.get("flushed", 0) == total)
+    rec.kill9()
+    assert not (bag / "metadata.yaml").exists()
+    with pytest.raises(BagError, match="recover"):
+        list(iter_raw_messages(bag))
+    (report,) = recover_bag(bag)
+    assert report.status == "recovered" and report.messages == total
+    with AnyReader([bag]) as reader:
+        assert Counter(c.topic for c, _, _ in reader.messages()) == Counter(sent["counts"])
