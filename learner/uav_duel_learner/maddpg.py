@@ -143,6 +143,18 @@ class MADDPG:
         critic_loss, actor_loss, q_mean, entropy, td_var, lam = out
         return critic_loss, actor_loss, {"q_mean": q_mean, "entropy": entropy, "td_var": td_var, "lam": lam}
 
+    @torch.no_grad()
+    def td_target(self, nobs: Tensor, rew: Tensor, not_term: Tensor, g_next: Tensor) -> Tensor:
+        """y_i = r_i + gamma (1 - terminated) min_m Q^{m,target}_i(o', a'), a'_j ~ softmax(target actor_j(o'_j))
+        sampled with the Gumbel noise g_next (R, B, nA). nobs (B, A, O), rew (R, B), not_term (B,) -> (R, B).
+        Only TARGET networks are used; with one critic the min is over that one."""
+        r, na, t, b = self.n_red, self.n_actions, self.n_twin, nobs.shape[0]
+        tlog = self.actor_targets(nobs[:, :r].transpose(0, 1))  # (R, B, nA)
+        a_next = (tlog + g_next).argmax(-1)  # a sample of softmax(target logits)
+        a_next_oh = F.one_hot(a_next.t(), na).to(torch.float32)  # (B, R, nA)
+        q_next = self.critic_targets(nobs, a_next_oh).view(t, r, b).amin(0)  # min over twins
+        return rew + self.cfg.gamma * not_term * q_next
+
     def _loss_terms(
         self,
         obs: Tensor,
@@ -160,12 +172,7 @@ class MADDPG:
         act_oh = F.one_hot(actions[:, :r], na).to(torch.float32)  # (B, R, nA)
         rew = rewards[:, :r].t()  # (R, B)
         not_term = 1.0 - terminated  # truncated deliberately ignored: time limits bootstrap
-        with torch.no_grad():
-            tlog = self.actor_targets(nobs[:, :r].transpose(0, 1))  # (R, B, nA)
-            a_next = (tlog + g_next).argmax(-1)  # a sample of softmax(target logits)
-            a_next_oh = F.one_hot(a_next.t(), na).to(torch.float32)  # (B, R, nA)
-            q_next = self.critic_targets(nobs, a_next_oh).view(t, r, b).amin(0)  # min over twins
-            y = rew + cfg.gamma * not_term * q_next  # (R, B)
+        y = self.td_target(nobs, rew, not_term, g_next)
         q = self.critics(obs, act_oh).view(t, r, b)
         td = q - y  # both twins against the same y
         critic_loss = td.pow(2).mean(-1).sum()
@@ -361,6 +368,8 @@ class MADDPG:
         self.schedule = sched
         for k, v in counters.items():
             setattr(self, k, v)
+        if isinstance(meta.get("seed"), int):
+            self.seed = meta["seed"]  # informational: the generators' states were restored above
 
 
 def _clip_per_model(params: list[Tensor], n_models: int, max_norm: float) -> None:

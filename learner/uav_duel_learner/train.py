@@ -54,35 +54,34 @@ OBS_LAYOUT = (
 )
 ACTION_MAP = {int(a): a.name.lower() for a in Action}
 
-BlueFn = Callable[[np.ndarray, np.random.Generator], np.ndarray]
+#: A team policy: (obs (E, K, O), rng, cooldown (E, K) or None) -> actions (E, K). The cooldown is the UAVs'
+#: own weapon state (the core's pilots use it: the random pilot never fires while cooling down).
+TeamPolicy = Callable[[np.ndarray, np.random.Generator, "np.ndarray | None"], np.ndarray]
 
 
 # --- opponents and baselines --------------------------------------------------------------------------
-def pilot_policy(name: str) -> Callable[[np.ndarray, np.random.Generator], np.ndarray]:
-    """A fixed pilot of the core (random | scripted | idle) as obs (E, K, O) -> actions (E, K)."""
+def pilot_policy(name: str, params: ArenaParams | None = None) -> TeamPolicy:
+    """A fixed pilot of the core (random | scripted | idle) as a TeamPolicy."""
     from uav_duel_sim.core.pilots import PILOTS
 
     if name not in PILOTS:
         raise ValueError(f"opponent: unknown pilot {name!r} (have {sorted(PILOTS)})")
     pilot = PILOTS[name]
 
-    def act(obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        e, k, o = obs.shape
-        return np.asarray(pilot(obs.reshape(e * k, o), rng)).reshape(e, k)
+    def act(obs: np.ndarray, rng: np.random.Generator, cooldown: np.ndarray | None = None) -> np.ndarray:
+        return np.asarray(pilot(obs, rng, params, cooldown=cooldown), dtype=np.int64)
 
     return act
 
 
-def file_policy(
-    path: str | Path, greedy: bool = True
-) -> Callable[[np.ndarray, np.random.Generator], np.ndarray]:
+def file_policy(path: str | Path, greedy: bool = True) -> TeamPolicy:
     """A frozen policy file as obs (E, K, O) -> actions (E, K): the k-th UAV flies the file's k-th actor
     (cycling if the file has fewer actors). The observation is self-first, so red actors fit blue UAVs."""
     from uav_duel_agents.policy_file import load_policy
 
     actors = list(load_policy(path).actors.values())
 
-    def act(obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    def act(obs: np.ndarray, rng: np.random.Generator, cooldown: np.ndarray | None = None) -> np.ndarray:
         out = np.empty(obs.shape[:2], np.int64)
         for k in range(obs.shape[1]):
             actor = actors[k % len(actors)]
@@ -92,16 +91,16 @@ def file_policy(
     return act
 
 
-def make_opponent(spec: str) -> Callable[[np.ndarray, np.random.Generator], np.ndarray]:
+def make_opponent(spec: str, params: ArenaParams | None = None) -> TeamPolicy:
     """Opponent from a TrainConfig.opponent string."""
     if spec.startswith("policy:"):
         return file_policy(spec[len("policy:") :])
-    return pilot_policy(spec)
+    return pilot_policy(spec, params)
 
 
 def evaluate(
-    red: Callable[[np.ndarray, np.random.Generator], np.ndarray],
-    blue: Callable[[np.ndarray, np.random.Generator], np.ndarray],
+    red: TeamPolicy,
+    blue: TeamPolicy,
     episodes: int,
     seed: int,
     params: ArenaParams | None = None,
@@ -120,7 +119,10 @@ def evaluate(
     while n < episodes:
         obs = arena.reset()
         for _ in range(p.t_max):
-            act = np.concatenate([red(obs[:, :r], rng), blue(obs[:, r:], rng)], axis=1)
+            cool = arena.state.cooldown
+            act = np.concatenate(
+                [red(obs[:, :r], rng, cool[:, :r]), blue(obs[:, r:], rng, cool[:, r:])], axis=1
+            )
             obs = arena.step(act).obs
         w = arena.winner()
         take = min(n_envs, episodes - n)
@@ -177,7 +179,7 @@ class Trainer:
         self.buffer = ReplayBuffer(lc.buffer_size, p.n_agents, p.obs_dim)
         self.sample_rng = np.random.default_rng([cfg.seed, 1])
         self.opponent_rng = np.random.default_rng([cfg.seed, 2])
-        self.opponent = make_opponent(cfg.opponent)
+        self.opponent = make_opponent(cfg.opponent, p)
         self.block = 0  # blocks of n_envs episodes done
         self.credit = 0.0  # unspent update credit
         self.collected = 0  # transitions collected
@@ -207,7 +209,7 @@ class Trainer:
         for _ in range(p.t_max):
             tau = self.algo.tau_exp
             a_red = self.algo.act(obs[:, :r], tau)
-            a_blue = self.opponent(obs[:, r:], self.opponent_rng)
+            a_blue = self.opponent(obs[:, r:], self.opponent_rng, self.arena.state.cooldown[:, r:])
             actions = np.concatenate([a_red, a_blue], axis=1)
             res = self.arena.step(actions)
             versions[:, :r] = min(self.algo.updates + 1, 2**32 - 1)
