@@ -36,14 +36,25 @@ def per_call_us(fn, n: int) -> float:
 def in_process(steps: int) -> None:
     from agent_harness import NAMES, state_msg
     from rclpy.parameter import Parameter
+    from rclpy.serialization import deserialize_message, serialize_message
 
     from support.ros_procs import ros_context
     from uav_duel_agents import weights as wmod
     from uav_duel_agents.agent_node import AgentNode, observe
     from uav_duel_agents.policy_file import NumpyActor
+    from uav_duel_msgs.msg import ArenaState
     from uav_duel_sim.core.observation import observation_index
+    from uav_duel_sim.ros_io import ArenaStateDecoder
 
     msgs = [state_msg(1, k % 100) for k in range(100)]
+    raw = [serialize_message(m) for m in msgs]
+    dec = ArenaStateDecoder(NAMES)
+    print(
+        f"rclpy deserialize ArenaState (3v3):      {per_call_us(lambda: deserialize_message(raw[3], ArenaState), steps // 4):7.1f} us"
+    )
+    print(
+        f"ArenaStateDecoder.decode (3v3):          {per_call_us(lambda: dec.decode(raw[3], np.zeros((6, 4))), steps):7.1f} us"
+    )
     packed, table, out = np.zeros((6, 4)), observation_index(3, 3, 4)[0:1], np.zeros((1, 14), np.float32)
     print(
         f"observe (pack_state_into + gather):      {per_call_us(lambda: observe(msgs[3], NAMES, packed, table, out), steps):7.1f} us"
@@ -85,8 +96,13 @@ def in_process(steps: int) -> None:
                 node._on_weights(wmod.weights_to_msg("adv1", 1, "maddpg", t))
             k = iter(range(10**9))
             us = per_call_us(lambda node=node, k=k: node._on_state(msgs[next(k) % 100]), steps)
+            k = iter(range(10**9))
+            raw_us = per_call_us(lambda node=node, k=k: node._on_state_raw(raw[next(k) % 100]), steps)
             label = policy + (" explore" if extra else "")
-            print(f"AgentNode._on_state {label:17s}     {us:7.1f} us  (includes UavAction publish)")
+            print(
+                f"AgentNode {label:17s} act: raw bytes {raw_us:7.1f} us | typed message {us:7.1f} us"
+                "  (observation + policy + UavAction publish)"
+            )
             node.destroy_node()
 
 

@@ -57,8 +57,10 @@ def test_an_agent_that_only_flies_imports_no_torch() -> None:
 
 
 @pytest.mark.ros
-def test_pilot_agent_answers_every_state_with_version_zero(ros: RosProcesses) -> None:
-    agent = start_agent(ros, "agt2", "policy:=scripted", "n_red:=3", "n_blue:=3")
+@pytest.mark.parametrize("raw_state", ["true", "false"])
+def test_pilot_agent_answers_every_state_with_version_zero(ros: RosProcesses, raw_state: str) -> None:
+    """Both state paths: the raw-bytes decoder (default) and rclpy's typed messages."""
+    agent = start_agent(ros, "agt2", "policy:=scripted", "n_red:=3", "n_blue:=3", f"raw_state:={raw_state}")
     with ros_context(ros.domain_id) as ctx:
         probe = Probe(ctx, ["agt2"])
         acts = [probe.step("agt2", 1, k) for k in range(5)]
@@ -70,15 +72,27 @@ def test_pilot_agent_answers_every_state_with_version_zero(ros: RosProcesses) ->
         n = len(probe.actions)
         probe.state_pub.publish(state_msg(1, 100, t_max=100))
         probe.spin_until(lambda: probe.counters("agt2").get("states_received", 0) >= 7, 10, "status")
+        # a malformed state (UAVs out of arena order) is counted, not answered; the agent flies on
+        bad = state_msg(1, 50)
+        bad.uavs[3].name, bad.uavs[4].name = "agt2", "agt1"
+        probe.state_pub.publish(bad)
+        probe.spin_until(
+            lambda: probe.counters("agt2").get("states_rejected", 0) == 1, 10, "a rejected state"
+        )
+        assert "agt" in probe.last_rejection["agt2"], probe.last_rejection
+        for _ in range(10):
+            probe.executor.spin_once(timeout_sec=0.02)
+        unanswered = len(probe.actions) == n  # neither the last state nor the malformed one was answered
+        acts.append(probe.step("agt2", 1, 5))
         probe.close()
-    assert [a.step for a in acts] == list(range(5))
+    assert [a.step for a in acts] == list(range(6))
     # exactly the core's scripted pilot on agt2's own observation
     from uav_duel_sim.core.params import TEAM_BLUE, ArenaParams
     from uav_duel_sim.core.pilots import PILOTS
     from uav_duel_sim.ros_io import state_from_msg
 
     want = []
-    for k in range(5):
+    for k in range(6):
         st = state_from_msg(state_msg(1, k), NAMES)
         obs = local_observations(st.pos, st.yaw, st.speed, 3)[NAMES.index("agt2")]
         want.append(int(PILOTS["scripted"](obs[None], None, ArenaParams(), team=TEAM_BLUE, cooldown=0)[0]))
@@ -86,7 +100,7 @@ def test_pilot_agent_answers_every_state_with_version_zero(ros: RosProcesses) ->
     assert all(a.episode == 1 and a.name == "agt2" and a.policy_version == 0 for a in acts)
     assert all(0 <= a.action < len(Action) for a in acts)
     assert probe.actions[again].action == acts[4].action and probe.actions[again].step == 4
-    assert len(probe.actions) == n
+    assert unanswered and len(probe.actions) == n + 1
     assert agent.alive(), agent.output()
 
 

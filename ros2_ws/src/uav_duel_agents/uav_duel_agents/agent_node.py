@@ -27,6 +27,7 @@ import rclpy.experimental
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 
 from uav_duel_agents import weights as wmod
 from uav_duel_agents.policy_file import NumpyActor, load_policy
@@ -43,6 +44,7 @@ COUNTERS = (
     "states_received",
     "states_rejected",
     "states_repeated",
+    "states_slow_path",
     "actions_sent",
     "actions_without_policy",
     "weights_accepted",
@@ -57,19 +59,33 @@ COUNTERS = (
 )
 
 
-def observe(
-    msg: ArenaState, names: list[str], packed: np.ndarray, index: np.ndarray, out: np.ndarray
-) -> np.ndarray:
-    """One UAV's observation from an ArenaState, into preallocated buffers (raises ros_io.MessageError).
+def finish_observation(packed: np.ndarray, index: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Wrap the yaw column of a filled packed state (A, 4) and gather one UAV's observation into ``out``.
 
-    ``packed`` is (A, 4) float64, ``index`` this UAV's row of ``observation_index(n_red, n_blue, 4)`` (shape
-    (1, obs_dim)), ``out`` (1, obs_dim) float32. The result equals this UAV's row of
-    ``core.observation.local_observations`` (the same gather table and yaw wrapping), without its allocations.
+    ``index`` is this UAV's row of ``observation_index(n_red, n_blue, 4)`` (shape (1, obs_dim)), ``out``
+    (1, obs_dim) float32. The result equals this UAV's row of ``core.observation.local_observations`` (the
+    same gather table and yaw wrapping, the core's functions), without its per-call allocations.
     """
-    ros_io.pack_state_into(msg, packed, names)
     yaw = packed[:, STATE_YAW]
     wrap_angle(yaw, out=yaw)
     return gather_observations(packed, index, out=out)
+
+
+def observe(
+    msg: ArenaState, names: list[str], packed: np.ndarray, index: np.ndarray, out: np.ndarray
+) -> np.ndarray:
+    """One UAV's observation from a deserialized ArenaState (raises ros_io.MessageError)."""
+    ros_io.pack_state_into(msg, packed, names)
+    return finish_observation(packed, index, out)
+
+
+def observe_raw(
+    data: bytes, decoder: ros_io.ArenaStateDecoder, packed: np.ndarray, index: np.ndarray, out: np.ndarray
+) -> tuple[int, int, int]:
+    """The same from a serialized ArenaState (the raw subscription); returns (episode, step, t_max)."""
+    ids = decoder.decode(data, packed)
+    finish_observation(packed, index, out)
+    return ids
 
 
 def _descriptor(text: str, ptype: int, read_only: bool = True) -> ParameterDescriptor:
@@ -117,6 +133,11 @@ class AgentNode(Node):
                 "events",
                 "events (EventsExecutor, fast) | single (SingleThreadedExecutor)",
                 t.PARAMETER_STRING,
+            ),
+            "raw_state": (
+                True,
+                "read ArenaState from its serialized bytes (ros_io.ArenaStateDecoder), not rclpy's objects",
+                t.PARAMETER_BOOL,
             ),
             "status_period": (1.0, "seconds between NodeStatus publications", t.PARAMETER_DOUBLE),
         }
@@ -208,7 +229,13 @@ class AgentNode(Node):
                 )
             if self.actor is None and not bool(g("live_weights").value):
                 raise ValueError("policy actor needs a policy_file or live_weights:=true")
-        self.create_subscription(ArenaState, ros_io.ARENA_STATE_TOPIC, self._on_state, ros_io.STATE_QOS)
+        if bool(g("raw_state").value):
+            self._decoder = ros_io.ArenaStateDecoder(self.names)
+            self.create_subscription(
+                ArenaState, ros_io.ARENA_STATE_TOPIC, self._on_state_raw, ros_io.STATE_QOS, raw=True
+            )
+        else:
+            self.create_subscription(ArenaState, ros_io.ARENA_STATE_TOPIC, self._on_state, ros_io.STATE_QOS)
         self.create_timer(status_period, self.publish_status)
         self.get_logger().info(
             f"{self.uav}: policy {self.policy}"
@@ -260,30 +287,57 @@ class AgentNode(Node):
 
     # --- callbacks ------------------------------------------------------------------------------------
     def _on_state(self, msg: ArenaState) -> None:
+        """Typed path (``raw_state:=false``, or an encoding the decoder does not read)."""
         t0 = time.perf_counter_ns()
-        c = self.counters
-        c["states_received"] += 1
+        self.counters["states_received"] += 1
         step, episode = msg.step, msg.episode
         if step >= msg.t_max:
             return  # the episode's last state: there is no step left to act on
         key = (episode, step)
+        if key != self._last_key:
+            try:
+                observe(msg, self.names, self._packed, self._index, self._obs2)
+            except ros_io.MessageError as e:
+                self._reject_state(e)
+                return
+            self._cooldown = msg.uavs[self.index].cooldown
+        self._answer(key, t0)
+
+    def _on_state_raw(self, data: bytes) -> None:
+        """Fast path: the serialized ArenaState read by ros_io.ArenaStateDecoder (no message objects)."""
+        t0 = time.perf_counter_ns()
+        try:
+            episode, step, t_max = observe_raw(data, self._decoder, self._packed, self._index, self._obs2)
+        except ros_io.UnsupportedEncoding:
+            self.counters["states_slow_path"] += 1
+            self._on_state(deserialize_message(data, ArenaState))
+            return
+        except ros_io.MessageError as e:
+            self.counters["states_received"] += 1
+            self._reject_state(e)
+            return
+        self.counters["states_received"] += 1
+        if step >= t_max:
+            return
+        self._cooldown = self._decoder.cooldown[self.index]
+        self._answer((episode, step), t0)
+
+    def _reject_state(self, err: Exception) -> None:
+        self.counters["states_rejected"] += 1
+        self.last_rejection = f"state: {err}"
+        self.get_logger().warning(f"rejected ArenaState: {err}", throttle_duration_sec=1.0)
+
+    def _answer(self, key: tuple[int, int], t0: int) -> None:
+        """Choose (unless this state was answered already) and publish the action for state ``key``."""
+        c = self.counters
         if key == self._last_key:
             # The same state again (the arena re-sent it): send the same action, do not re-sample.
             c["states_repeated"] += 1
         else:
-            try:
-                observe(msg, self.names, self._packed, self._index, self._obs2)
-                self._cooldown = msg.uavs[self.index].cooldown
-            except ros_io.MessageError as e:
-                c["states_rejected"] += 1
-                self.last_rejection = f"state: {e}"
-                self.get_logger().warning(f"rejected ArenaState: {e}", throttle_duration_sec=1.0)
-                return
             self._last_action = self._choose()
             self._last_key = key
         a = self._action
-        a.episode = episode
-        a.step = step
+        a.episode, a.step = key
         a.action = self._last_action
         a.policy_version = self.version if self.actor is not None else 0
         ns = time.time_ns()

@@ -12,6 +12,8 @@ caller counts and logs it (nothing is applied from a message that failed validat
 
 from __future__ import annotations
 
+import math
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -190,6 +192,90 @@ def pack_state_into(msg: ArenaState, out: np.ndarray, expected_names: Sequence[s
         row[STATE_SPEED] = u.speed
     if not np.isfinite(out[: len(uavs)]).all():
         raise MessageError("ArenaState holds a non-finite pose or speed")
+
+
+class UnsupportedEncoding(MessageError):
+    """Serialized data in an encoding ArenaStateDecoder does not read (the caller may deserialize instead)."""
+
+
+_U32 = struct.Struct("<I")
+_U32X3 = struct.Struct("<III")
+_F64X3 = struct.Struct("<ddd")
+_F32 = struct.Struct("<f")
+_CDR_LE = b"\x00\x01\x00\x00"  # encapsulation: plain CDR (XCDR1), little endian, no options
+
+
+class ArenaStateDecoder:
+    """Reads a serialized ArenaState (a raw subscription's bytes) straight into the agents' packed state.
+
+    Why: rclpy turns every received ArenaState into 1 + 4 * A Python message objects (about 100-200 us for
+    3v3 on the project's machine), more than everything else an agent does per step; this decoder reads
+    the few fields an agent needs with struct from the bytes (about 6x faster) and validates like
+    ``pack_state_into``: the UAV count, each name and index in arena order, finite poses and speeds, and
+    that the message ends where the last UAV ends.
+
+    The layout is ArenaState.msg / UavState.msg in plain CDR as rmw_fastrtps writes it (4-byte
+    encapsulation header 00 01 00 00, then fields aligned to their size relative to its end). Any other
+    encapsulation raises UnsupportedEncoding, so a caller can fall back to ``rclpy.serialization.
+    deserialize_message`` + ``pack_state_into``; tests check the two paths agree field for field, so a change
+    to the messages that this decoder does not follow fails there.
+    """
+
+    def __init__(self, expected_names: Sequence[str]) -> None:
+        self.names = list(expected_names)
+        self._name_fields = [n.encode("utf-8") + b"\x00" for n in self.names]
+        self.cooldown = np.zeros(len(self.names), dtype=np.int64)  # each UAV's cooldown, from decode()
+
+    def decode(self, data: bytes, out: np.ndarray) -> tuple[int, int, int]:
+        """Fill ``out`` (A, >=4) like ``pack_state_into`` and ``self.cooldown``; returns (episode, step, t_max)."""
+        if data[:4] != _CDR_LE:
+            raise UnsupportedEncoding(
+                f"ArenaState: CDR encapsulation {bytes(data[:4]).hex()} is not 00010000"
+            )
+        buf = memoryview(data)[4:]
+        u32 = _U32.unpack_from
+        finite = math.isfinite
+        names = self._name_fields
+        try:
+            (n,) = u32(buf, 8)  # header: stamp sec, nanosec, then frame_id (length with the NUL, bytes)
+            pos = (12 + n + 3) & ~3
+            episode, step, t_max = _U32X3.unpack_from(buf, pos)
+            (count,) = u32(buf, pos + 12)
+            pos += 16
+            if count != len(names):
+                raise MessageError(f"ArenaState has {count} UAVs, expected {len(names)}")
+            cooldown = self.cooldown
+            for k in range(count):
+                pos = (pos + 3) & ~3
+                (n,) = u32(buf, pos + 8)  # UavState.header.frame_id
+                pos = ((pos + 12 + n + 3) & ~3) + 8  # + episode, step
+                (n,) = u32(buf, pos)
+                if buf[pos + 4 : pos + 4 + n] != names[k]:
+                    raise MessageError(f"ArenaState.uavs[{k}] is not {self.names[k]!r} (arena order)")
+                pos += 4 + n
+                if buf[pos + 1] != k:  # team, index
+                    raise MessageError(f"ArenaState.uavs[{k}] has index {buf[pos + 1]}")
+                pos = (pos + 2 + 7) & ~7
+                x, y, theta = _F64X3.unpack_from(buf, pos)
+                (v,) = _F32.unpack_from(buf, pos + 24)
+                cooldown[k] = buf[pos + 28]
+                pos = ((pos + 29 + 3) & ~3) + 4  # + episode_return
+                pos = ((pos + 1) & ~1) + 4  # hits, times_hit
+                if not (finite(x) and finite(y) and finite(theta) and finite(v)):
+                    raise MessageError("ArenaState holds a non-finite pose or speed")
+                row = out[k]
+                row[STATE_X] = x
+                row[STATE_Y] = y
+                row[STATE_YAW] = theta
+                row[STATE_SPEED] = v
+        except (struct.error, IndexError):
+            raise MessageError("ArenaState: the serialized message is truncated") from None
+        left = len(buf) - pos
+        if left < 0:
+            raise MessageError("ArenaState: the serialized message is truncated")
+        if left > 3:  # CDR pads the end to 4 bytes at most
+            raise MessageError(f"ArenaState: {left} bytes after the last UAV, the layout is not ArenaState's")
+        return episode, step, t_max
 
 
 # --- transitions --------------------------------------------------------------------------------------

@@ -1,0 +1,86 @@
+"""ros_io.ArenaStateDecoder (the agents' raw-bytes fast path) against rclpy's own deserialization."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+
+from uav_duel_msgs.msg import ArenaState
+from uav_duel_sim import ros_io
+from uav_duel_sim.core.params import uav_names
+
+
+def random_state(rng: np.random.Generator, n_red: int, n_blue: int) -> ArenaState:
+    names = uav_names(n_red, n_blue)
+    a = len(names)
+    msg = ros_io.make_state_msgs(
+        names,
+        n_red,
+        int(rng.integers(1, 1000)),
+        int(rng.integers(0, 2**32)),
+        int(rng.integers(0, 2**32)),
+        ros_io.sim_time(int(rng.integers(0, 10**6)), 0.1),
+        rng.uniform(-1, 1, (a, 2)),
+        rng.uniform(-math.pi, math.pi, a),
+        rng.uniform(0, 1, a),
+        rng.integers(0, 6, a),
+        rng.normal(size=a),
+        rng.integers(0, 100, a),
+        rng.integers(0, 100, a),
+    )
+    # frame ids of every length move the alignment of everything after them
+    msg.header.frame_id = "x" * int(rng.integers(0, 9))
+    for u in msg.uavs:
+        u.header.frame_id = "y" * int(rng.integers(0, 9))
+    return msg
+
+
+@pytest.mark.parametrize(("n_red", "n_blue"), [(3, 3), (1, 2), (5, 5), (12, 10)])
+def test_decoder_equals_deserialize_then_pack(n_red: int, n_blue: int) -> None:
+    rng = np.random.default_rng(n_red * 31 + n_blue)
+    names = uav_names(n_red, n_blue)
+    dec = ros_io.ArenaStateDecoder(names)
+    for _ in range(50):
+        data = serialize_message(random_state(rng, n_red, n_blue))
+        slow = deserialize_message(data, ArenaState)
+        want = np.zeros((len(names), 4))
+        ros_io.pack_state_into(slow, want, names)
+        got = np.full((len(names), 4), np.nan)
+        assert dec.decode(data, got) == (slow.episode, slow.step, slow.t_max)
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(dec.cooldown, [u.cooldown for u in slow.uavs])
+
+
+def test_decoder_rejects_what_pack_state_into_rejects() -> None:
+    rng = np.random.default_rng(5)
+    names = uav_names(3, 3)
+    dec = ros_io.ArenaStateDecoder(names)
+    out = np.zeros((6, 4))
+    good = random_state(rng, 3, 3)
+    data = serialize_message(good)
+    with pytest.raises(ros_io.MessageError, match="5 UAVs"):
+        dec.decode(serialize_message(random_state(rng, 3, 2)), out)
+    swapped = random_state(rng, 3, 3)
+    swapped.uavs[0].name, swapped.uavs[1].name = "adv2", "adv1"
+    with pytest.raises(ros_io.MessageError, match="arena order"):
+        dec.decode(serialize_message(swapped), out)
+    bad_index = random_state(rng, 3, 3)
+    bad_index.uavs[2].index = 4
+    with pytest.raises(ros_io.MessageError, match="index"):
+        dec.decode(serialize_message(bad_index), out)
+    for field in ("x", "theta"):
+        nan = random_state(rng, 3, 3)
+        setattr(nan.uavs[3].pose, field, math.nan)
+        with pytest.raises(ros_io.MessageError, match="non-finite"):
+            dec.decode(serialize_message(nan), out)
+    with pytest.raises(ros_io.UnsupportedEncoding):
+        dec.decode(b"\x00\x07\x00\x00" + data[4:], out)
+    # every truncation, and trailing garbage, is a MessageError (never an IndexError or a wrong state)
+    for cut in range(len(data)):
+        with pytest.raises(ros_io.MessageError):
+            dec.decode(data[:cut], out)
+    with pytest.raises(ros_io.MessageError, match="after the last UAV"):
+        dec.decode(data + b"\x00" * 8, out)
