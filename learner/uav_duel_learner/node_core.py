@@ -36,6 +36,7 @@ import math
 import os
 import shutil
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -86,6 +87,7 @@ COUNTERS = (
     "buffer_size",
     "update_ns_total",
     "update_ns_max",
+    "update_cpu_ns_total",
 )
 
 
@@ -292,19 +294,18 @@ class DistributedLearner:
             return self.buffer.sample(self.cfg.batch_size, self.rng, recent=recent)
 
     def update_once(self) -> dict[str, float]:
-        """One gradient update on a fresh batch; spends one credit."""
-        import time
-
+        """One gradient update on a fresh batch; spends one credit (wall and thread-CPU time counted)."""
         batch = self.sample()
-        t0 = time.perf_counter_ns()
+        t0, c0 = time.perf_counter_ns(), time.thread_time_ns()
         stats = self.algo.update(batch)
-        dt = time.perf_counter_ns() - t0
+        dt, dc = time.perf_counter_ns() - t0, time.thread_time_ns() - c0
         with self.lock:
             self.credit -= 1.0
             c = self.counters
             c["updates"] = self.algo.updates
             c["update_backlog"] = max(math.floor(self.credit), 0)
             c["update_ns_total"] += dt
+            c["update_cpu_ns_total"] += dc
             c["update_ns_max"] = max(c["update_ns_max"], dt)
         return stats
 
@@ -428,7 +429,7 @@ class DistributedLearner:
             self.env_steps = env_steps
             self.credit = float(credit)
             for k, v in counters.items():
-                if k.startswith("update_ns_"):
+                if k.startswith(("update_ns_", "update_cpu_ns_")):
                     continue  # timings are this process's, not the run's
                 if k in self.counters and isinstance(v, int) and not isinstance(v, bool) and v >= 0:
                     self.counters[k] = v
