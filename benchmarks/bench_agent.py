@@ -2,8 +2,9 @@
 
     python benchmarks/bench_agent.py [--steps N]
 
-1. in-process: AgentNode._on_state on an ArenaState (observation + policy + UavAction publish), per policy,
-   and the parts of it (observe, actor forward pass) on their own;
+1. in-process: the agent's state callback (observation + policy + UavAction publish, no subscriber), per
+   policy, on serialized bytes (the default raw subscription) and on a typed message (to which rclpy's own
+   deserialization must be added), and the parts (deserialization, decoder, observe, forward pass);
 2. over DDS: the round trip state -> action between this process and an agent process (one step at a time,
    as in lockstep), with the agent's own act latency from its NodeStatus counters.
 """
@@ -49,9 +50,8 @@ def in_process(steps: int) -> None:
     msgs = [state_msg(1, k % 100) for k in range(100)]
     raw = [serialize_message(m) for m in msgs]
     dec = ArenaStateDecoder(NAMES)
-    print(
-        f"rclpy deserialize ArenaState (3v3):      {per_call_us(lambda: deserialize_message(raw[3], ArenaState), steps // 4):7.1f} us"
-    )
+    deser_us = per_call_us(lambda: deserialize_message(raw[3], ArenaState), steps // 4)
+    print(f"rclpy deserialize ArenaState (3v3):      {deser_us:7.1f} us")
     print(
         f"ArenaStateDecoder.decode (3v3):          {per_call_us(lambda: dec.decode(raw[3], np.zeros((6, 4))), steps):7.1f} us"
     )
@@ -100,8 +100,8 @@ def in_process(steps: int) -> None:
             raw_us = per_call_us(lambda node=node, k=k: node._on_state_raw(raw[next(k) % 100]), steps)
             label = policy + (" explore" if extra else "")
             print(
-                f"AgentNode {label:17s} act: raw bytes {raw_us:7.1f} us | typed message {us:7.1f} us"
-                "  (observation + policy + UavAction publish)"
+                f"AgentNode {label:17s} per state: raw bytes {raw_us:7.1f} us | typed message {us:7.1f} us"
+                f" + rclpy deserialization = {us + deser_us:7.1f} us"
             )
             node.destroy_node()
 
