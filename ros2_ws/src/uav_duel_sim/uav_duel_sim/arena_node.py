@@ -103,6 +103,12 @@ NODE_PARAMS: dict[str, _Opt] = {
         0.0,
         3600.0,
     ),
+    "start_min_subscribers": _Opt(
+        -1,
+        "before the first step, wait (up to start_wait_s) for this many arena/state subscribers (-1 = one per agent-flown UAV)",
+        -1,
+        100000,
+    ),
     "transition_batch_steps": _Opt(
         0, "steps per TransitionBatch (0 = the whole episode, capped at 65535)", 0, 65535
     ),
@@ -253,6 +259,9 @@ class ArenaNode(Node):
         self._act = [DEFAULT_ACTION] * n
         self._ver = [0] * n
         self._have = [False] * n
+        self._answer: list[tuple[int, int] | None] = [None] * n  # (action, version) an agent sent
+        self._prev_key = (-1, -1)  # (episode, step) of the step before, and its agents' answers
+        self._prev_answer = self._answer
         self._missing = 0
         self._step_opened = self._last_send = 0.0
         self._obs = np.zeros((n, p.obs_dim), np.float32)
@@ -330,9 +339,9 @@ class ArenaNode(Node):
             return
         now = time.monotonic()
         if not self._started:
-            ready = (
-                self._action_sub.get_publisher_count() >= self.n_external
-                and self._state_pub.get_subscription_count() >= self.n_external
+            want_subs = self._cfg["start_min_subscribers"]
+            ready = self._action_sub.get_publisher_count() >= self.n_external and (
+                self._state_pub.get_subscription_count() >= (self.n_external if want_subs < 0 else want_subs)
             )
             waited = now - self._t0
             if ready or waited >= self._cfg["start_wait_s"]:
@@ -368,9 +377,14 @@ class ArenaNode(Node):
         a = msg.action
         if a >= N_ACTIONS:
             return self._reject("out_of_range", f"{msg.name}: action {a} is not in [0, {N_ACTIONS})")
-        if msg.episode != self.episode:
-            return self._reject("wrong_episode", f"{msg.name}: episode {msg.episode}, current {self.episode}")
-        if msg.step != self.t or not self._open:
+        if msg.step != self.t or msg.episode != self.episode or not self._open:
+            if (msg.episode, msg.step) == self._prev_key and self._prev_answer[i] == (a, msg.policy_version):
+                self.counters["actions_repeated"] += 1  # a late answer to a re-sent state
+                return None
+            if msg.episode != self.episode:
+                return self._reject(
+                    "wrong_episode", f"{msg.name}: episode {msg.episode}, current {self.episode}"
+                )
             return self._reject(
                 "wrong_step", f"{msg.name}: step {msg.step}, current {self.t} (ep {self.episode})"
             )
@@ -386,6 +400,7 @@ class ArenaNode(Node):
         self._act[i] = a
         self._ver[i] = msg.policy_version
         self._have[i] = True
+        self._answer[i] = (a, msg.policy_version)
         self.counters["actions_accepted"] += 1
         self._missing -= 1
         if self._missing == 0 and self._lockstep:
@@ -428,6 +443,7 @@ class ArenaNode(Node):
         """Make step self.t wait for its actions; the internal pilots answer at once."""
         n = self.n_agents
         self._have = list(self._internal)
+        self._answer = [None] * n
         self._act = [DEFAULT_ACTION] * n
         self._ver = [0] * n
         self._batch.defaulted[self.t - self._batch.first_step] = False
@@ -452,6 +468,7 @@ class ArenaNode(Node):
     def _advance(self) -> None:
         """Apply the actions of step t, record the transition, publish step t + 1."""
         self._open = False
+        self._prev_key, self._prev_answer = (self.episode, self.t), self._answer
         acts = np.array(self._act, dtype=np.int64)
         res = self._arena.step(acts.reshape(1, self.n_agents))
         b = self._batch
@@ -483,16 +500,19 @@ class ArenaNode(Node):
         p = self.params
         st = self._arena.state if st is None else st
         stamp = ros_io.sim_time(self.t, p.dt, self.episode * (p.t_max + 1) * p.dt)
-        msg = ros_io.make_state_msgs(
-            self.names, p.n_red, p.t_max, self.episode, self.t, stamp, st.pos[0], st.yaw[0],
-            st.speed[0], st.cooldown[0], st.returns[0], st.hits[0], st.times_hit[0],
-        )  # fmt: skip
+        args = (st.pos[0], st.yaw[0], st.speed[0], st.cooldown[0], st.returns[0], st.hits[0], st.times_hit[0])
+        if self._state_msg is None:
+            msg = ros_io.make_state_msgs(self.names, p.n_red, p.t_max, self.episode, self.t, stamp, *args)
+        else:  # one message object, refilled: a fraction of the cost of building it anew
+            msg = ros_io.fill_state_msgs(self._state_msg, self.episode, self.t, stamp, *args)
         self._state_msg = msg
         self._cooldown = st.cooldown[0]
         self._state_pub.publish(msg)
+        # Skipping topics nobody listens to saves most of their cost (a count is ~2 us, a publish ~15 us).
         for pub, uav in zip(self._uav_pubs, msg.uavs, strict=False):
-            pub.publish(uav)
-        if self._clock_pub is not None:
+            if pub.get_subscription_count():
+                pub.publish(uav)
+        if self._clock_pub is not None and self._clock_pub.get_subscription_count():
             self._clock_pub.publish(Clock(clock=stamp))
         if self._markers is not None:
             self._markers.maybe_publish(st, stamp)

@@ -152,6 +152,54 @@ def make_state_msgs(
     return packed
 
 
+def fill_state_msgs(
+    packed: ArenaState,
+    episode: int,
+    step: int,
+    stamp: Time,
+    pos: np.ndarray,
+    yaw: np.ndarray,
+    speed: np.ndarray,
+    cooldown: np.ndarray,
+    returns: np.ndarray,
+    hits: np.ndarray,
+    times_hit: np.ndarray,
+) -> ArenaState:
+    """Refill, in place, an ArenaState built by `make_state_msgs` for the same UAVs (names, teams kept).
+
+    The arena's per-step path: setting fields on existing messages costs a fraction of building new
+    ones. Publishing serializes at once, so one message object can be refilled and published every step.
+    """
+    packed.header.stamp = stamp
+    packed.episode = episode
+    packed.step = step
+    rows = zip(
+        packed.uavs,
+        pos.tolist(),
+        yaw.tolist(),
+        speed.tolist(),
+        cooldown.tolist(),
+        returns.tolist(),
+        hits.tolist(),
+        times_hit.tolist(),
+        strict=True,
+    )
+    for s, (x, y), theta, v, cool, ret, n_hits, n_hit in rows:
+        s.header.stamp = stamp
+        s.episode = episode
+        s.step = step
+        pose = s.pose
+        pose.x = x
+        pose.y = y
+        pose.theta = theta
+        s.speed = v
+        s.cooldown = int(cool)
+        s.episode_return = ret
+        s.hits = int(n_hits)
+        s.times_hit = int(n_hit)
+    return packed
+
+
 def state_from_msg(msg: ArenaState, expected_names: list[str] | None = None) -> StateArrays:
     """Arrays from a packed ArenaState, validated (count, order, finite values)."""
     uavs = msg.uavs

@@ -1,0 +1,109 @@
+"""The test process as a node that listens to one arena's topics (and can publish actions to it)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from support.ros_procs import wait_for
+from uav_duel_msgs.msg import ArenaState, EpisodeResult, NodeStatus, TransitionBatch, UavAction, UavState
+from uav_duel_sim import ros_io
+
+# Deep queues on the listening side, so that a busy test process loses nothing it was sent.
+LISTEN_QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class ArenaListener:
+    """Collects an arena's states, transitions, results and status; `spin_until` drives the executor."""
+
+    def __init__(
+        self,
+        ctx: Any,
+        namespace: str,
+        name: str = "listener",
+        uav_topic: str | None = None,
+        executor: Any = None,
+    ) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.node = rclpy.create_node(name, context=ctx)
+        self.ns = namespace
+        self.states: list[ArenaState] = []
+        self.uav_states: list[UavState] = []
+        self.batches: list[TransitionBatch] = []
+        self.results: list[EpisodeResult] = []
+        self.status: list[NodeStatus] = []
+        self.state_times: list[float] = []  # arrival time of each state (time.monotonic)
+        t = self.topic
+        sub = self.node.create_subscription
+        sub(ArenaState, t(ros_io.ARENA_STATE_TOPIC), self._on_state, LISTEN_QOS)
+        sub(TransitionBatch, t(ros_io.TRANSITIONS_TOPIC), self.batches.append, LISTEN_QOS)
+        sub(EpisodeResult, t(ros_io.EPISODE_RESULT_TOPIC), self.results.append, LISTEN_QOS)
+        sub(NodeStatus, t(ros_io.ARENA_STATUS_TOPIC), self.status.append, LISTEN_QOS)
+        if uav_topic is not None:
+            sub(UavState, t(ros_io.uav_state_topic(uav_topic)), self.uav_states.append, LISTEN_QOS)
+        self.actions = self.node.create_publisher(UavAction, t(ros_io.ACTIONS_TOPIC), ros_io.ACTION_QOS)
+        self.executor = executor if executor is not None else SingleThreadedExecutor(context=ctx)
+        self.executor.add_node(self.node)  # a shared executor spins every listener of a test
+
+    def _on_state(self, msg: ArenaState) -> None:
+        self.states.append(msg)
+        self.state_times.append(time.monotonic())
+
+    def topic(self, rel: str) -> str:
+        return ros_io.arena_topic(self.ns, rel)
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
+        def check() -> bool:
+            self.executor.spin_once(timeout_sec=0.02)
+            return predicate()
+
+        wait_for(check, timeout, what, interval=0.0)
+
+    def drain(self, seconds: float = 0.5) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def counters(self) -> dict[str, int]:
+        """The newest NodeStatus as a dict ({} before the first)."""
+        if not self.status:
+            return {}
+        s = self.status[-1]
+        return dict(zip(s.counter_names, (int(v) for v in s.counter_values), strict=True))
+
+    def send(self, name: str, episode: int, step: int, action: int, version: int = 0) -> None:
+        self.actions.publish(
+            UavAction(episode=episode, step=step, name=name, action=action, policy_version=version)
+        )
+
+    def transitions(self) -> list[ros_io.TransitionArrays]:
+        return [ros_io.transitions_from_msg(b) for b in self.batches]
+
+    def episode_arrays(self, episode: int) -> dict[str, np.ndarray]:
+        """One episode's transitions concatenated in step order (checks that the batches tile it)."""
+        parts = sorted((t for t in self.transitions() if t.episode == episode), key=lambda t: t.first_step)
+        assert parts, f"no transitions of episode {episode}"
+        step = 0
+        for t in parts:
+            assert t.first_step == step, f"episode {episode}: batch starts at {t.first_step}, expected {step}"
+            step += t.n_steps
+        keys = (
+            "obs",
+            "actions",
+            "rewards",
+            "next_obs",
+            "terminated",
+            "truncated",
+            "policy_versions",
+            "defaulted",
+        )
+        return {k: np.concatenate([getattr(t, k) for t in parts]) for k in keys}
+
+    def close(self) -> None:
+        self.node.destroy_node()
