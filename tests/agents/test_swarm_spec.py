@@ -66,7 +66,11 @@ def test_several_arenas_get_their_own_namespaces_and_one_learner(tmp_path: Path)
     assert by["arena1/adv1"].params["key_file"] == str(tmp_path / "key.txt")
     assert by["arena1/adv1"].params["learner_prefix"] == "/learner"
     assert "key_file" not in by["arena1/agt1"].params  # random pilots take no weights
-    assert by["arena2/recorder"].namespace == "/arena2" and by["arena2/recorder"].params == {"path": "x.mcap"}
+    assert by["arena2/recorder"].namespace == "/arena2" and by["arena2/recorder"].params["path"] == "x.mcap"
+    assert (
+        by["arena2/recorder"].params["n_red"] == 3
+        and by["arena2/recorder"].params["learner_prefix"] == "/learner"
+    )
     assert by["learner"].namespace == "" and by["learner"].params["algorithm"] == "cm-maddpg"
     assert by["learner"].params["arena_namespaces"] == ["/arena1", "/arena2"]
     assert by["learner"].params["learner_prefix"] == "/learner"

@@ -311,7 +311,16 @@ def parse_swarm(data: Any, base_dir: str | os.PathLike[str] = ".", source: str =
 
         if arena.get("recorder") is not None:
             rec = _mapping(arena["recorder"], f"{where}.recorder", _NODE_KEYS)
-            rec_params = _params(rec.get("params"), f"{where}.recorder.params")
+            rec_params: dict[str, ParamValue] = {
+                "n_red": n_red,
+                "n_blue": n_blue,
+                "learner_prefix": learner_prefix,
+            }
+            own = _params(rec.get("params"), f"{where}.recorder.params")
+            for key in own:
+                if key in rec_params:
+                    raise SwarmFileError(f"{where}.recorder.params.{key}: the swarm sets it (from the arena)")
+            rec_params.update(own)  # arena_namespaces defaults to the recorder's own: this arena's
             procs.append(
                 ProcessSpec(f"{label}/recorder", "recorder", *RECORDER_EXE, ns, "recorder", rec_params)
             )
