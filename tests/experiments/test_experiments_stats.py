@@ -1,0 +1,74 @@
+"""Table 4 arithmetic of experiments/paperlib.py on synthetic series with known answers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import paperlib as pl
+import pytest
+
+
+def test_convergence_episode_on_a_step_series() -> None:
+    # 300 losses then wins: the trailing 200-window at episode e >= 300 holds e - 300 wins.
+    wins = np.array([0] * 300 + [1] * 300)
+    assert pl.convergence_episode(wins, 0.7) == 440
+    assert pl.convergence_episode(wins, 0.9) == 480
+    assert pl.convergence_episode(wins, 0.95) == 490
+    assert pl.convergence_episode(wins, 1.0) == 500
+
+
+def test_convergence_needs_a_full_window() -> None:
+    # One lucky first win is a 100% partial window; it must not count as converged.
+    wins = np.array([1] + [0] * 250)
+    assert pl.convergence_episode(wins, 0.7) is None
+    assert pl.convergence_episode(np.ones(150), 0.7) is None  # shorter than one window
+    assert pl.convergence_episode(np.ones(200), 0.95) == 200
+
+
+def test_convergence_not_reached() -> None:
+    rng = np.random.default_rng(0)
+    wins = (rng.random(2000) < 0.6).astype(float)
+    assert pl.convergence_episode(wins, 0.9) is None
+
+
+def test_moving_average_matches_the_bag_analysis_definition() -> None:
+    analysis = pytest.importorskip("uav_duel_sim.bag.analysis")
+    x = np.random.default_rng(1).random(500)
+    np.testing.assert_allclose(pl.moving_average(x, 200), analysis.moving_average(x, 200))
+
+
+def test_final_mean_takes_the_last_fraction() -> None:
+    x = np.concatenate([np.zeros(500), np.ones(100)])
+    assert pl.final_mean(x, 1 / 6) == pytest.approx(1.0)
+    assert pl.final_mean(x, 1 / 3) == pytest.approx(0.5)
+    assert math.isnan(pl.final_mean([], 0.5))
+
+
+def test_mean_ci_is_the_student_t_interval() -> None:
+    m, half, n = pl.mean_ci([1.0, 2.0, 3.0])
+    assert (m, n) == (2.0, 3)
+    assert half == pytest.approx(4.303 / math.sqrt(3), rel=1e-4)  # sd = 1, t(0.975, 2) = 4.303
+    m, half, n = pl.mean_ci([0.5])
+    assert m == 0.5 and n == 1 and math.isnan(half)
+    assert pl.mean_ci([])[2] == 0
+    assert pl.mean_ci([1.0, math.nan, 3.0])[2] == 2  # a missing seed is left out, not averaged as 0
+
+
+@pytest.mark.parametrize(("dof", "exact"), [(1, 12.706), (2, 4.303), (11, 2.201), (25, 2.060), (40, 2.021),
+                                            (60, 2.000), (120, 1.980)])  # fmt: skip
+def test_t_quantile(dof: int, exact: float) -> None:
+    assert pl.t_quantile_975(dof) == pytest.approx(exact, abs=0.004)
+
+
+def test_band_over_seeds_cuts_to_the_shortest_run() -> None:
+    mean, lo, hi = pl.band_over_seeds([np.array([0.0, 1.0, 2.0]), np.array([2.0, 3.0])])
+    np.testing.assert_allclose(mean, [1.0, 2.0])
+    np.testing.assert_allclose(lo, [0.0, 1.0])
+    np.testing.assert_allclose(hi, [2.0, 3.0])
+
+
+def test_fmt_ci() -> None:
+    assert pl.fmt_ci(0.8123, 0.0456) == "0.81 ± 0.05"
+    assert pl.fmt_ci(0.8, math.nan) == "0.80"
+    assert pl.fmt_ci(math.nan, math.nan) == "-"
