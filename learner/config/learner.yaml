@@ -5,7 +5,7 @@
     # The algorithm: a LearnerConfig YAML (or the headless trainer's config with a learner: section, so the
     # distributed run follows the same schedule) and/or one of maddpg | critic-maddpg | meta-maddpg | cm-maddpg.
     config_file: ""
-    algorithm: cm-maddpg
+    algorithm: ""                   # "" = the config file's algo, else cm-maddpg
     updates_per_step: -1.0          # < 0: the config's updates_per_step (gradient updates per stored transition)
     # Where the data comes from: one entry per arena namespace ("" = the root namespace).
     arena_namespaces: [""]

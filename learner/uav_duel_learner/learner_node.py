@@ -202,7 +202,8 @@ class LearnerNode(Node):
         self._last_ckpt_updates = self.core.algo.updates
         self._t_start = time.monotonic()
         self._updates_at_start = self.core.algo.updates
-        namespaces = list(p["arena_namespaces"]) or [""]
+        # One subscription per distinct arena (a namespace listed twice would deliver every batch twice).
+        namespaces = list(dict.fromkeys(arena_topic(ns, "") for ns in p["arena_namespaces"] or [""]))
         for ns in namespaces:
             self.create_subscription(
                 TransitionBatch,

@@ -28,10 +28,10 @@ from learner_probe import (
     write_config,
 )
 
-from support.ros_procs import RosProcesses, ros_context
+from support.ros_procs import INSTALL, RosProcesses, ros_context
 from uav_duel_agents import weights as wmod
 from uav_duel_agents.policy_file import load_policy
-from uav_duel_msgs.msg import EpisodeResult
+from uav_duel_msgs.msg import EpisodeResult, TransitionBatch
 from uav_duel_sim import ros_io
 
 pytestmark = pytest.mark.ros
@@ -39,9 +39,13 @@ pytestmark = pytest.mark.ros
 START_TIMEOUT = 40.0  # a cold start of a torch process on 2 busy cores
 
 
-def learner_args(config: Path, *extra: str) -> list[str]:
-    return ["--ros-args", "-p", f"config_file:={config}", "-p", "arena_namespaces:=['/arena1']",
-            "-p", "status_period:=0.2", *extra]  # fmt: skip
+#: The installed default parameters file (learner/config/learner.yaml): every test loads it, then overrides.
+PARAMS_FILE = INSTALL / "uav_duel_learner" / "share" / "uav_duel_learner" / "config" / "learner.yaml"
+
+
+def learner_args(config: Path, *extra: str, namespaces: str = "['/arena1']") -> list[str]:
+    return ["--ros-args", "--params-file", str(PARAMS_FILE), "-p", f"config_file:={config}",
+            "-p", f"arena_namespaces:={namespaces}", "-p", "status_period:=0.2", *extra]  # fmt: skip
 
 
 def test_learns_from_batches_rejects_bad_ones_and_a_real_agent_flies_the_weights(
@@ -53,7 +57,8 @@ def test_learns_from_batches_rejects_bad_ones_and_a_real_agent_flies_the_weights
     cfg = write_config(tmp_path / "learner.yaml")
     learner = ros.run(
         "uav_duel_learner", "learner",
-        *learner_args(cfg, "-p", "publish_every_updates:=20", "-p", f"key_file:={key_file}"),
+        *learner_args(cfg, "-p", "publish_every_updates:=20", "-p", f"key_file:={key_file}",
+                      namespaces="['/arena1', 'arena2', '/arena1/']"),  # two arenas, one listed twice
     )  # fmt: skip
     agent = ros.run(
         "uav_duel_agents", "agent", "--ros-args", "-r", "__ns:=/arena1", "-p", "uav:=adv1",
@@ -61,8 +66,15 @@ def test_learns_from_batches_rejects_bad_ones_and_a_real_agent_flies_the_weights
     )  # fmt: skip
     with ros_context(ros.domain_id) as ctx:
         probe = LearnerProbe(ctx)
+        arena2 = probe.node.create_publisher(TransitionBatch, "/arena2/transitions", ros_io.TRANSITIONS_QOS)
+        arena2_results = probe.node.create_publisher(
+            EpisodeResult, "/arena2/episode_result", ros_io.RESULT_QOS
+        )
         try:
             probe.wait_connected(START_TIMEOUT, alive=learner)
+            probe.spin_until(
+                lambda: arena2.get_subscription_count() == 1, 10, "the learner on /arena2", learner
+            )
             # At start, before any data: version 1 of every red actor (latched) and a temperature.
             probe.spin_until(
                 lambda: all(probe.weights.values()) and probe.exploration, 20, "initial weights", learner
@@ -100,25 +112,29 @@ def test_learns_from_batches_rejects_bad_ones_and_a_real_agent_flies_the_weights
             broken = result_msg(3, EpisodeResult.WINNER_RED)
             broken.winner = 7
             probe.result_pub.publish(broken)
+            # A second arena: its own sequence numbers and episode ids (episode 0 again is not a duplicate).
+            for seq in (0, 1):
+                arena2.publish(batch_msg(seq, arena="/arena2/arena"))
+            arena2_results.publish(result_msg(0, EpisodeResult.WINNER_RED, arena="/arena2/arena"))
 
-            # 8 good batches of 50 = 400 transitions; 1 update per transition stored once the buffer holds
-            # the 100 warm-up transitions (the batch that completes warm-up counts): 350 updates.
-            expected = sum(50 for k in range(1, 9) if 50 * k >= 100)
+            # 10 good batches of 50 = 500 transitions; 1 update per transition stored once the buffer holds
+            # the 100 warm-up transitions (the batch that completes warm-up counts): 450 updates.
+            expected = 450
             probe.spin_until(
-                lambda: probe.counters.get("updates", 0) >= expected and probe.counters.get("episodes", 0) >= 3,
-                60, f"{expected} updates and 3 episodes", learner,
+                lambda: probe.counters.get("updates", 0) >= expected and probe.counters.get("episodes", 0) >= 4,
+                60, f"{expected} updates and 4 episodes", learner,
             )  # fmt: skip
             probe.spin(0.5)
             c = probe.counters
-            assert c["batches_received"] == 12
+            assert c["batches_received"] == 14
             assert c["batches_rejected"] == 3 and c["batches_duplicate"] == 1 and c["batches_lost"] == 1
-            assert c["transitions_accepted"] == 400 and c["buffer_size"] == 400
+            assert c["transitions_accepted"] == 500 and c["buffer_size"] == 500
             assert c["updates"] == expected, "the update ratio (1 per transition after warm-up) is exact"
-            assert c["episode_results_rejected"] == 1 and c["episodes"] == 3
+            assert c["episode_results_rejected"] == 1 and c["episodes"] == 4
             assert probe.last_rejection  # the reason of the newest rejection is published
             status = probe.training[-1]
-            assert status.algorithm == "maddpg" and status.updates == expected and status.env_steps == 400
-            assert math.isclose(status.win_rate, 2 / 3, rel_tol=1e-6) and status.episodes == 3
+            assert status.algorithm == "maddpg" and status.updates == expected and status.env_steps == 500
+            assert math.isclose(status.win_rate, 3 / 4, rel_tol=1e-6) and status.episodes == 4
             assert status.batches_rejected == 3 and status.batches_lost == 1
 
             # Weights every 20 updates, versions rising; the agent picked up a newer version than 1.
