@@ -229,18 +229,24 @@ def table4(runs: dict, sums: dict, evals: dict, fraction: float, protocol: pl.Pr
     return "\n".join(lines)
 
 
-def conv_table(runs: dict, sums: dict) -> str:
+def conv_table(runs: dict, sums: dict, idle: float | None = None) -> str:
+    """Convergence episodes per seed; with the idle baseline's win rate, also when W200 first beats it."""
+    extra = f" | W200 >= idle baseline ({idle:.3f})" if idle is not None else ""
     lines = [
         "Episode at which the trailing 200-episode win rate (training, exploration on) first reaches the "
         "threshold, per seed (n.r. = not reached within the run); full windows only (episode >= 200).",
         "",
-        "| algorithm | W200 >= 0.7 | W200 >= 0.9 | W200 >= 0.95 | paper |",
-        "|---|---|---|---|---|",
+        f"| algorithm | W200 >= 0.7 | W200 >= 0.9 | W200 >= 0.95{extra} | paper |",
+        "|---|---|---|---|" + ("---|" if idle is not None else "") + "---|",
     ]
     paper = {"maddpg": "0.70 only after ~30,000", "critic-maddpg": "0.70 by 1,000",
              "meta-maddpg": "0.85 by 500", "cm-maddpg": "> 0.95 by 1,000"}  # fmt: skip
     for algo, seeds in runs.items():
         cells = [conv_cell([sums[algo][k]["conv"][t] for k in sorted(seeds)]) for t in THRESHOLDS]
+        if idle is not None:
+            cells.append(
+                conv_cell([pl.convergence_episode(seeds[k]["data"]["win"], idle) for k in sorted(seeds)])
+            )
         lines.append(f"| {algo} | {' | '.join(cells)} | {paper.get(algo, '-')} |")
     return "\n".join(lines)
 
@@ -347,7 +353,11 @@ def main(argv: list[str] | None = None) -> int:
     doc = replace_block(
         doc, f"{name}:table4", table4(runs, sums, evals, args.final_fraction, protocol) + "\n\n" + stamp
     )
-    doc = replace_block(doc, f"{name}:convergence", conv_table(runs, sums) + "\n\n" + stamp)
+    doc = replace_block(
+        doc,
+        f"{name}:convergence",
+        conv_table(runs, sums, evals.get("baselines", {}).get("idle", {}).get("win_rate")) + "\n\n" + stamp,
+    )
     doc = replace_block(doc, f"{name}:opponents", opponents_table(runs, evals) + "\n\n" + stamp)
     doc = replace_block(doc, f"{name}:runs", runs_table(runs, sums) + "\n\n" + stamp)
     doc_path.parent.mkdir(parents=True, exist_ok=True)

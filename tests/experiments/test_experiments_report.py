@@ -71,6 +71,7 @@ def test_tables(setup: tuple[Path, Path], tmp_path: Path) -> None:
     conv = text.split("<!-- BEGIN syn:convergence -->")[1]
     assert "| cm-maddpg | 440 / 440 / 440 (3/3) | 480 / 480 / 480 (3/3) | 490 / 490 / 490 (3/3) |" in conv
     assert "| maddpg | n.r. / n.r. (0/2) |" in conv
+    assert "W200 >= idle baseline (0.900)" in conv and "(3/3) | 480 / 480 / 480 (3/3) | > 0.95" in conv
     assert "no (resumable)" in text.split("<!-- BEGIN syn:runs -->")[1]
     # regenerating replaces the blocks instead of appending them again
     assert (

@@ -1,0 +1,57 @@
+"""experiments/evaluate_opponents.py: the rotated frame for a red-trained policy flying blue, and a tiny run."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import evaluate_opponents as ev
+import numpy as np
+import yaml
+
+from uav_duel_learner.config import TrainConfig
+from uav_duel_learner.train import Trainer
+from uav_duel_sim.core.arena import BatchArena
+from uav_duel_sim.core.params import ArenaParams
+
+
+def test_rotated_blue_observation_looks_like_a_red_spawn() -> None:
+    """Blue spawns mirrored at x > 0 facing pi; turned by 180 degrees it must sit where red spawns."""
+    p = ArenaParams()
+    obs = BatchArena(p, n_envs=64, seed=3).reset()
+    seen: list[np.ndarray] = []
+
+    def spy(o: np.ndarray, rng: np.random.Generator, cooldown: np.ndarray | None = None) -> np.ndarray:
+        seen.append(o)
+        return np.zeros(o.shape[:2], np.int64)
+
+    ev.rotated(spy, p.n_red + p.n_blue)(obs[:, p.n_red :], np.random.default_rng(0))
+    blue_as_red, red = seen[0], obs[:, : p.n_red]
+    for o in (blue_as_red, red):  # own x in red's spawn band, heading about +x
+        assert np.all((o[..., 0] >= -p.spawn_x_far - 1e-6) & (o[..., 0] <= -p.spawn_x_near + 1e-6))
+        assert np.all(np.abs(o[..., -1]) <= p.spawn_yaw_jitter + 1e-5)
+        assert np.all(o[..., -1] >= -math.pi) and np.all(o[..., -1] < math.pi)
+    # opponents (the red team, seen from blue) are now on the far side, where red sees blue
+    n_own = 2 * p.n_blue
+    assert np.all(blue_as_red[..., n_own : n_own + 2 * p.n_red : 2] > 0)
+    np.testing.assert_allclose(blue_as_red[..., -2], obs[:, p.n_red :, -2])  # speed untouched
+
+
+def test_evaluate_opponents_tiny(tmp_path: Path) -> None:
+    proto = tmp_path / "p.yaml"
+    proto.write_text(yaml.safe_dump({"name": "syn", "algorithms": ["cm-maddpg"], "seeds": [0]}))
+    rdir = tmp_path / "results" / "syn" / "cm-maddpg" / "seed0"
+    cfg = TrainConfig.from_dict({"algo": "cm-maddpg", "n_envs": 2, "tensorboard": False,
+                                 "learner": {"actor_hidden": [8], "buffer_size": 2048}})  # fmt: skip
+    trainer = Trainer(cfg, None)
+    trainer.run_block()  # 2 episodes, no update (warm-up): an untrained policy is enough here
+    trainer.export_policy(rdir / "policy.safetensors")
+    (rdir / "done.json").write_text(json.dumps({"episodes": 1}))
+    args = ["--protocol", str(proto), "--results", str(tmp_path / "results"), "--episodes", "20"]
+    assert ev.main(args) == 0
+    out = json.loads((tmp_path / "results" / "syn" / "eval.json").read_text())
+    assert set(out["baselines"]) == {"random", "idle", "scripted"}
+    res = out["trained"]["cm-maddpg/seed0"]
+    assert set(res) == {"random", "scripted", "frozen cm-maddpg/seed0 raw", "frozen cm-maddpg/seed0 rotated"}
+    assert all(r["episodes"] == 20 and 0.0 <= r["win_rate"] <= 1.0 for r in res.values())
