@@ -1,20 +1,21 @@
 """N independent arenas stepped in one vectorised call (docs/arena-spec.md §11).
 
 A single arena is `BatchArena(params, n_envs=1)`: there is no second implementation. A step is a fixed
-sequence of whole-array numpy operations, with no Python loop over arenas or UAVs (the only loop runs
-over the K-1 extra opponent slots of the nearest-opponent search, K = opponent team size).
+sequence of ~65 whole-array numpy operations, with no Python loop over arenas, UAVs or opponents.
 
 Why the internals look the way they do (none of this is API; `state` returns the documented shapes):
   * Arrays are agent-major with the arena axis last, e.g. (A, N): every ufunc then runs one long
-    contiguous inner loop, which is what makes N = 4096 fast; numpy is slow on short inner loops and on
-    reductions over a short last axis.
-  * The per-UAV state is one packed array `_s` (5, A, N): x, y, yaw, speed, cooldown, and the effect of
-    each action is one row of a lookup table, so the dynamics and their clipping are a handful of calls:
-    at N = 1 the cost is the number of numpy calls, not the arithmetic.
+    contiguous inner loop, which is what makes N = 4096 fast; numpy is slow on short inner loops, on
+    reductions over a short last axis and on masked copies.
+  * At N = 1 the cost is the number of numpy calls and how much each one has to set up: broadcasting
+    and dtype casts (a comparison written into a float array) cost two to three plain calls. So the
+    per-UAV state is one packed array `_s` (5, A, N) = x, y, yaw, speed, cooldown with bounds of the
+    same shape, the effect of each action is one column of a lookup table, the step's bookkeeping is
+    one persistent block, and the threshold tests are computed as float "slacks" and turned into 0/1
+    by a single comparison.
   * cos/sin of the yaw are carried along and rotated by the turn angle instead of recomputed: float64
     cos/sin cost ~25 ns per value in numpy, a rotation a few additions. They equal cos/sin of the
     stored yaw to about 1e-15; reset() and set_state() recompute them exactly.
-  * Reward terms of a step live in one (9, A, N) matrix, rewards = reward_weights @ terms.
 """
 
 from __future__ import annotations
@@ -22,7 +23,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Iterator, Mapping
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -35,15 +35,41 @@ __all__ = ["ArenaState", "BatchArena", "StepInfo", "StepResult"]
 
 _COOL = 4  # cooldown row of the packed state (after the STATE_* rows shared with observation.py)
 _ROW = 5  # rows of the packed state
+_OBS_ROWS = 4  # x, y, yaw, speed: what observations read
+assert (STATE_X, STATE_Y, STATE_YAW, STATE_SPEED) == (0, 1, 2, 3)  # the packed layout relies on it
 # Rows of the action table / increment buffer: the _ROW state increments, then these.
-_FIRE, _COS_D, _MSIN_D, _PSIN_D = 5, 6, 7, 8
-_N_INC = 9
-# Rows of the per-step block: the REWARD_TERMS, then two event rows.
-_T_BASE, _T_CHASE, _T_ALIGN, _T_BDRY, _T_FORM, _T_HIT, _T_VICTIM, _T_MISS, _T_COOLFIRE = range(9)
-_N_TERMS = len(REWARD_TERMS)
-_E_SHOT = _N_TERMS  # 1 where a shot was taken (FIRE with cooldown 0)
-_N_BLOCK = _N_TERMS + 1
-assert _N_TERMS == 9
+_FIRE = 5  # 1 for FIRE
+_FIRE_M1 = 6  # FIRE flag - 1: >= the cooldown iff FIRE with cooldown 0
+_COS_D = slice(7, 9)  # cos(d), cos(d): the turn's rotation, twice to match (cos, sin)
+_SIN_D = slice(9, 11)  # -sin(d), +sin(d)
+_N_INC = 11
+_TABLE_FIRST = STATE_YAW  # first row of the increment buffer that comes from the table
+# Rows of the per-step block. The five test rows first hold a slack, then (one >= 0 comparison for
+# all five) its 0/1 result. The boundary and formation rows hold the complement of the paper's test
+# ("not penalised"), which turns their strict tests into >= 0; the reward weights account for it.
+(
+    _B_BASE,  # 1
+    _B_CHASE,  # dmin(before) - dmin(after)
+    _B_ALIGN,  # a_i after the move
+    _B_NOT_BDRY,  # s_safe*S - max(|x|,|y|) >= 0: not beyond the boundary threshold
+    _B_NOT_FORM,  # closest teammate d^2 - d_team^2 >= 0: no teammate too close
+    _B_RANGE,  # r_hit^2 - dmin^2 >= 0
+    _B_ALIGNED,  # a_i - c_min >= 0
+    _B_SHOT,  # (FIRE flag - 1) - cooldown >= 0: FIRE with cooldown 0
+    _B_HIT,
+    _B_VICTIM,  # hits received
+    _B_MISS,
+    _B_COOLFIRE,
+) = range(12)
+_N_BLOCK = 12
+_TESTS = slice(_B_NOT_BDRY, _B_SHOT + 1)
+_COUNTERS = slice(_B_SHOT, _B_COOLFIRE + 1)  # summed over the episode: shots, hits, victim, misses, cf
+# Block row of each REWARD_TERMS entry, in its order (boundary and formation as complements).
+_TERM_ROWS = (_B_BASE, _B_CHASE, _B_ALIGN, _B_NOT_BDRY, _B_NOT_FORM, _B_HIT, _B_VICTIM, _B_MISS, _B_COOLFIRE)
+_COMPLEMENT_TERMS = (3, 4)  # REWARD_TERMS indices stored as 1 - term
+assert len(_TERM_ROWS) == len(REWARD_TERMS)
+assert [REWARD_TERMS[k] for k in _COMPLEMENT_TERMS] == ["boundary", "formation"]
+_C_SHOTS, _C_HITS, _C_VICTIM, _C_MISSES, _C_COOLFIRES = range(5)  # rows of the episode counters
 _UNSIGNED = {1: np.uint8, 2: np.uint16, 4: np.uint32, 8: np.uint64}
 
 
@@ -73,7 +99,7 @@ class StepInfo(Mapping[str, NDArray[Any]]):
     """The info of one step: a read-only mapping whose arrays are built on first access.
 
     Building all ten arrays costs more than the rest of a single-arena step's bookkeeping, and most
-    callers read one or two, so they are derived lazily from the step's own (never reused) buffers.
+    callers read one or two, so they are derived lazily from the step's own copy of its buffers.
     Keys (arrays of shape (N, A) unless said; docs/arena-spec.md §11):
         "terms"         (N, A, 9) float64 unweighted REWARD_TERMS: rewards = terms @ reward_weights
         "fired"         bool    the action was FIRE
@@ -99,16 +125,12 @@ class StepInfo(Mapping[str, NDArray[Any]]):
         "dmin",
         "alignment",
     )
-    __slots__ = ("_align", "_block", "_cache", "_dmin", "_target_flat")
+    __slots__ = ("_block", "_cache", "_dmin", "_target_flat")
 
     def __init__(
-        self,
-        block: NDArray[np.float64],
-        target_flat: NDArray[np.intp],
-        dmin: NDArray[np.float64],
-        align: NDArray[np.float64],
+        self, block: NDArray[np.float64], target_flat: NDArray[np.intp], dmin: NDArray[np.float64]
     ) -> None:
-        self._block, self._target_flat, self._dmin, self._align = block, target_flat, dmin, align
+        self._block, self._target_flat, self._dmin = block, target_flat, dmin
         self._cache: dict[str, NDArray[Any]] | None = None
 
     def __getitem__(self, key: str) -> NDArray[Any]:
@@ -118,28 +140,30 @@ class StepInfo(Mapping[str, NDArray[Any]]):
             return self._cache[key]
         b = self._block
         if key == "terms":
-            value: NDArray[Any] = b[:_N_TERMS].transpose(2, 1, 0)
+            terms = b[list(_TERM_ROWS)]
+            terms[list(_COMPLEMENT_TERMS)] = 1.0 - terms[list(_COMPLEMENT_TERMS)]
+            value: NDArray[Any] = terms.transpose(2, 1, 0)
         elif key == "fired":
-            value = (b[_E_SHOT] + b[_T_COOLFIRE]).T > 0.0
+            value = (b[_B_SHOT] + b[_B_COOLFIRE]).T > 0.0
         elif key == "shot":
-            value = b[_E_SHOT].T > 0.0
+            value = b[_B_SHOT].T > 0.0
         elif key == "hits":
-            value = b[_T_HIT].T > 0.0
+            value = b[_B_HIT].T > 0.0
         elif key == "missed":
-            value = b[_T_MISS].T > 0.0
+            value = b[_B_MISS].T > 0.0
         elif key == "cooldown_fire":
-            value = b[_T_COOLFIRE].T > 0.0
+            value = b[_B_COOLFIRE].T > 0.0
         elif key == "times_hit":
-            value = np.rint(b[_T_VICTIM].T).astype(np.int64)
+            value = np.rint(b[_B_VICTIM].T).astype(np.int64)
         elif key == "target":
             value = (self._target_flat // self._dmin.shape[-1]).T.astype(np.int64)
         elif key == "dmin":
             value = self._dmin.T
         elif key == "alignment":
-            value = self._align.T
+            value = b[_B_ALIGN].T
         else:
             raise KeyError(key)
-        # Read-only: dmin and alignment are the arena's references for the next step.
+        # Read-only: dmin and the block are the arena's references for the next step.
         value.flags.writeable = False
         self._cache[key] = value
         return value
@@ -167,6 +191,16 @@ class StepResult:
     info: StepInfo
 
 
+def _const(value: float | int, dtype: type = np.float64) -> NDArray[Any]:
+    """A 0-d array operand: numpy converts it faster than a Python scalar (this matters at N = 1)."""
+    return np.array(value, dtype=dtype)
+
+
+def _read_only(arr: NDArray[Any]) -> NDArray[Any]:
+    arr.flags.writeable = False
+    return arr
+
+
 class BatchArena:
     """N independent arenas of `params` (docs/arena-spec.md).
 
@@ -188,7 +222,7 @@ class BatchArena:
         self._rng = np.random.default_rng(seed)
 
         # The action table: column = action, rows = increment of each packed-state row (x, y are
-        # overwritten with the velocity every step), FIRE flag, and the rotation by the turn angle.
+        # overwritten with the velocity every step), the FIRE flag, and the rotation by the turn.
         # The cooldown row is -1 for every action and the state is clipped at 0, so counting down is
         # part of the clip.
         turn, acc = p.turn_step, p.a_max
@@ -200,13 +234,14 @@ class BatchArena:
         table[STATE_SPEED, Action.DECELERATE] = -acc
         table[_COOL] = -1.0
         table[_FIRE, Action.FIRE] = 1.0
+        table[_FIRE_M1] = table[_FIRE] - 1.0
         table[_COS_D] = np.cos(dpsi)
-        table[_MSIN_D] = -np.sin(dpsi)
-        table[_PSIN_D] = np.sin(dpsi)
-        self._table = table
+        table[_SIN_D] = [-np.sin(dpsi), np.sin(dpsi)]
+        self._table = table[_TABLE_FIRST:]  # x and y are not looked up
         hs = p.half_size
-        self._lo = np.array([-hs, -hs, -np.inf, p.v_min, 0.0])[:, None, None]
-        self._hi = np.array([hs, hs, np.inf, p.v_max, np.inf])[:, None, None]
+        ones = np.ones((_ROW, a, n))
+        self._lo = ones * np.array([-hs, -hs, -np.inf, p.v_min, 0.0])[:, None, None]
+        self._hi = ones * np.array([hs, hs, np.inf, p.v_max, np.inf])[:, None, None]
 
         # Neighbour slots: for UAV i, NB[i] lists its K opponents then its T teammates in arena order
         # (K = larger team size, T = K - 1). With unequal teams the missing slots point at a sentinel
@@ -214,7 +249,8 @@ class BatchArena:
         team = np.asarray(p.teams)
         k_opp = max(p.n_red, p.n_blue)
         k_mate = k_opp - 1
-        nb = np.full((a, k_opp + k_mate), a, dtype=np.intp)
+        m = k_opp + k_mate
+        nb = np.full((a, m), a, dtype=np.intp)
         for i in range(a):
             opps = np.flatnonzero(team != team[i])
             mates = np.flatnonzero((team == team[i]) & (np.arange(a) != i))
@@ -222,61 +258,72 @@ class BatchArena:
             nb[i, k_opp : k_opp + len(mates)] = mates
         self._k_opp, self._k_mate = k_opp, k_mate
         self._nb = nb.ravel()
-        self._weights = np.asarray(p.reward_weights, dtype=np.float64)
-        self._obs_index = observation_index(p.n_red, p.n_blue, _ROW)
-
-        # Persistent state and work buffers, allocated once; the step writes into them with out=.
-        self._s = np.zeros((_ROW, a, n))
-        self._cs = np.zeros((2, a, n))  # cos(yaw), sin(yaw)
-        self._inc = np.zeros((_N_INC, a, n))
-        self._rot = np.zeros((2, 2, a, n))
         self._pos_ext = None
         if p.n_red != p.n_blue:  # positions plus the sentinel
             self._pos_ext = np.zeros((2, a + 1, n))
             self._pos_ext[:, a] = 1e150
         # Per neighbour slot: rows d2, dx, dy (p_j - p_i) and the flat target index j*N + n.
-        m = k_opp + k_mate
         self._nbr = np.zeros((4, a, m, n))
         self._nbr[3] = (nb % a)[:, :, None] * n + np.arange(n)
         self._sq = np.zeros((2, a, m, n))
-        self._close = np.zeros((a, max(k_mate, 1), n), dtype=bool)
+        # Nearest-opponent search (see _geometry): packed keys and the gather of the winning slot.
+        key_bits = max(1, (k_opp - 1).bit_length())
+        self._c_key_mask = _const(~((1 << key_bits) - 1), np.int64)
+        self._c_key_low = _const((1 << key_bits) - 1, np.int64)
+        self._slot_ids = np.arange(k_opp, dtype=np.int64)[None, :, None]
+        self._key = np.zeros((a, k_opp, n), dtype=np.int64)
+        self._kmin = np.zeros((a, n), dtype=np.int64)
+        # Flat index of slot 0 of UAV i, arena n, in one row of _nbr: (i*M)*N + n; slot k adds k*N.
+        self._slot_base = (np.arange(a)[:, None] * m * n + np.arange(n)).astype(np.int64)
+        self._c_n = _const(n, np.int64)
         self._best = np.zeros((4, a, n))
-        self._best_tmp = np.zeros((4, a, n))
-        self._better = np.zeros((a, n))
-        self._worse = np.zeros((a, n))
+
+        # Persistent state and work buffers, allocated once; the step writes into them with out=.
+        self._s = np.zeros((_ROW, a, n))
+        # cos(yaw), sin(yaw), cos(yaw) again: rows [1:3] are (sin, cos), the partner the rotation needs.
+        self._cs3 = np.zeros((3, a, n))
+        self._inc = np.zeros((_N_INC, a, n))
+        self._rot = np.zeros((2, 2, a, n))
+        self._block = np.zeros((_N_BLOCK, a, n))
+        self._block[_B_BASE] = 1.0
         self._tmp2 = np.zeros((2, a, n))
         self._tmp = np.zeros((a, n))
-        self._s32 = np.zeros((n, a, _ROW), dtype=np.float32)
-        self._t = np.zeros(n, dtype=np.int64)
-        self._t_hi = 0  # max(self._t) as a Python int: the truncation check costs no numpy call
+        self._s32 = np.zeros((n, a, _OBS_ROWS), dtype=np.float32)
+        # w_b * boundary = w_b - w_b * (1 - boundary): complements move their weight into the base.
+        w = np.asarray(p.reward_weights, dtype=np.float64)
+        self._weights = np.zeros(_N_BLOCK)
+        self._weights[list(_TERM_ROWS)] = w
+        for k in _COMPLEMENT_TERMS:
+            self._weights[_TERM_ROWS[k]] = -w[k]
+        self._weights[_B_BASE] = w[0] + w[list(_COMPLEMENT_TERMS)].sum()
+        self._c_zero = _const(0.0)
+        self._obs_index = observation_index(p.n_red, p.n_blue, _OBS_ROWS)
+        # Step counter: t = _t0 + _k. _k is a Python int, so counting and the truncation test cost no
+        # numpy call; _t0 is what reset()/set_state() set.
+        self._t0 = np.zeros(n, dtype=np.int64)
+        self._k = 0
+        self._t_lo = self._t_hi = 0  # min / max of _t0
+        self._all_false = _read_only(np.zeros(n, dtype=bool))  # also `terminated`: never True
+        self._all_true = _read_only(np.ones(n, dtype=bool))
         self._returns = np.zeros((a, n))
-        # Episode counters: hits, times hit, misses, cooldown fires, shots (block rows _T_HIT..).
-        self._cum = np.zeros((_N_BLOCK - _T_HIT, a, n))
-        self._never = np.zeros(n, dtype=bool)  # `terminated`: the paper's game has no terminal state
-        self._never.flags.writeable = False
+        self._cum = np.zeros((_COUNTERS.stop - _COUNTERS.start, a, n))  # episode counters
         # Geometry of the current state: dmin, dmin^2, flat target, alignment (§5); the next step's
         # chase reference, and the firing geometry when fire_timing == "before_move".
         self._geo: tuple[NDArray[Any], ...] = ()
         self._ready = False
-        self._block_shape = (_N_BLOCK, a, n)
-        self._n_flat = a * n
         self._fire_before = p.fire_timing == "before_move"
         self._cool_on_shot = p.cooldown_starts_on == "shot"
-        # Scalar operands as 0-d arrays: numpy converts those faster than Python floats.
-        self._c_dt, self._c_one, self._c_tiny = np.array(p.dt), np.array(1.0), np.array(1e-300)
-        self._c_r_hit2, self._c_c_min, self._c_t_cool = (
-            np.array(p.r_hit**2),
-            np.array(p.c_min),
-            np.array(p.t_cool),
-        )
-        self._c_d_team2, self._c_bdry = np.array(p.d_team**2), np.array(p.boundary_limit)
-        self._v = self._make_views()
+        self._act_shape = (n, a)
+        self._c_dt, self._c_tiny = _const(p.dt), _const(1e-300)
+        self._c_r_hit2, self._c_c_min, self._c_t_cool = _const(p.r_hit**2), _const(p.c_min), _const(p.t_cool)
+        self._c_d_team2, self._c_bdry = _const(p.d_team**2), _const(p.boundary_limit)
+        self._views = self._make_views()
 
     # ------------------------------------------------------------------ public API
     @property
     def t(self) -> NDArray[np.int64]:
         """Step counter (N,): steps taken in the current episode."""
-        return self._t.copy()
+        return self._t0 + self._k
 
     @property
     def obs(self) -> NDArray[np.float32]:
@@ -298,14 +345,19 @@ class BatchArena:
             yaw=np.ascontiguousarray(s[STATE_YAW].T),
             speed=np.ascontiguousarray(s[STATE_SPEED].T),
             cooldown=ints(s[_COOL]),
-            t=self._t.copy(),
+            t=self.t,
             returns=np.ascontiguousarray(self._returns.T),
-            hits=ints(cum[0]),
-            times_hit=ints(cum[1]),
-            misses=ints(cum[2]),
-            shots=ints(cum[4]),
-            cooldown_fires=ints(cum[3]),
+            hits=ints(cum[_C_HITS]),
+            times_hit=ints(cum[_C_VICTIM]),
+            misses=ints(cum[_C_MISSES]),
+            shots=ints(cum[_C_SHOTS]),
+            cooldown_fires=ints(cum[_C_COOLFIRES]),
         )
+
+    @property
+    def cooldown(self) -> NDArray[np.int64]:
+        """(N, A) cooldowns (what a pilot needs each step, cheaper than `state`)."""
+        return np.rint(self._s[_COOL].T).astype(np.int64)
 
     def reset(self, seed: int | None = None) -> NDArray[np.float32]:
         """Spawn every arena anew (docs/arena-spec.md §9); returns the observations (N, A, obs_dim).
@@ -326,8 +378,7 @@ class BatchArena:
         wrap_angle(yaw_base + p.spawn_yaw_jitter * (2.0 * u[2] - 1.0), out=s[STATE_YAW])
         s[STATE_SPEED] = p.spawn_speed
         s[_COOL] = 0.0
-        self._t[:] = 0
-        self._t_hi = 0
+        self._set_t(np.zeros(n, dtype=np.int64))
         self._clear_bookkeeping()
         self._after_state_change()
         return self._observe()
@@ -374,7 +425,7 @@ class BatchArena:
         s = self._s
         if not self._ready:
             s[_COOL] = 0.0
-            self._t[:] = 0
+            self._set_t(np.zeros(n, dtype=np.int64))
             self._clear_bookkeeping()
         if new_pos is not None:
             s[STATE_X : STATE_Y + 1] = new_pos.transpose(2, 1, 0)
@@ -385,10 +436,9 @@ class BatchArena:
         if new_cool is not None:
             s[_COOL] = new_cool.T
         if new_t is not None:
-            self._t[:] = np.rint(new_t).astype(np.int64)
+            self._set_t(np.rint(new_t).astype(np.int64))
         if new_ret is not None:
             self._returns[:] = new_ret.T
-        self._t_hi = int(self._t.max())
         self._after_state_change()
         return self._observe()
 
@@ -400,75 +450,85 @@ class BatchArena:
         """
         if not self._ready:
             raise RuntimeError("BatchArena.step: call reset() or set_state() first")
-        p = self.params
-        if self._t_hi >= p.t_max:
-            raise RuntimeError(f"BatchArena.step: the episode reached t_max={p.t_max}; call reset() first")
+        t_max = self.params.t_max
+        if self._t_hi + self._k >= t_max:
+            raise RuntimeError(f"BatchArena.step: the episode reached t_max={t_max}; call reset() first")
         act = np.asarray(actions)
-        if act.shape != (self.n_envs, self.n_agents) or act.dtype.kind not in "iu":
+        if act.shape != self._act_shape or act.dtype.kind not in "iu":
             raise ValueError(
-                f"actions must be integers of shape {(self.n_envs, self.n_agents)}, "
-                f"got {act.dtype} {act.shape}"
+                f"actions must be integers of shape {self._act_shape}, got {act.dtype} {act.shape}"
             )
         # Negative values viewed as unsigned are huge: one reduction checks both ends of the range.
         if act.view(_UNSIGNED[act.itemsize]).max() >= N_ACTIONS:
             bad = act[(act < 0) | (act >= N_ACTIONS)]
             raise ValueError(f"actions must lie in [0, {N_ACTIONS}), got {bad.tolist()[:8]}")
 
-        # (Views of the persistent buffers are prepared in _make_views: at N = 1 even slicing shows.)
-        v = self._v
+        # Views of the persistent buffers were made once (_make_views): at N = 1 even slicing shows.
+        (s, lo, hi, yaw, speed, cool, inc_from_table, inc_pos, inc_state, fire, fire_m1, cos_d, sin_d, cs, sc, cs0,
+         cs2, rot0, rot1, tmp, block, chase, align, tests, rng_slack, aln_slack, shot, hit, victim, miss,
+         coolfire, counters) = self._views  # fmt: skip
         dmin_before, dmin2_before, target_before, align_before = self._geo
-        block = np.empty(self._block_shape)
-        (base, chase, align_row, bdry, form, hit, victim, miss, coolfire, shot) = block
+
         # mode="wrap": the indices are validated; mode="raise" would buffer the output (slow).
-        np.take(self._table, act.T, axis=1, out=self._inc, mode="wrap")
-        np.greater(v.fire, v.cool, out=shot)  # FIRE with cooldown 0 (cooldown is an integer)
+        np.take(self._table, act.T, axis=1, out=inc_from_table, mode="wrap")
+        np.subtract(fire_m1, cool, out=shot)  # >= 0 iff FIRE with cooldown 0 (tested below)
 
         # --- dynamics (§2): the move uses v(t), psi(t); then yaw and speed change; hard clipping.
-        np.multiply(v.speed, self._c_dt, out=v.tmp)
-        np.multiply(v.cs, v.tmp, out=v.inc_pos)
-        np.add(v.s, v.inc_state, out=v.s)
-        np.maximum(v.s, self._lo, out=v.s)
-        np.minimum(v.s, self._hi, out=v.s)
-        wrap_angle(v.yaw, out=v.yaw, work=v.tmp)
-        np.multiply(v.cs, v.cos_d, out=v.rot0)  # (c, s) * cos(d)
-        np.multiply(v.cs_rev, v.sin_d, out=v.rot1)  # (s, c) * (-sin(d), sin(d))
-        np.add(v.rot0, v.rot1, out=v.cs)
+        np.multiply(speed, self._c_dt, out=tmp)
+        np.multiply(cs, tmp, out=inc_pos)
+        np.add(s, inc_state, out=s)
+        np.maximum(s, lo, out=s)
+        np.minimum(s, hi, out=s)
+        wrap_angle(yaw, out=yaw, work=tmp)
+        np.multiply(cs, cos_d, out=rot0)  # (c, s) * cos(d)
+        np.multiply(sc, sin_d, out=rot1)  # (s, c) * (-sin(d), sin(d))
+        np.add(rot0, rot1, out=cs)
+        np.copyto(cs2, cs0)
 
         # --- geometry and shaping terms on the state after the move (§5, §7).
-        np.copyto(base, self._c_one)
-        dmin, dmin2, target, align = self._geometry(align_row, bdry, form)
+        dmin, dmin2, target = self._geometry(block)
         np.subtract(dmin_before, dmin, out=chase)
 
         # --- firing (§6), judged after the move unless fire_timing == "before_move".
         if self._fire_before:
-            dmin2, target, align = dmin2_before, target_before, align_before
-        np.less_equal(dmin2, self._c_r_hit2, out=hit)
-        np.multiply(hit, shot, out=hit)
-        np.greater_equal(align, self._c_c_min, out=v.tmp)
-        np.multiply(hit, v.tmp, out=hit)
+            dmin2_f, target_f, align_f = dmin2_before, target_before, align_before
+        else:
+            dmin2_f, target_f, align_f = dmin2, target, align
+        np.subtract(self._c_r_hit2, dmin2_f, out=rng_slack)
+        np.subtract(align_f, self._c_c_min, out=aln_slack)
+        np.greater_equal(tests, self._c_zero, out=tests)  # boundary .. shot: all five tests at once
+        np.multiply(shot, rng_slack, out=hit)
+        np.multiply(hit, aln_slack, out=hit)
         np.subtract(shot, hit, out=miss)
-        np.subtract(v.fire, shot, out=coolfire)
+        np.subtract(fire, shot, out=coolfire)
         np.copyto(
             victim,
-            np.bincount(target.ravel(), weights=hit.ravel(), minlength=self._n_flat).reshape(victim.shape),
+            np.bincount(target_f.ravel(), weights=hit.ravel(), minlength=victim.size).reshape(victim.shape),
         )
         # A shot restarts the cooldown (or only a hit, cooldown_starts_on="hit"); it was 0 before.
-        np.multiply(shot if self._cool_on_shot else hit, self._c_t_cool, out=v.tmp)
-        np.maximum(v.cool, v.tmp, out=v.cool)
+        np.multiply(shot if self._cool_on_shot else hit, self._c_t_cool, out=tmp)
+        np.maximum(cool, tmp, out=cool)
 
         # einsum, not BLAS: a BLAS dot sums in an order that depends on N, and a single arena must
         # give bit-for-bit the rewards it gets as one of N.
-        rewards = np.einsum("k,kan->an", self._weights, block[:_N_TERMS])
-        self._returns += rewards
-        self._cum += block[_T_HIT:]
-        self._t += 1
-        self._t_hi += 1
+        rewards = np.einsum("k,kan->an", self._weights, block)
+        np.add(self._returns, rewards, out=self._returns)
+        np.add(self._cum, counters, out=self._cum)
+        snapshot = block.copy()
+        self._geo = (dmin, dmin2, target, snapshot[_B_ALIGN])
+        self._k += 1
+        if self._t_hi + self._k < t_max:
+            truncated = self._all_false
+        elif self._t_lo + self._k >= t_max:
+            truncated = self._all_true
+        else:
+            truncated = _read_only(self.t >= t_max)
         return StepResult(
             self._observe(),
             rewards.T.astype(np.float32),
-            self._never,
-            self._t >= p.t_max,
-            StepInfo(block, target, dmin, self._geo[3]),
+            self._all_false,
+            truncated,
+            StepInfo(snapshot, target_f, dmin),
         )
 
     def winner(self) -> NDArray[np.int8]:
@@ -491,124 +551,159 @@ class BatchArena:
         if not self._ready:
             raise RuntimeError(f"BatchArena.{what}: call reset() or set_state() first")
 
+    def _set_t(self, t0: NDArray[np.int64]) -> None:
+        self._t0 = t0
+        self._k = 0
+        self._t_lo, self._t_hi = int(t0.min()), int(t0.max())
+
     def _clear_bookkeeping(self) -> None:
         self._returns[:] = 0.0
         self._cum[:] = 0.0
 
     def _after_state_change(self) -> None:
         """Recompute what is derived from the state: exact cos/sin of the yaw, the geometry."""
-        np.cos(self._s[STATE_YAW], out=self._cs[0])
-        np.sin(self._s[STATE_YAW], out=self._cs[1])
-        scratch = np.empty(self._block_shape)
-        self._geometry(scratch[_T_ALIGN], scratch[_T_BDRY], scratch[_T_FORM])
+        yaw = self._s[STATE_YAW]
+        np.cos(yaw, out=self._cs3[0])
+        np.sin(yaw, out=self._cs3[1])
+        np.cos(yaw, out=self._cs3[2])
+        scratch = np.zeros((_N_BLOCK, self.n_agents, self.n_envs))
+        dmin, dmin2, target = self._geometry(scratch)
+        self._geo = (dmin, dmin2, target, scratch[_B_ALIGN])
         self._ready = True
 
     def _observe(self) -> NDArray[np.float32]:
         """Observations (N, A, obs_dim) of the current state: a gather through observation_index."""
-        # Transposed float32 copy (N, A, _ROW): the uav-major layout observation_index expects.
-        np.copyto(self._s32, self._v.s_nmajor, casting="same_kind")
-        return np.take(self._v.s32_flat, self._obs_index, axis=1, mode="wrap")
+        # Transposed float32 copy (N, A, 4) of x, y, yaw, speed: the layout observation_index expects.
+        np.copyto(self._s32, self._s_nmajor, casting="same_kind")
+        return np.take(self._s32_flat, self._obs_index, axis=1, mode="wrap")
 
-    def _geometry(
-        self, align: NDArray[np.float64], bdry: NDArray[np.float64], form: NDArray[np.float64]
-    ) -> tuple[NDArray[Any], ...]:
-        """Nearest opponent, alignment, boundary and formation terms of the current state (§5, §7).
+    def _geometry(self, block: NDArray[np.float64]) -> tuple[NDArray[Any], ...]:
+        """Nearest opponent, alignment, boundary and formation slacks of the current state (§5, §7).
 
-        Writes the align, boundary and formation rows (A, N) given; returns and keeps (dmin, dmin^2,
-        flat target, alignment).
+        Writes the align row and the boundary / formation slacks of `block`; returns (dmin, dmin^2,
+        flat target j*N + n), fresh arrays.
         """
-        v = self._v
-        if self._pos_ext is not None:  # unequal teams: positions plus the sentinel
-            np.copyto(v.pos_ext_head, v.pos)
-        np.take(v.pos_source, self._nb, axis=1, out=v.nbr_vec_flat, mode="wrap")
-        np.subtract(v.nbr_vec, v.pos_col, out=v.nbr_vec)  # p_j - p_i
-        np.multiply(v.nbr_vec, v.nbr_vec, out=v.sq)
-        np.add(v.sq0, v.sq1, out=v.nbr_d2)
+        (pos, pos_col, pos_source, pos_ext_head, nbr_vec_flat, nbr_vec, sq, sq0, sq1, nbr_d2, opp_bits, key,
+         kmin, nbr_rows, best, best_d2, best_vec, best_target, cs, tmp, tmp2, tmp2_0, tmp2_1,
+         mates_d2) = self._geo_views  # fmt: skip
+        if pos_ext_head is not None:  # unequal teams: positions plus the sentinel
+            np.copyto(pos_ext_head, pos)
+        np.take(pos_source, self._nb, axis=1, out=nbr_vec_flat, mode="wrap")
+        np.subtract(nbr_vec, pos_col, out=nbr_vec)  # p_j - p_i
+        np.multiply(nbr_vec, nbr_vec, out=sq)
+        np.add(sq0, sq1, out=nbr_d2)
 
-        # Nearest opponent: scan the opponent slots in arena order and keep strictly smaller distances
-        # (ties go to the lowest arena index). The select is best*(1-b) + q*b with b in {0, 1}: exact,
-        # and several times faster than a masked copy.
-        best, tmp4, better, worse = v.best, v.best_tmp, v.better, v.worse
-        np.copyto(best, v.slots[0])
-        for qk in v.slots[1:]:
-            np.less(qk[0], v.best_d2, out=better)
-            np.subtract(self._c_one, better, out=worse)
-            np.multiply(best, worse, out=best)
-            np.multiply(qk, better, out=tmp4)
-            np.add(best, tmp4, out=best)
-        target = v.best_target.astype(np.intp)
-        dmin2 = v.best_d2.copy()
+        # Nearest opponent j*: an argmin over the K opponent slots in one pass, without a Python loop
+        # or a masked copy. Non-negative float64s order like their int64 bit patterns, so the slot
+        # number written into the lowest bits of each squared distance makes the minimum key carry
+        # its argmin (ties, and distances within 2^bits ulp of each other, go to the lowest slot =
+        # the lowest arena index). The winning slot's exact d2, dx, dy, target are then gathered.
+        np.bitwise_and(opp_bits, self._c_key_mask, out=key)
+        np.bitwise_or(key, self._slot_ids, out=key)
+        np.minimum.reduce(key, axis=1, out=kmin)
+        np.bitwise_and(kmin, self._c_key_low, out=kmin)
+        np.multiply(kmin, self._c_n, out=kmin)
+        np.add(kmin, self._slot_base, out=kmin)
+        np.take(nbr_rows, kmin, axis=1, out=best, mode="wrap")
+        target = best_target.astype(np.intp)
+        dmin2 = best_d2.copy()
         dmin = np.sqrt(dmin2)
         # a_i = cos(psi_i - angle(p_j* - p_i)) = <(cos, sin), p_j* - p_i> / |p_j* - p_i|; 0 if coincident.
-        np.multiply(v.best_vec, v.cs, out=v.tmp2)
-        np.add(v.tmp2_0, v.tmp2_1, out=align)
-        np.maximum(dmin, self._c_tiny, out=v.tmp)
-        np.divide(align, v.tmp, out=align)
-
-        np.abs(v.pos, out=v.tmp2)
-        np.maximum(v.tmp2_0, v.tmp2_1, out=v.tmp)
-        np.greater(v.tmp, self._c_bdry, out=bdry)
-        # Formation: any teammate slot closer than d_team (an OR over the slots; np.any(axis=) costs
-        # several times more per call).
-        if v.mates:
-            np.less(v.mates_d2, self._c_d_team2, out=v.close)
-            np.copyto(form, v.mates[0])
-            for close_k in v.mates[1:]:
-                np.logical_or(form, close_k, out=form)
+        align = block[_B_ALIGN]
+        np.multiply(best_vec, cs, out=tmp2)
+        np.add(tmp2_0, tmp2_1, out=align)
+        np.maximum(dmin, self._c_tiny, out=tmp)
+        np.divide(align, tmp, out=align)
+        # Slacks of "not beyond the boundary" s_safe*S - max(|x|, |y|) and "no teammate too close"
+        # (closest teammate's d^2) - d_team^2: the tests are ">= 0" (step()).
+        np.abs(pos, out=tmp2)
+        np.maximum(tmp2_0, tmp2_1, out=tmp)
+        np.subtract(self._c_bdry, tmp, out=block[_B_NOT_BDRY])
+        if self._k_mate:
+            np.minimum.reduce(mates_d2, axis=1, out=tmp)
+            np.subtract(tmp, self._c_d_team2, out=block[_B_NOT_FORM])
         else:  # one-UAV teams have no formation
-            form[...] = 0.0
-        self._geo = (dmin, dmin2, target, align)
-        return self._geo
+            block[_B_NOT_FORM] = 1.0
+        return dmin, dmin2, target
 
-    def _make_views(self) -> SimpleNamespace:
-        """Named views into the persistent buffers, made once (slicing costs ~0.1 us a time)."""
-        s, inc, cs, rot, nbr, best = self._s, self._inc, self._cs, self._rot, self._nbr, self._best
-        pos = s[STATE_X : STATE_Y + 1]
-        v = SimpleNamespace(
-            s=s,
-            pos=pos,
-            pos_col=pos[:, :, None, :],
-            yaw=s[STATE_YAW],
-            speed=s[STATE_SPEED],
-            cool=s[_COOL],
-            inc_pos=inc[STATE_X : STATE_Y + 1],
-            inc_state=inc[:_ROW],
-            fire=inc[_FIRE],
-            cos_d=inc[_COS_D],
-            sin_d=inc[_MSIN_D : _PSIN_D + 1],
-            cs=cs,
-            cs_rev=cs[::-1],
-            rot0=rot[0],
-            rot1=rot[1],
-            nbr_d2=nbr[0],
-            nbr_vec=nbr[1:3],
-            nbr_vec_flat=nbr[1:3].reshape(2, -1, self.n_envs),
-            slots=[nbr[:, :, k] for k in range(self._k_opp)],
-            mates_d2=nbr[0, :, self._k_opp :],
-            close=self._close,
-            mates=[self._close[:, k] for k in range(self._k_mate)],
-            sq=self._sq,
-            sq0=self._sq[0],
-            sq1=self._sq[1],
-            best=best,
-            best_d2=best[0],
-            best_vec=best[1:3],
-            best_target=best[3],
-            best_tmp=self._best_tmp,
-            better=self._better,
-            worse=self._worse,
-            tmp=self._tmp,
-            tmp2=self._tmp2,
-            tmp2_0=self._tmp2[0],
-            tmp2_1=self._tmp2[1],
-            s_nmajor=s.transpose(2, 1, 0),
-            s32_flat=self._s32.reshape(self.n_envs, -1),
-            pos_source=pos if self._pos_ext is None else self._pos_ext,
-            pos_ext_head=None if self._pos_ext is None else self._pos_ext[:, : self.n_agents],
+    def _make_views(self) -> tuple[NDArray[Any], ...]:
+        """Views into the persistent buffers, made once (slicing costs ~0.1 us a time)."""
+        s, inc, cs3, rot, nbr, best, b = (
+            self._s,
+            self._inc,
+            self._cs3,
+            self._rot,
+            self._nbr,
+            self._best,
+            self._block,
         )
-        for name in ("nbr_vec_flat", "s32_flat"):
-            assert np.shares_memory(getattr(v, name), nbr if name == "nbr_vec_flat" else self._s32)
-        return v
+        pos = s[STATE_X : STATE_Y + 1]
+        self._s_nmajor = s[:_OBS_ROWS].transpose(2, 1, 0)
+        self._s32_flat = self._s32.reshape(self.n_envs, -1)
+        nbr_vec_flat = nbr[1:3].reshape(2, -1, self.n_envs)
+        nbr_rows = nbr.reshape(4, -1)
+        for view, base in ((nbr_vec_flat, nbr), (nbr_rows, nbr), (self._s32_flat, self._s32)):
+            assert np.shares_memory(view, base)  # reshape made a view, not a copy
+        self._geo_views = (
+            pos,
+            pos[:, :, None, :],
+            pos if self._pos_ext is None else self._pos_ext,
+            None if self._pos_ext is None else self._pos_ext[:, : self.n_agents],
+            nbr_vec_flat,
+            nbr[1:3],
+            self._sq,
+            self._sq[0],
+            self._sq[1],
+            nbr[0],
+            nbr[0, :, : self._k_opp].view(np.int64),
+            self._key,
+            self._kmin,
+            nbr_rows,
+            best,
+            best[0],
+            best[1:3],
+            best[3],
+            cs3[0:2],
+            self._tmp,
+            self._tmp2,
+            self._tmp2[0],
+            self._tmp2[1],
+            nbr[0, :, self._k_opp :],
+        )
+        return (
+            s,
+            self._lo,
+            self._hi,
+            s[STATE_YAW],
+            s[STATE_SPEED],
+            s[_COOL],
+            inc[_TABLE_FIRST:],
+            inc[STATE_X : STATE_Y + 1],
+            inc[:_ROW],
+            inc[_FIRE],
+            inc[_FIRE_M1],
+            inc[_COS_D],
+            inc[_SIN_D],
+            cs3[0:2],
+            cs3[1:3],
+            cs3[0],
+            cs3[2],
+            rot[0],
+            rot[1],
+            self._tmp,
+            b,
+            b[_B_CHASE],
+            b[_B_ALIGN],
+            b[_TESTS],
+            b[_B_RANGE],
+            b[_B_ALIGNED],
+            b[_B_SHOT],
+            b[_B_HIT],
+            b[_B_VICTIM],
+            b[_B_MISS],
+            b[_B_COOLFIRE],
+            b[_COUNTERS],
+        )
 
 
 def _spread(k: int, span: float) -> NDArray[np.float64]:
