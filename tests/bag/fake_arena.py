@@ -98,6 +98,12 @@ def main() -> int:
     ap.add_argument("--namespace", default="")
     ap.add_argument("--rate", type=float, default=0.0, help="steps/s (0 = as fast as possible)")
     ap.add_argument("--summary", default="")
+    ap.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="before each step, wait until every subscriber acknowledged the previous one (as the arena "
+        "waits for its agents' actions, which need the state)",
+    )
     ap.add_argument("--wait", type=float, default=20.0, help="s to wait for subscribers")
     args = ap.parse_args()
 
@@ -134,6 +140,9 @@ def main() -> int:
     time.sleep(0.5)  # let the matching settle on both sides (reliable handshake)
     counts = {ros_io.arena_topic(args.namespace, t): 0 for t in [*used, ros_io.ACTIONS_TOPIC]}
     period = 1.0 / args.rate if args.rate > 0 else 0.0
+    from rclpy.duration import Duration
+
+    step_timeout = Duration(seconds=2)
     t0 = time.perf_counter()
     steps = 0
     for topic, msg in message_stream(args.episodes, args.seed):
@@ -141,6 +150,10 @@ def main() -> int:
         counts[ros_io.arena_topic(args.namespace, topic)] += 1
         if topic == ros_io.CLOCK_TOPIC:
             steps += 1
+            if args.lockstep and steps > 1:
+                # Like the arena waiting for its agents: the previous step reached every subscriber.
+                for pub in every:
+                    pub.wait_for_all_acked(step_timeout)
             if period:
                 while time.perf_counter() < t0 + steps * period:
                     time.sleep(min(period, 0.001))
@@ -150,8 +163,6 @@ def main() -> int:
     if args.summary:
         with open(args.summary, "w") as fh:
             json.dump(summary, fh)
-    from rclpy.duration import Duration
-
     for pub in every:  # reliable delivery of the tail before the writers go away
         pub.wait_for_all_acked(Duration(seconds=10))
     node.destroy_node()

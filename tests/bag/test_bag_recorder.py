@@ -33,7 +33,7 @@ FAKE = str(Path(__file__).with_name("fake_arena.py"))
 # /clock each step). Unpaced, the fake outruns any lockstep loop; on a loaded 2-core machine the DDS
 # history of the depth-10 state publisher then overflows before a reader is even scheduled, which is
 # a publisher-side loss no subscriber can prevent (benchmarks/bench_recorder.py measures that regime).
-LOCKSTEP_RATE = "300"
+LOCKSTEP_RATE = "200"
 
 
 def start_recorder(ros: RosProcesses, bag: Path, *params: str) -> Proc:
@@ -194,3 +194,45 @@ def test_bag_of_a_killed_recorder_is_recovered(ros: RosProcesses, tmp_path: Path
     assert report.status == "recovered" and report.messages == total
     with AnyReader([bag]) as reader:
         assert Counter(c.topic for c, _, _ in reader.messages()) == Counter(sent["counts"])
+
+
+def test_records_a_real_arena_that_resim_reproduces(ros: RosProcesses, tmp_path: Path) -> None:
+    """The arena node at full speed (both teams flown by its internal pilots: no agent to wait for), with
+    a non-default parameter that re-simulation must pick up from the bag."""
+    from uav_duel_msgs.msg import ArenaState, NodeStatus
+    from uav_duel_sim.bag.analyze import main as analyze_main
+    from uav_duel_sim.bag.resim import main as resim_main
+
+    bag = tmp_path / "arena"
+    rec = start_recorder(ros, bag, "record_uav_states:=true", "record_markers:=true")
+    arena = ros.run(
+        "uav_duel_sim", "arena", "--ros-args", "-p", "red_pilot:=scripted", "-p", "blue_pilot:=random",
+        "-p", "episodes:=3", "-p", "seed:=7", "-p", "start_min_subscribers:=1", "-p", "reward_base:=-0.004",
+    )  # fmt: skip
+    assert arena.popen.wait(120) == 0, arena.output()
+    time.sleep(0.5)  # the arena's last NodeStatus is in flight when it exits
+    assert rec.stop() == 0
+    counts = Counter(r.topic for r in iter_raw_messages(bag))
+    assert "played 3 episodes: 300 steps" in arena.output()
+    # Every state of every episode, step 0 to t_max, once - plus the arena's re-sends, if any.
+    steps = Counter(
+        (m.episode, m.step)
+        for m in (deserialize_message(r.data, ArenaState) for r in iter_raw_messages(bag, ["/arena/state"]))
+    )
+    assert set(steps) == {(e, t) for e in range(3) for t in range(101)}
+    last = [deserialize_message(r.data, NodeStatus) for r in iter_raw_messages(bag, ["/arena/status"])][-1]
+    c = dict(zip(last.counter_names, last.counter_values, strict=True))
+    # (The arena's very last NodeStatus can be lost when it exits: the re-sends it counts are a floor.)
+    assert counts["/arena/state"] - 303 >= c["states_resent"]
+    states = counts["/arena/state"]
+    assert all(counts[f"/uav/{n}/state"] == states for n in ("adv1", "adv2", "adv3", "agt1", "agt2", "agt3"))
+    assert counts["/episode_result"] == 3 and counts["/transitions"] >= c["transition_batches"] >= 2
+    assert counts["/arena/markers"] >= 1 and counts["/clock"] >= 1
+    assert f"wrote {sum(counts.values())} of {sum(counts.values())} received" in rec.output()
+    with AnyReader([bag]) as reader:
+        assert sum(1 for _ in reader.messages()) == sum(counts.values())
+    # The recorder asked the arena for its parameters: resim uses them (reward_base is not the default).
+    stored = json.loads(read_metadata(bag)["custom_data"]["arena_params:/"])
+    assert stored["reward_base"] == -0.004 and stored["t_max"] == 100
+    assert resim_main([str(bag)]) == 0
+    assert analyze_main([str(bag), "--out", str(tmp_path / "out"), "--no-plots"]) == 0

@@ -17,9 +17,11 @@ metadata.yaml. After a kill -9, `uav_duel_sim.bag.recover` gets back every flush
 from __future__ import annotations
 
 import collections
+import dataclasses
 import datetime
 import heapq
 import itertools
+import json
 import signal
 import sys
 import threading
@@ -32,12 +34,14 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from uav_duel_msgs.msg import NodeStatus
 from uav_duel_sim import ros_io
-from uav_duel_sim.core.params import uav_names
+from uav_duel_sim.core.params import ArenaParams, uav_names
 
 from .mcap_bag import BagError, BagWriter, TopicInfo
 from .qos import profile_dict
@@ -45,6 +49,7 @@ from .qos import profile_dict
 __all__ = ["RecorderNode", "main"]
 
 EPISODE_RESULT_TYPE = "uav_duel_msgs/msg/EpisodeResult"
+ARENA_STATE_TYPE = "uav_duel_msgs/msg/ArenaState"
 DRAIN_IDLE_S = 0.3  # after a stop signal: keep taking messages until none came for this long
 DRAIN_MAX = 10_000  # messages one callback takes from its subscription at most (then the others' turn)
 
@@ -156,6 +161,8 @@ class RecorderNode(Node):
 
         self.topics: dict[str, _Topic] = {}
         self._pending: dict[str, None] = {}  # explicit topics whose type is not known yet
+        self._param_clients: dict[str, list[Any]] = {}  # custom_data key -> [client, node, tries, asked]
+        self._param_timer: Any = None
         self._plan_topics()
 
         output = g("output") or f"uav_duel_{datetime.datetime.now().strftime('%Y_%m_%d-%H_%M_%S')}"
@@ -317,6 +324,8 @@ class RecorderNode(Node):
             for ep in self.get_publishers_info_by_topic(topic.name):
                 offers.append(profile_dict(ep.qos_profile))
                 hash_ = hash_ or str(ep.topic_type_hash)
+                if topic.type_name == ARENA_STATE_TYPE:
+                    self._ask_arena_params(topic.name, ep.node_namespace, ep.node_name)
         except Exception as e:  # graph query failed: fall back to what ros_io says the publisher uses
             self.get_logger().warning(f"{topic.name}: no publisher info ({e}); storing ros_io's QoS")
         if not offers:
@@ -324,6 +333,53 @@ class RecorderNode(Node):
         info = TopicInfo(topic.name, topic.type_name, offers, hash_ if hash_.startswith("RIHS01_") else "")
         self._queue.append((None, info))
         topic.declared = True
+
+    # ------------------------------------------------------------------ the arena's parameters
+    def _ask_arena_params(self, state_topic: str, node_ns: str, node_name: str) -> None:
+        """Fetch the arena node's ArenaParams (every field is one of its parameters) into custom_data.
+
+        Stored as JSON under "arena_params:<arena namespace>", where `resim` finds them: a bag of an
+        arena run with other than the default parameters then re-simulates with the right ones.
+        """
+        tail = "/" + ros_io.ARENA_STATE_TOPIC
+        arena_ns = state_topic[: -len(tail)] or "/" if state_topic.endswith(tail) else state_topic
+        key = f"arena_params:{arena_ns}"
+        if key in self._param_clients:
+            return
+        fq = f"{node_ns.rstrip('/')}/{node_name}"
+        self._param_clients[key] = [AsyncParameterClient(self, fq), fq, 0, False]
+        if self._param_timer is None:
+            self._param_timer = self.create_timer(0.5, self._poll_arena_params)
+
+    def _poll_arena_params(self) -> None:
+        fields = [f.name for f in dataclasses.fields(ArenaParams)]
+        pending = False
+        for key, entry in self._param_clients.items():
+            client, fq, tries, asked = entry
+            if asked or tries >= 20:
+                continue
+            pending = True
+            entry[2] += 1
+            if client.services_are_ready():
+                entry[3] = True
+                client.get_parameters(
+                    fields, lambda fut, k=key, n=fq: self._got_arena_params(k, n, fields, fut)
+                )
+            elif entry[2] == 20:
+                self.get_logger().warning(f"{fq} offers no parameter service: no arena_params in the bag")
+        if not pending and self._param_timer is not None:
+            self._param_timer.cancel()
+
+    def _got_arena_params(self, key: str, node: str, fields: list[str], future: Any) -> None:
+        try:
+            values = [parameter_value_to_python(v) for v in future.result().values]
+            params = {k: v for k, v in zip(fields, values, strict=True) if v is not None}
+            ArenaParams.from_dict(params)  # only a valid set is worth storing
+        except Exception as e:
+            self.get_logger().warning(f"parameters of {node} are not an ArenaParams ({e}): not stored")
+            return
+        self._queue.append((None, ("custom", key, json.dumps(params, sort_keys=True))))
+        self._wake.set()
 
     def counters(self) -> tuple[list[str], list[int]]:
         names: list[str] = []
@@ -378,8 +434,11 @@ class RecorderNode(Node):
                 while q:
                     item = q.popleft()
                     topic = item[0]
-                    if topic is None:  # a topic's declaration, queued before its first message
-                        bag.add_topic(item[1])
+                    if topic is None:  # a topic's declaration (before its first message), or custom data
+                        if isinstance(item[1], tuple):
+                            bag.custom_data[item[1][1]] = item[1][2]
+                        else:
+                            bag.add_topic(item[1])
                         continue
                     heapq.heappush(heap, (item[2], next(counter), topic, item[1], item[3], item[4]))
                     last_seen[id(topic)] = item[2]

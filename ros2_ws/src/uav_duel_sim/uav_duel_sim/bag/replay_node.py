@@ -94,11 +94,10 @@ class ReplayNode(Node):
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         if not self._sleep_until(time.monotonic() + float(g("start_delay"))):
             return False
-        topic = g("wait_for_subscriber")
-        if topic:
+        deadline = time.monotonic() + float(g("wait_timeout"))
+        for topic in (t for t in g("wait_for") if t):
             if topic not in self.pubs:
-                raise ValueError(f"wait_for_subscriber {topic!r} is not a replayed topic")
-            deadline = time.monotonic() + float(g("wait_timeout"))
+                raise ValueError(f"wait_for: {topic!r} is not a replayed topic")
             while self.pubs[topic].get_subscription_count() == 0:
                 if time.monotonic() > deadline:
                     raise TimeoutError(

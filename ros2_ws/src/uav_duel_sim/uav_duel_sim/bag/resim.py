@@ -15,8 +15,8 @@ Exactness needs the true float64 state at the start: pose is float64 in the mess
 so an episode is checked from step 0 (where the speed is the spawn speed, a float32-exact value in the
 default parameters); an episode whose recording starts later is reported as skipped. The arena's
 parameters come from ``--params FILE`` (YAML/JSON of ArenaParams fields), else from the bag's custom_data
-"arena_params" (JSON) if the recorder stored them, else the defaults with t_max and team sizes taken
-from the messages.
+"arena_params:<arena namespace>" (JSON; the recorder asks the arena node for them), else the defaults
+with t_max and team sizes taken from the messages.
 
     ros2 run uav_duel_sim resim BAG [--params F] [--episodes 0,3] [--json OUT]
     python -m uav_duel_sim.bag.resim BAG
@@ -279,22 +279,31 @@ def check_episode(
     return out
 
 
-def _load_params(path: str | None, bag: Path) -> ArenaParams | None:
-    if path:
-        try:
-            data = yaml.safe_load(Path(path).read_text())
-        except (OSError, yaml.YAMLError) as e:
-            raise ValueError(f"--params {path}: {e}") from None
-        if isinstance(data, dict) and isinstance(data.get("arena"), dict):
-            data = data["arena"]
-        return ArenaParams.from_dict(data or {})
+def load_params_file(path: str) -> ArenaParams:
+    """ArenaParams from a YAML/JSON mapping of its fields (an ``arena:`` section is accepted)."""
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as e:
+        raise ValueError(f"--params {path}: {e}") from None
+    if isinstance(data, dict) and isinstance(data.get("arena"), dict):
+        data = data["arena"]
+    return ArenaParams.from_dict(data or {})
+
+
+def bag_arena_params(bag: str | Path) -> dict[str, ArenaParams]:
+    """Arena namespace -> the ArenaParams the recorder stored in custom_data ("arena_params:<ns>")."""
     try:
         custom = read_metadata(bag).get("custom_data") or {}
     except BagError:
-        return None
-    if "arena_params" in custom:
-        return ArenaParams.from_dict(json.loads(custom["arena_params"]))
-    return None
+        return {}
+    out = {}
+    for key, value in custom.items():
+        if key == "arena_params" or key.startswith("arena_params:"):
+            try:
+                out[key.partition(":")[2] or "*"] = ArenaParams.from_dict(json.loads(value))
+            except (ValueError, TypeError) as e:
+                raise ValueError(f"custom_data {key} of {bag} is not a valid ArenaParams: {e}") from None
+    return out
 
 
 def resimulate(
@@ -303,10 +312,14 @@ def resimulate(
     episodes: set[int] | None = None,
     default_action: int = int(Action.HOLD),
 ) -> list[EpisodeCheck]:
-    """Check every (selected) episode of the bag; one EpisodeCheck per (arena, episode), in order."""
+    """Check every (selected) episode of the bag; one EpisodeCheck per (arena, episode), in order.
+
+    `params` applies to every arena; without it each arena's come from the bag (else the defaults).
+    """
+    stored = {} if params is not None else bag_arena_params(bag)
     recs = load_episodes(bag)
     return [
-        check_episode(recs[k], params, default_action)
+        check_episode(recs[k], params or stored.get(k[0]) or stored.get("*"), default_action)
         for k in sorted(recs)
         if episodes is None or k[1] in episodes
     ]
@@ -323,7 +336,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     bag = Path(args.bag)
     try:
-        params = _load_params(args.params, bag)
+        params = load_params_file(args.params) if args.params else None
         wanted = {int(x) for x in args.episodes.split(",")} if args.episodes else None
         checks = resimulate(bag, params, wanted, args.default_action)
     except (BagError, ValueError, ros_io.MessageError) as e:
