@@ -213,22 +213,26 @@ def test_bad_actions_are_rejected_counted_and_never_applied(ros: RosProcesses) -
         lis.close()
 
 
-@pytest.mark.parametrize(
-    ("param", "value"),
-    [
-        ("action_timeout_s", "-1.0"),  # the node's own range
-        ("r_hit", "-0.5"),  # ArenaParams' validation
-        ("mode", "fast"),  # not one of the choices
-        ("t_max", "1.5"),  # an integer field given a float
-        ("episdoes", "3"),  # a typo: unknown parameter
-    ],
-)
-def test_a_bad_parameter_is_one_clear_error(ros: RosProcesses, param: str, value: str) -> None:
-    proc = ros.run("uav_duel_sim", "arena", "--ros-args", "-p", f"{param}:={value}", name=param)
-    proc.popen.wait(30)
-    out = proc.output()
-    assert proc.popen.returncode == 2, out
-    assert param in out and "Traceback" not in out
+BAD_PARAMETERS = [
+    ("action_timeout_s", "-1.0"),  # the node's own range
+    ("r_hit", "-0.5"),  # ArenaParams' validation
+    ("mode", "fast"),  # not one of the choices
+    ("t_max", "1.5"),  # an integer field given a float
+    ("episdoes", "3"),  # a typo: unknown parameter
+]
+
+
+def test_a_bad_parameter_is_one_clear_error(ros: RosProcesses) -> None:
+    procs = {
+        param: ros.run("uav_duel_sim", "arena", "--ros-args", "-p", f"{param}:={value}", name=param)
+        for param, value in BAD_PARAMETERS  # started together: each needs a second to start
+    }
+    for param, proc in procs.items():
+        proc.popen.wait(60)
+        out = proc.output()
+        assert proc.popen.returncode == 2, (param, out)
+        assert param in out and "Traceback" not in out, out
+        assert len([line for line in out.splitlines() if "ERROR" in line]) == 1, out
 
 
 def test_two_arenas_in_namespaces_do_not_collide(ros: RosProcesses) -> None:

@@ -345,12 +345,14 @@ class ArenaNode(Node):
             )
             waited = now - self._t0
             if ready or waited >= self._cfg["start_wait_s"]:
-                if not ready:
-                    self.get_logger().warning(
-                        f"only {self._action_sub.get_publisher_count()} action publishers and "
-                        f"{self._state_pub.get_subscription_count()} state subscribers of "
-                        f"{self.n_external} agents after {waited:.1f} s: starting anyway"
-                    )
+                counts = (
+                    f"{self._action_sub.get_publisher_count()} action publishers and "
+                    f"{self._state_pub.get_subscription_count()} state subscribers after {waited:.1f} s"
+                )
+                if ready:
+                    self.get_logger().info(f"starting: {counts}")
+                else:
+                    self.get_logger().warning(f"starting anyway: only {counts} ({self.n_external} agents)")
                 self._started = True
                 self._begin_episode()
             return
@@ -560,14 +562,22 @@ class ArenaNode(Node):
         msg.last_rejection = self._last_rejection
         self._status_pub.publish(msg)
 
-    def close(self, timeout_s: float = 2.0) -> None:
-        """Stop: publish what is pending (partial transitions, the counters) and wait for it to be acked."""
+    def close(self, ack_budget_s: float = 1.0) -> None:
+        """Stop: publish what is pending (partial transitions, the counters), wait a little for the acks.
+
+        The data is on its way at publish(); waiting for acknowledgements only covers a retransmission.
+        Fast DDS acknowledges on its heartbeat period (a second or more), so the wait is capped at
+        `ack_budget_s` in all, and topics nobody reads are not waited for.
+        """
         self.finished = True
         if self._batch.n:
             self._publish_batch()  # the steps of an interrupted episode are valid transitions too
         self.publish_status()
+        deadline = time.monotonic() + ack_budget_s
         for pub in (self._trans_pub, self._result_pub, self._status_pub):
-            pub.wait_for_all_acked(rclpy.duration.Duration(seconds=timeout_s))
+            left = deadline - time.monotonic()
+            if left > 0 and pub.get_subscription_count():
+                pub.wait_for_all_acked(rclpy.duration.Duration(seconds=left))
 
 
 class _Markers:
