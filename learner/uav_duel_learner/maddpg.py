@@ -173,14 +173,15 @@ class MADDPG:
         rew = rewards[:, :r].t()  # (R, B)
         not_term = 1.0 - terminated  # truncated deliberately ignored: time limits bootstrap
         y = self.td_target(nobs, rew, not_term, g_next)
-        q = self.critics(obs, act_oh).view(t, r, b)
+        cache: dict[str, Tensor] = {}
+        q = self.critics(obs, act_oh, cache=cache).view(t, r, b)
         td = q - y  # both twins against the same y
         critic_loss = td.pow(2).mean(-1).sum()
 
         logits = self.actors(obs[:, :r].transpose(0, 1))  # (R, B, nA)
         a_st = straight_through_gumbel(logits, cfg.gumbel_tau, g_pi)
         detached = [p.detach() for p in self._critic_ordered]
-        q_pi = self.critics.forward_policy(obs, act_oh, a_st, params=detached)  # Q^1_i, (R, B)
+        q_pi = self.critics.forward_policy(obs, act_oh, a_st, params=detached, cache=cache)  # Q^1_i, (R, B)
         logp = torch.log_softmax(logits, dim=-1)
         entropy = -(logp.exp() * logp).sum(-1).mean(-1)  # (R,)
         with torch.no_grad():

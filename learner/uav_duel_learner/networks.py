@@ -150,9 +150,14 @@ class MLPCritic(nn.Module):
         return self.mlp.ordered_params()
 
     def forward(
-        self, obs: Tensor, act: Tensor, twins: slice = slice(None), params: list[Tensor] | None = None
+        self,
+        obs: Tensor,
+        act: Tensor,
+        twins: slice = slice(None),
+        params: list[Tensor] | None = None,
+        cache: dict[str, Tensor] | None = None,
     ) -> Tensor:
-        """obs (B, A, O), act (B, R, n_act) -> Q (T'*R, B), row twin*R + i."""
+        """obs (B, A, O), act (B, R, n_act) -> Q (T'*R, B), row twin*R + i (`cache` unused)."""
         b, r = obs.shape[0], self.n_red
         x = torch.cat([obs.reshape(b, -1), act.reshape(b, -1)], dim=1)  # (B, in): shared by all models
         start = 0 if twins.start is None else twins.start * r
@@ -160,9 +165,15 @@ class MLPCritic(nn.Module):
         return self.mlp(x, slice(start, stop), params).squeeze(-1)
 
     def forward_policy(
-        self, obs: Tensor, act: Tensor, act_pi: Tensor, params: list[Tensor] | None = None
+        self,
+        obs: Tensor,
+        act: Tensor,
+        act_pi: Tensor,
+        params: list[Tensor] | None = None,
+        cache: dict[str, Tensor] | None = None,
     ) -> Tensor:
-        """Q^1_i(o, a_1..a~_i..a_R) for every red i (act (B, R, nA) buffer, act_pi (R, B, nA)) -> (R, B)."""
+        """Q^1_i(o, a_1..a~_i..a_R) for every red i (act (B, R, nA) buffer, act_pi (R, B, nA)) -> (R, B).
+        `cache` is accepted for interface parity with AttentionCritic and unused."""
         b, r = obs.shape[0], self.n_red
         eye = torch.eye(r, dtype=act.dtype).view(r, 1, r, 1)
         joint = act.unsqueeze(0) * (1.0 - eye) + act_pi.unsqueeze(2) * eye  # (R, B, R, nA)
@@ -259,12 +270,17 @@ class AttentionCritic(nn.Module):
         twins: slice = slice(None),
         params: list[Tensor] | None = None,
         return_alpha: bool = False,
+        cache: dict[str, Tensor] | None = None,
     ) -> Tensor | tuple[Tensor, Tensor]:
-        """obs (B, A, O), act (B, R, n_act) -> Q (T'*R, B), row twin*R + i; optionally alpha (T', B, R, A)."""
+        """obs (B, A, O), act (B, R, n_act) -> Q (T'*R, B), row twin*R + i; optionally alpha (T', B, R, A).
+
+        `cache` (a dict) receives the tokens "z" (T'*B, A, d), which `forward_policy` can reuse."""
         att, head = self._unpack(params, twins)
         w_q, w_k, w_v = att[4], att[5], att[6]
         t, b, r, a, d = w_q.shape[0], obs.shape[0], self.n_red, self.n_agents, self.dim
         z_red, z = self._embed(att, obs, act)
+        if cache is not None:
+            cache["z"] = z
         qk = torch.bmm(w_q, w_k.transpose(1, 2)) * self.scale  # (T, d, d)
         u = torch.bmm(z_red, qk).view(t * b, r, d)  # q_i W_k^T / sqrt(d)
         alpha = self._softmax(torch.bmm(u, z.transpose(1, 2)))  # (T*B, R, A)
@@ -276,15 +292,24 @@ class AttentionCritic(nn.Module):
         return (q_val, alpha.view(t, b, r, a)) if return_alpha else q_val
 
     def forward_policy(
-        self, obs: Tensor, act: Tensor, act_pi: Tensor, params: list[Tensor] | None = None
+        self,
+        obs: Tensor,
+        act: Tensor,
+        act_pi: Tensor,
+        params: list[Tensor] | None = None,
+        cache: dict[str, Tensor] | None = None,
     ) -> Tensor:
         """Q^1_i(o, a_1..a~_i..a_R) for every red i: act (B, R, nA) from the buffer, act_pi (R, B, nA) the
-        policies' (differentiable) actions. Returns (R, B). Uses the first twin only."""
+        policies' (differentiable) actions. Returns (R, B). Uses the first twin only. `cache` from a
+        `forward` on the same obs/act with the same weights saves re-embedding the buffer tokens."""
         att, head = self._unpack(params, slice(0, 1))
         w_red, b_red, w_q, w_k, w_v = att[0], att[1], att[4], att[5], att[6]
         b, r, a, d = obs.shape[0], self.n_red, self.n_agents, self.dim
-        with torch.no_grad():  # tokens of buffer actions carry no gradient to the actors
-            _, z = self._embed(att, obs, act)  # (B, A, d)
+        if cache is not None and "z" in cache:
+            z = cache["z"][:b].detach()  # twin 0's tokens: no gradient to the actors through them
+        else:
+            with torch.no_grad():
+                _, z = self._embed(att, obs, act)  # (B, A, d)
         x_pi = torch.cat([obs[:, :r], act_pi.transpose(0, 1)], dim=2).reshape(b * r, -1)
         z_pi = self.act(torch.addmm(b_red[0], x_pi, w_red[0]))  # (B*R, d): agent i with its a~_i
         qk = (w_q[0] @ w_k[0].t()) * self.scale

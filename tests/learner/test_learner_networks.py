@@ -79,6 +79,9 @@ def test_forward_policy_equals_forward_with_agent_i_action_replaced() -> None:
             joint[:, i] = act_pi[i]
             want = critic(obs, joint, twins=slice(0, 1))[i]
             torch.testing.assert_close(got[i], want, rtol=1e-5, atol=1e-6)
+        cache: dict = {}
+        critic(obs, act, cache=cache)
+        torch.testing.assert_close(critic.forward_policy(obs, act, act_pi, cache=cache), got)
 
 
 def test_actor_bank_shapes_and_export_contract() -> None:
