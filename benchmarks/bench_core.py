@@ -37,7 +37,7 @@ def bench(n_envs: int, seconds: float, pilots: bool, params: ArenaParams) -> dic
         w0, c0 = time.perf_counter(), time.thread_time()
         if pilots:
             for _ in range(steps):
-                cool = arena.state.cooldown
+                cool = arena.cooldown
                 red = PILOTS["scripted"](obs, rng, params, cooldown=cool)
                 blue = PILOTS["random"](obs, rng, params, cooldown=cool)
                 obs = arena.step(np.where(teams == 0, red, blue)).obs

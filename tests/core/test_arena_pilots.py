@@ -78,7 +78,7 @@ def test_scripted_shots_count_in_the_arena() -> None:
     rng = np.random.default_rng(0)
     shots = 0
     for _ in range(100):
-        act = PILOTS["scripted"](obs, rng, p, cooldown=arena.state.cooldown)
+        act = PILOTS["scripted"](obs, rng, p, cooldown=arena.cooldown)
         res = arena.step(act)
         obs = res.obs
         shots += res.info["shot"].sum()

@@ -98,6 +98,7 @@ def test_hit_victim_and_cooldown_start() -> None:
     assert info["target"][0, 0] == 3
     st = arena.state
     assert st.cooldown[0].tolist() == [5, 0, 0, 0, 0, 0]
+    np.testing.assert_array_equal(arena.cooldown, st.cooldown)
     assert st.hits[0, 0] == 1 and st.times_hit[0, 3] == 1 and st.shots[0, 0] == 1
 
 

@@ -125,7 +125,7 @@ class UavDuelParallelEnv(ParallelEnv[str, np.ndarray, int]):
                 raise ValueError(f"action for {name} must be an int in [0, {N_ACTIONS}), got {a!r}")
             act[0, self._index[name]] = value
         if self._pilot is not None:
-            cooldown = self._arena.state.cooldown[0, self._others]
+            cooldown = self._arena.cooldown[0, self._others]
             act[0, self._others] = self._pilot(
                 self._obs[0, self._others],
                 self._pilot_rng,

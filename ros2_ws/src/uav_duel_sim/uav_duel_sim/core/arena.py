@@ -28,6 +28,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+try:  # np.einsum(optimize=False) is a Python wrapper around this; calling it directly saves ~0.7 us
+    from numpy._core.multiarray import c_einsum as _einsum
+except ImportError:  # pragma: no cover - other numpy layouts: the public function, same arithmetic
+    _einsum = np.einsum
+
 from .observation import STATE_SPEED, STATE_X, STATE_Y, STATE_YAW, observation_index, wrap_angle
 from .params import DRAW, N_ACTIONS, REWARD_TERMS, WIN_BLUE, WIN_RED, Action, ArenaParams
 
@@ -511,7 +516,7 @@ class BatchArena:
 
         # einsum, not BLAS: a BLAS dot sums in an order that depends on N, and a single arena must
         # give bit-for-bit the rewards it gets as one of N.
-        rewards = np.einsum("k,kan->an", self._weights, block)
+        rewards = _einsum("k,kan->an", self._weights, block)
         np.add(self._returns, rewards, out=self._returns)
         np.add(self._cum, counters, out=self._cum)
         snapshot = block.copy()
