@@ -114,7 +114,29 @@ def arena_topic(namespace: str, topic: str) -> str:
 
 
 def _descriptor(text: str, ptype: int) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text, type=ptype, read_only=True)
+    # Dynamic typing, so that a wrong type becomes our one-line error (see _typed) instead of rclpy's
+    # traceback, and `-p updates_per_step:=1` (an integer) is accepted for a double.
+    return ParameterDescriptor(description=text, type=ptype, read_only=True, dynamic_typing=True)
+
+
+def _typed(name: str, value: Any, default: Any) -> Any:
+    """A parameter value of the default's type (an int is fine for a float); ValueError naming it."""
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(default, float):
+        ok = isinstance(value, int | float) and not isinstance(value, bool)
+        value = float(value) if ok else value
+    elif isinstance(default, list):
+        value = list(value) if isinstance(value, list | tuple) else value
+        ok = isinstance(value, list) and all(isinstance(v, str) for v in value)
+    else:
+        ok = isinstance(value, str)
+    if not ok:
+        want = "a list of strings" if isinstance(default, list) else type(default).__name__
+        raise ValueError(f"parameter {name}: expected {want}, got {value!r}")
+    return value
 
 
 T = ParameterType
@@ -150,7 +172,7 @@ class LearnerNode(Node):
         super().__init__(node_name, **kwargs)
         for name, (default, text, ptype) in PARAMETERS.items():
             self.declare_parameter(name, default, _descriptor(text, ptype))
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        p = {name: _typed(name, self.get_parameter(name).value, PARAMETERS[name][0]) for name in PARAMETERS}
         self._check_params(p)
         self.p = p
         torch.set_num_threads(int(p["torch_threads"]))

@@ -219,8 +219,18 @@ def test_kill9_and_restart_resumes_with_rising_versions_then_exports_and_exits_0
 
 def test_bad_config_is_one_clear_error_and_a_nonzero_exit(ros: RosProcesses, tmp_path: Path) -> None:
     cfg = write_config(tmp_path / "learner.yaml", gamma=1.5)
-    proc = ros.run("uav_duel_learner", "learner", *learner_args(cfg))
-    proc.popen.wait(60)
-    out = proc.output()
-    assert proc.popen.returncode == 2, out
-    assert "gamma" in out and "must be in [0, 1)" in out and "Traceback" not in out
+    bad_value = ros.run("uav_duel_learner", "learner", *learner_args(cfg), name="bad_gamma")
+    good = write_config(tmp_path / "good.yaml")
+    # (without the params file: rcl keeps a file's integer over a command-line string of the same name)
+    bad_type = ros.run(
+        "uav_duel_learner", "learner", "--ros-args", "-p", f"config_file:={good}",
+        "-p", "publish_every_updates:=often", name="bad_type",
+    )  # fmt: skip
+    for proc, words in (
+        (bad_value, ["gamma", "must be in [0, 1)"]),
+        (bad_type, ["publish_every_updates", "int"]),
+    ):
+        proc.popen.wait(60)
+        out = proc.output()
+        assert proc.popen.returncode == 2, out
+        assert all(w in out for w in words) and "Traceback" not in out, out
