@@ -337,10 +337,10 @@ class LearnerNode(Node):
         msg.episodes = algo.episodes
         msg.env_steps = self.core.env_steps
         msg.updates = algo.updates
-        wr = algo.schedule.win_rate
+        wr, tau = self.core.schedule_snapshot()
         msg.win_rate = float(wr) if math.isfinite(wr) else 0.0  # 0 with episodes == 0: no data yet
         msg.win_window = self.cfg.win_window
-        msg.tau_exp = float(algo.tau_exp)
+        msg.tau_exp = tau
         msg.agents = list(self.red_names)
         msg.policy_versions = [int(self.core.version)] * len(self.red_names)
         msg.batches_received = counters["batches_received"]

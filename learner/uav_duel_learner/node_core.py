@@ -336,8 +336,8 @@ class DistributedLearner:
 
     def end_episode(self, red_won: bool) -> bool:
         """Feed one outcome to the schedule (Eq. 25) and run the Reptile step when due; True if it ran."""
-        self.algo.end_episode(red_won)
-        with self.lock:
+        with self.lock:  # the status timer reads the schedule from the executor thread
+            self.algo.end_episode(red_won)
             self.counters["episodes"] = self.algo.episodes
             recent = int(sum(self.recent_episode_steps))
             have_data = len(self.buffer) > 0
@@ -375,6 +375,11 @@ class DistributedLearner:
         with self.lock:
             self.counters["buffer_size"] = len(self.buffer)
             return dict(self.counters), self.last_rejection
+
+    def schedule_snapshot(self) -> tuple[float, float]:
+        """(win rate over the window, tau_exp), consistent with each other (NaN win rate: no episode yet)."""
+        with self.lock:
+            return self.algo.schedule.win_rate, float(self.algo.tau_exp)
 
     # --- checkpoint state ---------------------------------------------------------------------------
     def node_state(self) -> dict[str, Any]:

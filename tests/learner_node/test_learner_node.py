@@ -207,6 +207,10 @@ def test_kill9_and_restart_resumes_with_rising_versions_then_exports_and_exits_0
             versions = probe.versions()
             assert versions == sorted(set(versions)), "versions never went down or repeated"
             assert versions[-1] > resumed
+            seqs = [int(m.sequence) for m in probe.exploration]
+            assert len(seqs) >= 2 and seqs == sorted(set(seqs)), (
+                "exploration sequences rise across the restart"
+            )
 
             pf = load_policy(tmp_path / "policy.safetensors")
             assert list(pf.actors) == NAMES[:N_RED]
