@@ -11,9 +11,17 @@ import numpy as np
 import yaml
 
 from uav_duel_learner.config import TrainConfig
-from uav_duel_learner.train import Trainer
+from uav_duel_learner.train import Trainer, evaluate, file_policy
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.params import ArenaParams
+
+
+def _policy_file(path: Path) -> Path:
+    cfg = TrainConfig.from_dict({"algo": "cm-maddpg", "n_envs": 2, "tensorboard": False,
+                                 "learner": {"actor_hidden": [8], "buffer_size": 2048}})  # fmt: skip
+    trainer = Trainer(cfg, None)
+    trainer.run_block()  # 2 episodes, no update (warm-up): an untrained policy is enough here
+    return trainer.export_policy(path)
 
 
 def test_rotated_blue_observation_looks_like_a_red_spawn() -> None:
@@ -32,26 +40,29 @@ def test_rotated_blue_observation_looks_like_a_red_spawn() -> None:
         assert np.all((o[..., 0] >= -p.spawn_x_far - 1e-6) & (o[..., 0] <= -p.spawn_x_near + 1e-6))
         assert np.all(np.abs(o[..., -1]) <= p.spawn_yaw_jitter + 1e-5)
         assert np.all(o[..., -1] >= -math.pi) and np.all(o[..., -1] < math.pi)
-    # opponents (the red team, seen from blue) are now on the far side, where red sees blue
-    n_own = 2 * p.n_blue
+    n_own = 2 * p.n_blue  # opponents (the red team, seen from blue) are now on the far side
     assert np.all(blue_as_red[..., n_own : n_own + 2 * p.n_red : 2] > 0)
     np.testing.assert_allclose(blue_as_red[..., -2], obs[:, p.n_red :, -2])  # speed untouched
+
+
+def test_a_policy_against_its_own_mirror_image_plays_a_symmetric_game(tmp_path: Path) -> None:
+    """If the mirror (frame, slots, list orders) were wrong, one side would be systematically favoured."""
+    path = _policy_file(tmp_path / "policy.safetensors")
+    res = evaluate(file_policy(path), ev.mirrored_file_policy(path, 3, 3), 400, seed=5)
+    assert abs(res["win_rate"] - 0.5) < 0.1, res  # binomial sd 0.025
+    assert abs(res["red_return"] - res["blue_return"]) < 0.5 * max(1.0, abs(res["red_return"])), res
 
 
 def test_evaluate_opponents_tiny(tmp_path: Path) -> None:
     proto = tmp_path / "p.yaml"
     proto.write_text(yaml.safe_dump({"name": "syn", "algorithms": ["cm-maddpg"], "seeds": [0]}))
     rdir = tmp_path / "results" / "syn" / "cm-maddpg" / "seed0"
-    cfg = TrainConfig.from_dict({"algo": "cm-maddpg", "n_envs": 2, "tensorboard": False,
-                                 "learner": {"actor_hidden": [8], "buffer_size": 2048}})  # fmt: skip
-    trainer = Trainer(cfg, None)
-    trainer.run_block()  # 2 episodes, no update (warm-up): an untrained policy is enough here
-    trainer.export_policy(rdir / "policy.safetensors")
+    _policy_file(rdir / "policy.safetensors")
     (rdir / "done.json").write_text(json.dumps({"episodes": 1}))
     args = ["--protocol", str(proto), "--results", str(tmp_path / "results"), "--episodes", "20"]
     assert ev.main(args) == 0
     out = json.loads((tmp_path / "results" / "syn" / "eval.json").read_text())
     assert set(out["baselines"]) == {"random", "idle", "scripted"}
     res = out["trained"]["cm-maddpg/seed0"]
-    assert set(res) == {"random", "scripted", "frozen cm-maddpg/seed0 raw", "frozen cm-maddpg/seed0 rotated"}
+    assert set(res) == {"random", "scripted", "frozen cm-maddpg/seed0 raw", "frozen cm-maddpg/seed0 mirrored"}
     assert all(r["episodes"] == 20 and 0.0 <= r["win_rate"] <= 1.0 for r in res.values())

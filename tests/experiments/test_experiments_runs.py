@@ -32,7 +32,7 @@ def write_protocol(
     return path
 
 
-@pytest.mark.parametrize("name", ["budget", "faithful", "budget_5v5"])
+@pytest.mark.parametrize("name", ["budget", "faithful", "budget_5v5", "dense"])
 def test_committed_protocols_give_valid_trainer_configs(name: str) -> None:
     proto = pl.load_protocol(EXPERIMENTS / "protocols" / f"{name}.yaml")
     assert proto.name == name

@@ -1,0 +1,19 @@
+# Update-ratio check (beyond the paper's list): is the budget protocol's 1/64 the reason the learners do not
+# beat the idle baseline? Same as budget.yaml but 4x the updates (1/16 per joint transition, ~12,200 updates
+# per run; still 16x fewer than the paper), MADDPG and CM-MADDPG, seed 0 only (what fit the session).
+name: dense
+description: "2,000 episodes, update ratio 1/16 (paper: 1), K_meta 100, seed 0 only"
+algorithms: [maddpg, cm-maddpg]
+seeds: [0]
+train:
+  episodes: 2000
+  n_envs: 16
+  opponent: random
+  checkpoint_every: 400
+  keep_buffer_in_checkpoint: true
+  tensorboard: false
+learner:
+  updates_per_step: 0.0625
+  k_meta: 100
+  warmup_steps: 5000
+arena: {}
