@@ -12,6 +12,7 @@ caller counts and logs it (nothing is applied from a message that failed validat
 
 from __future__ import annotations
 
+import array
 import math
 import struct
 from collections.abc import Sequence
@@ -359,15 +360,26 @@ def transitions_to_msg(t: TransitionArrays, stamp: Time | None = None) -> Transi
     msg.episode = t.episode
     msg.first_step = t.first_step
     msg.n_steps, msg.n_agents, msg.obs_dim = s, a, o
-    msg.obs = np.ascontiguousarray(t.obs, dtype=np.float32).ravel()
-    msg.actions = np.ascontiguousarray(t.actions, dtype=np.uint8).ravel().tobytes()
-    msg.rewards = np.ascontiguousarray(t.rewards, dtype=np.float32).ravel()
-    msg.next_obs = np.ascontiguousarray(t.next_obs, dtype=np.float32).ravel()
-    msg.terminated = [bool(x) for x in t.terminated]
-    msg.truncated = [bool(x) for x in t.truncated]
-    msg.policy_versions = np.ascontiguousarray(t.policy_versions, dtype=np.uint32).ravel()
-    msg.defaulted = [bool(x) for x in np.asarray(t.defaulted).ravel()]
+    # array.array from the raw bytes: assigning a numpy array makes the message iterate it value by value
+    # (~5 ms for a 100-step batch, a stall of the lockstep loop at every episode end).
+    msg.obs = _typed_array("f", t.obs, np.float32)
+    msg.actions = _typed_array("B", t.actions, np.uint8)
+    msg.rewards = _typed_array("f", t.rewards, np.float32)
+    msg.next_obs = _typed_array("f", t.next_obs, np.float32)
+    msg.terminated = np.asarray(t.terminated, dtype=bool).tolist()
+    msg.truncated = np.asarray(t.truncated, dtype=bool).tolist()
+    msg.policy_versions = _typed_array("I", t.policy_versions, np.uint32)
+    msg.defaulted = np.asarray(t.defaulted, dtype=bool).ravel().tolist()
     return msg
+
+
+def _typed_array(code: str, values: np.ndarray, dtype: type) -> array.array:
+    """A flat array.array of `code` holding `values` cast to `dtype` (C order), copied as bytes."""
+    out = array.array(code)
+    if out.itemsize != np.dtype(dtype).itemsize:  # 'I' is 4 bytes on every platform ROS supports
+        raise RuntimeError(f"array typecode {code!r} is {out.itemsize} bytes, {np.dtype(dtype)} needs more")
+    out.frombytes(np.ascontiguousarray(values, dtype=dtype).tobytes())
+    return out
 
 
 def transitions_from_msg(
