@@ -29,6 +29,7 @@ from uav_duel_sim.bag.schema import message_class, type_description_hash
 pytestmark = pytest.mark.ros
 
 FAKE = str(Path(__file__).with_name("fake_arena.py"))
+LOCKSTEP_AGENT = Path(__file__).resolve().parents[1] / "support" / "lockstep_agent.py"
 # Steps per second of the fake arena: a fast lockstep loop (state, six agents' actions, a transition,
 # /clock each step). Unpaced, the fake outruns any lockstep loop; on a loaded 2-core machine the DDS
 # history of the depth-10 state publisher then overflows before a reader is even scheduled, which is
@@ -197,17 +198,20 @@ def test_bag_of_a_killed_recorder_is_recovered(ros: RosProcesses, tmp_path: Path
 
 
 def test_records_a_real_arena_that_resim_reproduces(ros: RosProcesses, tmp_path: Path) -> None:
-    """The arena node at full speed (both teams flown by its internal pilots: no agent to wait for), with
-    a non-default parameter that re-simulation must pick up from the bag."""
+    """The arena node in lockstep with an agent process flying adv1 (one DDS round trip a step; the arena's
+    pilots fly the others), with a non-default parameter that resim must pick up from the bag."""
     from uav_duel_msgs.msg import ArenaState, NodeStatus
     from uav_duel_sim.bag.analyze import main as analyze_main
     from uav_duel_sim.bag.resim import main as resim_main
 
     bag = tmp_path / "arena"
     rec = start_recorder(ros, bag, "record_uav_states:=true", "record_markers:=true")
+    names = ["adv1", "adv2", "adv3", "agt1", "agt2", "agt3"]
+    agent = ros.python(str(LOCKSTEP_AGENT), "adv1", "--pilot", "scripted", name="agent")
     arena = ros.run(
-        "uav_duel_sim", "arena", "--ros-args", "-p", "red_pilot:=scripted", "-p", "blue_pilot:=random",
-        "-p", "episodes:=3", "-p", "seed:=7", "-p", "start_min_subscribers:=1", "-p", "reward_base:=-0.004",
+        "uav_duel_sim", "arena", "--ros-args", "-p", "episodes:=3", "-p", "seed:=7", "-p", "red_pilot:=scripted",
+        "-p", "blue_pilot:=random", "-p", "pilot.adv1:=agent", "-p", "start_min_subscribers:=2",
+        "-p", "reward_base:=-0.004",
     )  # fmt: skip
     assert arena.popen.wait(120) == 0, arena.output()
     time.sleep(0.5)  # the arena's last NodeStatus is in flight when it exits
@@ -225,7 +229,12 @@ def test_records_a_real_arena_that_resim_reproduces(ros: RosProcesses, tmp_path:
     # (The arena's very last NodeStatus can be lost when it exits: the re-sends it counts are a floor.)
     assert counts["/arena/state"] - 303 >= c["states_resent"]
     states = counts["/arena/state"]
-    assert all(counts[f"/uav/{n}/state"] == states for n in ("adv1", "adv2", "adv3", "agt1", "agt2", "agt3"))
+    assert all(counts[f"/uav/{n}/state"] == states for n in names)
+    agent.stop()
+    answered = int(agent.output().split("answered ")[1].split()[0])
+    assert (
+        answered == 300 and counts["/actions"] == answered + c["states_resent"]
+    )  # a re-send is answered again
     assert counts["/episode_result"] == 3 and counts["/transitions"] >= c["transition_batches"] >= 2
     assert counts["/arena/markers"] >= 1 and counts["/clock"] >= 1
     assert f"wrote {sum(counts.values())} of {sum(counts.values())} received" in rec.output()

@@ -50,6 +50,8 @@ __all__ = ["RecorderNode", "main"]
 
 EPISODE_RESULT_TYPE = "uav_duel_msgs/msg/EpisodeResult"
 ARENA_STATE_TYPE = "uav_duel_msgs/msg/ArenaState"
+ARENA_NODE_NAME = "arena"  # the arena node's default name (ros2 run uav_duel_sim arena)
+PARAM_POLL_S, PARAM_TRIES = 0.1, 600  # ask for the arena's parameters as soon as its services appear
 DRAIN_IDLE_S = 0.3  # after a stop signal: keep taking messages until none came for this long
 DRAIN_MAX = 10_000  # messages one callback takes from its subscription at most (then the others' turn)
 
@@ -77,6 +79,7 @@ PARAMETERS: dict[str, tuple[Any, str, int]] = {
     "record_weights": (False, "the ActorWeights themselves (large)", T.PARAMETER_BOOL),
     "record_markers": (False, "the arena's MarkerArray", T.PARAMETER_BOOL),
     "record_clock": (True, "the arena's /clock", T.PARAMETER_BOOL),
+    "record_arena_params": (True, "ask each arena node for its ArenaParams, store them in custom_data (for resim)", T.PARAMETER_BOOL),
     "split_episodes": (0, "start a new file every N episode results (0 = never)", T.PARAMETER_INTEGER),
     "max_bytes": (0, "start a new file when one reaches this many bytes (0 = never)", T.PARAMETER_INTEGER),
     "chunk_size": (1 << 20, "MCAP chunk size in bytes (before compression)", T.PARAMETER_INTEGER),
@@ -191,6 +194,8 @@ class RecorderNode(Node):
         self._writer_thread.start()
 
         self._subs = [self._subscribe(t) for t in self.topics.values()]
+        if g("record_arena_params"):
+            self._prepare_arena_params()
         self._status_pub = self.create_publisher(NodeStatus, ros_io.RECORDER_STATUS_TOPIC, ros_io.STATUS_QOS)
         self.create_timer(float(g("status_period")), self._publish_status)
         if self._pending:
@@ -324,7 +329,7 @@ class RecorderNode(Node):
             for ep in self.get_publishers_info_by_topic(topic.name):
                 offers.append(profile_dict(ep.qos_profile))
                 hash_ = hash_ or str(ep.topic_type_hash)
-                if topic.type_name == ARENA_STATE_TYPE:
+                if topic.type_name == ARENA_STATE_TYPE and self.get_parameter("record_arena_params").value:
                     self._ask_arena_params(topic.name, ep.node_namespace, ep.node_name)
         except Exception as e:  # graph query failed: fall back to what ros_io says the publisher uses
             self.get_logger().warning(f"{topic.name}: no publisher info ({e}); storing ros_io's QoS")
@@ -344,31 +349,40 @@ class RecorderNode(Node):
         tail = "/" + ros_io.ARENA_STATE_TOPIC
         arena_ns = state_topic[: -len(tail)] or "/" if state_topic.endswith(tail) else state_topic
         key = f"arena_params:{arena_ns}"
-        if key in self._param_clients:
-            return
         fq = f"{node_ns.rstrip('/')}/{node_name}"
+        entry = self._param_clients.get(key)
+        if entry is not None and entry[1] == fq:
+            entry[2] = min(entry[2], PARAM_TRIES // 2)  # the arena is up now: keep asking a while
+            return
+        # Not the node expected at start-up: a client made now (its discovery costs a moment of DDS work).
         self._param_clients[key] = [AsyncParameterClient(self, fq), fq, 0, False]
-        if self._param_timer is None:
-            self._param_timer = self.create_timer(0.5, self._poll_arena_params)
+
+    def _prepare_arena_params(self) -> None:
+        """Clients for the arenas' parameter services made before recording starts: creating service
+        endpoints mid-run makes DDS discovery work that can delay reception for tens of ms."""
+        for topic in self.topics.values():
+            if topic.type_name != ARENA_STATE_TYPE:
+                continue
+            tail = "/" + ros_io.ARENA_STATE_TOPIC
+            arena_ns = topic.name[: -len(tail)] or "/" if topic.name.endswith(tail) else topic.name
+            fq = f"{'' if arena_ns == '/' else arena_ns}/{ARENA_NODE_NAME}"
+            self._param_clients[f"arena_params:{arena_ns}"] = [AsyncParameterClient(self, fq), fq, 0, False]
+        self._param_timer = self.create_timer(PARAM_POLL_S, self._poll_arena_params)
 
     def _poll_arena_params(self) -> None:
         fields = [f.name for f in dataclasses.fields(ArenaParams)]
-        pending = False
         for key, entry in self._param_clients.items():
             client, fq, tries, asked = entry
-            if asked or tries >= 20:
+            if asked or tries >= PARAM_TRIES:
                 continue
-            pending = True
             entry[2] += 1
             if client.services_are_ready():
                 entry[3] = True
                 client.get_parameters(
                     fields, lambda fut, k=key, n=fq: self._got_arena_params(k, n, fields, fut)
                 )
-            elif entry[2] == 20:
+            elif entry[2] == PARAM_TRIES:
                 self.get_logger().warning(f"{fq} offers no parameter service: no arena_params in the bag")
-        if not pending and self._param_timer is not None:
-            self._param_timer.cancel()
 
     def _got_arena_params(self, key: str, node: str, fields: list[str], future: Any) -> None:
         try:
