@@ -1,0 +1,199 @@
+"""Fly a swarm file with a recorder, then print the win rate and the hits from the bag (`make swarm`).
+
+    python -m uav_duel_agents.fly [SWARM_FILE] [--policy FILE] [--blue random|scripted|idle]
+        [--episodes N] [--out runs/fly-<timestamp>]
+
+Default SWARM_FILE: the installed config/fly_shipped.yaml, which flies the shipped CM-MADDPG red policy
+(policies/cm_maddpg_red.safetensors, greedy, no learner) against the random blue team. The options change
+the file's settings without editing it: `--policy` gives every red UAV that policy file (the actor of
+the same name), `--blue` the blue team's pilot, `--episodes` the number of episodes. Every arena gets a
+recorder writing to OUT/bag (OUT/bag_<arena> with several arenas); the effective swarm file is written to
+OUT/swarm.yaml and run with the swarm runner (`uav_duel_agents.swarm.Swarm`, every node its own process),
+the nodes' output goes to OUT/swarm.log. At the end `uav_duel_sim.bag.analyze` reads the bag: the
+per-episode table and summary go to OUT/report/ (with the plots), and the red win rate, the draws and
+each team's and UAV's hits are printed. The numbers come from the recorded EpisodeResults, so they are
+what the arena decided, not what the agents believe.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import copy
+import datetime as _dt
+import json
+import logging
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .swarm import POLICIES, Swarm, SwarmFileError, load_swarm_file
+
+log = logging.getLogger("uav_duel_agents.fly")
+
+
+def default_fly_file() -> Path:
+    """config/fly_shipped.yaml as installed (share/uav_duel_agents/config), else the source tree's copy."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        installed = Path(get_package_share_directory("uav_duel_agents")) / "config" / "fly_shipped.yaml"
+        if installed.exists():
+            return installed
+    except (ImportError, LookupError, ValueError):
+        pass
+    return Path(__file__).resolve().parents[1] / "config" / "fly_shipped.yaml"
+
+
+def apply_overrides(
+    data: dict[str, Any],
+    out: Path,
+    base_dir: Path,
+    policy: str | None = None,
+    blue: str | None = None,
+    episodes: int | None = None,
+) -> dict[str, Any]:
+    """The swarm file `data` with the fly options applied and a recorder into `out` for every arena.
+
+    Relative paths of the original file are made absolute (from `base_dir`, its folder), because the
+    result is written elsewhere (out/swarm.yaml). Returns a new dict; `data` is not changed.
+    """
+    if not isinstance(data, dict) or not isinstance(data.get("arenas"), list) or not data["arenas"]:
+        raise SwarmFileError("swarm file: needs a non-empty arenas: list")
+    d = copy.deepcopy(data)
+    if episodes is not None:
+        d["episodes"] = episodes
+    if isinstance(d.get("key_file"), str):
+        d["key_file"] = str((base_dir / os.path.expanduser(d["key_file"])).resolve())
+    arenas = d["arenas"]
+    for i, arena in enumerate(arenas):
+        if not isinstance(arena, dict):
+            raise SwarmFileError(f"arenas[{i}]: expected a mapping")
+        for team in ("red", "blue"):
+            _absolute_policy_file(arena.get(team), base_dir)
+        for settings in (arena.get("agents") or {}).values():
+            _absolute_policy_file(settings, base_dir)
+        if policy is not None:
+            arena["red"] = {
+                "policy": "actor",
+                "policy_file": str(Path(policy).resolve()),
+                "live_weights": False,
+            }
+            # per-UAV overrides of red UAVs would fly something else: the option is for the whole team
+            agents = arena.get("agents") or {}
+            for uav in [u for u in agents if str(u).startswith("adv")]:
+                del agents[uav]
+        if blue is not None:
+            if blue not in POLICIES or blue == "actor":
+                raise SwarmFileError(f"--blue {blue!r}: one of random, scripted, idle")
+            arena["blue"] = {"policy": blue}
+        ns = str(arena.get("namespace", f"arena{i + 1}")).strip("/")
+        bag = out / ("bag" if len(arenas) == 1 else f"bag_{ns.replace('/', '_')}")
+        rec = arena.get("recorder") or {}
+        params = dict(rec.get("params") or {}) if isinstance(rec, dict) else {}
+        params["output"] = str(bag)
+        arena["recorder"] = {"params": params}
+    return d
+
+
+def _absolute_policy_file(settings: Any, base_dir: Path) -> None:
+    if isinstance(settings, dict) and isinstance(settings.get("policy_file"), str):
+        settings["policy_file"] = str((base_dir / os.path.expanduser(settings["policy_file"])).resolve())
+
+
+def bags_of(data: dict[str, Any]) -> list[Path]:
+    return [Path(a["recorder"]["params"]["output"]) for a in data["arenas"]]
+
+
+def team_summary(rows: list[dict[str, Any]], names: list[str], n_red: int) -> dict[str, Any]:
+    """Red win/draw/loss rates and the hits of each team and UAV, from analyze's episode rows."""
+    n = len(rows)
+    out: dict[str, Any] = {
+        "episodes": n,
+        "red_win_rate": sum(int(r["red_win"]) for r in rows) / n if n else float("nan"),
+        "draw_rate": sum(r["winner"] == "draw" for r in rows) / n if n else float("nan"),
+        "blue_win_rate": sum(r["winner"] == "blue" for r in rows) / n if n else float("nan"),
+    }
+    hits = {u: sum(int(r.get(f"hits_{u}", 0)) for r in rows) for u in names}
+    out["red_hits"] = sum(hits[u] for u in names[:n_red])
+    out["blue_hits"] = sum(hits[u] for u in names[n_red:])
+    out["hits"] = hits
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m uav_duel_agents.fly", description=__doc__.split("\n\n")[0])
+    ap.add_argument("swarm_file", nargs="?", help="default: the installed config/fly_shipped.yaml")
+    ap.add_argument("--policy", help="policy file for every red UAV (greedy, no learner)")
+    ap.add_argument("--blue", choices=("random", "scripted", "idle"), help="blue team's pilot")
+    ap.add_argument("--episodes", type=int, help="episodes per arena")
+    ap.add_argument("--out", type=Path, help="run directory (default runs/fly-<timestamp>)")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="[fly] %(message)s", stream=sys.stdout)
+    if args.episodes is not None and args.episodes < 1:
+        ap.error("--episodes must be >= 1")
+    src = Path(args.swarm_file) if args.swarm_file else default_fly_file()
+    out = (args.out or Path("runs") / f"fly-{_dt.datetime.now().strftime('%Y%m%d-%H%M%S')}").resolve()
+    try:
+        data = yaml.safe_load(src.read_text())
+        d = apply_overrides(data, out, src.resolve().parent, args.policy, args.blue, args.episodes)
+        for bag in bags_of(d):
+            if bag.exists():
+                raise SwarmFileError(f"{bag} exists already: choose another --out")
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "swarm.yaml").write_text(
+            f"# {src} with the fly options applied\n" + yaml.safe_dump(d, sort_keys=False)
+        )
+        config = load_swarm_file(out / "swarm.yaml")
+    except OSError as e:
+        log.error("%s: %s", src, e)
+        return 2
+    except (SwarmFileError, yaml.YAMLError) as e:
+        log.error("%s", e)
+        return 2
+    arenas = [p for p in config.processes if p.role == "arena"]
+    red = {p.params.get("policy_file") or p.params["policy"] for p in config.processes
+           if p.role == "agent" and str(p.params["uav"]).startswith("adv")}  # fmt: skip
+    blue = {
+        p.params["policy"]
+        for p in config.processes
+        if p.role == "agent" and str(p.params["uav"]).startswith("agt")
+    }
+    log.info("flying red %s vs blue %s, %d episodes per arena -> %s", ", ".join(sorted(red)),
+             ", ".join(sorted(blue)), arenas[0].params["episodes"], out)  # fmt: skip
+    with (out / "swarm.log").open("w") as f:
+        rc = Swarm(config, out=f).run()
+    if rc != 0:
+        log.error("the swarm exited with code %d: see %s", rc, out / "swarm.log")
+        return rc
+
+    from uav_duel_sim.bag import analyze
+    from uav_duel_sim.core.params import uav_names
+
+    summaries = []
+    for spec, bag in zip(arenas, bags_of(d), strict=True):
+        report = out / "report" if len(arenas) == 1 else out / f"report_{bag.name}"
+        report.mkdir(parents=True, exist_ok=True)
+        with (report / "table.txt").open("w") as f, contextlib.redirect_stdout(f):
+            arc = analyze.main([str(bag), "--out", str(report), "--table-limit", "0"])
+        if arc != 0:
+            log.error("analyze %s failed (exit code %d)", bag, arc)
+            return 1
+        rows = json.loads((report / "episodes.json").read_text())["episodes"]
+        n_red, n_blue = int(spec.params["n_red"]), int(spec.params["n_blue"])
+        s = team_summary(rows, uav_names(n_red, n_blue), n_red)
+        summaries.append(s)
+        hits = ", ".join(f"{u} {h}" for u, h in s["hits"].items())
+        print(f"{spec.namespace}: {s['episodes']} episodes: red win rate {s['red_win_rate']:.2f} "
+              f"(draws {s['draw_rate']:.2f}, blue wins {s['blue_win_rate']:.2f}); hits red {s['red_hits']} / "
+              f"blue {s['blue_hits']} ({hits})")  # fmt: skip
+        print(f"  bag {bag}, report {report}/")
+    (out / "fly.json").write_text(json.dumps(summaries, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
