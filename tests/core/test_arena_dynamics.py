@@ -94,7 +94,7 @@ def test_carried_cos_sin_stay_exact_over_an_episode() -> None:
     for _ in range(100):
         step1(arena, rng.choice([L, R], size=6).tolist())
     st = arena.state
-    drift = np.max(np.abs(arena._cs3[:2] - np.stack([np.cos(st.yaw.T), np.sin(st.yaw.T)])))
+    drift = np.max(np.abs(arena._engines[0]._cs3[:2] - np.stack([np.cos(st.yaw.T), np.sin(st.yaw.T)])))
     assert drift < 1e-13
 
 

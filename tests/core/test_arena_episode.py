@@ -195,6 +195,32 @@ def test_agrees_with_the_naive_reference(params: ArenaParams) -> None:
     assert events > 0
 
 
+@pytest.mark.parametrize("chunk", [1, 2, 3, None])
+def test_chunking_does_not_change_results(chunk: int | None) -> None:
+    """A batch stepped as several engines equals the same batch in one engine, bit for bit."""
+    p = ArenaParams(fire_timing="before_move")
+    one = BatchArena(p, n_envs=5, seed=3, chunk=None)
+    many = BatchArena(p, n_envs=5, seed=3, chunk=chunk)
+    np.testing.assert_array_equal(one.reset(), many.reset())
+    rng = np.random.default_rng(1)
+    for _ in range(p.t_max):
+        act = rng.integers(0, 6, (5, 6))
+        r1, r2 = one.step(act), many.step(act)
+        np.testing.assert_array_equal(r1.obs, r2.obs)
+        np.testing.assert_array_equal(r1.rewards, r2.rewards)
+        for key in r1.info:
+            np.testing.assert_array_equal(r1.info[key], r2.info[key], err_msg=key)
+    for name in ("pos", "yaw", "speed", "cooldown", "returns", "hits", "times_hit", "shots"):
+        np.testing.assert_array_equal(getattr(one.state, name), getattr(many.state, name), err_msg=name)
+    np.testing.assert_array_equal(one.winner(), many.winner())
+    np.testing.assert_array_equal(one.cooldown, many.cooldown)
+    returns = rng.normal(size=(5, 6))
+    np.testing.assert_array_equal(
+        one.set_state(returns=returns, t=[0, 1, 2, 3, 4]), many.set_state(returns=returns, t=[0, 1, 2, 3, 4])
+    )
+    np.testing.assert_array_equal(one.team_returns(), many.team_returns())
+
+
 def test_5v5_shapes() -> None:
     p = ArenaParams(n_red=5, n_blue=5)
     arena = BatchArena(p, n_envs=7, seed=0)
@@ -261,6 +287,9 @@ def test_constructor_validation() -> None:
         BatchArena(params={"dt": 0.1})  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="pos, yaw and speed"):
         BatchArena().set_state(pos=np.zeros((1, 6, 2)))
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match="chunk"):
+            BatchArena(chunk=bad)  # type: ignore[arg-type]
 
 
 def test_info_is_a_read_only_snapshot() -> None:

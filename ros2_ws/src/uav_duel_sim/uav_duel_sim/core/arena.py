@@ -1,7 +1,8 @@
 """N independent arenas stepped in one vectorised call (docs/arena-spec.md §11).
 
 A single arena is `BatchArena(params, n_envs=1)`: there is no second implementation. A step is a fixed
-sequence of ~65 whole-array numpy operations, with no Python loop over arenas, UAVs or opponents.
+sequence of ~65 whole-array numpy operations, with no Python loop over arenas, UAVs or opponents;
+batches larger than `chunk` arenas run that same sequence once per cache-sized chunk (_Engine).
 
 Why the internals look the way they do (none of this is API; `state` returns the documented shapes):
   * Arrays are agent-major with the arena axis last, e.g. (A, N): every ufunc then runs one long
@@ -75,6 +76,7 @@ _COMPLEMENT_TERMS = (3, 4)  # REWARD_TERMS indices stored as 1 - term
 assert len(_TERM_ROWS) == len(REWARD_TERMS)
 assert [REWARD_TERMS[k] for k in _COMPLEMENT_TERMS] == ["boundary", "formation"]
 _C_SHOTS, _C_HITS, _C_VICTIM, _C_MISSES, _C_COOLFIRES = range(5)  # rows of the episode counters
+DEFAULT_CHUNK = 512  # arenas per engine (BatchArena): keeps a step's working set in the caches
 _UNSIGNED = {1: np.uint8, 2: np.uint16, 4: np.uint32, 8: np.uint64}
 
 
@@ -130,12 +132,10 @@ class StepInfo(Mapping[str, NDArray[Any]]):
         "dmin",
         "alignment",
     )
-    __slots__ = ("_block", "_cache", "_dmin", "_target_flat")
+    __slots__ = ("_cache", "_parts")
 
-    def __init__(
-        self, block: NDArray[np.float64], target_flat: NDArray[np.intp], dmin: NDArray[np.float64]
-    ) -> None:
-        self._block, self._target_flat, self._dmin = block, target_flat, dmin
+    def __init__(self, parts: list[tuple[NDArray[Any], ...]]) -> None:
+        self._parts = parts  # per engine: (block copy, flat target j*n + k, dmin)
         self._cache: dict[str, NDArray[Any]] | None = None
 
     def __getitem__(self, key: str) -> NDArray[Any]:
@@ -143,35 +143,39 @@ class StepInfo(Mapping[str, NDArray[Any]]):
             self._cache = {}
         elif key in self._cache:
             return self._cache[key]
-        b = self._block
-        if key == "terms":
-            terms = b[list(_TERM_ROWS)]
-            terms[list(_COMPLEMENT_TERMS)] = 1.0 - terms[list(_COMPLEMENT_TERMS)]
-            value: NDArray[Any] = terms.transpose(2, 1, 0)
-        elif key == "fired":
-            value = (b[_B_SHOT] + b[_B_COOLFIRE]).T > 0.0
-        elif key == "shot":
-            value = b[_B_SHOT].T > 0.0
-        elif key == "hits":
-            value = b[_B_HIT].T > 0.0
-        elif key == "missed":
-            value = b[_B_MISS].T > 0.0
-        elif key == "cooldown_fire":
-            value = b[_B_COOLFIRE].T > 0.0
-        elif key == "times_hit":
-            value = np.rint(b[_B_VICTIM].T).astype(np.int64)
-        elif key == "target":
-            value = (self._target_flat // self._dmin.shape[-1]).T.astype(np.int64)
-        elif key == "dmin":
-            value = self._dmin.T
-        elif key == "alignment":
-            value = b[_B_ALIGN].T
-        else:
+        if key not in self.KEYS:
             raise KeyError(key)
+        pieces = [self._one(key, *part) for part in self._parts]
+        value = pieces[0] if len(pieces) == 1 else np.concatenate(pieces, axis=0)
         # Read-only: dmin and the block are the arena's references for the next step.
         value.flags.writeable = False
         self._cache[key] = value
         return value
+
+    @staticmethod
+    def _one(key: str, b: NDArray[Any], target_flat: NDArray[np.intp], dmin: NDArray[Any]) -> NDArray[Any]:
+        """The value of `key` for one engine's arenas, arena axis first."""
+        if key == "terms":
+            terms = b[list(_TERM_ROWS)]
+            terms[list(_COMPLEMENT_TERMS)] = 1.0 - terms[list(_COMPLEMENT_TERMS)]
+            return terms.transpose(2, 1, 0)
+        if key == "fired":
+            return (b[_B_SHOT] + b[_B_COOLFIRE]).T > 0.0
+        if key == "shot":
+            return b[_B_SHOT].T > 0.0
+        if key == "hits":
+            return b[_B_HIT].T > 0.0
+        if key == "missed":
+            return b[_B_MISS].T > 0.0
+        if key == "cooldown_fire":
+            return b[_B_COOLFIRE].T > 0.0
+        if key == "times_hit":
+            return np.rint(b[_B_VICTIM].T).astype(np.int64)
+        if key == "target":
+            return (target_flat // dmin.shape[-1]).T.astype(np.int64)
+        if key == "dmin":
+            return dmin.T
+        return b[_B_ALIGN].T  # "alignment"
 
     def __iter__(self) -> Iterator[str]:
         return iter(self.KEYS)
@@ -206,25 +210,24 @@ def _read_only(arr: NDArray[Any]) -> NDArray[Any]:
     return arr
 
 
-class BatchArena:
-    """N independent arenas of `params` (docs/arena-spec.md).
+class _Engine:
+    """The buffers and the step of n arenas: one cache-sized chunk of a BatchArena.
 
-    Call `reset()` (or `set_state()` with positions, yaw and speed) before the first `step()`. All
-    randomness (only the spawn) comes from one `np.random.Generator`: `seed` here or in `reset` makes
-    episodes reproducible.
+    Everything per arena lives here; BatchArena validates input, keeps the step counter and splits
+    large batches into engines (docs/arena-spec.md §11).
     """
 
-    def __init__(self, params: ArenaParams | None = None, n_envs: int = 1, seed: int | None = None) -> None:
-        self.params = p = params if params is not None else ArenaParams()
-        if not isinstance(p, ArenaParams):
-            raise ValueError(f"params must be an ArenaParams, got {type(p).__name__}")
-        if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
-            raise ValueError(f"n_envs must be an int >= 1, got {n_envs!r}")
-        self.n_envs = n = int(n_envs)
-        self.n_agents = a = p.n_agents
-        self.n_red = p.n_red
-        self.obs_dim = p.obs_dim
-        self._rng = np.random.default_rng(seed)
+    def __init__(self, p: ArenaParams, n: int, shared: dict[str, NDArray[Any]]) -> None:
+        """`shared`: scratch buffers of engines of the same size. Only the state is per engine, so a
+        chunked batch cycles through one cache-sized set of work arrays (that is the point of chunks).
+        """
+        self.params, self.n_envs, self.n_agents = p, n, p.n_agents
+        a = p.n_agents
+
+        def scratch(name: str, shape: tuple[int, ...], dtype: type = np.float64) -> NDArray[Any]:
+            if name not in shared:
+                shared[name] = np.zeros(shape, dtype=dtype)
+            return shared[name]
 
         # The action table: column = action, rows = increment of each packed-state row (x, y are
         # overwritten with the velocity every step), the FIRE flag, and the rotation by the turn.
@@ -244,9 +247,10 @@ class BatchArena:
         table[_SIN_D] = [-np.sin(dpsi), np.sin(dpsi)]
         self._table = table[_TABLE_FIRST:]  # x and y are not looked up
         hs = p.half_size
-        ones = np.ones((_ROW, a, n))
-        self._lo = ones * np.array([-hs, -hs, -np.inf, p.v_min, 0.0])[:, None, None]
-        self._hi = ones * np.array([hs, hs, np.inf, p.v_max, np.inf])[:, None, None]
+        self._lo = scratch("lo", (_ROW, a, n))
+        self._hi = scratch("hi", (_ROW, a, n))
+        self._lo[...] = np.array([-hs, -hs, -np.inf, p.v_min, 0.0])[:, None, None]
+        self._hi[...] = np.array([hs, hs, np.inf, p.v_max, np.inf])[:, None, None]
 
         # Neighbour slots: for UAV i, NB[i] lists its K opponents then its T teammates in arena order
         # (K = larger team size, T = K - 1). With unequal teams the missing slots point at a sentinel
@@ -265,35 +269,35 @@ class BatchArena:
         self._nb = nb.ravel()
         self._pos_ext = None
         if p.n_red != p.n_blue:  # positions plus the sentinel
-            self._pos_ext = np.zeros((2, a + 1, n))
+            self._pos_ext = scratch("pos_ext", (2, a + 1, n))
             self._pos_ext[:, a] = 1e150
         # Per neighbour slot: rows d2, dx, dy (p_j - p_i) and the flat target index j*N + n.
-        self._nbr = np.zeros((4, a, m, n))
+        self._nbr = scratch("nbr", (4, a, m, n))
         self._nbr[3] = (nb % a)[:, :, None] * n + np.arange(n)
-        self._sq = np.zeros((2, a, m, n))
+        self._sq = scratch("sq", (2, a, m, n))
         # Nearest-opponent search (see _geometry): packed keys and the gather of the winning slot.
         key_bits = max(1, (k_opp - 1).bit_length())
         self._c_key_mask = _const(~((1 << key_bits) - 1), np.int64)
         self._c_key_low = _const((1 << key_bits) - 1, np.int64)
         self._slot_ids = np.arange(k_opp, dtype=np.int64)[None, :, None]
-        self._key = np.zeros((a, k_opp, n), dtype=np.int64)
-        self._kmin = np.zeros((a, n), dtype=np.int64)
+        self._key = scratch("key", (a, k_opp, n), np.int64)
+        self._kmin = scratch("kmin", (a, n), np.int64)
         # Flat index of slot 0 of UAV i, arena n, in one row of _nbr: (i*M)*N + n; slot k adds k*N.
         self._slot_base = (np.arange(a)[:, None] * m * n + np.arange(n)).astype(np.int64)
         self._c_n = _const(n, np.int64)
-        self._best = np.zeros((4, a, n))
+        self._best = scratch("best", (4, a, n))
 
         # Persistent state and work buffers, allocated once; the step writes into them with out=.
         self._s = np.zeros((_ROW, a, n))
         # cos(yaw), sin(yaw), cos(yaw) again: rows [1:3] are (sin, cos), the partner the rotation needs.
         self._cs3 = np.zeros((3, a, n))
-        self._inc = np.zeros((_N_INC, a, n))
-        self._rot = np.zeros((2, 2, a, n))
-        self._block = np.zeros((_N_BLOCK, a, n))
+        self._inc = scratch("inc", (_N_INC, a, n))
+        self._rot = scratch("rot", (2, 2, a, n))
+        self._block = scratch("block", (_N_BLOCK, a, n))
         self._block[_B_BASE] = 1.0
-        self._tmp2 = np.zeros((2, a, n))
-        self._tmp = np.zeros((a, n))
-        self._s32 = np.zeros((n, a, _OBS_ROWS), dtype=np.float32)
+        self._tmp2 = scratch("tmp2", (2, a, n))
+        self._tmp = scratch("tmp", (a, n))
+        self._s32 = scratch("s32", (n, a, _OBS_ROWS), np.float32)
         # w_b * boundary = w_b - w_b * (1 - boundary): complements move their weight into the base.
         w = np.asarray(p.reward_weights, dtype=np.float64)
         self._weights = np.zeros(_N_BLOCK)
@@ -303,171 +307,28 @@ class BatchArena:
         self._weights[_B_BASE] = w[0] + w[list(_COMPLEMENT_TERMS)].sum()
         self._c_zero = _const(0.0)
         self._obs_index = observation_index(p.n_red, p.n_blue, _OBS_ROWS)
-        # Step counter: t = _t0 + _k. _k is a Python int, so counting and the truncation test cost no
-        # numpy call; _t0 is what reset()/set_state() set.
-        self._t0 = np.zeros(n, dtype=np.int64)
-        self._k = 0
-        self._t_lo = self._t_hi = 0  # min / max of _t0
-        self._all_false = _read_only(np.zeros(n, dtype=bool))  # also `terminated`: never True
-        self._all_true = _read_only(np.ones(n, dtype=bool))
         self._returns = np.zeros((a, n))
         self._cum = np.zeros((_COUNTERS.stop - _COUNTERS.start, a, n))  # episode counters
         # Geometry of the current state: dmin, dmin^2, flat target, alignment (§5); the next step's
         # chase reference, and the firing geometry when fire_timing == "before_move".
         self._geo: tuple[NDArray[Any], ...] = ()
-        self._ready = False
         self._fire_before = p.fire_timing == "before_move"
         self._cool_on_shot = p.cooldown_starts_on == "shot"
-        self._act_shape = (n, a)
         self._c_dt, self._c_tiny = _const(p.dt), _const(1e-300)
         self._c_r_hit2, self._c_c_min, self._c_t_cool = _const(p.r_hit**2), _const(p.c_min), _const(p.t_cool)
         self._c_d_team2, self._c_bdry = _const(p.d_team**2), _const(p.boundary_limit)
         self._views = self._make_views()
 
-    # ------------------------------------------------------------------ public API
-    @property
-    def t(self) -> NDArray[np.int64]:
-        """Step counter (N,): steps taken in the current episode."""
-        return self._t0 + self._k
-
-    @property
-    def obs(self) -> NDArray[np.float32]:
-        """The current observations (N, A, obs_dim) float32."""
-        self._need_ready("obs")
-        return self._observe()
-
-    @property
-    def state(self) -> ArenaState:
-        """A copy of the current state and episode bookkeeping (docs/arena-spec.md §11)."""
-        self._need_ready("state")
-        s, cum = self._s, self._cum
-
-        def ints(x: NDArray[np.float64]) -> NDArray[np.int64]:
-            return np.ascontiguousarray(np.rint(x).astype(np.int64).T)
-
-        return ArenaState(
-            pos=np.ascontiguousarray(s[STATE_X : STATE_Y + 1].transpose(2, 1, 0)),
-            yaw=np.ascontiguousarray(s[STATE_YAW].T),
-            speed=np.ascontiguousarray(s[STATE_SPEED].T),
-            cooldown=ints(s[_COOL]),
-            t=self.t,
-            returns=np.ascontiguousarray(self._returns.T),
-            hits=ints(cum[_C_HITS]),
-            times_hit=ints(cum[_C_VICTIM]),
-            misses=ints(cum[_C_MISSES]),
-            shots=ints(cum[_C_SHOTS]),
-            cooldown_fires=ints(cum[_C_COOLFIRES]),
-        )
-
-    @property
-    def cooldown(self) -> NDArray[np.int64]:
-        """(N, A) cooldowns (what a pilot needs each step, cheaper than `state`)."""
-        return np.rint(self._s[_COOL].T).astype(np.int64)
-
-    def reset(self, seed: int | None = None) -> NDArray[np.float32]:
-        """Spawn every arena anew (docs/arena-spec.md §9); returns the observations (N, A, obs_dim).
-
-        A `seed` replaces the generator (reproducible episodes); without one the generator continues.
-        Arena k's spawn depends only on the generator and k, not on N (draws are arena-major).
-        """
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        p, n, a = self.params, self.n_envs, self.n_agents
-        u = self._rng.random((n, 3, a)).transpose(1, 2, 0)  # (3, A, N)
-        side = np.where(np.asarray(p.teams) == 0, -1.0, 1.0)[:, None]  # red on the left, blue right
-        y_base = np.concatenate([_spread(p.n_red, p.spawn_y_span), _spread(p.n_blue, p.spawn_y_span)])
-        yaw_base = np.where(side < 0, 0.0, math.pi)  # facing the other side
-        s = self._s
-        s[STATE_X] = side * (p.spawn_x_near + (p.spawn_x_far - p.spawn_x_near) * u[0])
-        s[STATE_Y] = y_base[:, None] + p.spawn_y_jitter * (2.0 * u[1] - 1.0)
-        wrap_angle(yaw_base + p.spawn_yaw_jitter * (2.0 * u[2] - 1.0), out=s[STATE_YAW])
-        s[STATE_SPEED] = p.spawn_speed
-        s[_COOL] = 0.0
-        self._set_t(np.zeros(n, dtype=np.int64))
-        self._clear_bookkeeping()
-        self._after_state_change()
-        return self._observe()
-
-    def set_state(
+    def step(
         self,
-        pos: ArrayLike | None = None,
-        yaw: ArrayLike | None = None,
-        speed: ArrayLike | None = None,
-        cooldown: ArrayLike | None = None,
-        t: ArrayLike | None = None,
-        returns: ArrayLike | None = None,
-    ) -> NDArray[np.float32]:
-        """Overwrite parts of the state (tests, re-simulation from a bag); returns the observations.
+        act: NDArray[np.integer],
+        obs_out: NDArray[np.float32] | None,
+        rew_out: NDArray[np.float32] | None,
+    ) -> tuple[NDArray[Any], ...]:
+        """One step of validated actions (n, A); returns (obs, rewards float32 (n, A), block, target, dmin).
 
-        Each argument is broadcast to its shape - pos (N, A, 2), yaw / speed / cooldown / returns
-        (N, A), t (N,) - and validated; a ValueError names the argument and nothing is changed. Fields
-        left None keep their values (an arena that was never reset needs pos, yaw and speed; its
-        cooldown, t and returns start at 0). dmin(t-1) of the next chase reward is recomputed from the
-        new positions (docs/arena-spec.md §7). `returns` overwrites the episode returns so far; the hit
-        and miss counters are left alone.
+        obs and rewards are written into obs_out / rew_out when given (rows of the batch's outputs).
         """
-        if not self._ready and (pos is None or yaw is None or speed is None):
-            raise ValueError("set_state on an arena that was never reset needs pos, yaw and speed")
-        p, n, a = self.params, self.n_envs, self.n_agents
-        new_pos = _as_array("pos", pos, (n, a, 2)) if pos is not None else None
-        new_yaw = _as_array("yaw", yaw, (n, a)) if yaw is not None else None
-        new_speed = _as_array("speed", speed, (n, a)) if speed is not None else None
-        new_cool = _as_array("cooldown", cooldown, (n, a)) if cooldown is not None else None
-        new_t = _as_array("t", t, (n,)) if t is not None else None
-        new_ret = _as_array("returns", returns, (n, a)) if returns is not None else None
-        if new_pos is not None and np.any(np.abs(new_pos) > p.half_size):
-            raise ValueError(
-                f"set_state: pos must lie in [-half_size, half_size] = [-{p.half_size}, {p.half_size}]"
-            )
-        if new_speed is not None and np.any((new_speed < p.v_min) | (new_speed > p.v_max)):
-            raise ValueError(f"set_state: speed must lie in [v_min, v_max] = [{p.v_min}, {p.v_max}]")
-        if new_cool is not None and (
-            np.any(new_cool != np.rint(new_cool)) or np.any((new_cool < 0) | (new_cool > p.t_cool))
-        ):
-            raise ValueError(f"set_state: cooldown must be integers in [0, t_cool] = [0, {p.t_cool}]")
-        if new_t is not None and (np.any(new_t != np.rint(new_t)) or np.any((new_t < 0) | (new_t > p.t_max))):
-            raise ValueError(f"set_state: t must be integers in [0, t_max] = [0, {p.t_max}]")
-        s = self._s
-        if not self._ready:
-            s[_COOL] = 0.0
-            self._set_t(np.zeros(n, dtype=np.int64))
-            self._clear_bookkeeping()
-        if new_pos is not None:
-            s[STATE_X : STATE_Y + 1] = new_pos.transpose(2, 1, 0)
-        if new_yaw is not None:
-            wrap_angle(new_yaw.T, out=s[STATE_YAW])
-        if new_speed is not None:
-            s[STATE_SPEED] = new_speed.T
-        if new_cool is not None:
-            s[_COOL] = new_cool.T
-        if new_t is not None:
-            self._set_t(np.rint(new_t).astype(np.int64))
-        if new_ret is not None:
-            self._returns[:] = new_ret.T
-        self._after_state_change()
-        return self._observe()
-
-    def step(self, actions: ArrayLike) -> StepResult:
-        """Advance every arena by one step with `actions` (N, A) ints in [0, 6) (docs/arena-spec.md §2-§8).
-
-        Raises ValueError for a wrong shape, a non-integer dtype or a value outside [0, 6), and
-        RuntimeError before reset or once an arena reached t_max; nothing is applied then.
-        """
-        if not self._ready:
-            raise RuntimeError("BatchArena.step: call reset() or set_state() first")
-        t_max = self.params.t_max
-        if self._t_hi + self._k >= t_max:
-            raise RuntimeError(f"BatchArena.step: the episode reached t_max={t_max}; call reset() first")
-        act = np.asarray(actions)
-        if act.shape != self._act_shape or act.dtype.kind not in "iu":
-            raise ValueError(
-                f"actions must be integers of shape {self._act_shape}, got {act.dtype} {act.shape}"
-            )
-        # Negative values viewed as unsigned are huge: one reduction checks both ends of the range.
-        if act.view(_UNSIGNED[act.itemsize]).max() >= N_ACTIONS:
-            bad = act[(act < 0) | (act >= N_ACTIONS)]
-            raise ValueError(f"actions must lie in [0, {N_ACTIONS}), got {bad.tolist()[:8]}")
-
         # Views of the persistent buffers were made once (_make_views): at N = 1 even slicing shows.
         (s, lo, hi, yaw, speed, cool, inc_from_table, inc_pos, inc_state, fire, fire_m1, cos_d, sin_d, cs, sc, cs0,
          cs2, rot0, rot1, tmp, block, chase, align, tests, rng_slack, aln_slack, shot, hit, victim, miss,
@@ -521,51 +382,13 @@ class BatchArena:
         np.add(self._cum, counters, out=self._cum)
         snapshot = block.copy()
         self._geo = (dmin, dmin2, target, snapshot[_B_ALIGN])
-        self._k += 1
-        if self._t_hi + self._k < t_max:
-            truncated = self._all_false
-        elif self._t_lo + self._k >= t_max:
-            truncated = self._all_true
+        if rew_out is None:
+            rew_out = rewards.T.astype(np.float32)
         else:
-            truncated = _read_only(self.t >= t_max)
-        return StepResult(
-            self._observe(),
-            rewards.T.astype(np.float32),
-            self._all_false,
-            truncated,
-            StepInfo(snapshot, target_f, dmin),
-        )
+            np.copyto(rew_out, rewards.T, casting="same_kind")
+        return self.observe(obs_out), rew_out, snapshot, target_f, dmin
 
-    def winner(self) -> NDArray[np.int8]:
-        """Per arena WIN_RED (0), WIN_BLUE (1) or DRAW (2) from the returns so far (docs/arena-spec.md §8).
-
-        Red wins iff its summed return exceeds blue's by more than draw_tol, blue iff the reverse.
-        """
-        red, blue = self.team_returns().T
-        margin = red - blue
-        tol = self.params.draw_tol
-        return np.where(margin > tol, WIN_RED, np.where(margin < -tol, WIN_BLUE, DRAW)).astype(np.int8)
-
-    def team_returns(self) -> NDArray[np.float64]:
-        """(N, 2) summed episode returns so far of red and blue."""
-        r = self._returns
-        return np.stack([r[: self.n_red].sum(axis=0), r[self.n_red :].sum(axis=0)], axis=1)
-
-    # ------------------------------------------------------------------ internals
-    def _need_ready(self, what: str) -> None:
-        if not self._ready:
-            raise RuntimeError(f"BatchArena.{what}: call reset() or set_state() first")
-
-    def _set_t(self, t0: NDArray[np.int64]) -> None:
-        self._t0 = t0
-        self._k = 0
-        self._t_lo, self._t_hi = int(t0.min()), int(t0.max())
-
-    def _clear_bookkeeping(self) -> None:
-        self._returns[:] = 0.0
-        self._cum[:] = 0.0
-
-    def _after_state_change(self) -> None:
+    def after_state_change(self) -> None:
         """Recompute what is derived from the state: exact cos/sin of the yaw, the geometry."""
         yaw = self._s[STATE_YAW]
         np.cos(yaw, out=self._cs3[0])
@@ -574,13 +397,12 @@ class BatchArena:
         scratch = np.zeros((_N_BLOCK, self.n_agents, self.n_envs))
         dmin, dmin2, target = self._geometry(scratch)
         self._geo = (dmin, dmin2, target, scratch[_B_ALIGN])
-        self._ready = True
 
-    def _observe(self) -> NDArray[np.float32]:
-        """Observations (N, A, obs_dim) of the current state: a gather through observation_index."""
-        # Transposed float32 copy (N, A, 4) of x, y, yaw, speed: the layout observation_index expects.
+    def observe(self, out: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
+        """Observations (n, A, obs_dim) of the current state: a gather through observation_index."""
+        # Transposed float32 copy (n, A, 4) of x, y, yaw, speed: the layout observation_index expects.
         np.copyto(self._s32, self._s_nmajor, casting="same_kind")
-        return np.take(self._s32_flat, self._obs_index, axis=1, mode="wrap")
+        return np.take(self._s32_flat, self._obs_index, axis=1, mode="wrap", out=out)
 
     def _geometry(self, block: NDArray[np.float64]) -> tuple[NDArray[Any], ...]:
         """Nearest opponent, alignment, boundary and formation slacks of the current state (§5, §7).
@@ -709,6 +531,259 @@ class BatchArena:
             b[_B_COOLFIRE],
             b[_COUNTERS],
         )
+
+
+class BatchArena:
+    """N independent arenas of `params` (docs/arena-spec.md).
+
+    Call `reset()` (or `set_state()` with positions, yaw and speed) before the first `step()`. All
+    randomness (only the spawn) comes from one `np.random.Generator`: `seed` here or in `reset` makes
+    episodes reproducible.
+
+    `chunk`: arenas per engine. Batches larger than this are stepped as consecutive chunks of the same
+    code, because beyond ~1000 arenas the step's ~20 MB working set falls out of the CPU caches and
+    throughput per arena drops by a third (measured; docs/arena-spec.md §14). The results do not
+    depend on it (tested bit for bit); None = one chunk.
+    """
+
+    def __init__(
+        self,
+        params: ArenaParams | None = None,
+        n_envs: int = 1,
+        seed: int | None = None,
+        chunk: int | None = DEFAULT_CHUNK,
+    ) -> None:
+        self.params = p = params if params is not None else ArenaParams()
+        if not isinstance(p, ArenaParams):
+            raise ValueError(f"params must be an ArenaParams, got {type(p).__name__}")
+        if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
+            raise ValueError(f"n_envs must be an int >= 1, got {n_envs!r}")
+        if chunk is not None and (
+            isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1
+        ):
+            raise ValueError(f"chunk must be None or an int >= 1, got {chunk!r}")
+        self.n_envs = n = int(n_envs)
+        self.n_agents = a = p.n_agents
+        self.n_red = p.n_red
+        self.obs_dim = p.obs_dim
+        self._rng = np.random.default_rng(seed)
+        size = n if chunk is None else int(chunk)
+        self._slices = [slice(lo, min(lo + size, n)) for lo in range(0, n, size)]
+        shared: dict[int, dict[str, NDArray[Any]]] = {}  # scratch buffers per engine size
+        self._engines = [
+            _Engine(p, sl.stop - sl.start, shared.setdefault(sl.stop - sl.start, {})) for sl in self._slices
+        ]
+        # Step counter: t = _t0 + _k. _k is a Python int, so counting and the truncation test cost no
+        # numpy call; _t0 is what reset()/set_state() set.
+        self._t0 = np.zeros(n, dtype=np.int64)
+        self._k = 0
+        self._t_lo = self._t_hi = 0  # min / max of _t0
+        self._all_false = _read_only(np.zeros(n, dtype=bool))  # also `terminated`: never True
+        self._all_true = _read_only(np.ones(n, dtype=bool))
+        self._ready = False
+        self._act_shape = (n, a)
+
+    # ------------------------------------------------------------------ public API
+    @property
+    def t(self) -> NDArray[np.int64]:
+        """Step counter (N,): steps taken in the current episode."""
+        return self._t0 + self._k
+
+    @property
+    def obs(self) -> NDArray[np.float32]:
+        """The current observations (N, A, obs_dim) float32."""
+        self._need_ready("obs")
+        return self._cat([e.observe() for e in self._engines])
+
+    @property
+    def state(self) -> ArenaState:
+        """A copy of the current state and episode bookkeeping (docs/arena-spec.md §11)."""
+        self._need_ready("state")
+        s = self._cat([e._s for e in self._engines], axis=2)
+        cum = self._cat([e._cum for e in self._engines], axis=2)
+        returns = self._cat([e._returns for e in self._engines], axis=1)
+
+        def ints(x: NDArray[np.float64]) -> NDArray[np.int64]:
+            return np.ascontiguousarray(np.rint(x).astype(np.int64).T)
+
+        return ArenaState(
+            pos=np.ascontiguousarray(s[STATE_X : STATE_Y + 1].transpose(2, 1, 0)),
+            yaw=np.ascontiguousarray(s[STATE_YAW].T),
+            speed=np.ascontiguousarray(s[STATE_SPEED].T),
+            cooldown=ints(s[_COOL]),
+            t=self.t,
+            returns=np.ascontiguousarray(returns.T),
+            hits=ints(cum[_C_HITS]),
+            times_hit=ints(cum[_C_VICTIM]),
+            misses=ints(cum[_C_MISSES]),
+            shots=ints(cum[_C_SHOTS]),
+            cooldown_fires=ints(cum[_C_COOLFIRES]),
+        )
+
+    @property
+    def cooldown(self) -> NDArray[np.int64]:
+        """(N, A) cooldowns (what a pilot needs each step, cheaper than `state`)."""
+        return self._cat([np.rint(e._s[_COOL].T).astype(np.int64) for e in self._engines])
+
+    def reset(self, seed: int | None = None) -> NDArray[np.float32]:
+        """Spawn every arena anew (docs/arena-spec.md §9); returns the observations (N, A, obs_dim).
+
+        A `seed` replaces the generator (reproducible episodes); without one the generator continues.
+        Arena k's spawn depends only on the generator and k, not on N (draws are arena-major).
+        """
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        p, n, a = self.params, self.n_envs, self.n_agents
+        u = self._rng.random((n, 3, a)).transpose(1, 2, 0)  # (3, A, N)
+        side = np.where(np.asarray(p.teams) == 0, -1.0, 1.0)[:, None]  # red on the left, blue right
+        y_base = np.concatenate([_spread(p.n_red, p.spawn_y_span), _spread(p.n_blue, p.spawn_y_span)])
+        yaw_base = np.where(side < 0, 0.0, math.pi)  # facing the other side
+        s = np.zeros((_ROW, a, n))
+        s[STATE_X] = side * (p.spawn_x_near + (p.spawn_x_far - p.spawn_x_near) * u[0])
+        s[STATE_Y] = y_base[:, None] + p.spawn_y_jitter * (2.0 * u[1] - 1.0)
+        wrap_angle(yaw_base + p.spawn_yaw_jitter * (2.0 * u[2] - 1.0), out=s[STATE_YAW])
+        s[STATE_SPEED] = p.spawn_speed
+        s[_COOL] = 0.0
+        for e, sl in zip(self._engines, self._slices, strict=True):
+            e._s[...] = s[..., sl]
+            e._returns[...] = 0.0
+            e._cum[...] = 0.0
+            e.after_state_change()
+        self._set_t(np.zeros(n, dtype=np.int64))
+        self._ready = True
+        return self.obs
+
+    def set_state(
+        self,
+        pos: ArrayLike | None = None,
+        yaw: ArrayLike | None = None,
+        speed: ArrayLike | None = None,
+        cooldown: ArrayLike | None = None,
+        t: ArrayLike | None = None,
+        returns: ArrayLike | None = None,
+    ) -> NDArray[np.float32]:
+        """Overwrite parts of the state (tests, re-simulation from a bag); returns the observations.
+
+        Each argument is broadcast to its shape - pos (N, A, 2), yaw / speed / cooldown / returns
+        (N, A), t (N,) - and validated; a ValueError names the argument and nothing is changed. Fields
+        left None keep their values (an arena that was never reset needs pos, yaw and speed; its
+        cooldown, t and returns start at 0). dmin(t-1) of the next chase reward is recomputed from the
+        new positions (docs/arena-spec.md §7). `returns` overwrites the episode returns so far; the hit
+        and miss counters are left alone.
+        """
+        if not self._ready and (pos is None or yaw is None or speed is None):
+            raise ValueError("set_state on an arena that was never reset needs pos, yaw and speed")
+        p, n, a = self.params, self.n_envs, self.n_agents
+        new_pos = _as_array("pos", pos, (n, a, 2)) if pos is not None else None
+        new_yaw = _as_array("yaw", yaw, (n, a)) if yaw is not None else None
+        new_speed = _as_array("speed", speed, (n, a)) if speed is not None else None
+        new_cool = _as_array("cooldown", cooldown, (n, a)) if cooldown is not None else None
+        new_t = _as_array("t", t, (n,)) if t is not None else None
+        new_ret = _as_array("returns", returns, (n, a)) if returns is not None else None
+        if new_pos is not None and np.any(np.abs(new_pos) > p.half_size):
+            raise ValueError(
+                f"set_state: pos must lie in [-half_size, half_size] = [-{p.half_size}, {p.half_size}]"
+            )
+        if new_speed is not None and np.any((new_speed < p.v_min) | (new_speed > p.v_max)):
+            raise ValueError(f"set_state: speed must lie in [v_min, v_max] = [{p.v_min}, {p.v_max}]")
+        if new_cool is not None and (
+            np.any(new_cool != np.rint(new_cool)) or np.any((new_cool < 0) | (new_cool > p.t_cool))
+        ):
+            raise ValueError(f"set_state: cooldown must be integers in [0, t_cool] = [0, {p.t_cool}]")
+        if new_t is not None and (np.any(new_t != np.rint(new_t)) or np.any((new_t < 0) | (new_t > p.t_max))):
+            raise ValueError(f"set_state: t must be integers in [0, t_max] = [0, {p.t_max}]")
+        if not self._ready:
+            self._set_t(np.zeros(n, dtype=np.int64))
+        for e, sl in zip(self._engines, self._slices, strict=True):
+            s = e._s
+            if not self._ready:
+                s[_COOL] = 0.0
+                e._returns[...] = 0.0
+                e._cum[...] = 0.0
+            if new_pos is not None:
+                s[STATE_X : STATE_Y + 1] = new_pos[sl].transpose(2, 1, 0)
+            if new_yaw is not None:
+                wrap_angle(new_yaw[sl].T, out=s[STATE_YAW])
+            if new_speed is not None:
+                s[STATE_SPEED] = new_speed[sl].T
+            if new_cool is not None:
+                s[_COOL] = new_cool[sl].T
+            if new_ret is not None:
+                e._returns[...] = new_ret[sl].T
+            e.after_state_change()
+        if new_t is not None:
+            self._set_t(np.rint(new_t).astype(np.int64))
+        self._ready = True
+        return self.obs
+
+    def step(self, actions: ArrayLike) -> StepResult:
+        """Advance every arena by one step with `actions` (N, A) ints in [0, 6) (docs/arena-spec.md §2-§8).
+
+        Raises ValueError for a wrong shape, a non-integer dtype or a value outside [0, 6), and
+        RuntimeError before reset or once an arena reached t_max; nothing is applied then.
+        """
+        if not self._ready:
+            raise RuntimeError("BatchArena.step: call reset() or set_state() first")
+        t_max = self.params.t_max
+        if self._t_hi + self._k >= t_max:
+            raise RuntimeError(f"BatchArena.step: the episode reached t_max={t_max}; call reset() first")
+        act = np.asarray(actions)
+        if act.shape != self._act_shape or act.dtype.kind not in "iu":
+            raise ValueError(
+                f"actions must be integers of shape {self._act_shape}, got {act.dtype} {act.shape}"
+            )
+        # Negative values viewed as unsigned are huge: one reduction checks both ends of the range.
+        if act.view(_UNSIGNED[act.itemsize]).max() >= N_ACTIONS:
+            bad = act[(act < 0) | (act >= N_ACTIONS)]
+            raise ValueError(f"actions must lie in [0, {N_ACTIONS}), got {bad.tolist()[:8]}")
+
+        if len(self._engines) == 1:
+            obs, rewards, *part = self._engines[0].step(act, None, None)
+            parts = [part]
+        else:
+            obs = np.empty((self.n_envs, self.n_agents, self.obs_dim), dtype=np.float32)
+            rewards = np.empty((self.n_envs, self.n_agents), dtype=np.float32)
+            parts = [
+                e.step(act[sl], obs[sl], rewards[sl])[2:]
+                for e, sl in zip(self._engines, self._slices, strict=True)
+            ]
+        self._k += 1
+        if self._t_hi + self._k < t_max:
+            truncated = self._all_false
+        elif self._t_lo + self._k >= t_max:
+            truncated = self._all_true
+        else:
+            truncated = _read_only(self.t >= t_max)
+        return StepResult(obs, rewards, self._all_false, truncated, StepInfo(parts))
+
+    def winner(self) -> NDArray[np.int8]:
+        """Per arena WIN_RED (0), WIN_BLUE (1) or DRAW (2) from the returns so far (docs/arena-spec.md §8).
+
+        Red wins iff its summed return exceeds blue's by more than draw_tol, blue iff the reverse.
+        """
+        red, blue = self.team_returns().T
+        margin = red - blue
+        tol = self.params.draw_tol
+        return np.where(margin > tol, WIN_RED, np.where(margin < -tol, WIN_BLUE, DRAW)).astype(np.int8)
+
+    def team_returns(self) -> NDArray[np.float64]:
+        """(N, 2) summed episode returns so far of red and blue."""
+        r = self._cat([e._returns for e in self._engines], axis=1)
+        return np.stack([r[: self.n_red].sum(axis=0), r[self.n_red :].sum(axis=0)], axis=1)
+
+    # ------------------------------------------------------------------ internals
+    def _need_ready(self, what: str) -> None:
+        if not self._ready:
+            raise RuntimeError(f"BatchArena.{what}: call reset() or set_state() first")
+
+    def _set_t(self, t0: NDArray[np.int64]) -> None:
+        self._t0 = t0
+        self._k = 0
+        self._t_lo, self._t_hi = int(t0.min()), int(t0.max())
+
+    @staticmethod
+    def _cat(parts: list[NDArray[Any]], axis: int = 0) -> NDArray[Any]:
+        return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=axis)
 
 
 def _spread(k: int, span: float) -> NDArray[np.float64]:
