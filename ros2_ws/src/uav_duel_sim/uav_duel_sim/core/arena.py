@@ -287,7 +287,7 @@ class _Engine:
         self._c_n = _const(n, np.int64)
         self._best = scratch("best", (4, a, n))
 
-        # Persistent state and work buffers, allocated once; the step writes into them with out=.
+        # The per-engine state (the rest above and below is shared scratch); the step writes with out=.
         self._s = np.zeros((_ROW, a, n))
         # cos(yaw), sin(yaw), cos(yaw) again: rows [1:3] are (sin, cos), the partner the rotation needs.
         self._cs3 = np.zeros((3, a, n))
@@ -738,8 +738,8 @@ class BatchArena:
             raise ValueError(f"actions must lie in [0, {N_ACTIONS}), got {bad.tolist()[:8]}")
 
         if len(self._engines) == 1:
-            obs, rewards, *part = self._engines[0].step(act, None, None)
-            parts = [part]
+            obs, rewards, block, target, dmin = self._engines[0].step(act, None, None)
+            parts = [(block, target, dmin)]
         else:
             obs = np.empty((self.n_envs, self.n_agents, self.obs_dim), dtype=np.float32)
             rewards = np.empty((self.n_envs, self.n_agents), dtype=np.float32)
