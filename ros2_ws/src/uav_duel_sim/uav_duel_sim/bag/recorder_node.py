@@ -53,6 +53,9 @@ ARENA_STATE_TYPE = "uav_duel_msgs/msg/ArenaState"
 ARENA_NODE_NAME = "arena"  # the arena node's default name (ros2 run uav_duel_sim arena)
 PARAM_POLL_S, PARAM_TRIES = 0.1, 600  # ask for the arena's parameters as soon as its services appear
 DRAIN_IDLE_S = 0.3  # after a stop signal: keep taking messages until none came for this long
+# ... but no longer than this: in a running system status topics never fall silent for DRAIN_IDLE_S, and a
+# stop signal must stop the recorder (docs/faults.md).
+DRAIN_MAX_S = 2.0
 DRAIN_MAX = 10_000  # messages one callback takes from its subscription at most (then the others' turn)
 
 T = ParameterType
@@ -90,7 +93,6 @@ PARAMETERS: dict[str, tuple[Any, str, int]] = {
     "depth": (1000, "keep_last: reader history depth (at least the topic's own QoS depth)", T.PARAMETER_INTEGER),
     "queue_limit": (1_000_000, "writer queue length at which the executor waits for the writer (no drop)", T.PARAMETER_INTEGER),
     "status_period": (1.0, "s between NodeStatus publications", T.PARAMETER_DOUBLE),
-    "executor": ("single", "single | events (rclpy's experimental C++ EventsExecutor)", T.PARAMETER_STRING),
 }  # fmt: skip
 
 
@@ -507,7 +509,8 @@ def main(argv: list[str] | None = None) -> int:
 
     rclpy's own handlers would shut the context at once and leave delivered-but-untaken messages in the
     reader histories; here a signal only sets a flag, and the executor keeps taking until the
-    subscriptions have been idle for `DRAIN_IDLE_S`, so a clean stop records everything received.
+    subscriptions have been idle for `DRAIN_IDLE_S` (at most `DRAIN_MAX_S`), so a clean stop records
+    everything received.
     """
     argv = sys.argv if argv is None else argv
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
@@ -517,15 +520,19 @@ def main(argv: list[str] | None = None) -> int:
     node: RecorderNode | None = None
     try:
         node = RecorderNode()
-        if node.get_parameter("executor").value == "events":
-            executor: rclpy.executors.Executor = rclpy.experimental.EventsExecutor()
-        else:
-            executor = rclpy.executors.SingleThreadedExecutor()
+        # Not the EventsExecutor: in the Jazzy wheels (rclpy 7.1.x) it fails on raw subscriptions whose
+        # callbacks take the message info ("SystemError: null argument to internal routine").
+        executor = rclpy.executors.SingleThreadedExecutor()
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok(context=node.context):
             executor.spin_once(timeout_sec=0.1)
         idle_since, seen = time.monotonic(), -1
-        while rclpy.ok(context=node.context) and time.monotonic() - idle_since < DRAIN_IDLE_S:
+        drain_end = idle_since + DRAIN_MAX_S
+        while (
+            rclpy.ok(context=node.context)
+            and time.monotonic() - idle_since < DRAIN_IDLE_S
+            and time.monotonic() < drain_end
+        ):
             executor.spin_once(timeout_sec=0.02)
             received = sum(t.received for t in node.topics.values())
             if received != seen:
