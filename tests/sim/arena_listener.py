@@ -38,10 +38,9 @@ class ArenaListener:
         self.batches: list[TransitionBatch] = []
         self.results: list[EpisodeResult] = []
         self.status: list[NodeStatus] = []
-        self.state_times: list[float] = []  # arrival time of each state (time.monotonic)
         t = self.topic
         sub = self.node.create_subscription
-        sub(ArenaState, t(ros_io.ARENA_STATE_TOPIC), self._on_state, LISTEN_QOS)
+        sub(ArenaState, t(ros_io.ARENA_STATE_TOPIC), self.states.append, LISTEN_QOS)
         sub(TransitionBatch, t(ros_io.TRANSITIONS_TOPIC), self.batches.append, LISTEN_QOS)
         sub(EpisodeResult, t(ros_io.EPISODE_RESULT_TOPIC), self.results.append, LISTEN_QOS)
         sub(NodeStatus, t(ros_io.ARENA_STATUS_TOPIC), self.status.append, LISTEN_QOS)
@@ -50,10 +49,6 @@ class ArenaListener:
         self.actions = self.node.create_publisher(UavAction, t(ros_io.ACTIONS_TOPIC), ros_io.ACTION_QOS)
         self.executor = executor if executor is not None else SingleThreadedExecutor(context=ctx)
         self.executor.add_node(self.node)  # a shared executor spins every listener of a test
-
-    def _on_state(self, msg: ArenaState) -> None:
-        self.states.append(msg)
-        self.state_times.append(time.monotonic())
 
     def topic(self, rel: str) -> str:
         return ros_io.arena_topic(self.ns, rel)

@@ -6,6 +6,7 @@ test is about agents), and listens to it from the test process like any other no
 
 from __future__ import annotations
 
+import re
 import signal
 import sys
 from pathlib import Path
@@ -177,6 +178,12 @@ def test_bad_actions_are_rejected_counted_and_never_applied(ros: RosProcesses) -
             ),
         )
         lis.spin_until(lambda: lis.states and lis.actions.get_subscription_count() > 0, 30, "step 0")
+        from rclpy.serialization import serialize_message
+
+        from uav_duel_msgs.msg import UavAction
+
+        good = serialize_message(UavAction(episode=0, step=0, name="adv1", action=1))
+        lis.actions.publish(good[:-6])  # truncated bytes: malformed
         for name, ep, step, action in [
             ("zeppelin1", 0, 0, 1),  # unknown UAV
             ("adv1", 0, 0, 6),  # out of range
@@ -189,13 +196,14 @@ def test_bad_actions_are_rejected_counted_and_never_applied(ros: RosProcesses) -
         ]:
             lis.send(name, ep, step, action)
         want = {
+            "rejected_malformed": 1,
             "rejected_unknown_uav": 1,
             "rejected_out_of_range": 1,
             "rejected_wrong_step": 1,
             "rejected_wrong_episode": 1,
             "rejected_internal_uav": 1,
             "rejected_duplicate": 1,
-            "actions_rejected": 6,
+            "actions_rejected": 7,
             "actions_accepted": 2,
         }
         lis.spin_until(lambda: all(lis.counters().get(k) == v for k, v in want.items()), 20, f"{want}")
@@ -209,7 +217,7 @@ def test_bad_actions_are_rejected_counted_and_never_applied(ros: RosProcesses) -
         assert lis.status[-1].last_rejection.startswith("duplicate: adv1")
         arena.stop()
         out = arena.output()
-        assert "action rejected (unknown_uav)" in out
+        assert "action rejected (malformed)" in out  # the first one (the log is throttled, not the counters)
         lis.close()
 
 
@@ -316,10 +324,15 @@ def test_realtime_mode_steps_on_wall_time_with_defaults(ros: RosProcesses) -> No
         assert list(result.defaulted_actions) == [t_max, 0, 0, 0, 0, 0]
         ep = check_episode(lis, result, t_max)
         assert (ep["actions"][:, 0] == Action.HOLD).all()
-        # One step per dt of wall time: the episode cannot have been faster than that (a lower bound,
-        # which a slow machine cannot break).
-        assert len(lis.state_times) == t_max + 1
-        assert lis.state_times[-1] - lis.state_times[0] >= (t_max - 1) * dt
+        # One step per dt of wall time: the episode cannot have been faster than that. Measured on the
+        # arena's own log stamps (episode start -> end), a lower bound that a slow machine cannot break.
+        out = arena.output()
+        stamps = {
+            what: float(re.search(rf"\[(\d+\.\d+)\] \[rt\.arena\]: {what}", out).group(1))
+            for what in ("starting", "episode 0 done")
+        }
+        assert stamps["episode 0 done"] - stamps["starting"] >= (t_max - 1) * dt, out
+        assert len(lis.states) == t_max + 1
         lis.close()
 
 

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
-from uav_duel_msgs.msg import ArenaState, TransitionBatch
+from uav_duel_msgs.msg import ArenaState, TransitionBatch, UavAction
 from uav_duel_sim import ros_io
 from uav_duel_sim.core.params import uav_names
 
@@ -68,3 +69,24 @@ def test_transition_batch_round_trips_through_cdr_and_passes_the_field_checks() 
         np.testing.assert_array_equal(getattr(back, field), getattr(t, field), err_msg=field)
     np.testing.assert_array_equal(back.defaulted, t.defaulted)
     assert (back.arena, back.seq, back.episode, back.first_step) == ("/arena1/arena", 3, 2, 5)
+
+
+def test_action_bytes_decode_like_rclpy_and_bad_bytes_are_refused() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        m = UavAction(
+            episode=int(rng.integers(0, 2**32)),
+            step=int(rng.integers(0, 2**32)),
+            name="".join(rng.choice(list("adv1gtzé漢"), size=int(rng.integers(0, 12)))),
+            action=int(rng.integers(0, 256)),
+            policy_version=int(rng.integers(0, 2**32)),
+        )
+        m.header.frame_id = "x" * int(rng.integers(0, 7))  # moves every later field's alignment
+        m.header.stamp.sec = int(rng.integers(-(2**31), 2**31))
+        data = serialize_message(m)
+        assert ros_io.action_from_bytes(data) == (m.episode, m.step, m.name, m.action, m.policy_version)
+        for cut in (0, 5, len(data) // 2, len(data) - 1):
+            with pytest.raises(ros_io.MessageError):
+                ros_io.action_from_bytes(data[:cut])
+    with pytest.raises(ros_io.MessageError, match="does not end"):
+        ros_io.action_from_bytes(data + bytes(8))

@@ -5,6 +5,7 @@
   ros__parameters:
     seed: 0  # seed of the spawn generator (and of the internal pilots)
     episodes: 0  # episodes to play before exiting 0 (0 = forever)
+    first_episode: 0  # id of the first episode (-1 = wall clock in ms: a restarted arena gets new ids)
     mode: "lockstep"  # lockstep: step when all actions are in; realtime: one step per dt
     action_timeout_s: 0.5  # lockstep: a missing action is replaced by HOLD after this (0 = wait forever)
     state_resend_s: 0.1  # lockstep: re-send the state while actions are missing, this often (0 = never)

@@ -53,11 +53,33 @@ from uav_duel_sim.core.params import N_ACTIONS, Action, ArenaParams
 from uav_duel_sim.core.pilots import PILOTS
 
 DEFAULT_ACTION = int(Action.HOLD)  # applied for an action missing at the lockstep timeout
+EPISODE_IDS = 2**32  # episode ids are uint32 in the messages: they wrap around there
+
+
+def wall_clock_episode_id() -> int:
+    """`first_episode: -1`: the wall clock in milliseconds, modulo 2**32.
+
+    Why: episode ids key the learner's de-duplication of EpisodeResults and the bag tools' episodes, so a
+    restarted arena (same node name) must not reuse the ids of its earlier run. This start value is above
+    every id of the earlier run unless that run averaged more than one episode per millisecond, or the
+    restart falls exactly on the 49.7-day wrap-around.
+    """
+    return (time.time_ns() // 1_000_000) % EPISODE_IDS
+
+
 MODES = ("lockstep", "realtime")
 AGENT = "agent"  # pilot value: the UAV is flown by an agent node (alias "none": no internal pilot)
 PILOT_CHOICES = (AGENT, "none", *sorted(PILOTS))
 
-REJECT_REASONS = ("unknown_uav", "out_of_range", "wrong_episode", "wrong_step", "internal_uav", "duplicate")
+REJECT_REASONS = (
+    "malformed",
+    "unknown_uav",
+    "out_of_range",
+    "wrong_episode",
+    "wrong_step",
+    "internal_uav",
+    "duplicate",
+)
 COUNTERS = (
     "steps",
     "episodes",
@@ -88,6 +110,13 @@ class _Opt:
 NODE_PARAMS: dict[str, _Opt] = {
     "seed": _Opt(0, "seed of the spawn generator (and of the internal pilots)", 0, 2**31 - 1),
     "episodes": _Opt(0, "episodes to play before exiting 0 (0 = forever)", 0, 2**31 - 1),
+    "first_episode": _Opt(
+        0,
+        "id of this run's first episode (-1 = the wall clock in ms mod 2**32: a restarted arena never "
+        "reuses the ids of its earlier run)",
+        -1,
+        EPISODE_IDS - 1,
+    ),
     "mode": _Opt(
         "lockstep", "lockstep: step when all actions are in; realtime: one step per dt", choices=MODES
     ),
@@ -245,13 +274,16 @@ class ArenaNode(Node):
         )
         self._status_pub = self.create_publisher(NodeStatus, ros_io.ARENA_STATUS_TOPIC, ros_io.STATUS_QOS)
         self._action_sub = self.create_subscription(
-            UavAction, ros_io.ACTIONS_TOPIC, self._on_action, ros_io.ACTION_QOS
-        )
+            UavAction, ros_io.ACTIONS_TOPIC, self._on_action, ros_io.ACTION_QOS, raw=True
+        )  # raw: the typed take builds a message object per action, several times the decode's cost
 
         # --- episode and step bookkeeping
         self.counters = dict.fromkeys(COUNTERS, 0)
         self._last_rejection = ""
-        self.episode = 0
+        first = cfg["first_episode"]
+        self.first_episode = wall_clock_episode_id() if first < 0 else first
+        self.episode = self.first_episode
+        self._episodes_begun = 0  # episodes started in this run: the sim clock counts these
         self.t = 0
         self.finished = False  # the run is over (episodes reached or stop requested)
         self._started = False
@@ -281,8 +313,8 @@ class ArenaNode(Node):
         pilots = ", ".join(f"{nm}={self._pilot_of[nm]}" for nm in self.names if self._pilot_of[nm] != AGENT)
         self.get_logger().info(
             f"arena {self.arena_id}: {p.n_red}v{p.n_blue}, t_max={p.t_max}, mode={cfg['mode']}, "
-            f"episodes={cfg['episodes'] or 'forever'}, {self.n_external} agent-flown UAVs"
-            + (f", internal pilots: {pilots}" if pilots else "")
+            f"episodes={cfg['episodes'] or 'forever'} from id {self.first_episode}, "
+            f"{self.n_external} agent-flown UAVs" + (f", internal pilots: {pilots}" if pilots else "")
         )
 
     # ------------------------------------------------------------------ parameters
@@ -371,38 +403,37 @@ class ArenaNode(Node):
             self._default_missing()
             self._advance()
 
-    def _on_action(self, msg: UavAction) -> None:
-        """Validate one action; the last missing one of a lockstep step advances the arena."""
-        i = self._index.get(msg.name)
+    def _on_action(self, data: bytes) -> None:
+        """Validate one action (raw bytes: see ros_io.action_from_bytes); the last missing one steps."""
+        try:
+            episode, step, name, a, version = ros_io.action_from_bytes(data)
+        except ros_io.MessageError as exc:
+            return self._reject("malformed", str(exc))
+        i = self._index.get(name)
         if i is None:
-            return self._reject("unknown_uav", f"unknown UAV {msg.name!r}")
-        a = msg.action
+            return self._reject("unknown_uav", f"unknown UAV {name!r}")
         if a >= N_ACTIONS:
-            return self._reject("out_of_range", f"{msg.name}: action {a} is not in [0, {N_ACTIONS})")
-        if msg.step != self.t or msg.episode != self.episode or not self._open:
-            if (msg.episode, msg.step) == self._prev_key and self._prev_answer[i] == (a, msg.policy_version):
+            return self._reject("out_of_range", f"{name}: action {a} is not in [0, {N_ACTIONS})")
+        if step != self.t or episode != self.episode or not self._open:
+            if (episode, step) == self._prev_key and self._prev_answer[i] == (a, version):
                 self.counters["actions_repeated"] += 1  # a late answer to a re-sent state
                 return None
-            if msg.episode != self.episode:
-                return self._reject(
-                    "wrong_episode", f"{msg.name}: episode {msg.episode}, current {self.episode}"
-                )
-            return self._reject(
-                "wrong_step", f"{msg.name}: step {msg.step}, current {self.t} (ep {self.episode})"
-            )
+            if episode != self.episode:
+                return self._reject("wrong_episode", f"{name}: episode {episode}, current {self.episode}")
+            return self._reject("wrong_step", f"{name}: step {step}, current {self.t} (ep {self.episode})")
         if self._internal[i]:
             return self._reject(
-                "internal_uav", f"{msg.name} is flown by the arena's {self._pilot_of[msg.name]} pilot"
+                "internal_uav", f"{name} is flown by the arena's {self._pilot_of[name]} pilot"
             )
         if self._have[i]:
-            if self._act[i] == a and self._ver[i] == msg.policy_version:
+            if self._act[i] == a and self._ver[i] == version:
                 self.counters["actions_repeated"] += 1
                 return None
-            return self._reject("duplicate", f"{msg.name}: a different second action for step {self.t}")
+            return self._reject("duplicate", f"{name}: a different second action for step {self.t}")
         self._act[i] = a
-        self._ver[i] = msg.policy_version
+        self._ver[i] = version
         self._have[i] = True
-        self._answer[i] = (a, msg.policy_version)
+        self._answer[i] = (a, version)
         self.counters["actions_accepted"] += 1
         self._missing -= 1
         if self._missing == 0 and self._lockstep:
@@ -410,6 +441,7 @@ class ArenaNode(Node):
         return None
 
     def _reject(self, reason: str, text: str) -> None:
+        text = text[:300]  # a forged megabyte-long UAV name must not become a megabyte log line / status
         self.counters["actions_rejected"] += 1
         self.counters["rejected_" + reason] += 1
         self._last_rejection = f"{reason}: {text}"
@@ -501,7 +533,7 @@ class ArenaNode(Node):
     def _publish_state(self, st: Any = None) -> None:
         p = self.params
         st = self._arena.state if st is None else st
-        stamp = ros_io.sim_time(self.t, p.dt, self.episode * (p.t_max + 1) * p.dt)
+        stamp = ros_io.sim_time(self.t, p.dt, self._episodes_begun * (p.t_max + 1) * p.dt)
         args = (st.pos[0], st.yaw[0], st.speed[0], st.cooldown[0], st.returns[0], st.hits[0], st.times_hit[0])
         if self._state_msg is None:
             msg = ros_io.make_state_msgs(self.names, p.n_red, p.t_max, self.episode, self.t, stamp, *args)
@@ -552,7 +584,8 @@ class ArenaNode(Node):
         if self._cfg["episodes"] and self.counters["episodes"] >= self._cfg["episodes"]:
             self.finished = True
             return
-        self.episode += 1
+        self.episode = (self.episode + 1) % EPISODE_IDS
+        self._episodes_begun += 1
         self._begin_episode()
 
     def publish_status(self) -> None:

@@ -327,6 +327,46 @@ class ArenaStateDecoder:
         return episode, step, t_max
 
 
+def action_from_bytes(data: bytes) -> tuple[int, int, str, int, int]:
+    """(episode, step, name, action, policy_version) of a serialized UavAction (a raw subscription's bytes).
+
+    The arena's per-message path: rclpy's typed take builds a UavAction with its header (about 20-40 us on
+    the project's machine, six per step); this reads the fields with struct (a few us). The layout is
+    UavAction.msg in plain CDR, as ``ArenaStateDecoder`` reads ArenaState; another encapsulation falls back
+    to ``deserialize_message``. A message that does not fit the layout raises MessageError. The action is
+    returned as sent (range checks are the caller's: an out-of-range action is counted, not malformed).
+    """
+    if data[:4] != _CDR_LE:
+        from rclpy.serialization import deserialize_message
+
+        from uav_duel_msgs.msg import UavAction
+
+        try:
+            m = deserialize_message(data, UavAction)
+        except Exception as exc:  # whatever rclpy raises for bytes it cannot read
+            raise MessageError(f"UavAction: not deserializable ({exc})") from None
+        return m.episode, m.step, m.name, m.action, m.policy_version
+    buf = memoryview(data)[4:]
+    try:
+        (n,) = _U32.unpack_from(buf, 8)  # header: stamp sec, nanosec, then frame_id (length with the NUL)
+        pos = (12 + n + 3) & ~3
+        episode, step, n = _U32X3.unpack_from(buf, pos)  # episode, step, len(name) + 1
+        end = pos + 12 + n
+        if n == 0 or buf[end - 1] != 0:
+            raise MessageError("UavAction: the name is not a NUL-terminated CDR string")
+        name = str(buf[pos + 12 : end - 1], "utf-8")
+        action = buf[end]
+        pos = (end + 1 + 3) & ~3
+        (version,) = _U32.unpack_from(buf, pos)
+    except (struct.error, IndexError):
+        raise MessageError("UavAction: the serialized message is truncated") from None
+    except UnicodeDecodeError:
+        raise MessageError("UavAction: the name is not UTF-8") from None
+    if not 0 <= len(buf) - pos - 4 <= 3:  # CDR pads the end to 4 bytes at most
+        raise MessageError("UavAction: the serialized message does not end where UavAction ends")
+    return episode, step, name, action, version
+
+
 # --- transitions --------------------------------------------------------------------------------------
 @dataclass
 class TransitionArrays:
