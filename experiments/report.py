@@ -259,9 +259,11 @@ def opponents_table(runs: dict, evals: dict) -> str:
     lines = [
         f"Greedy red policy vs each blue team, {evals.get('episodes', '?')} episodes per pair (evaluation seed "
         f"{evals.get('seed', '?')}); mean ± 95% t-interval over seeds (number of seeds in brackets). "
-        "`frozen ... raw`: the frozen policy flies blue on blue's observation as is (the trainer's "
-        "`--opponent policy:FILE` path); `rotated`: in a frame turned by 180 degrees so it sees red's side "
-        "of the arena, as in its training (see evaluate_opponents.py).",
+        "`frozen ... raw`: the frozen red-trained policy flies blue on blue's observation as is (the "
+        "trainer's `--opponent policy:FILE` path; the observation is in absolute coordinates, so this is a "
+        "side it never trained on); `mirrored`: the game turned by 180 degrees with the UAV slots reversed, "
+        "so it flies blue exactly as it flew red (a policy against its own mirror wins ~0.5; see "
+        "evaluate_opponents.py).",
         "",
         "| red algorithm | " + " | ".join(f"blue = {b}" for b in blues) + " |",
         "|---|" + "---|" * len(blues),
