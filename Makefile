@@ -18,7 +18,7 @@ test: setup  ## the whole test suite
 	@$(ENV) && python -m pytest tests $(PYTEST_ARGS)
 
 swarm: setup  ## fly the shipped red policy against a blue team, record, print win rate and hits
-	@$(ENV) && python -m uav_duel_agents.swarm ros2_ws/src/uav_duel_agents/config/swarm.yaml $(SWARM_ARGS)
+	@$(ENV) && python -m uav_duel_agents.fly ros2_ws/src/uav_duel_agents/config/fly_shipped.yaml $(SWARM_ARGS)
 
 lint: setup
 	@$(ENV) && ruff check . && ruff format --check .

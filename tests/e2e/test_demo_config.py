@@ -68,6 +68,8 @@ def test_fly_file_flies_the_shipped_policy(tmp_path: Path) -> None:
     assert {Path(r["policy_file"]) for r in red} == {shipped}
     assert all(r["live_weights"] is False for r in red)
     assert [p.params["output"] for p in cfg.processes if p.role == "recorder"] == [str(tmp_path / "bag")]
+    arena = next(p for p in cfg.processes if p.role == "arena")
+    assert arena.params["start_min_subscribers"] == 7  # six agents and the recorder before step 0
     assert not any(p.role == "learner" for p in cfg.processes)
 
 

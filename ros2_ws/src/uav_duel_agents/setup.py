@@ -13,6 +13,8 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
+        # the shipped red-team policy and how it was trained (config/fly_shipped.yaml flies it)
+        ("share/" + package_name + "/policies", glob("policies/*")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -24,6 +26,7 @@ setup(
         "console_scripts": [
             "agent = uav_duel_agents.agent_node:main",
             "swarm = uav_duel_agents.swarm:main",
+            "fly = uav_duel_agents.fly:main",
         ],
     },
 )

@@ -96,6 +96,11 @@ def apply_overrides(
         params = dict(rec.get("params") or {}) if isinstance(rec, dict) else {}
         params["output"] = str(bag)
         arena["recorder"] = {"params": params}
+        # The arena waits for its agents; make it wait for the recorder too, so the bag has episode 0.
+        arena_params = arena.setdefault("params", {}) or {}
+        n_uavs = int(arena.get("n_red", 3)) + int(arena.get("n_blue", 3))
+        arena_params.setdefault("start_min_subscribers", n_uavs + 1)
+        arena["params"] = arena_params
     return d
 
 
