@@ -126,31 +126,37 @@ def test_lockstep_with_six_agent_processes(ros: RosProcesses) -> None:
 
 
 def test_killed_agent_is_defaulted_and_the_episode_goes_on(ros: RosProcesses) -> None:
-    ns, t_max = "/kill", 12
+    ns, t_max, episodes = "/kill", 10, 3
     agents = start_agents(ros, ns, t_max=t_max)
     with ros_context(ros.domain_id) as ctx:
         lis = ArenaListener(ctx, ns)
         arena = ros.run(
             "uav_duel_sim",
             "arena",
-            *ros_args(ns, episodes=2, t_max=t_max, action_timeout_s=0.3, start_min_subscribers=7),
+            *ros_args(ns, episodes=episodes, t_max=t_max, action_timeout_s=0.3, start_min_subscribers=7),
         )
-        lis.spin_until(lambda: any(s.step >= 4 for s in lis.states), 60, "step 4")
-        agents["agt3"].kill9()  # during episode 0 (the second episode is agt3-less from its start)
+        lis.spin_until(lambda: any(s.step >= 3 for s in lis.states), 60, "step 3")
+        # Mid-run: this test sees the states late on a busy machine, so the kill lands somewhere after
+        # step 3 of episode 0; the 2 * t_max healthy steps before the last episode are the margin.
+        agents["agt3"].kill9()
         lis.spin_until(lambda: arena.popen.poll() is not None, 60, "the arena to finish its episodes")
         lis.drain(0.3)
         assert arena.popen.returncode == 0, arena.output()
-        assert [r.episode for r in lis.results] == [0, 1]
+        assert [r.episode for r in lis.results] == list(range(episodes))
         k = NAMES.index("agt3")
         eps = [check_episode(lis, r, t_max) for r in lis.results]
         missed = np.concatenate([ep["defaulted"][:, k] for ep in eps])
         actions = np.concatenate([ep["actions"][:, k] for ep in eps])
         # agt3 answered every step until the kill and none after it; the defaults are HOLD and counted.
         first = int(np.argmax(missed))
-        assert 4 <= first < t_max and missed[first:].all() and not missed[:first].any()
+        assert 3 <= first < (episodes - 1) * t_max and missed[first:].all() and not missed[:first].any()
         assert (actions[missed] == Action.HOLD).all()
-        assert [r.defaulted_actions[k] for r in lis.results] == [t_max - first, t_max]
-        assert [d for r in lis.results for i, d in enumerate(r.defaulted_actions) if i != k] == [0] * 10
+        assert [r.defaulted_actions[k] for r in lis.results] == missed.reshape(episodes, t_max).sum(
+            1
+        ).tolist()
+        assert lis.results[-1].defaulted_actions[k] == t_max  # the episodes go on without it
+        others = [d for r in lis.results for i, d in enumerate(r.defaulted_actions) if i != k]
+        assert others == [0] * 5 * episodes, "a live agent was defaulted"
         assert lis.counters()["actions_defaulted"] == missed.sum()
         assert "HOLD applied" in arena.output()
         lis.close()
