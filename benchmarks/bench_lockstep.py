@@ -4,7 +4,7 @@ Prints steps/s, the per-step latency (p50 / p99 / max: from one state to the nex
 six actions in -> step -> next state out) and each process's CPU per step. Not a test: figures only.
 
     python benchmarks/bench_lockstep.py                  # 3v3, red scripted, blue random, 20 episodes
-    python benchmarks/bench_lockstep.py --episodes 50 --variants default,no-uav-topics
+    python benchmarks/bench_lockstep.py --episodes 50 --agent support   # the minimal agent of tests/support
 
 The latency is measured by this process from the arrival times of the arena's `clock` messages (tiny,
 cheap to receive): the clock value tells the step, so a lost best-effort sample only removes a sample.
@@ -26,10 +26,11 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 INSTALL = REPO / "ros2_ws" / "install"
 SUPPORT_AGENT = REPO / "tests" / "support" / "lockstep_agent.py"
+# Per-UAV topics and markers cost nothing while nobody subscribes (the arena checks), so the variants
+# differ only when a recorder or a visualiser listens.
 VARIANTS = {
     "default": [],
     "no-uav-topics": ["-p", "publish_uav_topics:=false"],
-    "no-uav-topics-no-markers": ["-p", "publish_uav_topics:=false", "-p", "markers_rate_hz:=0.0"],
 }
 
 
