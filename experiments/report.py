@@ -182,11 +182,12 @@ def conv_cell(values: list[int | None]) -> str:
 
 def table4(runs: dict, sums: dict, evals: dict, fraction: float, protocol: pl.Protocol) -> str:
     total = int(protocol.train.get("episodes", 0))
+    is_3v3 = protocol.arena.get("n_red", 3) == 3 and protocol.arena.get("n_blue", 3) == 3
     lines = [
         f"Final = mean over the last {fraction:.3g} of each run's episodes (last {max(1, round(total * fraction))} "
         f"of {total}; the paper: last 5,000 of 30,000 = 1/6). Mean ± 95% t-interval over seeds. `greedy vs random`: the trained policy, argmax actions, "
         f"over {evals.get('episodes', '?')} fresh episodes (training win rates are at the exploration "
-        f"temperature). Red team reward = the sum of the three red UAVs' episode returns.",
+        f"temperature). Red team reward = the sum of the red UAVs' episode returns.",
         "",
         "| algorithm | seeds | episodes per seed | final win rate (training) | greedy vs random | "
         "red team reward (final) | red team reward (all episodes) | paper: win rate | paper: red reward |",
@@ -206,9 +207,10 @@ def table4(runs: dict, sums: dict, evals: dict, fraction: float, protocol: pl.Pr
         g = [x for x in g if x is not None]
         gtxt = f"{pl.fmt_ci(*pl.mean_ci(g)[:2])} ({len(g)})" if g else "-"
         pw, pr = pl.PAPER_TABLE4.get(algo, (math.nan, math.nan))
+        paper = f"{pw:.2f} | {pr:.2f}" if is_3v3 and not math.isnan(pw) else "- (3v3 only) | -"
         lines.append(
             f"| {algo} | {len(s)} | {eps_txt} | {pl.fmt_ci(w[0], w[1])} | {gtxt} | {pl.fmt_ci(rr[0], rr[1])} | "
-            f"{pl.fmt_ci(ra[0], ra[1])} | {pw:.2f} | {pr:.2f} |"
+            f"{pl.fmt_ci(ra[0], ra[1])} | {paper} |"
         )
     b = evals.get("baselines", {})
     for name in ("random", "idle", "scripted"):
@@ -224,7 +226,7 @@ def table4(runs: dict, sums: dict, evals: dict, fraction: float, protocol: pl.Pr
         )
         lines += ["", f"**A red team that never moves a control (idle) already wins {b['idle']['win_rate']:.0%} "
                   "of the games against the random blue team** (the winner is the team with the higher summed "
-                  "return, and random blue loses return to its own missed shots and boundary penalties)"
+                  "return, and random blue loses return to the miss penalty of its random shots)"
                   f"{scripted}. A learned win rate against random is only worth what it adds over these."]  # fmt: skip
     return "\n".join(lines)
 
