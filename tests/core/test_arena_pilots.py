@@ -119,3 +119,13 @@ def test_bad_obs_shape() -> None:
         PILOTS["random"](np.zeros((3, 13)), np.random.default_rng(0))
     with pytest.raises(ValueError, match="22"):
         PILOTS["idle"](np.zeros((3, 14)), None, ArenaParams(n_red=5, n_blue=5))
+
+
+def test_pilots_take_a_single_observation() -> None:
+    # An agent node flies a pilot on its own 1-D observation: the result is a 0-d action.
+    obs = BatchArena(n_envs=1, seed=3).reset()[0]  # (A, obs_dim)
+    for name, pilot in PILOTS.items():
+        batched = pilot(obs, np.random.default_rng(0))
+        single = [int(pilot(obs[i], np.random.default_rng(0))) for i in range(len(obs))]
+        if name != "random":
+            assert single == batched.tolist(), name

@@ -62,6 +62,8 @@ def wrap_angle(
     `angle` itself; `work` is an optional scratch array of the same shape (saves an allocation).
     """
     a = np.asarray(angle, dtype=np.float64)
+    if a.ndim == 0:  # ufuncs return scalars, not arrays, for 0-d input: `out=` cannot be used
+        return np.asarray(a - _TWO_PI * math.floor((float(a) + math.pi) / _TWO_PI))
     if out is None:
         out = np.empty_like(a)
     k = np.multiply(a, _C_INV_TWO_PI, out=work)
