@@ -19,8 +19,9 @@ recorder + one more: the demo subscribes to the arena's state only once the lear
 red agent flies the learner's first weights. So episode 1 is flown by the untrained learner policy, and
 the bag and the learner see every episode.
 
-End: by default after `--minutes` of training (the time budget; start-up and the report come on top), at
-the next episode end: the arena is stopped first (so the bag holds whole episodes), then the rest
+End: by default when `--minutes` of wall time are nearly used up - the budget covers the whole run: what the
+start-up took and REPORT_RESERVE_S for the report are taken from it, the rest is training - at the next
+episode end: the arena is stopped first (so the bag holds whole episodes), then the rest
 (the learner writes its shutdown checkpoint, the recorder closes the bag). `--episodes N` plays exactly N
 episodes instead. Then `uav_duel_sim.bag.analyze` writes the report (CSV, JSON, plots) from the bag, the
 final red actors are exported from the learner's checkpoint (the learner node's own `export_policy`), and
@@ -65,6 +66,10 @@ UNLIMITED_EPISODES = 1_000_000  # the swarm file needs a number; the time budget
 GATE_TIMEOUT_S = 300.0  # the learner (torch import) and the agents must be up by then
 END_WAIT_S = 20.0  # after the arena stopped: time for the learner to take the last batch and result
 STATUS_EVERY_S = 15.0  # console line period when stdout is not a terminal
+REPORT_RESERVE_S = (
+    60.0  # of the time budget, kept for stopping, the analysis and the export (~70 s at load 17)
+)
+MIN_TRAIN_S = 30.0  # training time even when the start-up ate the budget
 
 #: The demo's learner schedule: Table 3 / LearnerConfig defaults except these (docs/learner.md). Chosen so
 #: that learning shows within five minutes on two shared cores: batch 256 costs a third of batch 1024 per
@@ -87,7 +92,7 @@ COMPARE_WINDOW = 50  # episodes at the start and at the end whose win rates are 
 class DemoOptions:
     """What `run_demo` does; the CLI flags map onto these fields one to one."""
 
-    minutes: float = DEFAULT_MINUTES  # training time budget (ignored when episodes > 0)
+    minutes: float = DEFAULT_MINUTES  # wall-time budget of the whole run (ignored when episodes > 0)
     episodes: int = 0  # > 0: play exactly this many episodes instead of a time budget
     out: Path | None = None  # run directory (default runs/demo-<timestamp>)
     seed: int = 0
@@ -462,9 +467,15 @@ def _supervise(
                 phase, t_train = "run", mon.arena_started_at
                 mon.close_gate()
                 console.done()
+                if budget is not None:  # what the start-up and the report reserve leave of the budget
+                    budget = max(MIN_TRAIN_S, budget - (t_train - t_launch) - REPORT_RESERVE_S)
                 print(
                     f"demo: learner and agents up after {now - t_launch:.0f} s; training "
-                    + (f"for {opts.minutes:g} min" if budget else f"for {opts.episodes} episodes")
+                    + (
+                        f"for {_fmt_s(budget)} (of {opts.minutes:g} min in all)"
+                        if budget
+                        else f"for {opts.episodes} episodes"
+                    )
                     + " (the first episodes are the learner's warm-up: the untrained policy)",
                     flush=True,
                 )
@@ -488,7 +499,7 @@ def _supervise(
                 phase = "ending"
             elif budget is not None and now - t_train >= budget:
                 phase, ending_after = "ending", len(mon.results)
-                reason = f"time budget of {opts.minutes:g} min reached"
+                reason = f"time budget of {opts.minutes:g} min: {_fmt_s(budget)} of training"
         elif phase == "ending" and len(mon.results) > ending_after and arena.popen.poll() is None:
             arena.signal_group(signal.SIGINT)  # right after an episode end: the bag holds whole episodes
             ending_after = 1 << 62
@@ -656,7 +667,12 @@ def _print_figures(
 # --- CLI --------------------------------------------------------------------------------------------
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m uav_duel_learner.demo", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--minutes", type=float, default=DEFAULT_MINUTES, help="training time budget (default 5)")
+    ap.add_argument(
+        "--minutes",
+        type=float,
+        default=DEFAULT_MINUTES,
+        help="wall-time budget of the whole run, start-up and report included (default 5)",
+    )
     ap.add_argument(
         "--episodes", type=int, default=0, help="play exactly N episodes instead of a time budget"
     )
