@@ -196,7 +196,7 @@ def table4(runs: dict, sums: dict, evals: dict, fraction: float, protocol: pl.Pr
     for algo, seeds in runs.items():
         s = [sums[algo][k] for k in sorted(seeds)]
         eps = sorted({x["episodes"] for x in s})
-        eps_txt = "/".join(str(e) for e in eps) + ("" if eps == [total] else f" of {total}")
+        eps_txt = "/".join(str(e) for e in eps) + ("" if min(eps) >= total else f" of {total}")
         w = pl.mean_ci([x["final_win"] for x in s])
         rr = pl.mean_ci([x["final_red_return"] for x in s])
         ra = pl.mean_ci([x["all_red_return"] for x in s])
