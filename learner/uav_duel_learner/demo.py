@@ -641,7 +641,9 @@ def _print_figures(
           f"(+{f['startup_s']:.0f} s start-up), load average {f['load_average']:.1f} on {os.cpu_count()} CPUs")  # fmt: skip
     print(f"  red win rate vs {opts.blue} blue: first {k} episodes {f['win_rate_start']:.2f}  ->  "
           f"last {k} episodes {f['win_rate_end']:.2f}   (learner's W200 at the end {f['learner_w200_final']:.2f})")  # fmt: skip
-    if n >= 2 and not f["win_rate_end"] > f["win_rate_start"] + 0.1:
+    if f["learner_updates"] == 0:
+        print("  (the learner was still in its warm-up: no update yet, so any difference is chance)")
+    elif n >= 2 and not f["win_rate_end"] > f["win_rate_start"] + 0.1:
         print("  (no clear improvement in this run: a longer run shows more, e.g. --minutes 10)")
     b = f.get("core_baselines")
     if b:
