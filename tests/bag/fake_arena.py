@@ -99,6 +99,9 @@ def main() -> int:
     ap.add_argument("--rate", type=float, default=0.0, help="steps/s (0 = as fast as possible)")
     ap.add_argument("--summary", default="")
     ap.add_argument(
+        "--depth", type=int, default=0, help="override every publisher's history depth (0 = ros_io's)"
+    )
+    ap.add_argument(
         "--lockstep",
         action="store_true",
         help="before each step, wait until every subscriber acknowledged the previous one (as the arena "
@@ -120,14 +123,26 @@ def main() -> int:
     used = [ros_io.CLOCK_TOPIC, ros_io.ARENA_STATE_TOPIC, ros_io.TRANSITIONS_TOPIC,
             ros_io.EPISODE_RESULT_TOPIC, ros_io.ARENA_STATUS_TOPIC, ros_io.training_status_topic()]  # fmt: skip
     pubs = {}
+
+    def qos_of(q: Any) -> Any:
+        if not args.depth:
+            return q
+        from rclpy.qos import QoSProfile
+
+        return QoSProfile(
+            depth=args.depth, reliability=q.reliability, durability=q.durability, history=q.history
+        )
+
     for t in used:
         s = specs[t]
         pubs[t] = node.create_publisher(
-            message_class(s.type_name), ros_io.arena_topic(args.namespace, t), s.qos
+            message_class(s.type_name), ros_io.arena_topic(args.namespace, t), qos_of(s.qos)
         )
     # One action publisher per UAV, as each agent node has its own (each with ACTION_QOS's depth).
     action_topic = ros_io.arena_topic(args.namespace, ros_io.ACTIONS_TOPIC)
-    agent_pubs = {name: node.create_publisher(UavAction, action_topic, ros_io.ACTION_QOS) for name in p.names}
+    agent_pubs = {
+        name: node.create_publisher(UavAction, action_topic, qos_of(ros_io.ACTION_QOS)) for name in p.names
+    }
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     deadline = time.monotonic() + args.wait

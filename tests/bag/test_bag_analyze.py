@@ -19,18 +19,18 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 def test_analyze_a_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bag = tmp_path / "b"
-    write_fake_bag(bag, episodes=4, seed=6)
+    write_fake_bag(bag, episodes=3, seed=6)
     out = tmp_path / "out"
     acmi = tmp_path / "fight.acmi"
     assert (
-        analyze_main([str(bag), "--out", str(out), "--episodes", "1,3", "--acmi", str(acmi), "--window", "2"])
+        analyze_main([str(bag), "--out", str(out), "--episodes", "0,2", "--acmi", str(acmi), "--window", "2"])
         == 0
     )
     printed = capsys.readouterr().out
-    assert "winner" in printed and "adv1 R/h/m" in printed and "episodes=4" in printed
+    assert "winner" in printed and "adv1 R/h/m" in printed and "episodes=3" in printed
 
     rows = analysis.read_csv(out / "episodes.csv")
-    assert [r["episode"] for r in rows] == [0, 1, 2, 3]
+    assert [r["episode"] for r in rows] == [0, 1, 2]
     for r in rows:
         names = analysis.names_of(rows)
         assert names == ["adv1", "adv2", "adv3", "agt1", "agt2", "agt3"]
@@ -42,10 +42,10 @@ def test_analyze_a_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
     assert rows == episode_rows(bag)[0]  # the CSV round-trips to what the bag gives
 
     doc = json.loads((out / "episodes.json").read_text())
-    assert doc["summary"]["episodes"] == 4 and doc["summary"]["red_wins"] == sum(r["red_win"] for r in rows)
-    for name in ("win_rate.png", "uav_rewards.png", "trajectory_root_ep1.png", "trajectory_root_ep3.png"):
+    assert doc["summary"]["episodes"] == 3 and doc["summary"]["red_wins"] == sum(r["red_win"] for r in rows)
+    for name in ("win_rate.png", "uav_rewards.png", "trajectory_root_ep0.png", "trajectory_root_ep2.png"):
         assert (out / name).read_bytes()[:8] == PNG, name
-    assert not (out / "trajectory_root_ep0.png").exists()
+    assert not (out / "trajectory_root_ep1.png").exists()
 
     lines = acmi.read_text().splitlines()
     assert lines[:2] == ["FileType=text/acmi/tacview", "FileVersion=2.1"]

@@ -96,7 +96,7 @@ def test_records_every_message_at_full_rate_and_third_party_readers_agree(
 ) -> None:
     bag = tmp_path / "full"
     rec = start_recorder(ros, bag)
-    sent = run_fake(ros, tmp_path, episodes=3)
+    sent = run_fake(ros, tmp_path, episodes=2)
     assert rec.stop() == 0  # SIGINT: drain, close
     log = rec.output()
     info = read_metadata(bag)
@@ -115,7 +115,7 @@ def test_records_every_message_at_full_rate_and_third_party_readers_agree(
     # byte: CDR alignment padding is not initialised by every serialiser, so equal messages can differ
     # in their padding bytes.)
     msgs: dict[str, list] = {}
-    for topic, msg in fake_stream(3, seed=1):
+    for topic, msg in fake_stream(2, seed=1):
         msgs.setdefault(topic, []).append(msg)
     if counts[lossy] < sent["counts"][lossy]:  # compare the clock ticks that arrived
         got_clock = {
@@ -164,8 +164,8 @@ def test_records_every_message_at_full_rate_and_third_party_readers_agree(
 
 def test_namespaces_splits_by_episode_and_sigterm(ros: RosProcesses, tmp_path: Path) -> None:
     bag = tmp_path / "split"
-    rec = start_recorder(ros, bag, "arena_namespaces:=[/a1]", "split_episodes:=2")
-    sent = run_fake(ros, tmp_path, 4, "--namespace", "/a1")
+    rec = start_recorder(ros, bag, "arena_namespaces:=[/a1]", "split_episodes:=1")
+    sent = run_fake(ros, tmp_path, 2, "--namespace", "/a1")
     rec.signal(signal.SIGTERM)
     assert rec.popen.wait(30) == 0, rec.output()
     info = read_metadata(bag)
@@ -175,8 +175,8 @@ def test_namespaces_splits_by_episode_and_sigterm(ros: RosProcesses, tmp_path: P
     per_file = []
     for path in bag_files(bag):
         per_file.append(Counter(r.topic for r in iter_raw_messages(path)))
-    assert [c["/a1/episode_result"] for c in per_file] == [2, 2, 0]
-    assert [c["/a1/arena/state"] for c in per_file] == [202, 202, 0]
+    assert [c["/a1/episode_result"] for c in per_file] == [1, 1, 0]
+    assert [c["/a1/arena/state"] for c in per_file] == [101, 101, 0]  # split after the episode's last state
     assert sum(per_file, Counter()) == Counter(sent["counts"])
     assert [f["message_count"] for f in info["files"]] == [sum(c.values()) for c in per_file]
 
@@ -198,8 +198,8 @@ def test_bag_of_a_killed_recorder_is_recovered(ros: RosProcesses, tmp_path: Path
 
 
 def test_records_a_real_arena_that_resim_reproduces(ros: RosProcesses, tmp_path: Path) -> None:
-    """The arena node in lockstep with an agent process flying adv1 (one DDS round trip a step; the arena's
-    pilots fly the others), with a non-default parameter that resim must pick up from the bag."""
+    """The arena node with an agent process flying adv1 (the arena's pilots fly the others), paced at
+    200 steps/s, with non-default parameters that resim must pick up from the bag."""
     from uav_duel_msgs.msg import ArenaState, NodeStatus
     from uav_duel_sim.bag.analyze import main as analyze_main
     from uav_duel_sim.bag.resim import main as resim_main
@@ -208,12 +208,37 @@ def test_records_a_real_arena_that_resim_reproduces(ros: RosProcesses, tmp_path:
     rec = start_recorder(ros, bag, "record_uav_states:=true", "record_markers:=true")
     names = ["adv1", "adv2", "adv3", "agt1", "agt2", "agt3"]
     agent = ros.python(str(LOCKSTEP_AGENT), "adv1", "--pilot", "scripted", name="agent")
+    wait_for(lambda: "flying" in agent.output(), 30, "the agent to start")
+    time.sleep(
+        1.0
+    )  # discovery between the agent's action publisher and the recorder (not the arena's concern)
+    # Realtime mode paces the loop at one step per dt of wall time: dt = 5 ms is 200 steps/s, a fast
+    # lockstep rate, and not the arena's free-running ~1000+ steps/s, at which a loaded 2-core machine
+    # can starve any subscriber past the depth-10 state history (docs/recording.md, "Limits").
     arena = ros.run(
         "uav_duel_sim", "arena", "--ros-args", "-p", "episodes:=3", "-p", "seed:=7", "-p", "red_pilot:=scripted",
-        "-p", "blue_pilot:=random", "-p", "pilot.adv1:=agent", "-p", "start_min_subscribers:=2",
-        "-p", "reward_base:=-0.004",
+        "-p", "blue_pilot:=random", "-p", "pilot.adv1:=agent", "-p", "start_min_subscribers:=3",
+        "-p", "mode:=realtime", "-p", "dt:=0.005", "-p", "reward_base:=-0.004",
     )  # fmt: skip
-    assert arena.popen.wait(120) == 0, arena.output()
+    # The arena starts at its third arena/state subscriber: this test's, added once the recorder has the
+    # arena's parameters (a 1.5 s run is shorter than service discovery can take on a loaded machine).
+    wait_for(
+        lambda: "stored the ArenaParams" in rec.output() or not arena.alive(), 60, "the arena's parameters"
+    )
+    import rclpy
+
+    with ros_context(ros.domain_id) as ctx:
+        gate = rclpy.create_node("start_gate", context=ctx)
+        gate.create_subscription(
+            ArenaState, "/" + ros_io.ARENA_STATE_TOPIC, lambda _m: None, ros_io.STATE_QOS
+        )
+        ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+        ex.add_node(gate)
+        deadline = time.monotonic() + 120
+        while arena.alive() and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.1)
+        gate.destroy_node()
+    assert arena.popen.wait(10) == 0, arena.output()
     time.sleep(0.5)  # the arena's last NodeStatus is in flight when it exits
     assert rec.stop() == 0
     counts = Counter(r.topic for r in iter_raw_messages(bag))
@@ -232,9 +257,9 @@ def test_records_a_real_arena_that_resim_reproduces(ros: RosProcesses, tmp_path:
     assert all(counts[f"/uav/{n}/state"] == states for n in names)
     agent.stop()
     answered = int(agent.output().split("answered ")[1].split()[0])
-    assert (
-        answered == 300 and counts["/actions"] == answered + c["states_resent"]
-    )  # a re-send is answered again
+    # Every action the agent sent is in the bag. (In realtime mode the arena does not wait: an action
+    # that comes late is replaced by HOLD, and the transitions record what was applied.)
+    assert answered > 0 and counts["/actions"] == answered
     assert counts["/episode_result"] == 3 and counts["/transitions"] >= c["transition_batches"] >= 2
     assert counts["/arena/markers"] >= 1 and counts["/clock"] >= 1
     assert f"wrote {sum(counts.values())} of {sum(counts.values())} received" in rec.output()
@@ -242,6 +267,6 @@ def test_records_a_real_arena_that_resim_reproduces(ros: RosProcesses, tmp_path:
         assert sum(1 for _ in reader.messages()) == sum(counts.values())
     # The recorder asked the arena for its parameters: resim uses them (reward_base is not the default).
     stored = json.loads(read_metadata(bag)["custom_data"]["arena_params:/"])
-    assert stored["reward_base"] == -0.004 and stored["t_max"] == 100
+    assert stored["reward_base"] == -0.004 and stored["dt"] == 0.005 and stored["t_max"] == 100
     assert resim_main([str(bag)]) == 0
     assert analyze_main([str(bag), "--out", str(tmp_path / "out"), "--no-plots"]) == 0

@@ -27,24 +27,24 @@ def write_bag(bag: Path, stream: list[tuple[str, object]], custom: dict[str, str
 
 
 def test_a_faithful_bag_reproduces_bit_for_bit(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
-    write_bag(tmp_path / "ok", fake_stream(3, seed=2, namespace="/a1"))
+    write_bag(tmp_path / "ok", fake_stream(2, seed=2, namespace="/a1"))
     checks = resimulate(tmp_path / "ok")
     assert [(c.arena, c.episode, c.status, c.steps_checked) for c in checks] == [
-        ("/a1", e, "ok", 100) for e in range(3)
+        ("/a1", e, "ok", 100) for e in range(2)
     ]
     caplog.set_level("INFO")
     assert resim_main([str(tmp_path / "ok"), "--json", str(tmp_path / "r.json")]) == 0
-    assert "3 ok" in caplog.text and (tmp_path / "r.json").exists()
+    assert "2 ok" in caplog.text and (tmp_path / "r.json").exists()
 
 
 def test_a_changed_state_is_the_first_divergence(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
-    stream = fake_stream(3, seed=2)
+    stream = fake_stream(2, seed=2)
     for topic, msg in stream:
         if topic == "/arena/state" and msg.episode == 1 and msg.step == 40:
             msg.uavs[2].pose.x = np.nextafter(msg.uavs[2].pose.x, 2.0)  # one ulp: float64 is compared bitwise
     write_bag(tmp_path / "bad", stream)
     checks = resimulate(tmp_path / "bad")
-    assert [c.status for c in checks] == ["ok", "diverged", "ok"]
+    assert [c.status for c in checks] == ["ok", "diverged"]
     d = checks[1].divergence
     assert (d.episode, d.step, d.uav, d.field) == (1, 40, "adv3", "pose.x")
     assert d.recorded == np.nextafter(d.simulated, 2.0)

@@ -32,6 +32,7 @@ from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
@@ -51,7 +52,7 @@ __all__ = ["RecorderNode", "main"]
 EPISODE_RESULT_TYPE = "uav_duel_msgs/msg/EpisodeResult"
 ARENA_STATE_TYPE = "uav_duel_msgs/msg/ArenaState"
 ARENA_NODE_NAME = "arena"  # the arena node's default name (ros2 run uav_duel_sim arena)
-PARAM_POLL_S, PARAM_TRIES = 0.1, 600  # ask for the arena's parameters as soon as its services appear
+PARAM_POLL_S, PARAM_TRIES, PARAM_RETRY_S = 0.1, 600, 0.3  # ask the arena as soon as its services appear
 DRAIN_IDLE_S = 0.3  # after a stop signal: keep taking messages until none came for this long
 # ... but no longer than this: in a running system status topics never fall silent for DRAIN_IDLE_S, and a
 # stop signal must stop the recorder (docs/faults.md).
@@ -102,6 +103,7 @@ class _Topic:
     type_name: str
     qos: QoSProfile  # the QoS its publisher uses (ros_io), or adapted from discovered offers
     received: int = 0
+    lost: int = 0  # samples the middleware reports lost before this reader got them (message_lost event)
     written: int = 0
     declared: bool = False
 
@@ -262,12 +264,23 @@ class RecorderNode(Node):
         from .schema import message_class
 
         callback = _Callback(self, topic)
+
+        def on_lost(info: Any, topic: _Topic = topic) -> None:
+            # A writer dropped samples this reader never got (its keep-last history overwrote them while
+            # the recorder lagged): the bag has a gap, so say so in the counters and the log.
+            topic.lost += int(info.total_count_change)
+            self.get_logger().warning(
+                f"{topic.name}: {topic.lost} messages lost before the recorder got them",
+                throttle_duration_sec=2.0,
+            )
+
         callback.sub = self.create_subscription(
             message_class(topic.type_name),
             topic.name,
             callback,
             self._subscription_qos(topic.qos),
             raw=True,
+            event_callbacks=SubscriptionEventCallbacks(message_lost=on_lost),
         )
         return callback.sub
 
@@ -357,7 +370,7 @@ class RecorderNode(Node):
             entry[2] = min(entry[2], PARAM_TRIES // 2)  # the arena is up now: keep asking a while
             return
         # Not the node expected at start-up: a client made now (its discovery costs a moment of DDS work).
-        self._param_clients[key] = [AsyncParameterClient(self, fq), fq, 0, False]
+        self._param_clients[key] = [AsyncParameterClient(self, fq), fq, 0, 0.0]
 
     def _prepare_arena_params(self) -> None:
         """Clients for the arenas' parameter services made before recording starts: creating service
@@ -368,18 +381,23 @@ class RecorderNode(Node):
             tail = "/" + ros_io.ARENA_STATE_TOPIC
             arena_ns = topic.name[: -len(tail)] or "/" if topic.name.endswith(tail) else topic.name
             fq = f"{'' if arena_ns == '/' else arena_ns}/{ARENA_NODE_NAME}"
-            self._param_clients[f"arena_params:{arena_ns}"] = [AsyncParameterClient(self, fq), fq, 0, False]
+            self._param_clients[f"arena_params:{arena_ns}"] = [AsyncParameterClient(self, fq), fq, 0, 0.0]
         self._param_timer = self.create_timer(PARAM_POLL_S, self._poll_arena_params)
 
     def _poll_arena_params(self) -> None:
         fields = [f.name for f in dataclasses.fields(ArenaParams)]
+        now = time.monotonic()
         for key, entry in self._param_clients.items():
             client, fq, tries, asked = entry
-            if asked or tries >= PARAM_TRIES:
+            # asked: 0 not yet, < 0 answered, else when asked; a request unanswered for PARAM_RETRY_S is
+            # sent again (a service's first response is lost if it goes out before the server has
+            # matched the client's response reader: "failed to send response (timeout)").
+            if asked < 0 or tries >= PARAM_TRIES or (asked and now - asked < PARAM_RETRY_S):
                 continue
             entry[2] += 1
             if client.services_are_ready():
-                entry[3] = True
+                self.get_logger().debug(f"asking {fq} for its ArenaParams")
+                entry[3] = now
                 client.get_parameters(
                     fields, lambda fut, k=key, n=fq: self._got_arena_params(k, n, fields, fut)
                 )
@@ -394,6 +412,10 @@ class RecorderNode(Node):
         except Exception as e:
             self.get_logger().warning(f"parameters of {node} are not an ArenaParams ({e}): not stored")
             return
+        if self._param_clients[key][3] < 0:
+            return  # a repeated request answered too
+        self._param_clients[key][3] = -1
+        self.get_logger().info(f"stored the ArenaParams of {node} as {key}")
         self._queue.append((None, ("custom", key, json.dumps(params, sort_keys=True))))
         self._wake.set()
 
@@ -401,10 +423,11 @@ class RecorderNode(Node):
         names: list[str] = []
         values: list[int] = []
         for t in self.topics.values():
-            names += [f"received:{t.name}", f"written:{t.name}"]
-            values += [t.received, t.written]
+            names += [f"received:{t.name}", f"written:{t.name}", f"lost:{t.name}"]
+            values += [t.received, t.written, t.lost]
         totals = {
             "received": sum(t.received for t in self.topics.values()),
+            "lost": sum(t.lost for t in self.topics.values()),
             "written": sum(t.written for t in self.topics.values()),
             "queued": len(self._queue),
             "queue_waits": self.queue_waits,
@@ -501,6 +524,11 @@ class RecorderNode(Node):
             f"bag {self.bag.bag_dir}: wrote {written} of {received} received messages "
             f"({self.episodes} episodes, {len(self.bag.files)} file(s)); written/received per topic: {per_topic}"
             + (f"; ERROR: {self.write_error}" if self.write_error else "")
+            + (
+                f"; LOST before reception: {sum(t.lost for t in self.topics.values())} messages"
+                if any(t.lost for t in self.topics.values())
+                else ""
+            )
         )
 
 
