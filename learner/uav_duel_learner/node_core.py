@@ -57,6 +57,13 @@ MAX_VERSION = 2**32 - 1  # ActorWeights.version / Exploration.sequence are uint3
 # batch must not push the learner's version counter to its end).
 MAX_HONOURED_SEEN_VERSION = 2**31
 MAX_TRACKED_ARENAS = 1024
+# A batch this many sequence numbers ahead of its arena's next one is not believed: accepting it would make
+# every later (real) batch of that arena look like a duplicate and be dropped (docs/faults.md).
+MAX_SEQ_JUMP = 100_000
+# An arena id is a fully qualified node name; a longer one is refused so that forged names cannot fill the
+# per-arena tables (up to MAX_TRACKED_ARENAS sequences, 4096 episode keys) with megabytes each.
+MAX_ARENA_NAME = 256
+MAX_REASON = 500  # characters of a rejection reason kept for NodeStatus.last_rejection
 VERSIONS_FILE = "versions.json"
 
 #: Counters of the node, in the order they are published in NodeStatus (docs/learner-node.md).
@@ -117,13 +124,19 @@ class SeqTracker:
         self.max_arenas = max_arenas
 
     def check(self, arena: str, seq: int) -> tuple[str, int]:
-        """("new" | "ok" | "restart" | "duplicate" | "too_many_arenas", number of batches lost)."""
+        """("new" | "ok" | "restart" | "duplicate" | "too_many_arenas" | "implausible", batches lost).
+
+        "implausible": more than MAX_SEQ_JUMP ahead of the arena's next sequence number; the tracking is
+        left as it was (such a batch is dropped, and the arena's real batches keep coming through).
+        """
         expected = self.next_seq.get(arena)
         if expected is None:
             if len(self.next_seq) >= self.max_arenas:
                 return "too_many_arenas", 0
             self.next_seq[arena] = seq + 1
             return "new", 0  # a learner (re)started mid-run: what came before is not ours to count
+        if seq - expected > MAX_SEQ_JUMP:
+            return "implausible", 0
         if seq >= expected:
             self.next_seq[arena] = seq + 1
             return "ok", seq - expected
@@ -185,7 +198,7 @@ class DistributedLearner:
     def reject(self, counter: str, reason: str) -> None:
         with self.lock:
             self.counters[counter] += 1
-            self.last_rejection = reason
+            self.last_rejection = reason[:MAX_REASON]
 
     def reject_batch(self, arena: str, seq: int, reason: str) -> None:
         """A batch that failed validation: counted and dropped. Its sequence number still advances the
@@ -193,7 +206,9 @@ class DistributedLearner:
         with self.lock:
             self.counters["batches_received"] += 1
             self.counters["batches_rejected"] += 1
-            self.last_rejection = reason
+            self.last_rejection = reason[:MAX_REASON]
+            if len(arena) > MAX_ARENA_NAME:
+                return
             status, lost = self.seq.check(arena, seq)
             if status in ("ok", "restart"):
                 self.counters["batches_lost"] += lost
@@ -202,6 +217,10 @@ class DistributedLearner:
     def ingest(self, t: Any) -> IngestResult:
         """Store one validated batch (`ros_io.TransitionArrays`); sequence and staleness rules applied."""
         a = self.n_red + self.n_blue
+        if len(t.arena) > MAX_ARENA_NAME:
+            reason = f"batch's arena name has {len(t.arena)} characters (at most {MAX_ARENA_NAME})"
+            self.reject_batch(t.arena, t.seq, reason)
+            return IngestResult("rejected", reason=reason)
         if t.obs.shape[1:] != (a, self.obs_dim):
             reason = (
                 f"batch of {t.arena!r} has shape {t.obs.shape[1:]}, this learner needs {(a, self.obs_dim)}"
@@ -215,6 +234,13 @@ class DistributedLearner:
             if status == "too_many_arenas":
                 c["batches_rejected"] += 1
                 self.last_rejection = f"more than {MAX_TRACKED_ARENAS} arenas: batch of {t.arena!r} dropped"
+                return IngestResult("rejected", reason=self.last_rejection)
+            if status == "implausible":
+                c["batches_rejected"] += 1
+                self.last_rejection = (
+                    f"batch of {t.arena!r} has seq {t.seq}, more than {MAX_SEQ_JUMP} ahead of the arena's "
+                    f"next ({self.seq.next_seq[t.arena]}): dropped"
+                )
                 return IngestResult("rejected", reason=self.last_rejection)
             if status == "duplicate":
                 c["batches_duplicate"] += 1
@@ -272,6 +298,10 @@ class DistributedLearner:
         key = (arena, int(episode))
         with self.lock:
             self.counters["episode_results_received"] += 1
+            if len(arena) > MAX_ARENA_NAME:
+                self.counters["episode_results_rejected"] += 1
+                self.last_rejection = f"EpisodeResult's arena name has {len(arena)} characters"
+                return False
             if key in self._seen_results_set:
                 self.counters["episode_results_duplicate"] += 1
                 return False

@@ -38,6 +38,10 @@ from uav_duel_sim.core.params import N_ACTIONS, TEAM_BLUE, TEAM_RED, Action, Are
 from uav_duel_sim.core.pilots import PILOTS
 
 POLICIES = ("actor", "random", "scripted", "idle")
+# An actor without weights whose weights topic has a publisher (the latched sample is on its way: a
+# restarted agent) does not answer states for up to this long after start: the arena re-sends the state
+# and the answer then flies the newest weights instead of HOLD with version 0.
+WEIGHTS_WAIT_S = 2.0
 
 # Counters published on the agent's NodeStatus topic, in this order (docs/agents.md).
 COUNTERS = (
@@ -47,6 +51,7 @@ COUNTERS = (
     "states_slow_path",
     "actions_sent",
     "actions_without_policy",
+    "states_deferred",
     "weights_accepted",
     "weights_rejected",
     *(f"weights_rejected_{r}" for r in wmod.REASONS),
@@ -199,10 +204,13 @@ class AgentNode(Node):
         self.exploration_sequence = 0
         self._last_key: tuple[int, int] | None = None
         self._last_action = int(Action.HOLD)
+        self._last_version = 0  # the version that chose _last_action (a re-sent state gets both again)
         self._pilot = None if self.policy == "actor" else PILOTS[self.policy]
         self._team = TEAM_RED if self.index < n_red else TEAM_BLUE
         self._cooldown = 0  # own weapon cooldown from the state (the pilots' `cooldown`, not in the obs)
         self._key: bytes | None = None
+        self._weights_sub: Any = None
+        self._wait_weights_until = time.monotonic() + WEIGHTS_WAIT_S
         self._log_gate: dict[tuple[str, str], tuple[float, int]] = {}
 
         self._action = UavAction()
@@ -220,7 +228,7 @@ class AgentNode(Node):
             key_file = g("key_file").value
             self._key = wmod.load_key(key_file or None)
             if bool(g("live_weights").value):
-                self.create_subscription(
+                self._weights_sub = self.create_subscription(
                     ActorWeights, ros_io.weights_topic(self.uav, prefix), self._on_weights, ros_io.LATCHED_QOS
                 )
             if self.explore:
@@ -310,7 +318,13 @@ class AgentNode(Node):
             episode, step, t_max = observe_raw(data, self._decoder, self._packed, self._index, self._obs2)
         except ros_io.UnsupportedEncoding:
             self.counters["states_slow_path"] += 1
-            self._on_state(deserialize_message(data, ArenaState))
+            try:
+                msg = deserialize_message(data, ArenaState)
+            except RuntimeError as e:  # rclpy's RMWError: the bytes are no ArenaState at all
+                self.counters["states_received"] += 1
+                self._reject_state(ros_io.MessageError(f"ArenaState: not deserializable: {e}"))
+                return
+            self._on_state(msg)
             return
         except ros_io.MessageError as e:
             self.counters["states_received"] += 1
@@ -333,13 +347,22 @@ class AgentNode(Node):
         if key == self._last_key:
             # The same state again (the arena re-sent it): send the same action, do not re-sample.
             c["states_repeated"] += 1
+        elif (
+            self.actor is None
+            and self._weights_sub is not None
+            and time.monotonic() < self._wait_weights_until
+            and self._weights_sub.get_publisher_count() > 0
+        ):
+            c["states_deferred"] += 1  # the learner's latched weights are on their way: answer the re-send
+            return
         else:
             self._last_action = self._choose()
+            self._last_version = self.version if self.actor is not None else 0
             self._last_key = key
         a = self._action
         a.episode, a.step = key
         a.action = self._last_action
-        a.policy_version = self.version if self.actor is not None else 0
+        a.policy_version = self._last_version
         ns = time.time_ns()
         a.header.stamp.sec, a.header.stamp.nanosec = divmod(ns, 1_000_000_000)
         self._pub.publish(a)
@@ -354,7 +377,7 @@ class AgentNode(Node):
         c[f"{kind}_rejected"] += 1
         if kind == "weights":
             c[f"weights_rejected_{reason}"] += 1
-        self.last_rejection = f"{kind}: {err}"
+        self.last_rejection = f"{kind}: {err}"[:500]  # (a forged name can be megabytes long)
         # Every rejection is logged, but a flood of one reason at most once a second (the counters are exact).
         now = time.monotonic()
         last, suppressed = self._log_gate.get((kind, reason), (-math.inf, 0))
@@ -364,7 +387,7 @@ class AgentNode(Node):
         self._log_gate[(kind, reason)] = (now, 0)
         more = f" ({suppressed} more of this reason not logged)" if suppressed else ""
         self.get_logger().warning(
-            f"rejected {kind} update ({reason}): {err.detail if isinstance(err, wmod.WeightsRejected) else err}; "
+            f"rejected {kind} update ({reason}): {str(err.detail if isinstance(err, wmod.WeightsRejected) else err)[:500]}; "
             f"still flying version {self.version}{more}"
         )
 

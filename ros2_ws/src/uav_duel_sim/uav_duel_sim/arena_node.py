@@ -251,10 +251,10 @@ class ArenaNode(Node):
         self._resend = cfg["state_resend_s"]
 
         # --- publishers and subscriptions (relative names: a namespace keeps arenas apart)
-        self._state_pub = self.create_publisher(ArenaState, ros_io.ARENA_STATE_TOPIC, ros_io.STATE_QOS)
+        self._state_pub = self.create_publisher(ArenaState, ros_io.ARENA_STATE_TOPIC, ros_io.STATE_WRITER_QOS)
         self._uav_pubs = (
             [
-                self.create_publisher(UavState, ros_io.uav_state_topic(nm), ros_io.STATE_QOS)
+                self.create_publisher(UavState, ros_io.uav_state_topic(nm), ros_io.STATE_WRITER_QOS)
                 for nm in self.names
             ]
             if cfg["publish_uav_topics"]

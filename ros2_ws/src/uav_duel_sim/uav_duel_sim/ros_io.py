@@ -66,7 +66,14 @@ def agent_status_topic(name: str) -> str:
 # --- QoS, stated on purpose ---------------------------------------------------------------------------
 # Lockstep traffic is reliable: a lost state or action costs a whole timeout.
 STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
-ACTION_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+# The writers of states and actions keep a deep history: a reliable keep-last writer drops a sample that its
+# slowest reader (the recorder) has not acknowledged once `depth` newer ones exist, so the depth is how far
+# a recorder may fall behind (1000 steps: seconds at any lockstep rate) before a bag has a gap. Depth is not
+# part of QoS matching; the agents still read states with STATE_QOS (a few newest are all they need).
+STATE_WRITER_QOS = QoSProfile(
+    depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
+)
+ACTION_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 # Learning data: reliable with a deep queue, so a busy learner does not lose batches (gaps are counted).
 TRANSITIONS_QOS = QoSProfile(
     depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
@@ -573,8 +580,8 @@ def arena_topic_specs(names: Sequence[str]) -> list[TopicSpec]:
     """Every topic one arena and its agents publish (relative names: resolve them with `arena_topic`)."""
     state, status = "uav_duel_msgs/msg/UavState", "uav_duel_msgs/msg/NodeStatus"
     return [
-        TopicSpec(ARENA_STATE_TOPIC, "uav_duel_msgs/msg/ArenaState", STATE_QOS, "states"),
-        *(TopicSpec(uav_state_topic(n), state, STATE_QOS, "states") for n in names),
+        TopicSpec(ARENA_STATE_TOPIC, "uav_duel_msgs/msg/ArenaState", STATE_WRITER_QOS, "states"),
+        *(TopicSpec(uav_state_topic(n), state, STATE_WRITER_QOS, "states") for n in names),
         TopicSpec(ACTIONS_TOPIC, "uav_duel_msgs/msg/UavAction", ACTION_QOS, "actions"),
         TopicSpec(EPISODE_RESULT_TOPIC, "uav_duel_msgs/msg/EpisodeResult", RESULT_QOS, "results"),
         TopicSpec(TRANSITIONS_TOPIC, "uav_duel_msgs/msg/TransitionBatch", TRANSITIONS_QOS, "transitions"),

@@ -262,7 +262,8 @@ def check_episode(
         for fld, recorded_arr, sim in (
             ("result.returns", r.returns, st.returns[0].astype(np.float32)),
             ("result.hits", r.hits, st.hits[0]),
-            ("result.misses", r.misses, st.misses[0]),
+            # EpisodeResult.misses counts the shots pressed while cooling too (arena_node, the msg doc)
+            ("result.misses", r.misses, st.misses[0] + st.cooldown_fires[0]),
             ("result.times_hit", r.times_hit, st.times_hit[0]),
         ):
             for i, (a, b) in enumerate(zip(list(recorded_arr), sim.tolist(), strict=False)):
