@@ -73,7 +73,8 @@ def message_stream(
             obs = res.obs
         st = core.state
         yield ros_io.EPISODE_RESULT_TOPIC, ros_io.episode_result_to_msg(
-            arena, ep, p.t_max, names, p.n_red, st.returns[0], st.hits[0], st.misses[0], st.times_hit[0],
+            arena, ep, p.t_max, names, p.n_red, st.returns[0], st.hits[0],
+            st.misses[0] + st.cooldown_fires[0], st.times_hit[0],  # EpisodeResult.misses: cooling shots too
             np.zeros(p.n_agents, np.int64), int(core.winner()[0]), stamp,
         )  # fmt: skip
         status = NodeStatus(node=arena, counter_names=["episodes"], counter_values=[ep + 1])
