@@ -125,6 +125,11 @@ def main(argv: list[str] | None = None) -> int:
         out["frozen"] = args.frozen
     else:
         log.warning("%s missing: no frozen-policy opponent", frozen)
+    if not args.skip_baselines:  # the fixed red teams against every blue team too, for scale
+        out["baselines_vs"] = {
+            name: {b: run(pilot_policy(name, params), blue) for b, blue in blues.items()}
+            for name in ("random", "idle", "scripted")
+        }
     out["trained"] = {}
     for algo in protocol.algorithms:
         for seed in protocol.seeds:

@@ -276,8 +276,11 @@ def opponents_table(runs: dict, evals: dict) -> str:
             v = [tr[f"{algo}/seed{k}"][b]["win_rate"] for k in seeds if f"{algo}/seed{k}" in tr]
             cells.append(f"{pl.fmt_ci(*pl.mean_ci(v)[:2])} ({len(v)})" if v else "-")
         lines.append(f"| {algo} | " + " | ".join(cells) + " |")
+    for name, res in evals.get("baselines_vs", {}).items():
+        cells = [f"{res[b]['win_rate']:.3f}" if b in res else "-" for b in blues]
+        lines.append(f"| *baseline: {name} red* | " + " | ".join(cells) + " |")
     b = evals.get("baselines", {})
-    if b:
+    if b and not evals.get("baselines_vs"):
         lines += ["", "For scale: " + ", ".join(f"{k} red vs random blue wins {v['win_rate']:.3f}"
                                               for k, v in b.items()) + "."]  # fmt: skip
     return "\n".join(lines)
