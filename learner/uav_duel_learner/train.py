@@ -492,6 +492,9 @@ def main(argv: list[str] | None = None) -> int:
     except CheckpointError as e:
         log.error("cannot resume: %s", e)
         return 2
+    except ValueError as e:  # e.g. an unreadable or malformed opponent policy file, bad arena params
+        log.error("cannot train: %s", e)
+        return 2
     log.info("done: %d episodes, %d updates, W200 %.3f, %.0f s; policy %s",
              res.episodes, res.updates, res.win_rate, res.wall_s, res.policy_path)  # fmt: skip
     return 0

@@ -83,5 +83,7 @@ def test_cli_runs_resumes_and_refuses_bad_config(tmp_path: Path) -> None:
     assert len(rows) == 13 and rows[-1].startswith("12,")
     assert main(["--algo", "cm-maddpg", "--episodes", "12", "--config", str(cfg), "--out", str(out),
                  "--resume", str(ck), "--no-progress"]) == 2  # another algorithm: refused  # fmt: skip
+    bad_policy = ["--opponent", f"policy:{tmp_path / 'missing.safetensors'}", "--no-progress"]
+    assert main(["--config", str(cfg), "--out", str(tmp_path / "o2"), *bad_policy]) == 2
     cfg.write_text("learner:\n  gama: 0.9\n")
     assert main(["--config", str(cfg), "--out", str(out), "--no-progress"]) == 2
