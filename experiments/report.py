@@ -103,7 +103,7 @@ def fig1_panels(runs: dict, path: Path, title: str, window: int = 200) -> Path:
             x = np.arange(1, w.size + 1)
             if k == 0:  # the raw 0/1 series of one seed, as the paper's faint line (more would be a blur)
                 ax.plot(x, w, color="tab:blue", alpha=0.15, linewidth=0.3, label=f"seed {seed} per episode")
-            ax.plot(x, pl.moving_average(w, window), color="tab:orange", linewidth=1.2, alpha=0.6 + 0.13 * k,
+            ax.plot(x, pl.moving_average(w, window), color=plt.get_cmap("autumn")(0.3 * k), linewidth=1.2,
                     label=f"seed {seed} {window}-ep. MA")  # fmt: skip
         ax.set_title(algo.upper().replace("-MADDPG", "-MADDPG"), fontsize=10)
         ax.set_ylim(-0.05, 1.08)
