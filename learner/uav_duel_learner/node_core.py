@@ -121,29 +121,42 @@ class SeqTracker:
 
     def __init__(self, max_arenas: int = MAX_TRACKED_ARENAS) -> None:
         self.next_seq: dict[str, int] = {}
+        self.last_episode: dict[str, int] = {}  # newest episode id seen per arena
         self.max_arenas = max_arenas
 
-    def check(self, arena: str, seq: int) -> tuple[str, int]:
+    def check(self, arena: str, seq: int, episode: int | None = None) -> tuple[str, int]:
         """("new" | "ok" | "restart" | "duplicate" | "too_many_arenas" | "implausible", batches lost).
 
         "implausible": more than MAX_SEQ_JUMP ahead of the arena's next sequence number; the tracking is
         left as it was (such a batch is dropped, and the arena's real batches keep coming through).
+        A restart is sequence 0 after a higher one, or (given `episode`) a lower sequence number with an
+        episode id above every one seen from that arena: an arena restarted with `first_episode: -1` whose
+        first batches this learner missed (they count as lost) - without this rule all its batches would
+        be "duplicates" until its sequence caught up with the old run's.
         """
         expected = self.next_seq.get(arena)
         if expected is None:
             if len(self.next_seq) >= self.max_arenas:
                 return "too_many_arenas", 0
             self.next_seq[arena] = seq + 1
+            self._saw(arena, episode)
             return "new", 0  # a learner (re)started mid-run: what came before is not ours to count
         if seq - expected > MAX_SEQ_JUMP:
             return "implausible", 0
         if seq >= expected:
             self.next_seq[arena] = seq + 1
+            self._saw(arena, episode)
             return "ok", seq - expected
-        if seq == 0:
-            self.next_seq[arena] = 1
-            return "restart", 0
+        last = self.last_episode.get(arena)
+        if seq == 0 or (episode is not None and last is not None and episode > last):
+            self.next_seq[arena] = seq + 1
+            self.last_episode[arena] = episode if episode is not None else 0
+            return "restart", seq
         return "duplicate", 0
+
+    def _saw(self, arena: str, episode: int | None) -> None:
+        if episode is not None:
+            self.last_episode[arena] = max(self.last_episode.get(arena, episode), episode)
 
 
 @dataclass
@@ -230,7 +243,7 @@ class DistributedLearner:
         with self.lock:
             c = self.counters
             c["batches_received"] += 1
-            status, lost = self.seq.check(t.arena, t.seq)
+            status, lost = self.seq.check(t.arena, t.seq, t.episode)
             if status == "too_many_arenas":
                 c["batches_rejected"] += 1
                 self.last_rejection = f"more than {MAX_TRACKED_ARENAS} arenas: batch of {t.arena!r} dropped"
