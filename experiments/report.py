@@ -180,9 +180,14 @@ def conv_cell(values: list[int | None]) -> str:
     return f"{txt} ({reached}/{len(values)})"
 
 
+def _is_3v3(protocol: pl.Protocol) -> bool:
+    """The paper's numbers are for 3v3 only."""
+    return protocol.arena.get("n_red", 3) == 3 and protocol.arena.get("n_blue", 3) == 3
+
+
 def table4(runs: dict, sums: dict, evals: dict, fraction: float, protocol: pl.Protocol) -> str:
     total = int(protocol.train.get("episodes", 0))
-    is_3v3 = protocol.arena.get("n_red", 3) == 3 and protocol.arena.get("n_blue", 3) == 3
+    is_3v3 = _is_3v3(protocol)
     lines = [
         f"Final = mean over the last {fraction:.3g} of each run's episodes (last {max(1, round(total * fraction))} "
         f"of {total}; the paper: last 5,000 of 30,000 = 1/6). Mean ± 95% t-interval over seeds. `greedy vs random`: the trained policy, argmax actions, "
@@ -231,7 +236,7 @@ def table4(runs: dict, sums: dict, evals: dict, fraction: float, protocol: pl.Pr
     return "\n".join(lines)
 
 
-def conv_table(runs: dict, sums: dict, idle: float | None = None) -> str:
+def conv_table(runs: dict, sums: dict, idle: float | None = None, is_3v3: bool = True) -> str:
     """Convergence episodes per seed; with the idle baseline's win rate, also when W200 first beats it."""
     extra = f" | W200 >= idle baseline ({idle:.3f})" if idle is not None else ""
     lines = [
@@ -249,7 +254,9 @@ def conv_table(runs: dict, sums: dict, idle: float | None = None) -> str:
             cells.append(
                 conv_cell([pl.convergence_episode(seeds[k]["data"]["win"], idle) for k in sorted(seeds)])
             )
-        lines.append(f"| {algo} | {' | '.join(cells)} | {paper.get(algo, '-')} |")
+        lines.append(
+            f"| {algo} | {' | '.join(cells)} | {paper.get(algo, '-') if is_3v3 else '- (3v3 only)'} |"
+        )
     return "\n".join(lines)
 
 
@@ -363,7 +370,9 @@ def main(argv: list[str] | None = None) -> int:
     doc = replace_block(
         doc,
         f"{name}:convergence",
-        conv_table(runs, sums, evals.get("baselines", {}).get("idle", {}).get("win_rate")) + "\n\n" + stamp,
+        conv_table(runs, sums, evals.get("baselines", {}).get("idle", {}).get("win_rate"), _is_3v3(protocol))
+        + "\n\n"
+        + stamp,
     )
     doc = replace_block(doc, f"{name}:opponents", opponents_table(runs, evals) + "\n\n" + stamp)
     doc = replace_block(doc, f"{name}:runs", runs_table(runs, sums) + "\n\n" + stamp)
