@@ -30,11 +30,10 @@ pytestmark = pytest.mark.ros
 
 FAKE = str(Path(__file__).with_name("fake_arena.py"))
 LOCKSTEP_AGENT = Path(__file__).resolve().parents[1] / "support" / "lockstep_agent.py"
-# Steps per second of the fake arena: a fast lockstep loop (state, six agents' actions, a transition,
-# /clock each step). Unpaced, the fake outruns any lockstep loop; on a loaded 2-core machine the DDS
-# history of the depth-10 state publisher then overflows before a reader is even scheduled, which is
-# a publisher-side loss no subscriber can prevent (benchmarks/bench_recorder.py measures that regime).
-LOCKSTEP_RATE = "200"
+# Steps per second of the fake arena ("0": unpaced, faster than any lockstep loop, which waits for its
+# agents every step). Nothing may be lost then: the state/action writers keep 1000 samples
+# (ros_io.STATE_WRITER_QOS, ACTION_QOS) and the recorder's readers keep all.
+LOCKSTEP_RATE = "0"
 
 
 def start_recorder(ros: RosProcesses, bag: Path, *params: str) -> Proc:
@@ -47,7 +46,7 @@ def start_recorder(ros: RosProcesses, bag: Path, *params: str) -> Proc:
     return rec
 
 
-def run_fake(ros: RosProcesses, tmp_path: Path, episodes: int, *args: str) -> dict:
+def run_fake(ros: RosProcesses, tmp_path: Path, episodes: int, *args: str, rate: str = LOCKSTEP_RATE) -> dict:
     summary = tmp_path / f"fake-{len(ros.procs)}.json"
     fake = ros.python(
         FAKE,
@@ -133,7 +132,10 @@ def test_records_every_message_at_full_rate_and_third_party_readers_agree(
     expected = {
         t: [norm(deserialize_message(serialize_message(m), type(m))) for m in ms] for t, ms in msgs.items()
     }
-    assert got == expected
+    # Six agents' publishers share /actions: DDS orders each writer's samples, not the six among themselves.
+    key = lambda a: (a["episode"], a["step"], a["name"])  # noqa: E731
+    assert sorted(got.pop("/actions"), key=key) == sorted(expected["/actions"], key=key)
+    assert got == {t: v for t, v in expected.items() if t != "/actions"}
 
     # rosbags: types only from the bag's schemas (AnyReader also checks every topic_type_hash).
     with AnyReader([bag]) as reader:
@@ -141,6 +143,7 @@ def test_records_every_message_at_full_rate_and_third_party_readers_agree(
         for c, _, raw in reader.messages():
             decoded.setdefault(c.topic, []).append(norm(reader.deserialize(raw, c.msgtype)))
         qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+    assert sorted(decoded.pop("/actions"), key=key) == sorted(expected.pop("/actions"), key=key)
     assert decoded == expected
     state_qos = qos["/arena/state"][0]
     assert state_qos.reliability.name == "RELIABLE" and state_qos.durability.name == "VOLATILE"
@@ -165,7 +168,9 @@ def test_records_every_message_at_full_rate_and_third_party_readers_agree(
 def test_namespaces_splits_by_episode_and_sigterm(ros: RosProcesses, tmp_path: Path) -> None:
     bag = tmp_path / "split"
     rec = start_recorder(ros, bag, "arena_namespaces:=[/a1]", "split_episodes:=1")
-    sent = run_fake(ros, tmp_path, 2, "--namespace", "/a1")
+    # Paced: exact episode splits need the recorder within reorder_window (2 s) of the newest message
+    # on every topic, which an unpaced burst on a loaded machine does not grant.
+    sent = run_fake(ros, tmp_path, 2, "--namespace", "/a1", rate="200")
     rec.signal(signal.SIGTERM)
     assert rec.popen.wait(30) == 0, rec.output()
     info = read_metadata(bag)
@@ -177,7 +182,9 @@ def test_namespaces_splits_by_episode_and_sigterm(ros: RosProcesses, tmp_path: P
         per_file.append(Counter(r.topic for r in iter_raw_messages(path)))
     assert [c["/a1/episode_result"] for c in per_file] == [1, 1, 0]
     assert [c["/a1/arena/state"] for c in per_file] == [101, 101, 0]  # split after the episode's last state
-    assert sum(per_file, Counter()) == Counter(sent["counts"])
+    total = sum(per_file, Counter())
+    assert total.pop("/a1/clock") <= sent["counts"]["/a1/clock"]  # best effort
+    assert total == Counter({k: v for k, v in sent["counts"].items() if k != "/a1/clock"})
     assert [f["message_count"] for f in info["files"]] == [sum(c.values()) for c in per_file]
 
 
@@ -185,8 +192,12 @@ def test_bag_of_a_killed_recorder_is_recovered(ros: RosProcesses, tmp_path: Path
     bag = tmp_path / "killed"
     rec = start_recorder(ros, bag, "flush_period:=0.2", "status_period:=0.2")
     sent = run_fake(ros, tmp_path, 2)
-    total = sum(sent["counts"].values())
-    recorder_status(ros.domain_id, lambda c: c.get("flushed", 0) == total)
+    lossless = {k: v for k, v in sent["counts"].items() if k != "/clock"}  # /clock is best effort
+    status = recorder_status(
+        ros.domain_id,
+        lambda c: c["flushed"] == c["received"] and all(c[f"received:{k}"] == v for k, v in lossless.items()),
+    )
+    total = status["received"]
     rec.kill9()
     assert not (bag / "metadata.yaml").exists()
     with pytest.raises(BagError, match="recover"):
@@ -194,12 +205,14 @@ def test_bag_of_a_killed_recorder_is_recovered(ros: RosProcesses, tmp_path: Path
     (report,) = recover_bag(bag)
     assert report.status == "recovered" and report.messages == total
     with AnyReader([bag]) as reader:
-        assert Counter(c.topic for c, _, _ in reader.messages()) == Counter(sent["counts"])
+        got = Counter(c.topic for c, _, _ in reader.messages())
+    assert got.pop("/clock") == status["received:/clock"]
+    assert got == Counter(lossless)
 
 
 def test_records_a_real_arena_that_resim_reproduces(ros: RosProcesses, tmp_path: Path) -> None:
-    """The arena node with an agent process flying adv1 (the arena's pilots fly the others), paced at
-    200 steps/s, with non-default parameters that resim must pick up from the bag."""
+    """The arena node in lockstep at full rate with an agent process flying adv1 (the arena's pilots fly
+    the others), with non-default parameters that resim must pick up from the bag."""
     from uav_duel_msgs.msg import ArenaState, NodeStatus
     from uav_duel_sim.bag.analyze import main as analyze_main
     from uav_duel_sim.bag.resim import main as resim_main
@@ -212,13 +225,10 @@ def test_records_a_real_arena_that_resim_reproduces(ros: RosProcesses, tmp_path:
     time.sleep(
         1.0
     )  # discovery between the agent's action publisher and the recorder (not the arena's concern)
-    # Realtime mode paces the loop at one step per dt of wall time: dt = 5 ms is 200 steps/s, a fast
-    # lockstep rate, and not the arena's free-running ~1000+ steps/s, at which a loaded 2-core machine
-    # can starve any subscriber past the depth-10 state history (docs/recording.md, "Limits").
     arena = ros.run(
         "uav_duel_sim", "arena", "--ros-args", "-p", "episodes:=3", "-p", "seed:=7", "-p", "red_pilot:=scripted",
         "-p", "blue_pilot:=random", "-p", "pilot.adv1:=agent", "-p", "start_min_subscribers:=3",
-        "-p", "mode:=realtime", "-p", "dt:=0.005", "-p", "reward_base:=-0.004",
+        "-p", "reward_base:=-0.004", "-p", "omega_mode:=per_step",
     )  # fmt: skip
     # The arena starts at its third arena/state subscriber: this test's, added once the recorder has the
     # arena's parameters (a 1.5 s run is shorter than service discovery can take on a loaded machine).
@@ -257,9 +267,8 @@ def test_records_a_real_arena_that_resim_reproduces(ros: RosProcesses, tmp_path:
     assert all(counts[f"/uav/{n}/state"] == states for n in names)
     agent.stop()
     answered = int(agent.output().split("answered ")[1].split()[0])
-    # Every action the agent sent is in the bag. (In realtime mode the arena does not wait: an action
-    # that comes late is replaced by HOLD, and the transitions record what was applied.)
-    assert answered > 0 and counts["/actions"] == answered
+    # Every action the agent sent is in the bag (a re-sent state is answered again).
+    assert answered == 300 and counts["/actions"] >= answered
     assert counts["/episode_result"] == 3 and counts["/transitions"] >= c["transition_batches"] >= 2
     assert counts["/arena/markers"] >= 1 and counts["/clock"] >= 1
     assert f"wrote {sum(counts.values())} of {sum(counts.values())} received" in rec.output()
@@ -267,6 +276,6 @@ def test_records_a_real_arena_that_resim_reproduces(ros: RosProcesses, tmp_path:
         assert sum(1 for _ in reader.messages()) == sum(counts.values())
     # The recorder asked the arena for its parameters: resim uses them (reward_base is not the default).
     stored = json.loads(read_metadata(bag)["custom_data"]["arena_params:/"])
-    assert stored["reward_base"] == -0.004 and stored["dt"] == 0.005 and stored["t_max"] == 100
+    assert stored["reward_base"] == -0.004 and stored["omega_mode"] == "per_step" and stored["t_max"] == 100
     assert resim_main([str(bag)]) == 0
     assert analyze_main([str(bag), "--out", str(tmp_path / "out"), "--no-plots"]) == 0

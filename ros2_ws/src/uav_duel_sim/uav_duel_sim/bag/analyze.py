@@ -23,7 +23,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rclpy.serialization import deserialize_message
 
 from uav_duel_msgs.msg import ArenaState, EpisodeResult, TransitionBatch, UavAction
 from uav_duel_sim import ros_io
@@ -56,7 +55,10 @@ def episode_rows(bag: str | Path) -> tuple[list[dict[str, Any]], list[int]]:
     rows: list[dict[str, Any]] = []
     times: list[int] = []
     for m in iter_raw_messages(bag, topics=list(topics)):
-        r = deserialize_message(m.data, EpisodeResult)
+        r = ros_io.deserialize_or_none(m.data, EpisodeResult)
+        if r is None:  # a rogue's garbage recorded from the wire: not an episode
+            log.warning("%s: an EpisodeResult that is not valid CDR: skipped", m.topic)
+            continue
         ros_io.episode_outcome_from_msg(r)  # validates sizes and the winner (MessageError)
         row: dict[str, Any] = {
             "index": len(rows),
@@ -128,18 +130,18 @@ def trajectories(
             bag, topics=topics, start_time=lo, end_time=None if hi is None else hi + 1
         ):
             if m.topic in states_t:
-                s = deserialize_message(m.data, ArenaState)
-                if s.episode == ep:
+                s = ros_io.deserialize_or_none(m.data, ArenaState)
+                if s is not None and s.episode == ep:
                     states[int(s.step)] = s
             elif m.topic in trans_t:
-                b = deserialize_message(m.data, TransitionBatch)
-                if b.episode == ep:
+                b = ros_io.deserialize_or_none(m.data, TransitionBatch)
+                if b is not None and b.episode == ep:
                     t = ros_io.transitions_from_msg(b)
                     for k in range(t.n_steps):
                         actions[t.first_step + k] = t.actions[k]
             else:
-                a = deserialize_message(m.data, UavAction)
-                if a.episode == ep:
+                a = ros_io.deserialize_or_none(m.data, UavAction)  # undecodable bytes (a rogue's): skipped
+                if a is not None and a.episode == ep:
                     uav_actions.setdefault(int(a.step), {})[a.name] = int(a.action)
         if not states:
             log.warning("no ArenaState recorded for arena %s episode %d: no trajectory", arena, ep)

@@ -88,7 +88,7 @@ PARAMETERS: dict[str, tuple[Any, str, int]] = {
     "max_bytes": (0, "start a new file when one reaches this many bytes (0 = never)", T.PARAMETER_INTEGER),
     "chunk_size": (1 << 20, "MCAP chunk size in bytes (before compression)", T.PARAMETER_INTEGER),
     "compression": ("zstd", "chunk compression: zstd | lz4 | none", T.PARAMETER_STRING),
-    "reorder_window": (1.0, "s a message may wait for slower topics so the file is in receive-time order", T.PARAMETER_DOUBLE),
+    "reorder_window": (2.0, "s a message may wait for slower topics so the file is in receive-time order", T.PARAMETER_DOUBLE),
     "flush_period": (2.0, "s: a received message reaches the file within this time (and at each episode end)", T.PARAMETER_DOUBLE),
     "history": ("keep_all", "reader history: keep_all (nothing delivered is ever overwritten) | keep_last", T.PARAMETER_STRING),
     "depth": (1000, "keep_last: reader history depth (at least the topic's own QoS depth)", T.PARAMETER_INTEGER),
@@ -106,6 +106,7 @@ class _Topic:
     lost: int = 0  # samples the middleware reports lost before this reader got them (message_lost event)
     written: int = 0
     declared: bool = False
+    sub: Any = None  # the subscription (its publisher count goes into the status)
 
 
 class _Callback:
@@ -282,6 +283,7 @@ class RecorderNode(Node):
             raw=True,
             event_callbacks=SubscriptionEventCallbacks(message_lost=on_lost),
         )
+        topic.sub = callback.sub
         return callback.sub
 
     def _discover(self) -> None:
@@ -423,8 +425,8 @@ class RecorderNode(Node):
         names: list[str] = []
         values: list[int] = []
         for t in self.topics.values():
-            names += [f"received:{t.name}", f"written:{t.name}", f"lost:{t.name}"]
-            values += [t.received, t.written, t.lost]
+            names += [f"received:{t.name}", f"written:{t.name}", f"lost:{t.name}", f"publishers:{t.name}"]
+            values += [t.received, t.written, t.lost, t.sub.get_publisher_count() if t.sub is not None else 0]
         totals = {
             "received": sum(t.received for t in self.topics.values()),
             "lost": sum(t.lost for t in self.topics.values()),
@@ -481,9 +483,10 @@ class RecorderNode(Node):
                         continue
                     heapq.heappush(heap, (item[2], next(counter), topic, item[1], item[3], item[4]))
                     last_seen[id(topic)] = item[2]
-                # Safe to write: older than what every recently active topic has already delivered.
+                # Safe to write: older than what every topic has already delivered (a topic heard from
+                # not at all, or not within the window, holds nothing back for longer than the window).
                 floor = time.time_ns() - window
-                mark = min((max(t, floor) for t in last_seen.values()), default=floor)
+                mark = min((max(last_seen.get(id(t), 0), floor) for t in self.topics.values()), default=floor)
                 if stopping:
                     mark = 1 << 63
                 while heap and heap[0][0] <= mark:

@@ -37,7 +37,6 @@ from typing import Any
 
 import numpy as np
 import yaml
-from rclpy.serialization import deserialize_message
 
 from uav_duel_msgs.msg import ArenaState, EpisodeResult, TransitionBatch, UavAction
 from uav_duel_sim import ros_io
@@ -106,13 +105,24 @@ def load_episodes(bag: str | Path) -> dict[tuple[str, int], EpisodeRecord]:
             episodes[key] = EpisodeRecord(ns, int(ep))
         return episodes[key]
 
+    undecodable = 0
     for m in iter_raw_messages(bag, topics=list(kind)):
         ns, suffix = kind[m.topic]
         if suffix == ros_io.ARENA_STATE_TOPIC:
-            s = deserialize_message(m.data, ArenaState)
+            s = ros_io.deserialize_or_none(m.data, ArenaState)
+            if s is None:
+                undecodable += 1
+                continue
             rec(ns, s.episode).states[int(s.step)] = s
         elif suffix == ros_io.TRANSITIONS_TOPIC:
-            t = ros_io.transitions_from_msg(deserialize_message(m.data, TransitionBatch))
+            b = ros_io.deserialize_or_none(m.data, TransitionBatch)
+            try:
+                t = ros_io.transitions_from_msg(b) if b is not None else None
+            except ros_io.MessageError:
+                t = None
+            if t is None:
+                undecodable += 1
+                continue
             r = rec(ns, t.episode)
             for k in range(t.n_steps):
                 step = t.first_step + k
@@ -121,11 +131,19 @@ def load_episodes(bag: str | Path) -> dict[tuple[str, int], EpisodeRecord]:
                 r.obs[step] = t.obs[k]
                 r.next_obs[step] = t.next_obs[k]
         elif suffix == ros_io.EPISODE_RESULT_TOPIC:
-            res = deserialize_message(m.data, EpisodeResult)
+            res = ros_io.deserialize_or_none(m.data, EpisodeResult)
+            if res is None:
+                undecodable += 1
+                continue
             rec(ns, res.episode).result = res
         else:
-            a = deserialize_message(m.data, UavAction)
+            a = ros_io.deserialize_or_none(m.data, UavAction)
+            if a is None:
+                undecodable += 1
+                continue
             rec(ns, a.episode).uav_actions.setdefault(int(a.step), {})[a.name] = int(a.action)
+    if undecodable:  # what a rogue publisher may have put on the wire: recorded, never applied by the arena
+        log.warning("%s: %d messages are not valid for their topic's type: skipped", bag, undecodable)
     return episodes
 
 
