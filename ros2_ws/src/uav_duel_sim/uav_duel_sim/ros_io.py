@@ -334,6 +334,20 @@ class ArenaStateDecoder:
         return episode, step, t_max
 
 
+def deserialize_or_none(data: bytes, msg_type: type) -> object | None:
+    """`msg_type` from serialized bytes, or None if they are no valid CDR of it.
+
+    For the offline readers of bags (resim, analyze): a bag records what was on the wire, a rogue
+    publisher's garbage included, and one undecodable message must not stop a whole bag's analysis.
+    """
+    from rclpy.serialization import deserialize_message
+
+    try:
+        return deserialize_message(data, msg_type)
+    except Exception:  # rclpy raises RMWError (a RuntimeError) for bytes it cannot read
+        return None
+
+
 def action_from_bytes(data: bytes) -> tuple[int, int, str, int, int]:
     """(episode, step, name, action, policy_version) of a serialized UavAction (a raw subscription's bytes).
 
