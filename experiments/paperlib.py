@@ -29,6 +29,8 @@ from typing import Any
 import numpy as np
 import yaml
 
+from uav_duel_sim.bag.analysis import moving_average  # the one definition (trailing W200 mean)
+
 PROTOCOL_KEYS = {"name", "description", "algorithms", "seeds", "train", "learner", "arena"}
 DONE_FILE = "done.json"
 CSV_FILE = "episodes.csv"
@@ -227,21 +229,6 @@ def read_episodes(path: str | Path) -> dict[str, np.ndarray]:
 
 
 # --- statistics -----------------------------------------------------------------------------------------
-def moving_average(x: Sequence[float] | np.ndarray, window: int = 200) -> np.ndarray:
-    """Trailing mean; the first window-1 points average what exists so far (as the trainer's W200).
-
-    The same definition as uav_duel_sim.bag.analysis.moving_average, which the plots use; kept here so
-    the pure statistics do not import the ROS package's plotting module.
-    """
-    a = np.asarray(x, dtype=np.float64)
-    if a.size == 0:
-        return a
-    c = np.cumsum(np.insert(a, 0, 0.0))
-    idx = np.arange(1, a.size + 1)
-    lo = np.maximum(0, idx - int(window))
-    return (c[idx] - c[lo]) / (idx - lo)
-
-
 def convergence_episode(
     wins: Sequence[float] | np.ndarray, threshold: float, window: int = 200
 ) -> int | None:
