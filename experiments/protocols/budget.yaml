@@ -1,6 +1,6 @@
 # The protocol every committed figure and table of docs/RESULTS.md uses (unless a section says otherwise).
 #
-# 2,000 episodes per run (the issue's minimum), 4 algorithms x 4 seeds (seed 3 added at the end of the
+# 2,000 episodes per run (the issue's minimum), 4 algorithms x 6 seeds (seeds 3-5 added at the end of the
 # session), red trained against the random blue team. Everything is Table 3 of the paper except the two
 # lines marked DEVIATION, which are what it takes for 12 runs to finish in about an hour on 2 shared CPU
 # cores (measured in docs/RESULTS.md):
@@ -11,7 +11,7 @@
 name: budget
 description: "2,000 episodes, Table 3 hyperparameters, update ratio 1/64 (paper: 1), K_meta 100 (paper: 1,000)"
 algorithms: [maddpg, critic-maddpg, meta-maddpg, cm-maddpg]
-seeds: [0, 1, 2, 3]
+seeds: [0, 1, 2, 3, 4, 5]
 train:                      # TrainConfig fields (algo and seed come from the lists above)
   episodes: 2000
   n_envs: 16
