@@ -32,13 +32,14 @@ def write_protocol(
     return path
 
 
-@pytest.mark.parametrize("name", ["budget", "faithful", "budget_5v5", "dense"])
+@pytest.mark.parametrize("name", ["budget", "faithful", "budget_5v5", "dense", "vs_scripted"])
 def test_committed_protocols_give_valid_trainer_configs(name: str) -> None:
     proto = pl.load_protocol(EXPERIMENTS / "protocols" / f"{name}.yaml")
     assert proto.name == name
     for algo in proto.algorithms:
         cfg = TrainConfig.from_dict(pl.run_config(proto, algo, proto.seeds[0]))
-        assert cfg.algo == algo and cfg.episodes >= 1000 and cfg.opponent == "random"
+        assert cfg.algo == algo and cfg.episodes >= 1000
+        assert cfg.opponent == ("scripted" if name == "vs_scripted" else "random")  # the paper's: random
     if name == "faithful":  # the paper's update ratio and K_meta, unchanged
         assert proto.learner["updates_per_step"] == 1.0 and proto.learner["k_meta"] == 1000
     if name == "budget":
