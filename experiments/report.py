@@ -181,8 +181,13 @@ def conv_cell(values: list[int | None]) -> str:
 
 
 def _is_3v3(protocol: pl.Protocol) -> bool:
-    """The paper's numbers are for 3v3 only."""
-    return protocol.arena.get("n_red", 3) == 3 and protocol.arena.get("n_blue", 3) == 3
+    """The paper's numbers are for 3v3 against the random blue team only."""
+    arena = protocol.arena
+    return (
+        arena.get("n_red", 3) == 3
+        and arena.get("n_blue", 3) == 3
+        and protocol.train.get("opponent", "random") == "random"
+    )
 
 
 def table4(runs: dict, sums: dict, evals: dict, fraction: float, protocol: pl.Protocol) -> str:
@@ -212,7 +217,7 @@ def table4(runs: dict, sums: dict, evals: dict, fraction: float, protocol: pl.Pr
         g = [x for x in g if x is not None]
         gtxt = f"{pl.fmt_ci(*pl.mean_ci(g)[:2])} ({len(g)})" if g else "-"
         pw, pr = pl.PAPER_TABLE4.get(algo, (math.nan, math.nan))
-        paper = f"{pw:.2f} | {pr:.2f}" if is_3v3 and not math.isnan(pw) else "- (3v3 only) | -"
+        paper = f"{pw:.2f} | {pr:.2f}" if is_3v3 and not math.isnan(pw) else "- (not the paper's setting) | -"
         lines.append(
             f"| {algo} | {len(s)} | {eps_txt} | {pl.fmt_ci(w[0], w[1])} | {gtxt} | {pl.fmt_ci(rr[0], rr[1])} | "
             f"{pl.fmt_ci(ra[0], ra[1])} | {paper} |"
@@ -254,9 +259,8 @@ def conv_table(runs: dict, sums: dict, idle: float | None = None, is_3v3: bool =
             cells.append(
                 conv_cell([pl.convergence_episode(seeds[k]["data"]["win"], idle) for k in sorted(seeds)])
             )
-        lines.append(
-            f"| {algo} | {' | '.join(cells)} | {paper.get(algo, '-') if is_3v3 else '- (3v3 only)'} |"
-        )
+        ref = paper.get(algo, "-") if is_3v3 else "- (not the paper's setting)"
+        lines.append(f"| {algo} | {' | '.join(cells)} | {ref} |")
     return "\n".join(lines)
 
 
