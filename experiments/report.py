@@ -193,9 +193,10 @@ def _is_3v3(protocol: pl.Protocol) -> bool:
 def table4(runs: dict, sums: dict, evals: dict, fraction: float, protocol: pl.Protocol) -> str:
     total = int(protocol.train.get("episodes", 0))
     is_3v3 = _is_3v3(protocol)
+    done_eps = max((x["episodes"] for a in sums.values() for x in a.values()), default=total)
     lines = [
-        f"Final = mean over the last {fraction:.3g} of each run's episodes (last {max(1, round(total * fraction))} "
-        f"of {total}; the paper: last 5,000 of 30,000 = 1/6). Mean ± 95% t-interval over seeds. `greedy vs random`: the trained policy, argmax actions, "
+        f"Final = mean over the last {fraction:.3g} of each run's episodes (last {max(1, round(done_eps * fraction))} "
+        f"of {done_eps}; the paper: last 5,000 of 30,000 = 1/6). Mean ± 95% t-interval over seeds. `greedy vs random`: the trained policy, argmax actions, "
         f"over {evals.get('episodes', '?')} fresh episodes (training win rates are at the exploration "
         f"temperature). Red team reward = the sum of the red UAVs' episode returns.",
         "",
