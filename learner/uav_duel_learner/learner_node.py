@@ -172,6 +172,9 @@ class LearnerNode(Node):
         super().__init__(node_name, **kwargs)
         for name, (default, text, ptype) in PARAMETERS.items():
             self.declare_parameter(name, default, _descriptor(text, ptype))
+        unknown = ros_io.unknown_parameters(self)
+        if unknown:
+            raise ValueError(f"unknown parameter(s): {', '.join(unknown)} (a typo?)")
         p = {name: _typed(name, self.get_parameter(name).value, PARAMETERS[name][0]) for name in PARAMETERS}
         self._check_params(p)
         self.p = p
@@ -472,7 +475,8 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv if argv is None else argv
     # Our own SIGINT/SIGTERM handling: stop the worker and write the shutdown checkpoint while the
     # context is still valid (rclpy's handler would shut the context down under the worker's feet).
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    if not ros_io.init_or_error(argv, "learner", signal_handler_options=SignalHandlerOptions.NO):
+        return EXIT_BAD_CONFIG
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

@@ -179,6 +179,9 @@ class AgentNode(Node):
             raise ValueError(f"parameter policy={self.policy!r} is not one of {', '.join(POLICIES)}")
         if not (math.isfinite(self.tau) and self.tau > 0):
             raise ValueError(f"parameter tau_default={self.tau} must be finite and > 0")
+        unknown = ros_io.unknown_parameters(self)
+        if unknown:
+            raise ValueError(f"unknown parameter(s): {', '.join(unknown)} (a typo?)")
         if g("executor").value not in ("events", "single"):
             raise ValueError(f"parameter executor={g('executor').value!r} is not events or single")
         if not (math.isfinite(status_period) and status_period > 0):
@@ -450,7 +453,8 @@ def _node_name_from_args(argv: list[str]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv if argv is None else argv
-    rclpy.init(args=argv)
+    if not ros_io.init_or_error(argv, "agent"):
+        return 2
     node: AgentNode | None = None
     try:
         node = AgentNode(_node_name_from_args(argv))

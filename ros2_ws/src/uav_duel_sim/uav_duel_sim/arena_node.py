@@ -356,10 +356,7 @@ class ArenaNode(Node):
             kind = _check(name, value, opt) or cfg[team]
             pilot_of[uav] = AGENT if kind == "none" else kind
 
-        overrides = set(getattr(self, "_parameter_overrides", {}))
-        unknown = sorted(
-            k for k in overrides if not self.has_parameter(k) and not k.startswith("qos_overrides.")
-        )
+        unknown = ros_io.unknown_parameters(self)
         if unknown:
             raise ConfigError(f"unknown parameter(s): {', '.join(unknown)} (a typo?)")
         return cfg, params, pilot_of
@@ -709,7 +706,8 @@ class _Markers:
 
 def main(argv: list[str] | None = None) -> int:
     # Our own SIGINT/SIGTERM handling: the node publishes what is pending before the context goes down.
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    if not ros_io.init_or_error(argv, "arena", signal_handler_options=SignalHandlerOptions.NO):
+        return 2
     try:
         node = ArenaNode()
     except ConfigError as exc:

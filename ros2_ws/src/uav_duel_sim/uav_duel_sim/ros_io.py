@@ -17,6 +17,7 @@ import math
 import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -24,6 +25,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from uav_duel_msgs.msg import ArenaState, EpisodeResult, TransitionBatch, UavState
 from uav_duel_sim.core.observation import STATE_SPEED, STATE_X, STATE_Y, STATE_YAW
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
 
 # --- topic names --------------------------------------------------------------------------------------
 ARENA_STATE_TOPIC = "arena/state"  # ArenaState: all UAVs, one message per step (what agents use)
@@ -92,6 +96,35 @@ MARKERS_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE, histor
 
 class MessageError(ValueError):
     """A message that failed validation; the text says which field and why."""
+
+
+# --- node start-up: one clear error for a bad command line or parameters file --------------------------
+def init_or_error(args: list[str] | None, logger: str, **kwargs: object) -> bool:
+    """`rclpy.init`; False, after one error line, when the command line or a params file is unusable.
+
+    Why: rcl refuses a params file that is not YAML (or an unknown --ros-args flag) by raising RCLError out
+    of rclpy.init, a traceback that names the file at its very end. The nodes' mains turn False into exit 2.
+    """
+    import rclpy
+    from rclpy.exceptions import InvalidNamespaceException, InvalidNodeNameException
+
+    try:
+        rclpy.init(args=args, **kwargs)
+    except (RuntimeError, InvalidNamespaceException, InvalidNodeNameException) as exc:  # RCLError
+        text = str(exc).split(", at /")[0]  # rcl appends its source locations
+        rclpy.logging.get_logger(logger).error(f"bad command line or parameters file: {text}")
+        return False
+    return True
+
+
+def unknown_parameters(node: Node) -> list[str]:
+    """Parameters given to `node` (command line, params file) that it never declared: typos, sorted.
+
+    rclpy keeps them silently (nothing reads them), so a misspelt `-p polcy:=actor` would change nothing
+    and say nothing; each node refuses to start with them instead (its own ConfigError / ValueError).
+    """
+    overrides = set(getattr(node, "_parameter_overrides", {}))
+    return sorted(k for k in overrides if not node.has_parameter(k) and not k.startswith("qos_overrides."))
 
 
 # --- time ---------------------------------------------------------------------------------------------

@@ -432,8 +432,8 @@ def bag_files(bag: str | os.PathLike[str]) -> list[Path]:
 
 
 def _open_reader(path: Path, fh: Any) -> Any:
-    reader = make_reader(fh)
     try:
+        reader = make_reader(fh)  # raises for a file that is no MCAP at all (bad magic)
         reader.get_summary()
     except Exception as e:  # an unfinished file has no footer/summary
         raise BagError(

@@ -153,6 +153,9 @@ class RecorderNode(Node):
                 name, default, ParameterDescriptor(description=text, type=ptype, read_only=True)
             )
         g = lambda n: self.get_parameter(n).value  # noqa: E731
+        unknown = ros_io.unknown_parameters(self)
+        if unknown:
+            raise ValueError(f"unknown parameter(s): {', '.join(unknown)} (a typo?)")
         for n in ("split_episodes", "max_bytes", "chunk_size", "depth", "queue_limit"):
             if g(n) < 0:
                 raise ValueError(f"parameter {n} must be >= 0, got {g(n)}")
@@ -544,7 +547,8 @@ def main(argv: list[str] | None = None) -> int:
     everything received.
     """
     argv = sys.argv if argv is None else argv
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    if not ros_io.init_or_error(argv, "recorder", signal_handler_options=SignalHandlerOptions.NO):
+        return 2
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
