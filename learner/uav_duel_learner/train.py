@@ -355,7 +355,8 @@ class Trainer:
                 "episodes": self.algo.episodes,
                 "updates": self.algo.updates,
                 "opponent": self.cfg.opponent,
-                "final_win_rate_200": self.algo.schedule.win_rate,
+                # None before the first episode ends (the window is empty; JSON has no NaN)
+                "final_win_rate_200": self.algo.schedule.win_rate if self.algo.episodes else None,
                 "git_commit": _git_commit(),
                 "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             },

@@ -145,3 +145,12 @@ def test_inconsistent_state_is_refused_before_anything_is_loaded(tmp_path: Path)
     with pytest.raises(ValueError, match="config"):
         other_cfg.load_state(t, algo.state_json())
     _assert_same(before.state_tensors(), snapshot)  # nothing half-loaded
+
+
+def test_export_before_any_episode_has_no_win_rate(tmp_path: Path) -> None:
+    # An untrained trainer exports a valid file: the empty window's win rate is None, not NaN.
+    from uav_duel_agents.policy_file import load_policy
+
+    t = Trainer(_small_train_cfg(), None, command="test")
+    meta = load_policy(t.export_policy(tmp_path / "p.safetensors")).metadata
+    assert meta["provenance"]["final_win_rate_200"] is None
