@@ -13,7 +13,8 @@
   <exec_depend>uav_duel_agents</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- torch: installed with pip (setup/requirements.txt); rosdep has no CPU wheel of it -->
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- from pip (setup/requirements.txt): torch (CPU build), safetensors, tensorboard -->
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -12,6 +12,7 @@
   <exec_depend>uav_duel_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- from pip (setup/requirements.txt; rosdep has no key for it): safetensors -->
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>
