@@ -48,6 +48,8 @@ def test_swarm_flies_six_agents_in_the_real_arena_and_exits_with_it(
         "arenas": [
             {
                 "namespace": "arena1",
+                # this test's listener is matched before step 0 (five episodes can take under a second)
+                "params": {"start_min_transition_subscribers": 1},
                 "red": {"policy": "scripted"},
                 "blue": {"policy": "random"},
                 "agents": {
@@ -100,10 +102,10 @@ def test_swarm_flies_six_agents_in_the_real_arena_and_exits_with_it(
     # every agent answered every step (the arena replaced none of them by the lockstep default)
     for uav in names:
         assert re.search(rf"\[arena1/{uav}\] .*{uav}: {episodes * 100} states answered", out), (uav, out)
-    assert results, out  # the listener matches a moment after start: it may miss the first episodes
+    assert results, out  # matched with the transitions topic, but a moment later it may miss the first
     for r in results:
         assert list(r.names) == names and list(r.defaulted_actions) == [0] * 6, r
-    assert batches, out
+    assert len(batches) == episodes, out  # one per episode, every one (the arena waited for the listener)
     for b in batches:
         t = ros_io.transitions_from_msg(b, n_agents=6, obs_dim=14)
         assert (t.actions[:, 0] == Action.FIRE).all() and (t.policy_versions[:, 0] == 42).all()  # the file
