@@ -15,7 +15,7 @@ x-uav: &uav
 services:
   arena:
     <<: *uav
-    command: [ros2, run, uav_duel_sim, arena, --ros-args, -p, episodes:=0, -p, first_episode:=-1, -p, action_timeout_s:=1.0]
+    command: [ros2, run, uav_duel_sim, arena, --ros-args, -p, episodes:=0, -p, first_episode:=-1, -p, start_min_transition_subscribers:=2, -p, action_timeout_s:=1.0]
   learner:
     <<: *uav
     command: [ros2, run, uav_duel_learner, learner, --ros-args, -p, algorithm:=cm-maddpg, -p, checkpoint_dir:=/uav_duel/runs/compose]

@@ -9,7 +9,20 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 SETUP = REPO / "setup" / "setup.sh"
-TOOLS = ["bash", "dirname", "sha256sum", "cut", "cat", "mkdir", "rm", "grep", "find", "sort", "xargs", "touch"]
+TOOLS = [
+    "bash",
+    "dirname",
+    "sha256sum",
+    "cut",
+    "cat",
+    "mkdir",
+    "rm",
+    "grep",
+    "find",
+    "sort",
+    "xargs",
+    "touch",
+]
 
 
 def run_setup(env: dict[str, str]) -> subprocess.CompletedProcess[str]:

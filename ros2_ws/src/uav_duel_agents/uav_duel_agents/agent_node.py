@@ -38,10 +38,12 @@ from uav_duel_sim.core.params import N_ACTIONS, TEAM_BLUE, TEAM_RED, Action, Are
 from uav_duel_sim.core.pilots import PILOTS
 
 POLICIES = ("actor", "random", "scripted", "idle")
-# An actor without weights whose weights topic has a publisher (the latched sample is on its way: a
-# restarted agent) does not answer states for up to this long after start: the arena re-sends the state
-# and the answer then flies the newest weights instead of HOLD with version 0.
-WEIGHTS_WAIT_S = 2.0
+# An actor on live weights that has none yet (no policy file) does not answer states for up to this long
+# after the first state it receives: a restarted agent's latched weights are on their way (discovery of the
+# learner can finish after the arena's, so its publisher count says nothing yet), the arena re-sends the
+# state, and the answer then flies the newest weights instead of HOLD with version 0. Without a learner
+# this costs the first WEIGHTS_WAIT_S once (the arena defaults those steps).
+WEIGHTS_WAIT_S = 3.0
 
 # Counters published on the agent's NodeStatus topic, in this order (docs/agents.md).
 COUNTERS = (
@@ -213,7 +215,7 @@ class AgentNode(Node):
         self._cooldown = 0  # own weapon cooldown from the state (the pilots' `cooldown`, not in the obs)
         self._key: bytes | None = None
         self._weights_sub: Any = None
-        self._wait_weights_until = time.monotonic() + WEIGHTS_WAIT_S
+        self._wait_weights_until: float | None = None  # set by the first state (WEIGHTS_WAIT_S)
         self._log_gate: dict[tuple[str, str], tuple[float, int]] = {}
 
         self._action = UavAction()
@@ -344,18 +346,19 @@ class AgentNode(Node):
         self.last_rejection = f"state: {err}"
         self.get_logger().warning(f"rejected ArenaState: {err}", throttle_duration_sec=1.0)
 
+    def _waiting_for_weights(self) -> bool:
+        now = time.monotonic()
+        if self._wait_weights_until is None:
+            self._wait_weights_until = now + WEIGHTS_WAIT_S
+        return now < self._wait_weights_until
+
     def _answer(self, key: tuple[int, int], t0: int) -> None:
         """Choose (unless this state was answered already) and publish the action for state ``key``."""
         c = self.counters
         if key == self._last_key:
             # The same state again (the arena re-sent it): send the same action, do not re-sample.
             c["states_repeated"] += 1
-        elif (
-            self.actor is None
-            and self._weights_sub is not None
-            and time.monotonic() < self._wait_weights_until
-            and self._weights_sub.get_publisher_count() > 0
-        ):
+        elif self.actor is None and self._weights_sub is not None and self._waiting_for_weights():
             c["states_deferred"] += 1  # the learner's latched weights are on their way: answer the re-send
             return
         else:

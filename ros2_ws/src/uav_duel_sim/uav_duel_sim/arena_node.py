@@ -138,6 +138,13 @@ NODE_PARAMS: dict[str, _Opt] = {
         -1,
         100000,
     ),
+    "start_min_transition_subscribers": _Opt(
+        0,
+        "before the first step, also wait (up to start_wait_s) for this many transitions subscribers, e.g. "
+        "1 for the learner: batches sent before it matched never reach it (0 = no wait)",
+        0,
+        100000,
+    ),
     "transition_batch_steps": _Opt(
         0, "steps per TransitionBatch (0 = the whole episode, capped at 65535)", 0, 65535
     ),
@@ -369,14 +376,24 @@ class ArenaNode(Node):
         now = time.monotonic()
         if not self._started:
             want_subs = self._cfg["start_min_subscribers"]
-            ready = self._action_sub.get_publisher_count() >= self.n_external and (
-                self._state_pub.get_subscription_count() >= (self.n_external if want_subs < 0 else want_subs)
+            want_learners = self._cfg["start_min_transition_subscribers"]
+            ready = (
+                self._action_sub.get_publisher_count() >= self.n_external
+                and self._state_pub.get_subscription_count()
+                >= (self.n_external if want_subs < 0 else want_subs)
+                and self._trans_pub.get_subscription_count() >= want_learners
             )
             waited = now - self._t0
             if ready or waited >= self._cfg["start_wait_s"]:
                 counts = (
                     f"{self._action_sub.get_publisher_count()} action publishers and "
-                    f"{self._state_pub.get_subscription_count()} state subscribers after {waited:.1f} s"
+                    f"{self._state_pub.get_subscription_count()} state subscribers"
+                    + (
+                        f" and {self._trans_pub.get_subscription_count()} transitions subscribers"
+                        if want_learners
+                        else ""
+                    )
+                    + f" after {waited:.1f} s"
                 )
                 if ready:
                     self.get_logger().info(f"starting: {counts}")
