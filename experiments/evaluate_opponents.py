@@ -12,9 +12,10 @@ Writes `<results>/<protocol>/eval.json`, which report.py turns into tables. Rows
 A policy trained as red has only seen red's half of the arena: the observation is self-first in layout
 but in absolute world coordinates (uav_duel_sim.core.observation), and blue spawns mirrored at x > 0.
 So the frozen policy flies blue two ways: `raw` (the trainer's `--opponent policy:FILE` path, which feeds
-blue's observation as is) and `mirrored` (`mirrored_file_policy`: the game turned by 180 degrees about the
-origin, which maps blue's spawn onto red's and keeps left/right turns, with the UAV slots reversed, so the
-policy sees exactly the situations it was trained on).
+blue's observation as is) and `mirrored` (`--opponent policy-mirrored:FILE`, `file_policy(mirrored=True)`:
+the game turned by 180 degrees about the origin, which maps blue's spawn onto red's and keeps left/right
+turns, with the UAV slots reversed, so the policy sees exactly the situations it was trained on;
+docs/arena-spec.md §4 "Mirror").
 Evaluation episodes use their own seed, not any training seed.
 """
 
@@ -23,12 +24,9 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import math
 import sys
 import time
 from pathlib import Path
-
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import paperlib as pl
@@ -38,53 +36,6 @@ from uav_duel_sim.core.params import ArenaParams
 
 log = logging.getLogger("evaluate_opponents")
 HERE = Path(__file__).resolve().parent
-
-
-def rotated(policy: TeamPolicy, n_uavs: int) -> TeamPolicy:
-    """The policy in a frame turned by 180 degrees: positions negated, yaw + pi (wrapped to [-pi, pi))."""
-    npos = 2 * n_uavs
-
-    def act(obs: np.ndarray, rng: np.random.Generator, cooldown: np.ndarray | None = None) -> np.ndarray:
-        o = np.array(obs, dtype=np.float64, copy=True)
-        o[..., :npos] *= -1.0
-        o[..., -1] = (o[..., -1] + 2.0 * math.pi) % (2.0 * math.pi) - math.pi
-        return policy(o.astype(obs.dtype), rng, cooldown)
-
-    return act
-
-
-def mirrored_file_policy(path: str | Path, n_team: int, n_opp: int) -> TeamPolicy:
-    """A red-trained policy file flying blue as the exact mirror image of red.
-
-    Turning the arena by 180 degrees maps blue's spawn onto red's, but blue UAV k (spawned at y_k) lands on
-    the slot of red UAV n-1-k (spawn ordinates are the same linspace for both teams). So blue UAV k flies
-    actor n-1-k, on its observation turned by 180 degrees with the teammates and the opponents listed in
-    reverse order: exactly what red UAV n-1-k would see in the mirrored game. A policy against its own
-    mirror image then plays a symmetric game (win rate ~0.5; tests/experiments check it).
-    """
-    from uav_duel_agents.policy_file import load_policy
-
-    actors = list(load_policy(path).actors.values())
-    if len(actors) != n_team:
-        raise ValueError(f"{path}: has {len(actors)} actors, the blue team {n_team} UAVs")
-    npos = 2 * (n_team + n_opp)
-
-    def act(obs: np.ndarray, rng: np.random.Generator, cooldown: np.ndarray | None = None) -> np.ndarray:
-        e, k_all, _ = obs.shape
-        o = np.array(obs, dtype=np.float64, copy=True)
-        mates = o[..., 2 : 2 * n_team].reshape(e, k_all, n_team - 1, 2)[:, :, ::-1]
-        opps = o[..., 2 * n_team : npos].reshape(e, k_all, n_opp, 2)[:, :, ::-1]
-        o[..., 2 : 2 * n_team] = mates.reshape(e, k_all, -1)
-        o[..., 2 * n_team : npos] = opps.reshape(e, k_all, -1)
-        o[..., :npos] *= -1.0
-        o[..., -1] = (o[..., -1] + 2.0 * math.pi) % (2.0 * math.pi) - math.pi
-        o32 = o.astype(obs.dtype)
-        out = np.empty((e, k_all), np.int64)
-        for k in range(k_all):
-            out[:, k] = actors[n_team - 1 - k].greedy(o32[:, k])
-        return out
-
-    return act
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -121,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     frozen = base / args.frozen / "policy.safetensors"
     if frozen.is_file():
         blues[f"frozen {args.frozen} raw"] = file_policy(frozen)
-        blues[f"frozen {args.frozen} mirrored"] = mirrored_file_policy(frozen, params.n_blue, params.n_red)
+        blues[f"frozen {args.frozen} mirrored"] = file_policy(frozen, mirrored=True, params=params)
         out["frozen"] = args.frozen
     else:
         log.warning("%s missing: no frozen-policy opponent", frozen)

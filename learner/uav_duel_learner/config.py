@@ -217,6 +217,10 @@ def _validate(c: LearnerConfig) -> None:
 
 
 OPPONENTS = ("random", "scripted", "idle")
+# A frozen policy file as the opponent: flown on blue's observation as is, or in the mirror-image game
+# (`train.file_policy`, docs/arena-spec.md §4 "Mirror": what a red-trained file needs to fly blue as red).
+POLICY_PREFIX = "policy:"
+MIRRORED_PREFIX = "policy-mirrored:"
 
 
 @dataclass(frozen=True)
@@ -231,7 +235,7 @@ class TrainConfig:
     episodes: int = 1000
     seed: int = 0
     n_envs: int = 16  # parallel arenas stepped in one BatchArena call
-    opponent: str = "random"  # random | scripted | idle | policy:FILE
+    opponent: str = "random"  # random | scripted | idle | policy:FILE | policy-mirrored:FILE
     checkpoint_every: int = 500  # episodes between checkpoints (0: only at the end)
     keep_buffer_in_checkpoint: bool = False  # the replay buffer is optional in checkpoints (large)
     torch_threads: int = 1  # intra-op threads; 1 was fastest for batch-1024 updates on 2 shared cores
@@ -253,9 +257,15 @@ class TrainConfig:
         if not isinstance(self.checkpoint_every, int) or self.checkpoint_every < 0:
             raise ValueError(f"checkpoint_every: {self.checkpoint_every!r} must be an integer >= 0")
         if not isinstance(self.opponent, str) or not (
-            self.opponent in OPPONENTS or (self.opponent.startswith("policy:") and len(self.opponent) > 7)
+            self.opponent in OPPONENTS
+            or any(
+                self.opponent.startswith(pre) and len(self.opponent) > len(pre)
+                for pre in (POLICY_PREFIX, MIRRORED_PREFIX)
+            )
         ):
-            raise ValueError(f"opponent: {self.opponent!r} must be one of {OPPONENTS} or policy:FILE")
+            raise ValueError(
+                f"opponent: {self.opponent!r} must be one of {OPPONENTS}, {POLICY_PREFIX}FILE or {MIRRORED_PREFIX}FILE"
+            )
         if not isinstance(self.arena, dict):
             raise ValueError("arena: must be a mapping of ArenaParams fields")
 

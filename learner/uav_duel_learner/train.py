@@ -1,7 +1,7 @@
 """Headless trainer: the learner's algorithm against the vectorised arena core, no ROS.
 
     python -m uav_duel_learner.train --algo cm-maddpg --episodes 1000 --seed 0 [--n-envs 16]
-        [--opponent random|scripted|idle|policy:FILE] [--config FILE.yaml] [--out DIR] [--resume CKPT]
+        [--opponent random|scripted|idle|policy:FILE|policy-mirrored:FILE] [--config FILE.yaml] [--out DIR] [--resume CKPT]
 
 `Trainer` (and the one-call `train()`) is the reusable loop that experiments and the demo call; the CLI is a
 thin wrapper. The loop steps E arenas in lockstep with one `BatchArena` (all episodes have the fixed length
@@ -39,11 +39,12 @@ import numpy as np
 import torch
 
 from uav_duel_sim.core.arena import BatchArena
+from uav_duel_sim.core.observation import mirror_observations
 from uav_duel_sim.core.params import N_ACTIONS, WIN_RED, Action, ArenaParams, uav_names
 
 from .buffer import ReplayBuffer
 from .checkpoint import CheckpointError, load_checkpoint, restore_rng, rng_state, save_checkpoint
-from .config import ALGORITHMS, TrainConfig
+from .config import ALGORITHMS, MIRRORED_PREFIX, POLICY_PREFIX, TrainConfig
 from .maddpg import MADDPG
 
 log = logging.getLogger(__name__)
@@ -74,17 +75,34 @@ def pilot_policy(name: str, params: ArenaParams | None = None) -> TeamPolicy:
     return act
 
 
-def file_policy(path: str | Path, greedy: bool = True) -> TeamPolicy:
-    """A frozen policy file as obs (E, K, O) -> actions (E, K): the k-th UAV flies the file's k-th actor
-    (cycling if the file has fewer actors). The observation is self-first, so red actors fit blue UAVs."""
+def file_policy(
+    path: str | Path, greedy: bool = True, mirrored: bool = False, params: ArenaParams | None = None
+) -> TeamPolicy:
+    """A frozen policy file as obs (E, K, O) -> actions (E, K).
+
+    Raw (`mirrored=False`): the k-th UAV flies the file's k-th actor (cycling if the file has fewer) on its
+    observation as is; the layout is self-first, so red actors fit blue UAVs, but the positions are
+    absolute, so a red-trained file flying blue sees a side of the arena it never trained on.
+    `mirrored=True` (for a red-trained file flying blue): the game turned by 180 degrees
+    (`mirror_observations`, docs/arena-spec.md §4), UAV k flying actor K-1-k, exactly as red flew it; the
+    file must have one actor per UAV of the team it flies (`params`: team sizes, default 3v3).
+    """
     from uav_duel_agents.policy_file import load_policy
 
     actors = list(load_policy(path).actors.values())
+    if mirrored:
+        p = params or ArenaParams()
+        n_team, n_opp = p.n_blue, p.n_red
+        if len(actors) != n_team:
+            raise ValueError(f"{path}: has {len(actors)} actors, the mirrored team needs {n_team}")
 
     def act(obs: np.ndarray, rng: np.random.Generator, cooldown: np.ndarray | None = None) -> np.ndarray:
+        k_all = obs.shape[1]
+        if mirrored:
+            obs = mirror_observations(obs, n_team, n_opp)
         out = np.empty(obs.shape[:2], np.int64)
-        for k in range(obs.shape[1]):
-            actor = actors[k % len(actors)]
+        for k in range(k_all):
+            actor = actors[k_all - 1 - k] if mirrored else actors[k % len(actors)]
             out[:, k] = actor.greedy(obs[:, k]) if greedy else actor.sample(obs[:, k], 1.0, rng)
         return out
 
@@ -92,9 +110,11 @@ def file_policy(path: str | Path, greedy: bool = True) -> TeamPolicy:
 
 
 def make_opponent(spec: str, params: ArenaParams | None = None) -> TeamPolicy:
-    """Opponent from a TrainConfig.opponent string."""
-    if spec.startswith("policy:"):
-        return file_policy(spec[len("policy:") :])
+    """Opponent from a TrainConfig.opponent string (pilot name, policy:FILE, policy-mirrored:FILE)."""
+    if spec.startswith(MIRRORED_PREFIX):
+        return file_policy(spec[len(MIRRORED_PREFIX) :], mirrored=True, params=params)
+    if spec.startswith(POLICY_PREFIX):
+        return file_policy(spec[len(POLICY_PREFIX) :])
     return pilot_policy(spec, params)
 
 
@@ -473,7 +493,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=None, help="default: 0")
     ap.add_argument("--n-envs", dest="n_envs", type=int, default=None, help="parallel arenas (default 16)")
     ap.add_argument(
-        "--opponent", default=None, help="random | scripted | idle | policy:FILE (default random)"
+        "--opponent",
+        default=None,
+        help="random | scripted | idle | policy:FILE | policy-mirrored:FILE (default random)",
     )
     ap.add_argument("--config", default=None, help="YAML: trainer fields, learner: {...}, arena: {...}")
     ap.add_argument("--out", default="runs/train", help="output directory (default runs/train)")

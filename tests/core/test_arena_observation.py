@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 from uav_duel_sim.core.arena import BatchArena
-from uav_duel_sim.core.observation import local_observations, observation_index, wrap_angle
+from uav_duel_sim.core.observation import (
+    local_observations,
+    mirror_observations,
+    observation_index,
+    wrap_angle,
+)
 from uav_duel_sim.core.params import ArenaParams
 
 POS = np.array([[-0.5, -0.6], [-0.4, 0.1], [-0.3, 0.6], [0.5, -0.5], [0.6, 0.05], [0.7, 0.55]])
@@ -74,3 +79,21 @@ def test_errors() -> None:
         local_observations(POS, YAW[:5], SPEED, 3)
     with pytest.raises(ValueError, match="n_red"):
         local_observations(POS, YAW, SPEED, 6)
+
+
+@pytest.mark.parametrize(("n_red", "n_blue"), [(3, 3), (5, 5), (2, 3)])
+def test_mirror_is_what_red_sees_in_the_mirror_image_game(n_red: int, n_blue: int) -> None:
+    """Blue UAV k, mirrored, sees exactly what red UAV n-1-k sees in the game turned by 180 degrees with
+    the teams swapped (spawn slot k <-> n-1-k); mirroring twice gives the observation back."""
+    rng = np.random.default_rng(4)
+    a = n_red + n_blue
+    pos, yaw, speed = rng.uniform(-1, 1, (a, 2)), rng.uniform(-math.pi, math.pi, a), rng.uniform(0.1, 0.3, a)
+    obs = local_observations(pos, yaw, speed, n_red)
+    # the mirror-image game: blue (reversed) becomes red, red (reversed) becomes blue; turned by pi
+    order = [*range(a - 1, n_red - 1, -1), *range(n_red - 1, -1, -1)]
+    twin = local_observations(-pos[order], yaw[order] + math.pi, speed[order], n_blue)
+    mirrored = mirror_observations(obs[n_red:], n_blue, n_red)
+    np.testing.assert_allclose(mirrored, twin[:n_blue][::-1], atol=1e-6)
+    np.testing.assert_allclose(mirror_observations(mirrored, n_blue, n_red), obs[n_red:], atol=1e-6)
+    with pytest.raises(ValueError, match="last dimension"):
+        mirror_observations(obs[:, :-1], n_blue, n_red)

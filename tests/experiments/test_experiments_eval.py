@@ -1,4 +1,4 @@
-"""experiments/evaluate_opponents.py: the rotated frame for a red-trained policy flying blue, and a tiny run."""
+"""experiments/evaluate_opponents.py: the mirrored frame for a red-trained policy flying blue, and a tiny run."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import yaml
 from uav_duel_learner.config import TrainConfig
 from uav_duel_learner.train import Trainer, evaluate, file_policy
 from uav_duel_sim.core.arena import BatchArena
+from uav_duel_sim.core.observation import mirror_observations
 from uav_duel_sim.core.params import ArenaParams
 
 
@@ -24,18 +25,11 @@ def _policy_file(path: Path) -> Path:
     return trainer.export_policy(path)
 
 
-def test_rotated_blue_observation_looks_like_a_red_spawn() -> None:
+def test_mirrored_blue_observation_looks_like_a_red_spawn() -> None:
     """Blue spawns mirrored at x > 0 facing pi; turned by 180 degrees it must sit where red spawns."""
     p = ArenaParams()
     obs = BatchArena(p, n_envs=64, seed=3).reset()
-    seen: list[np.ndarray] = []
-
-    def spy(o: np.ndarray, rng: np.random.Generator, cooldown: np.ndarray | None = None) -> np.ndarray:
-        seen.append(o)
-        return np.zeros(o.shape[:2], np.int64)
-
-    ev.rotated(spy, p.n_red + p.n_blue)(obs[:, p.n_red :], np.random.default_rng(0))
-    blue_as_red, red = seen[0], obs[:, : p.n_red]
+    blue_as_red, red = mirror_observations(obs[:, p.n_red :], p.n_blue, p.n_red), obs[:, : p.n_red]
     for o in (blue_as_red, red):  # own x in red's spawn band, heading about +x
         assert np.all((o[..., 0] >= -p.spawn_x_far - 1e-6) & (o[..., 0] <= -p.spawn_x_near + 1e-6))
         assert np.all(np.abs(o[..., -1]) <= p.spawn_yaw_jitter + 1e-5)
@@ -48,7 +42,7 @@ def test_rotated_blue_observation_looks_like_a_red_spawn() -> None:
 def test_a_policy_against_its_own_mirror_image_plays_a_symmetric_game(tmp_path: Path) -> None:
     """If the mirror (frame, slots, list orders) were wrong, one side would be systematically favoured."""
     path = _policy_file(tmp_path / "policy.safetensors")
-    res = evaluate(file_policy(path), ev.mirrored_file_policy(path, 3, 3), 400, seed=5)
+    res = evaluate(file_policy(path), file_policy(path, mirrored=True), 400, seed=5)
     assert abs(res["win_rate"] - 0.5) < 0.1, res  # binomial sd 0.025
     assert abs(res["red_return"] - res["blue_return"]) < 0.5 * max(1.0, abs(res["red_return"])), res
 

@@ -13,10 +13,11 @@ from pathlib import Path
 import paperlib as pl
 import pytest
 import yaml
-from conftest import EXPERIMENTS
 
 from uav_duel_learner.config import TrainConfig
 
+# (not `from conftest import`: with several test folders on the command line another conftest wins)
+EXPERIMENTS = Path(pl.__file__).resolve().parent
 TINY_LEARNER = {"updates_per_step": 0.05, "warmup_steps": 64, "batch_size": 32, "buffer_size": 4000, "k_meta": 4,
                 "actor_hidden": [16], "critic_hidden": [16], "attention_head_hidden": [16]}  # fmt: skip
 

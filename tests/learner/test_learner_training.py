@@ -87,3 +87,35 @@ def test_cli_runs_resumes_and_refuses_bad_config(tmp_path: Path) -> None:
     assert main(["--config", str(cfg), "--out", str(tmp_path / "o2"), *bad_policy]) == 2
     cfg.write_text("learner:\n  gama: 0.9\n")
     assert main(["--config", str(cfg), "--out", str(out), "--no-progress"]) == 2
+
+
+def test_training_against_its_own_frozen_policy_mirrored(tmp_path: Path) -> None:
+    """`--opponent policy-mirrored:FILE`: blue flies a red-trained file in the mirror-image game (the
+    self-play step); the mirrored opponent needs one actor per blue UAV; a bare prefix is refused."""
+    from uav_duel_learner.train import main
+
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(
+        "n_envs: 4\ntensorboard: false\nlearner:\n  batch_size: 32\n  warmup_steps: 40\n"
+        "  updates_per_step: 0.1\n  buffer_size: 1000\narena:\n  t_max: 20\n"
+    )
+    first = tmp_path / "gen0"
+    assert main(["--algo", "maddpg", "--episodes", "4", "--config", str(cfg), "--out", str(first),
+                 "--no-progress"]) == 0  # fmt: skip
+    frozen = first / "policy.safetensors"
+    second = tmp_path / "gen1"
+    assert main(["--algo", "maddpg", "--episodes", "4", "--config", str(cfg), "--out", str(second),
+                 "--opponent", f"policy-mirrored:{frozen}", "--no-progress"]) == 0  # fmt: skip
+    assert (
+        load_policy(second / "policy.safetensors").metadata["provenance"]["opponent"]
+        == f"policy-mirrored:{frozen}"
+    )
+    with pytest.raises(ValueError, match="policy-mirrored:FILE"):
+        TrainConfig.from_dict({"opponent": "policy-mirrored:"})
+    with pytest.raises(ValueError, match="the mirrored team needs 5"):
+        Trainer(
+            TrainConfig.from_dict(
+                {"opponent": f"policy-mirrored:{frozen}", "arena": {"n_red": 5, "n_blue": 5}}
+            ),
+            None,
+        )

@@ -30,6 +30,7 @@ __all__ = [
     "STATE_YAW",
     "gather_observations",
     "local_observations",
+    "mirror_observations",
     "obs_dim",
     "observation_index",
     "wrap_angle",
@@ -113,6 +114,31 @@ def gather_observations(
         return gathered.astype(np.float32)
     np.copyto(out, gathered, casting="same_kind")
     return out
+
+
+def mirror_observations(obs: ArrayLike, n_team: int, n_opp: int) -> NDArray[np.float32]:
+    """Observations (..., obs_dim) as the same UAVs would see them in the game turned by 180 degrees.
+
+    The turn about the domain's centre (the origin: the domain is [-S, S]^2) maps one team's spawn
+    band onto the other's (docs/arena-spec.md §4, "mirror"): positions are negated, the yaw turned by pi
+    (and wrapped), the speed kept; and since spawn slot k of one team lands on slot n-1-k of the other,
+    the teammates and the opponents are listed in reverse order. The mirrored observation of blue UAV k
+    is what red UAV n_team-1-k would see in the mirror-image game, so a red-trained actor n-1-k flies it
+    as it flew red. `n_team`: the observer's team size (teammates + itself), `n_opp`: the other team's.
+    Mirroring twice gives the observation back.
+    """
+    o = np.array(obs, dtype=np.float64, copy=True)
+    npos = 2 * (n_team + n_opp)
+    if o.shape[-1] != npos + 2:
+        raise ValueError(f"obs: last dimension {o.shape[-1]}, expected {npos + 2} for {n_team}v{n_opp}")
+    lead = o.shape[:-1]
+    mates = o[..., 2 : 2 * n_team].reshape(*lead, n_team - 1, 2)[..., ::-1, :]
+    opps = o[..., 2 * n_team : npos].reshape(*lead, n_opp, 2)[..., ::-1, :]
+    o[..., 2 : 2 * n_team] = mates.reshape(*lead, 2 * (n_team - 1))
+    o[..., 2 * n_team : npos] = opps.reshape(*lead, 2 * n_opp)
+    o[..., :npos] *= -1.0
+    wrap_angle(o[..., -1] + math.pi, out=o[..., -1])
+    return o.astype(np.float32)
 
 
 def local_observations(pos: ArrayLike, yaw: ArrayLike, speed: ArrayLike, n_red: int) -> NDArray[np.float32]:
