@@ -85,6 +85,12 @@ DEMO_LEARNER: dict[str, Any] = {
     "buffer_size": 100_000,
 }
 PUBLISH_EVERY_UPDATES = 25  # a new weights version about every episode at the demo's rates
+# Back-pressure (docs/learner-node.md): the arena holds its next episode while the learner is more than this
+# many updates behind, so the run keeps the schedule's update ratio (without it, on two cores the learner
+# fell behind and wrote off a quarter of its updates). 200 = 16 episodes of credit at 1/8 per transition;
+# far below the learner's max_update_backlog (1000), so nothing is written off.
+MAX_LEARNER_BACKLOG = 200
+LEARNER_STATUS_PERIOD_S = 0.25  # the arena sees the backlog fall within this
 COMPARE_WINDOW = 50  # episodes at the start and at the end whose win rates are compared
 
 
@@ -127,6 +133,8 @@ def build_swarm(opts: DemoOptions, run_dir: Path) -> dict[str, Any]:
         # six agents + the recorder + the demo's start gate (see the module docstring)
         "start_min_subscribers": n_agents + 2,
         "start_wait_s": 3600.0,  # the demo decides when to give up (GATE_TIMEOUT_S)
+        "max_learner_backlog": MAX_LEARNER_BACKLOG,
+        "learner_prefix": LEARNER_PREFIX,
     }
     if opts.t_max is not None:
         arena_params["t_max"] = int(opts.t_max)
@@ -152,6 +160,7 @@ def build_swarm(opts: DemoOptions, run_dir: Path) -> dict[str, Any]:
                 "checkpoint_dir": str(run_dir / "checkpoints"),
                 "publish_every_updates": int(opts.publish_every_updates),
                 "checkpoint_every_s": 60.0,
+                "status_period": LEARNER_STATUS_PERIOD_S,
                 "seed": opts.seed,
             }
         },
@@ -652,7 +661,8 @@ def _print_figures(
               f"the final policy flown greedily {b['demo_policy_greedy']:.2f}")  # fmt: skip
     print(f"  throughput: {f['steps_per_s']:.0f} arena steps/s, {f['updates_per_s']:.1f} learner updates/s "
           f"({f['learner_updates']} updates, {f['learner_env_steps']} transitions learned from, "
-          f"{f['learner_counters'].get('batches_lost', 0)} batches lost)")  # fmt: skip
+          f"{f['learner_counters'].get('batches_lost', 0)} batches lost, "
+          f"{f['learner_counters'].get('updates_skipped', 0)} updates written off)")  # fmt: skip
     flown = ", ".join(
         f"{a} {len(v)} versions (last v{v[-1] if v else 0})" for a, v in f["agent_versions_seen"].items()
     )

@@ -350,6 +350,7 @@ class LearnerNode(Node):
         msg.batches_lost = counters["batches_lost"]
         msg.batches_rejected = counters["batches_rejected"]
         msg.transitions_stale = counters["transitions_stale"]
+        msg.update_backlog = max(int(counters["update_backlog"]), 0)
         return msg
 
     def node_status_msg(self) -> NodeStatus:

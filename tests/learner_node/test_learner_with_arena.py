@@ -18,8 +18,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from learner_probe import LearnerProbe, write_config
 
-from support.ros_procs import RosProcesses, ros_context
-from uav_duel_msgs.msg import TransitionBatch
+from support.ros_procs import Proc, RosProcesses, ros_context
+from uav_duel_msgs.msg import NodeStatus, TransitionBatch
 from uav_duel_sim import ros_io
 
 pytestmark = pytest.mark.ros
@@ -79,6 +79,73 @@ def test_learner_takes_a_real_arenas_transitions_and_a_real_agent_flies_rising_v
             status = probe.training[-1]
             assert status.episodes >= 4 and 0.0 <= status.win_rate <= 1.0
             assert learner.alive() and agent.alive() and arena.alive()
+        finally:
+            probe.close()
+    assert learner.stop() == 0, learner.output()
+
+
+def test_arena_back_pressure_keeps_the_learner_on_its_update_ratio(ros: RosProcesses, tmp_path: Path) -> None:
+    """`max_learner_backlog`: an arena holds its next episode while the learner's update_backlog is above
+    it, so that a slow learner keeps its update ratio instead of writing updates off.
+
+    A deliberately slow learner (batch 256, 256-wide critics, one update per transition) against arenas
+    flown by their own pilots (hundreds of steps/s): without back-pressure (/arena1) the backlog passes
+    the learner's max_update_backlog and updates are written off (updates_skipped): the control that shows
+    this test can fail. With it (/arena2) nothing more is written off, and the arena reports its holds.
+    """
+    cfg = write_config(tmp_path / "learner.yaml", batch_size=256, warmup_steps=256, critic_hidden=[256, 256])
+    learner = ros.run(
+        "uav_duel_learner", "learner", "--ros-args", "-p", f"config_file:={cfg}",
+        "-p", "arena_namespaces:=['/arena1', '/arena2']", "-p", "status_period:=0.1",
+        "-p", "max_update_backlog:=300",
+    )  # fmt: skip
+
+    def arena(ns: str, backlog: int) -> Proc:
+        return ros.run(
+            "uav_duel_sim", "arena", "--ros-args", "-r", f"__ns:={ns}", "-p", "t_max:=20", "-p", "episodes:=60",
+            "-p", "red_pilot:=scripted", "-p", "blue_pilot:=random", "-p", "markers_rate_hz:=0.0",
+            "-p", "publish_uav_topics:=false", "-p", "start_min_transition_subscribers:=1",
+            "-p", "start_wait_s:=120.0", "-p", f"max_learner_backlog:={backlog}", name=f"arena{ns[-1]}",
+        )  # fmt: skip
+
+    with ros_context(ros.domain_id) as ctx:
+        probe = LearnerProbe(ctx)
+        arena_status: dict[str, dict[str, int]] = {}
+        for ns in ("/arena1", "/arena2"):
+            probe.node.create_subscription(
+                NodeStatus, f"{ns}/{ros_io.ARENA_STATUS_TOPIC}",
+                lambda m, ns=ns: arena_status.__setitem__(ns, dict(zip(m.counter_names, m.counter_values, strict=True))),
+                ros_io.STATUS_QOS,
+            )  # fmt: skip
+        try:
+            free = arena("/arena1", 0)
+            probe.spin_until(
+                lambda: free.popen.poll() is not None, 120, "the free-running arena's 60 episodes", learner
+            )
+            assert free.popen.returncode == 0, free.output()
+            probe.spin_until(
+                lambda: probe.counters.get("transitions_received", 0) >= 1200, 30, "its 1200 transitions"
+            )
+            skipped = probe.counters["updates_skipped"]
+            assert skipped > 0, (
+                f"the control: a free-running arena outran the slow learner ({probe.counters})"
+            )
+            held = arena("/arena2", 50)
+            probe.spin_until(
+                lambda: held.popen.poll() is not None, 180, "the held arena's 60 episodes", learner
+            )
+            assert held.popen.returncode == 0, held.output()
+            probe.spin_until(
+                lambda: probe.counters.get("transitions_received", 0) >= 2400, 30, "all 2400 transitions"
+            )
+            probe.spin(0.5)
+            c = probe.counters
+            print(f"learner {c}\narenas {arena_status}")  # in the report if an assertion fails
+            assert c["updates_skipped"] == skipped, f"back-pressure on, still written off: {c}"
+            assert c["batches_lost"] == 0 and c["batches_rejected"] == 0, c
+            assert arena_status["/arena2"]["episodes_held"] > 0 and arena_status["/arena2"]["held_ms"] > 0
+            assert arena_status["/arena1"]["episodes_held"] == 0
+            assert max(s.update_backlog for s in probe.training) > 0
         finally:
             probe.close()
     assert learner.stop() == 0, learner.output()

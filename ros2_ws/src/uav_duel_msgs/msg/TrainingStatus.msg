@@ -13,3 +13,4 @@ uint64 batches_received
 uint64 batches_lost           # sequence gaps
 uint64 batches_rejected       # malformed batches
 uint64 transitions_stale      # transitions older than the staleness limit (dropped, see docs)
+uint64 update_backlog          # update credit earned but not yet spent: how far the learner is behind the data (arenas with max_learner_backlog wait on it)

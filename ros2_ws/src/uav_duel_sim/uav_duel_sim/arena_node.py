@@ -46,7 +46,15 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from uav_duel_msgs.msg import ArenaState, EpisodeResult, NodeStatus, TransitionBatch, UavAction, UavState
+from uav_duel_msgs.msg import (
+    ArenaState,
+    EpisodeResult,
+    NodeStatus,
+    TrainingStatus,
+    TransitionBatch,
+    UavAction,
+    UavState,
+)
 from uav_duel_sim import ros_io
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.params import N_ACTIONS, Action, ArenaParams
@@ -90,6 +98,8 @@ COUNTERS = (
     *(f"rejected_{r}" for r in REJECT_REASONS),
     "states_resent",
     "transition_batches",
+    "episodes_held",  # next episode held back while the learner was behind (max_learner_backlog)
+    "held_ms",  # wall time spent holding, in ms
 )
 
 
@@ -144,6 +154,22 @@ NODE_PARAMS: dict[str, _Opt] = {
         "1 for the learner: batches sent before it matched never reach it (0 = no wait)",
         0,
         100000,
+    ),
+    "max_learner_backlog": _Opt(
+        0,
+        "back-pressure: hold the next episode while the learner's TrainingStatus.update_backlog exceeds "
+        "this, so that the learner keeps to its update ratio (0 = off)",
+        0,
+        2**31 - 1,
+    ),
+    "learner_prefix": _Opt(
+        ros_io.DEFAULT_LEARNER_PREFIX, "the learner's topic prefix (its training_status, for back-pressure)"
+    ),
+    "learner_status_timeout_s": _Opt(
+        5.0,
+        "back-pressure: a learner silent for this long is taken as gone and no longer waited for",
+        0.1,
+        3600.0,
     ),
     "transition_batch_steps": _Opt(
         0, "steps per TransitionBatch (0 = the whole episode, capped at 65535)", 0, 65535
@@ -283,6 +309,20 @@ class ArenaNode(Node):
         self._action_sub = self.create_subscription(
             UavAction, ros_io.ACTIONS_TOPIC, self._on_action, ros_io.ACTION_QOS, raw=True
         )  # raw: the typed take builds a message object per action, several times the decode's cost
+        # Back-pressure (max_learner_backlog > 0): the learner's status says how far its updates are behind.
+        self._max_backlog = cfg["max_learner_backlog"]
+        self._backlog, self._backlog_at = 0, 0.0  # the learner's last update_backlog, when it came
+        self._held_since: float | None = None  # the next episode is held back since then
+        if self._max_backlog > 0:
+            prefix = cfg["learner_prefix"]
+            if not prefix.startswith("/"):
+                raise ConfigError(f"parameter 'learner_prefix': {prefix!r} must be absolute (start with '/')")
+            self.create_subscription(
+                TrainingStatus,
+                ros_io.training_status_topic(prefix),
+                self._on_training_status,
+                ros_io.STATUS_QOS,
+            )
 
         # --- episode and step bookkeeping
         self.counters = dict.fromkeys(COUNTERS, 0)
@@ -402,6 +442,9 @@ class ArenaNode(Node):
                 self._started = True
                 self._begin_episode()
             return
+        if self._held_since is not None:
+            self._maybe_begin_episode(now)
+            return
         if not (self._lockstep and self._open):
             return
         if self._timeout > 0 and now - self._step_opened >= self._timeout:
@@ -411,6 +454,37 @@ class ArenaNode(Node):
             self._last_send = now
             self.counters["states_resent"] += 1
             self._state_pub.publish(self._state_msg)
+
+    def _on_training_status(self, msg: TrainingStatus) -> None:
+        self._backlog, self._backlog_at = int(msg.update_backlog), time.monotonic()
+
+    @property
+    def held(self) -> bool:
+        """The next episode waits for the learner to catch up (back-pressure)."""
+        return self._held_since is not None
+
+    def _maybe_begin_episode(self, now: float) -> None:
+        """Begin the next episode unless the learner is behind by more than max_learner_backlog updates.
+
+        Why at episode boundaries: an episode's transitions reach the learner at its end (whole-episode
+        batches by default), so a step-level hold would not change what the learner sees. A learner that
+        has not reported for learner_status_timeout_s (dead, or none at all) is not waited for.
+        """
+        stale = now - self._backlog_at > self._cfg["learner_status_timeout_s"]
+        if self._max_backlog and self._backlog > self._max_backlog and not stale:
+            if self._held_since is None:
+                self._held_since = now
+                self.counters["episodes_held"] += 1
+            return
+        if self._held_since is not None:
+            self.counters["held_ms"] += int(1000 * (now - self._held_since))
+            if stale:
+                self.get_logger().warning(
+                    f"no learner status for {self._cfg['learner_status_timeout_s']} s: not waiting for it",
+                    throttle_duration_sec=10.0,
+                )
+            self._held_since = None
+        self._begin_episode()
 
     def _on_realtime_step(self) -> None:
         if self._open and not self.finished:
@@ -600,7 +674,7 @@ class ArenaNode(Node):
             return
         self.episode = (self.episode + 1) % EPISODE_IDS
         self._episodes_begun += 1
-        self._begin_episode()
+        self._maybe_begin_episode(time.monotonic())
 
     def publish_status(self) -> None:
         msg = NodeStatus(node=self.arena_id, counter_names=list(self.counters))
@@ -743,7 +817,7 @@ def main(argv: list[str] | None = None) -> int:
         while not node.finished and not stop:
             if internal_only:
                 node.step_internal(50)
-                executor.spin_once(timeout_sec=0.0 if node._started else 0.05)
+                executor.spin_once(timeout_sec=0.0 if node._started and not node.held else 0.05)
             else:
                 executor.spin_once(timeout_sec=0.1)
         node.get_logger().info(
