@@ -32,11 +32,13 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from uav_duel_sim.bag import analysis
 from uav_duel_sim.bag.analysis import moving_average
 
 REPO = Path(__file__).resolve().parents[1]
 WINDOW = 200
 EDGE = 50  # episodes at the start and the end compared (the demo's COMPARE_WINDOW)
+EARLIER = "distributed-no-backpressure"  # demo.json + report/episodes.csv of a run without back-pressure
 
 
 def run(cmd: list[str]) -> float:
@@ -46,15 +48,18 @@ def run(cmd: list[str]) -> float:
     return time.monotonic() - t
 
 
-def distributed(out: Path, episodes: int, seed: int) -> tuple[np.ndarray, dict]:
-    d = out / "distributed"
+def distributed(out: Path, episodes: int, seed: int, name: str = "distributed") -> tuple[np.ndarray, dict]:
+    """The demo's run directory out/NAME (run here if it has no demo.json): per-episode red wins, figures."""
+    d = out / name
     if not (d / "demo.json").exists():
         run([sys.executable, "-m", "uav_duel_learner.demo", "--episodes", str(episodes), "--seed", str(seed),
              "--out", str(d), "--no-baselines", "--no-progress"])  # fmt: skip
-    rows = json.loads((d / "report" / "episodes.json").read_text())["episodes"]
+    rows = analysis.read_csv(d / "report" / "episodes.csv")
     fig = json.loads((d / "demo.json").read_text())
     wins = np.array([int(r["red_win"]) for r in rows], dtype=float)
-    return wins, {"updates": fig.get("learner_updates"), "wall_s": fig.get("train_wall_s")}
+    lc = fig.get("learner_counters", {})
+    return wins, {"updates": fig.get("learner_updates"), "updates_skipped": lc.get("updates_skipped"),
+                  "wall_s": fig.get("train_wall_s"), "steps_per_s": fig.get("steps_per_s")}  # fmt: skip
 
 
 def headless(out: Path, episodes: int, seed: int, schedule: dict) -> tuple[np.ndarray, dict]:
@@ -73,7 +78,8 @@ def headless(out: Path, episodes: int, seed: int, schedule: dict) -> tuple[np.nd
     with csv_path.open() as f:
         rows = list(csv.DictReader(f))
     wins = np.array([int(r["win"]) for r in rows], dtype=float)
-    return wins[:episodes], json.loads(info_path.read_text())
+    info = json.loads(info_path.read_text())
+    return wins[:episodes], {"updates": int(rows[episodes - 1]["updates"]), "updates_skipped": 0, **info}
 
 
 def main() -> int:
@@ -88,13 +94,15 @@ def main() -> int:
     dist, dist_info = distributed(args.out, args.episodes, args.seed)
     schedule = yaml.safe_load((args.out / "distributed" / "learner.yaml").read_text())
     runs = {"distributed": (dist, dist_info)}
+    # An earlier distributed run kept beside it (the same command before back-pressure existed), if present.
+    if (args.out / EARLIER / "demo.json").exists():
+        runs["distributed, no back-pressure"] = distributed(args.out, args.episodes, args.seed, EARLIER)
     for s in args.headless_seeds:
         runs[f"headless seed {s}"] = headless(args.out, args.episodes, s, schedule)
 
     summary = {}
-    print(
-        f"\n{'run':<18} {'episodes':>8} {'first 50':>9} {'last 50':>8} {'last 200':>9} {'W200 max':>9} {'wall s':>7}"
-    )
+    print(f"\n{'run':<31} {'episodes':>8} {'first 50':>9} {'last 50':>8} {'last 200':>9} {'W200 max':>9} "
+          f"{'updates':>8} {'written off':>11} {'wall s':>7}")  # fmt: skip
     for name, (w, info) in runs.items():
         ma = moving_average(w, WINDOW)
         full = ma[WINDOW - 1 :] if w.size >= WINDOW else ma[-1:]
@@ -107,9 +115,10 @@ def main() -> int:
             **info,
         }
         summary[name] = row
-        print(f"{name:<18} {row['episodes']:>8} {row['first50']:>9.2f} {row['last50']:>8.2f} "
-              f"{row['last200']:>9.2f} {row['w200_max']:>9.2f} {row.get('wall_s') or 0:>7.0f}")  # fmt: skip
-    head = [v for k, v in summary.items() if k != "distributed"]
+        print(f"{name:<31} {row['episodes']:>8} {row['first50']:>9.2f} {row['last50']:>8.2f} "
+              f"{row['last200']:>9.2f} {row['w200_max']:>9.2f} {row.get('updates') or 0:>8} "
+              f"{row.get('updates_skipped') or 0:>11} {row.get('wall_s') or 0:>7.0f}")  # fmt: skip
+    head = [v for k, v in summary.items() if k.startswith("headless")]
     lo, hi = min(h["last200"] for h in head), max(h["last200"] for h in head)
     d = summary["distributed"]["last200"]
     verdict = "inside" if lo <= d <= hi else "outside"
@@ -135,6 +144,9 @@ def main() -> int:
                 linewidth=2.2,
                 label=f"distributed (ROS), seed {args.seed}",
             )
+        elif name.startswith("distributed"):
+            ax.plot(x, moving_average(w, WINDOW), color="tab:orange", linewidth=1.6, linestyle="--",
+                    label=f"{name}, seed {args.seed}")  # fmt: skip
         else:
             ax.plot(x, moving_average(w, WINDOW), color="tab:blue", alpha=0.5, linewidth=1.0,
                     label="headless, seeds " + " ".join(map(str, args.headless_seeds)) if name.endswith(f" {args.headless_seeds[0]}") else None)  # fmt: skip

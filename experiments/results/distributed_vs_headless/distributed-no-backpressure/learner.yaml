@@ -1,0 +1,6 @@
+# LearnerConfig overrides of the demo (uav_duel_learner.demo.DEMO_LEARNER + --learner-config)
+batch_size: 256
+buffer_size: 100000
+k_meta: 100
+updates_per_step: 0.125
+warmup_steps: 5000
