@@ -118,26 +118,22 @@ def test_arena_back_pressure_keeps_the_learner_on_its_update_ratio(ros: RosProce
                 ros_io.STATUS_QOS,
             )  # fmt: skip
         try:
-            free = arena("/arena1", 0)
-            probe.spin_until(
-                lambda: free.popen.poll() is not None, 120, "the free-running arena's 60 episodes", learner
-            )
-            assert free.popen.returncode == 0, free.output()
-            probe.spin_until(
-                lambda: probe.counters.get("transitions_received", 0) >= 1200, 30, "its 1200 transitions"
-            )
+
+            def play(ns: str, backlog: int, transitions: int) -> None:
+                """One arena's 60 episodes to its exit, then the learner holding all its transitions."""
+                proc = arena(ns, backlog)
+                probe.spin_until(lambda: proc.popen.poll() is not None, 180, f"{ns}'s 60 episodes", learner)
+                assert proc.popen.returncode == 0, proc.output()
+                probe.spin_until(
+                    lambda: probe.counters.get("transitions_received", 0) >= transitions, 30, f"{transitions} transitions"
+                )  # fmt: skip
+
+            play("/arena1", 0, 1200)
             skipped = probe.counters["updates_skipped"]
             assert skipped > 0, (
                 f"the control: a free-running arena outran the slow learner ({probe.counters})"
             )
-            held = arena("/arena2", 50)
-            probe.spin_until(
-                lambda: held.popen.poll() is not None, 180, "the held arena's 60 episodes", learner
-            )
-            assert held.popen.returncode == 0, held.output()
-            probe.spin_until(
-                lambda: probe.counters.get("transitions_received", 0) >= 2400, 30, "all 2400 transitions"
-            )
+            play("/arena2", 50, 2400)
             probe.spin(0.5)
             c = probe.counters
             print(f"learner {c}\narenas {arena_status}")  # in the report if an assertion fails

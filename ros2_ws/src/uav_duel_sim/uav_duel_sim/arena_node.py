@@ -311,7 +311,10 @@ class ArenaNode(Node):
         )  # raw: the typed take builds a message object per action, several times the decode's cost
         # Back-pressure (max_learner_backlog > 0): the learner's status says how far its updates are behind.
         self._max_backlog = cfg["max_learner_backlog"]
-        self._backlog, self._backlog_at = 0, 0.0  # the learner's last update_backlog, when it came
+        # The learner's last update_backlog (None: no status yet) and when it came (at first: the start, so
+        # that an arena waits up to learner_status_timeout_s for the first status before it counts as gone).
+        self._backlog: int | None = None
+        self._backlog_at = time.monotonic()
         self._held_since: float | None = None  # the next episode is held back since then
         if self._max_backlog > 0:
             prefix = cfg["learner_prefix"]
@@ -440,7 +443,7 @@ class ArenaNode(Node):
                 else:
                     self.get_logger().warning(f"starting anyway: only {counts} ({self.n_external} agents)")
                 self._started = True
-                self._begin_episode()
+                self._maybe_begin_episode(now)  # back-pressure applies to the first episode too
             return
         if self._held_since is not None:
             self._maybe_begin_episode(now)
@@ -467,18 +470,21 @@ class ArenaNode(Node):
         """Begin the next episode unless the learner is behind by more than max_learner_backlog updates.
 
         Why at episode boundaries: an episode's transitions reach the learner at its end (whole-episode
-        batches by default), so a step-level hold would not change what the learner sees. A learner that
-        has not reported for learner_status_timeout_s (dead, or none at all) is not waited for.
+        batches by default), so a step-level hold would not change what the learner sees. Before the
+        learner's first status the backlog is unknown and counts as behind (an arena joining a learner that
+        is already far behind must not play its first episodes into a full backlog). A learner that has not
+        reported for learner_status_timeout_s (dead, or none at all) is not waited for.
         """
         stale = now - self._backlog_at > self._cfg["learner_status_timeout_s"]
-        if self._max_backlog and self._backlog > self._max_backlog and not stale:
+        behind = self._backlog is None or self._backlog > self._max_backlog  # unknown counts as behind
+        if self._max_backlog and behind and not stale:
             if self._held_since is None:
                 self._held_since = now
                 self.counters["episodes_held"] += 1
             return
         if self._held_since is not None:
             self.counters["held_ms"] += int(1000 * (now - self._held_since))
-            if stale:
+            if stale and behind:
                 self.get_logger().warning(
                     f"no learner status for {self._cfg['learner_status_timeout_s']} s: not waiting for it",
                     throttle_duration_sec=10.0,
