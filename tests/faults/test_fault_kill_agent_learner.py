@@ -243,7 +243,12 @@ def test_kill9_agent_then_learner_the_swarm_flies_on_and_loses_nothing(
         if dflt:  # the default, and flagged as such
             assert (action, ver) == (Action.HOLD, 0), key
     # The steps the victim missed because it was dead: defaulted, and no action of it anywhere in the bag.
-    dead = [i for i, (key, _, _, dflt) in enumerate(rows) if dflt and key not in answered]
+    # (Steps before the victim's first answer do not count: at a cold start the first state can come before
+    # the learner's latched weights, and an actor without weights waits for them, docs/agents.md.)
+    first_answer = next(i for i, (key, *_) in enumerate(rows) if key in answered)
+    dead = [
+        i for i, (key, _, _, dflt) in enumerate(rows) if dflt and key not in answered and i > first_answer
+    ]
     assert len(dead) >= 3 and dead == list(range(dead[0], dead[-1] + 1)), dead
     # The restarted agent's first applied action (a cold process may answer its first states too late).
     back = next(i for i in range(dead[-1] + 1, len(rows)) if not rows[i][3])
