@@ -148,6 +148,10 @@ def test_kill9_agent_then_learner_the_swarm_flies_on_and_loses_nothing(
         w.spin_until(
             lambda: w.counters(arena_st)["steps"] >= steps_at_kill + 2 * T_MAX, 60, "steps", everyone
         )
+        # (the status can overtake the actions in this process's queue: wait for them too)
+        w.spin_until(
+            lambda: sum(m.name in RED for _, m in actions[n_actions:]) >= len(RED) * T_MAX, 30, "red actions"
+        )
         orphaned = [m for _, m in actions[n_actions:] if m.name in RED]
         assert orphaned and all(m.policy_version == v_flown[m.name] for m in orphaned), (
             "an agent changed its weights while the learner was dead"

@@ -189,6 +189,10 @@ NODE_PARAMS: dict[str, _Opt] = {
         AGENT, "who flies the blue UAVs: agent (agent nodes) or a core pilot", choices=PILOT_CHOICES
     ),
 }
+# Back-pressure: episodes an arena may begin on one learner status. Without such a bound a learner whose
+# status comes late (its update thread holds the GIL on a loaded machine) would see many episodes played on
+# an old, low backlog - measured: 200 updates written off in one test run under CI load.
+EPISODES_PER_STATUS = 2
 PILOT_PARAM_PREFIX = "pilot."  # pilot.<uav>: per-UAV override of red_pilot / blue_pilot ("" = the team's)
 
 
@@ -315,6 +319,7 @@ class ArenaNode(Node):
         # that an arena waits up to learner_status_timeout_s for the first status before it counts as gone).
         self._backlog: int | None = None
         self._backlog_at = time.monotonic()
+        self._episodes_on_status = 0  # episodes begun since the last status (EPISODES_PER_STATUS)
         self._held_since: float | None = None  # the next episode is held back since then
         if self._max_backlog > 0:
             prefix = cfg["learner_prefix"]
@@ -460,6 +465,7 @@ class ArenaNode(Node):
 
     def _on_training_status(self, msg: TrainingStatus) -> None:
         self._backlog, self._backlog_at = int(msg.update_backlog), time.monotonic()
+        self._episodes_on_status = 0
 
     @property
     def held(self) -> bool:
@@ -470,13 +476,18 @@ class ArenaNode(Node):
         """Begin the next episode unless the learner is behind by more than max_learner_backlog updates.
 
         Why at episode boundaries: an episode's transitions reach the learner at its end (whole-episode
-        batches by default), so a step-level hold would not change what the learner sees. Before the
+        batches by default), so a step-level hold would not change what the learner sees. At most
+        EPISODES_PER_STATUS episodes begin on one status (the backlog it reported is old news after). Before the
         learner's first status the backlog is unknown and counts as behind (an arena joining a learner that
         is already far behind must not play its first episodes into a full backlog). A learner that has not
         reported for learner_status_timeout_s (dead, or none at all) is not waited for.
         """
         stale = now - self._backlog_at > self._cfg["learner_status_timeout_s"]
-        behind = self._backlog is None or self._backlog > self._max_backlog  # unknown counts as behind
+        behind = (
+            self._backlog is None  # unknown counts as behind
+            or self._backlog > self._max_backlog
+            or self._episodes_on_status >= EPISODES_PER_STATUS  # old news: wait for the next status
+        )
         if self._max_backlog and behind and not stale:
             if self._held_since is None:
                 self._held_since = now
@@ -490,6 +501,7 @@ class ArenaNode(Node):
                     throttle_duration_sec=10.0,
                 )
             self._held_since = None
+        self._episodes_on_status += 1
         self._begin_episode()
 
     def _on_realtime_step(self) -> None:
