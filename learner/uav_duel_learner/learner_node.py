@@ -197,8 +197,8 @@ class LearnerNode(Node):
         self.key = wmod.load_key(p["key_file"] or None)
         self.ckpt_dir = Path(p["checkpoint_dir"]) if p["checkpoint_dir"] else None
         prefix = p["learner_prefix"]
-        if not prefix.startswith("/"):
-            raise ValueError(f"learner_prefix: {prefix!r} must be absolute (start with '/')")
+        if err := ros_io.learner_prefix_error(prefix):
+            raise ValueError(err)
 
         self._weights_pubs = {
             name: self.create_publisher(ActorWeights, ros_io.weights_topic(name, prefix), ros_io.LATCHED_QOS)

@@ -228,8 +228,8 @@ class AgentNode(Node):
         if self.policy == "actor":
             self._setup_actor(g("policy_file").value, g("actor_name").value or self.uav)
             prefix = g("learner_prefix").value
-            if not prefix.startswith("/"):
-                raise ValueError(f"parameter learner_prefix={prefix!r} must be absolute (start with '/')")
+            if err := ros_io.learner_prefix_error(prefix):
+                raise ValueError(err)
             key_file = g("key_file").value
             self._key = wmod.load_key(key_file or None)
             if bool(g("live_weights").value):

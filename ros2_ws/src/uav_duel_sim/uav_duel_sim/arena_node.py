@@ -323,8 +323,8 @@ class ArenaNode(Node):
         self._held_since: float | None = None  # the next episode is held back since then
         if self._max_backlog > 0:
             prefix = cfg["learner_prefix"]
-            if not prefix.startswith("/"):
-                raise ConfigError(f"parameter 'learner_prefix': {prefix!r} must be absolute (start with '/')")
+            if err := ros_io.learner_prefix_error(prefix):
+                raise ConfigError(err)
             self.create_subscription(
                 TrainingStatus,
                 ros_io.training_status_topic(prefix),

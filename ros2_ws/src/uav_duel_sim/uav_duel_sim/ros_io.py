@@ -54,6 +54,17 @@ def exploration_topic(learner_prefix: str = DEFAULT_LEARNER_PREFIX) -> str:
     return f"{learner_prefix.rstrip('/')}/exploration"
 
 
+def learner_prefix_error(learner_prefix: str) -> str | None:
+    """Why `learner_prefix` (a parameter of the learner, the agents and the arena) is unusable, or None.
+
+    It must be absolute: a relative prefix would resolve inside each node's own namespace, so the agents of
+    /arena1 would look for /arena1/learner/... while the learner publishes on /learner/...
+    """
+    if not learner_prefix.startswith("/"):
+        return f"parameter 'learner_prefix': {learner_prefix!r} must be absolute (start with '/')"
+    return None
+
+
 def training_status_topic(learner_prefix: str = DEFAULT_LEARNER_PREFIX) -> str:
     return f"{learner_prefix.rstrip('/')}/status"
 
