@@ -49,11 +49,14 @@ def test_kill9_arena_restarts_with_new_ids_and_a_killed_recorders_bag_is_recover
         "uav_duel_sim", "recorder",
         *ros_args(NS, output=bag, flush_period=0.2, status_period=0.2, arena_namespaces=f"['{NS}']"),
     )  # fmt: skip
-    # Realtime (one step per dt = 0.1 s of wall time): slow enough that the learner has matched the arena
-    # before the first episodes end, and sees a restarted arena only after discovery (seconds here).
+    # Realtime (one step per dt = 0.1 s of wall time). Each arena run starts only once the three
+    # transitions readers (learner, recorder, this test) have matched it: discovery of a new process takes
+    # seconds under CI load, and a reader that matched late would miss the first episodes (a CI run did:
+    # this test's own EpisodeResult reader had seen none of the first run's episodes at the kill).
     arena_args = ros_args(
         NS, t_max=T_MAX, first_episode=-1, mode="realtime", red_pilot="scripted", blue_pilot="random",
-        status_period_s=0.2, start_min_subscribers=1, markers_rate_hz=0.0, publish_uav_topics=False,
+        status_period_s=0.2, start_min_subscribers=1, start_min_transition_subscribers=3,
+        markers_rate_hz=0.0, publish_uav_topics=False,
     )  # fmt: skip
     with ros_context(ros.domain_id) as ctx:
         w = Watch(ctx)
@@ -69,11 +72,18 @@ def test_kill9_arena_restarts_with_new_ids_and_a_killed_recorders_bag_is_recover
         phase("learner up")
         t_start = time.time_ns() // 1_000_000
         first = ros.run("uav_duel_sim", "arena", *arena_args, name="arena_1")
-        w.spin_until(lambda: learner("episode_results_received") >= 2, 60, "episodes", [first, learner_proc])
+        w.spin_until(
+            lambda: learner("episode_results_received") >= 2 and len(results) >= 2, 60, "episodes",
+            [first, learner_proc],
+        )  # fmt: skip
         first.kill9()  # mid-episode (10 of every 11 states are)
         phase("arena 1 killed")
         w.spin(1.0)
         at_kill = w.counters(learner_st)
+        # The first run as the recorder received it (its "episodes" counts what it has written, which
+        # lags by up to its 2 s reorder window): the wait below then means "two episodes of the second
+        # run written and flushed", whatever any other reader saw.
+        recorded_at_kill = w.counters(recorder_st).get(f"received:{NS}/episode_result", 0)
         run1 = [m.episode for _, m in results]
         assert run1 == list(range(run1[0], run1[0] + len(run1)))
         since_start = (run1[0] - t_start) % 2**32  # the wall clock in ms modulo 2**32
@@ -83,7 +93,7 @@ def test_kill9_arena_restarts_with_new_ids_and_a_killed_recorders_bag_is_recover
         second = ros.run("uav_duel_sim", "arena", *arena_args, name="arena_2")
         w.spin_until(
             lambda: learner("episode_results_received") >= at_kill["episode_results_received"] + 2
-            and w.counters(recorder_st).get("episodes", 0) >= len(run1) + 2,
+            and w.counters(recorder_st).get("episodes", 0) >= recorded_at_kill + 2,
             60, "episodes of the second run in the learner and the bag", [second, learner_proc, recorder],
         )  # fmt: skip
         recorder.kill9()
@@ -129,10 +139,9 @@ def test_kill9_arena_restarts_with_new_ids_and_a_killed_recorders_bag_is_recover
     ]
     # (the arena started once the recorder had matched: it has the first run from its first episode)
     assert got == sorted(set(got)) and set(run1) <= set(got), (got, run1, run2)
-    # At least one episode of the second run (the kill came after the recorder reported two written and
-    # flushed; one CI run under load recovered only the first of them: not explained yet, see the note of
-    # 2026-12-17 in docs/faults.md).
-    assert len(set(got) & set(run2)) >= 1, (got, run2)
+    # Both episodes of the second run that the recorder reported written (each is flushed at its
+    # EpisodeResult) before the kill.
+    assert len(set(got) & set(run2)) >= 2, (got, run2)
     checks = {c.episode: c for c in resimulate(bag)}
     phase("resimulated")
     for ep in got:  # every finished episode of both runs re-simulates bit for bit from the bag
