@@ -3,8 +3,10 @@
     python benchmarks/bench_update.py [--batch 1024 256] [--threads 1 2] [--reps 40] [--naive]
 
 Prints, per algorithm and batch size, the median and minimum wall time and the median process CPU time
-of `MADDPG.update` on a random batch. Target (issue 5): CM-MADDPG <= 15 ms at batch 1024 on the 2-core
-machine. The machine is shared: wall times include waiting for a core, CPU times include cache and
+of `MADDPG.update` on a random batch, and its arithmetic floor: the update's floating-point operations
+(counted by torch's FlopCounterMode: matmuls only) at the rate this core reaches on one large 1024^3
+matmul, measured at start. The ratio of the two is what per-op overhead and memory traffic cost.
+Target (issue 5): CM-MADDPG <= 15 ms at batch 1024 on the 2-core machine. The machine is shared: wall times include waiting for a core, CPU times include cache and
 memory-bandwidth contention from the neighbours, so both are noisy; the load average is printed with them.
 
 --naive also times a straightforward per-agent implementation of the CM-MADDPG critic step (a Python
@@ -75,6 +77,28 @@ class NaiveAttentionCritic(nn.Module):
         return self.f(torch.cat([z[:, i], c], -1)).squeeze(-1)
 
 
+def gemm_rate(n: int = 1024, reps: int = 20) -> float:
+    """FLOP/s of one n^3 float32 matmul on the current threads (the best of `reps`: the core's peak here)."""
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    for _ in range(3):
+        a @ b
+    best = math.inf
+    for _ in range(reps):
+        t = time.perf_counter()
+        a @ b
+        best = min(best, time.perf_counter() - t)
+    return 2 * n**3 / best
+
+
+def update_flops(algo: MADDPG, batch: dict[str, torch.Tensor]) -> int:
+    """Matmul FLOPs of one `algo.update(batch)` (forward and backward)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with FlopCounterMode(display=False) as counter:
+        algo.update(batch)
+    return int(counter.get_total_flops())
+
+
 def naive_cm_step(b: int, reps: int) -> tuple[float, float, float]:
     """Per-agent loop: for each red agent, twin-min target, both twin critics' losses, actor loss; Adam."""
     crit = [[NaiveAttentionCritic() for _ in range(2)] for _ in range(N_RED)]
@@ -124,16 +148,25 @@ def main() -> None:
     ap.add_argument("--naive", action="store_true")
     args = ap.parse_args()
     print(f"torch {torch.__version__}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at start")
-    print(f"{'algorithm':<15} {'batch':>5} {'thr':>3} {'wall med ms':>11} {'wall min':>8} {'cpu med':>8}")
     for threads in args.threads:
         torch.set_num_threads(threads)
+        rate = gemm_rate()
+        print(f"{threads} thread(s): 1024^3 matmul at {rate / 1e9:.0f} GFLOP/s (the floor's rate)")
+        print(
+            f"{'algorithm':<15} {'batch':>5} {'thr':>3} {'wall med ms':>11} {'wall min':>8} {'cpu med':>8} "
+            f"{'MFLOP':>6} {'floor ms':>8}"
+        )
         for b in args.batch:
             for name in ALGORITHMS:
                 cfg = LearnerConfig.for_algorithm(name, {"batch_size": b})
                 algo = MADDPG(cfg, N_RED, N_BLUE, OBS, N_ACT, seed=0)
                 bt = batch_of(b)
                 med, mn, cpu = time_fn(lambda: algo.update(bt), args.reps)  # noqa: B023
-                print(f"{name:<15} {b:>5} {threads:>3} {med:>11.1f} {mn:>8.1f} {cpu:>8.1f}")
+                flops = update_flops(algo, bt)
+                print(
+                    f"{name:<15} {b:>5} {threads:>3} {med:>11.1f} {mn:>8.1f} {cpu:>8.1f} "
+                    f"{flops / 1e6:>6.0f} {flops / rate * 1e3:>8.1f}"
+                )
             if args.naive:
                 med, mn, cpu = naive_cm_step(b, max(5, args.reps // 4))
                 print(f"{'naive-loop cm':<15} {b:>5} {threads:>3} {med:>11.1f} {mn:>8.1f} {cpu:>8.1f}")

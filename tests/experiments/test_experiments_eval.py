@@ -60,3 +60,29 @@ def test_evaluate_opponents_tiny(tmp_path: Path) -> None:
     res = out["trained"]["cm-maddpg/seed0"]
     assert set(res) == {"random", "scripted", "frozen cm-maddpg/seed0 raw", "frozen cm-maddpg/seed0 mirrored"}
     assert all(r["episodes"] == 20 and 0.0 <= r["win_rate"] <= 1.0 for r in res.values())
+
+
+def test_league_tiny(tmp_path: Path) -> None:
+    """Two untrained policies and the pilots: every ordered pairing is played, the table and JSON agree."""
+    import league
+
+    proto = tmp_path / "syn.yaml"
+    proto.write_text(yaml.safe_dump({"name": "syn", "algorithms": ["cm-maddpg"], "seeds": [0, 1]}))
+    for seed in (0, 1):
+        rdir = tmp_path / "results" / "syn" / "cm-maddpg" / f"seed{seed}"
+        _policy_file(rdir / "policy.safetensors")
+        (rdir / "done.json").write_text(json.dumps({"episodes": 1}))
+    doc = tmp_path / "RESULTS.md"
+    doc.write_text("# R\n\nprose stays\n")
+    args = ["--protocols", str(proto), "--results", str(tmp_path / "results"), "--episodes", "20",
+            "--doc", str(doc), "--figure", str(tmp_path / "elo.png")]  # fmt: skip
+    assert league.main(args) == 0
+    out = json.loads((tmp_path / "results" / "league" / "league.json").read_text())
+    assert out["players"] == ["pilot:random", "pilot:idle", "pilot:scripted", "syn/cm-maddpg/seed0",
+                              "syn/cm-maddpg/seed1"]  # fmt: skip
+    score, games = np.array(out["score"]), np.array(out["games"])
+    np.testing.assert_allclose(games, 40 * (1 - np.eye(5)))  # 20 games on each side of every pairing
+    np.testing.assert_allclose(score + score.T, games)
+    assert out["elo"][0] == 1000.0 and out["elo"][2] == max(out["elo"])  # the scripted pilot is on top
+    text = doc.read_text()
+    assert "prose stays" in text and "| syn/cm-maddpg | 2 |" in text and (tmp_path / "elo.png").is_file()

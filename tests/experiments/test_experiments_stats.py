@@ -72,3 +72,41 @@ def test_fmt_ci() -> None:
     assert pl.fmt_ci(0.8123, 0.0456) == "0.81 ± 0.05"
     assert pl.fmt_ci(0.8, math.nan) == "0.80"
     assert pl.fmt_ci(math.nan, math.nan) == "-"
+
+
+def _expected_games(elo: np.ndarray, n: float) -> tuple[np.ndarray, np.ndarray]:
+    """Scores exactly as the Bradley-Terry model expects them for ratings `elo`, n games per pair."""
+    p = 1.0 / (1.0 + 10.0 ** ((elo[None, :] - elo[:, None]) / 400.0))
+    games = np.full(p.shape, float(n))
+    np.fill_diagonal(games, 0.0)
+    return games * p, games
+
+
+def test_elo_ratings_recover_the_ratings_that_made_the_scores() -> None:
+    truth = np.array([1000.0, 1250.0, 800.0, 1600.0])
+    score, games = _expected_games(truth, 1e6)
+    elo = pl.elo_ratings(score, games, anchor=0, anchor_elo=1000.0, prior_draws=0.0)
+    np.testing.assert_allclose(elo, truth, atol=1e-6)
+    # The prior pulls toward equal ratings, so with it every gap shrinks, and less with more games.
+    few = pl.elo_ratings(*_expected_games(truth, 20), anchor=0, prior_draws=1.0)
+    many = pl.elo_ratings(*_expected_games(truth, 2000), anchor=0, prior_draws=1.0)
+    assert np.all(np.abs(few - 1000) < np.abs(truth - 1000) + 1e-9)
+    assert np.all(np.abs(many - truth) < np.abs(few - truth) + 1e-9)
+
+
+def test_elo_ratings_keep_a_perfect_record_finite_and_ordered() -> None:
+    # A beats B 400-0 and B beats C 400-0: no finite MLE without the virtual draw.
+    score = np.array([[0, 400, 400], [0, 0, 400], [0, 0, 0]], dtype=float)
+    games = np.array([[0, 400, 400], [400, 0, 400], [400, 400, 0]], dtype=float)
+    elo = pl.elo_ratings(score, games, anchor=2)
+    assert np.all(np.isfinite(elo)) and elo[0] > elo[1] > elo[2] == 1000.0
+    # one virtual draw: 400.5 of 401 points -> about 400 log10(801) ~ 1,160 points per perfect pairing
+    assert 1000 < elo[1] - elo[2] < 1300
+
+
+def test_elo_ratings_refuse_inconsistent_tables() -> None:
+    games = np.array([[0, 10], [10, 0]], dtype=float)
+    with pytest.raises(ValueError, match="score"):
+        pl.elo_ratings(np.array([[0, 8], [3, 0]], dtype=float), games)  # 8 + 3 != 10
+    with pytest.raises(ValueError, match="square"):
+        pl.elo_ratings(np.zeros((2, 3)), np.zeros((2, 3)))
