@@ -139,6 +139,10 @@ def figure(names: list[str], elo: np.ndarray, path: Path) -> Path:
     ax.set_xlabel("Elo (Bradley-Terry fit, random pilot = 1000)")
     ax.set_xlim(min(elo.min() - 50, 900), elo.max() + 50)
     ax.set_title("League: trained red teams and fixed pilots, both sides")
+    from matplotlib.patches import Patch
+
+    handles = [Patch(color=c, label=a) for a, c in COLORS.items()] + [Patch(color="black", label="pilot")]
+    ax.legend(handles=handles, loc="lower right", fontsize=7)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

@@ -132,6 +132,9 @@ def build_swarm(opts: DemoOptions, run_dir: Path) -> dict[str, Any]:
     arena_params: dict[str, Any] = {
         # six agents + the recorder + the demo's start gate (see the module docstring)
         "start_min_subscribers": n_agents + 2,
+        # and the learner + the recorder on the transitions: batches sent before the learner matched the
+        # arena would never reach it (under load its reader can lag its state reader)
+        "start_min_transition_subscribers": 2,
         "start_wait_s": 3600.0,  # the demo decides when to give up (GATE_TIMEOUT_S)
         "max_learner_backlog": MAX_LEARNER_BACKLOG,
         "learner_prefix": LEARNER_PREFIX,

@@ -22,6 +22,7 @@ def test_demo_swarm_is_arena_six_agents_recorder_learner(tmp_path: Path) -> None
     arena = cfg.processes[0]
     # six agents + the recorder + the demo's start gate
     assert arena.params["start_min_subscribers"] == 8
+    assert arena.params["start_min_transition_subscribers"] == 2  # the learner and the recorder
     assert arena.params["episodes"] == 7 and arena.params["seed"] == 5 and arena.params["t_max"] == 40
     agents = {p.params["uav"]: p.params for p in cfg.processes if p.role == "agent"}
     for uav in ("adv1", "adv2", "adv3"):

@@ -81,7 +81,6 @@ def test_kill9_agent_then_learner_the_swarm_flies_on_and_loses_nothing(
     agents = {u: start_agent(ros, NS, u, key_file) for u in NAMES}
     with ros_context(ros.domain_id) as ctx:
         w = Watch(ctx)
-        states = w.collect(ArenaState, f"{NS}/arena/state")
         actions = w.collect(UavAction, f"{NS}/actions", ros_io.ACTION_QOS)
         batches = w.collect(TransitionBatch, f"{NS}/transitions")
         results = w.collect(EpisodeResult, f"{NS}/episode_result")
@@ -89,6 +88,9 @@ def test_kill9_agent_then_learner_the_swarm_flies_on_and_loses_nothing(
         weights = w.collect(ActorWeights, ros_io.weights_topic(VICTIM), latched_deep)
         arena_st, learner_st = arena_status_topic(NS), ros_io.learner_node_status_topic()
         w.watch_status(arena_st, learner_st, *(agent_status_topic(NS, u) for u in NAMES))
+        # the state reader last: the arena's start gate counts it, and readers are announced in creation
+        # order, so the readers above are matched by then too
+        states = w.collect(ArenaState, f"{NS}/arena/state")
         # 8 state subscribers before step 0: six agents, the recorder, this test.
         arena = ros.run(
             "uav_duel_sim", "arena",
@@ -174,8 +176,11 @@ def test_kill9_agent_then_learner_the_swarm_flies_on_and_loses_nothing(
         w.spin_until(
             lambda: len(weights) > n_weights, START_TIMEOUT, "the restarted learner's weights", everyone
         )
+        # Above every version it ever published (the first one is last_published + 1, but the weights topic
+        # keeps only the newest sample for a late reader: under load this process may first see a later one;
+        # test_learner_node checks the exact + 1 where nothing else makes the learner publish).
         resumed = weights[n_weights][1].version
-        assert resumed == last_published + 1, "a restarted learner publishes above every version it published"
+        assert resumed > last_published, "a restarted learner publishes above every version it published"
         w.spin_until(lambda: "resumed from" in learner.output(), 10, "the learner's resume log line")
         # At start it publishes (the checkpoint's weights) at once: the agents switch to them.
         w.spin_until(

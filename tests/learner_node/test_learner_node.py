@@ -173,17 +173,20 @@ def test_kill9_and_restart_resumes_with_rising_versions_then_exports_and_exits_0
             probe.wait_connected(START_TIMEOUT, alive=first)
             for seq in range(6):  # 300 transitions: 250 updates
                 probe.transitions_pub.publish(batch_msg(seq))
+            # Every update these transitions allow (250), and this probe holding the version of the last
+            # one: `before` must be the newest version the learner ever published (what its sidecar keeps),
+            # not one that a still-updating learner has since overtaken.
             probe.spin_until(
-                lambda: probe.counters.get("updates", 0) >= 200 and probe.counters.get("checkpoints_written", 0) >= 1,
-                60, "200 updates and a checkpoint", first,
+                lambda: probe.counters.get("updates", 0) >= 250 and probe.counters.get("checkpoints_written", 0) >= 1
+                and probe.latest_version() == 1 + probe.counters["updates"] // 10,
+                60, "250 updates, a checkpoint and their weights version", first,
             )  # fmt: skip
-            probe.spin(0.3)
             before = probe.latest_version()
             assert before >= 20
             first.kill9()
             updates_at_kill = probe.counters["updates"]
 
-            # The restart resumes from the newest checkpoint (written at <= 200 updates) and publishes
+            # The restart resumes from the newest checkpoint (written at <= 250 updates) and publishes
             # above every version ever published, at once, although its weights are the checkpoint's.
             second = ros.run(
                 "uav_duel_learner", "learner",

@@ -104,7 +104,7 @@ def test_arena_back_pressure_keeps_the_learner_on_its_update_ratio(ros: RosProce
         return ros.run(
             "uav_duel_sim", "arena", "--ros-args", "-r", f"__ns:={ns}", "-p", "t_max:=20", "-p", "episodes:=60",
             "-p", "red_pilot:=scripted", "-p", "blue_pilot:=random", "-p", "markers_rate_hz:=0.0",
-            "-p", "publish_uav_topics:=false", "-p", "start_min_transition_subscribers:=1",
+            "-p", "publish_uav_topics:=false", "-p", "start_min_transition_subscribers:=2",
             "-p", "start_wait_s:=120.0", "-p", f"max_learner_backlog:={backlog}", name=f"arena{ns[-1]}",
         )  # fmt: skip
 
@@ -112,6 +112,15 @@ def test_arena_back_pressure_keeps_the_learner_on_its_update_ratio(ros: RosProce
         probe = LearnerProbe(ctx)
         arena_status: dict[str, dict[str, int]] = {}
         for ns in ("/arena1", "/arena2"):
+            # The arena starts once the learner and this probe read its transitions (the gate of 2 above):
+            # an arena that ran its few seconds before the probe discovered it would leave no status here.
+            probe.node.create_subscription(
+                TransitionBatch,
+                f"{ns}/{ros_io.TRANSITIONS_TOPIC}",
+                lambda _m: None,
+                ros_io.TRANSITIONS_QOS,
+                raw=True,
+            )
             probe.node.create_subscription(
                 NodeStatus, f"{ns}/{ros_io.ARENA_STATUS_TOPIC}",
                 lambda m, ns=ns: arena_status.__setitem__(ns, dict(zip(m.counter_names, m.counter_values, strict=True))),

@@ -40,12 +40,15 @@ class ArenaListener:
         self.status: list[NodeStatus] = []
         t = self.topic
         sub = self.node.create_subscription
-        sub(ArenaState, t(ros_io.ARENA_STATE_TOPIC), self.states.append, LISTEN_QOS)
         sub(TransitionBatch, t(ros_io.TRANSITIONS_TOPIC), self.batches.append, LISTEN_QOS)
         sub(EpisodeResult, t(ros_io.EPISODE_RESULT_TOPIC), self.results.append, LISTEN_QOS)
         sub(NodeStatus, t(ros_io.ARENA_STATUS_TOPIC), self.status.append, LISTEN_QOS)
         if uav_topic is not None:
             sub(UavState, t(ros_io.uav_state_topic(uav_topic)), self.uav_states.append, LISTEN_QOS)
+        # The state reader last: it is what the arena's start gate counts (start_min_subscribers), and a
+        # participant announces its readers in creation order, so once the arena has matched this one it
+        # has matched the readers above too (and sends them every message from step 0).
+        sub(ArenaState, t(ros_io.ARENA_STATE_TOPIC), self.states.append, LISTEN_QOS)
         self.actions = self.node.create_publisher(UavAction, t(ros_io.ACTIONS_TOPIC), ros_io.ACTION_QOS)
         self.executor = executor if executor is not None else SingleThreadedExecutor(context=ctx)
         self.executor.add_node(self.node)  # a shared executor spins every listener of a test
