@@ -3,9 +3,9 @@
 # 2,000 episodes (the issue's minimum; the paper ran 30,000).
 #
 # Cost on this machine (docs/RESULTS.md, "Budget"): ~195,000 batch-1024 updates per run at 17-140 ms each
-# on 2 shared cores, i.e. 1-8 hours per run and 14 h to 2 days for the 12 runs. Done so far: CM-MADDPG and
-# MADDPG seed 0 (docs/RESULTS.md, "The faithful protocol"); the runner skips finished runs and resumes the
-# rest run by run on a machine that has the time:
+# on 2 shared cores, i.e. 1-8 hours per run and 14 h to 2 days for the 12 runs. Which runs are done:
+# docs/RESULTS.md, "The faithful protocol" (each has a done.json); the runner skips finished runs and
+# resumes the rest run by run on a machine that has the time:
 #     python experiments/run_paper.py --protocol experiments/protocols/faithful.yaml
 name: faithful
 description: "2,000 episodes, Table 3 hyperparameters, update ratio 1 (the paper's), K_meta 1000"
