@@ -1,6 +1,6 @@
 """A league: every trained red team and the fixed pilots play each other, rated by Elo (Bradley-Terry).
 
-    python experiments/league.py [--results experiments/results] [--protocols budget,dense,faithful,vs_scripted]
+    python experiments/league.py [--results experiments/results] [--protocols budget,dense,...,selfplay_g3]
         [--episodes 200] [--seed 4242] [--doc docs/RESULTS.md] [--figure docs/results/league_elo.png]
 
 Players: the pilots `random`, `idle`, `scripted` and every finished 3v3 run (done.json and policy file)
@@ -155,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--results", default=str(HERE / "results"))
     ap.add_argument(
         "--protocols",
-        default="budget,dense,faithful,vs_scripted",
+        default="budget,dense,faithful,vs_scripted,selfplay_g1,selfplay_g2,selfplay_g3",
         help="comma-separated protocol names (experiments/protocols/NAME.yaml) or .yaml paths",
     )
     ap.add_argument("--episodes", type=int, default=200, help="games per ordered pairing")

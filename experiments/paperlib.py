@@ -108,8 +108,15 @@ def load_protocol(path: str | Path) -> Protocol:
 
 
 def run_config(protocol: Protocol, algo: str, seed: int) -> dict[str, Any]:
-    """The TrainConfig dict (the trainer's --config YAML) of one run of a protocol."""
+    """The TrainConfig dict (the trainer's --config YAML) of one run of a protocol.
+
+    `{algo}` and `{seed}` in `train.opponent` become the run's own: one protocol can train every
+    (algorithm, seed) against a policy of the same algorithm and seed, e.g. the previous generation of a
+    self-play chain (`policy-mirrored:experiments/results/selfplay_g1/{algo}/seed{seed}/policy.safetensors`).
+    """
     out: dict[str, Any] = {"algo": algo, "seed": int(seed), **protocol.train}
+    if isinstance(out.get("opponent"), str):
+        out["opponent"] = out["opponent"].replace("{algo}", algo).replace("{seed}", str(int(seed)))
     out["learner"] = dict(protocol.learner)
     out["arena"] = dict(protocol.arena)
     return out

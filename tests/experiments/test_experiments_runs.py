@@ -47,6 +47,24 @@ def test_committed_protocols_give_valid_trainer_configs(name: str) -> None:
         assert len(proto.seeds) >= 3 and proto.train["episodes"] >= 2000
 
 
+@pytest.mark.parametrize("gen", [1, 2, 3])
+def test_selfplay_generations_train_against_the_previous_one_of_their_own_algorithm_and_seed(
+    gen: int,
+) -> None:
+    proto = pl.load_protocol(EXPERIMENTS / "protocols" / f"selfplay_g{gen}.yaml")
+    prev = "budget" if gen == 1 else f"selfplay_g{gen - 1}"
+    prev_proto = pl.load_protocol(EXPERIMENTS / "protocols" / f"{prev}.yaml")
+    assert set(proto.algorithms) <= set(prev_proto.algorithms) and set(proto.seeds) <= set(prev_proto.seeds)
+    for algo in proto.algorithms:
+        for seed in proto.seeds:
+            cfg = TrainConfig.from_dict(pl.run_config(proto, algo, seed))
+            want = pl.run_dir("experiments/results", prev, algo, seed) / "policy.safetensors"
+            assert cfg.opponent == f"policy-mirrored:{want.as_posix()}"
+    # the same learner and length as the budget protocol, so generation 0 is comparable
+    budget = pl.load_protocol(EXPERIMENTS / "protocols" / "budget.yaml")
+    assert proto.learner == budget.learner and proto.train["episodes"] == budget.train["episodes"]
+
+
 def test_protocol_errors_name_the_field(tmp_path: Path) -> None:
     p = tmp_path / "p.yaml"
     p.write_text("name: x\nalgorithms: [maddpg]\nseeds: [0]\nepisodes: 5\n")
