@@ -97,10 +97,6 @@ def table(names: list[str], elo: np.ndarray, score: np.ndarray, games: np.ndarra
     idx = {n: i for i, n in enumerate(names)}
     pilots = [f"pilot:{p}" for p in PILOTS]
 
-    def vs(i: int, opp: str) -> str:
-        j = idx[opp]
-        return "-" if i == j else f"{score[i, j] / games[i, j]:.2f}"
-
     groups: dict[str, list[int]] = {}
     for i, n in enumerate(names):
         groups.setdefault(group_of(n), []).append(i)
