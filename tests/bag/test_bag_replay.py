@@ -49,9 +49,11 @@ def test_replay_republishes_the_bag_in_order_under_a_namespace(ros: RosProcesses
                 qos,
                 raw=True,
             )
+        # every topic the comparison below checks must have matched the probe before the first message
+        wait = ",".join(n for n in topics if n != "/clock")
         replay = ros.run(
             "uav_duel_sim", "replay", "--ros-args", "-p", f"bag:={bag}", "-p", "rate:=1.0",
-            "-p", "namespace:=/replay", "-p", "wait_for:=[/arena/state,/actions,/transitions,/episode_result]",
+            "-p", "namespace:=/replay", "-p", f"wait_for:=[{wait}]",
         )  # fmt: skip
         ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
