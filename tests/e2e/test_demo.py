@@ -70,17 +70,25 @@ def test_demo_trains_online_over_ros(ros, tmp_path: Path) -> None:
 
     # Weights: every red agent accepted rising versions (its own counters) and flew them (the bag).
     bag = out / "bag"
-    flown: dict[str, list[int]] = {u: [] for u in RED}
+    flown: dict[str, dict[tuple[int, int], tuple[int, int]]] = {u: {} for u in RED}
     for m in iter_raw_messages(bag, topics=["/arena1/actions"]):
         a = deserialize_message(m.data, UavAction)
         if a.name in flown:
-            flown[a.name].append(int(a.policy_version))
+            answer = (int(a.action), int(a.policy_version))
+            # An agent answers a state the arena re-sent (a lockstep wait) again, with the same action and
+            # version: a second message for a step is allowed, a different answer is not.
+            assert flown[a.name].setdefault((a.episode, a.step), answer) == answer, (
+                a.name,
+                a.episode,
+                a.step,
+            )
+            flown[a.name][(a.episode, a.step)] = answer
     for uav in RED:
         seen = fig["agent_versions_seen"][uav]
         assert len(seen) >= 2 and seen == sorted(set(seen)), (uav, seen)
         assert fig["agent_weights_rejected"][uav] == 0
-        v = flown[uav]
-        # one action per step; the recorder may miss a few on busy cores (publisher keep-last depth)
+        v = [version for _, version in (flown[uav][k] for k in sorted(flown[uav]))]
+        # one answered step per step; the recorder may miss a few on busy cores (publisher keep-last depth)
         assert 0.9 * EPISODES * T_MAX <= len(v) <= EPISODES * T_MAX, (uav, len(v))
         assert min(v) >= 1, f"{uav} flew without the learner's weights"
         assert v == sorted(v), f"{uav}: versions not rising"
@@ -102,5 +110,5 @@ def test_demo_trains_online_over_ros(ros, tmp_path: Path) -> None:
     pol = load_policy(out / "policy.safetensors")
     assert list(pol.actors) == list(RED)
     assert pol.metadata["algorithm"] == "cm-maddpg"
-    assert pol.metadata["policy_version"] >= max(max(v) for v in flown.values())
+    assert pol.metadata["policy_version"] >= max(version for f in flown.values() for _, version in f.values())
     assert "uav_duel_learner.demo" in pol.metadata["provenance"]["command"]
