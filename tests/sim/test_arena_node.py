@@ -133,13 +133,15 @@ def test_killed_agent_is_defaulted_and_the_episode_goes_on(ros: RosProcesses) ->
         arena = ros.run(
             "uav_duel_sim",
             "arena",
-            *ros_args(ns, episodes=episodes, t_max=t_max, action_timeout_s=0.3, start_min_subscribers=7),
+            # 1.5 s: above the ~1 s stalls of every process at once seen on the shared CI machine (a
+            # shorter timeout then defaults live agents too); the killed agent costs 1.5 s per step
+            *ros_args(ns, episodes=episodes, t_max=t_max, action_timeout_s=1.5, start_min_subscribers=7),
         )
         lis.spin_until(lambda: any(s.step >= 3 for s in lis.states), 60, "step 3")
         # Mid-run: this test sees the states late on a busy machine, so the kill lands somewhere after
         # step 3 of episode 0; the 2 * t_max healthy steps before the last episode are the margin.
         agents["agt3"].kill9()
-        lis.spin_until(lambda: arena.popen.poll() is not None, 60, "the arena to finish its episodes")
+        lis.spin_until(lambda: arena.popen.poll() is not None, 120, "the arena to finish its episodes")
         lis.drain(0.3)
         assert arena.popen.returncode == 0, arena.output()
         assert [r.episode for r in lis.results] == list(range(episodes))
