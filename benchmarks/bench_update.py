@@ -6,8 +6,9 @@ Prints, per algorithm and batch size, the median and minimum wall time and the m
 of `MADDPG.update` on a random batch, and its arithmetic floor: the update's floating-point operations
 (counted by torch's FlopCounterMode: matmuls only) at the rate this core reaches on one large 1024^3
 matmul, measured at start. The ratio of the two is what per-op overhead and memory traffic cost.
-Target (issue 5): CM-MADDPG <= 15 ms at batch 1024 on the 2-core machine. The machine is shared: wall times include waiting for a core, CPU times include cache and
-memory-bandwidth contention from the neighbours, so both are noisy; the load average is printed with them.
+Target (issue 5): CM-MADDPG <= 15 ms at batch 1024 on the 2-core machine. The machine is shared: wall
+times include waiting for a core, CPU times include cache and memory-bandwidth contention from the
+neighbours, so both are noisy; the load average is printed with them.
 
 --naive also times a straightforward per-agent implementation of the CM-MADDPG critic step (a Python
 loop over 3 agents x 2 twin attention critics built from nn.Linear), the reference the batched networks

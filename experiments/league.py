@@ -1,7 +1,7 @@
 """A league: every trained red team and the fixed pilots play each other, rated by Elo (Bradley-Terry).
 
     python experiments/league.py [--results experiments/results] [--protocols budget,dense,...,selfplay_g3]
-        [--episodes 200] [--seed 4242] [--doc docs/RESULTS.md] [--figure docs/results/league_elo.png]
+        [--episodes 300] [--seed 4242] [--doc docs/RESULTS.md] [--figure docs/results/league_elo.png]
 
 Players: the pilots `random`, `idle`, `scripted` and every finished 3v3 run (done.json and policy file)
 of the given protocols, named `<protocol>/<algo>/seed<k>`. Every ordered pair (A, B), A != B, plays
@@ -154,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
         default="budget,dense,faithful,vs_scripted,selfplay_g1,selfplay_g2,selfplay_g3",
         help="comma-separated protocol names (experiments/protocols/NAME.yaml) or .yaml paths",
     )
-    ap.add_argument("--episodes", type=int, default=200, help="games per ordered pairing")
+    ap.add_argument("--episodes", type=int, default=300, help="games per ordered pairing")
     ap.add_argument("--seed", type=int, default=4242, help="evaluation seed (not a training seed)")
     ap.add_argument("--doc", default=str(ROOT / "docs" / "RESULTS.md"))
     ap.add_argument("--figure", default=str(ROOT / "docs" / "results" / "league_elo.png"))

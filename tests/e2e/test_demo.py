@@ -77,12 +77,8 @@ def test_demo_trains_online_over_ros(ros, tmp_path: Path) -> None:
             answer = (int(a.action), int(a.policy_version))
             # An agent answers a state the arena re-sent (a lockstep wait) again, with the same action and
             # version: a second message for a step is allowed, a different answer is not.
-            assert flown[a.name].setdefault((a.episode, a.step), answer) == answer, (
-                a.name,
-                a.episode,
-                a.step,
-            )
-            flown[a.name][(a.episode, a.step)] = answer
+            first = flown[a.name].setdefault((a.episode, a.step), answer)  # the step's first answer
+            assert first == answer, (a.name, a.episode, a.step)
     for uav in RED:
         seen = fig["agent_versions_seen"][uav]
         assert len(seen) >= 2 and seen == sorted(set(seen)), (uav, seen)
