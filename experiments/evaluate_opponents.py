@@ -31,7 +31,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import paperlib as pl
 
-from uav_duel_learner.train import TeamPolicy, evaluate, file_policy, pilot_policy
+from uav_duel_learner.evaluation import evaluate
+from uav_duel_learner.opponents import TeamPolicy, file_policy, pilot_policy
 from uav_duel_sim.core.params import ArenaParams
 
 log = logging.getLogger("evaluate_opponents")

@@ -32,7 +32,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import paperlib as pl
 from report import COLORS, ROOT, _plt, compact_png, git_commit, replace_block
 
-from uav_duel_learner.train import TeamPolicy, evaluate, file_policy, pilot_policy
+from uav_duel_learner.evaluation import evaluate
+from uav_duel_learner.opponents import TeamPolicy, file_policy, pilot_policy
 from uav_duel_sim.core.params import ArenaParams
 
 log = logging.getLogger("league")

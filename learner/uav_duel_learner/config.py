@@ -216,11 +216,161 @@ def _validate(c: LearnerConfig) -> None:
     need(c.updates_per_step >= 0.0, "updates_per_step", "must be >= 0")
 
 
+@dataclass(frozen=True)
+class PPOConfig:
+    """Hyperparameters of MAPPO, the on-policy CTDE learner (beyond the paper; docs/learner.md "MAPPO").
+
+    Defaults: CleanRL's PPO and the MAPPO paper where they agree, tuned here where they did not fit
+    (each such field says so; docs/learner.md has the measurements).
+    """
+
+    actor_hidden: tuple[int, ...] = (128, 128)  # ReLU MLP, logits out (exported as the agents' policy file)
+    critic_hidden: tuple[int, ...] = (128, 128)
+    share_actor: bool = (
+        True  # one actor for the team with a one-hot agent id input (folded into fc0 at export)
+    )
+    relative_inputs: bool = True  # other UAVs' positions relative to the observer (a linear map, folded too)
+    team_reward: bool = False  # every red UAV learns the team's summed reward instead of its own
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip: float = 0.2  # epsilon of the clipped surrogate
+    epochs: int = 4  # passes over each rollout
+    minibatch_size: int = 800  # arena-steps per gradient step (x n_red actor samples)
+    actor_lr: float = 3e-4
+    critic_lr: float = 1e-3
+    entropy_coef: float = 0.01
+    max_grad_norm: float = 0.5
+    normalize_advantages: bool = True  # per minibatch, over the valid samples
+
+    def __post_init__(self) -> None:
+        _validate_ppo(self)
+
+    @property
+    def algorithm(self) -> str:
+        return "mappo"
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> PPOConfig:
+        """Build from a plain dict; unknown keys and bad values raise ValueError naming the field."""
+        if not isinstance(data, dict):
+            raise ValueError(f"mappo config must be a mapping, got {type(data).__name__}")
+        known = {f.name: f for f in fields(cls)}
+        unknown = sorted(set(data) - set(known))
+        if unknown:
+            raise ValueError(f"unknown mappo config key(s): {', '.join(map(str, unknown))}")
+        return cls(**{k: _coerce(known[k], v) for k, v in data.items()})
+
+    def to_dict(self) -> dict[str, Any]:
+        out = dataclasses.asdict(self)
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in out.items()}
+
+    def replace(self, **changes: Any) -> PPOConfig:
+        return dataclasses.replace(self, **changes)
+
+
+def _validate_ppo(c: PPOConfig) -> None:
+    def need(cond: bool, name: str, why: str) -> None:
+        if not cond:
+            raise ValueError(f"{name}: {getattr(c, name)!r} {why}")
+
+    for name in (f.name for f in fields(c)):
+        v = getattr(c, name)
+        if isinstance(v, float) and not math.isfinite(v):
+            raise ValueError(f"{name}: {v!r} is not finite")
+    for name in ("actor_hidden", "critic_hidden"):
+        v = getattr(c, name)
+        need(isinstance(v, tuple) and len(v) >= 1 and all(isinstance(h, int) and h >= 1 for h in v), name,
+             "must be a non-empty list of positive integers")  # fmt: skip
+    for name in ("share_actor", "relative_inputs", "team_reward", "normalize_advantages"):
+        need(isinstance(getattr(c, name), bool), name, "must be true or false")
+    need(0.0 <= c.gamma <= 1.0, "gamma", "must be in [0, 1]")
+    need(0.0 <= c.gae_lambda <= 1.0, "gae_lambda", "must be in [0, 1]")
+    need(0.0 < c.clip < 1.0, "clip", "must be in (0, 1)")
+    need(isinstance(c.epochs, int) and c.epochs >= 1, "epochs", "must be a positive integer")
+    need(
+        isinstance(c.minibatch_size, int) and c.minibatch_size >= 1,
+        "minibatch_size",
+        "must be a positive integer",
+    )
+    need(c.actor_lr > 0.0, "actor_lr", "must be > 0")
+    need(c.critic_lr > 0.0, "critic_lr", "must be > 0")
+    need(c.entropy_coef >= 0.0, "entropy_coef", "must be >= 0")
+    need(c.max_grad_norm > 0.0, "max_grad_norm", "must be > 0")
+
+
 OPPONENTS = ("random", "scripted", "idle")
 # A frozen policy file as the opponent: flown on blue's observation as is, or in the mirror-image game
-# (`train.file_policy`, docs/arena-spec.md §4 "Mirror": what a red-trained file needs to fly blue as red).
+# (`opponents.file_policy`, docs/arena-spec.md §4 "Mirror": what a red-trained file needs to fly blue as red).
 POLICY_PREFIX = "policy:"
 MIRRORED_PREFIX = "policy-mirrored:"
+SELF_PLAY = "self-play"  # a curriculum's opponent: a member of the pool of the learner's past selves
+
+#: The on-policy family beside the paper's four (the MADDPG family, `ALGORITHMS`).
+ON_POLICY_ALGORITHMS = ("mappo",)
+ALL_ALGORITHMS = (*ALGORITHMS, *ON_POLICY_ALGORITHMS)
+FLIGHT_CHOICES = ("auto", "greedy", "sample")
+
+
+def is_opponent_spec(spec: Any, self_play: bool = False) -> bool:
+    """A pilot name, policy:FILE, policy-mirrored:FILE (or, in a curriculum, self-play)."""
+    return isinstance(spec, str) and (
+        spec in OPPONENTS
+        or (self_play and spec == SELF_PLAY)
+        or any(spec.startswith(pre) and len(spec) > len(pre) for pre in (POLICY_PREFIX, MIRRORED_PREFIX))
+    )
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One phase of an opponent curriculum: `episodes` long (None: to the end), opponents by weight."""
+
+    episodes: int | None
+    opponents: tuple[tuple[str, float], ...]
+
+
+def parse_curriculum(data: Any) -> tuple[Phase, ...] | None:
+    """A curriculum from YAML: a list of {episodes: N | null, opponents: SPEC | {SPEC: weight, ...}}.
+
+    The E arenas of a rollout are split among a phase's opponents by weight; only the last phase may be
+    open-ended (null). None or an empty list: no curriculum."""
+    if data is None or (isinstance(data, list | tuple) and not data):
+        return None
+    if not isinstance(data, list | tuple):
+        raise ValueError("curriculum: must be a list of phases")
+    phases = []
+    for i, ph in enumerate(data):
+        if isinstance(ph, Phase):
+            phases.append(ph)
+            continue
+        if not isinstance(ph, dict) or set(ph) - {"episodes", "opponents"} or "opponents" not in ph:
+            raise ValueError(f"curriculum[{i}]: must be a mapping with 'opponents' (and 'episodes')")
+        ep = ph.get("episodes")
+        if ep is not None and (isinstance(ep, bool) or not isinstance(ep, int) or ep < 1):
+            raise ValueError(f"curriculum[{i}].episodes: {ep!r} must be a positive integer or null")
+        if ep is None and i != len(data) - 1:
+            raise ValueError(f"curriculum[{i}].episodes: only the last phase may be open-ended (null)")
+        opp = ph["opponents"]
+        if isinstance(opp, str):
+            opp = {opp: 1.0}
+        if not isinstance(opp, dict) or not opp:
+            raise ValueError(f"curriculum[{i}].opponents: an opponent or a mapping opponent -> weight")
+        for spec, w in opp.items():
+            if not is_opponent_spec(spec, self_play=True):
+                raise ValueError(
+                    f"curriculum[{i}].opponents: {spec!r} must be one of {OPPONENTS}, {POLICY_PREFIX}FILE, "
+                    f"{MIRRORED_PREFIX}FILE or {SELF_PLAY}"
+                )
+            if isinstance(w, bool) or not isinstance(w, int | float) or not (math.isfinite(w) and w > 0):
+                raise ValueError(f"curriculum[{i}].opponents[{spec!r}]: weight {w!r} must be a number > 0")
+        phases.append(Phase(ep, tuple((str(k), float(v)) for k, v in opp.items())))
+    return tuple(phases)
+
+
+def curriculum_to_data(phases: tuple[Phase, ...] | None) -> list[dict[str, Any]] | None:
+    """The YAML/JSON form parse_curriculum reads back."""
+    if phases is None:
+        return None
+    return [{"episodes": p.episodes, "opponents": dict(p.opponents)} for p in phases]
 
 
 @dataclass(frozen=True)
@@ -228,7 +378,8 @@ class TrainConfig:
     """Options of the headless trainer (`python -m uav_duel_learner.train`); the CLI flags override them.
 
     A YAML file for `--config` has the trainer fields at the top level plus two optional sections:
-    `learner:` (LearnerConfig fields) and `arena:` (ArenaParams fields, validated by the core).
+    `learner:` (LearnerConfig fields for the MADDPG family, PPOConfig fields for mappo) and `arena:`
+    (ArenaParams fields, validated by the core).
     """
 
     algo: str = "cm-maddpg"
@@ -236,38 +387,53 @@ class TrainConfig:
     seed: int = 0
     n_envs: int = 16  # parallel arenas stepped in one BatchArena call
     opponent: str = "random"  # random | scripted | idle | policy:FILE | policy-mirrored:FILE
+    curriculum: tuple[Phase, ...] | None = None  # opponents by phase (overrides `opponent`), see Phase
+    pool_every: int = 20  # blocks (rollouts) between snapshots into the self-play pool (curriculum only)
+    pool_size: int = 8  # past selves kept in the pool
+    rollout_steps: int = 100  # on-policy: arena steps per rollout (divides t_max or a multiple of it)
+    eval_every: int = 0  # episodes between evaluations against scripted blue, greedy and sampled (0: off)
+    eval_episodes: int = 200
+    flight: str = "auto"  # how the exported team is to be flown: greedy | sample | auto (the better of the
+    #                       two against scripted blue at the end; the MADDPG family's default is greedy)
     checkpoint_every: int = 500  # episodes between checkpoints (0: only at the end)
     keep_buffer_in_checkpoint: bool = False  # the replay buffer is optional in checkpoints (large)
     torch_threads: int = 1  # intra-op threads; 1 was fastest for batch-1024 updates on 2 shared cores
     tensorboard: bool = True
-    learner: LearnerConfig = field(default_factory=LearnerConfig)
+    learner: LearnerConfig | PPOConfig = field(default_factory=LearnerConfig)
     arena: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.algo not in ALGORITHMS:
-            raise ValueError(f"algo: {self.algo!r} is not one of {sorted(ALGORITHMS)}")
+        if self.algo not in ALL_ALGORITHMS:
+            raise ValueError(f"algo: {self.algo!r} is not one of {sorted(ALL_ALGORITHMS)}")
         if self.learner.algorithm != self.algo:
             raise ValueError(f"learner: switches give {self.learner.algorithm!r}, but algo is {self.algo!r}")
-        for name in ("episodes", "n_envs", "torch_threads"):
+        for name in ("episodes", "n_envs", "torch_threads", "pool_every", "pool_size", "rollout_steps",
+                     "eval_episodes"):  # fmt: skip
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name}: {v!r} must be a positive integer")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed: {self.seed!r} must be a non-negative integer")
-        if not isinstance(self.checkpoint_every, int) or self.checkpoint_every < 0:
-            raise ValueError(f"checkpoint_every: {self.checkpoint_every!r} must be an integer >= 0")
-        if not isinstance(self.opponent, str) or not (
-            self.opponent in OPPONENTS
-            or any(
-                self.opponent.startswith(pre) and len(self.opponent) > len(pre)
-                for pre in (POLICY_PREFIX, MIRRORED_PREFIX)
-            )
-        ):
+        for name in ("checkpoint_every", "eval_every"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"{name}: {v!r} must be an integer >= 0")
+        if not is_opponent_spec(self.opponent):
             raise ValueError(
                 f"opponent: {self.opponent!r} must be one of {OPPONENTS}, {POLICY_PREFIX}FILE or {MIRRORED_PREFIX}FILE"
             )
+        if self.curriculum is not None:
+            object.__setattr__(self, "curriculum", parse_curriculum(self.curriculum))
+            if self.opponent != "random":
+                raise ValueError("opponent: give either `opponent` or a `curriculum`, not both")
+        if self.flight not in FLIGHT_CHOICES:
+            raise ValueError(f"flight: {self.flight!r} must be one of {FLIGHT_CHOICES}")
         if not isinstance(self.arena, dict):
             raise ValueError("arena: must be a mapping of ArenaParams fields")
+
+    @property
+    def on_policy(self) -> bool:
+        return self.algo in ON_POLICY_ALGORITHMS
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
@@ -280,15 +446,19 @@ class TrainConfig:
         if unknown:
             raise ValueError(f"unknown train config key(s): {', '.join(map(str, unknown))}")
         algo = data.get("algo", cls.algo)
-        if not isinstance(algo, str) or algo not in ALGORITHMS:
-            raise ValueError(f"algo: {algo!r} is not one of {sorted(ALGORITHMS)}")
+        if not isinstance(algo, str) or algo not in ALL_ALGORITHMS:
+            raise ValueError(f"algo: {algo!r} is not one of {sorted(ALL_ALGORITHMS)}")
         learner = data.pop("learner", None) or {}
-        if isinstance(learner, LearnerConfig):
+        if isinstance(learner, LearnerConfig | PPOConfig):
             learner = learner.to_dict()
         try:
-            data["learner"] = LearnerConfig.for_algorithm(algo, learner)
+            if algo in ON_POLICY_ALGORITHMS:
+                data["learner"] = PPOConfig.from_dict(learner)
+            else:
+                data["learner"] = LearnerConfig.for_algorithm(algo, learner)
         except ValueError as e:
             raise ValueError(f"learner.{e}") from None
+        data["curriculum"] = parse_curriculum(data.get("curriculum"))
         return cls(**data)
 
     @classmethod
@@ -310,4 +480,5 @@ class TrainConfig:
         out = {f.name: getattr(self, f.name) for f in fields(self)}
         out["learner"] = self.learner.to_dict()
         out["arena"] = dict(self.arena)
+        out["curriculum"] = curriculum_to_data(self.curriculum)
         return out

@@ -586,7 +586,8 @@ def _baselines(
     policy: Path, blue: str, seed: int, t_max: int | None, episodes: int = 400
 ) -> dict[str, float]:
     """Win rates of fixed red teams and of the exported policy (greedy) vs the blue pilot, in the core."""
-    from .train import evaluate, file_policy, pilot_policy
+    from .evaluation import evaluate
+    from .opponents import file_policy, pilot_policy
 
     params = ArenaParams(**({"t_max": t_max} if t_max else {}))
     opp = pilot_policy(blue, params)
@@ -594,7 +595,9 @@ def _baselines(
         f"{name}_red": evaluate(pilot_policy(name, params), opp, episodes, seed + 1, params)["win_rate"]
         for name in ("random", "idle", "scripted")
     }
-    out["demo_policy_greedy"] = evaluate(file_policy(policy), opp, episodes, seed + 1, params)["win_rate"]
+    out["demo_policy_greedy"] = evaluate(file_policy(policy, greedy=True), opp, episodes, seed + 1, params)[
+        "win_rate"
+    ]
     return out
 
 

@@ -218,6 +218,11 @@ class MADDPG:
             "entropy_weight": float(st["lam"]),
         }
 
+    @property
+    def win_rate(self) -> float:
+        """The W200 of the training episodes (NaN before the first)."""
+        return self.schedule.win_rate
+
     def end_episode(self, win: bool) -> dict[str, float]:
         """Record one finished episode; returns the schedule after it (Eq. 25 with meta on)."""
         self.schedule.end_episode(win)

@@ -29,7 +29,6 @@ node adds, because a distributed run has problems a headless one does not (docs/
 
 from __future__ import annotations
 
-import datetime as _dt
 import json
 import logging
 import math
@@ -589,29 +588,19 @@ def load_checkpoint(path: Path, core: DistributedLearner) -> None:
 
 
 def export_policy(path: Path, core: DistributedLearner, red_names: list[str], command: str = "") -> Path:
-    """The red actors in the agents' policy file format (the headless trainer's metadata), tagged with
-    the last published version so that an agent flying the file agrees with the live weights."""
-    from uav_duel_agents.policy_file import save_policy
-
-    from .train import ACTION_MAP, OBS_LAYOUT
+    """The red actors in the agents' policy file format (`export.policy_metadata`, as the headless trainer),
+    tagged with the last published version so that an agent flying the file agrees with the live weights."""
+    from .export import export_policy as write_policy
+    from .export import policy_metadata
 
     actors = dict(zip(red_names, core.actor_tensors(), strict=True))
-    meta = {
-        "algorithm": core.cfg.algorithm,
-        "obs_layout": OBS_LAYOUT,
-        "action_map": ACTION_MAP,
-        "policy_version": int(core.version),
-        "provenance": {
-            "source": "uav_duel_learner learner node",
-            "command": command,
-            "updates": core.algo.updates,
-            "episodes": core.algo.episodes,
-            "env_steps": core.env_steps,
-            "final_win_rate_200": core.algo.schedule.win_rate if core.algo.episodes else None,
-            "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        },
-        "learner_config": core.cfg.to_dict(),
+    prov = {
+        "source": "uav_duel_learner learner node",
+        "command": command,
+        "updates": core.algo.updates,
+        "episodes": core.algo.episodes,
+        "env_steps": core.env_steps,
+        "final_win_rate_200": core.algo.schedule.win_rate if core.algo.episodes else None,
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    save_policy(path, actors, meta)
-    return path
+    meta = policy_metadata(core.cfg.algorithm, int(core.version), prov, core.cfg.to_dict())
+    return write_policy(path, actors, meta)

@@ -1,36 +1,42 @@
-"""Headless trainer: the learner's algorithm against the vectorised arena core, no ROS.
+"""Headless trainer: a learner against the vectorised arena core, no ROS.
 
     python -m uav_duel_learner.train --algo cm-maddpg --episodes 1000 --seed 0 [--n-envs 16]
         [--opponent random|scripted|idle|policy:FILE|policy-mirrored:FILE] [--config FILE.yaml] [--out DIR] [--resume CKPT]
+    python -m uav_duel_learner.train --config experiments/protocols/mappo_fight.yaml --seed 0 --out runs/mappo
 
-`Trainer` (and the one-call `train()`) is the reusable loop that experiments and the demo call; the CLI is a
-thin wrapper. The loop steps E arenas in lockstep with one `BatchArena` (all episodes have the fixed length
-t_max, so the E episodes of a "block" start and end together): red acts through `MADDPG.act` at the
-schedule's tau_exp, blue through the opponent; every joint transition goes into the replay buffer, and
-updates follow the update ratio exactly as in the learner node: once the buffer holds `warmup_steps`
-transitions, each new transition earns `updates_per_step` update credits and each update spends one.
-After a block: `end_episode(win)` per episode (W200 -> Eq. 25), then `maybe_meta_update` (Reptile).
+Two runners over one `BatchArena` of E arenas in lockstep (all episodes have the fixed length t_max, so the
+E episodes of a block start and end together), one per algorithm family, side by side over what they share
+(`_Runner`: arena, opponents and curriculum, per-episode rows, CSV, TensorBoard, periodic evaluation,
+checkpoints, the policy export):
 
-Reproducibility: arena spawns are seeded per block from (seed, block), the opponent and the replay sampling
-have their own generators, the algorithm its torch generators; all are in the checkpoints, which are
-written at block boundaries, so a resumed run (with the buffer saved) continues bit-for-bit.
+- `Trainer`, the MADDPG family (off-policy): red acts through `MADDPG.act` at the schedule's tau_exp, every
+  joint transition goes into the replay buffer, and updates follow the update ratio exactly as in the learner
+  node: once the buffer holds `warmup_steps` transitions, each new transition earns `updates_per_step` update
+  credits and each update spends one. After a block: `end_episode(win)` per episode (W200 -> Eq. 25), then
+  `maybe_meta_update` (Reptile).
+- `PPOTrainer`, MAPPO (on-policy): rollouts of `rollout_steps` steps of the E arenas, each action with its
+  behaviour log-probability; one `MAPPO.learn` per rollout.
 
-Outputs in --out: episodes.csv (one row per episode), tb/ (TensorBoard), checkpoints/ckpt-<episode>/,
-policy.safetensors (the red actors in the agents' policy-file format, with provenance).
+Opponents: one fixed opponent (`opponent`), or a `curriculum` of phases (random, then scripted, then a mix
+with past selves from the self-play pool, PFSP; `opponents.py`). Reproducibility: arena spawns are seeded
+per block from (seed, block), the opponents and the replay sampling have their own generators, the
+algorithm its torch generators; all are in the checkpoints, written at block boundaries, so a resumed run
+(with the buffer saved, for the off-policy family) continues bit-for-bit.
+
+Outputs in --out: episodes.csv (one row per episode, with the fire diagnostics), evals.csv (periodic
+evaluations against scripted blue, greedy and sampled), tb/ (TensorBoard), checkpoints/ckpt-<episode>/,
+policy.safetensors (the red actors in the agents' policy-file format, with provenance and flight mode).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
-import datetime as _dt
 import logging
 import math
 import shlex
-import subprocess
 import sys
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -39,129 +45,28 @@ import numpy as np
 import torch
 
 from uav_duel_sim.core.arena import BatchArena
-from uav_duel_sim.core.observation import mirror_observations
-from uav_duel_sim.core.params import N_ACTIONS, WIN_RED, Action, ArenaParams, uav_names
+from uav_duel_sim.core.params import N_ACTIONS, WIN_RED, ArenaParams, uav_names
 
 from .buffer import ReplayBuffer
 from .checkpoint import CheckpointError, load_checkpoint, restore_rng, rng_state, save_checkpoint
-from .config import ALGORITHMS, MIRRORED_PREFIX, POLICY_PREFIX, TrainConfig
+from .config import ALL_ALGORITHMS, SELF_PLAY, TrainConfig
+from .evaluation import FireStats, evaluate
+from .export import export_policy, policy_metadata
 from .maddpg import MADDPG
+from .mappo import MAPPO, Rollout, global_state
+from .opponents import (
+    Curriculum,
+    OpponentMix,
+    SelfPlayPool,
+    TeamPolicy,
+    actors_policy,
+    make_opponent,
+    pilot_policy,
+)
 
 log = logging.getLogger(__name__)
 
-OBS_LAYOUT = (
-    "[x_self, y_self, (x, y) of each teammate in arena order, (x, y) of each opponent in arena order, "
-    "v_self, yaw_self] (uav_duel_sim.core.observation, docs/arena-spec.md)"
-)
-ACTION_MAP = {int(a): a.name.lower() for a in Action}
 
-#: A team policy: (obs (E, K, O), rng, cooldown (E, K) or None) -> actions (E, K). The cooldown is the UAVs'
-#: own weapon state (the core's pilots use it: the random pilot never fires while cooling down).
-TeamPolicy = Callable[[np.ndarray, np.random.Generator, "np.ndarray | None"], np.ndarray]
-
-
-# --- opponents and baselines --------------------------------------------------------------------------
-def pilot_policy(name: str, params: ArenaParams | None = None) -> TeamPolicy:
-    """A fixed pilot of the core (random | scripted | idle) as a TeamPolicy."""
-    from uav_duel_sim.core.pilots import PILOTS
-
-    if name not in PILOTS:
-        raise ValueError(f"opponent: unknown pilot {name!r} (have {sorted(PILOTS)})")
-    pilot = PILOTS[name]
-
-    def act(obs: np.ndarray, rng: np.random.Generator, cooldown: np.ndarray | None = None) -> np.ndarray:
-        return np.asarray(pilot(obs, rng, params, cooldown=cooldown), dtype=np.int64)
-
-    return act
-
-
-def file_policy(
-    path: str | Path, greedy: bool = True, mirrored: bool = False, params: ArenaParams | None = None
-) -> TeamPolicy:
-    """A frozen policy file as obs (E, K, O) -> actions (E, K).
-
-    Raw (`mirrored=False`): the k-th UAV flies the file's k-th actor (cycling if the file has fewer) on its
-    observation as is; the layout is self-first, so red actors fit blue UAVs, but the positions are
-    absolute, so a red-trained file flying blue sees a side of the arena it never trained on.
-    `mirrored=True` (for a red-trained file flying blue): the game turned by 180 degrees
-    (`mirror_observations`, docs/arena-spec.md §4), UAV k flying actor K-1-k, exactly as red flew it; the
-    file must have one actor per UAV of the team it flies (`params`: team sizes, default 3v3).
-    """
-    from uav_duel_agents.policy_file import load_policy
-
-    actors = list(load_policy(path).actors.values())
-    if mirrored:
-        p = params or ArenaParams()
-        n_team, n_opp = p.n_blue, p.n_red
-        if len(actors) != n_team:
-            raise ValueError(f"{path}: has {len(actors)} actors, the mirrored team needs {n_team}")
-
-    def act(obs: np.ndarray, rng: np.random.Generator, cooldown: np.ndarray | None = None) -> np.ndarray:
-        k_all = obs.shape[1]
-        if mirrored:
-            obs = mirror_observations(obs, n_team, n_opp)
-        out = np.empty(obs.shape[:2], np.int64)
-        for k in range(k_all):
-            actor = actors[k_all - 1 - k] if mirrored else actors[k % len(actors)]
-            out[:, k] = actor.greedy(obs[:, k]) if greedy else actor.sample(obs[:, k], 1.0, rng)
-        return out
-
-    return act
-
-
-def make_opponent(spec: str, params: ArenaParams | None = None) -> TeamPolicy:
-    """Opponent from a TrainConfig.opponent string (pilot name, policy:FILE, policy-mirrored:FILE)."""
-    if spec.startswith(MIRRORED_PREFIX):
-        return file_policy(spec[len(MIRRORED_PREFIX) :], mirrored=True, params=params)
-    if spec.startswith(POLICY_PREFIX):
-        return file_policy(spec[len(POLICY_PREFIX) :])
-    return pilot_policy(spec, params)
-
-
-def evaluate(
-    red: TeamPolicy,
-    blue: TeamPolicy,
-    episodes: int,
-    seed: int,
-    params: ArenaParams | None = None,
-    n_envs: int = 50,
-) -> dict[str, float]:
-    """Win/draw rates and mean team returns of two fixed policies (e.g. idle or random red vs random blue):
-    the baseline a win rate against random must be compared with."""
-    p = params or ArenaParams()
-    n_envs = min(n_envs, episodes)
-    arena = BatchArena(p, n_envs=n_envs, seed=seed)
-    rng = np.random.default_rng([seed, 7])
-    wins = draws = n = 0
-    red_ret: list[float] = []
-    blue_ret: list[float] = []
-    r = p.n_red
-    while n < episodes:
-        obs = arena.reset()
-        for _ in range(p.t_max):
-            cool = arena.state.cooldown
-            act = np.concatenate(
-                [red(obs[:, :r], rng, cool[:, :r]), blue(obs[:, r:], rng, cool[:, r:])], axis=1
-            )
-            obs = arena.step(act).obs
-        w = arena.winner()
-        take = min(n_envs, episodes - n)
-        wins += int((w[:take] == WIN_RED).sum())
-        draws += int((w[:take] == 2).sum())
-        tr = arena.team_returns()[:take]
-        red_ret += tr[:, 0].tolist()
-        blue_ret += tr[:, 1].tolist()
-        n += take
-    return {
-        "win_rate": wins / n,
-        "draw_rate": draws / n,
-        "red_return": float(np.mean(red_ret)),
-        "blue_return": float(np.mean(blue_ret)),
-        "episodes": n,
-    }
-
-
-# --- the trainer ----------------------------------------------------------------------------------------
 @dataclass
 class TrainResult:
     """Summary of a finished (or stopped) run."""
@@ -176,11 +81,17 @@ class TrainResult:
 
 
 CSV_FIELDS_HEAD = ["episode", "win", "result", "red_return", "blue_return"]
-CSV_FIELDS_TAIL = ["red_hits", "blue_hits", "red_misses", "tau_exp", "win_rate_200", "updates", "wall_time_s"]
+CSV_FIELDS_TAIL = ["red_hits", "blue_hits", "red_misses", "tau_exp", "win_rate_200", "updates", "wall_time_s",
+                   "red_shots", "red_fires", "fire_opportunities", "fire_taken", "opponent", "env_steps"]  # fmt: skip
+EVAL_FIELDS = ["episode", "env_steps", "opponent", "mode", "win_rate", "red_hits", "blue_hits", "red_shots",
+               "fire_opportunities", "p_fire_opportunity", "red_return", "blue_return"]  # fmt: skip
+EVAL_SEED = 90_001  # evaluation spawns: the same games at every evaluation (common random numbers)
 
 
-class Trainer:
-    """Headless training loop over one BatchArena; see the module docstring."""
+class _Runner:
+    """What both families' trainers share; a subclass sets `self.algo` and implements `run_block`."""
+
+    algo: Any
 
     def __init__(
         self, cfg: TrainConfig, out_dir: str | Path | None = None, command: str | None = None
@@ -194,67 +105,108 @@ class Trainer:
         self.names = uav_names(p.n_red, p.n_blue)
         self.n_red = p.n_red
         self.arena = BatchArena(p, n_envs=cfg.n_envs, seed=cfg.seed)
-        self.algo = MADDPG(cfg.learner, p.n_red, p.n_blue, p.obs_dim, N_ACTIONS, seed=cfg.seed)
-        lc = cfg.learner
-        self.buffer = ReplayBuffer(lc.buffer_size, p.n_agents, p.obs_dim)
-        self.sample_rng = np.random.default_rng([cfg.seed, 1])
         self.opponent_rng = np.random.default_rng([cfg.seed, 2])
-        self.opponent = make_opponent(cfg.opponent, p)
+        self.curriculum_rng = np.random.default_rng([cfg.seed, 4])
+        self.pool: SelfPlayPool | None = None
+        self.curriculum: Curriculum | None = None
+        if cfg.curriculum is not None:
+            if any(spec == SELF_PLAY for ph in cfg.curriculum for spec, _ in ph.opponents):
+                self.pool = SelfPlayPool(p, max_size=cfg.pool_size)
+            self.curriculum = Curriculum(cfg.curriculum, p, self.pool)
+            self.opponent: TeamPolicy | None = None
+        else:
+            self.opponent = make_opponent(cfg.opponent, p)
+        self.fire = FireStats(cfg.n_envs)
         self.block = 0  # blocks of n_envs episodes done
-        self.credit = 0.0  # unspent update credit
-        self.collected = 0  # transitions collected
         self.wall_s = 0.0  # wall time of finished blocks (kept across resumes)
+        self.last_eval_episode = 0
         self.history: list[dict[str, Any]] = []
         self._writer: Any = None
         self._csv_path = self.out_dir / "episodes.csv" if self.out_dir else None
+        self._eval_path = self.out_dir / "evals.csv" if self.out_dir else None
 
-    # -- sampling helpers shared with meta ------------------------------------------------------------
-    def _sample(self, recent: int | None = None) -> dict[str, torch.Tensor]:
-        return self.buffer.sample(self.cfg.learner.batch_size, self.sample_rng, recent=recent)
+    # -- opponents ------------------------------------------------------------------------------------
+    def opponent_mix(self) -> OpponentMix:
+        """Blue for the next block of episodes: the fixed opponent, or the curriculum's mix."""
+        if self.curriculum is None:
+            return OpponentMix([(self.cfg.opponent, self.opponent, self.cfg.n_envs)])
+        return self.curriculum.mix(self.algo.episodes, self.cfg.n_envs, self.curriculum_rng)
 
-    def _sample_recent(self) -> dict[str, torch.Tensor]:
-        return self._sample(recent=self.cfg.learner.meta_recent_episodes * self.params.t_max)
+    def _maybe_snapshot(self) -> None:
+        if self.pool is not None and self.block % self.cfg.pool_every == 0:
+            tensors = [self.algo.export_actor_tensors(i) for i in range(self.n_red)]
+            self.pool.add(f"ep{self.algo.episodes}", tensors)
 
-    # -- one block of n_envs episodes -----------------------------------------------------------------
-    def run_block(self) -> list[dict[str, Any]]:
-        """Play n_envs episodes in lockstep, learning as the update ratio allows; returns their CSV rows."""
-        cfg, lc, p = self.cfg, self.cfg.learner, self.params
-        t0 = time.perf_counter()
-        seed = int(np.random.SeedSequence([cfg.seed, 3, self.block]).generate_state(1)[0])
-        obs = self.arena.reset(seed=seed)
-        r, e = self.n_red, cfg.n_envs
-        metrics_acc: dict[str, float] = {}
-        n_up = 0
-        versions = np.zeros((e, p.n_agents), np.uint32)
-        for _ in range(p.t_max):
-            tau = self.algo.tau_exp
-            a_red = self.algo.act(obs[:, :r], tau)
-            a_blue = self.opponent(obs[:, r:], self.opponent_rng, self.arena.state.cooldown[:, r:])
-            actions = np.concatenate([a_red, a_blue], axis=1)
-            res = self.arena.step(actions)
-            versions[:, :r] = min(self.algo.updates + 1, 2**32 - 1)
-            self.buffer.add(obs, actions, res.rewards, res.obs, res.terminated, res.truncated, versions)
-            self.collected += e
-            if len(self.buffer) >= max(lc.warmup_steps, lc.batch_size):
-                self.credit += e * lc.updates_per_step
-                while self.credit >= 1.0:
-                    m = self.algo.update(self._sample())
-                    self.credit -= 1.0
-                    n_up += 1
-                    for k, v in m.items():
-                        metrics_acc[k] = metrics_acc.get(k, 0.0) + v
-            obs = res.obs
+    # -- the team as the agents fly it ----------------------------------------------------------------
+    def team_policy(self, greedy: bool, tau: float = 1.0) -> TeamPolicy:
+        """The red actors exported and flown the way agents fly them (NumpyActor)."""
+        from uav_duel_agents.policy_file import NumpyActor
+
+        actors = [NumpyActor(self.algo.export_actor_tensors(i)) for i in range(self.n_red)]
+        return actors_policy(actors, greedy=greedy, tau=tau)
+
+    def sample_tau(self) -> float:
+        """The temperature of sampled flight (1: the policy itself; the MADDPG family: its tau_exp)."""
+        return 1.0
+
+    def evaluate_now(self, opponents: tuple[str, ...] = ("scripted",)) -> list[dict[str, Any]]:
+        """Greedy and sampled play of the current team against each opponent (fixed evaluation spawns)."""
+        rows = []
+        for opp in opponents:
+            blue = pilot_policy(opp, self.params)
+            for mode, greedy in (("greedy", True), ("sample", False)):
+                ev = evaluate(self.team_policy(greedy, self.sample_tau()), blue, self.cfg.eval_episodes,
+                              EVAL_SEED, self.params, n_envs=min(200, self.cfg.eval_episodes))  # fmt: skip
+                row = {
+                    "episode": self.algo.episodes,
+                    "env_steps": self.env_steps,
+                    "opponent": opp,
+                    "mode": mode,
+                }
+                row.update({k: ev[k] for k in EVAL_FIELDS if k in ev})
+                rows.append(row)
+        return rows
+
+    def _periodic_eval(self) -> None:
+        every = self.cfg.eval_every
+        if not every or self.algo.episodes - self.last_eval_episode < every:
+            return
+        self.last_eval_episode = self.algo.episodes
+        rows = self.evaluate_now()
+        if self._eval_path is not None:
+            new = not self._eval_path.exists()
+            with self._eval_path.open("a", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=EVAL_FIELDS)
+                if new:
+                    w.writeheader()
+                w.writerows(rows)
+        if self._writer is not None:
+            for r in rows:
+                for k in ("win_rate", "red_hits", "blue_hits", "p_fire_opportunity"):
+                    self._writer.add_scalar(f"eval_{r['opponent']}_{r['mode']}/{k}", r[k], r["episode"])
+        for r in rows:
+            log.info("eval at episode %d vs %s (%s): win %.3f, hits %.2f - %.2f", r["episode"], r["opponent"],
+                     r["mode"], r["win_rate"], r["red_hits"], r["blue_hits"])  # fmt: skip
+
+    @property
+    def env_steps(self) -> int:
+        return int(self.algo.episodes * self.params.t_max)
+
+    # -- one block's rows -----------------------------------------------------------------------------
+    def _episode_rows(self, mix: OpponentMix, tau: float) -> list[dict[str, Any]]:
+        """CSV rows of the E episodes just finished; feeds wins to the algorithm's window (and the pool)."""
+        r = self.n_red
         st = self.arena.state
         winners = self.arena.winner()
         team = self.arena.team_returns()
-        dt = time.perf_counter() - t0
-        self.wall_s += dt
+        labels = mix.labels()
         rows = []
-        for k in range(e):
-            sched = self.algo.end_episode(bool(winners[k] == WIN_RED))
+        for k in range(self.cfg.n_envs):
+            won = bool(winners[k] == WIN_RED)
+            sched = self.algo.end_episode(won)
             row: dict[str, Any] = {
                 "episode": self.algo.episodes,
-                "win": int(winners[k] == WIN_RED),
+                "win": int(won),
                 "result": ("red", "blue", "draw")[int(winners[k])],
                 "red_return": float(team[k, 0]),
                 "blue_return": float(team[k, 1]),
@@ -265,18 +217,26 @@ class Trainer:
                 red_hits=int(st.hits[k, :r].sum()),
                 blue_hits=int(st.hits[k, r:].sum()),
                 red_misses=int(st.misses[k, :r].sum()),
-                tau_exp=float(sched["tau_exp"]),
+                tau_exp=float(sched.get("tau_exp", tau)),
                 win_rate_200=float(sched["win_rate"]),
                 updates=self.algo.updates,
                 wall_time_s=round(self.wall_s, 3),
+                red_shots=int(st.shots[k, :r].sum()),
+                red_fires=int(self.fire.fires[k]),
+                fire_opportunities=int(self.fire.opportunities[k]),
+                fire_taken=int(self.fire.taken[k]),
+                opponent=mix.names[labels[k]],
+                env_steps=self.env_steps,
             )
             rows.append(row)
-        self.algo.maybe_meta_update(self._sample_recent)
-        self.block += 1
-        self._log_block(rows, metrics_acc, n_up, dt)
+        if self.pool is not None:
+            won = winners == WIN_RED
+            for i, name in enumerate(mix.names):
+                if name.startswith(SELF_PLAY + ":"):
+                    self.pool.record(name.split(":", 1)[1], won[labels == i])
         return rows
 
-    # -- logging ----------------------------------------------------------------------------------------
+    # -- logging --------------------------------------------------------------------------------------
     def _csv_fields(self) -> list[str]:
         return [*CSV_FIELDS_HEAD, *(f"return_{n}" for n in self.names), *CSV_FIELDS_TAIL]
 
@@ -292,103 +252,115 @@ class Trainer:
         if self._writer is not None:
             ep = self.algo.episodes
             last = rows[-1]
-            self._writer.add_scalar("episode/win_rate_200", last["win_rate_200"], ep)
-            self._writer.add_scalar("episode/tau_exp", last["tau_exp"], ep)
-            self._writer.add_scalar("episode/red_return", np.mean([x["red_return"] for x in rows]), ep)
-            self._writer.add_scalar("episode/blue_return", np.mean([x["blue_return"] for x in rows]), ep)
-            self._writer.add_scalar("episode/red_hits", np.mean([x["red_hits"] for x in rows]), ep)
-            self._writer.add_scalar("speed/updates_per_s", n_up / dt if dt > 0 else 0.0, ep)
+            wr = self._writer.add_scalar
+            wr("episode/win_rate_200", last["win_rate_200"], ep)
+            wr("episode/tau_exp", last["tau_exp"], ep)
+            for key in ("red_return", "blue_return", "red_hits", "blue_hits", "red_shots", "red_fires",
+                        "fire_opportunities"):  # fmt: skip
+                wr(f"episode/{key}", np.mean([x[key] for x in rows]), ep)
+            opp = sum(x["fire_opportunities"] for x in rows)
+            if opp:
+                wr("episode/p_fire_opportunity", sum(x["fire_taken"] for x in rows) / opp, ep)
+            wr("speed/updates_per_s", n_up / dt if dt > 0 else 0.0, ep)
+            wr("speed/env_steps_per_s", len(rows) * self.params.t_max / dt if dt > 0 else 0.0, ep)
             for k, v in acc.items():
-                self._writer.add_scalar(f"update/{k}", v / max(n_up, 1), ep)
+                wr(f"update/{k}", v / max(n_up, 1), ep)
+            if self.pool is not None:
+                for name, elo in self.pool.ratings().items():
+                    wr(f"pool/elo_{name}", elo, ep)
 
-    # -- checkpoints --------------------------------------------------------------------------------------
-    def checkpoint(self, path: str | Path, include_buffer: bool | None = None) -> Path:
-        """Everything needed to continue this run exactly (the buffer only if asked / configured)."""
-        inc = self.cfg.keep_buffer_in_checkpoint if include_buffer is None else include_buffer
-        state = {
-            "kind": "headless-trainer",
-            "train_config": self.cfg.to_dict(),
-            "algo": self.algo.state_json(),
-            "trainer": {
-                "block": self.block,
-                "credit": self.credit,
-                "collected": self.collected,
-                "wall_s": self.wall_s,
-                "sample_rng": rng_state(self.sample_rng),
-                "opponent_rng": rng_state(self.opponent_rng),
-            },
-            "buffer": self.buffer.state_meta() if inc else None,
+    # -- checkpoints ----------------------------------------------------------------------------------
+    def _runner_state(self) -> dict[str, Any]:
+        st: dict[str, Any] = {
+            "block": self.block,
+            "wall_s": self.wall_s,
+            "last_eval_episode": self.last_eval_episode,
+            "opponent_rng": rng_state(self.opponent_rng),
+            "curriculum_rng": rng_state(self.curriculum_rng),
         }
-        buf = self.buffer.state_arrays() if inc else None
-        return save_checkpoint(path, self.algo.state_tensors(), state, buf)
+        if self.pool is not None:
+            st["pool"], _ = self.pool.state()
+        return st
 
-    def restore(self, path: str | Path) -> None:
-        """Continue from a checkpoint written by `checkpoint` (same config required)."""
-        ck = load_checkpoint(path)
-        st = ck.state
-        if st.get("kind") != "headless-trainer":
-            raise CheckpointError(f"{path}: not a headless-trainer checkpoint (kind={st.get('kind')!r})")
-        saved = st.get("train_config", {})
+    def _pool_tensors(self) -> dict[str, torch.Tensor]:
+        if self.pool is None:
+            return {}
+        _, arrays = self.pool.state()
+        return {k: torch.from_numpy(v) for k, v in arrays.items()}
+
+    def _restore_runner(self, tr: dict[str, Any], tensors: dict[str, torch.Tensor]) -> None:
+        block = tr["block"]
+        if not (isinstance(block, int) and block >= 0):
+            raise ValueError("trainer.block must be a non-negative integer")
+        opponent_rng = restore_rng(tr["opponent_rng"], "trainer.opponent_rng")
+        curriculum_rng = restore_rng(
+            tr.get("curriculum_rng", rng_state(self.curriculum_rng)), "trainer.curriculum_rng"
+        )
+        if self.pool is not None:
+            pool = SelfPlayPool(self.params, max_size=self.cfg.pool_size)
+            arrays = {k: v.numpy() for k, v in tensors.items() if k.startswith("pool.")}
+            pool.load_state(tr.get("pool") or {"members": []}, arrays)
+            self.pool.members = pool.members
+        self.block = block
+        self.wall_s = float(tr.get("wall_s", 0.0))
+        self.last_eval_episode = int(tr.get("last_eval_episode", 0))
+        self.opponent_rng, self.curriculum_rng = opponent_rng, curriculum_rng
+
+    def _check_config(self, path: str | Path, saved: dict[str, Any]) -> None:
         mine = self.cfg.to_dict()
-        for key in ("algo", "seed", "n_envs", "opponent", "learner", "arena"):
-            if saved.get(key) != mine.get(key):
+        for key in ("algo", "seed", "n_envs", "opponent", "curriculum", "rollout_steps", "learner", "arena"):
+            if saved.get(key, mine.get(key)) != mine.get(key):
                 raise CheckpointError(
                     f"{path}: {key} differs: checkpoint {saved.get(key)!r}, run {mine.get(key)!r}"
                 )
-        try:
-            self.algo.load_state(ck.tensors, st["algo"])
-            tr = st["trainer"]
-            block, credit, collected = tr["block"], tr["credit"], tr["collected"]
-            if not (isinstance(block, int) and block >= 0 and isinstance(collected, int) and collected >= 0):
-                raise ValueError("trainer.block/collected must be non-negative integers")
-            if not (isinstance(credit, int | float) and math.isfinite(credit)):
-                raise ValueError("trainer.credit must be a finite number")
-            sample_rng = restore_rng(tr["sample_rng"], "trainer.sample_rng")
-            opponent_rng = restore_rng(tr["opponent_rng"], "trainer.opponent_rng")
-            if ck.buffer is not None:
-                if not isinstance(st.get("buffer"), dict):
-                    raise ValueError("buffer metadata missing")
-                self.buffer.load_state(st["buffer"], ck.buffer)
-        except (KeyError, TypeError, ValueError) as e:
-            raise CheckpointError(f"{path}: inconsistent checkpoint: {e}") from None
-        self.block, self.credit, self.collected = block, float(credit), collected
-        self.wall_s = float(tr.get("wall_s", 0.0))
-        self.sample_rng, self.opponent_rng = sample_rng, opponent_rng
-        if ck.buffer is None:
-            log.warning("%s has no replay buffer: training resumes with an empty buffer (new warm-up)", path)
-        log.info("resumed from %s at episode %d, %d updates", path, self.algo.episodes, self.algo.updates)
 
-    # -- export -------------------------------------------------------------------------------------------
+    # -- export -----------------------------------------------------------------------------------------
+    def choose_flight(self) -> tuple[dict[str, Any], dict[str, Any] | None]:
+        """The flight mode of the exported file, and the evaluation that chose it (auto)."""
+        tau = self.sample_tau()
+        if self.cfg.flight == "greedy":
+            return {"mode": "greedy"}, None
+        if self.cfg.flight == "sample":
+            return {"mode": "sample", "tau": tau}, None
+        rows = self.evaluate_now()
+        by_mode = {r["mode"]: r for r in rows}
+        best = "sample" if by_mode["sample"]["win_rate"] > by_mode["greedy"]["win_rate"] else "greedy"
+        flight = {"mode": best, "tau": tau} if best == "sample" else {"mode": "greedy"}
+        return flight, {m: {k: by_mode[m][k] for k in ("win_rate", "red_hits", "blue_hits")} for m in by_mode}
+
     def export_policy(self, path: str | Path) -> Path:
-        """The red actors in the agents' policy-file format, with provenance."""
-        from uav_duel_agents.policy_file import save_policy
-
+        """The red actors in the agents' policy-file format, with provenance and the flight mode."""
         actors = {self.names[i]: self.algo.export_actor_tensors(i) for i in range(self.n_red)}
-        meta = {
-            "algorithm": self.cfg.algo,
-            "obs_layout": OBS_LAYOUT,
-            "action_map": ACTION_MAP,
-            "policy_version": self.algo.updates,
-            "provenance": {
-                "command": self.command,
-                "seed": self.cfg.seed,
-                "episodes": self.algo.episodes,
-                "updates": self.algo.updates,
-                "opponent": self.cfg.opponent,
-                # None before the first episode ends (the window is empty; JSON has no NaN)
-                "final_win_rate_200": self.algo.schedule.win_rate if self.algo.episodes else None,
-                "git_commit": _git_commit(),
-                "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            },
-            "learner_config": self.cfg.learner.to_dict(),
-            "arena_params": self.params.to_dict(),
+        flight, chosen_by = self.choose_flight()
+        prov: dict[str, Any] = {
+            "command": self.command,
+            "seed": self.cfg.seed,
+            "episodes": self.algo.episodes,
+            "updates": self.algo.updates,
+            "env_steps": self.env_steps,
+            "opponent": self.cfg.opponent if self.cfg.curriculum is None else "curriculum",
+            # None before the first episode ends (the window is empty; JSON has no NaN)
+            "final_win_rate_200": self.algo.win_rate if self.algo.episodes else None,
         }
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        save_policy(path, actors, meta)
-        return path
+        if chosen_by is not None:
+            prov["flight_chosen_by"] = {
+                "opponent": "scripted",
+                "episodes": self.cfg.eval_episodes,
+                **chosen_by,
+            }
+        if self.cfg.curriculum is not None:
+            prov["curriculum"] = self.cfg.to_dict()["curriculum"]
+        meta = policy_metadata(self.cfg.algo, self.algo.updates, prov, self.cfg.learner.to_dict(),
+                               self.params.to_dict(), flight)  # fmt: skip
+        return export_policy(path, actors, meta)
 
-    # -- the whole run --------------------------------------------------------------------------------------
+    # -- the whole run ----------------------------------------------------------------------------------
+    def run_block(self) -> list[dict[str, Any]]:
+        raise NotImplementedError
+
+    def checkpoint(self, path: str | Path, include_buffer: bool | None = None) -> Path:
+        raise NotImplementedError
+
     def run(self, episodes: int | None = None, progress: bool = True) -> TrainResult:
         """Train until `episodes` (default cfg.episodes) episodes are done, rounded up to whole blocks."""
         cfg = self.cfg
@@ -414,10 +386,16 @@ class Trainer:
                 ups = (self.algo.updates - u0) / max(time.perf_counter() - t0, 1e-9)
                 if bar is not None:
                     bar.update(len(rows))
-                    bar.set_postfix(w200=f"{rows[-1]['win_rate_200']:.3f}", tau=f"{rows[-1]['tau_exp']:.3f}",
-                                    ups=f"{ups:.0f}", upd=self.algo.updates)  # fmt: skip
+                    if rows:
+                        bar.set_postfix(w200=f"{rows[-1]['win_rate_200']:.3f}", hits=f"{np.mean([x['red_hits'] for x in rows]):.2f}",
+                                        ups=f"{ups:.0f}", upd=self.algo.updates)  # fmt: skip
                 every = cfg.checkpoint_every
-                if self.out_dir is not None and every and self.algo.episodes - last_ckpt >= every:
+                if (
+                    self.out_dir is not None
+                    and every
+                    and self.algo.episodes - last_ckpt >= every
+                    and self.at_boundary
+                ):
                     self.checkpoint(self.out_dir / "checkpoints" / f"ckpt-{self.algo.episodes:07d}")
                     last_ckpt = self.algo.episodes
         finally:
@@ -432,17 +410,260 @@ class Trainer:
         return TrainResult(
             episodes=self.algo.episodes,
             updates=self.algo.updates,
-            win_rate=self.algo.schedule.win_rate,
+            win_rate=self.algo.win_rate,
             wall_s=self.wall_s,
             out_dir=self.out_dir,
             policy_path=policy_path,
             history=self.history,
         )
 
+    @property
+    def at_boundary(self) -> bool:
+        """Whether the arenas are between episodes (checkpoints are only written there)."""
+        return True
+
     def close(self) -> None:
         if self._writer is not None:
             self._writer.close()
             self._writer = None
+
+
+class Trainer(_Runner):
+    """The MADDPG family: replay buffer, update ratio, Reptile; see the module docstring."""
+
+    def __init__(
+        self, cfg: TrainConfig, out_dir: str | Path | None = None, command: str | None = None
+    ) -> None:
+        if cfg.on_policy:
+            raise ValueError(f"Trainer runs the MADDPG family; {cfg.algo} is on-policy (PPOTrainer)")
+        super().__init__(cfg, out_dir, command)
+        p, lc = self.params, cfg.learner
+        self.algo = MADDPG(lc, p.n_red, p.n_blue, p.obs_dim, N_ACTIONS, seed=cfg.seed)
+        self.buffer = ReplayBuffer(lc.buffer_size, p.n_agents, p.obs_dim)
+        self.sample_rng = np.random.default_rng([cfg.seed, 1])
+        self.credit = 0.0  # unspent update credit
+        self.collected = 0  # transitions collected
+
+    def sample_tau(self) -> float:
+        return float(self.algo.tau_exp)
+
+    # -- sampling helpers shared with meta ------------------------------------------------------------
+    def _sample(self, recent: int | None = None) -> dict[str, torch.Tensor]:
+        return self.buffer.sample(self.cfg.learner.batch_size, self.sample_rng, recent=recent)
+
+    def _sample_recent(self) -> dict[str, torch.Tensor]:
+        return self._sample(recent=self.cfg.learner.meta_recent_episodes * self.params.t_max)
+
+    # -- one block of n_envs episodes -----------------------------------------------------------------
+    def run_block(self) -> list[dict[str, Any]]:
+        """Play n_envs episodes in lockstep, learning as the update ratio allows; returns their CSV rows."""
+        cfg, lc, p = self.cfg, self.cfg.learner, self.params
+        t0 = time.perf_counter()
+        seed = int(np.random.SeedSequence([cfg.seed, 3, self.block]).generate_state(1)[0])
+        obs = self.arena.reset(seed=seed)
+        mix = self.opponent_mix()
+        self.fire.reset()
+        r, e = self.n_red, cfg.n_envs
+        metrics_acc: dict[str, float] = {}
+        n_up = 0
+        versions = np.zeros((e, p.n_agents), np.uint32)
+        for _ in range(p.t_max):
+            tau = self.algo.tau_exp
+            cool = self.arena.cooldown
+            a_red = self.algo.act(obs[:, :r], tau)
+            a_blue = mix(obs[:, r:], self.opponent_rng, cool[:, r:])
+            self.fire.add(obs[:, :r], cool[:, :r], a_red, p)
+            actions = np.concatenate([a_red, a_blue], axis=1)
+            res = self.arena.step(actions)
+            versions[:, :r] = min(self.algo.updates + 1, 2**32 - 1)
+            self.buffer.add(obs, actions, res.rewards, res.obs, res.terminated, res.truncated, versions)
+            self.collected += e
+            if len(self.buffer) >= max(lc.warmup_steps, lc.batch_size):
+                self.credit += e * lc.updates_per_step
+                while self.credit >= 1.0:
+                    m = self.algo.update(self._sample())
+                    self.credit -= 1.0
+                    n_up += 1
+                    for k, v in m.items():
+                        metrics_acc[k] = metrics_acc.get(k, 0.0) + v
+            obs = res.obs
+        dt = time.perf_counter() - t0
+        self.wall_s += dt
+        rows = self._episode_rows(mix, self.algo.tau_exp)
+        self.algo.maybe_meta_update(self._sample_recent)
+        self.block += 1
+        self._maybe_snapshot()
+        self._log_block(rows, metrics_acc, n_up, dt)
+        self._periodic_eval()
+        return rows
+
+    # -- checkpoints ------------------------------------------------------------------------------------
+    def checkpoint(self, path: str | Path, include_buffer: bool | None = None) -> Path:
+        """Everything needed to continue this run exactly (the buffer only if asked / configured)."""
+        inc = self.cfg.keep_buffer_in_checkpoint if include_buffer is None else include_buffer
+        state = {
+            "kind": "headless-trainer",
+            "train_config": self.cfg.to_dict(),
+            "algo": self.algo.state_json(),
+            "trainer": {
+                **self._runner_state(),
+                "credit": self.credit,
+                "collected": self.collected,
+                "sample_rng": rng_state(self.sample_rng),
+            },
+            "buffer": self.buffer.state_meta() if inc else None,
+        }
+        buf = self.buffer.state_arrays() if inc else None
+        return save_checkpoint(path, {**self.algo.state_tensors(), **self._pool_tensors()}, state, buf)
+
+    def restore(self, path: str | Path) -> None:
+        """Continue from a checkpoint written by `checkpoint` (same config required)."""
+        ck = load_checkpoint(path)
+        st = ck.state
+        if st.get("kind") != "headless-trainer":
+            raise CheckpointError(f"{path}: not a headless-trainer checkpoint (kind={st.get('kind')!r})")
+        self._check_config(path, st.get("train_config", {}))
+        try:
+            algo_tensors = {k: v for k, v in ck.tensors.items() if not k.startswith("pool.")}
+            self.algo.load_state(algo_tensors, st["algo"])
+            tr = st["trainer"]
+            credit, collected = tr["credit"], tr["collected"]
+            if not (isinstance(collected, int) and collected >= 0):
+                raise ValueError("trainer.collected must be a non-negative integer")
+            if not (isinstance(credit, int | float) and math.isfinite(credit)):
+                raise ValueError("trainer.credit must be a finite number")
+            sample_rng = restore_rng(tr["sample_rng"], "trainer.sample_rng")
+            self._restore_runner(tr, ck.tensors)
+            if ck.buffer is not None:
+                if not isinstance(st.get("buffer"), dict):
+                    raise ValueError("buffer metadata missing")
+                self.buffer.load_state(st["buffer"], ck.buffer)
+        except (KeyError, TypeError, ValueError) as e:
+            raise CheckpointError(f"{path}: inconsistent checkpoint: {e}") from None
+        self.credit, self.collected = float(credit), collected
+        self.sample_rng = sample_rng
+        if ck.buffer is None:
+            log.warning("%s has no replay buffer: training resumes with an empty buffer (new warm-up)", path)
+        log.info("resumed from %s at episode %d, %d updates", path, self.algo.episodes, self.algo.updates)
+
+
+class PPOTrainer(_Runner):
+    """MAPPO: rollouts of the E arenas, one PPO update per rollout; see the module docstring."""
+
+    def __init__(
+        self, cfg: TrainConfig, out_dir: str | Path | None = None, command: str | None = None
+    ) -> None:
+        if not cfg.on_policy:
+            raise ValueError(f"PPOTrainer runs on-policy learners; {cfg.algo} is the MADDPG family (Trainer)")
+        super().__init__(cfg, out_dir, command)
+        p = self.params
+        t, tmax = cfg.rollout_steps, p.t_max
+        if tmax % t and t % tmax:
+            raise ValueError(f"rollout_steps: {t} must divide t_max={tmax} or be a multiple of it")
+        self.algo = MAPPO(cfg.learner, p.n_red, p.n_blue, p.obs_dim, N_ACTIONS, seed=cfg.seed)
+        self.t_now = 0  # step of the running episodes (0: between episodes)
+        self._obs: np.ndarray | None = None
+        self._mix: OpponentMix | None = None
+
+    @property
+    def at_boundary(self) -> bool:
+        return self.t_now == 0
+
+    def _start_block(self) -> None:
+        seed = int(np.random.SeedSequence([self.cfg.seed, 3, self.block]).generate_state(1)[0])
+        self._obs = self.arena.reset(seed=seed)
+        self._mix = self.opponent_mix()
+        self.fire.reset()
+
+    def collect(self) -> tuple[Rollout, list[dict[str, Any]]]:
+        """One rollout of `rollout_steps` steps; the CSV rows of the episodes that ended in it."""
+        cfg, p = self.cfg, self.params
+        r, e, t_len = self.n_red, cfg.n_envs, cfg.rollout_steps
+        o_dim, s_dim = p.obs_dim, self.algo.state_dim
+        obs_b = np.empty((t_len, e, r, o_dim), np.float32)
+        state_b = np.empty((t_len, e, s_dim), np.float32)
+        act_b = np.empty((t_len, e, r), np.int64)
+        logp_b = np.empty((t_len, e, r), np.float32)
+        rew_b = np.empty((t_len, e, r), np.float32)
+        done_b = np.zeros((t_len, e), bool)
+        rows: list[dict[str, Any]] = []
+        t0 = time.perf_counter()
+        for k in range(t_len):
+            if self.t_now == 0:
+                self._start_block()
+            obs, mix = self._obs, self._mix
+            cool = self.arena.cooldown
+            a_red, logp = self.algo.act(obs[:, :r])
+            a_blue = mix(obs[:, r:], self.opponent_rng, cool[:, r:])
+            self.fire.add(obs[:, :r], cool[:, :r], a_red, p)
+            obs_b[k] = obs[:, :r]
+            state_b[k] = global_state(obs, cool, self.t_now, p.t_max, p.t_cool)
+            act_b[k], logp_b[k] = a_red, logp
+            res = self.arena.step(np.concatenate([a_red, a_blue], axis=1))
+            rew_b[k] = res.rewards[:, :r]
+            self.t_now += 1
+            self._obs = res.obs
+            if self.t_now == p.t_max or res.terminated.any():
+                done_b[k] = True
+                self.wall_s += time.perf_counter() - t0
+                t0 = time.perf_counter()
+                rows += self._episode_rows(mix, 1.0)
+                self.block += 1
+                self._maybe_snapshot()  # the policy that played these episodes
+                self.t_now = 0
+        self.wall_s += time.perf_counter() - t0
+        # After the last step: the running episodes' next state (any value after an end is masked by done).
+        last = global_state(self._obs, self.arena.cooldown, self.t_now, p.t_max, p.t_cool)
+        return Rollout(obs_b, state_b, act_b, logp_b, rew_b, done_b, last), rows
+
+    def run_block(self) -> list[dict[str, Any]]:
+        """One rollout and one PPO update; returns the rows of the episodes that ended."""
+        t0 = time.perf_counter()
+        ro, rows = self.collect()
+        t1 = time.perf_counter()
+        m = self.algo.learn(ro)
+        dt_learn = time.perf_counter() - t1
+        self.wall_s += dt_learn
+        m.update(rollout_s=t1 - t0, learn_s=dt_learn)
+        if rows:
+            self._log_block(rows, m, 1, time.perf_counter() - t0)
+            self._periodic_eval()
+        return rows
+
+    # -- checkpoints ------------------------------------------------------------------------------------
+    def checkpoint(self, path: str | Path, include_buffer: bool | None = None) -> Path:
+        """Everything needed to continue exactly; only between episodes (the arena state is not saved)."""
+        if self.t_now != 0:
+            raise RuntimeError("PPOTrainer.checkpoint: only between episodes")
+        state = {
+            "kind": "headless-trainer",
+            "train_config": self.cfg.to_dict(),
+            "algo": self.algo.state_json(),
+            "trainer": self._runner_state(),
+            "buffer": None,
+        }
+        return save_checkpoint(path, {**self.algo.state_tensors(), **self._pool_tensors()}, state, None)
+
+    def restore(self, path: str | Path) -> None:
+        """Continue from a checkpoint written by `checkpoint` (same config required)."""
+        ck = load_checkpoint(path)
+        st = ck.state
+        if st.get("kind") != "headless-trainer":
+            raise CheckpointError(f"{path}: not a headless-trainer checkpoint (kind={st.get('kind')!r})")
+        self._check_config(path, st.get("train_config", {}))
+        try:
+            algo_tensors = {k: v for k, v in ck.tensors.items() if not k.startswith("pool.")}
+            self.algo.load_state(algo_tensors, st["algo"])
+            self._restore_runner(st["trainer"], ck.tensors)
+        except (KeyError, TypeError, ValueError) as e:
+            raise CheckpointError(f"{path}: inconsistent checkpoint: {e}") from None
+        self.t_now = 0
+        log.info("resumed from %s at episode %d, %d updates", path, self.algo.episodes, self.algo.updates)
+
+
+def make_trainer(cfg: TrainConfig, out_dir: str | Path | None = None, command: str | None = None) -> _Runner:
+    """The runner of the config's algorithm family."""
+    return (PPOTrainer if cfg.on_policy else Trainer)(cfg, out_dir, command=command)
 
 
 def train(
@@ -453,23 +674,13 @@ def train(
     command: str | None = None,
 ) -> TrainResult:
     """Run a whole headless training (the function experiments and the demo call)."""
-    trainer = Trainer(cfg, out_dir, command=command)
+    trainer = make_trainer(cfg, out_dir, command=command)
     try:
         if resume is not None:
             trainer.restore(resume)
         return trainer.run(progress=progress)
     finally:
         trainer.close()
-
-
-def _git_commit() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, cwd=Path(__file__).parent
-        )
-        return out.stdout.strip() if out.returncode == 0 else "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
 
 
 def build_config(args: argparse.Namespace) -> TrainConfig:
@@ -488,7 +699,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m uav_duel_learner.train", description=__doc__.split("\n\n")[0]
     )
-    ap.add_argument("--algo", choices=sorted(ALGORITHMS), default=None, help="default: cm-maddpg")
+    ap.add_argument("--algo", choices=sorted(ALL_ALGORITHMS), default=None, help="default: cm-maddpg")
     ap.add_argument("--episodes", type=int, default=None, help="default: 1000")
     ap.add_argument("--seed", type=int, default=None, help="default: 0")
     ap.add_argument("--n-envs", dest="n_envs", type=int, default=None, help="parallel arenas (default 16)")
@@ -508,8 +719,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError) as e:
         log.error("bad configuration: %s", e)
         return 2
+    opp = cfg.opponent if cfg.curriculum is None else "curriculum"
     log.info("training %s for %d episodes, seed %d, %d envs, opponent %s -> %s",
-             cfg.algo, cfg.episodes, cfg.seed, cfg.n_envs, cfg.opponent, args.out)  # fmt: skip
+             cfg.algo, cfg.episodes, cfg.seed, cfg.n_envs, opp, args.out)  # fmt: skip
     try:
         res = train(cfg, args.out, resume=args.resume, progress=not args.no_progress)
     except CheckpointError as e:

@@ -11,7 +11,9 @@ import numpy as np
 import yaml
 
 from uav_duel_learner.config import TrainConfig
-from uav_duel_learner.train import Trainer, evaluate, file_policy
+from uav_duel_learner.evaluation import evaluate
+from uav_duel_learner.opponents import file_policy
+from uav_duel_learner.train import Trainer
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.observation import mirror_observations
 from uav_duel_sim.core.params import ArenaParams

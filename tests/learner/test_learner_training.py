@@ -14,7 +14,9 @@ import pytest
 
 from uav_duel_agents.policy_file import load_policy
 from uav_duel_learner.config import TrainConfig
-from uav_duel_learner.train import Trainer, evaluate, pilot_policy
+from uav_duel_learner.evaluation import evaluate
+from uav_duel_learner.opponents import pilot_policy
+from uav_duel_learner.train import Trainer
 
 
 @pytest.mark.slow

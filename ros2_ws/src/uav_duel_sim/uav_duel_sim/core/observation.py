@@ -24,6 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from .params import ArenaParams
 
 __all__ = [
+    "OBS_LAYOUT",
     "STATE_SPEED",
     "STATE_X",
     "STATE_Y",
@@ -35,6 +36,12 @@ __all__ = [
     "observation_index",
     "wrap_angle",
 ]
+
+#: The layout in words, for policy files and docs (the gather table below is its definition).
+OBS_LAYOUT = (
+    "[x_self, y_self, (x, y) of each teammate in arena order, (x, y) of each opponent in arena order, "
+    "v_self, yaw_self] (uav_duel_sim.core.observation, docs/arena-spec.md)"
+)
 
 # Column layout of a packed per-UAV state row (..., A, row_len): the arena's state array starts with
 # these columns, `local_observations` packs exactly these four.

@@ -26,7 +26,15 @@ from numpy.typing import ArrayLike, NDArray
 from .observation import wrap_angle
 from .params import N_ACTIONS, TEAM_BLUE, TEAM_RED, Action, ArenaParams
 
-__all__ = ["PILOTS", "Pilot", "idle_pilot", "random_pilot", "scripted_pilot"]
+__all__ = [
+    "PILOTS",
+    "Pilot",
+    "idle_pilot",
+    "nearest_opponent_geometry",
+    "random_pilot",
+    "scripted_pilot",
+    "shot_would_count",
+]
 
 Pilot = Callable[..., NDArray[np.int64]]
 
@@ -116,20 +124,44 @@ def scripted_pilot(
     return out
 
 
-def _pursue(
-    o: NDArray[np.float64], ready: NDArray[np.bool_], p: ArenaParams, n_mates: int, n_opp: int
-) -> NDArray[np.int64]:
+def nearest_opponent_geometry(
+    o: NDArray[np.float64], n_mates: int, n_opp: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """(distance, alignment a_i, bearing error) of each observer's nearest opponent, from local observations.
+
+    The alignment exactly as the arena defines it (docs/arena-spec.md §5: 0 for a coincident opponent), the
+    bearing error wrap(angle(p_j* - p_i) - yaw) in [-pi, pi); ties go to the lowest index, as in the arena.
+    """
     first = 2 * (1 + n_mates)
     opp = o[..., first : first + 2 * n_opp].reshape(*o.shape[:-1], n_opp, 2)
     rel = opp - o[..., None, 0:2]
     d2 = np.einsum("...kc,...kc->...k", rel, rel)
-    j = np.argmin(d2, axis=-1)  # ties: lowest index, as in the arena
+    j = np.argmin(d2, axis=-1)
     vec = np.take_along_axis(rel, j[..., None, None], axis=-2)[..., 0, :]
     dist = np.sqrt(np.take_along_axis(d2, j[..., None], axis=-1)[..., 0])
     yaw = o[..., -1]
     err = wrap_angle(np.arctan2(vec[..., 1], vec[..., 0]) - yaw)
-    # The alignment a_i exactly as the arena defines it (0 for a coincident opponent, §5).
     align = (np.cos(yaw) * vec[..., 0] + np.sin(yaw) * vec[..., 1]) / np.maximum(dist, 1e-300)
+    return dist, align, err
+
+
+def shot_would_count(
+    obs: ArrayLike, params: ArenaParams | None = None, *, cooldown: ArrayLike | None = None
+) -> NDArray[np.bool_]:
+    """A fire opportunity: ready, nearest opponent within r_hit and alignment >= c_min, judged on the observed
+    state (the scripted pilot's firing rule; exact for `fire_timing="before_move"`, an estimate for
+    "after_move", where the move of the step decides). Equal team sizes (the observer's team from the layout)."""
+    o, p, ready = _prepare(obs, params, cooldown)
+    if p.n_red != p.n_blue:
+        raise ValueError("shot_would_count: needs equal team sizes")
+    dist, align, _ = nearest_opponent_geometry(o, p.n_red - 1, p.n_blue)
+    return ready & (dist <= p.r_hit) & (align >= p.c_min)
+
+
+def _pursue(
+    o: NDArray[np.float64], ready: NDArray[np.bool_], p: ArenaParams, n_mates: int, n_opp: int
+) -> NDArray[np.int64]:
+    dist, align, err = nearest_opponent_geometry(o, n_mates, n_opp)
     fire = ready & (dist <= p.r_hit) & (align >= p.c_min)
     half_turn = 0.5 * p.turn_step
     act = np.where(err > half_turn, int(Action.TURN_LEFT), int(Action.HOLD))

@@ -1,0 +1,136 @@
+"""One way out of the learner: the policy file every runner writes (docs/policy-file.md).
+
+`policy_metadata` builds the metadata of a policy file (algorithm, observation layout, action map, version,
+flight mode, provenance, configs) for the headless trainer, the learner node and the demo alike;
+`export_policy` writes actors + metadata; `actors_from_checkpoint` reads a checkpoint's actor tensors
+(either family) and turns them into the agents' per-UAV tensors without building a learner (no critic, no
+buffer, no optimiser).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uav_duel_sim.core.observation import OBS_LAYOUT
+from uav_duel_sim.core.params import Action
+
+ACTION_MAP = {int(a): a.name.lower() for a in Action}
+
+
+def git_commit() -> str:
+    """The commit of the code that made a file ("unknown" outside a git checkout)."""
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, cwd=Path(__file__).parent
+        )
+        return out.stdout.strip() if out.returncode == 0 else "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def now_utc() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def policy_metadata(
+    algorithm: str,
+    policy_version: int,
+    provenance: dict[str, Any],
+    learner_config: dict[str, Any],
+    arena_params: dict[str, Any] | None = None,
+    flight: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The metadata of a policy file. `flight`: how the team is meant to be flown ({"mode": "greedy"} or
+    {"mode": "sample", "tau": 1.0}); agents, `make swarm` and the evaluation honour it. Provenance gets the
+    git commit and the date unless the caller set them."""
+    prov = {"git_commit": git_commit(), "date": now_utc(), **provenance}
+    meta: dict[str, Any] = {
+        "algorithm": algorithm,
+        "obs_layout": OBS_LAYOUT,
+        "action_map": ACTION_MAP,
+        "policy_version": int(policy_version),
+        "flight": dict(flight or {"mode": "greedy"}),
+        "provenance": prov,
+        "learner_config": learner_config,
+    }
+    if arena_params is not None:
+        meta["arena_params"] = arena_params
+    return meta
+
+
+def export_policy(
+    path: str | Path, actors: dict[str, dict[str, np.ndarray]], metadata: dict[str, Any]
+) -> Path:
+    """Write the actors (UAV name -> contract tensors) and `policy_metadata` as a policy file."""
+    from uav_duel_agents.policy_file import save_policy
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    save_policy(path, actors, metadata)
+    return path
+
+
+def fold_actor(
+    weights: list[np.ndarray],
+    biases: list[np.ndarray],
+    model: int,
+    in_map: np.ndarray,
+    agent: int | None,
+) -> dict[str, np.ndarray]:
+    """One UAV's actor as a plain ReLU MLP on its raw observation, from stacked (BatchedMLP) tensors.
+
+    weights[l] (M, in, out), biases[l] (M, 1, out). The first layer's input is [M_in o; one-hot id] when
+    `agent` is given (a team-shared actor), else M_in o; both fold into fc0: W0 [M o; e_i] + b0 =
+    (W0_obs M) o + (b0 + W0_id[:, i]). Computed in float64, stored float32.
+    """
+    obs_dim = in_map.shape[1]
+    out: dict[str, np.ndarray] = {}
+    for layer, (w, b) in enumerate(zip(weights, biases, strict=True)):
+        wt = np.asarray(w[model], np.float64).T  # (out, in)
+        bias = np.asarray(b[model, 0], np.float64)
+        if layer == 0:
+            if agent is not None:
+                bias = bias + wt[:, obs_dim + agent]
+            wt = wt[:, :obs_dim] @ np.asarray(in_map, np.float64)
+        out[f"fc{layer}.weight"] = np.ascontiguousarray(wt, dtype=np.float32)
+        out[f"fc{layer}.bias"] = np.ascontiguousarray(bias, dtype=np.float32)
+    return out
+
+
+def _stacked(tensors: dict[str, Any], prefix: str) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """A BatchedMLP's weights/biases from checkpoint tensors under `prefix` (e.g. "actor.")."""
+    ws, bs = [], []
+    while f"{prefix}weights.{len(ws)}" in tensors:
+        ws.append(np.asarray(tensors[f"{prefix}weights.{len(ws)}"]))
+    while f"{prefix}biases.{len(bs)}" in tensors:
+        bs.append(np.asarray(tensors[f"{prefix}biases.{len(bs)}"]))
+    if not ws or len(ws) != len(bs):
+        raise ValueError(f"checkpoint: no actor tensors under {prefix!r}")
+    return ws, bs
+
+
+def actors_from_checkpoint(
+    tensors: dict[str, Any], algo_state: dict[str, Any]
+) -> list[dict[str, np.ndarray]]:
+    """Per red UAV contract tensors from a checkpoint's tensors and its algorithm state (JSON), either
+    family, without building a learner. ValueError if the checkpoint does not hold what it claims."""
+    from .config import PPOConfig
+    from .mappo import input_map
+
+    n_red, n_blue = algo_state.get("n_red"), algo_state.get("n_blue")
+    if not all(isinstance(v, int) and v >= 1 for v in (n_red, n_blue)):
+        raise ValueError("checkpoint: n_red/n_blue missing")
+    if algo_state.get("algorithm") == "mappo":
+        cfg = PPOConfig.from_dict(algo_state.get("config") or {})
+        ws, bs = _stacked(tensors, "actor.")
+        m = input_map(n_red, n_blue, cfg.relative_inputs)
+        shared = ws[0].shape[0] == 1
+        return [fold_actor(ws, bs, 0 if shared else i, m, i if shared else None) for i in range(n_red)]
+    ws, bs = _stacked(tensors, "actors.mlp.")
+    eye = np.eye(ws[0].shape[1], dtype=np.float32)
+    return [fold_actor(ws, bs, i, eye, None) for i in range(n_red)]

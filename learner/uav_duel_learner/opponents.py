@@ -1,0 +1,315 @@
+"""Who red plays against: fixed pilots, frozen policy files, a schedule of them, and a pool of past selves.
+
+A `TeamPolicy` is obs (E, K, O) -> actions (E, K) for one team of K UAVs in E arenas. Every opponent the
+trainers, the evaluation and the experiments use is one:
+
+- `pilot_policy(name)`: a fixed pilot of the core (random | scripted | idle; docs/arena-spec.md §10);
+- `file_policy(path)` / `actors_policy(actors)`: trained actors, flown raw or in the mirror-image game
+  (`mirrored=True`, what a red-trained team needs to fly blue; docs/arena-spec.md §4), greedy or sampled;
+- `OpponentMix`: the E arenas of one rollout split between several opponents by weight;
+- `Curriculum`: phases of mixes by episode count (random first, then scripted, then scripted and past
+  selves), the beyond-paper schedule of docs/learner.md "Opponents as a schedule";
+- `SelfPlayPool`: frozen snapshots of the learner, chosen by prioritised fictitious self-play (PFSP, the
+  AlphaStar rule: members the learner beats least are played most), rated with the league's Bradley-Terry
+  fit (`ratings.elo_ratings`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uav_duel_sim.core.observation import mirror_observations
+from uav_duel_sim.core.params import ArenaParams
+
+from .config import MIRRORED_PREFIX, POLICY_PREFIX, SELF_PLAY, Phase
+
+log = logging.getLogger(__name__)
+
+#: A team policy: (obs (E, K, O), rng, cooldown (E, K) or None) -> actions (E, K). The cooldown is the UAVs'
+#: own weapon state (the core's pilots use it: the random pilot never fires while cooling down).
+TeamPolicy = Callable[[np.ndarray, np.random.Generator, "np.ndarray | None"], np.ndarray]
+
+FLIGHT_MODES = ("greedy", "sample")
+
+
+def pilot_policy(name: str, params: ArenaParams | None = None) -> TeamPolicy:
+    """A fixed pilot of the core (random | scripted | idle) as a TeamPolicy."""
+    from uav_duel_sim.core.pilots import PILOTS
+
+    if name not in PILOTS:
+        raise ValueError(f"opponent: unknown pilot {name!r} (have {sorted(PILOTS)})")
+    pilot = PILOTS[name]
+
+    def act(obs: np.ndarray, rng: np.random.Generator, cooldown: np.ndarray | None = None) -> np.ndarray:
+        return np.asarray(pilot(obs, rng, params, cooldown=cooldown), dtype=np.int64)
+
+    return act
+
+
+def flight_of(metadata: dict[str, Any]) -> tuple[str, float]:
+    """(mode, tau) a policy file asks to be flown with (its "flight" metadata); files without it were
+    trained to be flown greedily (the MADDPG family's evaluation)."""
+    fl = metadata.get("flight") if isinstance(metadata, dict) else None
+    if not isinstance(fl, dict):
+        return "greedy", 1.0
+    mode, tau = fl.get("mode", "greedy"), fl.get("tau", 1.0)
+    if mode not in FLIGHT_MODES:
+        raise ValueError(f"flight.mode: {mode!r} is not one of {FLIGHT_MODES}")
+    if isinstance(tau, bool) or not isinstance(tau, int | float) or not (math.isfinite(tau) and tau > 0):
+        raise ValueError(f"flight.tau: {tau!r} must be a finite number > 0")
+    return mode, float(tau)
+
+
+def actors_policy(
+    actors: Sequence[Any],
+    greedy: bool = True,
+    mirrored: bool = False,
+    params: ArenaParams | None = None,
+    tau: float = 1.0,
+) -> TeamPolicy:
+    """NumpyActors as a TeamPolicy: UAV k flies actor k (cycling if fewer) on its observation as is, or,
+    `mirrored`, in the game turned by 180 degrees with UAV k flying actor K-1-k (exactly as red flew it; one
+    actor per UAV of the team it flies). Sampled actions use softmax(logits / tau)."""
+    actors = list(actors)
+    if mirrored:
+        p = params or ArenaParams()
+        n_team, n_opp = p.n_blue, p.n_red
+        if len(actors) != n_team:
+            raise ValueError(f"has {len(actors)} actors, the mirrored team needs {n_team}")
+
+    def act(obs: np.ndarray, rng: np.random.Generator, cooldown: np.ndarray | None = None) -> np.ndarray:
+        k_all = obs.shape[1]
+        if mirrored:
+            obs = mirror_observations(obs, n_team, n_opp)
+        out = np.empty(obs.shape[:2], np.int64)
+        for k in range(k_all):
+            actor = actors[k_all - 1 - k] if mirrored else actors[k % len(actors)]
+            out[:, k] = actor.greedy(obs[:, k]) if greedy else actor.sample(obs[:, k], tau, rng)
+        return out
+
+    return act
+
+
+def file_policy(
+    path: str | Path, greedy: bool | None = None, mirrored: bool = False, params: ArenaParams | None = None
+) -> TeamPolicy:
+    """A frozen policy file as a TeamPolicy (see `actors_policy`). `greedy=None` flies it the way the file
+    says (its "flight" metadata: greedy, or sampled at a temperature); True/False force the mode."""
+    from uav_duel_agents.policy_file import load_policy
+
+    pf = load_policy(path)
+    mode, tau = flight_of(pf.metadata)
+    g = mode == "greedy" if greedy is None else bool(greedy)
+    try:
+        return actors_policy(list(pf.actors.values()), g, mirrored, params, tau)
+    except ValueError as e:
+        raise ValueError(f"{path}: {e}") from None
+
+
+def make_opponent(spec: str, params: ArenaParams | None = None) -> TeamPolicy:
+    """Opponent from a spec string: pilot name, policy:FILE or policy-mirrored:FILE."""
+    if spec.startswith(MIRRORED_PREFIX):
+        return file_policy(spec[len(MIRRORED_PREFIX) :], mirrored=True, params=params)
+    if spec.startswith(POLICY_PREFIX):
+        return file_policy(spec[len(POLICY_PREFIX) :])
+    return pilot_policy(spec, params)
+
+
+def split_counts(n: int, weights: Sequence[float]) -> list[int]:
+    """n arenas split in proportion to weights (largest remainders; every positive weight gets >= 1 when
+    n allows). Deterministic, so a resumed run splits the same way."""
+    w = np.asarray(weights, np.float64)
+    if w.ndim != 1 or len(w) == 0 or (w < 0).any() or w.sum() <= 0:
+        raise ValueError(f"weights: {list(weights)} must be non-negative with a positive sum")
+    raw = n * w / w.sum()
+    counts = np.floor(raw).astype(int)
+    for i in np.argsort(-(raw - counts), kind="stable")[: n - counts.sum()]:
+        counts[i] += 1
+    for i in np.flatnonzero((w > 0) & (counts == 0)):  # a named opponent should be played at all
+        j = int(np.argmax(counts))
+        if counts[j] > 1:
+            counts[j] -= 1
+            counts[i] += 1
+    return [int(c) for c in counts]
+
+
+class OpponentMix:
+    """Arenas [start, stop) of a rollout each flown by one opponent; one call acts for all E arenas."""
+
+    def __init__(self, parts: Sequence[tuple[str, TeamPolicy, int]]) -> None:
+        self.names = [name for name, _, _ in parts]
+        self.slices: list[slice] = []
+        self.policies = [pol for _, pol, _ in parts]
+        start = 0
+        for _, _, count in parts:
+            self.slices.append(slice(start, start + count))
+            start += count
+        self.n_envs = start
+
+    def __call__(
+        self, obs: np.ndarray, rng: np.random.Generator, cooldown: np.ndarray | None = None
+    ) -> np.ndarray:
+        if obs.shape[0] != self.n_envs:
+            raise ValueError(f"opponent mix: {obs.shape[0]} arenas, built for {self.n_envs}")
+        out = np.empty(obs.shape[:2], np.int64)
+        for sl, pol in zip(self.slices, self.policies, strict=True):
+            if sl.stop > sl.start:
+                out[sl] = pol(obs[sl], rng, None if cooldown is None else cooldown[sl])
+        return out
+
+    def labels(self) -> np.ndarray:
+        """(E,) index into `names` of each arena's opponent."""
+        lab = np.empty(self.n_envs, np.int64)
+        for i, sl in enumerate(self.slices):
+            lab[sl] = i
+        return lab
+
+
+class Curriculum:
+    """The phase for an episode count, and the opponent mix of that phase for E arenas."""
+
+    def __init__(
+        self, phases: Sequence[Phase], params: ArenaParams, pool: SelfPlayPool | None = None
+    ) -> None:
+        self.phases = tuple(phases)
+        self.params = params
+        self.pool = pool
+        self._fixed: dict[str, TeamPolicy] = {}
+
+    def phase_index(self, episodes: int) -> int:
+        end = 0
+        for i, ph in enumerate(self.phases):
+            if ph.episodes is None:
+                return i
+            end += ph.episodes
+            if episodes < end:
+                return i
+        return len(self.phases) - 1
+
+    def mix(self, episodes: int, n_envs: int, rng: np.random.Generator) -> OpponentMix:
+        """The opponents of the phase `episodes` falls in, over n_envs arenas. A self-play share goes to
+        one pool member per rollout (PFSP draw); with an empty pool it is flown by the scripted pilot."""
+        ph = self.phases[self.phase_index(episodes)]
+        specs = [spec for spec, _ in ph.opponents]
+        counts = split_counts(n_envs, [w for _, w in ph.opponents])
+        parts: list[tuple[str, TeamPolicy, int]] = []
+        for spec, count in zip(specs, counts, strict=True):
+            if spec == SELF_PLAY:
+                if self.pool is not None and len(self.pool):
+                    name, pol = self.pool.draw(rng)
+                    parts.append((f"{SELF_PLAY}:{name}", pol, count))
+                    continue
+                spec = "scripted"
+            if spec not in self._fixed:
+                self._fixed[spec] = make_opponent(spec, self.params)
+            parts.append((spec, self._fixed[spec], count))
+        return OpponentMix(parts)
+
+    def describe(self, episodes: int) -> str:
+        ph = self.phases[self.phase_index(episodes)]
+        return "+".join(f"{s}:{w:g}" for s, w in ph.opponents)
+
+
+class SelfPlayPool:
+    """Frozen snapshots of the learner's actors, flown blue in the mirror-image game.
+
+    PFSP (Vinyals et al. 2019): member j is drawn with weight (1 - w_j)^p + floor, w_j the learner's
+    recent win rate against it (an exponential average; 0.5 before any game). Ratings: the Bradley-Terry
+    fit of the league (`ratings.elo_ratings`) over the learner-vs-member records, the learner as one player.
+    """
+
+    def __init__(self, params: ArenaParams, max_size: int = 8, power: float = 2.0, ema: float = 0.1) -> None:
+        self.params = params
+        self.max_size, self.power, self.ema = max_size, power, ema
+        self.members: list[dict[str, Any]] = []  # {"name", "tensors": [per-UAV contract tensors], "win"}
+
+    def __len__(self) -> int:
+        return len(self.members)
+
+    def add(self, name: str, tensors: list[dict[str, np.ndarray]]) -> None:
+        """Freeze a snapshot (per red UAV contract tensors); the oldest goes beyond max_size."""
+        from uav_duel_agents.policy_file import NumpyActor
+
+        actors = [NumpyActor({k: np.array(v, np.float32) for k, v in t.items()}) for t in tensors]
+        self.members.append({"name": name, "tensors": tensors, "actors": actors, "win": 0.5, "games": 0,
+                             "score": 0.0})  # fmt: skip
+        if len(self.members) > self.max_size:
+            self.members.pop(0)
+
+    def weights(self) -> np.ndarray:
+        w = np.array([(1.0 - m["win"]) ** self.power for m in self.members]) + 0.05
+        return w / w.sum()
+
+    def draw(self, rng: np.random.Generator) -> tuple[str, TeamPolicy]:
+        j = int(rng.choice(len(self.members), p=self.weights()))
+        m = self.members[j]
+        return m["name"], actors_policy(m["actors"], greedy=False, mirrored=True, params=self.params)
+
+    def record(self, name: str, red_won: np.ndarray) -> None:
+        """Results of the learner (red) against member `name` (one bool per arena)."""
+        for m in self.members:
+            if m["name"] == name and len(red_won):
+                rate = float(np.mean(red_won))
+                m["win"] = (1 - self.ema) * m["win"] + self.ema * rate
+                m["games"] += len(red_won)
+                m["score"] += float(np.sum(red_won))
+
+    def ratings(self) -> dict[str, float]:
+        """Elo of every member with the learner pinned at 1000 (members it beats more rate lower)."""
+        from .ratings import elo_ratings
+
+        k = len(self.members) + 1
+        score, games = np.zeros((k, k)), np.zeros((k, k))
+        for j, m in enumerate(self.members, start=1):
+            games[0, j] = games[j, 0] = m["games"]
+            score[0, j] = m["score"]
+            score[j, 0] = m["games"] - m["score"]
+        if not games.any():
+            return {}
+        elo = elo_ratings(score, games, anchor=0, anchor_elo=1000.0)
+        return {m["name"]: float(elo[j]) for j, m in enumerate(self.members, start=1)}
+
+    # --- checkpoint state (tensors go to the checkpoint's safetensors, the rest to JSON) ----------------
+    def state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        meta = [{k: m[k] for k in ("name", "win", "games", "score")} | {"n_actors": len(m["tensors"])}
+                for m in self.members]  # fmt: skip
+        arrays = {
+            f"pool.{j}.{i}.{key}": np.asarray(v, np.float32)
+            for j, m in enumerate(self.members)
+            for i, t in enumerate(m["tensors"])
+            for key, v in t.items()
+        }
+        return {"members": meta}, arrays
+
+    def load_state(self, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+        members = meta.get("members")
+        if not isinstance(members, list):
+            raise ValueError("pool.members: must be a list")
+        self.members = []
+        for j, m in enumerate(members):
+            if not isinstance(m, dict) or not isinstance(m.get("name"), str):
+                raise ValueError(f"pool.members[{j}]: malformed")
+            n = m.get("n_actors")
+            if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+                raise ValueError(f"pool.members[{j}].n_actors: {n!r}")
+            tensors = []
+            for i in range(n):
+                pre = f"pool.{j}.{i}."
+                tensors.append({k[len(pre) :]: v for k, v in arrays.items() if k.startswith(pre)})
+            self.add(m["name"], tensors)
+            last = self.members[-1]
+            for key in ("win", "score"):
+                v = m.get(key)
+                if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                    raise ValueError(f"pool.members[{j}].{key}: {v!r}")
+                last[key] = float(v)
+            g = m.get("games")
+            if isinstance(g, bool) or not isinstance(g, int) or g < 0:
+                raise ValueError(f"pool.members[{j}].games: {g!r}")
+            last["games"] = g

@@ -1,0 +1,224 @@
+"""MAPPO, exact and fast: GAE and the clipped loss against hand computations, the value targets, the
+export folded into a plain MLP that the agents fly, rollout validation, the curriculum, and resume."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from uav_duel_agents.policy_file import NumpyActor, load_policy
+from uav_duel_learner.checkpoint import load_checkpoint
+from uav_duel_learner.config import PPOConfig, TrainConfig, parse_curriculum
+from uav_duel_learner.export import actors_from_checkpoint
+from uav_duel_learner.mappo import MAPPO, Rollout, gae, global_state, global_state_dim, ppo_losses
+from uav_duel_learner.opponents import Curriculum, split_counts
+from uav_duel_learner.train import PPOTrainer
+from uav_duel_sim.core.arena import BatchArena
+from uav_duel_sim.core.params import ArenaParams
+
+R, B, OBS, NA = 3, 3, 14, 6
+
+
+def _algo(**cfg: object) -> MAPPO:
+    return MAPPO(
+        PPOConfig.from_dict({"actor_hidden": [16, 16], "critic_hidden": [16], **cfg}), R, B, OBS, NA, seed=0
+    )
+
+
+def test_gae_matches_a_hand_computation_with_an_episode_end_inside() -> None:
+    g, lam = 0.9, 0.5
+    r = np.array([1.0, 2.0, 3.0], np.float32).reshape(3, 1, 1)
+    v = np.array([0.5, 1.0, 1.5], np.float32).reshape(3, 1, 1)
+    done = np.array([[False], [True], [False]])
+    last = np.array([[2.0]], np.float32)
+    # step 2: delta = 3 + 0.9*2 - 1.5 = 3.3, A2 = 3.3
+    # step 1: the episode ends here: delta = 2 - 1 = 1, A1 = 1 (nothing flows back across the end)
+    # step 0: delta = 1 + 0.9*1.0 - 0.5 = 1.4, A0 = 1.4 + 0.9*0.5*1 = 1.85
+    adv = gae(r, v, done, last, g, lam)
+    np.testing.assert_allclose(adv[:, 0, 0], [1.85, 1.0, 3.3], rtol=1e-6)
+
+
+def test_clipped_loss_on_two_samples() -> None:
+    # sample 0: ratio 2 with A = +1 -> clipped at 1.2; sample 1: ratio 0.5 with A = -1 -> min(-0.5, -0.8) = -0.8
+    p_new = torch.tensor([[0.5, 0.5], [0.25, 0.75]])
+    logits = torch.log(p_new)
+    actions = torch.tensor([0, 0])
+    old = torch.log(torch.tensor([0.25, 0.5]))
+    adv = torch.tensor([1.0, -1.0])
+    loss, ent, diag = ppo_losses(logits, actions, old, adv, torch.tensor([True, True]), clip=0.2)
+    assert loss.item() == pytest.approx(-(1.2 + -0.8) / 2, rel=1e-6)
+    h = [-(p * np.log(p)).sum() for p in (np.array([0.5, 0.5]), np.array([0.25, 0.75]))]
+    assert ent.item() == pytest.approx(float(np.mean(h)), rel=1e-6)
+    assert diag["clip_frac"].item() == pytest.approx(1.0)
+    # a masked (defaulted) sample takes no part
+    loss1, _, _ = ppo_losses(logits, actions, old, adv, torch.tensor([True, False]), clip=0.2)
+    assert loss1.item() == pytest.approx(-1.2, rel=1e-6)
+
+
+def _rollout(t: int = 4, e: int = 5, seed: int = 0) -> Rollout:
+    rng = np.random.default_rng(seed)
+    s = global_state_dim(R + B)
+    logp = -rng.uniform(0.1, 3.0, (t, e, R)).astype(np.float32)
+    done = np.zeros((t, e), bool)
+    done[-1] = True
+    return Rollout(rng.standard_normal((t, e, R, OBS)).astype(np.float32), rng.standard_normal((t, e, s)).astype(np.float32),
+                   rng.integers(0, NA, (t, e, R)), logp, rng.standard_normal((t, e, R)).astype(np.float32), done,
+                   rng.standard_normal((e, s)).astype(np.float32))  # fmt: skip
+
+
+def test_value_targets_are_gae_returns_with_the_current_critic_in_reward_units() -> None:
+    algo = _algo(team_reward=False)
+    ro = _rollout()
+    algo.value_norm.update(np.array([3.0, 7.0, 5.0]))  # non-trivial mean/std to undo
+    mean, std = algo.value_norm.stats
+    with torch.no_grad():
+        v = algo.values(torch.from_numpy(ro.state.reshape(-1, ro.state.shape[-1]))).numpy().reshape(4, 5, R)
+        vl = algo.values(torch.from_numpy(ro.last_state)).numpy()
+    adv, ret = algo.advantages(ro)
+    expect = gae(ro.rewards, v * std + mean, ro.done, vl * std + mean, algo.cfg.gamma, algo.cfg.gae_lambda)
+    np.testing.assert_allclose(adv, expect, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(ret, expect + v * std + mean, rtol=1e-5, atol=1e-5)
+    team = _algo(team_reward=True)  # every UAV learns the team's summed reward
+    with torch.no_grad():
+        v = team.values(torch.from_numpy(ro.state.reshape(-1, ro.state.shape[-1]))).numpy().reshape(4, 5, R)
+        vl = team.values(torch.from_numpy(ro.last_state)).numpy()
+    summed = np.repeat(ro.rewards.sum(-1, keepdims=True), R, axis=-1)
+    adv_t, _ = team.advantages(ro)
+    np.testing.assert_allclose(adv_t, gae(summed, v, ro.done, vl, 0.99, 0.95), rtol=1e-5, atol=1e-5)
+
+
+def test_learning_lowers_the_value_loss_on_a_fixed_rollout() -> None:
+    algo = _algo(epochs=8, minibatch_size=10)
+    ro = _rollout(t=10, e=8)
+    first = algo.learn(ro)["value_loss"]
+    for _ in range(15):
+        last = algo.learn(ro)["value_loss"]
+    assert last < 0.5 * first, (first, last)
+    assert algo.updates == 16 and algo.env_steps == 16 * 80
+
+
+@pytest.mark.parametrize("share,relative", [(True, True), (True, False), (False, True)])
+def test_export_folds_ids_and_input_map_into_a_plain_mlp_with_the_same_logits(
+    share: bool, relative: bool
+) -> None:
+    algo = _algo(share_actor=share, relative_inputs=relative)
+    for p in algo.actor.parameters():  # not the near-zero initial output layer: a real test
+        torch.nn.init.normal_(p, std=0.5)
+    obs = np.random.default_rng(1).standard_normal((7, R, OBS)).astype(np.float32)
+    with torch.no_grad():
+        want = algo.logits(torch.from_numpy(obs)).numpy()
+    for i in range(R):
+        got = NumpyActor(algo.export_actor_tensors(i)).logits(obs[:, i])
+        np.testing.assert_allclose(got, want[:, i], rtol=1e-4, atol=1e-4)
+    if share:  # the id matters: two UAVs on the same observation act differently
+        same = np.repeat(obs[:, :1], R, axis=1)
+        with torch.no_grad():
+            lg = algo.logits(torch.from_numpy(same)).numpy()
+        assert not np.allclose(lg[:, 0], lg[:, 1])
+
+
+def test_rollout_validation_names_the_bad_array() -> None:
+    algo = _algo()
+    bad = _rollout()
+    bad.rewards[0, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="rewards: non-finite"):
+        algo.learn(bad)
+    bad = _rollout()
+    bad.actions[1, 1, 1] = NA
+    with pytest.raises(ValueError, match="actions"):
+        algo.learn(bad)
+    bad = _rollout()
+    bad.logp = bad.logp[:, :, :2]
+    with pytest.raises(ValueError, match="logp: shape"):
+        algo.learn(bad)
+    assert algo.updates == 0
+
+
+def test_global_state_carries_every_uav_and_the_time() -> None:
+    p = ArenaParams()
+    arena = BatchArena(p, n_envs=2, seed=3)
+    obs = arena.reset()
+    arena.step(np.full((2, 6), 5))  # everybody fires: cooldowns start
+    st = arena.state
+    gs = global_state(arena.obs, arena.cooldown, 1, p.t_max, p.t_cool)
+    cols = gs[:, :-1].reshape(2, 6, 6)
+    np.testing.assert_allclose(cols[..., 0:2], st.pos, atol=1e-6)
+    np.testing.assert_allclose(cols[..., 2], np.cos(st.yaw), atol=1e-6)
+    np.testing.assert_allclose(cols[..., 4], st.speed, atol=1e-6)
+    np.testing.assert_allclose(cols[..., 5], st.cooldown / p.t_cool)
+    assert np.allclose(gs[:, -1], 1 / p.t_max) and obs.shape == (2, 6, 14)
+
+
+def test_curriculum_phases_and_splits() -> None:
+    assert split_counts(10, [1, 1, 1]) == [4, 3, 3]
+    assert split_counts(4, [100, 1]) == [3, 1]  # a named opponent is played at all
+    phases = parse_curriculum([{"episodes": 20, "opponents": "random"},
+                               {"episodes": None, "opponents": {"scripted": 3, "self-play": 1}}])  # fmt: skip
+    cur = Curriculum(phases, ArenaParams())
+    rng = np.random.default_rng(0)
+    assert cur.mix(0, 8, rng).names == ["random"] and cur.mix(19, 8, rng).names == ["random"]
+    m = cur.mix(20, 8, rng)
+    assert m.names == ["scripted", "scripted"]  # empty pool: its share flies the scripted pilot
+    assert [s.stop - s.start for s in m.slices] == [6, 2]
+    for bad, msg in (([{"episodes": None, "opponents": "random"}, {"episodes": 3, "opponents": "idle"}], "open-ended"),
+                     ([{"episodes": 3, "opponents": "nobody"}], "nobody"),
+                     ([{"episodes": 3, "opponents": {"random": 0}}], "weight")):  # fmt: skip
+        with pytest.raises(ValueError, match=msg):
+            parse_curriculum(bad)
+    with pytest.raises(ValueError, match="not both"):
+        TrainConfig.from_dict(
+            {"algo": "mappo", "opponent": "scripted", "curriculum": [{"opponents": "idle"}]}
+        )
+
+
+def _ppo_cfg(**over: object) -> TrainConfig:
+    return TrainConfig.from_dict({
+        "algo": "mappo", "episodes": 12, "n_envs": 4, "seed": 2, "tensorboard": False, "checkpoint_every": 0,
+        "rollout_steps": 10, "pool_every": 1, "flight": "greedy", "arena": {"t_max": 20},
+        "curriculum": [{"episodes": 4, "opponents": "random"}, {"opponents": {"scripted": 1, "self-play": 1}}],
+        "learner": {"actor_hidden": [16], "critic_hidden": [16], "minibatch_size": 8}, **over,
+    })  # fmt: skip
+
+
+def test_resume_restores_everything_bit_for_bit(tmp_path: Path) -> None:
+    full = PPOTrainer(_ppo_cfg(), tmp_path / "full", command="pytest")
+    full.run(episodes=8, progress=False)
+    ck = full.checkpoint(tmp_path / "ck")
+    assert len(full.pool) == 2
+    full.run(episodes=16, progress=False)
+
+    resumed = PPOTrainer(_ppo_cfg(), tmp_path / "resumed", command="pytest")
+    resumed.restore(ck)
+    assert len(resumed.pool) == 2 and resumed.algo.episodes == 8
+    resumed.run(episodes=16, progress=False)
+    a, b = full.algo.state_tensors(), resumed.algo.state_tensors()
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    assert full.algo.state_json() == resumed.algo.state_json()
+    assert full.history[8:] == [
+        dict(r, wall_time_s=f["wall_time_s"]) for r, f in zip(resumed.history, full.history[8:], strict=True)
+    ]
+    with pytest.raises(Exception, match="n_envs differs"):
+        PPOTrainer(_ppo_cfg(n_envs=2), tmp_path / "x").restore(ck)
+
+
+def test_trainer_exports_a_policy_file_that_flies_like_the_learner(tmp_path: Path) -> None:
+    tr = PPOTrainer(_ppo_cfg(flight="sample"), tmp_path / "run", command="pytest")
+    res = tr.run(progress=False)
+    pf = load_policy(res.policy_path)
+    assert pf.metadata["algorithm"] == "mappo" and pf.metadata["flight"] == {"mode": "sample", "tau": 1.0}
+    assert pf.metadata["provenance"]["curriculum"][1]["opponents"] == {"scripted": 1.0, "self-play": 1.0}
+    obs = np.random.default_rng(0).standard_normal((5, R, OBS)).astype(np.float32)
+    with torch.no_grad():
+        want = tr.algo.logits(torch.from_numpy(obs)).numpy()
+    for i, name in enumerate(pf.actors):
+        np.testing.assert_allclose(pf.actors[name].logits(obs[:, i]), want[:, i], rtol=1e-4, atol=1e-4)
+    # the export from the checkpoint's tensors alone (no learner built) gives the same actors
+    ck = load_checkpoint(sorted((tmp_path / "run" / "checkpoints").iterdir())[-1])
+    for i, t in enumerate(actors_from_checkpoint(ck.tensors, ck.state["algo"])):
+        for k, v in t.items():
+            np.testing.assert_array_equal(v, pf.actors[f"adv{i + 1}"].tensors()[k])
+    rows = (tmp_path / "run" / "episodes.csv").read_text().splitlines()
+    assert len(rows) == 13 and "fire_opportunities" in rows[0] and ",self-play:ep" in rows[-1]
