@@ -15,7 +15,8 @@ from typing import Any
 import numpy as np
 import torch
 
-FIELDS = ("obs", "actions", "rewards", "next_obs", "terminated", "truncated", "versions")
+FIELDS = ("obs", "actions", "rewards", "next_obs", "terminated", "truncated", "versions", "horizons")
+OPTIONAL_FIELDS = {"horizons": 1}  # absent in older checkpoints: filled with this value on load
 
 
 class ReplayBuffer:
@@ -33,6 +34,9 @@ class ReplayBuffer:
         self.terminated = np.zeros((capacity,), np.bool_)
         self.truncated = np.zeros((capacity,), np.bool_)
         self.versions = np.zeros((capacity, a), np.uint32)
+        # Reward steps summed into the row (n-step returns; 1 = a plain transition): the TD target
+        # discounts the bootstrap by gamma ** horizon.
+        self.horizons = np.ones((capacity,), np.uint8)
         self.pos = 0  # next row to write
         self.size = 0
         self.total = 0  # rows ever added (for "most recent" windows and stats)
@@ -49,8 +53,10 @@ class ReplayBuffer:
         terminated: np.ndarray,
         truncated: np.ndarray,
         versions: np.ndarray | None = None,
+        horizons: np.ndarray | None = None,
     ) -> None:
-        """Append S transitions: obs/next_obs (S, A, O), actions/rewards/versions (S, A), flags (S,)."""
+        """Append S transitions: obs/next_obs (S, A, O), actions/rewards/versions (S, A), flags (S,), and
+        horizons (S,) (reward steps summed into each row, default 1)."""
         s = int(np.shape(obs)[0])
         a, o = self.n_agents, self.obs_dim
         expect = {
@@ -61,6 +67,7 @@ class ReplayBuffer:
             "terminated": (s,),
             "truncated": (s,),
             "versions": (s, a),
+            "horizons": (s,),
         }
         arrays = {
             "obs": obs,
@@ -70,6 +77,7 @@ class ReplayBuffer:
             "terminated": terminated,
             "truncated": truncated,
             "versions": np.zeros((s, a), np.uint32) if versions is None else versions,
+            "horizons": np.ones((s,), np.uint8) if horizons is None else horizons,
         }
         for name, shape in expect.items():
             if np.shape(arrays[name]) != shape:
@@ -77,6 +85,9 @@ class ReplayBuffer:
         act = np.asarray(actions)
         if act.size and (act.min() < 0 or act.max() > 255):
             raise ValueError("actions: values must fit uint8")
+        hor = np.asarray(arrays["horizons"])
+        if hor.size and (hor.min() < 1 or hor.max() > 255):
+            raise ValueError("horizons: values must be in [1, 255]")
         for name in ("obs", "rewards", "next_obs"):
             if not np.isfinite(arrays[name]).all():
                 raise ValueError(f"{name}: non-finite values")
@@ -120,6 +131,7 @@ class ReplayBuffer:
             "terminated": torch.from_numpy(self.terminated[idx].astype(np.float32)),
             "truncated": torch.from_numpy(self.truncated[idx].astype(np.float32)),
             "versions": torch.from_numpy(self.versions[idx].astype(np.int64)),
+            "horizons": torch.from_numpy(self.horizons[idx].astype(np.float32)),
         }
 
     # --- checkpoint support ------------------------------------------------------------------------------
@@ -147,6 +159,12 @@ class ReplayBuffer:
         if not (isinstance(total, int) and total >= size):
             raise ValueError(f"buffer.total: {total!r} invalid")
         dtypes = {name: getattr(self, name).dtype for name in FIELDS}
+        arrays = dict(arrays)
+        for name, fill in OPTIONAL_FIELDS.items():
+            if name not in arrays:
+                arrays[name] = np.full(
+                    (size, *getattr(self, name).shape[1:]), fill, getattr(self, name).dtype
+                )
         for name in FIELDS:
             arr = arrays.get(name)
             want = (size, *getattr(self, name).shape[1:])
@@ -157,3 +175,62 @@ class ReplayBuffer:
         for name in FIELDS:
             getattr(self, name)[order] = arrays[name]
         self.size, self.pos, self.total = size, pos, total
+
+
+class NStepAccumulator:
+    """n-step transitions from consecutive steps of E lockstep arenas (the headless trainer's collection).
+
+    Push one step at a time (obs/next_obs (E, A, O), actions/rewards/versions (E, A), flags (E,)); once n
+    steps are held, the oldest comes out as (o_t, a_t, sum_k gamma^k r_{t+k}, o_{t+n}, ...) with horizon n.
+    The sum stops early at a terminated step (nothing after it), and at an episode end (terminated or
+    truncated) every held step comes out with the horizon it has (the TD target bootstraps with gamma ** h,
+    so a truncated episode still bootstraps). n = 1 is the plain transition.
+    """
+
+    def __init__(self, n: int, gamma: float) -> None:
+        if n < 1 or n > 255:
+            raise ValueError(f"n_step: {n} must be in [1, 255]")
+        self.n, self.gamma = int(n), float(gamma)
+        self.steps: list[tuple[np.ndarray, ...]] = []
+
+    def push(
+        self,
+        obs: np.ndarray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        next_obs: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        versions: np.ndarray,
+    ) -> list[dict[str, np.ndarray]]:
+        """Add one step; returns the transitions (batches of E rows, ReplayBuffer.add keywords) now due."""
+        self.steps.append((obs, actions, rewards, next_obs, terminated, truncated, versions))
+        if np.any(terminated) or np.any(truncated):  # lockstep arenas end together: flush all
+            out = [self._emit(i) for i in range(len(self.steps))]
+            self.steps = []
+            return out
+        if len(self.steps) < self.n:
+            return []
+        out = [self._emit(0)]
+        self.steps.pop(0)
+        return out
+
+    def _emit(self, start: int) -> dict[str, np.ndarray]:
+        obs, actions, rew0, _, _, _, versions = self.steps[start]
+        e = rew0.shape[0]
+        total = np.zeros_like(rew0, dtype=np.float64)
+        alive = np.ones(e, bool)  # the sum goes on until the step after a termination
+        horizon = np.zeros(e, np.int64)
+        next_obs = np.array(self.steps[start][3])
+        term = np.zeros(e, bool)
+        trunc = np.zeros(e, bool)
+        for k, (_, _, r, nobs, te, tr, _) in enumerate(self.steps[start : start + self.n]):
+            total[alive] += (self.gamma**k) * r[alive]
+            horizon[alive] = k + 1
+            next_obs[alive] = nobs[alive]
+            term[alive] = te[alive]
+            trunc[alive] = tr[alive]
+            alive &= ~np.asarray(te, bool)
+        return {"obs": obs, "actions": actions, "rewards": total.astype(np.float32), "next_obs": next_obs,
+                "terminated": term, "truncated": trunc, "versions": versions,
+                "horizons": horizon.astype(np.uint8)}  # fmt: skip

@@ -93,6 +93,10 @@ class LearnerConfig:
     warmup_steps: int = 5_000  # transitions collected before the first update
     updates_per_step: float = 0.25  # updates per collected joint transition (ratio, not per vector step)
 
+    # --- beyond the paper: what might get the family past "stop firing" (issue 16; off by default) ---------
+    n_step: int = 1  # n-step TD targets sum_k gamma^k r_{t+k} + gamma^n Q'(o_{t+n}) (headless trainer only)
+    explore_epsilon: float = 0.0  # exploration floor: a uniform random action with this probability
+
     def __post_init__(self) -> None:
         _validate(self)
 
@@ -214,6 +218,8 @@ def _validate(c: LearnerConfig) -> None:
     need(c.buffer_size >= c.batch_size, "buffer_size", "must be >= batch_size")
     need(c.warmup_steps >= 0, "warmup_steps", "must be >= 0")
     need(c.updates_per_step >= 0.0, "updates_per_step", "must be >= 0")
+    need(isinstance(c.n_step, int) and 1 <= c.n_step <= 255, "n_step", "must be an integer in [1, 255]")
+    need(0.0 <= c.explore_epsilon <= 1.0, "explore_epsilon", "must be in [0, 1]")
 
 
 @dataclass(frozen=True)

@@ -127,6 +127,10 @@ class MADDPG:
             if not t > 0:
                 raise ValueError(f"tau: {t} must be > 0")
             a = (logits / t + gumbel_noise(tuple(logits.shape), self.act_gen)).argmax(-1)
+            eps = self.cfg.explore_epsilon
+            if eps > 0:  # the exploration floor: a uniform action now and then, whatever the actor says
+                u = torch.rand(a.shape, generator=self.act_gen)
+                a = torch.where(u < eps, torch.randint(0, self.n_actions, a.shape, generator=self.act_gen), a)
         return a.t().numpy().astype(np.int64)
 
     # --- learning ------------------------------------------------------------------------------------
@@ -138,13 +142,15 @@ class MADDPG:
         ema = 0.0 if fixed_entropy_weight or self.schedule.var_ema is None else self.schedule.var_ema
         out = self._loss_fn(
             batch["obs"], batch["next_obs"], batch["actions"], batch["rewards"], batch["terminated"],
-            g_next, g_pi, torch.tensor(ema, dtype=torch.float32),
+            g_next, g_pi, torch.tensor(ema, dtype=torch.float32), batch.get("horizons"),
         )  # fmt: skip
         critic_loss, actor_loss, q_mean, entropy, td_var, lam = out
         return critic_loss, actor_loss, {"q_mean": q_mean, "entropy": entropy, "td_var": td_var, "lam": lam}
 
     @torch.no_grad()
-    def td_target(self, nobs: Tensor, rew: Tensor, not_term: Tensor, g_next: Tensor) -> Tensor:
+    def td_target(
+        self, nobs: Tensor, rew: Tensor, not_term: Tensor, g_next: Tensor, horizons: Tensor | None = None
+    ) -> Tensor:
         """y_i = r_i + gamma (1 - terminated) min_m Q^{m,target}_i(o', a'), a'_j ~ softmax(target actor_j(o'_j))
         sampled with the Gumbel noise g_next (R, B, nA). nobs (B, A, O), rew (R, B), not_term (B,) -> (R, B).
         Only TARGET networks are used; with one critic the min is over that one."""
@@ -153,7 +159,8 @@ class MADDPG:
         a_next = (tlog + g_next).argmax(-1)  # a sample of softmax(target logits)
         a_next_oh = F.one_hot(a_next.t(), na).to(torch.float32)  # (B, R, nA)
         q_next = self.critic_targets(nobs, a_next_oh).view(t, r, b).amin(0)  # min over twins
-        return rew + self.cfg.gamma * not_term * q_next
+        discount = self.cfg.gamma if horizons is None else self.cfg.gamma**horizons  # n-step rows: gamma^n
+        return rew + discount * not_term * q_next
 
     def _loss_terms(
         self,
@@ -165,6 +172,7 @@ class MADDPG:
         g_next: Tensor,
         g_pi: Tensor,
         ema: Tensor,
+        horizons: Tensor | None = None,
     ) -> tuple[Tensor, ...]:
         """Pure tensor function (no Python state, no host sync) so that it can be torch.compile'd."""
         cfg, r, na, t = self.cfg, self.n_red, self.n_actions, self.n_twin
@@ -172,7 +180,7 @@ class MADDPG:
         act_oh = F.one_hot(actions[:, :r], na).to(torch.float32)  # (B, R, nA)
         rew = rewards[:, :r].t()  # (R, B)
         not_term = 1.0 - terminated  # truncated deliberately ignored: time limits bootstrap
-        y = self.td_target(nobs, rew, not_term, g_next)
+        y = self.td_target(nobs, rew, not_term, g_next, horizons)
         cache: dict[str, Tensor] = {}
         q = self.critics(obs, act_oh, cache=cache).view(t, r, b)
         td = q - y  # both twins against the same y

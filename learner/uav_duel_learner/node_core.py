@@ -180,6 +180,10 @@ class DistributedLearner:
         settings: NodeSettings,
         seed: int = 0,
     ) -> None:
+        if cfg.n_step > 1:
+            raise ValueError(
+                f"n_step: {cfg.n_step}: n-step targets are a headless-trainer option (use 1 here)"
+            )
         self.cfg, self.settings = cfg, settings
         self.n_red, self.n_blue, self.obs_dim, self.n_actions = n_red, n_blue, obs_dim, n_actions
         self.algo = MADDPG(cfg, n_red, n_blue, obs_dim, n_actions, seed=seed)

@@ -47,7 +47,7 @@ import torch
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.params import N_ACTIONS, WIN_RED, ArenaParams, uav_names
 
-from .buffer import ReplayBuffer
+from .buffer import NStepAccumulator, ReplayBuffer
 from .checkpoint import CheckpointError, load_checkpoint, restore_rng, rng_state, save_checkpoint
 from .config import ALL_ALGORITHMS, SELF_PLAY, TrainConfig
 from .evaluation import FireStats, evaluate
@@ -443,6 +443,9 @@ class Trainer(_Runner):
         self.sample_rng = np.random.default_rng([cfg.seed, 1])
         self.credit = 0.0  # unspent update credit
         self.collected = 0  # transitions collected
+        # n-step rows (beyond the paper): a block always ends with its episodes, so nothing is held
+        # across blocks (or checkpoints)
+        self.nstep = NStepAccumulator(lc.n_step, lc.gamma) if lc.n_step > 1 else None
 
     def sample_tau(self) -> float:
         return float(self.algo.tau_exp)
@@ -476,7 +479,12 @@ class Trainer(_Runner):
             actions = np.concatenate([a_red, a_blue], axis=1)
             res = self.arena.step(actions)
             versions[:, :r] = min(self.algo.updates + 1, 2**32 - 1)
-            self.buffer.add(obs, actions, res.rewards, res.obs, res.terminated, res.truncated, versions)
+            if self.nstep is None:
+                self.buffer.add(obs, actions, res.rewards, res.obs, res.terminated, res.truncated, versions)
+            else:
+                for tr in self.nstep.push(obs, actions, res.rewards, res.obs, res.terminated, res.truncated,
+                                          versions.copy()):  # fmt: skip
+                    self.buffer.add(**tr)
             self.collected += e
             if len(self.buffer) >= max(lc.warmup_steps, lc.batch_size):
                 self.credit += e * lc.updates_per_step

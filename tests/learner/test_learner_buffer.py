@@ -64,3 +64,40 @@ def test_state_round_trip_restores_ring_positions() -> None:
     assert (other.pos, other.size, other.total) == (buf.pos, buf.size, buf.total)
     with pytest.raises(ValueError, match="capacity"):
         ReplayBuffer(11, 2, 3).load_state(buf.state_meta(), buf.state_arrays())
+
+
+def test_nstep_rows_sum_discounted_rewards_and_flush_at_the_episode_end() -> None:
+    from uav_duel_learner.buffer import NStepAccumulator
+
+    g, e, a, o = 0.5, 2, 1, 1
+    acc = NStepAccumulator(3, g)
+    out = []
+    for t in range(5):  # an episode of 5 steps, truncated after the last
+        obs = np.full((e, a, o), t, np.float32)
+        out += acc.push(obs, np.full((e, a), t), np.full((e, a), float(t + 1), np.float32), obs + 1,
+                        np.zeros(e, bool), np.full(e, t == 4), np.zeros((e, a), np.uint32))  # fmt: skip
+    assert [int(x["obs"][0, 0, 0]) for x in out] == [0, 1, 2, 3, 4]  # every step exactly once
+    # step 0: 1 + 0.5*2 + 0.25*3 = 2.75 (bootstrap from o_3), step 1: 2 + 1.5 + 1; the tail: 4 + 0.5*5, then 5
+    np.testing.assert_allclose([x["rewards"][0, 0] for x in out], [2.75, 4.5, 6.25, 6.5, 5.0])
+    assert [int(x["horizons"][0]) for x in out] == [3, 3, 3, 2, 1]
+    assert [int(x["next_obs"][0, 0, 0]) for x in out] == [3, 4, 5, 5, 5]
+    assert [bool(x["truncated"][0]) for x in out] == [False, False, True, True, True]
+
+    buf = ReplayBuffer(10, a, o)
+    for x in out:
+        buf.add(**x)
+    b = buf.batch_at(np.arange(10))
+    assert b["horizons"].tolist() == [3, 3, 3, 3, 3, 3, 2, 2, 1, 1]
+
+
+def test_nstep_stops_the_sum_at_a_termination() -> None:
+    from uav_duel_learner.buffer import NStepAccumulator
+
+    acc = NStepAccumulator(3, 1.0)
+    z = np.zeros((1, 1, 1), np.float32)
+    rows = acc.push(z, np.zeros((1, 1)), np.ones((1, 1), np.float32), z, np.array([False]), np.array([False]),
+                    np.zeros((1, 1), np.uint32))  # fmt: skip
+    rows += acc.push(z, np.zeros((1, 1)), np.ones((1, 1), np.float32), z + 7, np.array([True]), np.array([False]),
+                     np.zeros((1, 1), np.uint32))  # fmt: skip
+    assert [float(x["rewards"][0, 0]) for x in rows] == [2.0, 1.0]
+    assert all(bool(x["terminated"][0]) for x in rows) and [int(x["horizons"][0]) for x in rows] == [2, 1]

@@ -144,3 +144,24 @@ def test_soft_update_moves_targets_by_tau() -> None:
     algo.update(random_batch())
     for t0, t1, p in zip(tgt0, algo._target_params, algo._online_params, strict=True):
         torch.testing.assert_close(t1, t0 + 0.25 * (p - t0))
+
+
+def test_nstep_horizons_discount_the_bootstrap_by_gamma_to_the_n() -> None:
+    algo = make_algo("maddpg")
+    batch = random_batch(8)
+    g = _noise(algo, 8)
+    rew = batch["rewards"][:, :N_RED].t()
+    one = algo.td_target(batch["next_obs"], rew, torch.ones(8), g)
+    three = algo.td_target(batch["next_obs"], rew, torch.ones(8), g, torch.full((8,), 3.0))
+    q_next = (one - rew) / algo.cfg.gamma
+    torch.testing.assert_close(three, rew + algo.cfg.gamma**3 * q_next)
+
+
+def test_exploration_floor_takes_uniform_actions() -> None:
+    algo = make_algo("maddpg", explore_epsilon=1.0)
+    obs = np.zeros((3000, N_RED, 14), np.float32)
+    counts = np.bincount(algo.act(obs, tau=0.01).ravel(), minlength=N_ACT) / (3000 * N_RED)
+    assert np.all(np.abs(counts - 1 / N_ACT) < 0.02), counts
+    plain = make_algo("maddpg").act(obs, tau=1e-4)
+    for i in range(N_RED):  # without the floor: (nearly) each actor's argmax
+        assert np.bincount(plain[:, i], minlength=N_ACT).max() > 0.9 * 3000
