@@ -20,6 +20,8 @@ from typing import Any
 
 import yaml
 
+from uav_duel_agents.schedule import Phase, parse_schedule, schedule_to_data
+
 #: algorithm name -> (critic, meta). The only definition of the four names.
 ALGORITHMS: dict[str, tuple[str, bool]] = {
     "maddpg": ("mlp", False),
@@ -326,57 +328,20 @@ def is_opponent_spec(spec: Any, self_play: bool = False) -> bool:
     )
 
 
-@dataclass(frozen=True)
-class Phase:
-    """One phase of an opponent curriculum: `episodes` long (None: to the end), opponents by weight."""
-
-    episodes: int | None
-    opponents: tuple[tuple[str, float], ...]
-
-
 def parse_curriculum(data: Any) -> tuple[Phase, ...] | None:
-    """A curriculum from YAML: a list of {episodes: N | null, opponents: SPEC | {SPEC: weight, ...}}.
-
-    The E arenas of a rollout are split among a phase's opponents by weight; only the last phase may be
-    open-ended (null). None or an empty list: no curriculum."""
-    if data is None or (isinstance(data, list | tuple) and not data):
-        return None
-    if not isinstance(data, list | tuple):
-        raise ValueError("curriculum: must be a list of phases")
-    phases = []
-    for i, ph in enumerate(data):
-        if isinstance(ph, Phase):
-            phases.append(ph)
-            continue
-        if not isinstance(ph, dict) or set(ph) - {"episodes", "opponents"} or "opponents" not in ph:
-            raise ValueError(f"curriculum[{i}]: must be a mapping with 'opponents' (and 'episodes')")
-        ep = ph.get("episodes")
-        if ep is not None and (isinstance(ep, bool) or not isinstance(ep, int) or ep < 1):
-            raise ValueError(f"curriculum[{i}].episodes: {ep!r} must be a positive integer or null")
-        if ep is None and i != len(data) - 1:
-            raise ValueError(f"curriculum[{i}].episodes: only the last phase may be open-ended (null)")
-        opp = ph["opponents"]
-        if isinstance(opp, str):
-            opp = {opp: 1.0}
-        if not isinstance(opp, dict) or not opp:
-            raise ValueError(f"curriculum[{i}].opponents: an opponent or a mapping opponent -> weight")
-        for spec, w in opp.items():
-            if not is_opponent_spec(spec, self_play=True):
-                raise ValueError(
-                    f"curriculum[{i}].opponents: {spec!r} must be one of {OPPONENTS}, {POLICY_PREFIX}FILE, "
-                    f"{MIRRORED_PREFIX}FILE or {SELF_PLAY}"
-                )
-            if isinstance(w, bool) or not isinstance(w, int | float) or not (math.isfinite(w) and w > 0):
-                raise ValueError(f"curriculum[{i}].opponents[{spec!r}]: weight {w!r} must be a number > 0")
-        phases.append(Phase(ep, tuple((str(k), float(v)) for k, v in opp.items())))
-    return tuple(phases)
+    """A curriculum from YAML: a list of {episodes: N | null, opponents: SPEC | {SPEC: weight, ...}}
+    (`uav_duel_agents.schedule`: the same schedules a batched blue agent flies). The E arenas of a block are
+    split among a phase's opponents by weight; only the last phase may be open-ended (null). None or an
+    empty list: no curriculum."""
+    return parse_schedule(
+        data, lambda spec: is_opponent_spec(spec, self_play=True), "curriculum",
+        f"one of {OPPONENTS}, {POLICY_PREFIX}FILE, {MIRRORED_PREFIX}FILE or {SELF_PLAY}",
+    )  # fmt: skip
 
 
 def curriculum_to_data(phases: tuple[Phase, ...] | None) -> list[dict[str, Any]] | None:
     """The YAML/JSON form parse_curriculum reads back."""
-    if phases is None:
-        return None
-    return [{"episodes": p.episodes, "opponents": dict(p.opponents)} for p in phases]
+    return schedule_to_data(phases)
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,17 @@ from .config import PPOConfig
 from .export import fold_actor
 from .networks import BatchedMLP
 
-__all__ = ["MAPPO", "Rollout", "gae", "global_state", "global_state_dim", "input_map", "ppo_losses"]
+__all__ = [
+    "MAPPO",
+    "Rollout",
+    "concat_rollouts",
+    "gae",
+    "global_state",
+    "global_state_dim",
+    "input_map",
+    "ppo_losses",
+    "rollout_from_joint",
+]
 
 WIN_WINDOW = 200  # W200, as the MADDPG family's schedule
 # Per-UAV columns of the critic's state: x, y, cos yaw, sin yaw, speed, cooldown / t_cool.
@@ -143,6 +153,61 @@ class Rollout:
     def steps(self) -> int:
         """Arena-steps in the rollout (T * E)."""
         return int(self.obs.shape[0] * self.obs.shape[1])
+
+
+def rollout_from_joint(
+    obs_all: np.ndarray,
+    cooldowns: np.ndarray,
+    actions: np.ndarray,
+    rewards: np.ndarray,
+    log_probs: np.ndarray,
+    steps: np.ndarray,
+    done: np.ndarray,
+    valid: np.ndarray,
+    n_red: int,
+    t_max: int,
+    t_cool: int,
+) -> Rollout:
+    """A Rollout from the joint view of S steps of N lockstep arenas (the learner node's RolloutBatch).
+
+    obs_all (S + 1, N, A, O) every UAV's local observation at each state (the last: after the last step),
+    cooldowns (S + 1, N, A), actions/rewards (S, N, A), log_probs (S, N, R), steps (S,) the step index t of
+    each step, done (S,) the episodes ended with the step, valid (S, R) a learned policy chose red UAV r's N
+    actions (shared by the N arenas: one agent acts for all of them).
+    """
+    s_len, n = actions.shape[:2]
+    state = np.stack(
+        [global_state(obs_all[k], cooldowns[k], int(steps[k]), t_max, t_cool) for k in range(s_len)]
+    )
+    last_t = int(steps[-1]) + 1 if s_len else 0
+    last = global_state(obs_all[s_len], cooldowns[s_len], last_t, t_max, t_cool)
+    return Rollout(
+        obs=np.ascontiguousarray(obs_all[:s_len, :, :n_red]),
+        state=state,
+        actions=np.asarray(actions[:, :, :n_red], np.int64),
+        logp=np.asarray(log_probs, np.float32),
+        rewards=np.asarray(rewards[:, :, :n_red], np.float32),
+        done=np.broadcast_to(np.asarray(done, bool)[:, None], (s_len, n)).copy(),
+        last_state=last,
+        valid=np.broadcast_to(np.asarray(valid, bool)[:, None, :], (s_len, n, n_red)).copy(),
+    )
+
+
+def concat_rollouts(parts: list[Rollout]) -> Rollout:
+    """Rollouts of the same length side by side (along the arena axis): one update's data."""
+    if len(parts) == 1:
+        return parts[0]
+
+    def cat(name: str, axis: int = 1) -> np.ndarray:
+        return np.concatenate([getattr(p, name) for p in parts], axis=axis)
+
+    valid = None
+    if any(p.valid is not None for p in parts):
+        valid = np.concatenate(
+            [p.valid if p.valid is not None else np.ones(p.actions.shape, bool) for p in parts], axis=1
+        )
+    return Rollout(cat("obs"), cat("state"), cat("actions"), cat("logp"), cat("rewards"), cat("done"),
+                   cat("last_state", 0), valid)  # fmt: skip
 
 
 def gae(
@@ -282,6 +347,11 @@ class MAPPO:
         self.updates = 0  # learn() calls: one per rollout
         self.episodes = 0
         self.env_steps = 0
+
+    @property
+    def tau_exp(self) -> float:
+        """The behaviour temperature: 1, the policy itself (the agents sample softmax(logits / 1))."""
+        return 1.0
 
     # --- episodes -----------------------------------------------------------------------------------------
     @property

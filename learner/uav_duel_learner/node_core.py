@@ -46,8 +46,9 @@ import numpy as np
 from . import checkpoint as ckpt
 from .buffer import ReplayBuffer
 from .checkpoint import STATE_FILE
-from .config import LearnerConfig
+from .config import LearnerConfig, PPOConfig
 from .maddpg import MADDPG
+from .mappo import MAPPO, Rollout, concat_rollouts, rollout_from_joint
 
 log = logging.getLogger(__name__)
 
@@ -106,10 +107,16 @@ class NodeSettings:
     max_update_backlog: int = 1000  # 0: never write off update credit
     max_updates: int = 0  # 0: forever
     max_episodes: int = 0  # 0: forever
+    min_rollout_steps: int = 25_600  # on-policy: arena-steps gathered before one update (256 arenas x 100)
+    t_max: int = 100  # on-policy: the arenas' episode length and cooldown (the critic's state scales by them)
+    t_cool: int = 5
 
     def __post_init__(self) -> None:
         if self.publish_every_updates < 1:
             raise ValueError(f"publish_every_updates: {self.publish_every_updates} must be >= 1")
+        for name in ("min_rollout_steps", "t_max", "t_cool"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}: {getattr(self, name)} must be >= 1")
         for name in ("max_policy_lag", "max_update_backlog", "max_updates", "max_episodes"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: {getattr(self, name)} must be >= 0")
@@ -166,28 +173,19 @@ class IngestResult:
     reason: str = ""
 
 
-class DistributedLearner:
-    """Replay buffer + MADDPG + the node's rules. Thread use: `ingest`/`add_episode_result` from ROS
-    callbacks, everything else from one worker thread; `lock` guards the buffer and the counters."""
+class LearnerCore:
+    """The node's rules both algorithm families share: sequence tracking, counters, versions, episode results,
+    exploration, stop conditions, node state. Thread use: `ingest`/`add_episode_result` from ROS callbacks,
+    everything else from one worker thread; `lock` guards the family's data and the counters. A family adds
+    `algo`, `ingest`, `update_ready`, `update_once`, `publish_due`, `end_episode` and `schedule_snapshot`."""
+
+    algo: Any
 
     def __init__(
-        self,
-        cfg: LearnerConfig,
-        n_red: int,
-        n_blue: int,
-        obs_dim: int,
-        n_actions: int,
-        settings: NodeSettings,
-        seed: int = 0,
+        self, n_red: int, n_blue: int, obs_dim: int, n_actions: int, settings: NodeSettings, seed: int
     ) -> None:
-        if cfg.n_step > 1:
-            raise ValueError(
-                f"n_step: {cfg.n_step}: n-step targets are a headless-trainer option (use 1 here)"
-            )
-        self.cfg, self.settings = cfg, settings
+        self.settings = settings
         self.n_red, self.n_blue, self.obs_dim, self.n_actions = n_red, n_blue, obs_dim, n_actions
-        self.algo = MADDPG(cfg, n_red, n_blue, obs_dim, n_actions, seed=seed)
-        self.buffer = ReplayBuffer(cfg.buffer_size, n_red + n_blue, obs_dim)
         self.rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
         self.lock = threading.Lock()
         self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)
@@ -196,19 +194,14 @@ class DistributedLearner:
         self.version = 0  # last published weights version
         self.exploration_sequence = 0
         self.max_seen_version = 0
-        self.credit = 0.0  # update credit not yet spent (see module docstring)
-        self.env_steps = 0  # transitions stored, over the whole run (restored on resume)
-        self.recent_episode_steps: deque[int] = deque(maxlen=cfg.meta_recent_episodes)
+        self.credit = 0.0  # update credit not yet spent (off-policy; see module docstring)
+        self.env_steps = (
+            0  # transitions stored / arena-steps learnt from, over the whole run (restored on resume)
+        )
         self._pending_results: deque[bool] = deque()
         self._seen_results: deque[tuple[str, int]] = deque(maxlen=4096)
         self._seen_results_set: set[tuple[str, int]] = set()
         self.last_tau_published: float | None = None
-
-    @property
-    def learning_starts(self) -> int:
-        """Buffer rows before stored transitions earn update credit: the warm-up, and at least one batch
-        (the same rule as the headless trainer's loop)."""
-        return max(self.cfg.warmup_steps, self.cfg.batch_size)
 
     # --- ingest (ROS callback thread) ---------------------------------------------------------------
     def reject(self, counter: str, reason: str) -> None:
@@ -230,84 +223,36 @@ class DistributedLearner:
                 self.counters["batches_lost"] += lost
                 self.counters["arena_restarts"] += status == "restart"
 
-    def ingest(self, t: Any) -> IngestResult:
-        """Store one validated batch (`ros_io.TransitionArrays`); sequence and staleness rules applied."""
-        a = self.n_red + self.n_blue
-        if len(t.arena) > MAX_ARENA_NAME:
-            reason = f"batch's arena name has {len(t.arena)} characters (at most {MAX_ARENA_NAME})"
-            self.reject_batch(t.arena, t.seq, reason)
-            return IngestResult("rejected", reason=reason)
-        if t.obs.shape[1:] != (a, self.obs_dim):
-            reason = (
-                f"batch of {t.arena!r} has shape {t.obs.shape[1:]}, this learner needs {(a, self.obs_dim)}"
+    def _admit(self, arena: str, seq: int, episode: int) -> IngestResult | None:
+        """The sequence rules of one arriving batch (lock held): an IngestResult that ends its handling
+        (rejected or duplicate), or None to go on (counted as received; lost batches and restarts counted)."""
+        c = self.counters
+        c["batches_received"] += 1
+        status, lost = self.seq.check(arena, seq, episode)
+        if status == "too_many_arenas":
+            c["batches_rejected"] += 1
+            self.last_rejection = f"more than {MAX_TRACKED_ARENAS} arenas: batch of {arena!r} dropped"
+            return IngestResult("rejected", reason=self.last_rejection)
+        if status == "implausible":
+            c["batches_rejected"] += 1
+            self.last_rejection = (
+                f"batch of {arena!r} has seq {seq}, more than {MAX_SEQ_JUMP} ahead of the arena's "
+                f"next ({self.seq.next_seq[arena]}): dropped"
             )
-            self.reject_batch(t.arena, t.seq, reason)
-            return IngestResult("rejected", reason=reason)
-        with self.lock:
-            c = self.counters
-            c["batches_received"] += 1
-            status, lost = self.seq.check(t.arena, t.seq, t.episode)
-            if status == "too_many_arenas":
-                c["batches_rejected"] += 1
-                self.last_rejection = f"more than {MAX_TRACKED_ARENAS} arenas: batch of {t.arena!r} dropped"
-                return IngestResult("rejected", reason=self.last_rejection)
-            if status == "implausible":
-                c["batches_rejected"] += 1
-                self.last_rejection = (
-                    f"batch of {t.arena!r} has seq {t.seq}, more than {MAX_SEQ_JUMP} ahead of the arena's "
-                    f"next ({self.seq.next_seq[t.arena]}): dropped"
-                )
-                return IngestResult("rejected", reason=self.last_rejection)
-            if status == "duplicate":
-                c["batches_duplicate"] += 1
-                return IngestResult("duplicate")
-            c["batches_lost"] += lost
-            c["arena_restarts"] += status == "restart"
-            s = t.n_steps
-            c["transitions_received"] += s
-            red_versions = t.policy_versions[:, : self.n_red].astype(np.int64)
-            keep = np.ones(s, dtype=bool)
-            lag = self.settings.max_policy_lag
-            if lag > 0 and self.version > 0:
-                learned = red_versions > 0
-                too_old = (self.version - red_versions > lag) & learned
-                keep = ~too_old.any(axis=1)
-            n_stale = int(s - keep.sum())
-            c["transitions_stale"] += n_stale
-            future = red_versions > self.version
-            c["transitions_future_version"] += int(future.any(axis=1).sum())
-            top = int(red_versions.max(initial=0))
-            if top <= MAX_HONOURED_SEEN_VERSION:
-                self.max_seen_version = max(self.max_seen_version, top)
-            c["transitions_defaulted_actions"] += int(t.defaulted.sum())
-            n = int(keep.sum())
-            if n:
-                sel = slice(None) if n == s else keep
-                self.buffer.add(
-                    t.obs[sel], t.actions[sel], t.rewards[sel], t.next_obs[sel],
-                    t.terminated[sel], t.truncated[sel], t.policy_versions[sel],
-                )  # fmt: skip
-                self._earn_credit(n)
-            c["transitions_accepted"] += n
-            c["batches_accepted"] += 1
-            c["buffer_size"] = len(self.buffer)
-        return IngestResult("ok", accepted=n, stale=n_stale)
+            return IngestResult("rejected", reason=self.last_rejection)
+        if status == "duplicate":
+            c["batches_duplicate"] += 1
+            return IngestResult("duplicate")
+        c["batches_lost"] += lost
+        c["arena_restarts"] += status == "restart"
+        return None
 
-    def _earn_credit(self, n: int) -> None:
-        """n transitions were stored (lock held): they earn update credit once warm-up is over.
-
-        The headless trainer's rule (train.Trainer.run_block): after storing, if the buffer holds
-        learning_starts rows, the new rows count.
-        """
-        self.env_steps += n
-        if len(self.buffer) >= self.learning_starts:
-            self.credit += self.cfg.updates_per_step * n
-        cap = self.settings.max_update_backlog
-        if cap > 0 and self.credit > cap:
-            skipped = math.floor(self.credit - cap)
-            self.credit -= skipped
-            self.counters["updates_skipped"] += skipped
-        self.counters["update_backlog"] = math.floor(self.credit)
+    def _saw_versions(self, red_versions: np.ndarray) -> None:
+        """Versions agents flew (lock held): counted when ahead of ours, remembered for the next version."""
+        self.counters["transitions_future_version"] += int((red_versions > self.version).any(axis=-1).sum())
+        top = int(red_versions.max(initial=0))
+        if top <= MAX_HONOURED_SEEN_VERSION:
+            self.max_seen_version = max(self.max_seen_version, top)
 
     def add_episode_result(self, arena: str, episode: int, steps: int, red_won: bool) -> bool:
         """Queue one episode's outcome for the worker; False for a duplicate (same arena and episode)."""
@@ -325,39 +270,14 @@ class DistributedLearner:
                 self._seen_results_set.discard(self._seen_results[0])
             self._seen_results.append(key)
             self._seen_results_set.add(key)
-            self.recent_episode_steps.append(max(int(steps), 1))
+            self._episode_steps(steps)
             self._pending_results.append(bool(red_won))
         return True
 
+    def _episode_steps(self, steps: int) -> None:
+        """A family's hook for an episode's length (lock held)."""
+
     # --- worker thread ------------------------------------------------------------------------------
-    def update_ready(self) -> bool:
-        """Whether one gradient update may run now (credit left, warm-up done)."""
-        with self.lock:
-            return self.credit >= 1.0 and len(self.buffer) >= self.learning_starts
-
-    def sample(self, recent: int | None = None) -> dict[str, Any]:
-        with self.lock:
-            return self.buffer.sample(self.cfg.batch_size, self.rng, recent=recent)
-
-    def update_once(self) -> dict[str, float]:
-        """One gradient update on a fresh batch; spends one credit (wall and thread-CPU time counted)."""
-        batch = self.sample()
-        t0, c0 = time.perf_counter_ns(), time.thread_time_ns()
-        stats = self.algo.update(batch)
-        dt, dc = time.perf_counter_ns() - t0, time.thread_time_ns() - c0
-        with self.lock:
-            self.credit -= 1.0
-            c = self.counters
-            c["updates"] = self.algo.updates
-            c["update_backlog"] = max(math.floor(self.credit), 0)
-            c["update_ns_total"] += dt
-            c["update_cpu_ns_total"] += dc
-            c["update_ns_max"] = max(c["update_ns_max"], dt)
-        return stats
-
-    def publish_due(self) -> bool:
-        return self.algo.updates > 0 and self.algo.updates % self.settings.publish_every_updates == 0
-
     def next_version(self) -> int:
         """The version of the next publication: above everything published and everything agents fly."""
         v = max(self.version, self.max_seen_version) + 1
@@ -379,20 +299,6 @@ class DistributedLearner:
             out = list(self._pending_results)
             self._pending_results.clear()
         return out
-
-    def end_episode(self, red_won: bool) -> bool:
-        """Feed one outcome to the schedule (Eq. 25) and run the Reptile step when due; True if it ran."""
-        with self.lock:  # the status timer reads the schedule from the executor thread
-            self.algo.end_episode(red_won)
-            self.counters["episodes"] = self.algo.episodes
-            recent = int(sum(self.recent_episode_steps))
-            have_data = len(self.buffer) > 0
-        ran = False
-        if have_data:
-            ran = self.algo.maybe_meta_update(lambda: self.sample(recent=recent))
-        with self.lock:
-            self.counters["meta_updates"] = self.algo.meta_updates
-        return ran
 
     def exploration_due(self) -> bool:
         """tau_exp changed (as the float32 the message carries) since the last publication."""
@@ -417,19 +323,22 @@ class DistributedLearner:
             s.max_episodes > 0 and self.algo.episodes >= s.max_episodes
         )
 
+    def _refresh_counters(self) -> None:
+        """A family's hook: counters read off its data before a snapshot (lock held)."""
+
     def snapshot(self) -> tuple[dict[str, int], str]:
         with self.lock:
-            self.counters["buffer_size"] = len(self.buffer)
+            self._refresh_counters()
             return dict(self.counters), self.last_rejection
 
     def schedule_snapshot(self) -> tuple[float, float]:
         """(win rate over the window, tau_exp), consistent with each other (NaN win rate: no episode yet)."""
         with self.lock:
-            return self.algo.schedule.win_rate, float(self.algo.tau_exp)
+            return self.algo.win_rate, float(self.algo.tau_exp)
 
     # --- checkpoint state ---------------------------------------------------------------------------
     def node_state(self) -> dict[str, Any]:
-        """JSON-able state of the node's rules (the algorithm's own state is MADDPG.state_json())."""
+        """JSON-able state of the node's rules (the algorithm's own state is its state_json())."""
         with self.lock:
             return {
                 "version": self.version,
@@ -437,11 +346,14 @@ class DistributedLearner:
                 "credit": self.credit,
                 "env_steps": self.env_steps,
                 "counters": dict(self.counters),
-                "recent_episode_steps": list(self.recent_episode_steps),
+                "recent_episode_steps": self._recent_steps(),
                 "rng": self.rng.bit_generator.state,
                 "n_red": self.n_red,
                 "n_blue": self.n_blue,
             }
+
+    def _recent_steps(self) -> list[int]:
+        return []
 
     def load_node_state(self, st: dict[str, Any]) -> None:
         """Restore `node_state()` (validated); the weights version resumes above the stored one."""
@@ -486,18 +398,282 @@ class DistributedLearner:
                     self.counters[k] = v
             self.counters["updates"] = self.algo.updates
             self.counters["episodes"] = self.algo.episodes
-            self.counters["meta_updates"] = self.algo.meta_updates
+            self.counters["meta_updates"] = getattr(self.algo, "meta_updates", 0)
             self.counters["policy_version"] = version
             self.counters["exploration_sequence"] = exp_seq
-            self.recent_episode_steps.clear()
-            self.recent_episode_steps.extend(steps)
+            self._restore_recent_steps(steps)
             self.rng = rng
+
+    def _restore_recent_steps(self, steps: list[int]) -> None:
+        """A family's hook (lock held)."""
 
     def raise_versions_to(self, version: int, exploration_sequence: int) -> None:
         """Never publish at or below these (from the versions sidecar file)."""
         with self.lock:
             self.version = max(self.version, int(version))
             self.exploration_sequence = max(self.exploration_sequence, int(exploration_sequence))
+
+    def _timed(self, fn: Any) -> Any:
+        """Run one update (worker thread), counting its wall and thread-CPU time."""
+        t0, c0 = time.perf_counter_ns(), time.thread_time_ns()
+        out = fn()
+        dt, dc = time.perf_counter_ns() - t0, time.thread_time_ns() - c0
+        with self.lock:
+            c = self.counters
+            c["updates"] = self.algo.updates
+            c["update_ns_total"] += dt
+            c["update_cpu_ns_total"] += dc
+            c["update_ns_max"] = max(c["update_ns_max"], dt)
+        return out
+
+
+class DistributedLearner(LearnerCore):
+    """The MADDPG family: replay buffer + MADDPG + the update-ratio credit (module docstring)."""
+
+    def __init__(
+        self,
+        cfg: LearnerConfig,
+        n_red: int,
+        n_blue: int,
+        obs_dim: int,
+        n_actions: int,
+        settings: NodeSettings,
+        seed: int = 0,
+    ) -> None:
+        if cfg.n_step > 1:
+            raise ValueError(
+                f"n_step: {cfg.n_step}: n-step targets are a headless-trainer option (use 1 here)"
+            )
+        super().__init__(n_red, n_blue, obs_dim, n_actions, settings, seed)
+        self.cfg = cfg
+        self.algo = MADDPG(cfg, n_red, n_blue, obs_dim, n_actions, seed=seed)
+        self.buffer = ReplayBuffer(cfg.buffer_size, n_red + n_blue, obs_dim)
+        self.recent_episode_steps: deque[int] = deque(maxlen=cfg.meta_recent_episodes)
+
+    @property
+    def learning_starts(self) -> int:
+        """Buffer rows before stored transitions earn update credit: the warm-up, and at least one batch
+        (the same rule as the headless trainer's loop)."""
+        return max(self.cfg.warmup_steps, self.cfg.batch_size)
+
+    def ingest(self, t: Any) -> IngestResult:
+        """Store one validated batch (`ros_io.TransitionArrays`); sequence and staleness rules applied."""
+        a = self.n_red + self.n_blue
+        if len(t.arena) > MAX_ARENA_NAME:
+            reason = f"batch's arena name has {len(t.arena)} characters (at most {MAX_ARENA_NAME})"
+            self.reject_batch(t.arena, t.seq, reason)
+            return IngestResult("rejected", reason=reason)
+        if t.obs.shape[1:] != (a, self.obs_dim):
+            reason = (
+                f"batch of {t.arena!r} has shape {t.obs.shape[1:]}, this learner needs {(a, self.obs_dim)}"
+            )
+            self.reject_batch(t.arena, t.seq, reason)
+            return IngestResult("rejected", reason=reason)
+        with self.lock:
+            done = self._admit(t.arena, t.seq, t.episode)
+            if done is not None:
+                return done
+            c = self.counters
+            s = t.n_steps
+            c["transitions_received"] += s
+            red_versions = t.policy_versions[:, : self.n_red].astype(np.int64)
+            keep = np.ones(s, dtype=bool)
+            lag = self.settings.max_policy_lag
+            if lag > 0 and self.version > 0:
+                learned = red_versions > 0
+                too_old = (self.version - red_versions > lag) & learned
+                keep = ~too_old.any(axis=1)
+            n_stale = int(s - keep.sum())
+            c["transitions_stale"] += n_stale
+            self._saw_versions(red_versions)
+            c["transitions_defaulted_actions"] += int(t.defaulted.sum())
+            n = int(keep.sum())
+            if n:
+                sel = slice(None) if n == s else keep
+                self.buffer.add(
+                    t.obs[sel], t.actions[sel], t.rewards[sel], t.next_obs[sel],
+                    t.terminated[sel], t.truncated[sel], t.policy_versions[sel],
+                )  # fmt: skip
+                self._earn_credit(n)
+            c["transitions_accepted"] += n
+            c["batches_accepted"] += 1
+            c["buffer_size"] = len(self.buffer)
+        return IngestResult("ok", accepted=n, stale=n_stale)
+
+    def _earn_credit(self, n: int) -> None:
+        """n transitions were stored (lock held): they earn update credit once warm-up is over.
+
+        The headless trainer's rule (train.Trainer.run_block): after storing, if the buffer holds
+        learning_starts rows, the new rows count.
+        """
+        self.env_steps += n
+        if len(self.buffer) >= self.learning_starts:
+            self.credit += self.cfg.updates_per_step * n
+        cap = self.settings.max_update_backlog
+        if cap > 0 and self.credit > cap:
+            skipped = math.floor(self.credit - cap)
+            self.credit -= skipped
+            self.counters["updates_skipped"] += skipped
+        self.counters["update_backlog"] = math.floor(self.credit)
+
+    def _episode_steps(self, steps: int) -> None:
+        self.recent_episode_steps.append(max(int(steps), 1))
+
+    def _recent_steps(self) -> list[int]:
+        return list(self.recent_episode_steps)
+
+    def _restore_recent_steps(self, steps: list[int]) -> None:
+        self.recent_episode_steps.clear()
+        self.recent_episode_steps.extend(steps)
+
+    def _refresh_counters(self) -> None:
+        self.counters["buffer_size"] = len(self.buffer)
+
+    # --- worker thread ------------------------------------------------------------------------------
+    def update_ready(self) -> bool:
+        """Whether one gradient update may run now (credit left, warm-up done)."""
+        with self.lock:
+            return self.credit >= 1.0 and len(self.buffer) >= self.learning_starts
+
+    def sample(self, recent: int | None = None) -> dict[str, Any]:
+        with self.lock:
+            return self.buffer.sample(self.cfg.batch_size, self.rng, recent=recent)
+
+    def update_once(self) -> dict[str, float]:
+        """One gradient update on a fresh batch; spends one credit (wall and thread-CPU time counted)."""
+        batch = self.sample()
+        stats = self._timed(lambda: self.algo.update(batch))
+        with self.lock:
+            self.credit -= 1.0
+            self.counters["update_backlog"] = max(math.floor(self.credit), 0)
+        return stats
+
+    def publish_due(self) -> bool:
+        return self.algo.updates > 0 and self.algo.updates % self.settings.publish_every_updates == 0
+
+    def end_episode(self, red_won: bool) -> bool:
+        """Feed one outcome to the schedule (Eq. 25) and run the Reptile step when due; True if it ran."""
+        with self.lock:  # the status timer reads the schedule from the executor thread
+            self.algo.end_episode(red_won)
+            self.counters["episodes"] = self.algo.episodes
+            recent = int(sum(self.recent_episode_steps))
+            have_data = len(self.buffer) > 0
+        ran = False
+        if have_data:
+            ran = self.algo.maybe_meta_update(lambda: self.sample(recent=recent))
+        with self.lock:
+            self.counters["meta_updates"] = self.algo.meta_updates
+        return ran
+
+
+class OnPolicyLearner(LearnerCore):
+    """MAPPO over DDS: rollouts in, one PPO update per `min_rollout_steps` arena-steps, weights out after each.
+
+    The staleness rule: a rollout any of whose red actions came from weights more than `max_policy_lag`
+    versions older than the newest published ones is dropped whole (counted `transitions_stale`, in
+    arena-steps); within the lag, the PPO ratio pi / mu with the behaviour log-probability each action
+    carries corrects for the older weights, and the clip bounds the step. Red actions that no learned
+    policy chose (version 0: an agent still without weights, or an action defaulted at the lockstep timeout)
+    take no part in the policy loss (`Rollout.valid`); the value targets keep every step. Pending rollouts
+    are not checkpointed: after a restart they would be another policy's data.
+    """
+
+    def __init__(
+        self,
+        cfg: PPOConfig,
+        n_red: int,
+        n_blue: int,
+        obs_dim: int,
+        n_actions: int,
+        settings: NodeSettings,
+        seed: int = 0,
+    ) -> None:
+        super().__init__(n_red, n_blue, obs_dim, n_actions, settings, seed)
+        self.cfg = cfg
+        self.algo = MAPPO(cfg, n_red, n_blue, obs_dim, n_actions, seed=seed)
+        self.pending: list[Rollout] = []
+        self.pending_steps = 0
+
+    def ingest(self, ro: Any) -> IngestResult:
+        """One validated rollout (`ros_io.RolloutArrays`): sequence and staleness rules, then queued."""
+        a = self.n_red + self.n_blue
+        if len(ro.arena) > MAX_ARENA_NAME:
+            reason = f"rollout's arena name has {len(ro.arena)} characters (at most {MAX_ARENA_NAME})"
+            self.reject_batch(ro.arena, ro.seq, reason)
+            return IngestResult("rejected", reason=reason)
+        if ro.n_agents != a or ro.n_red != self.n_red:
+            reason = f"rollout of {ro.arena!r} has {ro.n_agents} UAVs ({ro.n_red} red), this learner {a} ({self.n_red})"
+            self.reject_batch(ro.arena, ro.seq, reason)
+            return IngestResult("rejected", reason=reason)
+        rollout = self._to_rollout(ro)  # outside the lock: the gather and the states cost a few ms
+        steps = rollout.steps
+        with self.lock:
+            done = self._admit(ro.arena, ro.seq, ro.episode)
+            if done is not None:
+                return done
+            c = self.counters
+            c["transitions_received"] += steps
+            red_versions = ro.policy_versions[:, : self.n_red].astype(np.int64)
+            lag = self.settings.max_policy_lag
+            learned = red_versions > 0
+            stale = lag > 0 and bool(((self.version - red_versions > lag) & learned).any())
+            self._saw_versions(red_versions)
+            c["transitions_defaulted_actions"] += int(ro.defaulted.sum()) * ro.n_envs
+            if stale:
+                c["transitions_stale"] += steps
+                c["batches_accepted"] += 1
+                return IngestResult("ok", stale=steps)
+            self.pending.append(rollout)
+            self.pending_steps += steps
+            c["transitions_accepted"] += steps
+            c["batches_accepted"] += 1
+            self._refresh_counters()
+        return IngestResult("ok", accepted=steps)
+
+    def _to_rollout(self, ro: Any) -> Rollout:
+        s = self.settings
+        obs_all = ro.observations()  # (S + 1, N, A, O): the arena's own observations, bit for bit
+        red = ro.policy_versions[:, : self.n_red] > 0  # (S, R)
+        valid = red & ~ro.defaulted[:, : self.n_red]
+        return rollout_from_joint(
+            obs_all, ro.cooldowns, ro.actions, ro.rewards, ro.log_probs, ro.steps(),
+            ro.terminated | ro.truncated | (ro.steps() + 1 >= s.t_max), valid, self.n_red, s.t_max, s.t_cool,
+        )  # fmt: skip
+
+    def _refresh_counters(self) -> None:
+        self.counters["buffer_size"] = self.pending_steps
+        self.counters["update_backlog"] = self.pending_steps // self.settings.min_rollout_steps
+
+    # --- worker thread ------------------------------------------------------------------------------
+    def update_ready(self) -> bool:
+        with self.lock:
+            return self.pending_steps >= self.settings.min_rollout_steps
+
+    def update_once(self) -> dict[str, float]:
+        """One PPO update on the pending rollouts of one length (the most data), which it consumes."""
+        with self.lock:
+            by_len: dict[int, list[Rollout]] = {}
+            for r in self.pending:
+                by_len.setdefault(r.obs.shape[0], []).append(r)
+            t_len = max(by_len, key=lambda k: sum(r.steps for r in by_len[k]))
+            take = by_len[t_len]
+            self.pending = [r for r in self.pending if r.obs.shape[0] != t_len]
+            self.pending_steps = sum(r.steps for r in self.pending)
+            self._refresh_counters()
+        ro = concat_rollouts(take)
+        stats = self._timed(lambda: self.algo.learn(ro))
+        with self.lock:
+            self.env_steps += ro.steps
+        return stats
+
+    def publish_due(self) -> bool:
+        return self.algo.updates > 0 and self.algo.updates % self.settings.publish_every_updates == 0
+
+    def end_episode(self, red_won: bool) -> bool:
+        with self.lock:
+            self.algo.end_episode(red_won)
+            self.counters["episodes"] = self.algo.episodes
+        return False  # no meta step: nothing to publish
 
 
 # --- versions sidecar ---------------------------------------------------------------------------------
@@ -545,7 +721,7 @@ def latest_checkpoint(directory: Path) -> Path | None:
     return found[-1] if found else None
 
 
-def save_checkpoint(directory: Path, core: DistributedLearner, include_buffer: bool = False) -> Path:
+def save_checkpoint(directory: Path, core: LearnerCore, include_buffer: bool = False) -> Path:
     """Write the learner's whole state as `directory/ckpt-u<updates>`; older ones beyond the newest few go."""
     state: dict[str, Any] = {
         "kind": CKPT_KIND,
@@ -555,7 +731,7 @@ def save_checkpoint(directory: Path, core: DistributedLearner, include_buffer: b
         "buffer": None,
     }
     buf = None
-    if include_buffer:
+    if include_buffer and isinstance(core, DistributedLearner):
         with core.lock:
             buf = core.buffer.state_arrays()
             state["buffer"] = core.buffer.state_meta()
@@ -567,7 +743,7 @@ def save_checkpoint(directory: Path, core: DistributedLearner, include_buffer: b
     return path
 
 
-def load_checkpoint(path: Path, core: DistributedLearner) -> None:
+def load_checkpoint(path: Path, core: LearnerCore) -> None:
     """Restore a checkpoint written by save_checkpoint; CheckpointError (a ValueError) naming the problem."""
     ck = ckpt.load_checkpoint(path)
     st = ck.state
@@ -581,7 +757,7 @@ def load_checkpoint(path: Path, core: DistributedLearner) -> None:
     try:
         core.algo.load_state(ck.tensors, st["algo"])
         core.load_node_state(st["node"])
-        if ck.buffer is not None:
+        if ck.buffer is not None and isinstance(core, DistributedLearner):
             if not isinstance(st.get("buffer"), dict):
                 raise ValueError("buffer metadata missing")
             with core.lock:
@@ -591,7 +767,7 @@ def load_checkpoint(path: Path, core: DistributedLearner) -> None:
         raise ckpt.CheckpointError(f"{path}: inconsistent checkpoint: {e}") from None
 
 
-def export_policy(path: Path, core: DistributedLearner, red_names: list[str], command: str = "") -> Path:
+def export_policy(path: Path, core: LearnerCore, red_names: list[str], command: str = "") -> Path:
     """The red actors in the agents' policy file format (`export.policy_metadata`, as the headless trainer),
     tagged with the last published version so that an agent flying the file agrees with the live weights."""
     from .export import export_policy as write_policy
@@ -604,7 +780,9 @@ def export_policy(path: Path, core: DistributedLearner, red_names: list[str], co
         "updates": core.algo.updates,
         "episodes": core.algo.episodes,
         "env_steps": core.env_steps,
-        "final_win_rate_200": core.algo.schedule.win_rate if core.algo.episodes else None,
+        "final_win_rate_200": core.algo.win_rate if core.algo.episodes else None,
     }
-    meta = policy_metadata(core.cfg.algorithm, int(core.version), prov, core.cfg.to_dict())
+    # MAPPO's team is its stochastic policy (as it flew in training); the MADDPG family's is greedy.
+    flight = {"mode": "sample", "tau": 1.0} if isinstance(core, OnPolicyLearner) else {"mode": "greedy"}
+    meta = policy_metadata(core.cfg.algorithm, int(core.version), prov, core.cfg.to_dict(), flight=flight)
     return write_policy(path, actors, meta)

@@ -24,10 +24,11 @@ from typing import Any
 
 import numpy as np
 
+from uav_duel_agents.schedule import Phase, assignments, phase_index
 from uav_duel_sim.core.observation import mirror_observations
 from uav_duel_sim.core.params import ArenaParams
 
-from .config import MIRRORED_PREFIX, POLICY_PREFIX, SELF_PLAY, Phase
+from .config import MIRRORED_PREFIX, POLICY_PREFIX, SELF_PLAY
 
 log = logging.getLogger(__name__)
 
@@ -121,24 +122,6 @@ def make_opponent(spec: str, params: ArenaParams | None = None) -> TeamPolicy:
     return pilot_policy(spec, params)
 
 
-def split_counts(n: int, weights: Sequence[float]) -> list[int]:
-    """n arenas split in proportion to weights (largest remainders; every positive weight gets >= 1 when
-    n allows). Deterministic, so a resumed run splits the same way."""
-    w = np.asarray(weights, np.float64)
-    if w.ndim != 1 or len(w) == 0 or (w < 0).any() or w.sum() <= 0:
-        raise ValueError(f"weights: {list(weights)} must be non-negative with a positive sum")
-    raw = n * w / w.sum()
-    counts = np.floor(raw).astype(int)
-    for i in np.argsort(-(raw - counts), kind="stable")[: n - counts.sum()]:
-        counts[i] += 1
-    for i in np.flatnonzero((w > 0) & (counts == 0)):  # a named opponent should be played at all
-        j = int(np.argmax(counts))
-        if counts[j] > 1:
-            counts[j] -= 1
-            counts[i] += 1
-    return [int(c) for c in counts]
-
-
 class OpponentMix:
     """Arenas [start, stop) of a rollout each flown by one opponent; one call acts for all E arenas."""
 
@@ -183,23 +166,14 @@ class Curriculum:
         self._fixed: dict[str, TeamPolicy] = {}
 
     def phase_index(self, episodes: int) -> int:
-        end = 0
-        for i, ph in enumerate(self.phases):
-            if ph.episodes is None:
-                return i
-            end += ph.episodes
-            if episodes < end:
-                return i
-        return len(self.phases) - 1
+        return phase_index(self.phases, episodes)
 
     def mix(self, episodes: int, n_envs: int, rng: np.random.Generator) -> OpponentMix:
         """The opponents of the phase `episodes` falls in, over n_envs arenas. A self-play share goes to
         one pool member per rollout (PFSP draw); with an empty pool it is flown by the scripted pilot."""
-        ph = self.phases[self.phase_index(episodes)]
-        specs = [spec for spec, _ in ph.opponents]
-        counts = split_counts(n_envs, [w for _, w in ph.opponents])
         parts: list[tuple[str, TeamPolicy, int]] = []
-        for spec, count in zip(specs, counts, strict=True):
+        for spec, sl in assignments(self.phases, episodes, n_envs):
+            count = sl.stop - sl.start
             if spec == SELF_PLAY:
                 if self.pool is not None and len(self.pool):
                     name, pol = self.pool.draw(rng)

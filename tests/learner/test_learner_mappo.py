@@ -10,11 +10,12 @@ import pytest
 import torch
 
 from uav_duel_agents.policy_file import NumpyActor, load_policy
+from uav_duel_agents.schedule import split_counts
 from uav_duel_learner.checkpoint import load_checkpoint
 from uav_duel_learner.config import PPOConfig, TrainConfig, parse_curriculum
 from uav_duel_learner.export import actors_from_checkpoint
 from uav_duel_learner.mappo import MAPPO, Rollout, gae, global_state, global_state_dim, ppo_losses
-from uav_duel_learner.opponents import Curriculum, split_counts
+from uav_duel_learner.opponents import Curriculum
 from uav_duel_learner.train import PPOTrainer
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.params import ArenaParams
