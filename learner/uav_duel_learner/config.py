@@ -239,6 +239,10 @@ class PPOConfig:
     )
     relative_inputs: bool = True  # other UAVs' positions relative to the observer (a linear map, folded too)
     team_reward: bool = False  # every red UAV learns the team's summed reward instead of its own
+    # Beyond the paper's rewards: at an episode's end every red UAV gets +win_bonus if red won the episode
+    # (the arena's win rule), -win_bonus if blue won, 0 for a draw. The win rule compares summed returns, so
+    # the paper's rewards alone value many hits in some games over a few in every game (docs/learner.md).
+    win_bonus: float = 0.0
     gamma: float = 0.99
     gae_lambda: float = 0.95
     clip: float = 0.2  # epsilon of the clipped surrogate
@@ -304,6 +308,7 @@ def _validate_ppo(c: PPOConfig) -> None:
     need(c.critic_lr > 0.0, "critic_lr", "must be > 0")
     need(c.entropy_coef >= 0.0, "entropy_coef", "must be >= 0")
     need(c.max_grad_norm > 0.0, "max_grad_norm", "must be > 0")
+    need(c.win_bonus >= 0.0, "win_bonus", "must be >= 0")
 
 
 OPPONENTS = ("random", "scripted", "idle")

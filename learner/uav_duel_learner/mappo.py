@@ -33,6 +33,8 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from uav_duel_sim.core.params import WIN_BLUE, WIN_RED
+
 from .config import PPOConfig
 from .export import fold_actor
 from .networks import BatchedMLP
@@ -47,11 +49,19 @@ __all__ = [
     "input_map",
     "ppo_losses",
     "rollout_from_joint",
+    "win_sign",
 ]
 
 WIN_WINDOW = 200  # W200, as the MADDPG family's schedule
 # Per-UAV columns of the critic's state: x, y, cos yaw, sin yaw, speed, cooldown / t_cool.
 STATE_COLS = 6
+
+
+def win_sign(winner: np.ndarray) -> np.ndarray:
+    """+1 where red won, -1 where blue won, 0 for a draw (the arena's WIN_RED / WIN_BLUE / DRAW codes):
+    the sign of `PPOConfig.win_bonus` at an episode's end."""
+    w = np.asarray(winner)
+    return np.where(w == WIN_RED, 1.0, np.where(w == WIN_BLUE, -1.0, 0.0)).astype(np.float32)
 
 
 def global_state_dim(n_agents: int) -> int:

@@ -53,7 +53,7 @@ from .config import ALL_ALGORITHMS, SELF_PLAY, TrainConfig
 from .evaluation import FireStats, evaluate
 from .export import export_policy, policy_metadata
 from .maddpg import MADDPG
-from .mappo import MAPPO, Rollout, global_state
+from .mappo import MAPPO, Rollout, global_state, win_sign
 from .opponents import (
     Curriculum,
     OpponentMix,
@@ -613,6 +613,8 @@ class PPOTrainer(_Runner):
             self._obs = res.obs
             if self.t_now == p.t_max or res.terminated.any():
                 done_b[k] = True
+                if cfg.learner.win_bonus:
+                    rew_b[k] += cfg.learner.win_bonus * win_sign(self.arena.winner())[:, None]
                 self.wall_s += time.perf_counter() - t0
                 t0 = time.perf_counter()
                 rows += self._episode_rows(mix, 1.0)
