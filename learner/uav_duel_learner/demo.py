@@ -45,7 +45,6 @@ import shlex
 import signal
 import sys
 import time
-from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -55,6 +54,7 @@ import yaml
 from uav_duel_agents.swarm import Swarm, SwarmConfig, load_swarm_file
 from uav_duel_sim import ros_io
 from uav_duel_sim.core.params import ArenaParams, uav_names
+from uav_duel_sim.viewer.progress import WindowRate
 
 log = logging.getLogger("uav_duel_learner.demo")
 
@@ -191,25 +191,6 @@ def _counters(msg: Any) -> dict[str, int]:
     return dict(zip(msg.counter_names, (int(v) for v in msg.counter_values), strict=False))
 
 
-class _Rate:
-    """Events per second over the last `window_s` seconds of (time, cumulative count) samples."""
-
-    def __init__(self, window_s: float = 10.0) -> None:
-        self.samples: deque[tuple[float, float]] = deque()
-        self.window_s = window_s
-
-    def add(self, t: float, count: float) -> None:
-        self.samples.append((t, count))
-        while len(self.samples) > 2 and self.samples[1][0] < t - self.window_s:
-            self.samples.popleft()
-
-    def rate(self) -> float:
-        if len(self.samples) < 2:
-            return 0.0
-        (t0, c0), (t1, c1) = self.samples[0], self.samples[-1]
-        return (c1 - c0) / (t1 - t0) if t1 > t0 else 0.0
-
-
 def make_monitor(red: list[str]) -> Any:
     """The demo's rclpy node (built here so that importing this module does not need rclpy)."""
     from rclpy.node import Node
@@ -230,7 +211,7 @@ def make_monitor(red: list[str]) -> Any:
             self.results: dict[int, int] = {}  # episode -> winner
             self.result_times: list[float] = []
             self.arena_started_at: float | None = None
-            self.steps_rate, self.updates_rate = _Rate(), _Rate()
+            self.steps_rate, self.updates_rate = WindowRate(), WindowRate()
             self._gate: Any = None
             qos = ros_io.STATUS_QOS
             self.create_subscription(

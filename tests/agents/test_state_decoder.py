@@ -52,6 +52,9 @@ def test_decoder_equals_deserialize_then_pack(n_red: int, n_blue: int) -> None:
         assert dec.decode(data, got) == (slow.episode, slow.step, slow.t_max)
         np.testing.assert_array_equal(got, want)
         np.testing.assert_array_equal(dec.cooldown, [u.cooldown for u in slow.uavs])
+        np.testing.assert_array_equal(dec.returns, [u.episode_return for u in slow.uavs])
+        np.testing.assert_array_equal(dec.hits, [u.hits for u in slow.uavs])
+        np.testing.assert_array_equal(dec.times_hit, [u.times_hit for u in slow.uavs])
 
 
 def test_decoder_rejects_what_pack_state_into_rejects() -> None:

@@ -18,7 +18,7 @@ setup(
     zip_safe=True,
     maintainer="uav-duel developers",
     maintainer_email="dev@uav-duel.org",
-    description="The uav-duel 3v3 arena: pure simulator core, arena node, MCAP recorder, replay and analysis.",
+    description="The uav-duel 3v3 arena: core, arena node, MCAP recorder, replay, analysis, Foxglove viewer.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
@@ -27,6 +27,7 @@ setup(
             "replay = uav_duel_sim.bag.replay_node:main",
             "resim = uav_duel_sim.bag.resim:main",
             "analyze = uav_duel_sim.bag.analyze:main",
+            "viewer = uav_duel_sim.viewer.viewer_node:main",
         ],
     },
 )

@@ -30,7 +30,6 @@ import re
 import signal
 import sys
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -38,7 +37,6 @@ import rclpy
 import rclpy.duration
 import rclpy.experimental
 from geometry_msgs.msg import Point
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -55,10 +53,14 @@ from uav_duel_msgs.msg import (
     UavAction,
     UavState,
 )
-from uav_duel_sim import ros_io
+from uav_duel_sim import drawing, ros_io
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.params import N_ACTIONS, Action, ArenaParams
 from uav_duel_sim.core.pilots import PILOTS
+from uav_duel_sim.ros_io import ConfigError
+from uav_duel_sim.ros_io import ParamOpt as _Opt
+from uav_duel_sim.ros_io import check_param as _check
+from uav_duel_sim.ros_io import param_descriptor as _descriptor
 
 DEFAULT_ACTION = int(Action.HOLD)  # applied for an action missing at the lockstep timeout
 EPISODE_IDS = 2**32  # episode ids are uint32 in the messages: they wrap around there
@@ -101,19 +103,6 @@ COUNTERS = (
     "episodes_held",  # next episode held back while the learner was behind (max_learner_backlog)
     "held_ms",  # wall time spent holding, in ms
 )
-
-
-class ConfigError(ValueError):
-    """A bad parameter value; the text names the parameter."""
-
-
-@dataclass(frozen=True)
-class _Opt:
-    default: Any
-    text: str
-    lo: float | None = None
-    hi: float | None = None
-    choices: tuple[str, ...] = ()
 
 
 # The node's own parameters (the ArenaParams fields are added from the dataclass).
@@ -203,48 +192,6 @@ def _field_comments() -> dict[str, str]:
     except (OSError, TypeError):
         return {}
     return dict(re.findall(r"^\s+(\w+): [^=\n]+=[^#\n]+#\s*(.+)$", src, flags=re.MULTILINE))
-
-
-def _descriptor(name: str, opt: _Opt) -> ParameterDescriptor:
-    d = ParameterDescriptor(name=name, description=opt.text, read_only=True)
-    if opt.choices:
-        d.additional_constraints = "one of: " + ", ".join(opt.choices)
-    if isinstance(opt.default, bool):
-        d.type = ParameterType.PARAMETER_BOOL
-    elif isinstance(opt.default, int):
-        d.type = ParameterType.PARAMETER_INTEGER
-        if opt.lo is not None:
-            d.integer_range = [IntegerRange(from_value=int(opt.lo), to_value=int(opt.hi), step=1)]
-    elif isinstance(opt.default, float):
-        # Dynamic typing so that `-p action_timeout_s:=1` (an integer) is accepted; checked in _check.
-        d.type = ParameterType.PARAMETER_DOUBLE
-        d.dynamic_typing = True
-        if opt.lo is not None:
-            d.floating_point_range = [FloatingPointRange(from_value=opt.lo, to_value=opt.hi, step=0.0)]
-    else:
-        d.type = ParameterType.PARAMETER_STRING
-    return d
-
-
-def _check(name: str, value: Any, opt: _Opt) -> Any:
-    """The value of a node parameter, validated against its _Opt (ConfigError names the parameter)."""
-    default = opt.default
-    if isinstance(default, bool):
-        ok = isinstance(value, bool)
-    elif isinstance(default, int):
-        ok = isinstance(value, int) and not isinstance(value, bool)
-    elif isinstance(default, float):
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-        value = float(value) if ok else value
-    else:
-        ok = isinstance(value, str)
-    if not ok:
-        raise ConfigError(f"parameter '{name}': expected a {type(default).__name__}, got {value!r}")
-    if opt.choices and value not in opt.choices:
-        raise ConfigError(f"parameter '{name}': {value!r} is not one of {', '.join(opt.choices)}")
-    if opt.lo is not None and not (opt.lo <= value <= opt.hi):
-        raise ConfigError(f"parameter '{name}': {value!r} is outside [{opt.lo}, {opt.hi}]")
-    return value
 
 
 class _Batch:
@@ -727,17 +674,12 @@ class _Markers:
     shooter to its target (yellow: hit, grey: miss), hit UAVs as orange spheres.
     """
 
-    TEAM_RGB = ((0.9, 0.15, 0.15), (0.15, 0.35, 0.95))
-
     def __init__(self, node: ArenaNode, p: ArenaParams, rate_hz: float) -> None:
         self._node, self._p = node, p
         self._period = 1.0 / rate_hz
         self._next = 0.0
         self._pub = node.create_publisher(MarkerArray, ros_io.MARKERS_TOPIC, ros_io.MARKERS_QOS)
-        ang = np.linspace(0.0, 2 * math.pi, 25)
-        self._circle = p.r_hit * np.stack([np.cos(ang), np.sin(ang)], axis=1)
-        half = math.acos(max(-1.0, min(1.0, p.c_min)))
-        self._cone = np.linspace(-half, half, 9)
+        self._circle = drawing.range_circle(p)
         # (shooter x, y, target x, y, hit) of the shots since the last publication
         self._shots: list[tuple[float, float, float, float, bool]] = []
         self._listened = False  # a subscriber was matched at the last publication time
@@ -777,7 +719,7 @@ class _Markers:
     def build(self, pos: np.ndarray, yaw: np.ndarray, stamp: Any) -> MarkerArray:
         p, out = self._p, []
         for i, name in enumerate(self._node.names):
-            rgb = self.TEAM_RGB[0 if i < p.n_red else 1]
+            rgb = drawing.TEAM_RGB[0 if i < p.n_red else 1]
             x, y = float(pos[i, 0]), float(pos[i, 1])
             arrow = self._marker("uav", i, Marker.ARROW, stamp, rgb)
             arrow.pose.position.x, arrow.pose.position.y = x, y
@@ -791,16 +733,18 @@ class _Markers:
             ring.points = [Point(x=x + cx, y=y + cy) for cx, cy in self._circle.tolist()]
             cone = self._marker("cone", i, Marker.LINE_STRIP, stamp, rgb, 0.7)
             cone.scale.x = 0.004
-            edge = [
-                Point(x=x + p.r_hit * math.cos(yaw[i] + d), y=y + p.r_hit * math.sin(yaw[i] + d))
-                for d in self._cone
-            ]
+            edge = [Point(x=ex, y=ey) for ex, ey in drawing.cone_arc(p, x, y, float(yaw[i])).tolist()]
             cone.points = [Point(x=x, y=y), *edge, Point(x=x, y=y)]
             out += [arrow, label, ring, cone]
         shots = self._marker("shots", 0, Marker.LINE_LIST, stamp, (1.0, 1.0, 1.0))
-        hits = self._marker("hits", 0, Marker.SPHERE_LIST, stamp, (1.0, 0.55, 0.0), 0.8)
+        hits = self._marker("hits", 0, Marker.SPHERE_LIST, stamp, drawing.VICTIM_RGB, 0.8)
         shots.scale.x, hits.scale.x, hits.scale.y, hits.scale.z = 0.006, 0.06, 0.06, 0.06
-        yellow, grey = ColorRGBA(r=1.0, g=0.9, b=0.1, a=1.0), ColorRGBA(r=0.6, g=0.6, b=0.6, a=0.8)
+        yellow = ColorRGBA(
+            r=drawing.SHOT_HIT_RGB[0], g=drawing.SHOT_HIT_RGB[1], b=drawing.SHOT_HIT_RGB[2], a=1.0
+        )
+        grey = ColorRGBA(
+            r=drawing.SHOT_MISS_RGB[0], g=drawing.SHOT_MISS_RGB[1], b=drawing.SHOT_MISS_RGB[2], a=0.8
+        )
         for sx, sy, tx, ty, hit in self._shots:
             shots.points += [Point(x=sx, y=sy), Point(x=tx, y=ty)]
             shots.colors += [yellow if hit else grey] * 2

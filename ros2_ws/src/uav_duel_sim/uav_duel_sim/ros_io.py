@@ -15,9 +15,9 @@ from __future__ import annotations
 import array
 import math
 import struct
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -37,6 +37,8 @@ TRANSITIONS_TOPIC = "transitions"  # TransitionBatch: for the learner
 EPISODE_RESULT_TOPIC = "episode_result"  # EpisodeResult: one per finished episode
 MARKERS_TOPIC = "arena/markers"  # visualization_msgs/MarkerArray for RViz / Foxglove
 CLOCK_TOPIC = "clock"  # rosgraph_msgs/Clock: "/clock" in the root namespace
+# Channels of the viewer's Foxglove WebSocket server (not DDS topics; docs/viewer.md):
+SCENE_TOPIC = "arena/scene"  # foxglove.SceneUpdate drawing one arena, beside the arena's own topics
 DEFAULT_LEARNER_PREFIX = "/learner"
 
 
@@ -67,6 +69,11 @@ def learner_prefix_error(learner_prefix: str) -> str | None:
 
 def training_status_topic(learner_prefix: str = DEFAULT_LEARNER_PREFIX) -> str:
     return f"{learner_prefix.rstrip('/')}/status"
+
+
+def learner_progress_topic(learner_prefix: str = DEFAULT_LEARNER_PREFIX) -> str:
+    """The viewer's JSON channel of TrainingStatus plus the rates it derives (updates/s), for Plot panels."""
+    return f"{learner_prefix.rstrip('/')}/progress"
 
 
 def learner_node_status_topic(learner_prefix: str = DEFAULT_LEARNER_PREFIX) -> str:
@@ -136,6 +143,93 @@ def unknown_parameters(node: Node) -> list[str]:
     """
     overrides = set(getattr(node, "_parameter_overrides", {}))
     return sorted(k for k in overrides if not node.has_parameter(k) and not k.startswith("qos_overrides."))
+
+
+class ConfigError(ValueError):
+    """A bad parameter value; the text names the parameter (the nodes' mains turn it into exit 2)."""
+
+
+@dataclass(frozen=True)
+class ParamOpt:
+    """One node parameter: default (its type is the parameter's), description, range or choices."""
+
+    default: Any
+    text: str
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple[str, ...] = ()
+    read_only: bool = True
+
+
+def param_descriptor(name: str, opt: ParamOpt) -> Any:
+    """The rcl_interfaces ParameterDescriptor of `opt` (type, range, choices in the constraints text)."""
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+
+    d = ParameterDescriptor(name=name, description=opt.text, read_only=opt.read_only)
+    if opt.choices:
+        d.additional_constraints = "one of: " + ", ".join(opt.choices)
+    if isinstance(opt.default, bool):
+        d.type = ParameterType.PARAMETER_BOOL
+    elif isinstance(opt.default, int):
+        d.type = ParameterType.PARAMETER_INTEGER
+        if opt.lo is not None:
+            d.integer_range = [IntegerRange(from_value=int(opt.lo), to_value=int(opt.hi), step=1)]
+    elif isinstance(opt.default, float):
+        # Dynamic typing so that `-p action_timeout_s:=1` (an integer) is accepted; checked in check_param.
+        d.type = ParameterType.PARAMETER_DOUBLE
+        d.dynamic_typing = True
+        if opt.lo is not None:
+            d.floating_point_range = [FloatingPointRange(from_value=opt.lo, to_value=opt.hi, step=0.0)]
+    elif isinstance(opt.default, list):
+        d.type = ParameterType.PARAMETER_STRING_ARRAY
+    else:
+        d.type = ParameterType.PARAMETER_STRING
+    return d
+
+
+def check_param(name: str, value: Any, opt: ParamOpt) -> Any:
+    """The value of a node parameter, validated against its ParamOpt (ConfigError names the parameter)."""
+    default = opt.default
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(default, float):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        value = float(value) if ok else value
+    elif isinstance(default, list):  # a string array (rclpy hands over a list of str)
+        value = list(value) if isinstance(value, (list, tuple)) else value
+        ok = isinstance(value, list) and all(isinstance(v, str) for v in value)
+    else:
+        ok = isinstance(value, str)
+    if not ok:
+        raise ConfigError(f"parameter '{name}': expected a {type(default).__name__}, got {value!r}")
+    for v in value if isinstance(value, list) else [value]:
+        if opt.choices and v not in opt.choices:
+            raise ConfigError(f"parameter '{name}': {v!r} is not one of {', '.join(opt.choices)}")
+    if opt.lo is not None and not (opt.lo <= value <= opt.hi):
+        raise ConfigError(f"parameter '{name}': {value!r} is outside [{opt.lo}, {opt.hi}]")
+    return value
+
+
+def declare_params(node: Node, table: Mapping[str, ParamOpt]) -> dict[str, Any]:
+    """Declare every parameter of `table` on `node` and return their checked values.
+
+    Refuses parameters the node was given but does not declare (a typo): ConfigError, like a bad value.
+    """
+    from rclpy.exceptions import ParameterException
+
+    values: dict[str, Any] = {}
+    try:
+        for name, opt in table.items():
+            value = node.declare_parameter(name, opt.default, param_descriptor(name, opt)).value
+            values[name] = check_param(name, value, opt)
+    except ParameterException as exc:
+        raise ConfigError(f"parameter error: {exc}") from None
+    unknown = unknown_parameters(node)
+    if unknown:
+        raise ConfigError(f"unknown parameter(s): {', '.join(unknown)} (a typo?)")
+    return values
 
 
 # --- time ---------------------------------------------------------------------------------------------
@@ -302,6 +396,7 @@ _U32 = struct.Struct("<I")
 _U32X3 = struct.Struct("<III")
 _F64X3 = struct.Struct("<ddd")
 _F32 = struct.Struct("<f")
+_F32U16X2 = struct.Struct("<fHH")
 _CDR_LE = b"\x00\x01\x00\x00"  # encapsulation: plain CDR (XCDR1), little endian, no options
 
 
@@ -325,9 +420,14 @@ class ArenaStateDecoder:
         self.names = list(expected_names)
         self._name_fields = [n.encode("utf-8") + b"\x00" for n in self.names]
         self.cooldown = np.zeros(len(self.names), dtype=np.int64)  # each UAV's cooldown, from decode()
+        # ... and its episode return, hits and times hit (the viewer's scene; agents ignore them)
+        self.returns = np.zeros(len(self.names), dtype=np.float64)
+        self.hits = np.zeros(len(self.names), dtype=np.int64)
+        self.times_hit = np.zeros(len(self.names), dtype=np.int64)
 
     def decode(self, data: bytes, out: np.ndarray) -> tuple[int, int, int]:
-        """Fill ``out`` (A, >=4) like ``pack_state_into`` and ``self.cooldown``; returns (episode, step, t_max)."""
+        """Fill ``out`` (A, >=4) like ``pack_state_into``, and ``self.cooldown``, ``.returns``, ``.hits``,
+        ``.times_hit``; returns (episode, step, t_max)."""
         if data[:4] != _CDR_LE:
             raise UnsupportedEncoding(
                 f"ArenaState: CDR encapsulation {bytes(data[:4]).hex()} is not 00010000"
@@ -344,7 +444,7 @@ class ArenaStateDecoder:
             pos += 16
             if count != len(names):
                 raise MessageError(f"ArenaState has {count} UAVs, expected {len(names)}")
-            cooldown = self.cooldown
+            cooldown, returns, hits, times_hit = self.cooldown, self.returns, self.hits, self.times_hit
             for k in range(count):
                 pos = (pos + 3) & ~3
                 (n,) = u32(buf, pos + 8)  # UavState.header.frame_id
@@ -359,8 +459,9 @@ class ArenaStateDecoder:
                 x, y, theta = _F64X3.unpack_from(buf, pos)
                 (v,) = _F32.unpack_from(buf, pos + 24)
                 cooldown[k] = buf[pos + 28]
-                pos = ((pos + 29 + 3) & ~3) + 4  # + episode_return
-                pos = ((pos + 1) & ~1) + 4  # hits, times_hit
+                pos = (pos + 29 + 3) & ~3  # episode_return (float32), then hits, times_hit (uint16): no gap
+                returns[k], hits[k], times_hit[k] = _F32U16X2.unpack_from(buf, pos)
+                pos += 8
                 if not (finite(x) and finite(y) and finite(theta) and finite(v)):
                     raise MessageError("ArenaState holds a non-finite pose or speed")
                 row = out[k]
@@ -632,6 +733,14 @@ def arena_topic(namespace: str, topic: str) -> str:
         return topic
     ns = namespace.strip().strip("/")
     return f"/{ns}/{topic}" if ns else f"/{topic}"
+
+
+def resolve_arena_topic(namespace: str, topic: str, node_namespace: str) -> str:
+    """An arena topic for a tool's `arena_namespaces` entry: '' = the tool node's own namespace, '/' = root."""
+    if topic.startswith("/"):
+        return topic
+    ns = node_namespace if namespace == "" else ("" if namespace.strip("/") == "" else namespace)
+    return arena_topic(ns, topic)
 
 
 def arena_topic_specs(names: Sequence[str]) -> list[TopicSpec]:

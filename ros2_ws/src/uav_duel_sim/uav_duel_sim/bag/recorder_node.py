@@ -138,13 +138,6 @@ class _Callback:
             on_message(topic, taken[0], taken[1])
 
 
-def _resolve(namespace: str, topic: str, node_ns: str) -> str:
-    if topic.startswith("/"):
-        return topic
-    ns = node_ns if namespace == "" else ("" if namespace.strip("/") == "" else namespace)
-    return ros_io.arena_topic(ns, topic)
-
-
 class RecorderNode(Node):
     def __init__(self) -> None:
         super().__init__("recorder")
@@ -225,10 +218,10 @@ class RecorderNode(Node):
         if explicit:
             known: dict[str, ros_io.TopicSpec] = {}
             for ns in self._namespaces:
-                known.update({_resolve(ns, s.name, node_ns): s for s in arena})
+                known.update({ros_io.resolve_arena_topic(ns, s.name, node_ns): s for s in arena})
             known.update({s.name: s for s in learner})
             for t in explicit:
-                full = _resolve("", t, node_ns)
+                full = ros_io.resolve_arena_topic("", t, node_ns)
                 spec = known.get(full)
                 if spec is not None:
                     self.topics[full] = _Topic(full, spec.type_name, spec.qos)
@@ -250,7 +243,7 @@ class RecorderNode(Node):
         for ns in self._namespaces:
             for s in arena:
                 if s.group in groups and (g("record_uav_states") or s.name not in uav_state):
-                    full = _resolve(ns, s.name, node_ns)
+                    full = ros_io.resolve_arena_topic(ns, s.name, node_ns)
                     self.topics[full] = _Topic(full, s.type_name, s.qos)
         for s in learner:
             if s.group in groups:

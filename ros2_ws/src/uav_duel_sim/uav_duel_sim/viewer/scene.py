@@ -1,0 +1,269 @@
+"""The viewer's picture of one arena: frames, the shots they reveal, and the foxglove.SceneUpdate (no rclpy).
+
+A frame is one arena at one step as the arena published it. Shots and hits are read from consecutive
+frames alone (the arena publishes no shot events; the actions would show only agent-flown UAVs):
+
+* a shot restarts the shooter's cooldown at t_cool (``cooldown_starts_on: shot``), and the cooldown only
+  counts down otherwise, so ``cooldown == t_cool`` says the UAV shot in the step that produced the frame;
+* a rise of a UAV's ``hits`` counter says its shot hit, a rise of ``times_hit`` marks the victim.
+
+What the states cannot tell: a miss with ``cooldown_starts_on: hit`` or ``t_cool: 0`` leaves no trace (only
+hits are drawn then), and shots in steps the viewer did not receive are not drawn.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from foxglove.messages import (
+    ArrowPrimitive,
+    Color,
+    KeyValuePair,
+    LinePrimitive,
+    LinePrimitiveLineType,
+    Point3,
+    Pose,
+    Quaternion,
+    SceneEntity,
+    SceneEntityDeletion,
+    SceneEntityDeletionType,
+    SceneUpdate,
+    SpherePrimitive,
+    TextPrimitive,
+    Timestamp,
+    TriangleListPrimitive,
+    Vector3,
+)
+
+from uav_duel_sim import drawing
+from uav_duel_sim.core.params import ArenaParams
+
+FRAME_ID = "arena"  # the frame of ArenaState's header and of the arena's markers
+UAV_LENGTH = 0.08  # arrow length in arena lengths (the arena is 2 x half_size wide)
+
+
+@dataclass
+class ArenaFrame:
+    """One arena at one step, in arena order (red first): what a state message says about it."""
+
+    episode: int
+    step: int
+    t_max: int
+    pos: np.ndarray  # (A, 2) float64
+    yaw: np.ndarray  # (A,) float64
+    speed: np.ndarray  # (A,)
+    cooldown: np.ndarray  # (A,) int
+    returns: np.ndarray  # (A,) float
+    hits: np.ndarray  # (A,) int, so far in the episode
+    times_hit: np.ndarray  # (A,) int, so far in the episode
+
+
+@dataclass(frozen=True)
+class Shot:
+    """A shot seen in a frame: shooter, its pose then, hit or miss."""
+
+    episode: int
+    step: int
+    shooter: int
+    x: float
+    y: float
+    yaw: float
+    hit: bool
+
+
+@dataclass(frozen=True)
+class Victim:
+    """A UAV hit in a frame, where it was."""
+
+    episode: int
+    step: int
+    uav: int
+    x: float
+    y: float
+
+
+def events_between(
+    prev: ArenaFrame | None, cur: ArenaFrame, p: ArenaParams
+) -> tuple[list[Shot], list[Victim]]:
+    """The shots and hits of the step that produced `cur` (see the module docstring for the rules).
+
+    Hits need the frame before in the same episode (counters are per episode); with a gap the hits of the
+    missing steps are drawn at `cur`'s positions, which is where the viewer last saw the UAVs.
+    """
+    if cur.step == 0:
+        return [], []
+    same = prev is not None and prev.episode == cur.episode and prev.step < cur.step
+    if same:
+        hit = cur.hits > prev.hits
+        struck = cur.times_hit > prev.times_hit
+    else:
+        hit = struck = np.zeros(len(cur.hits), bool)
+    fired = hit.copy()
+    if p.cooldown_starts_on == "shot" and p.t_cool > 0:
+        fired |= cur.cooldown == p.t_cool
+    shots = [
+        Shot(cur.episode, cur.step, int(i), *cur.pos[i].tolist(), float(cur.yaw[i]), bool(hit[i]))
+        for i in np.flatnonzero(fired)
+    ]
+    victims = [Victim(cur.episode, cur.step, int(j), *cur.pos[j].tolist()) for j in np.flatnonzero(struck)]
+    return shots, victims
+
+
+def _color(rgb: drawing.RGB, a: float = 1.0) -> Color:
+    return Color(r=rgb[0], g=rgb[1], b=rgb[2], a=a)
+
+
+def _point(x: float, y: float, z: float = 0.0) -> Point3:
+    return Point3(x=x, y=y, z=z)
+
+
+def _pose(x: float, y: float, yaw: float = 0.0, z: float = 0.0) -> Pose:
+    q = Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))
+    return Pose(position=Vector3(x=x, y=y, z=z), orientation=q)
+
+
+class SceneBuilder:
+    """foxglove.SceneUpdate of one arena (frame "arena", z = 0 plane, x right, y up).
+
+    Entities, each replaced by id at every update: ``bounds`` (the arena square and, faint, the
+    boundary-penalty square at s_safe), ``uav/<name>`` (an arrow in the team's colour from the UAV's
+    position along its heading, its name above it; metadata: speed, cooldown, hits, times hit, return), ``shots`` (the firing cone of each recent shot: c_min alignment out to r_hit,
+    yellow if it hit, grey if it missed), ``hits`` (orange spheres on the UAVs hit), ``info`` (episode,
+    step, team hits; metadata: episode, step).
+    """
+
+    def __init__(self, p: ArenaParams, names: list[str], label: str = "") -> None:
+        self.p, self.names, self.label = p, list(names), label
+        s, b = p.half_size, p.boundary_limit
+        self._bounds = SceneEntity(
+            frame_id=FRAME_ID,
+            id="bounds",
+            lines=[
+                LinePrimitive(
+                    type=LinePrimitiveLineType.LineLoop,
+                    points=[_point(x, y) for x, y in ((-s, -s), (s, -s), (s, s), (-s, s))],
+                    thickness=2.0,
+                    scale_invariant=True,
+                    color=_color((0.8, 0.8, 0.8)),
+                ),
+                LinePrimitive(
+                    type=LinePrimitiveLineType.LineLoop,
+                    points=[_point(x, y) for x, y in ((-b, -b), (b, -b), (b, b), (-b, b))],
+                    thickness=1.0,
+                    scale_invariant=True,
+                    color=_color((0.8, 0.8, 0.8), 0.35),
+                ),
+            ],
+        )
+        self._team = [_color(drawing.TEAM_RGB[0 if i < p.n_red else 1]) for i in range(len(names))]
+        self._fresh = True  # the first update clears what an earlier arena (or run) left in the panel
+
+    def restart(self) -> None:
+        """The next update clears the panel first (the drawn arena changed)."""
+        self._fresh = True
+
+    def _cone(self, shot: Shot) -> tuple[TriangleListPrimitive, LinePrimitive]:
+        rgb = drawing.SHOT_HIT_RGB if shot.hit else drawing.SHOT_MISS_RGB
+        arc = [_point(x, y) for x, y in drawing.cone_arc(self.p, shot.x, shot.y, shot.yaw).tolist()]
+        apex = _point(shot.x, shot.y)
+        fan = [q for a, b in itertools.pairwise(arc) for q in (apex, a, b)]
+        return (
+            TriangleListPrimitive(points=fan, color=_color(rgb, 0.3)),
+            LinePrimitive(
+                type=LinePrimitiveLineType.LineLoop,
+                points=[apex, *arc],
+                thickness=1.5,
+                scale_invariant=True,
+                color=_color(rgb, 0.9),
+            ),
+        )
+
+    def build(
+        self, frame: ArenaFrame, shots: list[Shot], victims: list[Victim], stamp_ns: int
+    ) -> SceneUpdate:
+        """The scene of `frame`, with the given shots and hits (the caller decides which are still shown)."""
+        stamp = Timestamp(sec=stamp_ns // 1_000_000_000, nsec=stamp_ns % 1_000_000_000)
+
+        def entity(eid: str, **primitives: object) -> SceneEntity:
+            return SceneEntity(timestamp=stamp, frame_id=FRAME_ID, id=eid, **primitives)  # type: ignore[arg-type]
+
+        entities = [self._bounds]
+        pos, yaw = frame.pos.tolist(), frame.yaw.tolist()
+        for i, name in enumerate(self.names):
+            (x, y), psi, color = pos[i], yaw[i], self._team[i]
+            entities.append(
+                entity(
+                    f"uav/{name}",
+                    metadata=[
+                        KeyValuePair(key="speed", value=f"{frame.speed[i]:.3f}"),
+                        KeyValuePair(key="cooldown", value=str(int(frame.cooldown[i]))),
+                        KeyValuePair(key="hits", value=str(int(frame.hits[i]))),
+                        KeyValuePair(key="times_hit", value=str(int(frame.times_hit[i]))),
+                        KeyValuePair(key="return", value=f"{frame.returns[i]:.3f}"),
+                    ],
+                    arrows=[
+                        ArrowPrimitive(
+                            pose=_pose(x, y, psi),  # the arrow starts at the UAV, as the arena's markers do
+                            shaft_length=0.6 * UAV_LENGTH,
+                            shaft_diameter=0.25 * UAV_LENGTH,
+                            head_length=0.4 * UAV_LENGTH,
+                            head_diameter=0.6 * UAV_LENGTH,
+                            color=color,
+                        )
+                    ],
+                    texts=[
+                        TextPrimitive(
+                            pose=_pose(x, y + 0.7 * UAV_LENGTH, z=0.01),
+                            billboard=True,
+                            font_size=14.0,
+                            scale_invariant=True,
+                            color=color,
+                            text=name,
+                        )
+                    ],
+                )
+            )
+        fans, outlines = [], []
+        for shot in shots:
+            fan, outline = self._cone(shot)
+            fans.append(fan)
+            outlines.append(outline)
+        entities.append(entity("shots", triangles=fans, lines=outlines))
+        size = Vector3(x=0.6 * UAV_LENGTH, y=0.6 * UAV_LENGTH, z=0.6 * UAV_LENGTH)
+        hit_color = _color(drawing.VICTIM_RGB, 0.85)
+        spheres = [SpherePrimitive(pose=_pose(v.x, v.y), size=size, color=hit_color) for v in victims]
+        entities.append(entity("hits", spheres=spheres))
+        n_red = self.p.n_red
+        red_hits, blue_hits = int(frame.hits[:n_red].sum()), int(frame.hits[n_red:].sum())
+        text = (
+            f"{self.label + '  ' if self.label else ''}episode {frame.episode}  step {frame.step}/{frame.t_max}"
+            f"  hits red {red_hits} blue {blue_hits}"
+        )
+        s = self.p.half_size
+        entities.append(
+            entity(
+                "info",
+                metadata=[
+                    KeyValuePair(key="episode", value=str(frame.episode)),
+                    KeyValuePair(key="step", value=str(frame.step)),
+                ],
+                texts=[
+                    TextPrimitive(
+                        pose=_pose(-s, s + 0.08, z=0.01),
+                        billboard=True,
+                        font_size=14.0,
+                        scale_invariant=True,
+                        color=_color((0.9, 0.9, 0.9)),
+                        text=text,
+                    )
+                ],
+            )
+        )
+        deletions = []
+        if self._fresh:
+            deletions = [SceneEntityDeletion(timestamp=stamp, type=SceneEntityDeletionType.All)]
+            self._fresh = False
+        return SceneUpdate(deletions=deletions, entities=entities)

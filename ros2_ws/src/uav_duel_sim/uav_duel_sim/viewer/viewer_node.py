@@ -1,0 +1,452 @@
+"""`ros2 run uav_duel_sim viewer`: arenas and training live in Foxglove, over its WebSocket protocol.
+
+The Foxglove SDK runs the WebSocket server in this process (docs/viewer.md). What it serves:
+
+* the system's ROS topics as they are: schema encoding ``ros2msg`` with the bag writer's full definition
+  text (``bag.schema.full_definition_text``), message encoding ``cdr``, the bytes of a raw subscription;
+* per arena namespace a ``foxglove.SceneUpdate`` channel ``<ns>/arena/scene`` that draws the arena
+  (``viewer.scene``), from its state topic (``viewer.frames.STATE_DECODERS``);
+* ``<learner_prefix>/progress``: TrainingStatus as flat JSON with updates/s, for the Plot panel.
+
+Cost: a DDS subscription exists only while a client is subscribed to a channel that needs it (checked
+every RECONCILE_S), so with no client the viewer adds no reader to any topic. Per-step topics are
+forwarded at most ``topic_rate_hz`` times a second and the scene is built at most ``scene_rate_hz``
+times a second, only while somebody watches it. The server binds to 127.0.0.1 unless ``host`` says
+otherwise; the protocol has no authentication.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import signal
+import sys
+import time
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+import foxglove
+import rclpy
+import rclpy.experimental
+from foxglove.channels import SceneUpdateChannel
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.signals import SignalHandlerOptions
+
+from uav_duel_msgs.msg import TrainingStatus
+from uav_duel_sim import ros_io
+from uav_duel_sim.bag.schema import full_definition_text, message_class
+from uav_duel_sim.core.params import ArenaParams
+from uav_duel_sim.ros_io import ConfigError, ParamOpt
+from uav_duel_sim.viewer.frames import STATE_DECODERS
+from uav_duel_sim.viewer.progress import PROGRESS_SCHEMA, WindowRate, progress_record
+from uav_duel_sim.viewer.scene import ArenaFrame, SceneBuilder, Shot, Victim, events_between
+
+RECONCILE_S = 0.1  # how often subscriptions are matched to the clients' subscriptions
+PARAMS_RETRY_S = 2.0  # an arena's parameter request unanswered this long is sent again
+MAX_EVENTS = 64  # shots / hits drawn at most per scene (the newest)
+ARENA_NODE_NAME = "arena"  # the arena node's default name: where its ArenaParams are asked
+PER_STEP_GROUPS = ("states", "uav_states", "actions", "clock")  # throttled to topic_rate_hz
+TOPIC_GROUPS = ("states", "uav_states", "actions", "results", "transitions", "status", "markers", "clock")
+TOPIC_GROUPS += ("learner", "weights")
+
+PARAMS: dict[str, ParamOpt] = {
+    "arena_namespaces": ParamOpt(
+        [""], "arenas to serve ('' = the node's own namespace, '/' = the root namespace)"
+    ),
+    "n_red": ParamOpt(3, "red team size until the arena's own ArenaParams are known", 1, 255),
+    "n_blue": ParamOpt(3, "blue team size until the arena's own ArenaParams are known", 1, 255),
+    "learner_prefix": ParamOpt(ros_io.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics"),
+    "host": ParamOpt(
+        "127.0.0.1",
+        "address the WebSocket server binds to: 127.0.0.1 = this machine only; 0.0.0.0 = every interface "
+        "(anyone who reaches the port sees every state and training status: the protocol has no auth)",
+    ),
+    "port": ParamOpt(8765, "WebSocket port (0 = any free port; the log names it)", 0, 65535),
+    "topics": ParamOpt(
+        ["states", "results", "status", "learner"],
+        "groups of topics served as they are (ros_io TopicSpec groups; uav_states = the per-UAV UavState)",
+        choices=TOPIC_GROUPS,
+    ),
+    "topic_rate_hz": ParamOpt(
+        20.0,
+        "per-step topics (states, actions, clock) forwarded at most this often, each (0 = all)",
+        0.0,
+        1e6,
+    ),
+    "scene_rate_hz": ParamOpt(
+        20.0, "SceneUpdates per second at most, each arena (0 = no scene)", 0.0, 1000.0
+    ),
+    "arena_index": ParamOpt(
+        0,
+        "which arena to draw of a state message that carries several (ArenaState carries one: 0); settable "
+        "while running",
+        0,
+        1_000_000,
+        read_only=False,
+    ),
+    "shot_linger_s": ParamOpt(
+        0.5, "wall seconds a shot's cone and a hit stay drawn (a new episode clears them)", 0.0, 60.0
+    ),
+    "ask_arena_params": ParamOpt(
+        True, "ask each arena node for its ArenaParams (team sizes, r_hit, c_min, t_cool, half_size)"
+    ),
+}
+
+
+class _Source:
+    """One DDS topic the viewer may read: made a subscription only while somebody wants its data."""
+
+    def __init__(self, name: str, type_name: str, qos: Any, period: float) -> None:
+        self.name, self.type_name, self.qos, self.period = name, type_name, qos, period
+        self.channel: foxglove.Channel | None = None  # the raw channel, if the topic is served as it is
+        self.consumers: list[tuple[Callable[[], bool], Callable[[bytes], None]]] = []  # (wanted, on_bytes)
+        self.sub: Any = None
+        self.next_forward = 0.0
+        self.received = self.forwarded = 0
+
+    def wanted(self) -> bool:
+        if self.channel is not None and self.channel.has_sinks():
+            return True
+        return any(want() for want, _ in self.consumers)
+
+    def on_bytes(self, data: bytes) -> None:
+        self.received += 1
+        ch = self.channel
+        if ch is not None and ch.has_sinks():
+            now = time.monotonic()
+            if now >= self.next_forward:
+                self.next_forward = now + self.period
+                ch.log(data, log_time=time.time_ns())
+                self.forwarded += 1
+        for _, consume in self.consumers:
+            consume(data)
+
+
+class _ArenaView:
+    """The scene of one arena namespace: frames from its state topic, shots and hits, the SceneUpdate."""
+
+    def __init__(self, node: ViewerNode, namespace: str, state_type: str, params: ArenaParams) -> None:
+        self.node, self.namespace, self.state_type = node, namespace, state_type
+        self.channel = SceneUpdateChannel(node.resolve(namespace, ros_io.SCENE_TOPIC), context=node.fox)
+        self.set_params(params)
+        self.frames = self.decode_errors = self.scenes = 0
+        self.params_known = False
+
+    def set_params(self, p: ArenaParams) -> None:
+        self.p = p
+        self.decoder = ros_io.ArenaStateDecoder(p.names)
+        self.builder = SceneBuilder(p, p.names, label=self.namespace.strip("/"))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget what was seen (a new arena_index or new params): the next scene starts afresh."""
+        self.prev: ArenaFrame | None = None
+        self.latest: ArenaFrame | None = None
+        self.dirty = False
+        self.shots: deque[tuple[float, Shot]] = deque(maxlen=MAX_EVENTS)
+        self.victims: deque[tuple[float, Victim]] = deque(maxlen=MAX_EVENTS)
+        self.builder.restart()
+        self._missing_warned = False
+
+    def watched(self) -> bool:
+        return self.node.scene_period > 0 and self.channel.has_sinks()
+
+    def on_state(self, data: bytes) -> None:
+        if not self.watched():
+            self.prev = None  # the next frame after a pause has no predecessor (no stale shots)
+            return
+        decode = STATE_DECODERS[self.state_type]
+        try:
+            frame = decode(data, self.node.arena_index, self.decoder)
+        except ros_io.MessageError as exc:
+            self.decode_errors += 1
+            self.node.get_logger().warning(
+                f"{self.namespace or '/'}: a state the viewer cannot draw ({self.decode_errors} so far): {exc}",
+                throttle_duration_sec=5.0,
+            )
+            return
+        if frame is None:
+            if not self._missing_warned:
+                self._missing_warned = True
+                self.node.get_logger().warning(
+                    f"{self.namespace or '/'}: {self.state_type} holds no arena {self.node.arena_index}: "
+                    "nothing to draw (a per-arena ArenaState holds arena 0 only)"
+                )
+            return
+        self.frames += 1
+        now = time.monotonic()
+        shots, victims = events_between(self.prev, frame, self.p)
+        self.shots.extend((now, s) for s in shots)
+        self.victims.extend((now, v) for v in victims)
+        self.prev = self.latest = frame
+        self.dirty = True
+
+    def publish_scene(self, now: float) -> None:
+        frame = self.latest
+        if frame is None or not self.dirty or not self.watched():
+            return
+        self.dirty = False
+        linger = self.node.shot_linger_s
+        shots = [s for t, s in self.shots if now - t <= linger and s.episode == frame.episode]
+        victims = [v for t, v in self.victims if now - t <= linger and v.episode == frame.episode]
+        stamp = time.time_ns()
+        self.channel.log(self.builder.build(frame, shots, victims, stamp), log_time=stamp)
+        self.scenes += 1
+
+
+class _Listener:
+    """The SDK's callbacks (its own thread): log who watches what; the node's timer does the rest."""
+
+    def __init__(self, logger: Any) -> None:
+        self.log = logger
+
+    def on_subscribe(self, client: Any, channel: Any) -> None:
+        self.log.info(f"client {client.id} subscribed to {channel.topic}")
+
+    def on_unsubscribe(self, client: Any, channel: Any) -> None:
+        self.log.info(f"client {client.id} unsubscribed from {channel.topic}")
+
+
+class _RosLogHandler(logging.Handler):
+    """The SDK's log records (a client's bad message, a dropped connection) into the ROS log."""
+
+    def __init__(self, logger: Any) -> None:
+        super().__init__(logging.INFO)
+        self.log = logger
+
+    def emit(self, record: logging.LogRecord) -> None:
+        text = f"foxglove: {record.getMessage()}"
+        # The SDK's errors are about one client's connection (reset, bad message): the server goes on.
+        if record.levelno >= logging.WARNING:
+            self.log.warning(text)
+        else:
+            self.log.info(text)
+
+
+class ViewerNode(Node):
+    def __init__(self) -> None:
+        super().__init__("viewer")
+        cfg = ros_io.declare_params(self, PARAMS)
+        if err := ros_io.learner_prefix_error(cfg["learner_prefix"]):
+            raise ConfigError(err)
+        self.cfg = cfg
+        self.arena_index: int = cfg["arena_index"]
+        self.scene_period = 1.0 / cfg["scene_rate_hz"] if cfg["scene_rate_hz"] > 0 else 0.0
+        self.shot_linger_s: float = cfg["shot_linger_s"]
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.fox = foxglove.Context()
+        self.sources: dict[str, _Source] = {}
+        self.views: list[_ArenaView] = []
+        self._param_asks: list[list[Any]] = []  # [view, client, asked_at] until answered
+        params = ArenaParams(n_red=cfg["n_red"], n_blue=cfg["n_blue"])
+        self._plan(params)
+        self.updates_rate = WindowRate()
+        self.server = foxglove.start_server(
+            name=f"uav_duel viewer {self.get_fully_qualified_name()}",
+            host=cfg["host"],
+            port=cfg["port"],
+            context=self.fox,
+            server_listener=_Listener(self.get_logger()),
+        )
+        self.create_timer(RECONCILE_S, self._reconcile)
+        if self.scene_period > 0:
+            self.create_timer(self.scene_period, self._publish_scenes)
+        if self._param_asks:
+            self.create_timer(0.5, self._ask_arena_params)
+        where = f"ws://{cfg['host']}:{self.server.port}"
+        self.get_logger().info(
+            f"serving on {where}: {len(self.sources)} topics, scene of "
+            f"{', '.join(v.namespace or '/' for v in self.views) or 'no arena'}"
+            + ("" if cfg["host"] in ("127.0.0.1", "localhost", "::1") else "; OPEN TO THE NETWORK (no auth)")
+        )
+
+    # ------------------------------------------------------------------ what to serve
+    def resolve(self, namespace: str, topic: str) -> str:
+        return ros_io.resolve_arena_topic(namespace, topic, self.get_namespace())
+
+    def _source(self, name: str, type_name: str, qos: Any, per_step: bool) -> _Source:
+        src = self.sources.get(name)
+        if src is None:
+            period = 1.0 / self.cfg["topic_rate_hz"] if per_step and self.cfg["topic_rate_hz"] > 0 else 0.0
+            src = self.sources[name] = _Source(name, type_name, qos, period)
+        return src
+
+    def _serve(self, src: _Source) -> None:
+        """Serve the topic as it is: the bag's ros2msg schema text, the CDR bytes."""
+        if src.channel is None:
+            schema = foxglove.Schema(
+                name=src.type_name, encoding="ros2msg", data=full_definition_text(src.type_name).encode()
+            )
+            src.channel = foxglove.Channel(src.name, schema=schema, message_encoding="cdr", context=self.fox)
+
+    def _plan(self, params: ArenaParams) -> None:
+        groups = set(self.cfg["topics"])
+        names = params.names
+        uav_state = {ros_io.uav_state_topic(n) for n in names}
+        for ns in dict.fromkeys(self.cfg["arena_namespaces"] or [""]):
+            view_made = False
+            for spec in ros_io.arena_topic_specs(names):
+                group = "uav_states" if spec.name in uav_state else spec.group
+                src = None
+                if group in groups:
+                    src = self._source(
+                        self.resolve(ns, spec.name), spec.type_name, spec.qos, group in PER_STEP_GROUPS
+                    )
+                    self._serve(src)
+                if spec.type_name in STATE_DECODERS and not view_made and self.cfg["scene_rate_hz"] > 0:
+                    src = src or self._source(self.resolve(ns, spec.name), spec.type_name, spec.qos, True)
+                    view = _ArenaView(self, ns, spec.type_name, params)
+                    src.consumers.append((view.watched, view.on_state))
+                    self.views.append(view)
+                    view_made = True
+                    if self.cfg["ask_arena_params"]:
+                        arena = f"{src.name.rsplit('/' + spec.name, 1)[0]}/{ARENA_NODE_NAME}"
+                        self._param_asks.append([view, AsyncParameterClient(self, arena), 0.0])
+        prefix = self.cfg["learner_prefix"]
+        for spec in ros_io.learner_topic_specs(names, prefix):
+            if spec.group in groups:
+                self._serve(self._source(spec.name, spec.type_name, spec.qos, False))
+        status = ros_io.training_status_topic(prefix)
+        src = self._source(status, "uav_duel_msgs/msg/TrainingStatus", ros_io.STATUS_QOS, False)
+        self.progress = foxglove.Channel(
+            ros_io.learner_progress_topic(prefix), schema=PROGRESS_SCHEMA, context=self.fox
+        )
+        src.consumers.append((self.progress.has_sinks, self._on_training_status))
+
+    # ------------------------------------------------------------------ timers (executor thread)
+    def _reconcile(self) -> None:
+        """A subscription for every topic somebody watches, none for the others."""
+        for src in self.sources.values():
+            want = src.wanted()
+            if want and src.sub is None:
+                src.sub = self.create_subscription(
+                    message_class(src.type_name), src.name, src.on_bytes, src.qos, raw=True
+                )  # raw: the bytes are forwarded as they are, and only the scene's fields are read
+                self.get_logger().info(f"watching {src.name}")
+            elif not want and src.sub is not None:
+                self.destroy_subscription(src.sub)
+                src.sub = None
+                self.get_logger().info(f"no client watches {src.name}: unsubscribed")
+
+    def _publish_scenes(self) -> None:
+        now = time.monotonic()
+        for view in self.views:
+            view.publish_scene(now)
+
+    def _on_training_status(self, data: bytes) -> None:
+        msg = ros_io.deserialize_or_none(data, TrainingStatus)
+        if msg is None:
+            self.get_logger().warning(
+                "a TrainingStatus that is not valid CDR: skipped", throttle_duration_sec=5.0
+            )
+            return
+        self.updates_rate.add(time.monotonic(), float(msg.updates))
+        if self.progress.has_sinks():
+            self.progress.log(progress_record(msg, self.updates_rate.rate()), log_time=time.time_ns())
+
+    def _ask_arena_params(self) -> None:
+        """Each arena's ArenaParams from its parameter service (every field is an arena parameter)."""
+        now = time.monotonic()
+        fields = [f.name for f in dataclasses.fields(ArenaParams)]
+        for entry in self._param_asks:
+            view, client, asked = entry
+            if (
+                view.params_known
+                or (asked and now - asked < PARAMS_RETRY_S)
+                or not client.services_are_ready()
+            ):
+                continue
+            entry[2] = now
+            client.get_parameters(fields, lambda fut, v=view: self._got_arena_params(v, fields, fut))
+
+    def _got_arena_params(self, view: _ArenaView, fields: list[str], future: Any) -> None:
+        if view.params_known:
+            return
+        try:
+            values = [parameter_value_to_python(v) for v in future.result().values]
+            params = ArenaParams.from_dict(
+                {k: v for k, v in zip(fields, values, strict=True) if v is not None}
+            )
+        except Exception as exc:  # not an arena of this project, or a failed request: keep the defaults
+            self.get_logger().warning(
+                f"{view.namespace or '/'}: no usable ArenaParams from the arena ({exc})"
+            )
+            view.params_known = True
+            return
+        view.params_known = True
+        if params != view.p:
+            view.set_params(params)
+        self.get_logger().info(
+            f"{view.namespace or '/'}: drawing with the arena's ArenaParams ({params.n_red}v{params.n_blue}, "
+            f"r_hit {params.r_hit}, c_min {params.c_min}, t_cool {params.t_cool})"
+        )
+
+    def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
+        for prm in params:
+            if prm.name != "arena_index":
+                continue
+            try:
+                value = ros_io.check_param(prm.name, prm.value, PARAMS[prm.name])
+            except ConfigError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            if value != self.arena_index:
+                self.arena_index = value
+                for view in self.views:
+                    view.reset()
+                self.get_logger().info(f"drawing arena_index {value}")
+        return SetParametersResult(successful=True)
+
+    def summary(self) -> str:
+        got = sum(s.received for s in self.sources.values())
+        sent = sum(s.forwarded for s in self.sources.values())
+        scenes = ", ".join(
+            f"{v.namespace or '/'}: {v.scenes} scenes from {v.frames} states ({v.decode_errors} undrawable)"
+            for v in self.views
+        )
+        return f"received {got} messages, forwarded {sent}; {scenes or 'no scene'}"
+
+    def close(self) -> None:
+        self.server.stop()
+
+
+def main(argv: list[str] | None = None) -> int:
+    if not ros_io.init_or_error(argv, "viewer", signal_handler_options=SignalHandlerOptions.NO):
+        return 2
+    stop: list[int] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda s, _f: stop.append(s))
+    logger = rclpy.logging.get_logger("viewer")
+    sdk_log = logging.getLogger("foxglove")
+    sdk_log.addHandler(_RosLogHandler(logger))
+    sdk_log.propagate = False
+    foxglove.set_log_level("INFO")
+    try:
+        node = ViewerNode()
+    except ConfigError as exc:
+        logger.error(str(exc))
+        rclpy.try_shutdown()
+        return 2
+    except RuntimeError as exc:  # the SDK could not listen (address in use, bad host)
+        logger.error(f"cannot serve: {exc}")
+        rclpy.try_shutdown()
+        return 1
+    executor = rclpy.experimental.EventsExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while not stop and rclpy.ok(context=node.context):
+            executor.spin_once(timeout_sec=0.1)
+        node.get_logger().info(("stopped by signal: " if stop else "") + node.summary())
+    finally:
+        node.close()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
