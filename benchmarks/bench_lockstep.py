@@ -19,6 +19,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -59,7 +60,13 @@ def python_child(pid: int) -> int:
     return python_child(int(kids[0])) if kids else pid
 
 
-def run_variant(label: str, extra: list[str], args: argparse.Namespace, domain: int) -> dict[str, float]:
+# Processes to run beside the arena and the agents (e.g. a viewer): (env, arena namespace) -> name -> Popen.
+SideProcs = Callable[[dict[str, str], str], dict[str, "subprocess.Popen[bytes]"]]
+
+
+def run_variant(
+    label: str, extra: list[str], args: argparse.Namespace, domain: int, side: SideProcs | None = None
+) -> dict[str, float]:
     import rclpy
     import rclpy.experimental
     from rclpy.context import Context
@@ -85,6 +92,8 @@ def run_variant(label: str, extra: list[str], args: argparse.Namespace, domain: 
         logs[uav] = open(f"/tmp/bench_lockstep_{uav}.log", "wb")  # noqa: SIM115
         procs[uav] = subprocess.Popen(argv, env=env, stdout=logs[uav], stderr=subprocess.STDOUT)
 
+    if side is not None:
+        procs.update(side(env, ns))
     arrivals: list[tuple[int, float]] = []
     dt_ns = round(p.dt * 1e9)
     ctx = Context()
@@ -151,16 +160,18 @@ def run_variant(label: str, extra: list[str], args: argparse.Namespace, domain: 
     every = [k for k in ticks if k > t_first[0] and k % per_ep != 0 and k - 1 in ticks]
     lat = np.array([ticks[k] - ticks[k - 1] for k in every])
     cpu = {n: (cpu1[n] - cpu0[n]) / n_steps * 1e6 for n in procs}
-    agents_us = sum(v for n, v in cpu.items() if n != "arena")
+    agents_us = sum(v for n, v in cpu.items() if n in p.names)
+    beside = "".join(f", {n} {v:.0f} us" for n, v in cpu.items() if n != "arena" and n not in p.names)
     print(
         f"{label:>26}: {n_steps / wall:7.0f} steps/s over {n_steps} steps | latency p50 {np.percentile(lat, 50) * 1e3:.2f}"
         f" ms, p99 {np.percentile(lat, 99) * 1e3:.2f} ms, max {lat.max() * 1e3:.1f} ms ({len(lat)} samples) |"
-        f" CPU/step: arena {cpu['arena']:.0f} us, agents {agents_us:.0f} us in all"
+        f" CPU/step: arena {cpu['arena']:.0f} us, agents {agents_us:.0f} us in all{beside}"
     )
     return {
         "steps_per_s": n_steps / wall,
         "p50": float(np.percentile(lat, 50)),
         "p99": float(np.percentile(lat, 99)),
+        **{f"cpu_us:{n}": v for n, v in cpu.items()},
     }
 
 

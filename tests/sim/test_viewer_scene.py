@@ -4,6 +4,7 @@ SceneUpdate decoded from its protobuf schema (as the Foxglove app decodes it).""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -139,3 +140,17 @@ def test_progress_record_and_rate() -> None:
     rec = progress_record(Status(), rate.rate())
     assert rec["weights_version"] == 5 and rec["win_rate"] == 0.625 and rec["tau_exp"] == 0.75
     assert rec["updates_per_s"] == pytest.approx(23.636, abs=1e-3) and rec["episodes"] == 12
+
+
+def test_shipped_layout_is_the_generated_one() -> None:
+    from uav_duel_sim.viewer.layout import SHIPPED, layout_json, viewer_layout
+
+    repo_file = Path(__file__).resolve().parents[2] / "ros2_ws/src/uav_duel_sim/config/foxglove_layout.json"
+    assert SHIPPED.resolve() == repo_file.resolve()
+    assert repo_file.read_text() == layout_json(viewer_layout()), (
+        "regenerate: python -m uav_duel_sim.viewer.layout --out ros2_ws/src/uav_duel_sim/config/foxglove_layout.json"
+    )
+    text = repo_file.read_text()
+    for topic in ("/arena/scene", "/arena/markers", "/learner/status.win_rate", "/learner/status.tau_exp"):
+        assert topic in text
+    assert "/learner/progress.updates_per_s" in text and "/episode_result" in text

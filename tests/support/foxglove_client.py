@@ -117,3 +117,36 @@ class FoxgloveClient:
         if ch["encoding"] == "json":
             return json.loads
         raise ValueError(f"{topic}: no decoder for encoding {ch['encoding']!r}")
+
+
+def main() -> None:
+    """`python tests/support/foxglove_client.py URL TOPIC...`: subscribe, count until SIGINT/SIGTERM.
+
+    The benchmark's watching client (a separate process, as the Foxglove app is). It retries the
+    connection until the server is up and prints `received TOPIC N` per topic when stopped.
+    """
+    import signal
+    import sys
+
+    url, topics = sys.argv[1], sys.argv[2:]
+    stop: list[int] = []
+    signal.signal(signal.SIGINT, lambda s, _f: stop.append(s))
+    signal.signal(signal.SIGTERM, lambda s, _f: stop.append(s))
+    client = None
+    while client is None and not stop:
+        try:
+            client = FoxgloveClient(url, timeout=5.0)
+        except OSError:
+            time.sleep(0.2)
+    if client is None:
+        return
+    client.subscribe(*topics, timeout=60.0)
+    while not stop:
+        client.pump(0.2)
+    for t in topics:
+        print(f"received {t} {len(client.messages[t])}", flush=True)
+    client.close()
+
+
+if __name__ == "__main__":
+    main()

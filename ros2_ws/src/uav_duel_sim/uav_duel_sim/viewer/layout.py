@@ -1,0 +1,124 @@
+"""The Foxglove layout of the project (config/foxglove_layout.json), built with the SDK's layout types.
+
+    python -m uav_duel_sim.viewer.layout                       # the shipped file's content, to stdout
+    python -m uav_duel_sim.viewer.layout --namespace /arena1 --out my_layout.json
+
+Panels: a 3D panel on the arena's scene (the viewer's SceneUpdate, and the arena's MarkerArray where a
+bag holds it), a Plot of the learner's win rate and tau_exp (from TrainingStatus itself, so it plots a
+bag too), a Plot of updates/s and the weights version (the viewer's progress channel: live only), and a
+Raw Messages panel on the episode results. Topic names come from ros_io; the file in the repository
+is this module's output (a test checks they agree).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import foxglove.layouts as fl
+
+from uav_duel_sim import ros_io
+from uav_duel_sim.core.params import ArenaParams
+from uav_duel_sim.viewer.scene import FRAME_ID
+
+SHIPPED = Path(__file__).resolve().parents[2] / "config" / "foxglove_layout.json"  # in the source tree
+
+
+def viewer_layout(namespace: str = "", learner_prefix: str = ros_io.DEFAULT_LEARNER_PREFIX) -> fl.Layout:
+    """The layout for one arena namespace ('' = the root) and one learner."""
+    half = ArenaParams().half_size
+    status = ros_io.training_status_topic(learner_prefix)
+    progress = ros_io.learner_progress_topic(learner_prefix)
+    arena = fl.ThreeDeePanel(
+        title="arena",
+        config=fl.ThreeDeeConfig(
+            follow_tf=FRAME_ID,
+            follow_mode="follow-none",
+            camera_state=fl.ThreeDeeCameraState(
+                distance=4.0 * half,
+                perspective=False,
+                phi=0.0,
+                theta_offset=90.0,
+                target_offset=(0.0, 0.0, 0.0),
+            ),
+            topics={
+                ros_io.arena_topic(namespace, ros_io.SCENE_TOPIC): fl.BaseRendererSceneUpdateTopicSettings(
+                    visible=True
+                ),
+                ros_io.arena_topic(namespace, ros_io.MARKERS_TOPIC): fl.BaseRendererRosMarkerTopicSettings(
+                    visible=True
+                ),
+            },
+            layers={
+                "grid": fl.BaseRendererGridLayerSettings(
+                    visible=True, frame_id=FRAME_ID, size=2.0 * half, divisions=10, color="#ffffff22"
+                )
+            },
+        ),
+    )
+    learning = fl.PlotPanel(
+        title="learning",
+        config=fl.PlotConfig(
+            paths=[
+                fl.PlotSeries(
+                    value=f"{status}.win_rate", label="win rate (W200)", timestamp_method="receiveTime"
+                ),
+                fl.PlotSeries(value=f"{status}.tau_exp", label="tau_exp", timestamp_method="receiveTime"),
+            ],
+            min_y_value=0.0,
+        ),
+    )
+    rates = fl.PlotPanel(
+        title="learner rates (live)",
+        config=fl.PlotConfig(
+            paths=[
+                fl.PlotSeries(
+                    value=f"{progress}.updates_per_s", label="updates/s", timestamp_method="receiveTime"
+                ),
+                fl.PlotSeries(
+                    value=f"{progress}.weights_version",
+                    label="weights version",
+                    timestamp_method="receiveTime",
+                ),
+            ],
+        ),
+    )
+    results = fl.RawMessagesPanel(
+        title="episode results",
+        config=fl.RawMessagesConfig(
+            topic_path=ros_io.arena_topic(namespace, ros_io.EPISODE_RESULT_TOPIC), expansion="all"
+        ),
+    )
+    side = fl.SplitContainer(
+        direction="column",
+        items=[fl.SplitItem(content=learning), fl.SplitItem(content=rates), fl.SplitItem(content=results)],
+    )
+    return fl.Layout(
+        content=fl.SplitContainer(
+            direction="row",
+            items=[fl.SplitItem(proportion=3, content=arena), fl.SplitItem(proportion=2, content=side)],
+        )
+    )
+
+
+def layout_json(layout: fl.Layout) -> str:
+    """The layout as the file holds it: the SDK's JSON, indented."""
+    return json.dumps(json.loads(layout.to_json()), indent=2) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--namespace", default="", help="the arena namespace to show ('' = the root)")
+    ap.add_argument("--learner-prefix", default=ros_io.DEFAULT_LEARNER_PREFIX)
+    ap.add_argument("--out", type=Path, help="write here instead of stdout")
+    args = ap.parse_args(argv)
+    text = layout_json(viewer_layout(args.namespace, args.learner_prefix))
+    if args.out is None:
+        print(text, end="")
+    else:
+        args.out.write_text(text)
+
+
+if __name__ == "__main__":
+    main()
