@@ -87,3 +87,51 @@ def test_decoder_rejects_what_pack_state_into_rejects() -> None:
             dec.decode(data[:cut], out)
     with pytest.raises(ros_io.MessageError, match="after the last UAV"):
         dec.decode(data + b"\x00" * 8, out)
+
+
+def test_fast_path_for_a_stream_of_one_layout_and_back_on_any_change() -> None:
+    """One arena's states share a layout: after the first, one struct call reads each (the fast path);
+    a message of another layout, or of the same length with a different skeleton, is walked again."""
+    rng = np.random.default_rng(11)
+    names = uav_names(3, 3)
+    dec = ros_io.ArenaStateDecoder(names)
+
+    def check(msg: ArenaState) -> None:
+        data = serialize_message(msg)
+        want = np.zeros((6, 4))
+        ros_io.pack_state_into(deserialize_message(data, ArenaState), want, names)
+        got = np.full((6, 4), np.nan)
+        assert dec.decode(data, got) == (msg.episode, msg.step, msg.t_max)
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(dec.hits, [u.hits for u in msg.uavs])
+        np.testing.assert_array_equal(dec.times_hit, [u.times_hit for u in msg.uavs])
+        np.testing.assert_array_equal(dec.cooldown, [u.cooldown for u in msg.uavs])
+        np.testing.assert_array_equal(dec.returns, np.float32([u.episode_return for u in msg.uavs]))
+
+    base = random_state(rng, 3, 3)
+    for _ in range(30):  # the same frame ids and names, new values: the fast path after the first
+        m = random_state(rng, 3, 3)
+        m.header.frame_id = base.header.frame_id
+        for u, b in zip(m.uavs, base.uavs, strict=True):
+            u.header.frame_id = b.header.frame_id
+        check(m)
+        assert dec._fast is not None and dec._fast.size == len(serialize_message(m))
+    for _ in range(10):  # other frame id lengths: walked, then fast again
+        check(random_state(rng, 3, 3))
+    same_len = random_state(rng, 3, 3)
+    check(same_len)
+    swapped = random_state(rng, 3, 3)  # same length as the learnt layout, names out of order
+    swapped.header.frame_id = same_len.header.frame_id
+    for u, b in zip(swapped.uavs, same_len.uavs, strict=True):
+        u.header.frame_id = b.header.frame_id
+    swapped.uavs[0].name, swapped.uavs[1].name = "adv2", "adv1"
+    with pytest.raises(ros_io.MessageError, match="arena order"):
+        dec.decode(serialize_message(swapped), np.zeros((6, 4)))
+    nan = random_state(rng, 3, 3)
+    nan.header.frame_id = same_len.header.frame_id
+    for u, b in zip(nan.uavs, same_len.uavs, strict=True):
+        u.header.frame_id = b.header.frame_id
+    check(nan)  # learnt again
+    nan.uavs[5].speed = math.nan
+    with pytest.raises(ros_io.MessageError, match="non-finite"):
+        dec.decode(serialize_message(nan), np.zeros((6, 4)))  # the fast path validates too

@@ -28,6 +28,7 @@ setup(
             "resim = uav_duel_sim.bag.resim:main",
             "analyze = uav_duel_sim.bag.analyze:main",
             "viewer = uav_duel_sim.viewer.viewer_node:main",
+            "bag_scene = uav_duel_sim.viewer.bag_scene:main",
         ],
     },
 )

@@ -733,7 +733,7 @@ class _Markers:
             ring.points = [Point(x=x + cx, y=y + cy) for cx, cy in self._circle.tolist()]
             cone = self._marker("cone", i, Marker.LINE_STRIP, stamp, rgb, 0.7)
             cone.scale.x = 0.004
-            edge = [Point(x=ex, y=ey) for ex, ey in drawing.cone_arc(p, x, y, float(yaw[i])).tolist()]
+            edge = [Point(x=ex, y=ey) for ex, ey in drawing.cone_arc(p, x, y, float(yaw[i]))]
             cone.points = [Point(x=x, y=y), *edge, Point(x=x, y=y)]
             out += [arrow, label, ring, cone]
         shots = self._marker("shots", 0, Marker.LINE_LIST, stamp, (1.0, 1.0, 1.0))

@@ -27,11 +27,19 @@ def cone_half_angle(p: ArenaParams) -> float:
     return math.acos(max(-1.0, min(1.0, p.c_min)))
 
 
-def cone_arc(p: ArenaParams, x: float, y: float, yaw: float) -> np.ndarray:
-    """(CONE_POINTS, 2) points of the cone's arc at r_hit around (x, y), from yaw - half to yaw + half."""
+def cone_offsets(p: ArenaParams) -> list[float]:
+    """The arc's angles off the heading, -half .. +half (CONE_POINTS of them)."""
     half = cone_half_angle(p)
-    ang = yaw + np.linspace(-half, half, CONE_POINTS)
-    return np.stack([x + p.r_hit * np.cos(ang), y + p.r_hit * np.sin(ang)], axis=1)
+    return [-half + 2 * half * k / (CONE_POINTS - 1) for k in range(CONE_POINTS)]
+
+
+def cone_arc(p: ArenaParams, x: float, y: float, yaw: float) -> list[tuple[float, float]]:
+    """The CONE_POINTS points of the cone's arc at r_hit around (x, y), from yaw - half to yaw + half.
+
+    Plain floats: drawn a few dozen times per scene, where numpy's per-call cost would dominate.
+    """
+    r = p.r_hit
+    return [(x + r * math.cos(yaw + d), y + r * math.sin(yaw + d)) for d in cone_offsets(p)]
 
 
 def range_circle(p: ArenaParams) -> np.ndarray:

@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import array
 import math
+import operator
 import struct
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -398,6 +399,18 @@ _F64X3 = struct.Struct("<ddd")
 _F32 = struct.Struct("<f")
 _F32U16X2 = struct.Struct("<fHH")
 _CDR_LE = b"\x00\x01\x00\x00"  # encapsulation: plain CDR (XCDR1), little endian, no options
+_POSE_COLUMNS = [STATE_X, STATE_Y, STATE_YAW, STATE_SPEED]
+
+
+@dataclass(frozen=True)
+class _FixedLayout:
+    """One struct over a whole ArenaState whose string lengths are known: the decoder's fast path."""
+
+    size: int  # the message's length in bytes
+    struct: struct.Struct  # every field the decoder reads, padding and stamps skipped
+    skeleton: Callable[[tuple[Any, ...]], Any]  # the fields that must not change (lengths, names, ...)
+    expected: Any  # their values in the message the layout was learnt from
+    values: Callable[[tuple[Any, ...]], tuple[Any, ...]]  # episode, step, t_max, then 8 values per UAV
 
 
 class ArenaStateDecoder:
@@ -414,6 +427,11 @@ class ArenaStateDecoder:
     encapsulation raises UnsupportedEncoding, so a caller can fall back to ``rclpy.serialization.
     deserialize_message`` + ``pack_state_into``; tests check the two paths agree field for field, so a change
     to the messages that this decoder does not follow fails there.
+
+    Fast path: one arena's messages all have the same frame ids and names, so every field sits at the
+    same offset. A message walked and validated field by field teaches the decoder that layout; a later
+    message of the same length whose lengths, names, teams and indices (the skeleton) are the same bytes is
+    then read with one struct call. Anything else is walked again (and teaches the new layout).
     """
 
     def __init__(self, expected_names: Sequence[str]) -> None:
@@ -424,6 +442,7 @@ class ArenaStateDecoder:
         self.returns = np.zeros(len(self.names), dtype=np.float64)
         self.hits = np.zeros(len(self.names), dtype=np.int64)
         self.times_hit = np.zeros(len(self.names), dtype=np.int64)
+        self._fast: _FixedLayout | None = None
 
     def decode(self, data: bytes, out: np.ndarray) -> tuple[int, int, int]:
         """Fill ``out`` (A, >=4) like ``pack_state_into``, and ``self.cooldown``, ``.returns``, ``.hits``,
@@ -432,15 +451,41 @@ class ArenaStateDecoder:
             raise UnsupportedEncoding(
                 f"ArenaState: CDR encapsulation {bytes(data[:4]).hex()} is not 00010000"
             )
+        fast = self._fast
+        if fast is not None and len(data) == fast.size:
+            fields = fast.struct.unpack_from(data, 4)
+            if fast.skeleton(fields) == fast.expected:
+                return self._apply(fast.values(fields), out)
+        return self._walk(data, out)
+
+    def _apply(self, v: tuple[Any, ...], out: np.ndarray) -> tuple[int, int, int]:
+        a = len(self.names)
+        out[:a, STATE_X] = v[3::8]
+        out[:a, STATE_Y] = v[4::8]
+        out[:a, STATE_YAW] = v[5::8]
+        out[:a, STATE_SPEED] = v[6::8]
+        if not np.isfinite(out[:a, _POSE_COLUMNS]).all():
+            raise MessageError("ArenaState holds a non-finite pose or speed")
+        self.cooldown[:] = v[7::8]
+        self.returns[:] = v[8::8]
+        self.hits[:] = v[9::8]
+        self.times_hit[:] = v[10::8]
+        return v[0], v[1], v[2]
+
+    def _walk(self, data: bytes, out: np.ndarray) -> tuple[int, int, int]:
+        """Field by field, validating; a valid message's layout becomes the fast path."""
         buf = memoryview(data)[4:]
         u32 = _U32.unpack_from
         finite = math.isfinite
         names = self._name_fields
+        layout: list[tuple[int, str, bool]] = []  # (offset in buf, struct code, part of the skeleton)
         try:
             (n,) = u32(buf, 8)  # header: stamp sec, nanosec, then frame_id (length with the NUL, bytes)
+            layout.append((8, f"{4 + n}s", True))
             pos = (12 + n + 3) & ~3
             episode, step, t_max = _U32X3.unpack_from(buf, pos)
             (count,) = u32(buf, pos + 12)
+            layout += [(pos, "III", False), (pos + 12, "4s", True)]
             pos += 16
             if count != len(names):
                 raise MessageError(f"ArenaState has {count} UAVs, expected {len(names)}")
@@ -448,19 +493,24 @@ class ArenaStateDecoder:
             for k in range(count):
                 pos = (pos + 3) & ~3
                 (n,) = u32(buf, pos + 8)  # UavState.header.frame_id
+                layout.append((pos + 8, f"{4 + n}s", True))
                 pos = ((pos + 12 + n + 3) & ~3) + 8  # + episode, step
                 (n,) = u32(buf, pos)
                 if buf[pos + 4 : pos + 4 + n] != names[k]:
                     raise MessageError(f"ArenaState.uavs[{k}] is not {self.names[k]!r} (arena order)")
+                layout.append((pos, f"{4 + n}s", True))
                 pos += 4 + n
                 if buf[pos + 1] != k:  # team, index
                     raise MessageError(f"ArenaState.uavs[{k}] has index {buf[pos + 1]}")
+                layout.append((pos, "2s", True))
                 pos = (pos + 2 + 7) & ~7
                 x, y, theta = _F64X3.unpack_from(buf, pos)
                 (v,) = _F32.unpack_from(buf, pos + 24)
                 cooldown[k] = buf[pos + 28]
+                layout.append((pos, "dddfB", False))  # pose, speed, cooldown: no gap between them
                 pos = (pos + 29 + 3) & ~3  # episode_return (float32), then hits, times_hit (uint16): no gap
                 returns[k], hits[k], times_hit[k] = _F32U16X2.unpack_from(buf, pos)
+                layout.append((pos, "fHH", False))
                 pos += 8
                 if not (finite(x) and finite(y) and finite(theta) and finite(v)):
                     raise MessageError("ArenaState holds a non-finite pose or speed")
@@ -476,7 +526,26 @@ class ArenaStateDecoder:
             raise MessageError("ArenaState: the serialized message is truncated")
         if left > 3:  # CDR pads the end to 4 bytes at most
             raise MessageError(f"ArenaState: {left} bytes after the last UAV, the layout is not ArenaState's")
+        self._fast = _learn_layout(layout, data)
         return episode, step, t_max
+
+
+def _learn_layout(layout: list[tuple[int, str, bool]], data: bytes) -> _FixedLayout:
+    """The fast path's struct for messages laid out like `data` (fields at the offsets of `layout`)."""
+    codes, cursor, item = ["<"], 0, 0
+    skeleton: list[int] = []
+    values: list[int] = []
+    for offset, code, fixed in layout:
+        if offset > cursor:
+            codes.append(f"{offset - cursor}x")
+        one = struct.Struct("<" + code)
+        items = len(one.unpack(bytes(one.size)))
+        (skeleton if fixed else values).extend(range(item, item + items))
+        codes.append(code)
+        item, cursor = item + items, offset + one.size
+    st = struct.Struct("".join(codes))
+    skel = operator.itemgetter(*skeleton)
+    return _FixedLayout(len(data), st, skel, skel(st.unpack_from(data, 4)), operator.itemgetter(*values))
 
 
 def deserialize_or_none(data: bytes, msg_type: type) -> object | None:

@@ -43,8 +43,9 @@ def frame_from_arena_state(data: bytes, arena_index: int, dec: ros_io.ArenaState
             np.array([u.episode_return for u in uavs]), np.array([u.hits for u in uavs]),
             np.array([u.times_hit for u in uavs]),
         )  # fmt: skip
+    # Views of `packed` (new per message) for the pose; copies of the decoder's reused arrays.
     return ArenaFrame(
-        episode, step, t_max, packed[:, [STATE_X, STATE_Y]], packed[:, STATE_YAW], packed[:, STATE_SPEED],
+        episode, step, t_max, packed[:, STATE_X : STATE_Y + 1], packed[:, STATE_YAW], packed[:, STATE_SPEED],
         dec.cooldown.copy(), dec.returns.copy(), dec.hits.copy(), dec.times_hit.copy(),
     )  # fmt: skip
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +44,7 @@ from uav_duel_sim.core.params import ArenaParams
 
 FRAME_ID = "arena"  # the frame of ArenaState's header and of the arena's markers
 UAV_LENGTH = 0.08  # arrow length in arena lengths (the arena is 2 x half_size wide)
+MAX_EVENTS = 24  # shots / hits drawn at most per scene (the newest): bounds its size and cost
 
 
 @dataclass
@@ -167,7 +169,7 @@ class SceneBuilder:
 
     def _cone(self, shot: Shot) -> tuple[TriangleListPrimitive, LinePrimitive]:
         rgb = drawing.SHOT_HIT_RGB if shot.hit else drawing.SHOT_MISS_RGB
-        arc = [_point(x, y) for x, y in drawing.cone_arc(self.p, shot.x, shot.y, shot.yaw).tolist()]
+        arc = [_point(x, y) for x, y in drawing.cone_arc(self.p, shot.x, shot.y, shot.yaw)]
         apex = _point(shot.x, shot.y)
         fan = [q for a, b in itertools.pairwise(arc) for q in (apex, a, b)]
         return (
@@ -267,3 +269,52 @@ class SceneBuilder:
             deletions = [SceneEntityDeletion(timestamp=stamp, type=SceneEntityDeletionType.All)]
             self._fresh = False
         return SceneUpdate(deletions=deletions, entities=entities)
+
+
+class SceneTrack:
+    """One arena's frames in, its SceneUpdates out: the live viewer and the bag tool share this.
+
+    `add` takes every frame the caller has (the events of a step are only in the frame it produced);
+    `scene` draws the newest frame with the shots and hits of the last `linger_s` seconds of the
+    caller's clock (wall time live, log time from a bag) that belong to the frame's episode.
+    """
+
+    def __init__(self, p: ArenaParams, label: str = "", linger_s: float = 0.5) -> None:
+        self.label, self.linger_ns = label, int(linger_s * 1e9)
+        self.set_params(p)
+
+    def set_params(self, p: ArenaParams) -> None:
+        self.p = p
+        self.builder = SceneBuilder(p, p.names, self.label)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget what was seen: the next scene clears the panel and starts afresh."""
+        self.prev: ArenaFrame | None = None
+        self.latest: ArenaFrame | None = None
+        self.dirty = False
+        self.shots: deque[tuple[int, Shot]] = deque(maxlen=MAX_EVENTS)
+        self.victims: deque[tuple[int, Victim]] = deque(maxlen=MAX_EVENTS)
+        self.builder.restart()
+
+    def pause(self) -> None:
+        """Frames were missed on purpose (nobody watched): the next one has no predecessor."""
+        self.prev = None
+
+    def add(self, frame: ArenaFrame, t_ns: int) -> None:
+        shots, victims = events_between(self.prev, frame, self.p)
+        self.shots.extend((t_ns, s) for s in shots)
+        self.victims.extend((t_ns, v) for v in victims)
+        self.prev = self.latest = frame
+        self.dirty = True
+
+    def scene(self, t_ns: int, stamp_ns: int | None = None) -> SceneUpdate | None:
+        """The scene of the newest frame, or None if no frame came since the last one."""
+        frame = self.latest
+        if frame is None or not self.dirty:
+            return None
+        self.dirty = False
+        since = t_ns - self.linger_ns
+        shots = [s for t, s in self.shots if t >= since and s.episode == frame.episode]
+        victims = [v for t, v in self.victims if t >= since and v.episode == frame.episode]
+        return self.builder.build(frame, shots, victims, t_ns if stamp_ns is None else stamp_ns)

@@ -22,7 +22,6 @@ import logging
 import signal
 import sys
 import time
-from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -34,6 +33,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
 from uav_duel_msgs.msg import TrainingStatus
@@ -43,11 +43,11 @@ from uav_duel_sim.core.params import ArenaParams
 from uav_duel_sim.ros_io import ConfigError, ParamOpt
 from uav_duel_sim.viewer.frames import STATE_DECODERS
 from uav_duel_sim.viewer.progress import PROGRESS_SCHEMA, WindowRate, progress_record
-from uav_duel_sim.viewer.scene import ArenaFrame, SceneBuilder, Shot, Victim, events_between
+from uav_duel_sim.viewer.scene import SceneTrack
 
 RECONCILE_S = 0.1  # how often subscriptions are matched to the clients' subscriptions
+MAX_POLL_S = 0.05  # per-step topics are read at least this often (topic_rate_hz 0 = all that came)
 PARAMS_RETRY_S = 2.0  # an arena's parameter request unanswered this long is sent again
-MAX_EVENTS = 64  # shots / hits drawn at most per scene (the newest)
 ARENA_NODE_NAME = "arena"  # the arena node's default name: where its ArenaParams are asked
 PER_STEP_GROUPS = ("states", "uav_states", "actions", "clock")  # throttled to topic_rate_hz
 TOPIC_GROUPS = ("states", "uav_states", "actions", "results", "transitions", "status", "markers", "clock")
@@ -88,6 +88,13 @@ PARAMS: dict[str, ParamOpt] = {
         1_000_000,
         read_only=False,
     ),
+    "state_depth": ParamOpt(
+        200,
+        "per-step samples kept between two polls (newest win): with fewer steps than this per poll the scene "
+        "sees every step and every shot",
+        1,
+        100000,
+    ),
     "shot_linger_s": ParamOpt(
         0.5, "wall seconds a shot's cone and a hit stay drawn (a new episode clears them)", 0.0, 60.0
     ),
@@ -98,10 +105,17 @@ PARAMS: dict[str, ParamOpt] = {
 
 
 class _Source:
-    """One DDS topic the viewer may read: made a subscription only while somebody wants its data."""
+    """One DDS topic the viewer may read: made a subscription only while somebody wants its data.
 
-    def __init__(self, name: str, type_name: str, qos: Any, period: float) -> None:
-        self.name, self.type_name, self.qos, self.period = name, type_name, qos, period
+    A per-step topic (``polled``) is read on the viewer's poll timer, not by a callback per message: its
+    reader keeps the newest `depth` samples (keep-last: DDS overwrites older ones, the writer is never held
+    up) and each poll takes what is there. So the viewer's Python work follows its own rates, not the
+    lockstep's. Other topics (results, status, the learner's) come rarely and are taken as they arrive.
+    """
+
+    def __init__(self, name: str, type_name: str, qos: Any, period: float, polled: bool) -> None:
+        self.name, self.type_name, self.period, self.polled = name, type_name, period, polled
+        self.qos = qos
         self.channel: foxglove.Channel | None = None  # the raw channel, if the topic is served as it is
         self.consumers: list[tuple[Callable[[], bool], Callable[[bytes], None]]] = []  # (wanted, on_bytes)
         self.sub: Any = None
@@ -115,41 +129,61 @@ class _Source:
 
     def on_bytes(self, data: bytes) -> None:
         self.received += 1
+        self._forward(data)
+        for _, consume in self.consumers:
+            consume(data)
+
+    def poll(self, limit: int) -> None:
+        """Take the samples the reader holds (oldest first, at most `limit`), forward the newest."""
+        sub, taken = self.sub, []
+        if sub is None:
+            return
+        for _ in range(limit):
+            with sub.handle:
+                msg = sub.handle.take_message(sub.msg_type, True)
+            if msg is None:
+                break
+            taken.append(msg[0])
+        if not taken:
+            return
+        self.received += len(taken)
+        self._forward(taken[-1])
+        for _, consume in self.consumers:
+            for data in taken:
+                consume(data)
+
+    def _forward(self, data: bytes) -> None:
         ch = self.channel
         if ch is not None and ch.has_sinks():
             now = time.monotonic()
             if now >= self.next_forward:
-                self.next_forward = now + self.period
+                self.next_forward = now + 0.9 * self.period  # a poll a little early must not skip
                 ch.log(data, log_time=time.time_ns())
                 self.forwarded += 1
-        for _, consume in self.consumers:
-            consume(data)
 
 
 class _ArenaView:
-    """The scene of one arena namespace: frames from its state topic, shots and hits, the SceneUpdate."""
+    """The scene of one arena namespace: frames decoded from its state topic into a SceneTrack."""
 
     def __init__(self, node: ViewerNode, namespace: str, state_type: str, params: ArenaParams) -> None:
         self.node, self.namespace, self.state_type = node, namespace, state_type
         self.channel = SceneUpdateChannel(node.resolve(namespace, ros_io.SCENE_TOPIC), context=node.fox)
-        self.set_params(params)
+        self.track = SceneTrack(params, label=namespace.strip("/"), linger_s=node.shot_linger_s)
+        self.decoder = ros_io.ArenaStateDecoder(params.names)
         self.frames = self.decode_errors = self.scenes = 0
         self.params_known = False
+        self._missing_warned = False
+
+    @property
+    def params(self) -> ArenaParams:
+        return self.track.p
 
     def set_params(self, p: ArenaParams) -> None:
-        self.p = p
         self.decoder = ros_io.ArenaStateDecoder(p.names)
-        self.builder = SceneBuilder(p, p.names, label=self.namespace.strip("/"))
-        self.reset()
+        self.track.set_params(p)
 
     def reset(self) -> None:
-        """Forget what was seen (a new arena_index or new params): the next scene starts afresh."""
-        self.prev: ArenaFrame | None = None
-        self.latest: ArenaFrame | None = None
-        self.dirty = False
-        self.shots: deque[tuple[float, Shot]] = deque(maxlen=MAX_EVENTS)
-        self.victims: deque[tuple[float, Victim]] = deque(maxlen=MAX_EVENTS)
-        self.builder.restart()
+        self.track.reset()
         self._missing_warned = False
 
     def watched(self) -> bool:
@@ -157,7 +191,7 @@ class _ArenaView:
 
     def on_state(self, data: bytes) -> None:
         if not self.watched():
-            self.prev = None  # the next frame after a pause has no predecessor (no stale shots)
+            self.track.pause()  # the next frame after a pause has no predecessor (no stale shots)
             return
         decode = STATE_DECODERS[self.state_type]
         try:
@@ -178,24 +212,16 @@ class _ArenaView:
                 )
             return
         self.frames += 1
-        now = time.monotonic()
-        shots, victims = events_between(self.prev, frame, self.p)
-        self.shots.extend((now, s) for s in shots)
-        self.victims.extend((now, v) for v in victims)
-        self.prev = self.latest = frame
-        self.dirty = True
+        self.track.add(frame, time.monotonic_ns())
 
-    def publish_scene(self, now: float) -> None:
-        frame = self.latest
-        if frame is None or not self.dirty or not self.watched():
+    def publish_scene(self) -> None:
+        if not self.watched():
             return
-        self.dirty = False
-        linger = self.node.shot_linger_s
-        shots = [s for t, s in self.shots if now - t <= linger and s.episode == frame.episode]
-        victims = [v for t, v in self.victims if now - t <= linger and v.episode == frame.episode]
         stamp = time.time_ns()
-        self.channel.log(self.builder.build(frame, shots, victims, stamp), log_time=stamp)
-        self.scenes += 1
+        scene = self.track.scene(time.monotonic_ns(), stamp)
+        if scene is not None:
+            self.channel.log(scene, log_time=stamp)
+            self.scenes += 1
 
 
 class _Listener:
@@ -239,6 +265,7 @@ class ViewerNode(Node):
         self.shot_linger_s: float = cfg["shot_linger_s"]
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.fox = foxglove.Context()
+        self._reader = Node(f"{self.get_name()}_reader", namespace=self.get_namespace(), context=self.context)
         self.sources: dict[str, _Source] = {}
         self.views: list[_ArenaView] = []
         self._param_asks: list[list[Any]] = []  # [view, client, asked_at] until answered
@@ -253,8 +280,9 @@ class ViewerNode(Node):
             server_listener=_Listener(self.get_logger()),
         )
         self.create_timer(RECONCILE_S, self._reconcile)
-        if self.scene_period > 0:
-            self.create_timer(self.scene_period, self._publish_scenes)
+        rates = [r for r in (cfg["scene_rate_hz"], cfg["topic_rate_hz"]) if r > 0]
+        self._next_scene = 0.0
+        self.create_timer(1.0 / max(rates) if rates else MAX_POLL_S, self._poll)
         if self._param_asks:
             self.create_timer(0.5, self._ask_arena_params)
         where = f"ws://{cfg['host']}:{self.server.port}"
@@ -272,7 +300,14 @@ class ViewerNode(Node):
         src = self.sources.get(name)
         if src is None:
             period = 1.0 / self.cfg["topic_rate_hz"] if per_step and self.cfg["topic_rate_hz"] > 0 else 0.0
-            src = self.sources[name] = _Source(name, type_name, qos, period)
+            if per_step:  # keep the newest state_depth samples between polls (see _Source)
+                qos = QoSProfile(
+                    history=HistoryPolicy.KEEP_LAST,
+                    depth=self.cfg["state_depth"],
+                    reliability=qos.reliability,
+                    durability=qos.durability,
+                )
+            src = self.sources[name] = _Source(name, type_name, qos, period, polled=per_step)
         return src
 
     def _serve(self, src: _Source) -> None:
@@ -323,19 +358,28 @@ class ViewerNode(Node):
         for src in self.sources.values():
             want = src.wanted()
             if want and src.sub is None:
-                src.sub = self.create_subscription(
+                # raw: the bytes are forwarded as they are, and only the scene's fields are read. A polled
+                # topic's reader lives on a node no executor spins: no callback per message.
+                owner = self._reader if src.polled else self
+                src.sub = owner.create_subscription(
                     message_class(src.type_name), src.name, src.on_bytes, src.qos, raw=True
-                )  # raw: the bytes are forwarded as they are, and only the scene's fields are read
+                )
                 self.get_logger().info(f"watching {src.name}")
             elif not want and src.sub is not None:
-                self.destroy_subscription(src.sub)
+                (self._reader if src.polled else self).destroy_subscription(src.sub)
                 src.sub = None
                 self.get_logger().info(f"no client watches {src.name}: unsubscribed")
 
-    def _publish_scenes(self) -> None:
+    def _poll(self) -> None:
+        """Read the per-step topics, then draw (one timer: the scene shows what was just read)."""
+        for src in self.sources.values():
+            if src.polled:
+                src.poll(self.cfg["state_depth"])
         now = time.monotonic()
-        for view in self.views:
-            view.publish_scene(now)
+        if self.scene_period > 0 and now >= self._next_scene:
+            self._next_scene = now + self.scene_period * 0.9  # the timer's own jitter must not skip a scene
+            for view in self.views:
+                view.publish_scene()
 
     def _on_training_status(self, data: bytes) -> None:
         msg = ros_io.deserialize_or_none(data, TrainingStatus)
@@ -378,7 +422,7 @@ class ViewerNode(Node):
             view.params_known = True
             return
         view.params_known = True
-        if params != view.p:
+        if params != view.params:
             view.set_params(params)
         self.get_logger().info(
             f"{view.namespace or '/'}: drawing with the arena's ArenaParams ({params.n_red}v{params.n_blue}, "
@@ -411,6 +455,7 @@ class ViewerNode(Node):
 
     def close(self) -> None:
         self.server.stop()
+        self._reader.destroy_node()
 
 
 def main(argv: list[str] | None = None) -> int:
