@@ -107,6 +107,14 @@ def test_fast_path_for_a_stream_of_one_layout_and_back_on_any_change() -> None:
         np.testing.assert_array_equal(dec.times_hit, [u.times_hit for u in msg.uavs])
         np.testing.assert_array_equal(dec.cooldown, [u.cooldown for u in msg.uavs])
         np.testing.assert_array_equal(dec.returns, np.float32([u.episode_return for u in msg.uavs]))
+        fields = dec.decode_fields(data)  # the same state as one flat tuple
+        assert fields[:3] == (msg.episode, msg.step, msg.t_max)
+        for k, u in enumerate(msg.uavs):
+            row = fields[3 + 8 * k : 11 + 8 * k]
+            assert row == (
+                u.pose.x, u.pose.y, u.pose.theta, np.float32(u.speed), u.cooldown,
+                np.float32(u.episode_return), u.hits, u.times_hit,
+            )  # fmt: skip
 
     base = random_state(rng, 3, 3)
     for _ in range(30):  # the same frame ids and names, new values: the fast path after the first
@@ -131,7 +139,11 @@ def test_fast_path_for_a_stream_of_one_layout_and_back_on_any_change() -> None:
     nan.header.frame_id = same_len.header.frame_id
     for u, b in zip(nan.uavs, same_len.uavs, strict=True):
         u.header.frame_id = b.header.frame_id
-    check(nan)  # learnt again
+    check(nan)  # the learnt layout still serves
     nan.uavs[5].speed = math.nan
     with pytest.raises(ros_io.MessageError, match="non-finite"):
         dec.decode(serialize_message(nan), np.zeros((6, 4)))  # the fast path validates too
+    with pytest.raises(ros_io.MessageError, match="non-finite"):
+        dec.decode_fields(serialize_message(nan))
+    fresh = ros_io.ArenaStateDecoder(names)  # decode_fields walks (and learns) the first message too
+    assert fresh.decode_fields(serialize_message(same_len)) == dec.decode_fields(serialize_message(same_len))

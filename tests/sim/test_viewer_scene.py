@@ -21,8 +21,9 @@ from uav_duel_sim.viewer.scene import ArenaFrame, SceneBuilder, events_between
 def frame_of(arena: BatchArena, episode: int, t: int, p: ArenaParams) -> ArenaFrame:
     st = arena.state
     return ArenaFrame(
-        episode, t, p.t_max, st.pos[0].copy(), st.yaw[0].copy(), st.speed[0].copy(), st.cooldown[0].copy(),
-        st.returns[0].copy(), st.hits[0].copy(), st.times_hit[0].copy(),
+        episode, t, p.t_max, st.pos[0, :, 0].tolist(), st.pos[0, :, 1].tolist(), st.yaw[0].tolist(),
+        st.speed[0].tolist(), st.cooldown[0].tolist(), st.returns[0].tolist(), st.hits[0].tolist(),
+        st.times_hit[0].tolist(),
     )  # fmt: skip
 
 
@@ -56,7 +57,7 @@ def test_shots_from_states_are_the_cores_shots(params: dict[str, object]) -> Non
         assert [s.shooter for s in shots] == want
         assert [s.hit for s in shots] == hit[want].tolist()
         for s in shots:
-            assert (s.x, s.y, s.yaw) == (*cur.pos[s.shooter].tolist(), cur.yaw[s.shooter])
+            assert (s.x, s.y, s.yaw) == (cur.x[s.shooter], cur.y[s.shooter], cur.yaw[s.shooter])
         assert [v.uav for v in victims] == np.flatnonzero(info["times_hit"][0]).tolist()
         n_shots, n_hits = n_shots + len(shots), n_hits + int(hit.sum())
     assert n_shots > 10 and n_hits > 0  # the fight had shots and hits to compare
@@ -98,7 +99,7 @@ def test_scene_draws_the_frame() -> None:
         e = by_id[f"uav/{name}"]
         assert e.frame_id == "arena" and e.texts[0].text == name
         pose = e.arrows[0].pose
-        assert (pose.position.x, pose.position.y) == tuple(cur.pos[i].tolist())  # exact: float64 both ways
+        assert (pose.position.x, pose.position.y) == (cur.x[i], cur.y[i])  # exact: float64 both ways
         assert 2 * math.atan2(pose.orientation.z, pose.orientation.w) == pytest.approx(cur.yaw[i], abs=1e-12)
         team_rgb = drawing.TEAM_RGB[0 if i < p.n_red else 1]
         color = e.arrows[0].color

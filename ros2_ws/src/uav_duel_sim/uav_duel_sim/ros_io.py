@@ -458,6 +458,33 @@ class ArenaStateDecoder:
                 return self._apply(fast.values(fields), out)
         return self._walk(data, out)
 
+    def decode_fields(self, data: bytes) -> tuple[Any, ...]:
+        """The state as one flat tuple, validated as `decode`: episode, step, t_max, then for each UAV x, y,
+        yaw, speed, cooldown, episode return, hits, times hit (8 values; UAV k's start at 3 + 8 k).
+
+        The viewer's per-state path: no arrays are filled, so a state costs one struct call and a check.
+        """
+        if data[:4] != _CDR_LE:
+            raise UnsupportedEncoding(
+                f"ArenaState: CDR encapsulation {bytes(data[:4]).hex()} is not 00010000"
+            )
+        fast = self._fast
+        if fast is not None and len(data) == fast.size:
+            fields = fast.struct.unpack_from(data, 4)
+            if fast.skeleton(fields) == fast.expected:
+                v = fast.values(fields)
+                if not all(map(math.isfinite, v[3::8] + v[4::8] + v[5::8] + v[6::8])):
+                    raise MessageError("ArenaState holds a non-finite pose or speed")
+                return v
+        out = np.empty((len(self.names), 4))
+        head = self._walk(data, out)
+        rows = zip(
+            out[:, STATE_X].tolist(), out[:, STATE_Y].tolist(), out[:, STATE_YAW].tolist(),
+            out[:, STATE_SPEED].tolist(), self.cooldown.tolist(), self.returns.tolist(), self.hits.tolist(),
+            self.times_hit.tolist(), strict=True,
+        )  # fmt: skip
+        return head + tuple(x for row in rows for x in row)
+
     def _apply(self, v: tuple[Any, ...], out: np.ndarray) -> tuple[int, int, int]:
         a = len(self.names)
         out[:a, STATE_X] = v[3::8]

@@ -11,12 +11,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import numpy as np
 from rclpy.serialization import deserialize_message
 
 from uav_duel_msgs.msg import ArenaState
 from uav_duel_sim import ros_io
-from uav_duel_sim.core.observation import STATE_SPEED, STATE_X, STATE_Y, STATE_YAW
 from uav_duel_sim.viewer.scene import ArenaFrame
 
 ARENA_STATE_TYPE = "uav_duel_msgs/msg/ArenaState"
@@ -27,27 +25,20 @@ def frame_from_arena_state(data: bytes, arena_index: int, dec: ros_io.ArenaState
     arena order, finite poses); another CDR encapsulation falls back to rclpy's deserialization."""
     if arena_index != 0:
         return None
-    packed = np.empty((len(dec.names), 4))
     try:
-        episode, step, t_max = dec.decode(data, packed)
+        return ArenaFrame.from_fields(dec.decode_fields(data))
     except ros_io.UnsupportedEncoding:
         try:
             msg = deserialize_message(data, ArenaState)
         except Exception as exc:  # rclpy raises RMWError (a RuntimeError) for bytes it cannot read
             raise ros_io.MessageError(f"ArenaState: not deserializable ({exc})") from None
-        ros_io.pack_state_into(msg, packed, dec.names)
-        uavs = msg.uavs
+        st = ros_io.state_from_msg(msg, dec.names)  # validated: names in order, finite values
+        u = msg.uavs
         return ArenaFrame(
-            int(msg.episode), int(msg.step), int(msg.t_max), packed[:, [STATE_X, STATE_Y]],
-            packed[:, STATE_YAW], packed[:, STATE_SPEED], np.array([u.cooldown for u in uavs]),
-            np.array([u.episode_return for u in uavs]), np.array([u.hits for u in uavs]),
-            np.array([u.times_hit for u in uavs]),
+            int(msg.episode), int(msg.step), int(msg.t_max), st.pos[:, 0].tolist(), st.pos[:, 1].tolist(),
+            st.yaw.tolist(), st.speed.tolist(), st.cooldown.tolist(), [x.episode_return for x in u],
+            [x.hits for x in u], [x.times_hit for x in u],
         )  # fmt: skip
-    # Views of `packed` (new per message) for the pose; copies of the decoder's reused arrays.
-    return ArenaFrame(
-        episode, step, t_max, packed[:, STATE_X : STATE_Y + 1], packed[:, STATE_YAW], packed[:, STATE_SPEED],
-        dec.cooldown.copy(), dec.returns.copy(), dec.hits.copy(), dec.times_hit.copy(),
-    )  # fmt: skip
 
 
 StateDecoder = Callable[[bytes, int, ros_io.ArenaStateDecoder], "ArenaFrame | None"]

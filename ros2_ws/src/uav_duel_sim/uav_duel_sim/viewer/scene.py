@@ -16,9 +16,10 @@ from __future__ import annotations
 import itertools
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
-import numpy as np
 from foxglove.messages import (
     ArrowPrimitive,
     Color,
@@ -54,13 +55,20 @@ class ArenaFrame:
     episode: int
     step: int
     t_max: int
-    pos: np.ndarray  # (A, 2) float64
-    yaw: np.ndarray  # (A,) float64
-    speed: np.ndarray  # (A,)
-    cooldown: np.ndarray  # (A,) int
-    returns: np.ndarray  # (A,) float
-    hits: np.ndarray  # (A,) int, so far in the episode
-    times_hit: np.ndarray  # (A,) int, so far in the episode
+    # One value per UAV each (plain sequences: a frame is made for every state, numpy would cost more)
+    x: Sequence[float]
+    y: Sequence[float]
+    yaw: Sequence[float]
+    speed: Sequence[float]
+    cooldown: Sequence[int]
+    returns: Sequence[float]
+    hits: Sequence[int]  # so far in the episode
+    times_hit: Sequence[int]  # so far in the episode
+
+    @classmethod
+    def from_fields(cls, v: Sequence[Any]) -> ArenaFrame:
+        """From ros_io.ArenaStateDecoder.decode_fields' flat tuple (3 + 8 values per UAV)."""
+        return cls(v[0], v[1], v[2], v[3::8], v[4::8], v[5::8], v[6::8], v[7::8], v[8::8], v[9::8], v[10::8])
 
 
 @dataclass(frozen=True)
@@ -98,19 +106,16 @@ def events_between(
     if cur.step == 0:
         return [], []
     same = prev is not None and prev.episode == cur.episode and prev.step < cur.step
-    if same:
-        hit = cur.hits > prev.hits
-        struck = cur.times_hit > prev.times_hit
-    else:
-        hit = struck = np.zeros(len(cur.hits), bool)
-    fired = hit.copy()
-    if p.cooldown_starts_on == "shot" and p.t_cool > 0:
-        fired |= cur.cooldown == p.t_cool
-    shots = [
-        Shot(cur.episode, cur.step, int(i), *cur.pos[i].tolist(), float(cur.yaw[i]), bool(hit[i]))
-        for i in np.flatnonzero(fired)
-    ]
-    victims = [Victim(cur.episode, cur.step, int(j), *cur.pos[j].tolist()) for j in np.flatnonzero(struck)]
+    cool = p.t_cool if p.cooldown_starts_on == "shot" and p.t_cool > 0 else -1  # -1: no cooldown tells
+    if (not same or (cur.hits == prev.hits and cur.times_hit == prev.times_hit)) and cool not in cur.cooldown:
+        return [], []  # the common step: nothing happened (tuple compares, no loop)
+    shots, victims = [], []
+    for i in range(len(cur.x)):
+        hit = same and cur.hits[i] > prev.hits[i]
+        if hit or cur.cooldown[i] == cool:
+            shots.append(Shot(cur.episode, cur.step, i, cur.x[i], cur.y[i], cur.yaw[i], hit))
+        if same and cur.times_hit[i] > prev.times_hit[i]:
+            victims.append(Victim(cur.episode, cur.step, i, cur.x[i], cur.y[i]))
     return shots, victims
 
 
@@ -193,9 +198,8 @@ class SceneBuilder:
             return SceneEntity(timestamp=stamp, frame_id=FRAME_ID, id=eid, **primitives)  # type: ignore[arg-type]
 
         entities = [self._bounds]
-        pos, yaw = frame.pos.tolist(), frame.yaw.tolist()
         for i, name in enumerate(self.names):
-            (x, y), psi, color = pos[i], yaw[i], self._team[i]
+            x, y, psi, color = frame.x[i], frame.y[i], frame.yaw[i], self._team[i]
             entities.append(
                 entity(
                     f"uav/{name}",
@@ -239,7 +243,7 @@ class SceneBuilder:
         spheres = [SpherePrimitive(pose=_pose(v.x, v.y), size=size, color=hit_color) for v in victims]
         entities.append(entity("hits", spheres=spheres))
         n_red = self.p.n_red
-        red_hits, blue_hits = int(frame.hits[:n_red].sum()), int(frame.hits[n_red:].sum())
+        red_hits, blue_hits = sum(frame.hits[:n_red]), sum(frame.hits[n_red:])
         text = (
             f"{self.label + '  ' if self.label else ''}episode {frame.episode}  step {frame.step}/{frame.t_max}"
             f"  hits red {red_hits} blue {blue_hits}"
