@@ -281,3 +281,9 @@ def test_bad_parameters_exit_2(ros: RosProcesses) -> None:
         proc.popen.wait(WAIT)
         assert proc.popen.returncode == 2, proc.output()
         assert text in proc.output()
+    with socket.socket() as taken:  # a port somebody else holds: one error line, exit 1
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        proc = ros.run("uav_duel_sim", "viewer", "--ros-args", "-p", f"port:={taken.getsockname()[1]}")
+        proc.popen.wait(WAIT)
+        assert proc.popen.returncode == 1 and "cannot serve" in proc.output(), proc.output()

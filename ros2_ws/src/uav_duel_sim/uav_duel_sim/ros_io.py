@@ -16,7 +16,7 @@ import array
 import math
 import operator
 import struct
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -447,6 +447,11 @@ class ArenaStateDecoder:
     def decode(self, data: bytes, out: np.ndarray) -> tuple[int, int, int]:
         """Fill ``out`` (A, >=4) like ``pack_state_into``, and ``self.cooldown``, ``.returns``, ``.hits``,
         ``.times_hit``; returns (episode, step, t_max)."""
+        v = self._fast_values(data)
+        return self._walk(data, out) if v is None else self._apply(v, out)
+
+    def _fast_values(self, data: bytes) -> tuple[Any, ...] | None:
+        """The values by the learnt layout, or None when `data` is laid out otherwise (walk it)."""
         if data[:4] != _CDR_LE:
             raise UnsupportedEncoding(
                 f"ArenaState: CDR encapsulation {bytes(data[:4]).hex()} is not 00010000"
@@ -455,8 +460,8 @@ class ArenaStateDecoder:
         if fast is not None and len(data) == fast.size:
             fields = fast.struct.unpack_from(data, 4)
             if fast.skeleton(fields) == fast.expected:
-                return self._apply(fast.values(fields), out)
-        return self._walk(data, out)
+                return fast.values(fields)
+        return None
 
     def decode_fields(self, data: bytes) -> tuple[Any, ...]:
         """The state as one flat tuple, validated as `decode`: episode, step, t_max, then for each UAV x, y,
@@ -464,18 +469,11 @@ class ArenaStateDecoder:
 
         The viewer's per-state path: no arrays are filled, so a state costs one struct call and a check.
         """
-        if data[:4] != _CDR_LE:
-            raise UnsupportedEncoding(
-                f"ArenaState: CDR encapsulation {bytes(data[:4]).hex()} is not 00010000"
-            )
-        fast = self._fast
-        if fast is not None and len(data) == fast.size:
-            fields = fast.struct.unpack_from(data, 4)
-            if fast.skeleton(fields) == fast.expected:
-                v = fast.values(fields)
-                if not all(map(math.isfinite, v[3::8] + v[4::8] + v[5::8] + v[6::8])):
-                    raise MessageError("ArenaState holds a non-finite pose or speed")
-                return v
+        v = self._fast_values(data)
+        if v is not None:
+            if not all(map(math.isfinite, v[3::8] + v[4::8] + v[5::8] + v[6::8])):
+                raise MessageError("ArenaState holds a non-finite pose or speed")
+            return v
         out = np.empty((len(self.names), 4))
         head = self._walk(data, out)
         rows = zip(
@@ -573,6 +571,20 @@ def _learn_layout(layout: list[tuple[int, str, bool]], data: bytes) -> _FixedLay
     st = struct.Struct("".join(codes))
     skel = operator.itemgetter(*skeleton)
     return _FixedLayout(len(data), st, skel, skel(st.unpack_from(data, 4)), operator.itemgetter(*values))
+
+
+def take_serialized(sub: Any, limit: int) -> Iterator[tuple[bytes, dict[str, Any]]]:
+    """Up to `limit` messages a raw subscription holds, oldest first, as (serialized bytes, message info).
+
+    Why: rclpy's executor takes one message per ready subscription per wait, and a wait costs more than a
+    take; a reader that drains its subscription in a loop pays a take per message.
+    """
+    for _ in range(limit):
+        with sub.handle:
+            taken = sub.handle.take_message(sub.msg_type, True)
+        if taken is None:
+            return
+        yield taken[0], taken[1]
 
 
 def deserialize_or_none(data: bytes, msg_type: type) -> object | None:

@@ -130,12 +130,8 @@ class _Callback:
         sub = self.sub
         if sub is None:
             return
-        for _ in range(DRAIN_MAX):
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, True)
-            if taken is None:
-                return
-            on_message(topic, taken[0], taken[1])
+        for data, info in ros_io.take_serialized(sub, DRAIN_MAX):
+            on_message(topic, data, info)
 
 
 class RecorderNode(Node):

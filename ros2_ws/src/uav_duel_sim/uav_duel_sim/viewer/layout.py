@@ -57,32 +57,11 @@ def viewer_layout(namespace: str = "", learner_prefix: str = ros_io.DEFAULT_LEAR
             },
         ),
     )
-    learning = fl.PlotPanel(
-        title="learning",
-        config=fl.PlotConfig(
-            paths=[
-                fl.PlotSeries(
-                    value=f"{status}.win_rate", label="win rate (W200)", timestamp_method="receiveTime"
-                ),
-                fl.PlotSeries(value=f"{status}.tau_exp", label="tau_exp", timestamp_method="receiveTime"),
-            ],
-            min_y_value=0.0,
-        ),
-    )
-    rates = fl.PlotPanel(
-        title="learner rates (live)",
-        config=fl.PlotConfig(
-            paths=[
-                fl.PlotSeries(
-                    value=f"{progress}.updates_per_s", label="updates/s", timestamp_method="receiveTime"
-                ),
-                fl.PlotSeries(
-                    value=f"{progress}.weights_version",
-                    label="weights version",
-                    timestamp_method="receiveTime",
-                ),
-            ],
-        ),
+    learning = _plot("learning", status, [("win_rate", "win rate (W200)"), ("tau_exp", "tau_exp")], 0.0)
+    rates = _plot(
+        "learner rates (live)",
+        progress,
+        [("updates_per_s", "updates/s"), ("weights_version", "weights version")],
     )
     results = fl.RawMessagesPanel(
         title="episode results",
@@ -100,6 +79,15 @@ def viewer_layout(namespace: str = "", learner_prefix: str = ros_io.DEFAULT_LEAR
             items=[fl.SplitItem(proportion=3, content=arena), fl.SplitItem(proportion=2, content=side)],
         )
     )
+
+
+def _plot(title: str, topic: str, fields: list[tuple[str, str]], min_y: float | None = None) -> fl.PlotPanel:
+    """A time plot of some fields of one topic (by receive time: a bag's log time, live the arrival)."""
+    series = [
+        fl.PlotSeries(value=f"{topic}.{f}", label=label, timestamp_method="receiveTime")
+        for f, label in fields
+    ]
+    return fl.PlotPanel(title=title, config=fl.PlotConfig(paths=series, min_y_value=min_y))
 
 
 def layout_json(layout: fl.Layout) -> str:

@@ -135,15 +135,9 @@ class _Source:
 
     def poll(self, limit: int) -> None:
         """Take the samples the reader holds (oldest first, at most `limit`), forward the newest."""
-        sub, taken = self.sub, []
-        if sub is None:
+        if self.sub is None:
             return
-        for _ in range(limit):
-            with sub.handle:
-                msg = sub.handle.take_message(sub.msg_type, True)
-            if msg is None:
-                break
-            taken.append(msg[0])
+        taken = [data for data, _ in ros_io.take_serialized(self.sub, limit)]
         if not taken:
             return
         self.received += len(taken)
@@ -454,8 +448,10 @@ class ViewerNode(Node):
         return f"received {got} messages, forwarded {sent}; {scenes or 'no scene'}"
 
     def close(self) -> None:
+        """Stop serving; both nodes (this one and its reader) are destroyed."""
         self.server.stop()
         self._reader.destroy_node()
+        self.destroy_node()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -486,9 +482,8 @@ def main(argv: list[str] | None = None) -> int:
             executor.spin_once(timeout_sec=0.1)
         node.get_logger().info(("stopped by signal: " if stop else "") + node.summary())
     finally:
-        node.close()
         executor.shutdown()
-        node.destroy_node()
+        node.close()
         rclpy.try_shutdown()
     return 0
 
