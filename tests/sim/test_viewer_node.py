@@ -118,6 +118,18 @@ def until(
             c.pump(0.02)
 
 
+def set_arena_index(probe: Probe, index: int) -> None:
+    """`ros2 param set /viewer arena_index N`, through the viewer's parameter service."""
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(probe.node, "/viewer")
+    until(probe, [], client.services_are_ready, "the viewer's parameter service")
+    future = client.set_parameters([Parameter("arena_index", value=index)])
+    until(probe, [], future.done, "the parameter to be set")
+    assert future.result().results[0].successful
+
+
 def uav_poses(msg: Any) -> list[tuple[str, float, float, float]]:
     return [(u.name, u.pose.x, u.pose.y, u.pose.theta) for u in msg.uavs]
 
@@ -193,6 +205,16 @@ def test_client_gets_the_arena_state_scene_and_progress(ros: RosProcesses) -> No
         assert rec["updates_per_s"] > 0 and rec["updates"] > 0
         status = client.decoder(status_topic)(client.messages[status_topic][-1][1])
         assert list(status.policy_versions) == [4, 6, 5]
+
+        # arena_index switches the drawn arena while running: ArenaState holds arena 0 only, so index 1
+        # draws nothing (and says so), and 0 draws again.
+        set_arena_index(probe, 1)
+        wait_for(lambda: "holds no arena 1" in viewer.output(), WAIT, "the viewer to switch to arena 1")
+        set_arena_index(probe, 0)
+        seen = len(client.messages[scene_topic])
+        until(
+            probe, [client], lambda: len(client.messages[scene_topic]) > seen + 2, "scenes of arena 0 again"
+        )
 
         # Nobody watching: the viewer drops its readers again (no cost to the lockstep).
         client.unsubscribe_all()
