@@ -6,6 +6,8 @@ Variants, run in turn in the same run (rounds interleave them, so a change in th
   watched  a viewer and a Foxglove client (a separate process) subscribed to the scene, the arena state
            and the learner progress: the viewer reads every state, draws at scene_rate_hz and forwards
            the state at topic_rate_hz
+  raw      (not run by default) a client on the raw arena state only: the viewer takes every state and
+           forwards at topic_rate_hz but decodes none (what receiving every state costs by itself)
 
     python benchmarks/bench_viewer.py                    # 2 rounds x 3 variants x 20 episodes
     python benchmarks/bench_viewer.py --rounds 3 --episodes 30 --agent support
@@ -31,6 +33,16 @@ from bench_lockstep import REPO, exe, run_variant
 
 CLIENT = REPO / "tests" / "support" / "foxglove_client.py"
 VARIANTS = ("none", "idle", "watched")
+CLIENT_VARIANTS = ("watched", "raw")
+
+
+def client_topics(variant: str, ns: str) -> list[str]:
+    from uav_duel_sim import ros_io
+
+    state = ros_io.arena_topic(ns, ros_io.ARENA_STATE_TOPIC)
+    if variant == "raw":
+        return [state]
+    return [ros_io.arena_topic(ns, ros_io.SCENE_TOPIC), state, ros_io.learner_progress_topic()]
 
 
 def free_port() -> int:
@@ -51,8 +63,8 @@ def viewer_side(variant: str, args: argparse.Namespace):  # type: ignore[no-unty
         argv += ["-p", f"topic_rate_hz:={args.topic_rate_hz}"]
         log = open(f"/tmp/bench_viewer_{variant}.log", "wb")  # noqa: SIM115 - lives as long as the process
         procs = {"viewer": subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT)}
-        if variant == "watched":
-            topics = [f"{ns}/arena/scene", f"{ns}/arena/state", "/learner/progress"]
+        if variant in CLIENT_VARIANTS:
+            topics = client_topics(variant, ns)
             clog = open("/tmp/bench_viewer_client.log", "wb")  # noqa: SIM115
             procs["client"] = subprocess.Popen(
                 [sys.executable, str(CLIENT), f"ws://127.0.0.1:{port}", *topics],
@@ -69,7 +81,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rounds", type=int, default=2, help="times each variant runs (interleaved)")
     ap.add_argument("--episodes", type=int, default=20, help="episodes per run (the first is warm-up)")
-    ap.add_argument("--variants", default=",".join(VARIANTS), help=f"comma list of {', '.join(VARIANTS)}")
+    ap.add_argument("--variants", default=",".join(VARIANTS), help="comma list of none, idle, watched, raw")
     ap.add_argument("--scene-rate-hz", type=float, default=20.0)
     ap.add_argument("--topic-rate-hz", type=float, default=20.0)
     ap.add_argument("--red-policy", default="scripted")

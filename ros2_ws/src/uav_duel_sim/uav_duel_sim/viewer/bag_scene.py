@@ -36,10 +36,12 @@ log = logging.getLogger("bag_scene")
 class _Arena:
     """One arena namespace of the bag: its scene channel and track."""
 
-    def __init__(self, namespace: str, params: ArenaParams, channel_id: int, linger_s: float) -> None:
+    def __init__(
+        self, namespace: str, state_type: str, params: ArenaParams, channel_id: int, linger_s: float
+    ) -> None:
         self.namespace, self.channel_id = namespace, channel_id
         self.track = SceneTrack(params, label=namespace.strip("/"), linger_s=linger_s)
-        self.decoder = ros_io.ArenaStateDecoder(params.names)
+        self.decoder = STATE_DECODERS[state_type].make(params.names)
         self.next_ns = 0
         self.scenes = self.undrawable = 0
 
@@ -106,7 +108,7 @@ def write_scene_bag(
                         scid = w.register_channel(
                             topic=scene_topic, message_encoding="protobuf", schema_id=sid
                         )
-                        arena = arenas[ns] = _Arena(ns, params, scid, linger_s)
+                        arena = arenas[ns] = _Arena(ns, schema.name, params, scid, linger_s)
                     _draw(w, arena, schema.name, msg.data, msg.log_time, period_ns, arena_index)
         w.finish()
     return {ns: a.scenes for ns, a in arenas.items()}
@@ -114,7 +116,7 @@ def write_scene_bag(
 
 def _draw(w: Writer, arena: _Arena, type_name: str, data: bytes, t: int, period_ns: int, index: int) -> None:
     try:
-        frame = STATE_DECODERS[type_name](data, index, arena.decoder)
+        frame = STATE_DECODERS[type_name].frame(data, index, arena.decoder)
     except ros_io.MessageError as exc:
         arena.undrawable += 1
         if arena.undrawable == 1:

@@ -2,7 +2,8 @@
 
 Each function takes the serialized message (a raw subscription's bytes), the index of the arena to draw
 and the per-arena decoding state, and returns that arena's frame, or None if the message does not hold
-that arena. ``STATE_DECODERS`` maps a type name to its function; the viewer draws from the state topic of
+that arena. ``STATE_DECODERS`` maps a type name to its StateReader (that function and how to make the
+decoding state); the viewer draws from the state topic of
 each arena namespace whose type is in it (``ros_io.arena_topic_specs``, group "states"). A message type
 that carries many arenas per step adds its function here and its TopicSpec to ros_io: nothing else.
 """
@@ -10,6 +11,8 @@ that carries many arenas per step adds its function here and its TopicSpec to ro
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 from rclpy.serialization import deserialize_message
 
@@ -41,7 +44,14 @@ def frame_from_arena_state(data: bytes, arena_index: int, dec: ros_io.ArenaState
         )  # fmt: skip
 
 
-StateDecoder = Callable[[bytes, int, ros_io.ArenaStateDecoder], "ArenaFrame | None"]
-STATE_DECODERS: dict[str, StateDecoder] = {
-    ARENA_STATE_TYPE: frame_from_arena_state,
+@dataclass(frozen=True)
+class StateReader:
+    """How the viewer reads one state message type: per-arena decoding state, and the frame function."""
+
+    make: Callable[[list[str]], Any]  # the decoding state of one arena, from its UAV names
+    frame: Callable[[bytes, int, Any], ArenaFrame | None]  # (bytes, arena_index, state) -> frame or None
+
+
+STATE_DECODERS: dict[str, StateReader] = {
+    ARENA_STATE_TYPE: StateReader(ros_io.ArenaStateDecoder, frame_from_arena_state),
 }

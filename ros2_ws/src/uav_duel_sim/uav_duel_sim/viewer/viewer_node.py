@@ -163,7 +163,7 @@ class _ArenaView:
         self.node, self.namespace, self.state_type = node, namespace, state_type
         self.channel = SceneUpdateChannel(node.resolve(namespace, ros_io.SCENE_TOPIC), context=node.fox)
         self.track = SceneTrack(params, label=namespace.strip("/"), linger_s=node.shot_linger_s)
-        self.decoder = ros_io.ArenaStateDecoder(params.names)
+        self.decoder = STATE_DECODERS[state_type].make(params.names)
         self.frames = self.decode_errors = self.scenes = 0
         self.params_known = False
         self._missing_warned = False
@@ -173,7 +173,7 @@ class _ArenaView:
         return self.track.p
 
     def set_params(self, p: ArenaParams) -> None:
-        self.decoder = ros_io.ArenaStateDecoder(p.names)
+        self.decoder = STATE_DECODERS[self.state_type].make(p.names)
         self.track.set_params(p)
 
     def reset(self) -> None:
@@ -187,9 +187,8 @@ class _ArenaView:
         if not self.watched():
             self.track.pause()  # the next frame after a pause has no predecessor (no stale shots)
             return
-        decode = STATE_DECODERS[self.state_type]
         try:
-            frame = decode(data, self.node.arena_index, self.decoder)
+            frame = STATE_DECODERS[self.state_type].frame(data, self.node.arena_index, self.decoder)
         except ros_io.MessageError as exc:
             self.decode_errors += 1
             self.node.get_logger().warning(
