@@ -148,6 +148,7 @@ def test_client_gets_the_arena_state_scene_and_progress(ros: RosProcesses) -> No
         client = FoxgloveClient(f"ws://127.0.0.1:{port}")
         assert client.subprotocol == "foxglove.sdk.v1"
         client.subscribe(state_topic, scene_topic, status_topic, progress_topic)
+        assert client.server_info is not None and client.server_info["capabilities"] == []  # read-only
         ch = client.channels[state_topic]
         # The ROS topic as it is: the bag writer's schema, CDR.
         assert (ch["encoding"], ch["schemaEncoding"], ch["schemaName"]) == (

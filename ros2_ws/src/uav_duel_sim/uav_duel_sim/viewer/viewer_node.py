@@ -9,9 +9,10 @@ The Foxglove SDK runs the WebSocket server in this process (docs/viewer.md). Wha
 * ``<learner_prefix>/progress``: TrainingStatus as flat JSON with updates/s, for the Plot panel.
 
 Cost: a DDS subscription exists only while a client is subscribed to a channel that needs it (checked
-every RECONCILE_S), so with no client the viewer adds no reader to any topic. Per-step topics are
-forwarded at most ``topic_rate_hz`` times a second and the scene is built at most ``scene_rate_hz``
-times a second, only while somebody watches it. The server binds to 127.0.0.1 unless ``host`` says
+every RECONCILE_S), so with no client the viewer adds no reader to any topic. Per-step topics are read on
+the viewer's own timer from a keep-last reader (no callback per step; see _Source), forwarded at most
+``topic_rate_hz`` times a second, and the scene is built at most ``scene_rate_hz`` times a second, only
+while somebody watches it. The server binds to 127.0.0.1 unless ``host`` says
 otherwise; the protocol has no authentication.
 """
 
