@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import array
 import math
+import operator
 import struct
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -37,6 +38,8 @@ TRANSITIONS_TOPIC = "transitions"  # TransitionBatch: for the learner
 EPISODE_RESULT_TOPIC = "episode_result"  # EpisodeResult: one per finished episode
 MARKERS_TOPIC = "arena/markers"  # visualization_msgs/MarkerArray for RViz / Foxglove
 CLOCK_TOPIC = "clock"  # rosgraph_msgs/Clock: "/clock" in the root namespace
+# Channels of the viewer's Foxglove WebSocket server (not DDS topics; docs/viewer.md):
+SCENE_TOPIC = "arena/scene"  # foxglove.SceneUpdate drawing one arena, beside the arena's own topics
 DEFAULT_LEARNER_PREFIX = "/learner"
 
 
@@ -67,6 +70,11 @@ def learner_prefix_error(learner_prefix: str) -> str | None:
 
 def training_status_topic(learner_prefix: str = DEFAULT_LEARNER_PREFIX) -> str:
     return f"{learner_prefix.rstrip('/')}/status"
+
+
+def learner_progress_topic(learner_prefix: str = DEFAULT_LEARNER_PREFIX) -> str:
+    """The viewer's JSON channel of TrainingStatus plus the rates it derives (updates/s), for Plot panels."""
+    return f"{learner_prefix.rstrip('/')}/progress"
 
 
 def learner_node_status_topic(learner_prefix: str = DEFAULT_LEARNER_PREFIX) -> str:
@@ -136,6 +144,93 @@ def unknown_parameters(node: Node) -> list[str]:
     """
     overrides = set(getattr(node, "_parameter_overrides", {}))
     return sorted(k for k in overrides if not node.has_parameter(k) and not k.startswith("qos_overrides."))
+
+
+class ConfigError(ValueError):
+    """A bad parameter value; the text names the parameter (the nodes' mains turn it into exit 2)."""
+
+
+@dataclass(frozen=True)
+class ParamOpt:
+    """One node parameter: default (its type is the parameter's), description, range or choices."""
+
+    default: Any
+    text: str
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple[str, ...] = ()
+    read_only: bool = True
+
+
+def param_descriptor(name: str, opt: ParamOpt) -> Any:
+    """The rcl_interfaces ParameterDescriptor of `opt` (type, range, choices in the constraints text)."""
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+
+    d = ParameterDescriptor(name=name, description=opt.text, read_only=opt.read_only)
+    if opt.choices:
+        d.additional_constraints = "one of: " + ", ".join(opt.choices)
+    if isinstance(opt.default, bool):
+        d.type = ParameterType.PARAMETER_BOOL
+    elif isinstance(opt.default, int):
+        d.type = ParameterType.PARAMETER_INTEGER
+        if opt.lo is not None:
+            d.integer_range = [IntegerRange(from_value=int(opt.lo), to_value=int(opt.hi), step=1)]
+    elif isinstance(opt.default, float):
+        # Dynamic typing so that `-p action_timeout_s:=1` (an integer) is accepted; checked in check_param.
+        d.type = ParameterType.PARAMETER_DOUBLE
+        d.dynamic_typing = True
+        if opt.lo is not None:
+            d.floating_point_range = [FloatingPointRange(from_value=opt.lo, to_value=opt.hi, step=0.0)]
+    elif isinstance(opt.default, list):
+        d.type = ParameterType.PARAMETER_STRING_ARRAY
+    else:
+        d.type = ParameterType.PARAMETER_STRING
+    return d
+
+
+def check_param(name: str, value: Any, opt: ParamOpt) -> Any:
+    """The value of a node parameter, validated against its ParamOpt (ConfigError names the parameter)."""
+    default = opt.default
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(default, float):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        value = float(value) if ok else value
+    elif isinstance(default, list):  # a string array (rclpy hands over a list of str)
+        value = list(value) if isinstance(value, (list, tuple)) else value
+        ok = isinstance(value, list) and all(isinstance(v, str) for v in value)
+    else:
+        ok = isinstance(value, str)
+    if not ok:
+        raise ConfigError(f"parameter '{name}': expected a {type(default).__name__}, got {value!r}")
+    for v in value if isinstance(value, list) else [value]:
+        if opt.choices and v not in opt.choices:
+            raise ConfigError(f"parameter '{name}': {v!r} is not one of {', '.join(opt.choices)}")
+    if opt.lo is not None and not (opt.lo <= value <= opt.hi):
+        raise ConfigError(f"parameter '{name}': {value!r} is outside [{opt.lo}, {opt.hi}]")
+    return value
+
+
+def declare_params(node: Node, table: Mapping[str, ParamOpt]) -> dict[str, Any]:
+    """Declare every parameter of `table` on `node` and return their checked values.
+
+    Refuses parameters the node was given but does not declare (a typo): ConfigError, like a bad value.
+    """
+    from rclpy.exceptions import ParameterException
+
+    values: dict[str, Any] = {}
+    try:
+        for name, opt in table.items():
+            value = node.declare_parameter(name, opt.default, param_descriptor(name, opt)).value
+            values[name] = check_param(name, value, opt)
+    except ParameterException as exc:
+        raise ConfigError(f"parameter error: {exc}") from None
+    unknown = unknown_parameters(node)
+    if unknown:
+        raise ConfigError(f"unknown parameter(s): {', '.join(unknown)} (a typo?)")
+    return values
 
 
 # --- time ---------------------------------------------------------------------------------------------
@@ -302,7 +397,20 @@ _U32 = struct.Struct("<I")
 _U32X3 = struct.Struct("<III")
 _F64X3 = struct.Struct("<ddd")
 _F32 = struct.Struct("<f")
+_F32U16X2 = struct.Struct("<fHH")
 _CDR_LE = b"\x00\x01\x00\x00"  # encapsulation: plain CDR (XCDR1), little endian, no options
+_POSE_COLUMNS = [STATE_X, STATE_Y, STATE_YAW, STATE_SPEED]
+
+
+@dataclass(frozen=True)
+class _FixedLayout:
+    """One struct over a whole ArenaState whose string lengths are known: the decoder's fast path."""
+
+    size: int  # the message's length in bytes
+    struct: struct.Struct  # every field the decoder reads, padding and stamps skipped
+    skeleton: Callable[[tuple[Any, ...]], Any]  # the fields that must not change (lengths, names, ...)
+    expected: Any  # their values in the message the layout was learnt from
+    values: Callable[[tuple[Any, ...]], tuple[Any, ...]]  # episode, step, t_max, then 8 values per UAV
 
 
 class ArenaStateDecoder:
@@ -319,48 +427,116 @@ class ArenaStateDecoder:
     encapsulation raises UnsupportedEncoding, so a caller can fall back to ``rclpy.serialization.
     deserialize_message`` + ``pack_state_into``; tests check the two paths agree field for field, so a change
     to the messages that this decoder does not follow fails there.
+
+    Fast path: one arena's messages all have the same frame ids and names, so every field sits at the
+    same offset. A message walked and validated field by field teaches the decoder that layout; a later
+    message of the same length whose lengths, names, teams and indices (the skeleton) are the same bytes is
+    then read with one struct call. Anything else is walked again (and teaches the new layout).
     """
 
     def __init__(self, expected_names: Sequence[str]) -> None:
         self.names = list(expected_names)
         self._name_fields = [n.encode("utf-8") + b"\x00" for n in self.names]
         self.cooldown = np.zeros(len(self.names), dtype=np.int64)  # each UAV's cooldown, from decode()
+        # ... and its episode return, hits and times hit (the viewer's scene; agents ignore them)
+        self.returns = np.zeros(len(self.names), dtype=np.float64)
+        self.hits = np.zeros(len(self.names), dtype=np.int64)
+        self.times_hit = np.zeros(len(self.names), dtype=np.int64)
+        self._fast: _FixedLayout | None = None
 
     def decode(self, data: bytes, out: np.ndarray) -> tuple[int, int, int]:
-        """Fill ``out`` (A, >=4) like ``pack_state_into`` and ``self.cooldown``; returns (episode, step, t_max)."""
+        """Fill ``out`` (A, >=4) like ``pack_state_into``, and ``self.cooldown``, ``.returns``, ``.hits``,
+        ``.times_hit``; returns (episode, step, t_max)."""
+        v = self._fast_values(data)
+        return self._walk(data, out) if v is None else self._apply(v, out)
+
+    def _fast_values(self, data: bytes) -> tuple[Any, ...] | None:
+        """The values by the learnt layout, or None when `data` is laid out otherwise (walk it)."""
         if data[:4] != _CDR_LE:
             raise UnsupportedEncoding(
                 f"ArenaState: CDR encapsulation {bytes(data[:4]).hex()} is not 00010000"
             )
+        fast = self._fast
+        if fast is not None and len(data) == fast.size:
+            fields = fast.struct.unpack_from(data, 4)
+            if fast.skeleton(fields) == fast.expected:
+                return fast.values(fields)
+        return None
+
+    def decode_fields(self, data: bytes) -> tuple[Any, ...]:
+        """The state as one flat tuple, validated as `decode`: episode, step, t_max, then for each UAV x, y,
+        yaw, speed, cooldown, episode return, hits, times hit (8 values; UAV k's start at 3 + 8 k).
+
+        The viewer's per-state path: no arrays are filled, so a state costs one struct call and a check.
+        """
+        v = self._fast_values(data)
+        if v is not None:
+            if not all(map(math.isfinite, v[3::8] + v[4::8] + v[5::8] + v[6::8])):
+                raise MessageError("ArenaState holds a non-finite pose or speed")
+            return v
+        out = np.empty((len(self.names), 4))
+        head = self._walk(data, out)
+        rows = zip(
+            out[:, STATE_X].tolist(), out[:, STATE_Y].tolist(), out[:, STATE_YAW].tolist(),
+            out[:, STATE_SPEED].tolist(), self.cooldown.tolist(), self.returns.tolist(), self.hits.tolist(),
+            self.times_hit.tolist(), strict=True,
+        )  # fmt: skip
+        return head + tuple(x for row in rows for x in row)
+
+    def _apply(self, v: tuple[Any, ...], out: np.ndarray) -> tuple[int, int, int]:
+        a = len(self.names)
+        out[:a, STATE_X] = v[3::8]
+        out[:a, STATE_Y] = v[4::8]
+        out[:a, STATE_YAW] = v[5::8]
+        out[:a, STATE_SPEED] = v[6::8]
+        if not np.isfinite(out[:a, _POSE_COLUMNS]).all():
+            raise MessageError("ArenaState holds a non-finite pose or speed")
+        self.cooldown[:] = v[7::8]
+        self.returns[:] = v[8::8]
+        self.hits[:] = v[9::8]
+        self.times_hit[:] = v[10::8]
+        return v[0], v[1], v[2]
+
+    def _walk(self, data: bytes, out: np.ndarray) -> tuple[int, int, int]:
+        """Field by field, validating; a valid message's layout becomes the fast path."""
         buf = memoryview(data)[4:]
         u32 = _U32.unpack_from
         finite = math.isfinite
         names = self._name_fields
+        layout: list[tuple[int, str, bool]] = []  # (offset in buf, struct code, part of the skeleton)
         try:
             (n,) = u32(buf, 8)  # header: stamp sec, nanosec, then frame_id (length with the NUL, bytes)
+            layout.append((8, f"{4 + n}s", True))
             pos = (12 + n + 3) & ~3
             episode, step, t_max = _U32X3.unpack_from(buf, pos)
             (count,) = u32(buf, pos + 12)
+            layout += [(pos, "III", False), (pos + 12, "4s", True)]
             pos += 16
             if count != len(names):
                 raise MessageError(f"ArenaState has {count} UAVs, expected {len(names)}")
-            cooldown = self.cooldown
+            cooldown, returns, hits, times_hit = self.cooldown, self.returns, self.hits, self.times_hit
             for k in range(count):
                 pos = (pos + 3) & ~3
                 (n,) = u32(buf, pos + 8)  # UavState.header.frame_id
+                layout.append((pos + 8, f"{4 + n}s", True))
                 pos = ((pos + 12 + n + 3) & ~3) + 8  # + episode, step
                 (n,) = u32(buf, pos)
                 if buf[pos + 4 : pos + 4 + n] != names[k]:
                     raise MessageError(f"ArenaState.uavs[{k}] is not {self.names[k]!r} (arena order)")
+                layout.append((pos, f"{4 + n}s", True))
                 pos += 4 + n
                 if buf[pos + 1] != k:  # team, index
                     raise MessageError(f"ArenaState.uavs[{k}] has index {buf[pos + 1]}")
+                layout.append((pos, "2s", True))
                 pos = (pos + 2 + 7) & ~7
                 x, y, theta = _F64X3.unpack_from(buf, pos)
                 (v,) = _F32.unpack_from(buf, pos + 24)
                 cooldown[k] = buf[pos + 28]
-                pos = ((pos + 29 + 3) & ~3) + 4  # + episode_return
-                pos = ((pos + 1) & ~1) + 4  # hits, times_hit
+                layout.append((pos, "dddfB", False))  # pose, speed, cooldown: no gap between them
+                pos = (pos + 29 + 3) & ~3  # episode_return (float32), then hits, times_hit (uint16): no gap
+                returns[k], hits[k], times_hit[k] = _F32U16X2.unpack_from(buf, pos)
+                layout.append((pos, "fHH", False))
+                pos += 8
                 if not (finite(x) and finite(y) and finite(theta) and finite(v)):
                     raise MessageError("ArenaState holds a non-finite pose or speed")
                 row = out[k]
@@ -375,7 +551,40 @@ class ArenaStateDecoder:
             raise MessageError("ArenaState: the serialized message is truncated")
         if left > 3:  # CDR pads the end to 4 bytes at most
             raise MessageError(f"ArenaState: {left} bytes after the last UAV, the layout is not ArenaState's")
+        self._fast = _learn_layout(layout, data)
         return episode, step, t_max
+
+
+def _learn_layout(layout: list[tuple[int, str, bool]], data: bytes) -> _FixedLayout:
+    """The fast path's struct for messages laid out like `data` (fields at the offsets of `layout`)."""
+    codes, cursor, item = ["<"], 0, 0
+    skeleton: list[int] = []
+    values: list[int] = []
+    for offset, code, fixed in layout:
+        if offset > cursor:
+            codes.append(f"{offset - cursor}x")
+        one = struct.Struct("<" + code)
+        items = len(one.unpack(bytes(one.size)))
+        (skeleton if fixed else values).extend(range(item, item + items))
+        codes.append(code)
+        item, cursor = item + items, offset + one.size
+    st = struct.Struct("".join(codes))
+    skel = operator.itemgetter(*skeleton)
+    return _FixedLayout(len(data), st, skel, skel(st.unpack_from(data, 4)), operator.itemgetter(*values))
+
+
+def take_serialized(sub: Any, limit: int) -> Iterator[tuple[bytes, dict[str, Any]]]:
+    """Up to `limit` messages a raw subscription holds, oldest first, as (serialized bytes, message info).
+
+    Why: rclpy's executor takes one message per ready subscription per wait, and a wait costs more than a
+    take; a reader that drains its subscription in a loop pays a take per message.
+    """
+    for _ in range(limit):
+        with sub.handle:
+            taken = sub.handle.take_message(sub.msg_type, True)
+        if taken is None:
+            return
+        yield taken[0], taken[1]
 
 
 def deserialize_or_none(data: bytes, msg_type: type) -> object | None:
@@ -632,6 +841,14 @@ def arena_topic(namespace: str, topic: str) -> str:
         return topic
     ns = namespace.strip().strip("/")
     return f"/{ns}/{topic}" if ns else f"/{topic}"
+
+
+def resolve_arena_topic(namespace: str, topic: str, node_namespace: str) -> str:
+    """An arena topic for a tool's `arena_namespaces` entry: '' = the tool node's own namespace, '/' = root."""
+    if topic.startswith("/"):
+        return topic
+    ns = node_namespace if namespace == "" else ("" if namespace.strip("/") == "" else namespace)
+    return arena_topic(ns, topic)
 
 
 def arena_topic_specs(names: Sequence[str]) -> list[TopicSpec]:
