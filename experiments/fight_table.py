@@ -39,7 +39,9 @@ SIDES = ("red", "blue")
 MODES = ("greedy", "sample")
 
 
-def play(policy: Path | str, opponent: str, side: str, mode: str, episodes: int, seed: int) -> dict[str, float]:
+def play(
+    policy: Path | str, opponent: str, side: str, mode: str, episodes: int, seed: int
+) -> dict[str, float]:
     """One cell: the team (a policy file or a pilot name) against a pilot on a side; its own view."""
     params = ArenaParams()
     opp = pilot_policy(opponent, params)
@@ -74,7 +76,9 @@ def find_runs(results: Path, protocols: list[str]) -> dict[str, dict[int, Path]]
 
 def table(data: dict[str, dict[str, dict[str, list[dict[str, float]]]]], episodes: int) -> str:
     """Markdown: one row per team and mode, columns per (opponent, side): win, hits - opponent's hits."""
-    head = "| team | seeds | flown | " + " | ".join(f"vs {o}, as {s}" for o in OPPONENTS for s in SIDES) + " |"
+    head = (
+        "| team | seeds | flown | " + " | ".join(f"vs {o}, as {s}" for o in OPPONENTS for s in SIDES) + " |"
+    )
     lines = [
         f"Each cell: win rate, then the team's hits - the opponent's hits per episode; mean ± 95% t-interval "
         f"over seeds, {episodes} games per seed and cell (common evaluation spawns). As blue: the red-trained "
@@ -93,7 +97,9 @@ def table(data: dict[str, dict[str, dict[str, list[dict[str, float]]]]], episode
                     w = pl.mean_ci([v["win"] for v in vals])
                     h = pl.mean_ci([v["hits"] for v in vals])
                     oh = pl.mean_ci([v["opp_hits"] for v in vals])
-                    row.append(f"**{pl.fmt_ci(w[0], w[1])}**; {pl.fmt_ci(h[0], h[1], 1)} - {pl.fmt_ci(oh[0], oh[1], 1)}")
+                    row.append(
+                        f"**{pl.fmt_ci(w[0], w[1])}**; {pl.fmt_ci(h[0], h[1], 1)} - {pl.fmt_ci(oh[0], oh[1], 1)}"
+                    )
             lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
 
