@@ -12,7 +12,9 @@ the file's flight tau, 1 when it names none). Every cell uses the same evaluatio
 pilot draws: common random numbers). Per protocol and algorithm: mean ± 95% t-interval over seeds of the win
 rate, the team's hits per episode and the opponent's hits per episode. The pilots themselves are rows too.
 
-Writes `<results>/fight/fight.json` and the block `fight:table` of the doc.
+Writes `<results>/fight/fight.json`, the block `fight:table` of the doc, and `docs/results/fight_curves.png`:
+the periodic evaluations of the training runs (evals.csv: against scripted blue, greedy and sampled) and the
+behaviour play's hits and P(FIRE | opportunity) (episodes.csv) over arena-steps, one line per seed.
 """
 
 from __future__ import annotations
@@ -24,9 +26,11 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import paperlib as pl
-from report import git_commit, replace_block
+from report import _plt, compact_png, git_commit, replace_block
 
 from uav_duel_learner.evaluation import evaluate
 from uav_duel_learner.opponents import file_policy, flight_of, pilot_policy
@@ -60,17 +64,8 @@ def play(
 def find_runs(results: Path, protocols: list[str]) -> dict[str, dict[int, Path]]:
     """'<protocol>/<algo>' -> {seed: policy file} for every finished run."""
     out: dict[str, dict[int, Path]] = {}
-    for name in protocols:
-        proto = pl.load_protocol(name if name.endswith(".yaml") else HERE / "protocols" / f"{name}.yaml")
-        if proto.arena:
-            log.warning("protocol %s: not the default arena, left out", name)
-            continue
-        for algo in proto.algorithms:
-            for seed in proto.seeds:
-                rdir = pl.run_dir(results, proto.name, algo, seed)
-                pol = rdir / "policy.safetensors"
-                if (rdir / pl.DONE_FILE).is_file() and pol.is_file():
-                    out.setdefault(f"{proto.name}/{algo}", {})[seed] = pol
+    for proto, algo, seed, pol in pl.finished_policies(results, protocols, HERE / "protocols"):
+        out.setdefault(f"{proto}/{algo}", {})[seed] = pol
     return out
 
 
@@ -104,6 +99,60 @@ def table(data: dict[str, dict[str, dict[str, list[dict[str, float]]]]], episode
     return "\n".join(lines)
 
 
+def curves(results: Path, protocols: list[str], path: Path) -> Path | None:
+    """Win rate vs scripted (evals.csv, sampled and greedy), red hits and P(FIRE | opportunity) (episodes.csv,
+    per block of episodes) over arena-steps, for every run of the protocols that logged them."""
+    import csv
+
+    plt = _plt()
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), dpi=80)
+    colors = plt.get_cmap("tab10")
+    k = 0
+    for name in protocols:
+        proto = pl.load_protocol(HERE / "protocols" / f"{name}.yaml")
+        for algo in proto.algorithms:
+            for seed in proto.seeds:
+                rdir = pl.run_dir(results, proto.name, algo, seed)
+                ev, ep = rdir / "evals.csv", rdir / pl.CSV_FILE
+                if not ev.is_file() or not ep.is_file():
+                    continue
+                c, label = colors(k % 10), f"{proto.name}/{algo}/seed{seed}"
+                k += 1
+                rows = list(csv.DictReader(ev.open()))
+                for mode, style in (("sample", "-"), ("greedy", ":")):
+                    sel = [r for r in rows if r["mode"] == mode and r["opponent"] == "scripted"]
+                    axes[0].plot([int(r["env_steps"]) / 1e6 for r in sel], [float(r["win_rate"]) for r in sel],
+                                 style, color=c, label=f"{label} {mode}")  # fmt: skip
+                d = pl.read_episodes(ep)
+                if "fire_opportunities" not in d:
+                    continue
+                n = 2560  # episodes per point: ten blocks of 256 arenas
+                m = d["episode"].size // n
+                x = (np.arange(1, m + 1) * n * 100) / 1e6
+                hits = d["red_hits"][: m * n].reshape(m, n).mean(1)
+                opp = d["fire_opportunities"][: m * n].reshape(m, n).sum(1)
+                taken = d["fire_taken"][: m * n].reshape(m, n).sum(1)
+                axes[1].plot(x, hits, color=c, label=label)
+                axes[2].plot(x, np.where(opp > 0, taken / np.maximum(opp, 1), np.nan), color=c, label=label)
+    if not k:
+        plt.close(fig)
+        return None
+    axes[0].set_ylabel("win rate vs scripted blue (eval)")
+    axes[1].set_ylabel("red hits per training episode")
+    axes[2].set_ylabel("P(FIRE | opportunity), training")
+    for ax in axes:
+        ax.set_xlabel("arena-steps (millions)")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylim(-0.03, 1.03)
+    axes[2].set_ylim(-0.03, 1.03)
+    axes[0].legend(fontsize=5, loc="lower right")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return compact_png(path)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--protocols", default="mappo_fight,paper_3m,budget")
@@ -111,11 +160,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=31337, help="evaluation seed (not a training seed)")
     ap.add_argument("--results", default=str(HERE / "results"))
     ap.add_argument("--doc", default=str(HERE.parent / "docs" / "RESULTS.md"))
+    ap.add_argument("--figure", default=str(HERE.parent / "docs" / "results" / "fight_curves.png"))
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
     results = Path(args.results)
     t0 = time.time()
-    runs = find_runs(results, [p.strip() for p in args.protocols.split(",") if p.strip()])
+    names = [p.strip() for p in args.protocols.split(",") if p.strip()]
+    runs = find_runs(results, names)
+    fig = curves(results, names, Path(args.figure))
+    log.info("curves: %s", fig)
     data: dict[str, dict[str, dict[str, list[dict[str, float]]]]] = {}
     for pilot in ("scripted", "idle", "random"):
         data[f"pilot: {pilot}"] = {"-": {f"{o}/{s}": [play(pilot, o, s, "greedy", args.episodes, args.seed)]

@@ -44,17 +44,8 @@ PILOTS = ("random", "idle", "scripted")
 def find_players(results: Path, protocols: list[str]) -> dict[str, Path | None]:
     """Pilots (path None) and the policy file of every finished 3v3 run of the protocols, in a fixed order."""
     players: dict[str, Path | None] = {f"pilot:{p}": None for p in PILOTS}
-    for name in protocols:
-        proto = pl.load_protocol(name if name.endswith(".yaml") else HERE / "protocols" / f"{name}.yaml")
-        if proto.arena:  # another game (e.g. 5v5): its policies cannot meet these
-            log.warning("protocol %s: not the default arena (%s), left out", name, proto.arena)
-            continue
-        for algo in proto.algorithms:
-            for seed in proto.seeds:
-                rdir = pl.run_dir(results, proto.name, algo, seed)
-                pol = rdir / "policy.safetensors"
-                if (rdir / pl.DONE_FILE).is_file() and pol.is_file():
-                    players[f"{proto.name}/{algo}/seed{seed}"] = pol
+    for proto, algo, seed, pol in pl.finished_policies(results, protocols, HERE / "protocols"):
+        players[f"{proto}/{algo}/seed{seed}"] = pol
     return players
 
 

@@ -123,6 +123,26 @@ def run_config(protocol: Protocol, algo: str, seed: int) -> dict[str, Any]:
     return out
 
 
+def finished_policies(
+    results: str | Path, protocols: Sequence[str], protocols_dir: str | Path
+) -> list[tuple[str, str, int, Path]]:
+    """(protocol, algo, seed, policy file) of every finished 3v3 run (done.json and a policy file) of the
+    protocols (names in `protocols_dir`, or YAML paths), in protocol, algorithm, seed order. Protocols of
+    another game (an `arena:` section) are left out: their policies cannot meet these."""
+    out = []
+    for name in protocols:
+        proto = load_protocol(name if str(name).endswith(".yaml") else Path(protocols_dir) / f"{name}.yaml")
+        if proto.arena:
+            continue
+        for algo in proto.algorithms:
+            for seed in proto.seeds:
+                rdir = run_dir(results, proto.name, algo, seed)
+                pol = rdir / "policy.safetensors"
+                if (rdir / DONE_FILE).is_file() and pol.is_file():
+                    out.append((proto.name, algo, int(seed), pol))
+    return out
+
+
 def run_dir(results: str | Path, protocol: str, algo: str, seed: int) -> Path:
     """Where one run's files live."""
     return Path(results) / protocol / algo / f"seed{int(seed)}"

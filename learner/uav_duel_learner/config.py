@@ -116,14 +116,7 @@ class LearnerConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> LearnerConfig:
         """Build from a plain dict (e.g. parsed YAML); unknown keys and bad values raise ValueError."""
-        if not isinstance(data, dict):
-            raise ValueError(f"learner config must be a mapping, got {type(data).__name__}")
-        known = {f.name: f for f in fields(cls)}
-        unknown = sorted(set(data) - set(known))
-        if unknown:
-            raise ValueError(f"unknown learner config key(s): {', '.join(map(str, unknown))}")
-        kwargs = {k: _coerce(known[k], v) for k, v in data.items()}
-        return cls(**kwargs)
+        return cls(**_fields_from(cls, data, "learner"))
 
     @classmethod
     def for_algorithm(cls, name: str, overrides: dict[str, Any] | None = None) -> LearnerConfig:
@@ -146,6 +139,18 @@ class LearnerConfig:
     def replace(self, **changes: Any) -> LearnerConfig:
         """A copy with some fields changed (validated)."""
         return dataclasses.replace(self, **changes)
+
+
+def _fields_from(cls: type, data: Any, what: str) -> dict[str, Any]:
+    """A config dataclass's keyword arguments from a plain mapping: unknown keys refused, YAML-natural
+    types coerced (`_coerce`), both naming the field."""
+    if not isinstance(data, dict):
+        raise ValueError(f"{what} config must be a mapping, got {type(data).__name__}")
+    known = {f.name: f for f in fields(cls)}
+    unknown = sorted(set(data) - set(known))
+    if unknown:
+        raise ValueError(f"unknown {what} config key(s): {', '.join(map(str, unknown))}")
+    return {k: _coerce(known[k], v) for k, v in data.items()}
 
 
 def _coerce(f: dataclasses.Field, value: Any) -> Any:
@@ -264,13 +269,7 @@ class PPOConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> PPOConfig:
         """Build from a plain dict; unknown keys and bad values raise ValueError naming the field."""
-        if not isinstance(data, dict):
-            raise ValueError(f"mappo config must be a mapping, got {type(data).__name__}")
-        known = {f.name: f for f in fields(cls)}
-        unknown = sorted(set(data) - set(known))
-        if unknown:
-            raise ValueError(f"unknown mappo config key(s): {', '.join(map(str, unknown))}")
-        return cls(**{k: _coerce(known[k], v) for k, v in data.items()})
+        return cls(**_fields_from(cls, data, "mappo"))
 
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)

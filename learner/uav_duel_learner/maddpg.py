@@ -31,6 +31,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from . import torch_state
 from .config import LearnerConfig
 from .meta import AdaptiveSchedule, entropy_weight_rule, reptile_step
 from .networks import ActorBank, AttentionCritic, MLPCritic
@@ -293,20 +294,19 @@ class MADDPG:
         return {"type": "mlp", "activation": "relu", "output": "logits", "sizes": list(self.actors.sizes)}
 
     # --- checkpoint state ----------------------------------------------------------------------------
+    def _torch_parts(self) -> tuple[dict, dict, dict]:
+        mods = {"actors": self.actors, "critics": self.critics, "actor_targets": self.actor_targets,
+                "critic_targets": self.critic_targets}  # fmt: skip
+        opts = {
+            "actor_opt": (self.actor_opt, self._actor_params),
+            "critic_opt": (self.critic_opt, self._critic_params),
+        }
+        return mods, opts, {"update_gen": self.update_gen, "act_gen": self.act_gen}
+
     def state_tensors(self) -> dict[str, Tensor]:
         """Every tensor needed to continue bit-for-bit: networks, targets, optimiser states, generators."""
-        out: dict[str, Tensor] = {}
-        for prefix, mod in (("actors", self.actors), ("critics", self.critics),
-                            ("actor_targets", self.actor_targets), ("critic_targets", self.critic_targets)):  # fmt: skip
-            for k, v in mod.state_dict().items():
-                out[f"{prefix}.{k}"] = v.detach().clone()
-        for prefix, opt in (("actor_opt", self.actor_opt), ("critic_opt", self.critic_opt)):
-            for idx, st in opt.state_dict()["state"].items():
-                for k, v in st.items():
-                    out[f"{prefix}.{idx}.{k}"] = torch.as_tensor(v).clone()
-        out["rng.update_gen"] = self.update_gen.get_state()
-        out["rng.act_gen"] = self.act_gen.get_state()
-        return out
+        mods, opts, gens = self._torch_parts()
+        return torch_state.state_tensors(mods, {k: o for k, (o, _) in opts.items()}, gens)
 
     def state_json(self) -> dict[str, Any]:
         """JSON-able counters, schedule and shapes."""
@@ -328,57 +328,15 @@ class MADDPG:
     def load_state(self, tensors: dict[str, Tensor], meta: dict[str, Any]) -> None:
         """Restore from `state_tensors()` / `state_json()`; every expected key must be present with the
         right shape and dtype, else ValueError (nothing is half-loaded: all checks run before any copy)."""
-        for key in ("n_red", "n_blue", "obs_dim", "n_actions"):
-            if meta.get(key) != getattr(self, key):
-                raise ValueError(
-                    f"{key}: checkpoint has {meta.get(key)!r}, this learner {getattr(self, key)!r}"
-                )
+        torch_state.check_shapes(meta, self)
         if meta.get("config") != self.cfg.to_dict():
             raise ValueError("config: checkpoint was written with a different learner config")
-        mine = {
-            k: v for k, v in self.state_tensors().items() if not k.startswith(("actor_opt.", "critic_opt."))
-        }
-        for prefix, params in (("actor_opt", self._actor_params), ("critic_opt", self._critic_params)):
-            if any(k.startswith(prefix + ".") for k in tensors):  # Adam state exists after the first step
-                for idx, p in enumerate(params):
-                    mine[f"{prefix}.{idx}.step"] = torch.zeros((), dtype=torch.float32)
-                    mine[f"{prefix}.{idx}.exp_avg"] = p.detach()
-                    mine[f"{prefix}.{idx}.exp_avg_sq"] = p.detach()
-        missing = sorted(set(mine) - set(tensors))
-        extra = sorted(set(tensors) - set(mine))
-        if missing or extra:
-            raise ValueError(f"checkpoint tensors: missing {missing[:5]}, unexpected {extra[:5]}")
-        for k, v in mine.items():
-            if tensors[k].shape != v.shape or tensors[k].dtype != v.dtype:
-                raise ValueError(f"{k}: checkpoint has {tuple(tensors[k].shape)}/{tensors[k].dtype}, "
-                                 f"expected {tuple(v.shape)}/{v.dtype}")  # fmt: skip
-            if v.is_floating_point() and not torch.isfinite(tensors[k]).all():
-                raise ValueError(f"{k}: non-finite values in checkpoint")
-        counters = {}
-        for key in ("updates", "episodes", "meta_updates", "episodes_at_last_meta"):
-            val = meta.get(key)
-            if isinstance(val, bool) or not isinstance(val, int) or val < 0:
-                raise ValueError(f"{key}: {val!r} is not a non-negative integer")
-            counters[key] = val
+        counters = torch_state.counters_from(
+            meta, ("updates", "episodes", "meta_updates", "episodes_at_last_meta")
+        )
         sched = AdaptiveSchedule(self.cfg)
         sched.load_state(meta["schedule"])
-
-        for prefix, mod in (("actors", self.actors), ("critics", self.critics),
-                            ("actor_targets", self.actor_targets), ("critic_targets", self.critic_targets)):  # fmt: skip
-            sd = {k: tensors[f"{prefix}.{k}"] for k in mod.state_dict()}
-            mod.load_state_dict(sd)
-        for prefix, opt, params in (("actor_opt", self.actor_opt, self._actor_params),
-                                    ("critic_opt", self.critic_opt, self._critic_params)):  # fmt: skip
-            sd = opt.state_dict()
-            state = {}
-            if f"{prefix}.0.step" in tensors:
-                for idx in range(len(params)):
-                    state[idx] = {
-                        k: tensors[f"{prefix}.{idx}.{k}"].clone() for k in ("step", "exp_avg", "exp_avg_sq")
-                    }
-            opt.load_state_dict({"state": state, "param_groups": sd["param_groups"]})
-        self.update_gen.set_state(tensors["rng.update_gen"].clone())
-        self.act_gen.set_state(tensors["rng.act_gen"].clone())
+        torch_state.check_and_load(tensors, *self._torch_parts())
         self.schedule = sched
         for k, v in counters.items():
             setattr(self, k, v)

@@ -35,6 +35,7 @@ from torch import Tensor, nn
 
 from uav_duel_sim.core.params import WIN_BLUE, WIN_RED
 
+from . import torch_state
 from .config import PPOConfig
 from .export import fold_actor
 from .networks import BatchedMLP
@@ -502,19 +503,16 @@ class MAPPO:
         return [self.obs_dim, *self.cfg.actor_hidden, self.n_actions]
 
     # --- checkpoint state -------------------------------------------------------------------------------
+    def _torch_parts(self) -> tuple[dict, dict, dict]:
+        mods = {"actor": self.actor, "critic": self.critic}
+        opts = {"actor_opt": (self.actor_opt, list(self.actor.parameters())),
+                "critic_opt": (self.critic_opt, list(self.critic.parameters()))}  # fmt: skip
+        return mods, opts, {"update_gen": self.update_gen, "act_gen": self.act_gen}
+
     def state_tensors(self) -> dict[str, Tensor]:
         """Networks, Adam states and generators: everything to continue bit-for-bit."""
-        out: dict[str, Tensor] = {}
-        for prefix, mod in (("actor", self.actor), ("critic", self.critic)):
-            for k, v in mod.state_dict().items():
-                out[f"{prefix}.{k}"] = v.detach().clone()
-        for prefix, opt in (("actor_opt", self.actor_opt), ("critic_opt", self.critic_opt)):
-            for idx, st in opt.state_dict()["state"].items():
-                for k, v in st.items():
-                    out[f"{prefix}.{idx}.{k}"] = torch.as_tensor(v).clone()
-        out["rng.update_gen"] = self.update_gen.get_state()
-        out["rng.act_gen"] = self.act_gen.get_state()
-        return out
+        mods, opts, gens = self._torch_parts()
+        return torch_state.state_tensors(mods, {k: o for k, (o, _) in opts.items()}, gens)
 
     def state_json(self) -> dict[str, Any]:
         """JSON-able counters, config, shapes and the value normaliser."""
@@ -536,57 +534,16 @@ class MAPPO:
     def load_state(self, tensors: dict[str, Tensor], meta: dict[str, Any]) -> None:
         """Restore `state_tensors()` / `state_json()`; ValueError before anything is changed if any part
         is missing, misshapen or non-finite."""
-        for key in ("n_red", "n_blue", "obs_dim", "n_actions"):
-            if meta.get(key) != getattr(self, key):
-                raise ValueError(
-                    f"{key}: checkpoint has {meta.get(key)!r}, this learner {getattr(self, key)!r}"
-                )
+        torch_state.check_shapes(meta, self)
         if meta.get("config") != self.cfg.to_dict():
             raise ValueError("config: checkpoint was written with a different MAPPO config")
-        mine = {
-            k: v for k, v in self.state_tensors().items() if not k.startswith(("actor_opt.", "critic_opt."))
-        }
-        for prefix, mod in (("actor_opt", self.actor), ("critic_opt", self.critic)):
-            if any(k.startswith(prefix + ".") for k in tensors):
-                for idx, p in enumerate(mod.parameters()):
-                    mine[f"{prefix}.{idx}.step"] = torch.zeros((), dtype=torch.float32)
-                    mine[f"{prefix}.{idx}.exp_avg"] = p.detach()
-                    mine[f"{prefix}.{idx}.exp_avg_sq"] = p.detach()
-        missing, extra = sorted(set(mine) - set(tensors)), sorted(set(tensors) - set(mine))
-        if missing or extra:
-            raise ValueError(f"checkpoint tensors: missing {missing[:5]}, unexpected {extra[:5]}")
-        for k, v in mine.items():
-            if tensors[k].shape != v.shape or tensors[k].dtype != v.dtype:
-                raise ValueError(f"{k}: checkpoint has {tuple(tensors[k].shape)}/{tensors[k].dtype}, "
-                                 f"expected {tuple(v.shape)}/{v.dtype}")  # fmt: skip
-            if v.is_floating_point() and not torch.isfinite(tensors[k]).all():
-                raise ValueError(f"{k}: non-finite values in checkpoint")
-        counters = {}
-        for key in ("updates", "episodes", "env_steps"):
-            val = meta.get(key)
-            if isinstance(val, bool) or not isinstance(val, int) or val < 0:
-                raise ValueError(f"{key}: {val!r} is not a non-negative integer")
-            counters[key] = val
+        counters = torch_state.counters_from(meta, ("updates", "episodes", "env_steps"))
         vn = ValueNorm()
         vn.load_state(meta.get("value_norm") or {})
         wins = meta.get("wins", [])
         if not isinstance(wins, list) or not all(w in (0, 1) for w in wins):
             raise ValueError("wins: must be a list of 0/1")
-        for prefix, mod in (("actor", self.actor), ("critic", self.critic)):
-            mod.load_state_dict({k: tensors[f"{prefix}.{k}"] for k in mod.state_dict()})
-        for prefix, opt, mod in (
-            ("actor_opt", self.actor_opt, self.actor),
-            ("critic_opt", self.critic_opt, self.critic),
-        ):
-            state = {}
-            if f"{prefix}.0.step" in tensors:
-                for idx in range(len(list(mod.parameters()))):
-                    state[idx] = {
-                        k: tensors[f"{prefix}.{idx}.{k}"].clone() for k in ("step", "exp_avg", "exp_avg_sq")
-                    }
-            opt.load_state_dict({"state": state, "param_groups": opt.state_dict()["param_groups"]})
-        self.update_gen.set_state(tensors["rng.update_gen"].clone())
-        self.act_gen.set_state(tensors["rng.act_gen"].clone())
+        torch_state.check_and_load(tensors, *self._torch_parts())
         self.value_norm = vn
         self.wins = deque((int(w) for w in wins), maxlen=WIN_WINDOW)
         for k, v in counters.items():

@@ -223,6 +223,18 @@ class LearnerCore:
                 self.counters["batches_lost"] += lost
                 self.counters["arena_restarts"] += status == "restart"
 
+    def _refuse(self, arena: str, seq: int, mismatch: str) -> IngestResult | None:
+        """A batch refused before its data is looked at: an over-long arena name or a `mismatch` of its
+        shape with this learner (counted as rejected); None when neither."""
+        if len(arena) > MAX_ARENA_NAME:
+            reason = f"batch's arena name has {len(arena)} characters (at most {MAX_ARENA_NAME})"
+        elif mismatch:
+            reason = f"batch of {arena!r} {mismatch}"
+        else:
+            return None
+        self.reject_batch(arena, seq, reason)
+        return IngestResult("rejected", reason=reason)
+
     def _admit(self, arena: str, seq: int, episode: int) -> IngestResult | None:
         """The sequence rules of one arriving batch (lock held): an IngestResult that ends its handling
         (rejected or duplicate), or None to go on (counted as received; lost batches and restarts counted)."""
@@ -459,16 +471,9 @@ class DistributedLearner(LearnerCore):
     def ingest(self, t: Any) -> IngestResult:
         """Store one validated batch (`ros_io.TransitionArrays`); sequence and staleness rules applied."""
         a = self.n_red + self.n_blue
-        if len(t.arena) > MAX_ARENA_NAME:
-            reason = f"batch's arena name has {len(t.arena)} characters (at most {MAX_ARENA_NAME})"
-            self.reject_batch(t.arena, t.seq, reason)
-            return IngestResult("rejected", reason=reason)
-        if t.obs.shape[1:] != (a, self.obs_dim):
-            reason = (
-                f"batch of {t.arena!r} has shape {t.obs.shape[1:]}, this learner needs {(a, self.obs_dim)}"
-            )
-            self.reject_batch(t.arena, t.seq, reason)
-            return IngestResult("rejected", reason=reason)
+        wrong = f"has shape {t.obs.shape[1:]}, this learner needs {(a, self.obs_dim)}"
+        if bad := self._refuse(t.arena, t.seq, wrong if t.obs.shape[1:] != (a, self.obs_dim) else ""):
+            return bad
         with self.lock:
             done = self._admit(t.arena, t.seq, t.episode)
             if done is not None:
@@ -597,14 +602,9 @@ class OnPolicyLearner(LearnerCore):
     def ingest(self, ro: Any) -> IngestResult:
         """One validated rollout (`ros_io.RolloutArrays`): sequence and staleness rules, then queued."""
         a = self.n_red + self.n_blue
-        if len(ro.arena) > MAX_ARENA_NAME:
-            reason = f"rollout's arena name has {len(ro.arena)} characters (at most {MAX_ARENA_NAME})"
-            self.reject_batch(ro.arena, ro.seq, reason)
-            return IngestResult("rejected", reason=reason)
-        if ro.n_agents != a or ro.n_red != self.n_red:
-            reason = f"rollout of {ro.arena!r} has {ro.n_agents} UAVs ({ro.n_red} red), this learner {a} ({self.n_red})"
-            self.reject_batch(ro.arena, ro.seq, reason)
-            return IngestResult("rejected", reason=reason)
+        wrong = f"has {ro.n_agents} UAVs ({ro.n_red} red), this learner {a} ({self.n_red})"
+        if bad := self._refuse(ro.arena, ro.seq, wrong if (ro.n_agents, ro.n_red) != (a, self.n_red) else ""):
+            return bad
         rollout = self._to_rollout(ro)  # outside the lock: the gather and the states cost a few ms
         steps = rollout.steps
         with self.lock:

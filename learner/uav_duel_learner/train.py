@@ -359,6 +359,52 @@ class _Runner:
         raise NotImplementedError
 
     def checkpoint(self, path: str | Path, include_buffer: bool | None = None) -> Path:
+        """Everything needed to continue this run exactly (the off-policy buffer only if asked/configured)."""
+        self._check_boundary()
+        inc = self.cfg.keep_buffer_in_checkpoint if include_buffer is None else include_buffer
+        buf_meta, buf = self._family_buffer(inc)
+        state = {
+            "kind": "headless-trainer",
+            "train_config": self.cfg.to_dict(),
+            "algo": self.algo.state_json(),
+            "trainer": {**self._runner_state(), **self._family_state()},
+            "buffer": buf_meta,
+        }
+        return save_checkpoint(path, {**self.algo.state_tensors(), **self._pool_tensors()}, state, buf)
+
+    def restore(self, path: str | Path) -> None:
+        """Continue from a checkpoint written by `checkpoint` (same config required); a CheckpointError
+        naming the problem leaves the trainer as it was."""
+        ck = load_checkpoint(path)
+        st = ck.state
+        if st.get("kind") != "headless-trainer":
+            raise CheckpointError(f"{path}: not a headless-trainer checkpoint (kind={st.get('kind')!r})")
+        self._check_config(path, st.get("train_config", {}))
+        try:
+            tr = st["trainer"]
+            commit = self._restore_family(tr, st, ck.buffer)
+            algo_tensors = {k: v for k, v in ck.tensors.items() if not k.startswith("pool.")}
+            self.algo.load_state(algo_tensors, st["algo"])
+            self._restore_runner(tr, ck.tensors)
+        except (KeyError, TypeError, ValueError) as e:
+            raise CheckpointError(f"{path}: inconsistent checkpoint: {e}") from None
+        commit()
+        log.info("resumed from %s at episode %d, %d updates", path, self.algo.episodes, self.algo.updates)
+
+    # family hooks of the checkpoint (the on-policy family keeps no buffer and no credit)
+    def _check_boundary(self) -> None:
+        """Checkpoints are written between episodes only."""
+
+    def _family_state(self) -> dict[str, Any]:
+        return {}
+
+    def _family_buffer(self, include: bool) -> tuple[dict[str, Any] | None, dict[str, np.ndarray] | None]:
+        return None, None
+
+    def _restore_family(
+        self, tr: dict[str, Any], st: dict[str, Any], buffer: dict[str, np.ndarray] | None
+    ) -> Any:
+        """Validate the family's part of a checkpoint; returns a function that applies it."""
         raise NotImplementedError
 
     def run(self, episodes: int | None = None, progress: bool = True) -> TrainResult:
@@ -505,54 +551,35 @@ class Trainer(_Runner):
         self._periodic_eval()
         return rows
 
-    # -- checkpoints ------------------------------------------------------------------------------------
-    def checkpoint(self, path: str | Path, include_buffer: bool | None = None) -> Path:
-        """Everything needed to continue this run exactly (the buffer only if asked / configured)."""
-        inc = self.cfg.keep_buffer_in_checkpoint if include_buffer is None else include_buffer
-        state = {
-            "kind": "headless-trainer",
-            "train_config": self.cfg.to_dict(),
-            "algo": self.algo.state_json(),
-            "trainer": {
-                **self._runner_state(),
-                "credit": self.credit,
-                "collected": self.collected,
-                "sample_rng": rng_state(self.sample_rng),
-            },
-            "buffer": self.buffer.state_meta() if inc else None,
-        }
-        buf = self.buffer.state_arrays() if inc else None
-        return save_checkpoint(path, {**self.algo.state_tensors(), **self._pool_tensors()}, state, buf)
+    # -- checkpoint hooks -------------------------------------------------------------------------------
+    def _family_state(self) -> dict[str, Any]:
+        return {"credit": self.credit, "collected": self.collected, "sample_rng": rng_state(self.sample_rng)}
 
-    def restore(self, path: str | Path) -> None:
-        """Continue from a checkpoint written by `checkpoint` (same config required)."""
-        ck = load_checkpoint(path)
-        st = ck.state
-        if st.get("kind") != "headless-trainer":
-            raise CheckpointError(f"{path}: not a headless-trainer checkpoint (kind={st.get('kind')!r})")
-        self._check_config(path, st.get("train_config", {}))
-        try:
-            algo_tensors = {k: v for k, v in ck.tensors.items() if not k.startswith("pool.")}
-            self.algo.load_state(algo_tensors, st["algo"])
-            tr = st["trainer"]
-            credit, collected = tr["credit"], tr["collected"]
-            if not (isinstance(collected, int) and collected >= 0):
-                raise ValueError("trainer.collected must be a non-negative integer")
-            if not (isinstance(credit, int | float) and math.isfinite(credit)):
-                raise ValueError("trainer.credit must be a finite number")
-            sample_rng = restore_rng(tr["sample_rng"], "trainer.sample_rng")
-            self._restore_runner(tr, ck.tensors)
-            if ck.buffer is not None:
-                if not isinstance(st.get("buffer"), dict):
-                    raise ValueError("buffer metadata missing")
-                self.buffer.load_state(st["buffer"], ck.buffer)
-        except (KeyError, TypeError, ValueError) as e:
-            raise CheckpointError(f"{path}: inconsistent checkpoint: {e}") from None
-        self.credit, self.collected = float(credit), collected
-        self.sample_rng = sample_rng
-        if ck.buffer is None:
-            log.warning("%s has no replay buffer: training resumes with an empty buffer (new warm-up)", path)
-        log.info("resumed from %s at episode %d, %d updates", path, self.algo.episodes, self.algo.updates)
+    def _family_buffer(self, include: bool) -> tuple[dict[str, Any] | None, dict[str, np.ndarray] | None]:
+        return (self.buffer.state_meta(), self.buffer.state_arrays()) if include else (None, None)
+
+    def _restore_family(
+        self, tr: dict[str, Any], st: dict[str, Any], buffer: dict[str, np.ndarray] | None
+    ) -> Any:
+        credit, collected = tr["credit"], tr["collected"]
+        if not (isinstance(collected, int) and collected >= 0):
+            raise ValueError("trainer.collected must be a non-negative integer")
+        if not (isinstance(credit, int | float) and math.isfinite(credit)):
+            raise ValueError("trainer.credit must be a finite number")
+        sample_rng = restore_rng(tr["sample_rng"], "trainer.sample_rng")
+        if buffer is not None:
+            if not isinstance(st.get("buffer"), dict):
+                raise ValueError("buffer metadata missing")
+            self.buffer.load_state(st["buffer"], buffer)
+
+        def commit() -> None:
+            self.credit, self.collected, self.sample_rng = float(credit), collected, sample_rng
+            if buffer is None:
+                log.warning(
+                    "the checkpoint has no replay buffer: training resumes with an empty buffer (new warm-up)"
+                )
+
+        return commit
 
 
 class PPOTrainer(_Runner):
@@ -640,35 +667,17 @@ class PPOTrainer(_Runner):
             self._periodic_eval()
         return rows
 
-    # -- checkpoints ------------------------------------------------------------------------------------
-    def checkpoint(self, path: str | Path, include_buffer: bool | None = None) -> Path:
-        """Everything needed to continue exactly; only between episodes (the arena state is not saved)."""
+    def _check_boundary(self) -> None:
         if self.t_now != 0:
-            raise RuntimeError("PPOTrainer.checkpoint: only between episodes")
-        state = {
-            "kind": "headless-trainer",
-            "train_config": self.cfg.to_dict(),
-            "algo": self.algo.state_json(),
-            "trainer": self._runner_state(),
-            "buffer": None,
-        }
-        return save_checkpoint(path, {**self.algo.state_tensors(), **self._pool_tensors()}, state, None)
+            raise RuntimeError("PPOTrainer.checkpoint: only between episodes (the arena state is not saved)")
 
-    def restore(self, path: str | Path) -> None:
-        """Continue from a checkpoint written by `checkpoint` (same config required)."""
-        ck = load_checkpoint(path)
-        st = ck.state
-        if st.get("kind") != "headless-trainer":
-            raise CheckpointError(f"{path}: not a headless-trainer checkpoint (kind={st.get('kind')!r})")
-        self._check_config(path, st.get("train_config", {}))
-        try:
-            algo_tensors = {k: v for k, v in ck.tensors.items() if not k.startswith("pool.")}
-            self.algo.load_state(algo_tensors, st["algo"])
-            self._restore_runner(st["trainer"], ck.tensors)
-        except (KeyError, TypeError, ValueError) as e:
-            raise CheckpointError(f"{path}: inconsistent checkpoint: {e}") from None
-        self.t_now = 0
-        log.info("resumed from %s at episode %d, %d updates", path, self.algo.episodes, self.algo.updates)
+    def _restore_family(
+        self, tr: dict[str, Any], st: dict[str, Any], buffer: dict[str, np.ndarray] | None
+    ) -> Any:
+        def commit() -> None:
+            self.t_now = 0
+
+        return commit
 
 
 def make_trainer(cfg: TrainConfig, out_dir: str | Path | None = None, command: str | None = None) -> _Runner:
