@@ -186,7 +186,10 @@ def _coerce(f: dataclasses.Field, value: Any) -> Any:
     return value
 
 
-def _validate(c: LearnerConfig) -> None:
+def _checker(c: Any) -> Any:
+    """`need(cond, field, why)` for a config: a ValueError naming the field and its value; every float
+    field is checked finite first."""
+
     def need(cond: bool, name: str, why: str) -> None:
         if not cond:
             raise ValueError(f"{name}: {getattr(c, name)!r} {why}")
@@ -195,6 +198,11 @@ def _validate(c: LearnerConfig) -> None:
         v = getattr(c, name)
         if isinstance(v, float) and not math.isfinite(v):
             raise ValueError(f"{name}: {v!r} is not finite")
+    return need
+
+
+def _validate(c: LearnerConfig) -> None:
+    need = _checker(c)
     need(c.critic in CRITICS, "critic", f"must be one of {CRITICS}")
     need(isinstance(c.meta, bool), "meta", "must be true or false")
     need(c.twin_q is None or isinstance(c.twin_q, bool), "twin_q", "must be true, false or null")
@@ -280,14 +288,7 @@ class PPOConfig:
 
 
 def _validate_ppo(c: PPOConfig) -> None:
-    def need(cond: bool, name: str, why: str) -> None:
-        if not cond:
-            raise ValueError(f"{name}: {getattr(c, name)!r} {why}")
-
-    for name in (f.name for f in fields(c)):
-        v = getattr(c, name)
-        if isinstance(v, float) and not math.isfinite(v):
-            raise ValueError(f"{name}: {v!r} is not finite")
+    need = _checker(c)
     for name in ("actor_hidden", "critic_hidden"):
         v = getattr(c, name)
         need(isinstance(v, tuple) and len(v) >= 1 and all(isinstance(h, int) and h >= 1 for h in v), name,

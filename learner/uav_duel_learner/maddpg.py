@@ -305,8 +305,7 @@ class MADDPG:
 
     def state_tensors(self) -> dict[str, Tensor]:
         """Every tensor needed to continue bit-for-bit: networks, targets, optimiser states, generators."""
-        mods, opts, gens = self._torch_parts()
-        return torch_state.state_tensors(mods, {k: o for k, (o, _) in opts.items()}, gens)
+        return torch_state.state_tensors(*self._torch_parts())
 
     def state_json(self) -> dict[str, Any]:
         """JSON-able counters, schedule and shapes."""

@@ -511,8 +511,7 @@ class MAPPO:
 
     def state_tensors(self) -> dict[str, Tensor]:
         """Networks, Adam states and generators: everything to continue bit-for-bit."""
-        mods, opts, gens = self._torch_parts()
-        return torch_state.state_tensors(mods, {k: o for k, (o, _) in opts.items()}, gens)
+        return torch_state.state_tensors(*self._torch_parts())
 
     def state_json(self) -> dict[str, Any]:
         """JSON-able counters, config, shapes and the value normaliser."""

@@ -26,7 +26,7 @@ def state_tensors(
     for prefix, mod in modules.items():
         for k, v in mod.state_dict().items():
             out[f"{prefix}.{k}"] = v.detach().clone()
-    for prefix, opt in optimisers.items():
+    for prefix, (opt, _) in optimisers.items():
         for idx, st in opt.state_dict()["state"].items():
             for k, v in st.items():
                 out[f"{prefix}.{idx}.{k}"] = torch.as_tensor(v).clone()
