@@ -340,7 +340,7 @@ def parse_curriculum(data: Any) -> tuple[Phase, ...] | None:
     empty list: no curriculum."""
     return parse_schedule(
         data, lambda spec: is_opponent_spec(spec, self_play=True), "curriculum",
-        f"one of {OPPONENTS}, {POLICY_PREFIX}FILE, {MIRRORED_PREFIX}FILE or {SELF_PLAY}",
+        f"one of {OPPONENTS}, {POLICY_PREFIX}FILE, {MIRRORED_PREFIX}FILE or {SELF_PLAY}", gates=True,
     )  # fmt: skip
 
 

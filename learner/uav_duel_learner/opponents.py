@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from uav_duel_agents.schedule import Phase, assignments, phase_index
+from uav_duel_agents.schedule import Phase, assignments
 from uav_duel_sim.core.observation import mirror_observations
 from uav_duel_sim.core.params import ArenaParams
 
@@ -155,7 +155,10 @@ class OpponentMix:
 
 
 class Curriculum:
-    """The phase for an episode count, and the opponent mix of that phase for E arenas."""
+    """Where a run is in its schedule, and the opponent mix of the current phase for E arenas.
+
+    The phase advances after a block (`observe_block`) when its `episodes` are done or its gate
+    (`until_red_hits`) is met; the state (phase, the episode count it began at) is checkpointed."""
 
     def __init__(
         self, phases: Sequence[Phase], params: ArenaParams, pool: SelfPlayPool | None = None
@@ -163,16 +166,31 @@ class Curriculum:
         self.phases = tuple(phases)
         self.params = params
         self.pool = pool
+        self.phase = 0
+        self.phase_start = 0  # episode count at which the current phase began
         self._fixed: dict[str, TeamPolicy] = {}
 
-    def phase_index(self, episodes: int) -> int:
-        return phase_index(self.phases, episodes)
+    def observe_block(self, episodes: int, red_hits: float) -> bool:
+        """After a block: `episodes` done in all, the block's mean red hits per episode. True if the phase
+        advanced (at most one phase per block)."""
+        if self.phase >= len(self.phases) - 1:
+            return False
+        ph = self.phases[self.phase]
+        done = ph.episodes is not None and episodes - self.phase_start >= ph.episodes
+        gate = ph.until_red_hits is not None and red_hits >= ph.until_red_hits
+        if done or gate:
+            self.phase += 1
+            self.phase_start = episodes
+            log.info("curriculum: phase %d (%s) from episode %d (%s)", self.phase, self.describe(),
+                     episodes, f"gate: {red_hits:.2f} red hits per episode" if gate else "length")  # fmt: skip
+            return True
+        return False
 
-    def mix(self, episodes: int, n_envs: int, rng: np.random.Generator) -> OpponentMix:
-        """The opponents of the phase `episodes` falls in, over n_envs arenas. A self-play share goes to
-        one pool member per rollout (PFSP draw); with an empty pool it is flown by the scripted pilot."""
+    def mix(self, n_envs: int, rng: np.random.Generator) -> OpponentMix:
+        """The current phase's opponents over n_envs arenas. A self-play share goes to one pool member per
+        block (PFSP draw); with an empty pool it is flown by the scripted pilot."""
         parts: list[tuple[str, TeamPolicy, int]] = []
-        for spec, sl in assignments(self.phases, episodes, n_envs):
+        for spec, sl in assignments(self.phases, 0, n_envs, phase=self.phase):
             count = sl.stop - sl.start
             if spec == SELF_PLAY:
                 if self.pool is not None and len(self.pool):
@@ -185,9 +203,20 @@ class Curriculum:
             parts.append((spec, self._fixed[spec], count))
         return OpponentMix(parts)
 
-    def describe(self, episodes: int) -> str:
-        ph = self.phases[self.phase_index(episodes)]
-        return "+".join(f"{s}:{w:g}" for s, w in ph.opponents)
+    def describe(self) -> str:
+        return "+".join(f"{s}:{w:g}" for s, w in self.phases[self.phase].opponents)
+
+    def state(self) -> dict[str, int]:
+        return {"phase": self.phase, "phase_start": self.phase_start}
+
+    def load_state(self, st: dict[str, Any]) -> None:
+        ph, start = st.get("phase"), st.get("phase_start")
+        for k, v in (("phase", ph), ("phase_start", start)):
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"curriculum.{k}: {v!r} is not a non-negative integer")
+        if ph >= len(self.phases):
+            raise ValueError(f"curriculum.phase: {ph} but the curriculum has {len(self.phases)} phases")
+        self.phase, self.phase_start = ph, start
 
 
 class SelfPlayPool:

@@ -130,7 +130,7 @@ class _Runner:
         """Blue for the next block of episodes: the fixed opponent, or the curriculum's mix."""
         if self.curriculum is None:
             return OpponentMix([(self.cfg.opponent, self.opponent, self.cfg.n_envs)])
-        return self.curriculum.mix(self.algo.episodes, self.cfg.n_envs, self.curriculum_rng)
+        return self.curriculum.mix(self.cfg.n_envs, self.curriculum_rng)
 
     def _maybe_snapshot(self) -> None:
         if self.pool is not None and self.block % self.cfg.pool_every == 0:
@@ -229,6 +229,8 @@ class _Runner:
                 env_steps=self.env_steps,
             )
             rows.append(row)
+        if self.curriculum is not None:
+            self.curriculum.observe_block(self.algo.episodes, float(st.hits[:, :r].sum(1).mean()))
         if self.pool is not None:
             won = winners == WIN_RED
             for i, name in enumerate(mix.names):
@@ -280,6 +282,8 @@ class _Runner:
         }
         if self.pool is not None:
             st["pool"], _ = self.pool.state()
+        if self.curriculum is not None:
+            st["curriculum"] = self.curriculum.state()
         return st
 
     def _pool_tensors(self) -> dict[str, torch.Tensor]:
@@ -301,6 +305,8 @@ class _Runner:
             arrays = {k: v.numpy() for k, v in tensors.items() if k.startswith("pool.")}
             pool.load_state(tr.get("pool") or {"members": []}, arrays)
             self.pool.members = pool.members
+        if self.curriculum is not None:
+            self.curriculum.load_state(tr.get("curriculum") or {"phase": 0, "phase_start": 0})
         self.block = block
         self.wall_s = float(tr.get("wall_s", 0.0))
         self.last_eval_episode = int(tr.get("last_eval_episode", 0))

@@ -160,10 +160,23 @@ def test_curriculum_phases_and_splits() -> None:
                                {"episodes": None, "opponents": {"scripted": 3, "self-play": 1}}])  # fmt: skip
     cur = Curriculum(phases, ArenaParams())
     rng = np.random.default_rng(0)
-    assert cur.mix(0, 8, rng).names == ["random"] and cur.mix(19, 8, rng).names == ["random"]
-    m = cur.mix(20, 8, rng)
+    assert cur.mix(8, rng).names == ["random"]
+    assert not cur.observe_block(16, 9.0) and cur.mix(8, rng).names == ["random"]
+    assert cur.observe_block(20, 0.0) and cur.phase == 1 and cur.phase_start == 20
+    m = cur.mix(8, rng)
     assert m.names == ["scripted", "scripted"]  # empty pool: its share flies the scripted pilot
     assert [s.stop - s.start for s in m.slices] == [6, 2]
+    # a gate: the phase ends after the first block with this many red hits per episode, or at its length
+    gated = Curriculum(parse_curriculum([{"episodes": 100, "until_red_hits": 3, "opponents": "random"},
+                                         {"opponents": "scripted"}]), ArenaParams())  # fmt: skip
+    assert not gated.observe_block(8, 2.9) and gated.observe_block(16, 3.0) and gated.phase_start == 16
+    capped = Curriculum(parse_curriculum([{"episodes": 8, "until_red_hits": 3, "opponents": "random"},
+                                          {"opponents": "scripted"}]), ArenaParams())  # fmt: skip
+    assert capped.observe_block(8, 0.0)
+    from uav_duel_agents.schedule import parse_schedule
+
+    with pytest.raises(ValueError, match="until_red_hits"):  # no gate where only episode ids are seen
+        parse_schedule([{"until_red_hits": 3, "opponents": "random"}, {"opponents": "idle"}], lambda s: True)
     for bad, msg in (([{"episodes": None, "opponents": "random"}, {"episodes": 3, "opponents": "idle"}], "open-ended"),
                      ([{"episodes": 3, "opponents": "nobody"}], "nobody"),
                      ([{"episodes": 3, "opponents": {"random": 0}}], "weight")):  # fmt: skip
