@@ -113,8 +113,8 @@ def curves(results: Path, protocols: list[str], path: Path) -> Path | None:
         for algo in proto.algorithms:
             for seed in proto.seeds:
                 rdir = pl.run_dir(results, proto.name, algo, seed)
-                ev, ep = rdir / "evals.csv", rdir / pl.CSV_FILE
-                if not ev.is_file() or not ep.is_file():
+                ev, ep = rdir / "evals.csv", pl.episodes_path(rdir)
+                if not ev.is_file() or ep is None:
                     continue
                 c, label = colors(k % 10), f"{proto.name}/{algo}/seed{seed}"
                 k += 1

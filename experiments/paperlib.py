@@ -17,9 +17,11 @@ No training and no plotting here, so tests (tests/experiments/) can check every 
 from __future__ import annotations
 
 import csv
+import gzip
 import json
 import math
 import os
+import shutil
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -35,6 +37,7 @@ from uav_duel_sim.bag.analysis import moving_average  # the one definition (trai
 PROTOCOL_KEYS = {"name", "description", "algorithms", "seeds", "train", "learner", "arena"}
 DONE_FILE = "done.json"
 CSV_FILE = "episodes.csv"
+CSV_GZ = "episodes.csv.gz"  # a finished run's CSV, compressed by run_paper (long runs: ~9 MB -> ~2 MB)
 CONFIG_FILE = "config.yaml"
 CKPT_DIR = "checkpoints"
 
@@ -238,9 +241,38 @@ def truncate_csv(path: str | Path, max_episode: int) -> int:
 TEXT_COLUMNS = ("result", "opponent")  # the trainer CSV's non-numeric columns
 
 
+def episodes_path(rdir: str | Path) -> Path | None:
+    """A run's episode log: episodes.csv while it runs, episodes.csv.gz once finished; None if neither."""
+    for name in (CSV_FILE, CSV_GZ):
+        p = Path(rdir) / name
+        if p.is_file():
+            return p
+    return None
+
+
+def compress_episodes(rdir: str | Path) -> Path | None:
+    """Replace a finished run's episodes.csv by episodes.csv.gz (reproducible bytes: no name, no time)."""
+    src = Path(rdir) / CSV_FILE
+    if not src.is_file():
+        return None
+    dst = Path(rdir) / CSV_GZ
+    tmp = dst.with_name(dst.name + ".tmp")
+    with (
+        src.open("rb") as fin,
+        tmp.open("wb") as raw,
+        gzip.GzipFile(filename="", mode="wb", fileobj=raw, mtime=0) as gz,
+    ):
+        shutil.copyfileobj(fin, gz)
+    tmp.replace(dst)
+    src.unlink()
+    return dst
+
+
 def read_episodes(path: str | Path) -> dict[str, np.ndarray]:
-    """A trainer CSV as columns (floats; the text columns 'result' and 'opponent' as strings)."""
-    with Path(path).open(newline="") as f:
+    """A trainer CSV (or its .gz) as columns (floats; the text columns 'result' and 'opponent' as strings)."""
+    path = Path(path)
+    opener = gzip.open if path.suffix == ".gz" else open
+    with opener(path, "rt", newline="") as f:
         rows = list(csv.DictReader(f))
     # a run being written may end in a half line; only complete rows count
     rows = [r for r in rows if None not in r and all(v not in (None, "") for v in r.values())]

@@ -51,8 +51,8 @@ def load_runs(protocol: pl.Protocol, results: Path) -> dict[str, dict[int, dict[
     for algo in protocol.algorithms:
         for seed in protocol.seeds:
             rdir = pl.run_dir(results, protocol.name, algo, seed)
-            csv_path = rdir / pl.CSV_FILE
-            if not csv_path.is_file():
+            csv_path = pl.episodes_path(rdir)
+            if csv_path is None:
                 continue
             data = pl.read_episodes(csv_path)
             if not data:

@@ -103,7 +103,7 @@ def _run_locked(protocol: pl.Protocol, results: Path, algo: str, seed: int, dry:
         cmd += ["--resume", str(plan.checkpoint)]
         log.info("%s: resuming from episode %d (%d CSV rows kept)", tag, plan.episode, kept)
     else:
-        for name in (pl.CSV_FILE, pl.DONE_FILE):
+        for name in (pl.CSV_FILE, pl.CSV_GZ, pl.DONE_FILE):
             (rdir / name).unlink(missing_ok=True)
         shutil.rmtree(rdir / "tb", ignore_errors=True)
         log.info("%s: starting", tag)
@@ -146,6 +146,7 @@ def _run_locked(protocol: pl.Protocol, results: Path, algo: str, seed: int, dry:
         "host_cpus": os.cpu_count(),
     }
     (rdir / pl.DONE_FILE).write_text(json.dumps(done, indent=1) + "\n")
+    pl.compress_episodes(rdir)  # committed with the results; readers take either form
     return (
         f"{tag}: done, {n} episodes, W200 {done['final_w200']:.3f}, {done['train_wall_s']:.0f} s of training"
     )

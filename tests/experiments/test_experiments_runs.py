@@ -153,11 +153,12 @@ def test_sigterm_stops_the_runner_and_the_rerun_resumes_then_skips(tmp_path: Pat
     proto = write_protocol(tmp_path / "p.yaml", episodes=at + 4, checkpoint_every=4, algos=("maddpg",))
     assert _run_paper("--protocol", str(proto), "--results", str(res)) == 0
     assert f"--resume {ck}" in (rdir / "train.log").read_text()
-    data = pl.read_episodes(rdir / "episodes.csv")  # raises if an episode appears twice
+    assert not (rdir / "episodes.csv").exists()  # a finished run's log is kept compressed
+    data = pl.read_episodes(rdir / "episodes.csv.gz")  # raises if an episode appears twice
     assert data["episode"].tolist() == list(range(1, at + 5))
     done = json.loads((rdir / "done.json").read_text())
     assert done["episodes"] == at + 4 and (rdir / "policy.safetensors").is_file()
     assert [p.name for p in (rdir / "checkpoints").iterdir()] == [f"ckpt-{at + 4:07d}"]  # older ones pruned
-    mtime = (rdir / "episodes.csv").stat().st_mtime_ns
+    mtime = (rdir / "episodes.csv.gz").stat().st_mtime_ns
     assert _run_paper("--protocol", str(proto), "--results", str(res)) == 0
-    assert (rdir / "episodes.csv").stat().st_mtime_ns == mtime  # finished: skipped, not retrained
+    assert (rdir / "episodes.csv.gz").stat().st_mtime_ns == mtime  # finished: skipped, not retrained
