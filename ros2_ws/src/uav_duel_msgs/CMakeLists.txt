@@ -17,6 +17,10 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/EpisodeResult.msg"
   "msg/TrainingStatus.msg"
   "msg/NodeStatus.msg"
+  "msg/ArenaStateBatch.msg"
+  "msg/ActionBatch.msg"
+  "msg/RolloutBatch.msg"
+  "msg/EpisodeResultBatch.msg"
   DEPENDENCIES std_msgs geometry_msgs
 )
 
