@@ -22,7 +22,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "learner = uav_duel_learner.learner_node:main",
+            "learner = uav_duel_learner:learner_main",
             "train = uav_duel_learner.train:main",
         ],
     },

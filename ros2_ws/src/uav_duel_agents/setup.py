@@ -24,7 +24,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "agent = uav_duel_agents.agent_node:main",
+            "agent = uav_duel_agents:agent_main",
             "swarm = uav_duel_agents.swarm:main",
             "fly = uav_duel_agents.fly:main",
         ],

@@ -22,9 +22,9 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "arena = uav_duel_sim.arena_node:main",
-            "recorder = uav_duel_sim.bag.recorder_node:main",
-            "replay = uav_duel_sim.bag.replay_node:main",
+            "arena = uav_duel_sim:arena_main",
+            "recorder = uav_duel_sim:recorder_main",
+            "replay = uav_duel_sim:replay_main",
             "resim = uav_duel_sim.bag.resim:main",
             "analyze = uav_duel_sim.bag.analyze:main",
         ],

@@ -9,6 +9,11 @@ steps in lockstep and waits for all agents, so the agent's per-step work bounds 
 Policies: ``actor`` (a numpy MLP from a policy file and/or live weights from the learner; torch is never
 imported), ``random``, ``scripted``, ``idle`` (the core's pilots, on this agent's observation).
 
+Batched arenas (an arena node with n_envs = N > 1): the agent also answers every ArenaStateBatch with one
+ActionBatch of N actions, from one forward pass (or one pilot call) over the N observations of its UAV,
+with the behaviour log-probabilities of an actor's actions. It needs no setting for that: it answers
+whichever of the two state topics its arena publishes.
+
 Live weights arrive on a reliable transient-local topic, so that a late or restarted agent gets the newest
 weights at once. Every update goes through uav_duel_agents.weights: a rejected update is logged with its
 reason and counted (NodeStatus on uav/<uav>/agent_status) and the agent keeps flying its last good policy.
@@ -31,11 +36,20 @@ from rclpy.serialization import deserialize_message
 
 from uav_duel_agents import weights as wmod
 from uav_duel_agents.policy_file import NumpyActor, load_policy
-from uav_duel_msgs.msg import ActorWeights, ArenaState, Exploration, NodeStatus, UavAction
+from uav_duel_msgs.msg import (
+    ActionBatch,
+    ActorWeights,
+    ArenaState,
+    ArenaStateBatch,
+    Exploration,
+    NodeStatus,
+    UavAction,
+)
 from uav_duel_sim import ros_io
 from uav_duel_sim.core.observation import STATE_YAW, gather_observations, observation_index, wrap_angle
 from uav_duel_sim.core.params import N_ACTIONS, TEAM_BLUE, TEAM_RED, Action, ArenaParams, uav_names
-from uav_duel_sim.core.pilots import PILOTS
+from uav_duel_sim.core.pilots import PILOTS, Pilot
+from uav_duel_sim.threads import blas_threads
 
 POLICIES = ("actor", "random", "scripted", "idle")
 # An actor on live weights that has none yet (no policy file) does not answer states for up to this long
@@ -63,19 +77,54 @@ COUNTERS = (
     "exploration_sequence",
     "act_ns_total",
     "act_ns_max",
+    "n_envs",  # arenas of the last state (1: ArenaState; N: ArenaStateBatch)
+    "blas_threads",  # numpy's BLAS threads in this process (uav_duel_sim.threads: 1 unless the user set it)
 )
 
 
 def finish_observation(packed: np.ndarray, index: np.ndarray, out: np.ndarray) -> np.ndarray:
-    """Wrap the yaw column of a filled packed state (A, 4) and gather one UAV's observation into ``out``.
+    """Wrap the yaw column of a filled packed state (..., A, 4) and gather one UAV's observation into ``out``.
 
     ``index`` is this UAV's row of ``observation_index(n_red, n_blue, 4)`` (shape (1, obs_dim)), ``out``
-    (1, obs_dim) float32. The result equals this UAV's row of ``core.observation.local_observations`` (the
-    same gather table and yaw wrapping, the core's functions), without its per-call allocations.
+    (..., 1, obs_dim) float32: one arena (A, 4) or N arenas (N, A, 4) at once. The result equals this UAV's
+    row of ``core.observation.local_observations`` (the same gather table and yaw wrapping, the core's
+    functions), without its per-call allocations.
     """
-    yaw = packed[:, STATE_YAW]
+    yaw = packed[..., STATE_YAW]
     wrap_angle(yaw, out=yaw)
     return gather_observations(packed, index, out=out)
+
+
+def choose_actions(
+    obs: np.ndarray,
+    actor: NumpyActor | None,
+    pilot: Pilot | None,
+    rng: np.random.Generator,
+    *,
+    explore: bool = False,
+    tau: float = 1.0,
+    params: ArenaParams | None = None,
+    team: int = TEAM_RED,
+    cooldown: Any = None,
+    log_probs: bool = False,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """One UAV's actions (N,) for its observations (N, obs_dim), and their behaviour log-probabilities.
+
+    The policy of docs/agents.md: an actor greedy (log-probability 0: the action had probability 1) or
+    sampling softmax(logits / tau) (its log-probability); else the pilot on the observations and the UAV's
+    `cooldown` (N,) (no log-probabilities: None); neither (an actor without weights yet): HOLD, None.
+    One call for N arenas is N single calls (N = 1 each) in one: the same actions for the same generator.
+    """
+    n = obs.shape[0]
+    if actor is not None:
+        if explore:
+            if log_probs:
+                return actor.sample_with_log_prob(obs, tau, rng)
+            return np.asarray(actor.sample(obs, tau, rng)), None
+        return np.asarray(actor.greedy(obs)), (np.zeros(n, np.float32) if log_probs else None)
+    if pilot is None:
+        return np.full(n, int(Action.HOLD), np.int64), None
+    return pilot(obs, rng, params, team=team, cooldown=cooldown), None
 
 
 def observe(
@@ -201,8 +250,12 @@ class AgentNode(Node):
             )
         self._obs2 = np.zeros((1, self.obs_dim), dtype=np.float32)
         self.obs = self._obs2[0]
+        # Batched states (N arenas): (N, A, 4) and (N, 1, obs_dim), sized by the first ArenaStateBatch.
+        self._bpacked = np.zeros((0, len(self.names), 4), dtype=np.float64)
+        self._bobs = np.zeros((0, 1, self.obs_dim), dtype=np.float32)
 
         self.counters = dict.fromkeys(COUNTERS, 0)
+        self.counters["blas_threads"] = blas_threads()
         self.last_rejection = ""
         self.actor: NumpyActor | None = None
         self.version = 0
@@ -221,6 +274,8 @@ class AgentNode(Node):
         self._action = UavAction()
         self._action.name = self.uav
         self._pub = self.create_publisher(UavAction, ros_io.ACTIONS_TOPIC, ros_io.ACTION_QOS)
+        self._batch_action = ActionBatch(name=self.uav)
+        self._batch_pub = self.create_publisher(ActionBatch, ros_io.ACTION_BATCH_TOPIC, ros_io.ACTION_QOS)
         self._status_pub = self.create_publisher(
             NodeStatus, ros_io.agent_status_topic(self.uav), ros_io.STATUS_QOS
         )
@@ -249,6 +304,15 @@ class AgentNode(Node):
             )
         else:
             self.create_subscription(ArenaState, ros_io.ARENA_STATE_TOPIC, self._on_state, ros_io.STATE_QOS)
+        # Batched arenas: always read raw (ros_io.StateBatchDecoder; another encapsulation falls back).
+        self._batch_decoder = ros_io.StateBatchDecoder(self.names, n_red)
+        self.create_subscription(
+            ArenaStateBatch,
+            ros_io.ARENA_STATE_BATCH_TOPIC,
+            self._on_state_batch_raw,
+            ros_io.STATE_QOS,
+            raw=True,
+        )
         self.create_timer(status_period, self.publish_status)
         self.get_logger().info(
             f"{self.uav}: policy {self.policy}"
@@ -285,18 +349,16 @@ class AgentNode(Node):
         self.version = version
         self.counters["policy_version"] = self.version
 
-    def _choose(self) -> int:
-        """This UAV's action for the observation in self.obs."""
-        if self.actor is not None:
-            if self.explore:
-                return int(self.actor.sample(self.obs, self.tau, self.rng))
-            return int(self.actor.greedy(self.obs))
-        if self._pilot is None:  # actor without weights yet
-            self.counters["actions_without_policy"] += 1
-            return int(Action.HOLD)
-        return int(
-            self._pilot(self._obs2, self.rng, self.arena_params, team=self._team, cooldown=self._cooldown)[0]
-        )  # the batched (1, obs_dim) form: the pilots' 1-D form trips over 0-d arrays in wrap_angle
+    def _choose(
+        self, obs: np.ndarray, cooldown: Any, log_probs: bool
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """This UAV's actions for observations (N, obs_dim) (N = 1: the single arena), see choose_actions."""
+        if self.actor is None and self._pilot is None:  # actor without weights yet
+            self.counters["actions_without_policy"] += obs.shape[0]
+        return choose_actions(
+            obs, self.actor, self._pilot, self.rng, explore=self.explore, tau=self.tau,
+            params=self.arena_params, team=self._team, cooldown=cooldown, log_probs=log_probs,
+        )  # fmt: skip
 
     # --- callbacks ------------------------------------------------------------------------------------
     def _on_state(self, msg: ArenaState) -> None:
@@ -341,6 +403,31 @@ class AgentNode(Node):
         self._cooldown = self._decoder.cooldown[self.index]
         self._answer((episode, step), t0)
 
+    def _on_state_batch_raw(self, data: bytes) -> None:
+        """N arenas: the serialized ArenaStateBatch (ros_io.StateBatchDecoder), answered with one ActionBatch."""
+        t0 = time.perf_counter_ns()
+        c = self.counters
+        try:
+            episode, step, t_max, state, cooldown = self._batch_decoder.decode(data)
+        except ros_io.UnsupportedEncoding:
+            c["states_slow_path"] += 1
+            try:
+                msg = ros_io.state_batch_from_msg(deserialize_message(data, ArenaStateBatch), self.names)
+            except (RuntimeError, ros_io.MessageError) as e:  # RMWError: no ArenaStateBatch at all
+                c["states_received"] += 1
+                self._reject_state(ros_io.MessageError(f"ArenaStateBatch: {e}"))
+                return
+            episode, step, t_max, state, cooldown = msg.episode, msg.step, msg.t_max, msg.state, msg.cooldown
+        except ros_io.MessageError as e:
+            c["states_received"] += 1
+            self._reject_state(e)
+            return
+        c["states_received"] += 1
+        c["n_envs"] = state.shape[0]
+        if step >= t_max:
+            return
+        self._answer((episode, step), t0, batch=(state, cooldown[:, self.index]))
+
     def _reject_state(self, err: Exception) -> None:
         self.counters["states_rejected"] += 1
         self.last_rejection = f"state: {err}"
@@ -352,8 +439,13 @@ class AgentNode(Node):
             self._wait_weights_until = now + WEIGHTS_WAIT_S
         return now < self._wait_weights_until
 
-    def _answer(self, key: tuple[int, int], t0: int) -> None:
-        """Choose (unless this state was answered already) and publish the action for state ``key``."""
+    def _answer(
+        self, key: tuple[int, int], t0: int, batch: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> None:
+        """Choose (unless this state was answered already) and publish the action for state ``key``.
+
+        `batch`: N arenas' (state (N, A, 4), this UAV's cooldown (N,)), answered with one ActionBatch.
+        """
         c = self.counters
         if key == self._last_key:
             # The same state again (the arena re-sent it): send the same action, do not re-sample.
@@ -362,21 +454,39 @@ class AgentNode(Node):
             c["states_deferred"] += 1  # the learner's latched weights are on their way: answer the re-send
             return
         else:
-            self._last_action = self._choose()
             self._last_version = self.version if self.actor is not None else 0
+            if batch is None:
+                self._last_action = int(self._choose(self._obs2, self._cooldown, log_probs=False)[0][0])
+            else:
+                obs = self._observe_batch(batch[0])
+                acts, logp = self._choose(obs, batch[1], log_probs=True)
+                ros_io.fill_action_batch(self._batch_action, *key, self._last_version, acts, logp)
             self._last_key = key
-        a = self._action
-        a.episode, a.step = key
-        a.action = self._last_action
-        a.policy_version = self._last_version
+        if batch is None:
+            c["n_envs"] = 1
+            a = self._action
+            a.episode, a.step = key
+            a.action = self._last_action
+            a.policy_version = self._last_version
+            pub: Any = self._pub
+        else:
+            a, pub = self._batch_action, self._batch_pub
         ns = time.time_ns()
         a.header.stamp.sec, a.header.stamp.nanosec = divmod(ns, 1_000_000_000)
-        self._pub.publish(a)
+        pub.publish(a)
         c["actions_sent"] += 1
         dt = time.perf_counter_ns() - t0
         c["act_ns_total"] += dt
         if dt > c["act_ns_max"]:
             c["act_ns_max"] = dt
+
+    def _observe_batch(self, state: np.ndarray) -> np.ndarray:
+        """This UAV's observations (N, obs_dim) in N arenas from their packed state (N, A, 4) (a view)."""
+        if self._bpacked.shape[0] != state.shape[0]:  # the first batch (or another N): size the buffers
+            self._bpacked = np.zeros(state.shape, dtype=np.float64)
+            self._bobs = np.zeros((state.shape[0], 1, self.obs_dim), dtype=np.float32)
+        np.copyto(self._bpacked, state)
+        return finish_observation(self._bpacked, self._index, self._bobs)[:, 0]
 
     def _reject(self, kind: str, reason: str, err: Exception) -> None:
         c = self.counters

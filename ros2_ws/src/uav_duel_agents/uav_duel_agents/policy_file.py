@@ -119,12 +119,33 @@ class NumpyActor:
 
     def sample(self, obs: np.ndarray, tau: float, rng: np.random.Generator) -> int | np.ndarray:
         """A sample of softmax(logits / tau) (Gumbel-max): an int for one observation, an array for a batch."""
+        z = self._tempered(obs, tau)
+        a = (z + _gumbel(z.shape, rng)).argmax(-1)
+        return int(a) if z.ndim == 1 else a
+
+    def sample_with_log_prob(
+        self, obs: np.ndarray, tau: float, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """`sample` for a batch (N, obs_dim), with each action's log softmax(logits / tau) (N,) float32.
+
+        The same draws as `sample` (the same actions for the same generator state); the log-probability
+        is the behaviour policy's, for on-policy learners (<= 0: computed as z_a - logsumexp(z)).
+        """
+        z = self._tempered(obs, tau)
+        a = (z + _gumbel(z.shape, rng)).argmax(-1)
+        top = z.max(-1, keepdims=True)
+        lse = top[..., 0] + np.log(np.exp(z - top).sum(-1))
+        return a, np.take_along_axis(z, a[..., None], -1)[..., 0] - lse
+
+    def _tempered(self, obs: np.ndarray, tau: float) -> np.ndarray:
         if not (isinstance(tau, int | float) and math.isfinite(tau) and tau > 0):
             raise ValueError(f"tau: {tau!r} must be a finite number > 0")
-        lg = self.logits(obs)
-        g = -np.log(-np.log(rng.random(lg.shape, dtype=np.float32).clip(1e-12, None)))
-        a = (lg / np.float32(tau) + g).argmax(-1)
-        return int(a) if lg.ndim == 1 else a
+        return self.logits(obs) / np.float32(tau)
+
+
+def _gumbel(shape: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
+    """Standard Gumbel noise (float32): argmax(z + noise) samples softmax(z)."""
+    return -np.log(-np.log(rng.random(shape, dtype=np.float32).clip(1e-12, None)))
 
 
 def _as_float32(a: Any, name: str) -> np.ndarray:

@@ -13,6 +13,8 @@ Process handling, and why:
   stops the children in order; on Linux each child also gets PR_SET_PDEATHSIG=SIGTERM, so that even a
   swarm killed with SIGKILL leaves no orphan nodes behind;
 - each child's output is prefixed with its name (``[arena1/adv2] ...``);
+- children get OPENBLAS_NUM_THREADS, OMP_NUM_THREADS and MKL_NUM_THREADS = 1 unless the environment sets
+  them (``uav_duel_sim.threads``): one BLAS thread per node, or their spinning threads starve each other;
 - Ctrl-C / SIGTERM: SIGINT to every child's process group, SIGKILL after ``grace_s``, every child reaped;
 - a child that dies unexpectedly is reported with its exit code; ``on_failure: stop`` stops the swarm,
   ``continue`` keeps the rest flying; either way the swarm then exits 1;
@@ -41,6 +43,7 @@ from typing import IO, Any
 import yaml
 
 from uav_duel_sim.core.params import ArenaParams, uav_names
+from uav_duel_sim.threads import pin_env
 
 log = logging.getLogger("uav_duel_agents.swarm")
 
@@ -492,6 +495,9 @@ class Swarm:
         self.out = out or sys.stdout
         self.env = dict(os.environ if env is None else env)
         self.env.setdefault("PYTHONUNBUFFERED", "1")
+        # One BLAS/OpenMP thread per node (unless set): spinning BLAS threads of several nodes starve each
+        # other on a few cores (uav_duel_sim.threads); the nodes' own guard does the same for `ros2 run`.
+        pin_env(self.env)
         self.children: list[_Child] = []
         self._lock = threading.Lock()
         self._stop_signal: int | None = None

@@ -1,4 +1,4 @@
-"""`ros2 run uav_duel_sim arena`: one arena (core.BatchArena with n_envs=1) stepped in lockstep over DDS.
+"""`ros2 run uav_duel_sim arena`: N arenas (core.BatchArena, n_envs = N) stepped in lockstep over DDS.
 
 The node is a thin adapter: the physics, rewards, observation and win rule are the core's
 (docs/arena-spec.md); topic names, QoS and message conversions are ros_io's. What lives here is the
@@ -16,6 +16,11 @@ protocol (docs/arena-node.md):
 * UAVs can be flown by the arena itself with a core pilot (``red_pilot``, ``blue_pilot``, ``pilot.<uav>``).
 * Transitions of all UAVs go out in ``TransitionBatch`` messages (every ``transition_batch_steps`` steps and
   at episode end), an ``EpisodeResult`` at each episode end, counters in ``NodeStatus`` on ``arena/status``.
+* **N arenas** (``n_envs`` > 1): one BatchArena of N arenas that step in lockstep and start and end their
+  episodes together (a round of N episodes), with the batched messages: one ``ArenaStateBatch`` per step,
+  one ``ActionBatch`` of N actions per agent per step, ``RolloutBatch`` and ``EpisodeResultBatch``. The
+  protocol is the same one (timeouts, re-sends, rejections and back-pressure act per batch); only the
+  messages differ. ``n_envs: 1`` (the default) is one arena with the messages above.
 
 Every ``ArenaParams`` field is a node parameter (derived from the dataclass), plus the node's own below.
 All are read-only. A bad value is one error line naming the parameter and exit code 2.
@@ -47,9 +52,13 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from uav_duel_msgs.msg import (
+    ActionBatch,
     ArenaState,
+    ArenaStateBatch,
     EpisodeResult,
+    EpisodeResultBatch,
     NodeStatus,
+    RolloutBatch,
     TrainingStatus,
     TransitionBatch,
     UavAction,
@@ -57,11 +66,14 @@ from uav_duel_msgs.msg import (
 )
 from uav_duel_sim import ros_io
 from uav_duel_sim.core.arena import BatchArena
+from uav_duel_sim.core.observation import STATE_SPEED, STATE_X, STATE_Y, STATE_YAW
 from uav_duel_sim.core.params import N_ACTIONS, Action, ArenaParams
 from uav_duel_sim.core.pilots import PILOTS
+from uav_duel_sim.ros_io import EPISODE_IDS
+from uav_duel_sim.threads import blas_threads
 
 DEFAULT_ACTION = int(Action.HOLD)  # applied for an action missing at the lockstep timeout
-EPISODE_IDS = 2**32  # episode ids are uint32 in the messages: they wrap around there
+MAX_ENVS = 16384  # n_envs at most: 0.5 MB of ArenaStateBatch per step for 3v3
 
 
 def wall_clock_episode_id() -> int:
@@ -87,6 +99,8 @@ REJECT_REASONS = (
     "wrong_step",
     "internal_uav",
     "duplicate",
+    "wrong_size",  # n_envs > 1: an ActionBatch whose actions / log_probs / env_ids do not fit the N arenas
+    "bad_log_prob",  # n_envs > 1: a log-probability that is NaN, infinite or above 0
 )
 COUNTERS = (
     "steps",
@@ -100,6 +114,8 @@ COUNTERS = (
     "transition_batches",
     "episodes_held",  # next episode held back while the learner was behind (max_learner_backlog)
     "held_ms",  # wall time spent holding, in ms
+    "n_envs",  # arenas stepped together (a setting, reported so that a reader can scale the counters)
+    "blas_threads",  # numpy's BLAS threads in this process (uav_duel_sim.threads: 1 unless the user set it)
 )
 
 
@@ -119,7 +135,21 @@ class _Opt:
 # The node's own parameters (the ArenaParams fields are added from the dataclass).
 NODE_PARAMS: dict[str, _Opt] = {
     "seed": _Opt(0, "seed of the spawn generator (and of the internal pilots)", 0, 2**31 - 1),
-    "episodes": _Opt(0, "episodes to play before exiting 0 (0 = forever)", 0, 2**31 - 1),
+    "n_envs": _Opt(
+        1,
+        "arenas stepped together, in lockstep, starting and ending their episodes together: 1 = one arena "
+        "with ArenaState/UavAction/TransitionBatch/EpisodeResult; N > 1 = the batched messages "
+        "(ArenaStateBatch/ActionBatch/RolloutBatch/EpisodeResultBatch)",
+        1,
+        MAX_ENVS,
+    ),
+    "episodes": _Opt(
+        0,
+        "episodes to play before exiting 0 (0 = forever); with n_envs = N whole rounds of N episodes, "
+        "so ceil(episodes / N) rounds",
+        0,
+        2**31 - 1,
+    ),
     "first_episode": _Opt(
         0,
         "id of this run's first episode (-1 = the wall clock in ms mod 2**32: a restarted arena never "
@@ -175,6 +205,13 @@ NODE_PARAMS: dict[str, _Opt] = {
         0, "steps per TransitionBatch (0 = the whole episode, capped at 65535)", 0, 65535
     ),
     "publish_uav_topics": _Opt(True, "also publish each UAV's UavState on uav/<name>/state"),
+    "uav_topic_envs": _Opt(
+        [0],
+        "n_envs > 1: the arenas whose UAVs get UavState topics (arena 0 on uav/<name>/state, arena k on "
+        "env<k>/uav/<name>/state)",
+        0,
+        MAX_ENVS - 1,
+    ),
     "publish_clock": _Opt(True, "publish sim time on clock (rosgraph_msgs/Clock)"),
     "markers_rate_hz": _Opt(
         10.0, "MarkerArray publications per second of wall time at most (0 = off)", 0.0, 1000.0
@@ -221,6 +258,8 @@ def _descriptor(name: str, opt: _Opt) -> ParameterDescriptor:
         d.dynamic_typing = True
         if opt.lo is not None:
             d.floating_point_range = [FloatingPointRange(from_value=opt.lo, to_value=opt.hi, step=0.0)]
+    elif isinstance(opt.default, list):  # integer arrays; the range applies to each entry (_check)
+        d.type = ParameterType.PARAMETER_INTEGER_ARRAY
     else:
         d.type = ParameterType.PARAMETER_STRING
     return d
@@ -236,14 +275,18 @@ def _check(name: str, value: Any, opt: _Opt) -> Any:
     elif isinstance(default, float):
         ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
         value = float(value) if ok else value
+    elif isinstance(default, list):
+        value = list(value) if isinstance(value, (list, tuple)) else value
+        ok = isinstance(value, list) and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
     else:
         ok = isinstance(value, str)
     if not ok:
         raise ConfigError(f"parameter '{name}': expected a {type(default).__name__}, got {value!r}")
     if opt.choices and value not in opt.choices:
         raise ConfigError(f"parameter '{name}': {value!r} is not one of {', '.join(opt.choices)}")
-    if opt.lo is not None and not (opt.lo <= value <= opt.hi):
-        raise ConfigError(f"parameter '{name}': {value!r} is outside [{opt.lo}, {opt.hi}]")
+    for v in value if isinstance(value, list) else [value]:
+        if opt.lo is not None and not (opt.lo <= v <= opt.hi):
+            raise ConfigError(f"parameter '{name}': {v!r} is outside [{opt.lo}, {opt.hi}]")
     return value
 
 
@@ -255,6 +298,23 @@ class _Batch:
         self.next_obs = np.zeros_like(self.obs)
         self.actions = np.zeros((rows, n_agents), np.int64)
         self.rewards = np.zeros((rows, n_agents), np.float32)
+        self.versions = np.zeros((rows, n_agents), np.uint32)
+        self.defaulted = np.zeros((rows, n_agents), bool)
+        self.terminated = np.zeros(rows, bool)
+        self.truncated = np.zeros(rows, bool)
+        self.first_step = 0
+        self.n = 0
+
+
+class _Rollout:
+    """Preallocated rows of one RolloutBatch of N arenas (n_envs > 1): S steps and S + 1 states."""
+
+    def __init__(self, rows: int, n_envs: int, n_agents: int, n_red: int) -> None:
+        self.states = np.zeros((rows + 1, n_envs, n_agents, 4), np.float32)
+        self.cooldowns = np.zeros((rows + 1, n_envs, n_agents), np.uint8)
+        self.actions = np.zeros((rows, n_envs, n_agents), np.uint8)
+        self.rewards = np.zeros((rows, n_envs, n_agents), np.float32)
+        self.log_probs = np.zeros((rows, n_envs, n_red), np.float32)
         self.versions = np.zeros((rows, n_agents), np.uint32)
         self.defaulted = np.zeros((rows, n_agents), bool)
         self.terminated = np.zeros(rows, bool)
@@ -282,37 +342,58 @@ class ArenaNode(Node):
             for kind in sorted(set(self._pilot_of.values()) - {AGENT})
         ]
         self._pilot_rng = np.random.default_rng([cfg["seed"], 1])
-        self._arena = BatchArena(p, n_envs=1, seed=cfg["seed"])
+        self.n_envs = n_envs = cfg["n_envs"]
+        self._batched = n_envs > 1  # the batched messages; the protocol below is the same for any N
+        self._arena = BatchArena(p, n_envs=n_envs, seed=cfg["seed"])
         self._lockstep = cfg["mode"] == "lockstep"
         self._timeout = cfg["action_timeout_s"]
         self._resend = cfg["state_resend_s"]
 
         # --- publishers and subscriptions (relative names: a namespace keeps arenas apart)
-        self._state_pub = self.create_publisher(ArenaState, ros_io.ARENA_STATE_TOPIC, ros_io.STATE_WRITER_QOS)
-        self._uav_pubs = (
-            [
-                self.create_publisher(UavState, ros_io.uav_state_topic(nm), ros_io.STATE_WRITER_QOS)
+        uav_envs = sorted(set(cfg["uav_topic_envs"])) if self._batched else [0]
+        if uav_envs and uav_envs[-1] >= n_envs:
+            raise ConfigError(
+                f"parameter 'uav_topic_envs': {uav_envs[-1]} is not an arena of n_envs={n_envs}"
+            )
+        # arena -> its UAVs' publishers (n_envs = 1: arena 0 only, on uav/<name>/state)
+        self._uav_pubs: dict[int, list[Any]] = {
+            k: [
+                self.create_publisher(UavState, ros_io.uav_state_topic(nm, k), ros_io.STATE_WRITER_QOS)
                 for nm in self.names
             ]
-            if cfg["publish_uav_topics"]
-            else []
-        )
+            for k in (uav_envs if cfg["publish_uav_topics"] else [])
+        }
         self._clock_pub = (
             self.create_publisher(Clock, ros_io.CLOCK_TOPIC, ros_io.CLOCK_QOS)
             if cfg["publish_clock"]
             else None
         )
         self._markers = _Markers(self, p, cfg["markers_rate_hz"]) if cfg["markers_rate_hz"] > 0 else None
-        self._trans_pub = self.create_publisher(
-            TransitionBatch, ros_io.TRANSITIONS_TOPIC, ros_io.TRANSITIONS_QOS
-        )
-        self._result_pub = self.create_publisher(
-            EpisodeResult, ros_io.EPISODE_RESULT_TOPIC, ros_io.RESULT_QOS
-        )
+        if self._batched:
+            self._state_pub = self.create_publisher(
+                ArenaStateBatch, ros_io.ARENA_STATE_BATCH_TOPIC, ros_io.STATE_BATCH_WRITER_QOS
+            )
+            self._trans_pub = self.create_publisher(RolloutBatch, ros_io.ROLLOUT_TOPIC, ros_io.ROLLOUT_QOS)
+            self._result_pub = self.create_publisher(
+                EpisodeResultBatch, ros_io.EPISODE_RESULT_BATCH_TOPIC, ros_io.RESULT_QOS
+            )
+            self._action_sub = self.create_subscription(
+                ActionBatch, ros_io.ACTION_BATCH_TOPIC, self._on_action, ros_io.ACTION_QOS, raw=True
+            )
+        else:
+            self._state_pub = self.create_publisher(
+                ArenaState, ros_io.ARENA_STATE_TOPIC, ros_io.STATE_WRITER_QOS
+            )
+            self._trans_pub = self.create_publisher(
+                TransitionBatch, ros_io.TRANSITIONS_TOPIC, ros_io.TRANSITIONS_QOS
+            )
+            self._result_pub = self.create_publisher(
+                EpisodeResult, ros_io.EPISODE_RESULT_TOPIC, ros_io.RESULT_QOS
+            )
+            self._action_sub = self.create_subscription(
+                UavAction, ros_io.ACTIONS_TOPIC, self._on_action, ros_io.ACTION_QOS, raw=True
+            )  # raw: the typed take builds a message object per action, several times the decode's cost
         self._status_pub = self.create_publisher(NodeStatus, ros_io.ARENA_STATUS_TOPIC, ros_io.STATUS_QOS)
-        self._action_sub = self.create_subscription(
-            UavAction, ros_io.ACTIONS_TOPIC, self._on_action, ros_io.ACTION_QOS, raw=True
-        )  # raw: the typed take builds a message object per action, several times the decode's cost
         # Back-pressure (max_learner_backlog > 0): the learner's status says how far its updates are behind.
         self._max_backlog = cfg["max_learner_backlog"]
         # The learner's last update_backlog (None: no status yet) and when it came (at first: the start, so
@@ -334,6 +415,8 @@ class ArenaNode(Node):
 
         # --- episode and step bookkeeping
         self.counters = dict.fromkeys(COUNTERS, 0)
+        self.counters["n_envs"] = n_envs
+        self.counters["blas_threads"] = blas_threads()
         self._last_rejection = ""
         first = cfg["first_episode"]
         self.first_episode = wall_clock_episode_id() if first < 0 else first
@@ -343,20 +426,26 @@ class ArenaNode(Node):
         self.finished = False  # the run is over (episodes reached or stop requested)
         self._started = False
         self._open = False  # a step is waiting for actions
-        self._act = [DEFAULT_ACTION] * n
+        # This step's actions (N, A) and, per UAV, its version, whether it is in, and what its agent sent
+        self._act = np.full((n_envs, n), DEFAULT_ACTION, np.int64)
+        self._logp = np.zeros((n_envs, n), np.float32)  # n_envs > 1: the behaviour log-probabilities
         self._ver = [0] * n
         self._have = [False] * n
-        self._answer: list[tuple[int, int] | None] = [None] * n  # (action, version) an agent sent
+        self._answer: list[tuple[Any, ...] | None] = [None] * n  # (action(s), version[, log-probs]) sent
         self._prev_key = (-1, -1)  # (episode, step) of the step before, and its agents' answers
         self._prev_answer = self._answer
         self._missing = 0
         self._step_opened = self._last_send = 0.0
-        self._obs = np.zeros((n, p.obs_dim), np.float32)
-        self._ep_defaulted = np.zeros(n, np.int64)
-        self._state_msg: ArenaState | None = None
-        self._cooldown = np.zeros(n, np.int64)  # of the published state (the pilots' input)
+        self._obs = np.zeros((n_envs, n, p.obs_dim), np.float32)
+        self._ep_defaulted = np.zeros(n, np.int64)  # per UAV (a default acts on all N arenas alike)
+        self._state_msg: ArenaState | ArenaStateBatch | None = None
+        self._uav_msgs: dict[int, ArenaState] = {}  # n_envs > 1: per arena, for its UavState topics
+        self._packed = np.zeros((n_envs, n, 4), np.float64)  # n_envs > 1: the published state
+        self._cooldown = np.zeros((n_envs, n), np.int64)  # of the published state (the pilots' input)
         rows = min(cfg["transition_batch_steps"] or p.t_max, p.t_max, 65535)
-        self._batch = _Batch(rows, n, p.obs_dim)
+        self._batch: _Batch | _Rollout = (
+            _Rollout(rows, n_envs, n, p.n_red) if self._batched else _Batch(rows, n, p.obs_dim)
+        )
         self._seq = 0
         self._t0 = time.monotonic()
 
@@ -368,8 +457,11 @@ class ArenaNode(Node):
         pilots = ", ".join(f"{nm}={self._pilot_of[nm]}" for nm in self.names if self._pilot_of[nm] != AGENT)
         self.get_logger().info(
             f"arena {self.arena_id}: {p.n_red}v{p.n_blue}, t_max={p.t_max}, mode={cfg['mode']}, "
-            f"episodes={cfg['episodes'] or 'forever'} from id {self.first_episode}, "
-            f"{self.n_external} agent-flown UAVs" + (f", internal pilots: {pilots}" if pilots else "")
+            + (f"{n_envs} arenas (batched messages), " if self._batched else "")
+            + f"episodes={cfg['episodes'] or 'forever'} from id {self.first_episode}, "
+            f"{self.n_external} agent-flown UAVs"
+            + (f", internal pilots: {pilots}" if pilots else "")
+            + f", {self.counters['blas_threads']} BLAS thread(s)"
         )
 
     # ------------------------------------------------------------------ parameters
@@ -510,18 +602,29 @@ class ArenaNode(Node):
             self._advance()
 
     def _on_action(self, data: bytes) -> None:
-        """Validate one action (raw bytes: see ros_io.action_from_bytes); the last missing one steps."""
+        """Validate one action message (raw bytes: UavAction, or ActionBatch with n_envs > 1, see ros_io's
+        action_from_bytes / action_batch_from_bytes); the last missing one steps."""
         try:
-            episode, step, name, a, version = ros_io.action_from_bytes(data)
+            if self._batched:
+                m = ros_io.action_batch_from_bytes(data)
+                episode, step, name, a, version = m.episode, m.step, m.name, m.actions, m.policy_version
+            else:
+                episode, step, name, a, version = ros_io.action_from_bytes(data)
         except ros_io.MessageError as exc:
             return self._reject("malformed", str(exc))
         i = self._index.get(name)
         if i is None:
             return self._reject("unknown_uav", f"unknown UAV {name!r}")
-        if a >= N_ACTIONS:
-            return self._reject("out_of_range", f"{name}: action {a} is not in [0, {N_ACTIONS})")
+        if self._batched:
+            if problem := self._batch_problem(name, m):
+                return self._reject(*problem)
+            answer: tuple[Any, ...] = (m.actions.tobytes(), version, m.log_probs.tobytes())
+        else:
+            if a >= N_ACTIONS:
+                return self._reject("out_of_range", f"{name}: action {a} is not in [0, {N_ACTIONS})")
+            answer = (a, version)
         if step != self.t or episode != self.episode or not self._open:
-            if (episode, step) == self._prev_key and self._prev_answer[i] == (a, version):
+            if (episode, step) == self._prev_key and self._prev_answer[i] == answer:
                 self.counters["actions_repeated"] += 1  # a late answer to a re-sent state
                 return None
             if episode != self.episode:
@@ -532,18 +635,35 @@ class ArenaNode(Node):
                 "internal_uav", f"{name} is flown by the arena's {self._pilot_of[name]} pilot"
             )
         if self._have[i]:
-            if self._act[i] == a and self._ver[i] == version:
+            if self._answer[i] == answer:
                 self.counters["actions_repeated"] += 1
                 return None
             return self._reject("duplicate", f"{name}: a different second action for step {self.t}")
-        self._act[i] = a
+        self._act[:, i] = a
+        if self._batched and m.log_probs.size:
+            self._logp[:, i] = m.log_probs
         self._ver[i] = version
         self._have[i] = True
-        self._answer[i] = (a, version)
+        self._answer[i] = answer
         self.counters["actions_accepted"] += 1
         self._missing -= 1
         if self._missing == 0 and self._lockstep:
             self._advance()
+        return None
+
+    def _batch_problem(self, name: str, m: ros_io.ActionBatchArrays) -> tuple[str, str] | None:
+        """(reason, text) when an ActionBatch does not fit the N arenas (sizes, ranges, log-probabilities)."""
+        n = self.n_envs
+        if m.actions.size != n or m.log_probs.size not in (0, n) or m.env_ids.size:
+            return (
+                "wrong_size",
+                f"{name}: {m.actions.size} actions, {m.log_probs.size} log_probs, {m.env_ids.size} env_ids "
+                f"(want {n}, 0 or {n}, and none: an agent answers every arena of the state)",
+            )
+        if int(m.actions.max()) >= N_ACTIONS:
+            return "out_of_range", f"{name}: action {int(m.actions.max())} is not in [0, {N_ACTIONS})"
+        if m.log_probs.size and not (np.isfinite(m.log_probs).all() and float(m.log_probs.max()) <= 0.0):
+            return "bad_log_prob", f"{name}: a log-probability is NaN, infinite or above 0"
         return None
 
     def _reject(self, reason: str, text: str) -> None:
@@ -557,9 +677,9 @@ class ArenaNode(Node):
         missing = [self.names[i] for i in range(self.n_agents) if not self._have[i]]
         if not missing:
             return
-        for nm in missing:
+        for nm in missing:  # all N actions of a missing agent (one message each step) are defaulted alike
             i = self._index[nm]
-            self._act[i], self._ver[i], self._have[i] = DEFAULT_ACTION, 0, True
+            self._act[:, i], self._logp[:, i], self._ver[i], self._have[i] = DEFAULT_ACTION, 0.0, 0, True
             self._ep_defaulted[i] += 1
             self._batch.defaulted[self.t - self._batch.first_step, i] = True
         self.counters["actions_defaulted"] += len(missing)
@@ -572,7 +692,7 @@ class ArenaNode(Node):
             )
 
     def _begin_episode(self) -> None:
-        self._obs = self._arena.reset()[0]
+        self._obs = self._arena.reset()
         self.t = 0
         self._ep_defaulted[:] = 0
         self._batch.first_step, self._batch.n = 0, 0
@@ -584,16 +704,17 @@ class ArenaNode(Node):
         n = self.n_agents
         self._have = list(self._internal)
         self._answer = [None] * n
-        self._act = [DEFAULT_ACTION] * n
+        self._act[:] = DEFAULT_ACTION
+        if self._batched:
+            self._logp[:] = 0.0
         self._ver = [0] * n
         self._batch.defaulted[self.t - self._batch.first_step] = False
         if self._pilot_groups:
-            for pilot, rows in self._pilot_groups:
+            for pilot, rows in self._pilot_groups:  # on (N, A, O): every arena in one call
                 acts = pilot(
                     self._obs, self._pilot_rng, self.params, team=self._teams, cooldown=self._cooldown
                 )
-                for i in rows:
-                    self._act[i] = int(acts[i])
+                self._act[:, rows] = acts[:, rows]
         self._missing = self.n_external
         self._step_opened = self._last_send = time.monotonic()
         self._open = True
@@ -609,19 +730,24 @@ class ArenaNode(Node):
         """Apply the actions of step t, record the transition, publish step t + 1."""
         self._open = False
         self._prev_key, self._prev_answer = (self.episode, self.t), self._answer
-        acts = np.array(self._act, dtype=np.int64)
-        res = self._arena.step(acts.reshape(1, self.n_agents))
+        acts = self._act
+        res = self._arena.step(acts)
         b = self._batch
         row = self.t - b.first_step
-        b.obs[row] = self._obs
-        b.actions[row] = acts
-        b.rewards[row] = res.rewards[0]
-        b.next_obs[row] = res.obs[0]
+        if isinstance(b, _Rollout):  # the state rows are recorded with each published state
+            b.actions[row] = acts
+            b.rewards[row] = res.rewards
+            b.log_probs[row] = self._logp[:, : self.params.n_red]
+        else:
+            b.obs[row] = self._obs[0]
+            b.actions[row] = acts[0]
+            b.rewards[row] = res.rewards[0]
+            b.next_obs[row] = res.obs[0]
         b.versions[row] = self._ver
-        b.terminated[row] = res.terminated[0]
+        b.terminated[row] = res.terminated[0]  # the N arenas end together (fixed t_max)
         b.truncated[row] = res.truncated[0]
         b.n = row + 1
-        self._obs = res.obs[0]
+        self._obs = res.obs
         self.t += 1
         self.counters["steps"] += 1
         st = self._arena.state
@@ -629,7 +755,7 @@ class ArenaNode(Node):
             self._markers.note_shots(res.info, st)
         self._publish_state(st)
         done = bool(res.truncated[0] or res.terminated[0])
-        if done or b.n == b.obs.shape[0]:
+        if done or b.n == b.actions.shape[0]:
             self._publish_batch()
         if done:
             self._end_episode()
@@ -640,57 +766,133 @@ class ArenaNode(Node):
         p = self.params
         st = self._arena.state if st is None else st
         stamp = ros_io.sim_time(self.t, p.dt, self._episodes_begun * (p.t_max + 1) * p.dt)
-        args = (st.pos[0], st.yaw[0], st.speed[0], st.cooldown[0], st.returns[0], st.hits[0], st.times_hit[0])
-        if self._state_msg is None:
-            msg = ros_io.make_state_msgs(self.names, p.n_red, p.t_max, self.episode, self.t, stamp, *args)
-        else:  # one message object, refilled: a fraction of the cost of building it anew
-            msg = ros_io.fill_state_msgs(self._state_msg, self.episode, self.t, stamp, *args)
-        self._state_msg = msg
-        self._cooldown = st.cooldown[0]
-        self._state_pub.publish(msg)
-        # Skipping topics nobody listens to saves most of their cost (a count is ~2 us, a publish ~15 us).
-        for pub, uav in zip(self._uav_pubs, msg.uavs, strict=False):
-            if pub.get_subscription_count():
-                pub.publish(uav)
+        self._cooldown = st.cooldown
+        if self._batched:
+            self._publish_state_batch(st, stamp)
+        else:
+            args = (
+                st.pos[0],
+                st.yaw[0],
+                st.speed[0],
+                st.cooldown[0],
+                st.returns[0],
+                st.hits[0],
+                st.times_hit[0],
+            )
+            if self._state_msg is None:
+                msg = ros_io.make_state_msgs(self.names, p.n_red, p.t_max, self.episode, self.t, stamp, *args)
+            else:  # one message object, refilled: a fraction of the cost of building it anew
+                msg = ros_io.fill_state_msgs(self._state_msg, self.episode, self.t, stamp, *args)
+            self._state_msg = msg
+            self._state_pub.publish(msg)
+            # Skipping topics nobody listens to saves most of their cost (a count is ~2 us, a publish ~15 us).
+            for pub, uav in zip(self._uav_pubs.get(0, []), msg.uavs, strict=False):
+                if pub.get_subscription_count():
+                    pub.publish(uav)
         if self._clock_pub is not None and self._clock_pub.get_subscription_count():
             self._clock_pub.publish(Clock(clock=stamp))
         if self._markers is not None:
             self._markers.maybe_publish(st, stamp)
+
+    def _publish_state_batch(self, st: Any, stamp: Any) -> None:
+        """n_envs > 1: one ArenaStateBatch of every arena, the rollout's state row, the chosen arenas' UAVs."""
+        p, packed = self.params, self._packed
+        packed[..., STATE_X : STATE_Y + 1] = st.pos
+        packed[..., STATE_YAW] = st.yaw
+        packed[..., STATE_SPEED] = st.speed
+        if self._state_msg is None:
+            self._state_msg = ros_io.make_state_batch(self.names, p.n_red, p.t_max, self.n_envs)
+        msg = ros_io.fill_state_batch(self._state_msg, self.episode, self.t, stamp, packed, st.cooldown)
+        self._state_pub.publish(msg)
+        b = self._batch
+        b.states[self.t - b.first_step] = packed
+        b.cooldowns[self.t - b.first_step] = st.cooldown
+        for k, pubs in self._uav_pubs.items():
+            if not any(pub.get_subscription_count() for pub in pubs):
+                continue
+            ep = (self.episode + k) % EPISODE_IDS
+            args = (
+                st.pos[k],
+                st.yaw[k],
+                st.speed[k],
+                st.cooldown[k],
+                st.returns[k],
+                st.hits[k],
+                st.times_hit[k],
+            )
+            if k in self._uav_msgs:
+                one = ros_io.fill_state_msgs(self._uav_msgs[k], ep, self.t, stamp, *args)
+            else:
+                one = ros_io.make_state_msgs(self.names, p.n_red, p.t_max, ep, self.t, stamp, *args)
+                self._uav_msgs[k] = one
+            for pub, uav in zip(pubs, one.uavs, strict=True):
+                if pub.get_subscription_count():
+                    pub.publish(uav)
 
     def _publish_batch(self) -> None:
         b = self._batch
         if b.n == 0:
             return
         k = b.n
-        arrays = ros_io.TransitionArrays(
-            arena=self.arena_id, seq=self._seq, episode=self.episode, first_step=b.first_step,
-            obs=b.obs[:k], actions=b.actions[:k], rewards=b.rewards[:k], next_obs=b.next_obs[:k],
-            terminated=b.terminated[:k], truncated=b.truncated[:k], policy_versions=b.versions[:k],
-            defaulted=b.defaulted[:k],
-        )  # fmt: skip
-        self._trans_pub.publish(ros_io.transitions_to_msg(arrays, self._state_msg.header.stamp))
+        stamp = self._state_msg.header.stamp
+        if isinstance(b, _Rollout):
+            rollout = ros_io.RolloutArrays(
+                arena=self.arena_id, seq=self._seq, episode=self.episode, first_step=b.first_step,
+                n_red=self.params.n_red, env_ids=np.arange(self.n_envs), states=b.states[: k + 1],
+                cooldowns=b.cooldowns[: k + 1], actions=b.actions[:k], rewards=b.rewards[:k],
+                log_probs=b.log_probs[:k], policy_versions=b.versions[:k], defaulted=b.defaulted[:k],
+                terminated=b.terminated[:k], truncated=b.truncated[:k],
+            )  # fmt: skip
+            self._trans_pub.publish(ros_io.rollout_to_msg(rollout, stamp))
+            # The last state is the next rollout's first (an episode's end overwrites it at the reset).
+            b.states[0], b.cooldowns[0] = b.states[k], b.cooldowns[k]
+        else:
+            arrays = ros_io.TransitionArrays(
+                arena=self.arena_id, seq=self._seq, episode=self.episode, first_step=b.first_step,
+                obs=b.obs[:k], actions=b.actions[:k], rewards=b.rewards[:k], next_obs=b.next_obs[:k],
+                terminated=b.terminated[:k], truncated=b.truncated[:k], policy_versions=b.versions[:k],
+                defaulted=b.defaulted[:k],
+            )  # fmt: skip
+            self._trans_pub.publish(ros_io.transitions_to_msg(arrays, stamp))
         self._seq += 1
         self.counters["transition_batches"] += 1
         b.first_step, b.n = self.t, 0
 
     def _end_episode(self) -> None:
         p, st = self.params, self._arena.state
-        result = ros_io.episode_result_to_msg(
-            self.arena_id, self.episode, self.t, self.names, p.n_red, st.returns[0], st.hits[0],
-            st.misses[0] + st.cooldown_fires[0],  # EpisodeResult.misses counts cooldown shots too
-            st.times_hit[0], self._ep_defaulted, int(self._arena.winner()[0]), self._state_msg.header.stamp,
-        )  # fmt: skip
-        self._result_pub.publish(result)
-        self.counters["episodes"] += 1
+        winner = self._arena.winner()
+        stamp = self._state_msg.header.stamp
+        misses = st.misses + st.cooldown_fires  # EpisodeResult.misses counts cooldown shots too
+        if self._batched:
+            self._result_pub.publish(
+                ros_io.episode_results_to_msg(
+                    self.arena_id, self.episode, self.t, self.names, p.n_red, st.returns, st.hits, misses,
+                    st.times_hit, self._ep_defaulted, winner, stamp,
+                )
+            )  # fmt: skip
+            wins = np.bincount(winner, minlength=3)
+            text = (
+                f"episodes {self.episode}..{(self.episode + self.n_envs - 1) % EPISODE_IDS} done: red won "
+                f"{wins[EpisodeResult.WINNER_RED]}, blue {wins[EpisodeResult.WINNER_BLUE]}, draws "
+                f"{wins[EpisodeResult.DRAW]} of {self.n_envs}"
+            )
+        else:
+            result = ros_io.episode_result_to_msg(
+                self.arena_id, self.episode, self.t, self.names, p.n_red, st.returns[0], st.hits[0],
+                misses[0], st.times_hit[0], self._ep_defaulted, int(winner[0]), stamp,
+            )  # fmt: skip
+            self._result_pub.publish(result)
+            text = (
+                f"episode {self.episode} done: red {result.red_return:.3f} blue {result.blue_return:.3f} "
+                f"winner {('red', 'blue', 'draw')[result.winner]}"
+            )
+        self.counters["episodes"] += self.n_envs
         self.publish_status()
-        self.get_logger().info(
-            f"episode {self.episode} done: red {result.red_return:.3f} blue {result.blue_return:.3f} "
-            f"winner {('red', 'blue', 'draw')[result.winner]}, defaulted {int(self._ep_defaulted.sum())}"
-        )
+        self.get_logger().info(f"{text}, defaulted {int(self._ep_defaulted.sum())}")
         if self._cfg["episodes"] and self.counters["episodes"] >= self._cfg["episodes"]:
             self.finished = True
             return
-        self.episode = (self.episode + 1) % EPISODE_IDS
+        self.episode = (self.episode + self.n_envs) % EPISODE_IDS
         self._episodes_begun += 1
         self._maybe_begin_episode(time.monotonic())
 

@@ -17,14 +17,30 @@ import math
 import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from uav_duel_msgs.msg import ArenaState, EpisodeResult, TransitionBatch, UavState
-from uav_duel_sim.core.observation import STATE_SPEED, STATE_X, STATE_Y, STATE_YAW
+from uav_duel_msgs.msg import (
+    ActionBatch,
+    ArenaState,
+    ArenaStateBatch,
+    EpisodeResult,
+    EpisodeResultBatch,
+    RolloutBatch,
+    TransitionBatch,
+    UavState,
+)
+from uav_duel_sim.core.observation import (
+    STATE_SPEED,
+    STATE_X,
+    STATE_Y,
+    STATE_YAW,
+    gather_observations,
+    observation_index,
+)
 
 if TYPE_CHECKING:
     from rclpy.node import Node
@@ -37,12 +53,18 @@ TRANSITIONS_TOPIC = "transitions"  # TransitionBatch: for the learner
 EPISODE_RESULT_TOPIC = "episode_result"  # EpisodeResult: one per finished episode
 MARKERS_TOPIC = "arena/markers"  # visualization_msgs/MarkerArray for RViz / Foxglove
 CLOCK_TOPIC = "clock"  # rosgraph_msgs/Clock: "/clock" in the root namespace
+# An arena node with n_envs > 1 (N arenas) speaks these instead of the four above (docs/arena-node.md).
+ARENA_STATE_BATCH_TOPIC = "arena/state_batch"  # ArenaStateBatch: all UAVs of N arenas, one message per step
+ACTION_BATCH_TOPIC = "action_batch"  # ActionBatch: one agent's N actions, one message per agent per step
+ROLLOUT_TOPIC = "rollouts"  # RolloutBatch: steps of N arenas, for the learner
+EPISODE_RESULT_BATCH_TOPIC = "episode_result_batch"  # EpisodeResultBatch: the N episodes of a round
 DEFAULT_LEARNER_PREFIX = "/learner"
+EPISODE_IDS = 2**32  # episode ids are uint32 in the messages: they wrap around there
 
 
-def uav_state_topic(name: str) -> str:
-    """Per-UAV state topic (UavState), e.g. ``uav/adv1/state``."""
-    return f"uav/{name}/state"
+def uav_state_topic(name: str, env: int = 0) -> str:
+    """Per-UAV state topic (UavState), e.g. ``uav/adv1/state``; arena k > 0 of a batched node: ``env<k>/...``."""
+    return f"uav/{name}/state" if env == 0 else f"env{env}/uav/{name}/state"
 
 
 def weights_topic(name: str, learner_prefix: str = DEFAULT_LEARNER_PREFIX) -> str:
@@ -102,6 +124,13 @@ LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
 )
 STATUS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+# Batched arenas: a state is ~100 KB and a rollout megabytes, so the writers keep fewer of them than the
+# single-arena ones (a writer holds up to `depth` unacknowledged samples in memory). 200 states are over a
+# second at the batched step rate; 32 rollouts are 32 episodes of a learner that stopped reading.
+STATE_BATCH_WRITER_QOS = QoSProfile(
+    depth=200, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
+)
+ROLLOUT_QOS = QoSProfile(depth=32, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 MARKERS_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
 
@@ -299,7 +328,9 @@ class UnsupportedEncoding(MessageError):
 
 
 _U32 = struct.Struct("<I")
+_U32X2 = struct.Struct("<II")
 _U32X3 = struct.Struct("<III")
+_U32X4 = struct.Struct("<IIII")
 _F64X3 = struct.Struct("<ddd")
 _F32 = struct.Struct("<f")
 _CDR_LE = b"\x00\x01\x00\x00"  # encapsulation: plain CDR (XCDR1), little endian, no options
@@ -605,6 +636,569 @@ def episode_outcome_from_msg(
     )
 
 
+# --- batched arenas (an arena node with n_envs = N > 1): states, actions, rollouts, results -------------
+# Arrays in these messages are arena-major (N rows) and built from / read into numpy in one go: assigning
+# numpy arrays to a message field iterates them value by value, array.array from the raw bytes is a copy.
+def env_rows(env_ids: Sequence[int], n_envs: int, what: str) -> np.ndarray:
+    """The arena index of each of `n_envs` rows: `env_ids` (validated) or 0..n_envs-1 when it is empty."""
+    if len(env_ids) == 0:
+        return np.arange(n_envs, dtype=np.int64)
+    ids = np.asarray(env_ids, dtype=np.int64)
+    if ids.shape != (n_envs,):
+        raise MessageError(f"{what}.env_ids has {ids.size} values, expected {n_envs} (or none)")
+    if ids.size > 1 and not (np.diff(ids) > 0).all():
+        raise MessageError(f"{what}.env_ids must rise strictly (arena order)")
+    return ids
+
+
+def round_episodes(episode: int, env_ids: np.ndarray) -> np.ndarray:
+    """Episode id of each arena of a round whose arena 0 plays `episode`: (episode + k) mod 2**32."""
+    return (int(episode) + np.asarray(env_ids, dtype=np.int64)) % EPISODE_IDS
+
+
+def _sized(what: str, field: str, values: Sequence[Any], want: int) -> None:
+    if len(values) != want:
+        raise MessageError(f"{what}.{field} has {len(values)} values, expected {want}")
+
+
+def _finite(what: str, field: str, arr: np.ndarray) -> None:
+    if not np.isfinite(arr).all():
+        raise MessageError(f"{what}.{field} holds NaN or inf")
+
+
+def _check_log_probs(what: str, arr: np.ndarray) -> None:
+    """Behaviour log-probabilities: finite and <= 0 (a probability is at most 1)."""
+    _finite(what, "log_probs", arr)
+    if arr.size and float(arr.max()) > 0.0:
+        raise MessageError(f"{what}.log_probs has a value > 0 (log of a probability above 1)")
+
+
+def make_state_batch(names: Sequence[str], n_red: int, t_max: int, n_envs: int) -> ArenaStateBatch:
+    """An ArenaStateBatch for these UAVs and N arenas; `fill_state_batch` sets a step's values."""
+    msg = ArenaStateBatch()
+    msg.header.frame_id = "arena"
+    msg.t_max, msg.n_envs, msg.n_red = t_max, n_envs, n_red
+    msg.names = list(names)
+    return msg
+
+
+def fill_state_batch(
+    msg: ArenaStateBatch, episode: int, step: int, stamp: Time, state: np.ndarray, cooldown: np.ndarray
+) -> ArenaStateBatch:
+    """One step into a message of `make_state_batch`: `state` (N, A, 4) float64, `cooldown` (N, A)."""
+    msg.header.stamp = stamp
+    msg.episode, msg.step = episode, step
+    msg.state = _typed_array("d", state, np.float64)
+    msg.cooldown = _typed_array("B", cooldown, np.uint8)
+    return msg
+
+
+@dataclass
+class StateBatchArrays:
+    """An ArenaStateBatch as arrays (validated)."""
+
+    episode: int
+    step: int
+    t_max: int
+    names: list[str]
+    n_red: int
+    env_ids: np.ndarray  # (N,) int64
+    state: np.ndarray  # (N, A, 4) float64: x, y, yaw, speed (core.observation.STATE_*)
+    cooldown: np.ndarray  # (N, A) int64
+
+    def episodes(self) -> np.ndarray:
+        """(N,) int64: the episode id of each arena row."""
+        return round_episodes(self.episode, self.env_ids)
+
+
+def state_batch_from_msg(
+    msg: ArenaStateBatch, expected_names: Sequence[str] | None = None
+) -> StateBatchArrays:
+    """Arrays from an ArenaStateBatch: names, team split, sizes and finite values checked (MessageError)."""
+    w = "ArenaStateBatch"
+    names, n, a = list(msg.names), int(msg.n_envs), len(msg.names)
+    if expected_names is not None and names != list(expected_names):
+        raise MessageError(f"{w}.names {names} != expected {list(expected_names)}")
+    if a < 2 or not 1 <= msg.n_red < a:
+        raise MessageError(f"{w}: n_red={msg.n_red} does not split {a} UAVs into two teams")
+    _sized(w, "state", msg.state, n * a * 4)
+    _sized(w, "cooldown", msg.cooldown, n * a)
+    state = np.frombuffer(msg.state, dtype=np.float64).reshape(n, a, 4)
+    _finite(w, "state", state)
+    return StateBatchArrays(
+        episode=int(msg.episode),
+        step=int(msg.step),
+        t_max=int(msg.t_max),
+        names=names,
+        n_red=int(msg.n_red),
+        env_ids=env_rows(msg.env_ids, n, w),
+        state=state.copy(),
+        cooldown=np.frombuffer(msg.cooldown, dtype=np.uint8).reshape(n, a).astype(np.int64),
+    )
+
+
+class StateBatchDecoder:
+    """Reads a serialized ArenaStateBatch (the agents' raw subscription) into numpy views, validated.
+
+    Why: the batched agents' per-step path; like ``ArenaStateDecoder`` it reads the bytes rmw_fastrtps wrote
+    (plain CDR, little endian) without building rclpy's message, and checks the names (arena order), the
+    team split, the array sizes, finite states and the end of the message. Another encapsulation raises
+    UnsupportedEncoding (the caller deserializes and uses `state_batch_from_msg`); tests check that the two
+    agree field for field.
+    """
+
+    def __init__(self, expected_names: Sequence[str], n_red: int) -> None:
+        self.names = list(expected_names)
+        self.n_red = n_red
+        self._name_fields = [n.encode("utf-8") + b"\x00" for n in self.names]
+
+    def decode(self, data: bytes) -> tuple[int, int, int, np.ndarray, np.ndarray]:
+        """(episode, step, t_max, state (N, A, 4) float64, cooldown (N, A) uint8): read-only views of `data`."""
+        if data[:4] != _CDR_LE:
+            raise UnsupportedEncoding(
+                f"ArenaStateBatch: CDR encapsulation {bytes(data[:4]).hex()} is not 00010000"
+            )
+        buf = memoryview(data)[4:]
+        u32 = _U32.unpack_from
+        a = len(self.names)
+        try:
+            (n,) = u32(buf, 8)  # header: stamp, then frame_id (length with the NUL)
+            pos = (12 + n + 3) & ~3
+            episode, step, t_max, n_envs = _U32X4.unpack_from(buf, pos)
+            (k,) = u32(buf, pos + 16)  # env_ids
+            if k not in (0, n_envs):
+                raise MessageError(f"ArenaStateBatch.env_ids has {k} values, expected {n_envs} (or none)")
+            pos += 20 + 4 * k
+            (count,) = u32(buf, pos)
+            if count != a:
+                raise MessageError(f"ArenaStateBatch has {count} UAVs, expected {a}")
+            pos += 4
+            for j, want in enumerate(self._name_fields):
+                pos = (pos + 3) & ~3
+                (n,) = u32(buf, pos)
+                if buf[pos + 4 : pos + 4 + n] != want:
+                    raise MessageError(f"ArenaStateBatch.names[{j}] is not {self.names[j]!r} (arena order)")
+                pos += 4 + n
+            pos = (pos + 1) & ~1
+            if buf[pos] | (buf[pos + 1] << 8) != self.n_red:
+                raise MessageError(f"ArenaStateBatch.n_red is not {self.n_red}")
+            pos = (pos + 2 + 3) & ~3
+            (count,) = u32(buf, pos)
+            if count != n_envs * a * 4 or count == 0:
+                raise MessageError(f"ArenaStateBatch.state has {count} values, expected {n_envs * a * 4}")
+            pos = (pos + 4 + 7) & ~7
+            state = np.frombuffer(data, np.float64, count, 4 + pos).reshape(n_envs, a, 4)
+            pos = (pos + 8 * count + 3) & ~3
+            (count,) = u32(buf, pos)
+            if count != n_envs * a:
+                raise MessageError(f"ArenaStateBatch.cooldown has {count} values, expected {n_envs * a}")
+            cooldown = np.frombuffer(data, np.uint8, count, 8 + pos).reshape(n_envs, a)
+            pos += 4 + count
+        except (struct.error, IndexError, ValueError) as exc:
+            if isinstance(exc, MessageError):
+                raise
+            raise MessageError("ArenaStateBatch: the serialized message is truncated") from None
+        if not 0 <= len(buf) - pos <= 3:  # CDR pads the end to 4 bytes at most
+            raise MessageError("ArenaStateBatch: the serialized message does not end where its layout ends")
+        if not np.isfinite(state).all():
+            raise MessageError("ArenaStateBatch.state holds NaN or inf")
+        return episode, step, t_max, state, cooldown
+
+
+def fill_action_batch(
+    msg: ActionBatch,
+    episode: int,
+    step: int,
+    version: int,
+    actions: np.ndarray,
+    log_probs: np.ndarray | None = None,
+) -> ActionBatch:
+    """An agent's answer to a state batch: `actions` (N,) ints in [0, 6), `log_probs` (N,) or None."""
+    msg.episode, msg.step, msg.policy_version = episode, step, version
+    msg.actions = _typed_array("B", actions, np.uint8)
+    msg.log_probs = _typed_array("f", log_probs, np.float32) if log_probs is not None else array.array("f")
+    return msg
+
+
+@dataclass
+class ActionBatchArrays:
+    """An ActionBatch's fields (`actions` and `log_probs` are read-only views of the bytes when decoded)."""
+
+    episode: int
+    step: int
+    name: str
+    policy_version: int
+    env_ids: np.ndarray  # (k,) uint32: empty unless a recorder kept a subset of arenas
+    actions: np.ndarray  # (N,) uint8, as sent (range checks are the caller's)
+    log_probs: np.ndarray  # (N,) or (0,) float32, as sent
+
+
+def action_batch_from_bytes(data: bytes) -> ActionBatchArrays:
+    """A serialized ActionBatch (the arena's raw subscription) read without building rclpy's message.
+
+    The layout is ActionBatch.msg in plain CDR, as ``action_from_bytes`` reads UavAction; another
+    encapsulation falls back to ``deserialize_message``. Bytes that do not fit the layout raise MessageError;
+    values are returned as sent (the arena checks sizes, ranges and log-probabilities and counts each reason).
+    """
+    if data[:4] != _CDR_LE:
+        from rclpy.serialization import deserialize_message
+
+        try:
+            m = deserialize_message(data, ActionBatch)
+        except Exception as exc:  # whatever rclpy raises for bytes it cannot read
+            raise MessageError(f"ActionBatch: not deserializable ({exc})") from None
+        return ActionBatchArrays(
+            m.episode, m.step, m.name, m.policy_version,
+            np.asarray(m.env_ids, np.uint32), np.frombuffer(m.actions, np.uint8),
+            np.asarray(m.log_probs, np.float32),
+        )  # fmt: skip
+    buf = memoryview(data)[4:]
+    u32 = _U32.unpack_from
+    try:
+        (n,) = u32(buf, 8)
+        pos = (12 + n + 3) & ~3
+        episode, step, n = _U32X3.unpack_from(buf, pos)  # episode, step, len(name) + 1
+        end = pos + 12 + n
+        if n == 0 or buf[end - 1] != 0:
+            raise MessageError("ActionBatch: the name is not a NUL-terminated CDR string")
+        name = str(buf[pos + 12 : end - 1], "utf-8")
+        pos = (end + 3) & ~3
+        version, k = _U32X2.unpack_from(buf, pos)
+        env_ids = np.frombuffer(data, np.uint32, k, 4 + pos + 8)
+        pos += 8 + 4 * k
+        (k,) = u32(buf, pos)
+        actions = np.frombuffer(data, np.uint8, k, 4 + pos + 4)
+        pos = (pos + 4 + k + 3) & ~3
+        (k,) = u32(buf, pos)
+        log_probs = np.frombuffer(data, np.float32, k, 4 + pos + 4)
+        pos += 4 + 4 * k
+    except UnicodeDecodeError:
+        raise MessageError("ActionBatch: the name is not UTF-8") from None
+    except (struct.error, IndexError, ValueError) as exc:
+        if isinstance(exc, MessageError):
+            raise
+        raise MessageError("ActionBatch: the serialized message is truncated") from None
+    if not 0 <= len(buf) - pos <= 3:
+        raise MessageError("ActionBatch: the serialized message does not end where ActionBatch ends")
+    return ActionBatchArrays(episode, step, name, version, env_ids, actions, log_probs)
+
+
+@dataclass
+class RolloutArrays:
+    """A RolloutBatch as arrays: S steps of N arenas, every UAV (the joint view), validated.
+
+    What an on-policy learner needs per step t and arena n, and how to get it:
+    every UAV's local observation ``observations()`` (S + 1, N, A, O); a global state ``states`` (S + 1, N,
+    A, 4) with ``cooldowns``; ``actions`` and ``rewards`` (S, N, A); the behaviour log-probability of each
+    red action ``log_probs`` (S, N, R); ``policy_versions`` and ``defaulted`` per agent and step (S, A);
+    ``terminated`` / ``truncated`` (S,); the step index ``steps()`` (S,); the state after the last step
+    ``states[-1]`` (bootstrapping); each arena's episode id ``episodes()`` (N,).
+    """
+
+    arena: str
+    seq: int
+    episode: int  # of arena 0; arena k: (episode + k) mod 2**32
+    first_step: int
+    n_red: int
+    env_ids: np.ndarray  # (N,) int64 arena index of each row
+    states: np.ndarray  # (S + 1, N, A, 4) float32 x, y, yaw, speed
+    cooldowns: np.ndarray  # (S + 1, N, A) int64
+    actions: np.ndarray  # (S, N, A) int64
+    rewards: np.ndarray  # (S, N, A) float32
+    log_probs: np.ndarray  # (S, N, R) float32
+    policy_versions: np.ndarray  # (S, A) uint32
+    defaulted: np.ndarray  # (S, A) bool
+    terminated: np.ndarray  # (S,) bool
+    truncated: np.ndarray  # (S,) bool
+
+    @property
+    def n_steps(self) -> int:
+        return int(self.actions.shape[0])
+
+    @property
+    def n_envs(self) -> int:
+        return int(self.actions.shape[1])
+
+    @property
+    def n_agents(self) -> int:
+        return int(self.actions.shape[2])
+
+    def steps(self) -> np.ndarray:
+        """(S,) int64: the step index t of each step (first_step + s)."""
+        return self.first_step + np.arange(self.n_steps, dtype=np.int64)
+
+    def episodes(self) -> np.ndarray:
+        """(N,) int64: the episode id of each arena row."""
+        return round_episodes(self.episode, self.env_ids)
+
+    def observations(self) -> np.ndarray:
+        """(S + 1, N, A, O) float32: every UAV's local observation at every state of the rollout.
+
+        The core's gather (``core.observation.gather_observations`` with ``observation_index``) of the
+        float32 states, so bit for bit the arena's own observations: the states hold the core's wrapped
+        yaw, and float32 rounding commutes with a gather. (``local_observations`` would wrap the float32 yaw
+        once more, which moves a yaw within 1e-7 below pi to -pi.)
+        """
+        a = self.n_agents
+        return gather_observations(self.states, observation_index(self.n_red, a - self.n_red, 4))
+
+    def as_transitions(self) -> TransitionArrays:
+        """The rollout as S * N joint transitions (step-major: row s * N + n), for a replay buffer."""
+        s, n, a = self.actions.shape
+        obs = self.observations()
+        o = obs.shape[-1]
+
+        def per_step(x: np.ndarray) -> np.ndarray:  # (S, A) shared by the N arenas -> (S * N, A)
+            return np.broadcast_to(x[:, None], (s, n, *x.shape[1:])).reshape(s * n, *x.shape[1:])
+
+        return TransitionArrays(
+            arena=self.arena,
+            seq=self.seq,
+            episode=self.episode,
+            first_step=self.first_step,
+            obs=obs[:-1].reshape(s * n, a, o),
+            actions=self.actions.reshape(s * n, a),
+            rewards=self.rewards.reshape(s * n, a),
+            next_obs=obs[1:].reshape(s * n, a, o),
+            terminated=np.repeat(self.terminated, n),
+            truncated=np.repeat(self.truncated, n),
+            policy_versions=per_step(self.policy_versions),
+            defaulted=per_step(self.defaulted),
+        )
+
+
+def rollout_to_msg(r: RolloutArrays, stamp: Time | None = None) -> RolloutBatch:
+    msg = RolloutBatch()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    s, n, a = r.actions.shape
+    msg.arena, msg.seq, msg.episode, msg.first_step = r.arena, r.seq, r.episode, r.first_step
+    msg.n_steps, msg.n_envs, msg.n_agents, msg.n_red = s, n, a, r.n_red
+    if not np.array_equal(r.env_ids, np.arange(n)):
+        msg.env_ids = _typed_array("I", r.env_ids, np.uint32)
+    msg.states = _typed_array("f", r.states, np.float32)
+    msg.cooldowns = _typed_array("B", r.cooldowns, np.uint8)
+    msg.actions = _typed_array("B", r.actions, np.uint8)
+    msg.rewards = _typed_array("f", r.rewards, np.float32)
+    msg.log_probs = _typed_array("f", r.log_probs, np.float32)
+    msg.policy_versions = _typed_array("I", r.policy_versions, np.uint32)
+    msg.defaulted = np.asarray(r.defaulted, dtype=bool).ravel().tolist()
+    msg.terminated = np.asarray(r.terminated, dtype=bool).tolist()
+    msg.truncated = np.asarray(r.truncated, dtype=bool).tolist()
+    return msg
+
+
+def rollout_from_msg(
+    msg: RolloutBatch, n_agents: int | None = None, n_red: int | None = None, n_actions: int = 6
+) -> RolloutArrays:
+    """Arrays from a RolloutBatch; every size, range and value is checked (MessageError otherwise)."""
+    w = "RolloutBatch"
+    s, n, a, r = int(msg.n_steps), int(msg.n_envs), int(msg.n_agents), int(msg.n_red)
+    if s == 0 or n == 0 or a == 0:
+        raise MessageError(f"{w} has an empty dimension (n_steps={s}, n_envs={n}, n_agents={a})")
+    if not 1 <= r < a:
+        raise MessageError(f"{w}: n_red={r} does not split {a} UAVs into two teams")
+    if n_agents is not None and a != n_agents:
+        raise MessageError(f"{w}.n_agents={a}, expected {n_agents}")
+    if n_red is not None and r != n_red:
+        raise MessageError(f"{w}.n_red={r}, expected {n_red}")
+    sizes = {
+        "states": (s + 1) * n * a * 4,
+        "cooldowns": (s + 1) * n * a,
+        "actions": s * n * a,
+        "rewards": s * n * a,
+        "log_probs": s * n * r,
+        "policy_versions": s * a,
+        "defaulted": s * a,
+        "terminated": s,
+        "truncated": s,
+    }
+    for field, want in sizes.items():
+        _sized(w, field, getattr(msg, field), want)
+    states = np.frombuffer(msg.states, dtype=np.float32).reshape(s + 1, n, a, 4)
+    rewards = np.frombuffer(msg.rewards, dtype=np.float32).reshape(s, n, a)
+    log_probs = np.frombuffer(msg.log_probs, dtype=np.float32).reshape(s, n, r)
+    _finite(w, "states", states)
+    _finite(w, "rewards", rewards)
+    _check_log_probs(w, log_probs)
+    actions = np.frombuffer(bytes(msg.actions), dtype=np.uint8)
+    if actions.max(initial=0) >= n_actions:
+        raise MessageError(f"{w}.actions has a value >= {n_actions}")
+    return RolloutArrays(
+        arena=msg.arena,
+        seq=int(msg.seq),
+        episode=int(msg.episode),
+        first_step=int(msg.first_step),
+        n_red=r,
+        env_ids=env_rows(msg.env_ids, n, w),
+        states=states.copy(),
+        cooldowns=np.frombuffer(bytes(msg.cooldowns), dtype=np.uint8).reshape(s + 1, n, a).astype(np.int64),
+        actions=actions.astype(np.int64).reshape(s, n, a),
+        rewards=rewards.copy(),
+        log_probs=log_probs.copy(),
+        policy_versions=np.asarray(msg.policy_versions, dtype=np.uint32).reshape(s, a),
+        defaulted=np.asarray(msg.defaulted, dtype=bool).reshape(s, a),
+        terminated=np.asarray(msg.terminated, dtype=bool),
+        truncated=np.asarray(msg.truncated, dtype=bool),
+    )
+
+
+@dataclass
+class EpisodeResultArrays:
+    """An EpisodeResultBatch as arrays (validated): the N episodes of one round."""
+
+    arena: str
+    episode: int  # of arena 0
+    steps: int
+    env_ids: np.ndarray  # (N,) int64
+    names: list[str]
+    returns: np.ndarray  # (N, A) float32
+    hits: np.ndarray  # (N, A) int64
+    misses: np.ndarray
+    times_hit: np.ndarray
+    defaulted_actions: np.ndarray
+    red_return: np.ndarray  # (N,) float32
+    blue_return: np.ndarray
+    winner: np.ndarray  # (N,) int64: EpisodeResult.WINNER_RED / WINNER_BLUE / DRAW
+
+    def episodes(self) -> np.ndarray:
+        return round_episodes(self.episode, self.env_ids)
+
+    def outcomes(self) -> list[EpisodeOutcome]:
+        """One EpisodeOutcome per arena (what a learner needs of each episode)."""
+        return [
+            EpisodeOutcome(self.arena, int(e), self.steps, int(w))
+            for e, w in zip(self.episodes().tolist(), self.winner.tolist(), strict=True)
+        ]
+
+
+def episode_results_to_msg(
+    arena: str,
+    episode: int,
+    steps: int,
+    names: list[str],
+    n_red: int,
+    returns: np.ndarray,
+    hits: np.ndarray,
+    misses: np.ndarray,
+    times_hit: np.ndarray,
+    defaulted: np.ndarray,
+    winner: np.ndarray,
+    stamp: Time | None = None,
+) -> EpisodeResultBatch:
+    """EpisodeResultBatch of a round: per-arena arrays (N, A) (`defaulted` may be (A,), shared by all N),
+    `winner` (N,) from the core (BatchArena.winner(): the one win rule)."""
+    returns = np.asarray(returns)
+    n, a = returns.shape
+    msg = EpisodeResultBatch()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.arena, msg.episode, msg.steps, msg.n_envs = arena, episode, steps, n
+    msg.names = list(names)
+    msg.returns = _typed_array("f", returns, np.float32)
+    msg.hits = _typed_array("H", hits, np.uint16)
+    msg.misses = _typed_array("H", misses, np.uint16)
+    msg.times_hit = _typed_array("H", times_hit, np.uint16)
+    msg.defaulted_actions = _typed_array("H", np.broadcast_to(defaulted, (n, a)), np.uint16)
+    msg.red_return = _typed_array("f", returns[:, :n_red].sum(axis=1, dtype=np.float64), np.float32)
+    msg.blue_return = _typed_array("f", returns[:, n_red:].sum(axis=1, dtype=np.float64), np.float32)
+    win = np.asarray(winner)
+    if not np.isin(win, (EpisodeResult.WINNER_RED, EpisodeResult.WINNER_BLUE, EpisodeResult.DRAW)).all():
+        raise ValueError("winner holds a value that is not one of EpisodeResult's constants")
+    msg.winner = _typed_array("B", win, np.uint8)
+    return msg
+
+
+def episode_results_from_msg(
+    msg: EpisodeResultBatch, expected_names: Sequence[str] | None = None
+) -> EpisodeResultArrays:
+    """Arrays from an EpisodeResultBatch, validated (names, sizes, finite returns, winner constants)."""
+    w = "EpisodeResultBatch"
+    names, n = list(msg.names), int(msg.n_envs)
+    if expected_names is not None and names != list(expected_names):
+        raise MessageError(f"{w}.names {names} != expected {list(expected_names)}")
+    a = len(names)
+    for field in ("returns", "hits", "misses", "times_hit", "defaulted_actions"):
+        _sized(w, field, getattr(msg, field), n * a)
+    for field in ("red_return", "blue_return", "winner"):
+        _sized(w, field, getattr(msg, field), n)
+    win = np.frombuffer(bytes(msg.winner), dtype=np.uint8).astype(np.int64)
+    if not np.isin(win, (EpisodeResult.WINNER_RED, EpisodeResult.WINNER_BLUE, EpisodeResult.DRAW)).all():
+        raise MessageError(f"{w}.winner holds a value that is not one of EpisodeResult's constants")
+    returns = np.asarray(msg.returns, dtype=np.float32).reshape(n, a)
+    red, blue = np.asarray(msg.red_return, np.float32), np.asarray(msg.blue_return, np.float32)
+    for field, arr in (("returns", returns), ("red_return", red), ("blue_return", blue)):
+        _finite(w, field, arr)
+
+    def counts(field: str) -> np.ndarray:
+        return np.asarray(getattr(msg, field), dtype=np.int64).reshape(n, a)
+
+    return EpisodeResultArrays(
+        arena=msg.arena,
+        episode=int(msg.episode),
+        steps=int(msg.steps),
+        env_ids=env_rows(msg.env_ids, n, w),
+        names=names,
+        returns=returns,
+        hits=counts("hits"),
+        misses=counts("misses"),
+        times_hit=counts("times_hit"),
+        defaulted_actions=counts("defaulted_actions"),
+        red_return=red,
+        blue_return=blue,
+        winner=win,
+    )
+
+
+# Fields with an arena axis, per batched type: field -> the axis before it (0: none; "s": n_steps; "s+1").
+_ENV_AXIS_FIELDS: dict[str, dict[str, int | str]] = {
+    "ArenaStateBatch": {"state": 0, "cooldown": 0},
+    "ActionBatch": {"actions": 0, "log_probs": 0},
+    "RolloutBatch": {"states": "s+1", "cooldowns": "s+1", "actions": "s", "rewards": "s", "log_probs": "s"},
+    "EpisodeResultBatch": {
+        **dict.fromkeys(("returns", "hits", "misses", "times_hit", "defaulted_actions"), 0),
+        **dict.fromkeys(("red_return", "blue_return", "winner"), 0),
+    },
+}
+BATCHED_TYPES = tuple(f"uav_duel_msgs/msg/{t}" for t in _ENV_AXIS_FIELDS)
+
+
+def select_envs(msg: Any, envs: Sequence[int]) -> Any:
+    """The rows of arenas `envs` of a batched message (a copy of its type; `env_ids` says which they are).
+
+    For a recorder that keeps a subset of the arenas: the bag stays a sensible size and its messages stay
+    valid messages of their types. Raises MessageError when the message's arrays do not fit its sizes.
+    """
+    kind = type(msg).__name__
+    fields = _ENV_AXIS_FIELDS[kind]
+    n = int(msg.n_envs) if hasattr(msg, "n_envs") else len(msg.actions)
+    ids = env_rows(msg.env_ids, n, kind)
+    keep = np.flatnonzero(np.isin(ids, np.asarray(list(envs), dtype=np.int64)))
+    out = type(msg)()
+    for name in msg.get_fields_and_field_types():
+        setattr(out, name, getattr(msg, name))
+    lead = {0: 1, "s": int(getattr(msg, "n_steps", 0)), "s+1": int(getattr(msg, "n_steps", 0)) + 1}
+    for name, axis in fields.items():
+        values = getattr(msg, name)
+        if name == "log_probs" and kind == "ActionBatch" and len(values) == 0:
+            continue
+        rows = lead[axis]
+        per = len(values) // max(rows * n, 1)
+        if per * rows * n != len(values) or (len(values) == 0 and n):
+            raise MessageError(f"{kind}.{name} has {len(values)} values, not a multiple of {rows} x {n}")
+        arr = np.asarray(values).reshape(rows, n, per)[:, keep]
+        if isinstance(values, array.array):
+            picked = array.array(values.typecode)
+            picked.frombytes(np.ascontiguousarray(arr).tobytes())
+        else:  # bool[] fields are lists
+            picked = arr.ravel().tolist()
+        setattr(out, name, picked)
+    if hasattr(out, "n_envs"):
+        out.n_envs = int(keep.size)
+    out.env_ids = _typed_array("I", ids[keep], np.uint32)
+    return out
+
+
 # --- the system's topics with their types and QoS (recorder, replay, tools) ---------------------------
 RECORDER_STATUS_TOPIC = "recorder/status"  # NodeStatus: the recorder's per-topic received/written counts
 # /clock: best effort and shallow, as rclpy's own time source subscribes; the recorder's request must
@@ -637,6 +1231,7 @@ def arena_topic(namespace: str, topic: str) -> str:
 def arena_topic_specs(names: Sequence[str]) -> list[TopicSpec]:
     """Every topic one arena and its agents publish (relative names: resolve them with `arena_topic`)."""
     state, status = "uav_duel_msgs/msg/UavState", "uav_duel_msgs/msg/NodeStatus"
+    pkg = "uav_duel_msgs/msg"
     return [
         TopicSpec(ARENA_STATE_TOPIC, "uav_duel_msgs/msg/ArenaState", STATE_WRITER_QOS, "states"),
         *(TopicSpec(uav_state_topic(n), state, STATE_WRITER_QOS, "states") for n in names),
@@ -647,6 +1242,11 @@ def arena_topic_specs(names: Sequence[str]) -> list[TopicSpec]:
         *(TopicSpec(agent_status_topic(n), status, STATUS_QOS, "status") for n in names),
         TopicSpec(MARKERS_TOPIC, "visualization_msgs/msg/MarkerArray", MARKERS_QOS, "markers"),
         TopicSpec(CLOCK_TOPIC, "rosgraph_msgs/msg/Clock", CLOCK_QOS, "clock"),
+        # an arena node with n_envs > 1: the same roles, batched (only one of the two sets carries traffic)
+        TopicSpec(ARENA_STATE_BATCH_TOPIC, f"{pkg}/ArenaStateBatch", STATE_BATCH_WRITER_QOS, "states"),
+        TopicSpec(ACTION_BATCH_TOPIC, f"{pkg}/ActionBatch", ACTION_QOS, "actions"),
+        TopicSpec(EPISODE_RESULT_BATCH_TOPIC, f"{pkg}/EpisodeResultBatch", RESULT_QOS, "results"),
+        TopicSpec(ROLLOUT_TOPIC, f"{pkg}/RolloutBatch", ROLLOUT_QOS, "transitions"),
     ]
 
 
