@@ -38,8 +38,10 @@ from uav_duel_agents import weights as wmod
 from uav_duel_msgs.msg import (
     ActorWeights,
     EpisodeResult,
+    EpisodeResultBatch,
     Exploration,
     NodeStatus,
+    RolloutBatch,
     TrainingStatus,
     TransitionBatch,
 )
@@ -242,6 +244,19 @@ class LearnerNode(Node):
                 lambda msg, ns=ns: self._on_episode_result(msg, ns),
                 ros_io.RESULT_QOS,
             )
+            # An arena node with n_envs > 1 sends these instead: N arenas' steps and results per message.
+            self.create_subscription(
+                RolloutBatch,
+                arena_topic(ns, ros_io.ROLLOUT_TOPIC),
+                lambda msg, ns=ns: self._on_rollout(msg, ns),
+                ros_io.ROLLOUT_QOS,
+            )
+            self.create_subscription(
+                EpisodeResultBatch,
+                arena_topic(ns, ros_io.EPISODE_RESULT_BATCH_TOPIC),
+                lambda msg, ns=ns: self._on_episode_results(msg, ns),
+                ros_io.RESULT_QOS,
+            )
         self.create_timer(float(p["status_period"]), self.publish_status)
         self._worker = threading.Thread(target=self._work, name="learner-updates", daemon=True)
         c = self.cfg
@@ -379,6 +394,21 @@ class LearnerNode(Node):
             self.core.reject_batch(arena, int(msg.seq), reason)
             self.get_logger().warning(f"rejected {reason}", throttle_duration_sec=1.0)
             return
+        self._ingest(t, ns)
+
+    def _on_rollout(self, msg: RolloutBatch, ns: str) -> None:
+        """N arenas' steps: the same rules as a TransitionBatch, on its S * N joint transitions."""
+        try:
+            r = ros_io.rollout_from_msg(msg, n_agents=len(self.names), n_red=len(self.red_names))
+        except ros_io.MessageError as e:
+            arena = msg.arena or arena_topic(ns, "")
+            reason = f"RolloutBatch from {arena!r} seq {msg.seq}: {e}"
+            self.core.reject_batch(arena, int(msg.seq), reason)
+            self.get_logger().warning(f"rejected {reason}", throttle_duration_sec=1.0)
+            return
+        self._ingest(r.as_transitions(), ns)
+
+    def _ingest(self, t: ros_io.TransitionArrays, ns: str) -> None:
         if not t.arena:
             t.arena = arena_topic(ns, "")
         res = self.core.ingest(t)
@@ -394,6 +424,20 @@ class LearnerNode(Node):
             self.get_logger().warning(f"rejected EpisodeResult: {e}", throttle_duration_sec=1.0)
             return
         self.core.add_episode_result(out.arena or arena_topic(ns, ""), out.episode, out.steps, out.red_won)
+        self._wake.set()
+
+    def _on_episode_results(self, msg: EpisodeResultBatch, ns: str) -> None:
+        """The N episodes of a round, each one episode of the schedule (as N EpisodeResults would be)."""
+        try:
+            results = ros_io.episode_results_from_msg(msg, self.names)
+        except ros_io.MessageError as e:
+            self.core.reject("episode_results_rejected", f"EpisodeResultBatch: {e}")
+            self.get_logger().warning(f"rejected EpisodeResultBatch: {e}", throttle_duration_sec=1.0)
+            return
+        for out in results.outcomes():
+            self.core.add_episode_result(
+                out.arena or arena_topic(ns, ""), out.episode, out.steps, out.red_won
+            )
         self._wake.set()
 
     # --- worker thread ------------------------------------------------------------------------------

@@ -11,6 +11,11 @@ for Tacview (see `analysis.write_acmi` and docs/recording.md for the map project
 The rows come from the EpisodeResult messages, the trajectories from the ArenaState messages and the
 applied actions (TransitionBatch, else UavAction). Only the chosen episodes' states are decoded: each
 episode is read through the chunk index between the previous and its own EpisodeResult.
+
+Bags of a batched arena node (n_envs = N > 1) hold rounds of N episodes: each EpisodeResultBatch gives N
+rows (one per arena, its own episode id), and an episode's trajectory is its arena's rows of the
+ArenaStateBatch messages; its shots are the core's (`BatchArena` stepped from the recorded step-0 state on
+the recorded actions, as `resim` does), because the batched state carries no hit counters.
 """
 
 from __future__ import annotations
@@ -18,20 +23,21 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from uav_duel_msgs.msg import ArenaState, EpisodeResult, TransitionBatch, UavAction
+from uav_duel_msgs.msg import ArenaState, EpisodeResult, EpisodeResultBatch, TransitionBatch, UavAction
 from uav_duel_sim import ros_io
-from uav_duel_sim.core.params import Action
+from uav_duel_sim.core.arena import BatchArena
+from uav_duel_sim.core.params import Action, ArenaParams
 
 from . import analysis
 from .analysis import Shot, Trajectory
 from .mcap_bag import BagError, bag_topics, iter_raw_messages
-from .resim import _suffix_ns
+from .resim import _suffix_ns, bag_arena_params, load_rounds, round_actions, round_params
 
 __all__ = ["episode_rows", "main", "trajectories"]
 
@@ -49,36 +55,73 @@ def _topics_of(bag: Path, suffix: str, type_name: str) -> dict[str, str]:
 
 
 def episode_rows(bag: str | Path) -> tuple[list[dict[str, Any]], list[int]]:
-    """One row per EpisodeResult in recorded order (see `analysis` for the columns), and their log times."""
+    """One row per episode in recorded order (see `analysis` for the columns), and their log times.
+
+    An EpisodeResult is one row; an EpisodeResultBatch (a batched arena node) one row per arena.
+    """
     bag = Path(bag)
     topics = _topics_of(bag, ros_io.EPISODE_RESULT_TOPIC, "uav_duel_msgs/msg/EpisodeResult")
+    batched = _topics_of(bag, ros_io.EPISODE_RESULT_BATCH_TOPIC, "uav_duel_msgs/msg/EpisodeResultBatch")
     rows: list[dict[str, Any]] = []
     times: list[int] = []
-    for m in iter_raw_messages(bag, topics=list(topics)):
+    for m in iter_raw_messages(bag, topics=[*topics, *batched]):
+        if m.topic in batched:
+            b = ros_io.deserialize_or_none(m.data, EpisodeResultBatch)
+            if b is None:
+                log.warning("%s: an EpisodeResultBatch that is not valid CDR: skipped", m.topic)
+                continue
+            res = ros_io.episode_results_from_msg(b)  # validated (MessageError)
+            for k, ep in enumerate(res.episodes().tolist()):
+                rows.append(
+                    _row(len(rows), batched[m.topic], ep, res.steps, int(res.winner[k]), res.red_return[k],
+                         res.blue_return[k], res.names, res.returns[k], res.hits[k], res.misses[k],
+                         res.times_hit[k], res.defaulted_actions[k])
+                )  # fmt: skip
+                times.append(m.log_time)
+            continue
         r = ros_io.deserialize_or_none(m.data, EpisodeResult)
         if r is None:  # a rogue's garbage recorded from the wire: not an episode
             log.warning("%s: an EpisodeResult that is not valid CDR: skipped", m.topic)
             continue
         ros_io.episode_outcome_from_msg(r)  # validates sizes and the winner (MessageError)
-        row: dict[str, Any] = {
-            "index": len(rows),
-            "arena": topics[m.topic],
-            "episode": int(r.episode),
-            "steps": int(r.steps),
-            "winner": analysis.WINNERS[r.winner],
-            "red_win": int(r.winner == EpisodeResult.WINNER_RED),
-            "red_return": float(r.red_return),
-            "blue_return": float(r.blue_return),
-        }
-        for i, name in enumerate(r.names):
-            row[f"return_{name}"] = float(r.returns[i])
-            row[f"hits_{name}"] = int(r.hits[i])
-            row[f"misses_{name}"] = int(r.misses[i])
-            row[f"times_hit_{name}"] = int(r.times_hit[i])
-            row[f"defaulted_{name}"] = int(r.defaulted_actions[i])
-        rows.append(row)
+        rows.append(
+            _row(len(rows), topics[m.topic], r.episode, r.steps, r.winner, r.red_return, r.blue_return,
+                 r.names, r.returns, r.hits, r.misses, r.times_hit, r.defaulted_actions)
+        )  # fmt: skip
         times.append(m.log_time)
     return rows, times
+
+
+def _row(
+    index: int,
+    arena: str,
+    episode: int,
+    steps: int,
+    winner: int,
+    red_return: float,
+    blue_return: float,
+    names: Sequence[str],
+    *per_uav: Sequence[Any],
+) -> dict[str, Any]:
+    """One episode row: `per_uav` are the returns, hits, misses, times hit and defaults in names' order."""
+    row: dict[str, Any] = {
+        "index": index,
+        "arena": arena,
+        "episode": int(episode),
+        "steps": int(steps),
+        "winner": analysis.WINNERS[winner],
+        "red_win": int(winner == EpisodeResult.WINNER_RED),
+        "red_return": float(red_return),
+        "blue_return": float(blue_return),
+    }
+    returns, hits, misses, times_hit, defaulted = per_uav
+    for i, name in enumerate(names):
+        row[f"return_{name}"] = float(returns[i])
+        row[f"hits_{name}"] = int(hits[i])
+        row[f"misses_{name}"] = int(misses[i])
+        row[f"times_hit_{name}"] = int(times_hit[i])
+        row[f"defaulted_{name}"] = int(defaulted[i])
+    return row
 
 
 def _shots(states: list[ArenaState], actions: dict[int, np.ndarray]) -> list[Shot]:
@@ -116,12 +159,22 @@ def trajectories(
     """Trajectories of the (arena, episode) pairs; `result_times` bounds each episode's log-time window."""
     bag = Path(bag)
     wanted = list(wanted)
+    batched = set(
+        _topics_of(bag, ros_io.ARENA_STATE_BATCH_TOPIC, "uav_duel_msgs/msg/ArenaStateBatch").values()
+    )
+    stored = bag_arena_params(bag) if batched else {}
     states_t = _topics_of(bag, ros_io.ARENA_STATE_TOPIC, "uav_duel_msgs/msg/ArenaState")
     trans_t = _topics_of(bag, ros_io.TRANSITIONS_TOPIC, "uav_duel_msgs/msg/TransitionBatch")
     act_t = _topics_of(bag, ros_io.ACTIONS_TOPIC, "uav_duel_msgs/msg/UavAction")
     out = []
     for arena, ep in wanted:
         lo, hi = (result_times or {}).get((arena, ep), (None, None))
+        if arena in batched:
+            params = stored.get(arena) or stored.get("*")
+            tr = _batched_trajectory(bag, arena, ep, lo, hi, half_size, params)
+            if tr is not None:
+                out.append(tr)
+                continue
         states: dict[int, ArenaState] = {}
         actions: dict[int, np.ndarray] = {}
         uav_actions: dict[int, dict[str, int]] = {}
@@ -171,6 +224,61 @@ def trajectories(
     return out
 
 
+def _batched_trajectory(
+    bag: Path,
+    arena: str,
+    ep: int,
+    lo: int | None,
+    hi: int | None,
+    half_size: float,
+    params: ArenaParams | None,
+) -> Trajectory | None:
+    """Episode `ep` of a batched arena node: its arena's rows of the state batches; shots from the core
+    stepped on the recorded actions from the recorded step-0 state (None: its round is not in the bag)."""
+    rounds = load_rounds(bag, [arena], lo, None if hi is None else hi + 1)
+    for rec in rounds.values():
+        first = rec.states.get(0)
+        if first is None or ep not in first.episodes():
+            continue
+        k = int(np.flatnonzero(first.episodes() == ep)[0])
+        env = first.env_ids[k : k + 1]
+        p = round_params(first, params)
+        core = BatchArena(p, n_envs=1)
+        s0 = first.state[k : k + 1]
+        core.set_state(
+            pos=s0[..., :2], yaw=s0[..., 2], speed=s0[..., 3], cooldown=first.cooldown[k : k + 1], t=0
+        )
+        shots: list[Shot] = []
+        for step in range(p.t_max):
+            actions = round_actions(rec, step, env)
+            if actions is None:
+                break
+            info = core.step(actions).info
+            for i in np.flatnonzero(info["fired"][0]):
+                if info["cooldown_fire"][0, i]:
+                    shots.append(Shot(step, int(i), "cooling"))
+                elif info["hits"][0, i]:
+                    shots.append(Shot(step, int(i), "hit", int(info["target"][0, i])))
+                else:
+                    shots.append(Shot(step, int(i), "miss"))
+        steps = sorted(s for s, b in rec.states.items() if (b.env_ids == env[0]).any())
+        rows = [int(np.flatnonzero(rec.states[s].env_ids == env[0])[0]) for s in steps]
+        state = np.stack([rec.states[s].state[r] for s, r in zip(steps, rows, strict=True)])
+        return Trajectory(
+            arena=arena,
+            episode=ep,
+            names=list(first.names),
+            teams=[0] * first.n_red + [1] * (len(first.names) - first.n_red),
+            steps=np.asarray(steps),
+            times=np.asarray(steps, dtype=np.float64) * p.dt,
+            pos=state[..., :2],
+            yaw=state[..., 2],
+            shots=shots,
+            half_size=half_size,
+        )
+    return None
+
+
 def _chosen(rows: list[dict[str, Any]], spec: str | None) -> list[tuple[str, int]]:
     if not rows:
         return []
@@ -216,10 +324,13 @@ def main(argv: list[str] | None = None) -> int:
     analysis.write_csv(rows, out / "episodes.csv")
     analysis.write_json(rows, out / "episodes.json")
     windows: dict[tuple[str, int], tuple[int | None, int | None]] = {}
-    last: dict[str, int] = {}
+    last: dict[str, int] = {}  # the arena's newest result time, and the one before it
+    before: dict[str, int | None] = {}
     for r, t in zip(rows, times, strict=True):
-        windows[(r["arena"], r["episode"])] = (last.get(r["arena"]), t)
-        last[r["arena"]] = t
+        a = r["arena"]
+        if last.get(a) != t:  # (the rows of one EpisodeResultBatch share its time)
+            before[a], last[a] = last.get(a), t
+        windows[(a, r["episode"])] = (before[a], t)
     written = [out / "episodes.csv", out / "episodes.json"]
     if rows and not args.no_plots:
         written.append(analysis.plot_win_rate(rows, out / "win_rate.png", args.window, label=bag.name))

@@ -50,7 +50,9 @@ from .qos import profile_dict
 __all__ = ["RecorderNode", "main"]
 
 EPISODE_RESULT_TYPE = "uav_duel_msgs/msg/EpisodeResult"
+EPISODE_RESULT_BATCH_TYPE = "uav_duel_msgs/msg/EpisodeResultBatch"  # N episodes in one message
 ARENA_STATE_TYPE = "uav_duel_msgs/msg/ArenaState"
+STATE_TYPES = (ARENA_STATE_TYPE, "uav_duel_msgs/msg/ArenaStateBatch")  # an arena's state: its parameters
 ARENA_NODE_NAME = "arena"  # the arena node's default name (ros2 run uav_duel_sim arena)
 PARAM_POLL_S, PARAM_TRIES, PARAM_RETRY_S = 0.1, 600, 0.3  # ask the arena as soon as its services appear
 DRAIN_IDLE_S = 0.3  # after a stop signal: keep taking messages until none came for this long
@@ -84,6 +86,7 @@ PARAMETERS: dict[str, tuple[Any, str, int]] = {
     "record_markers": (False, "the arena's MarkerArray", T.PARAMETER_BOOL),
     "record_clock": (True, "the arena's /clock", T.PARAMETER_BOOL),
     "record_arena_params": (True, "ask each arena node for its ArenaParams, store them in custom_data (for resim)", T.PARAMETER_BOOL),
+    "record_envs": ([-1], "arena nodes with n_envs > 1: keep only these arenas' rows of the batched messages ([-1] = all)", T.PARAMETER_INTEGER_ARRAY),
     "split_episodes": (0, "start a new file every N episode results (0 = never)", T.PARAMETER_INTEGER),
     "max_bytes": (0, "start a new file when one reaches this many bytes (0 = never)", T.PARAMETER_INTEGER),
     "chunk_size": (1 << 20, "MCAP chunk size in bytes (before compression)", T.PARAMETER_INTEGER),
@@ -138,6 +141,15 @@ class _Callback:
             on_message(topic, taken[0], taken[1])
 
 
+def _arena_ns(state_topic: str) -> str:
+    """The arena namespace of one of its state topics ("/a1/arena/state_batch" -> "/a1", root: "/")."""
+    for rel in (ros_io.ARENA_STATE_TOPIC, ros_io.ARENA_STATE_BATCH_TOPIC):
+        tail = "/" + rel
+        if state_topic.endswith(tail):
+            return state_topic[: -len(tail)] or "/"
+    return state_topic
+
+
 def _resolve(namespace: str, topic: str, node_ns: str) -> str:
     if topic.startswith("/"):
         return topic
@@ -167,6 +179,10 @@ class RecorderNode(Node):
         self.keep_all = g("history") == "keep_all"
         self.queue_limit = max(1, int(g("queue_limit")))
         self.split_episodes = int(g("split_episodes"))
+        envs = [int(k) for k in g("record_envs")]
+        if envs != [-1] and (not envs or min(envs) < 0):
+            raise ValueError(f"parameter record_envs must be [-1] (all) or arena indices >= 0, got {envs}")
+        self.record_envs: list[int] | None = None if envs == [-1] else sorted(set(envs))
         self.flush_period = float(g("flush_period"))
         self.reorder_window = max(0.0, float(g("reorder_window")))
 
@@ -349,7 +365,7 @@ class RecorderNode(Node):
             for ep in self.get_publishers_info_by_topic(topic.name):
                 offers.append(profile_dict(ep.qos_profile))
                 hash_ = hash_ or str(ep.topic_type_hash)
-                if topic.type_name == ARENA_STATE_TYPE and self.get_parameter("record_arena_params").value:
+                if topic.type_name in STATE_TYPES and self.get_parameter("record_arena_params").value:
                     self._ask_arena_params(topic.name, ep.node_namespace, ep.node_name)
         except Exception as e:  # graph query failed: fall back to what ros_io says the publisher uses
             self.get_logger().warning(f"{topic.name}: no publisher info ({e}); storing ros_io's QoS")
@@ -366,8 +382,7 @@ class RecorderNode(Node):
         Stored as JSON under "arena_params:<arena namespace>", where `resim` finds them: a bag of an
         arena run with other than the default parameters then re-simulates with the right ones.
         """
-        tail = "/" + ros_io.ARENA_STATE_TOPIC
-        arena_ns = state_topic[: -len(tail)] or "/" if state_topic.endswith(tail) else state_topic
+        arena_ns = _arena_ns(state_topic)
         key = f"arena_params:{arena_ns}"
         fq = f"{node_ns.rstrip('/')}/{node_name}"
         entry = self._param_clients.get(key)
@@ -381,10 +396,11 @@ class RecorderNode(Node):
         """Clients for the arenas' parameter services made before recording starts: creating service
         endpoints mid-run makes DDS discovery work that can delay reception for tens of ms."""
         for topic in self.topics.values():
-            if topic.type_name != ARENA_STATE_TYPE:
+            if topic.type_name not in STATE_TYPES:
                 continue
-            tail = "/" + ros_io.ARENA_STATE_TOPIC
-            arena_ns = topic.name[: -len(tail)] or "/" if topic.name.endswith(tail) else topic.name
+            arena_ns = _arena_ns(topic.name)
+            if f"arena_params:{arena_ns}" in self._param_clients:
+                continue  # the arena's other state topic (single and batched): one node, one client
             fq = f"{'' if arena_ns == '/' else arena_ns}/{ARENA_NODE_NAME}"
             self._param_clients[f"arena_params:{arena_ns}"] = [AsyncParameterClient(self, fq), fq, 0, 0.0]
         self._param_timer = self.create_timer(PARAM_POLL_S, self._poll_arena_params)
@@ -494,15 +510,19 @@ class RecorderNode(Node):
                     mark = 1 << 63
                 while heap and heap[0][0] <= mark:
                     log_time, _, topic, data, pub_time, seq = heapq.heappop(heap)
+                    if self.record_envs is not None and topic.type_name in ros_io.BATCHED_TYPES:
+                        data = self._select_envs(topic, data)
                     bag.write(topic.name, data, log_time, pub_time, seq)
                     topic.written += 1
                     unflushed += 1
-                    if topic.type_name == EPISODE_RESULT_TYPE:
-                        self.episodes += 1
+                    if topic.type_name in (EPISODE_RESULT_TYPE, EPISODE_RESULT_BATCH_TYPE):
+                        before = self.episodes
+                        self.episodes += self._episodes_in(topic, data)
                         bag.flush()  # a finished episode survives a kill -9
                         unflushed, last_flush = 0, time.monotonic()
                         self.flushed = bag.message_count
-                        if self.split_episodes and self.episodes % self.split_episodes == 0:
+                        n = self.split_episodes
+                        if n and self.episodes // n > before // n:  # a batch of N counts N episodes
                             bag.split()
                 if unflushed and time.monotonic() - last_flush >= self.flush_period:
                     bag.flush()
@@ -511,6 +531,30 @@ class RecorderNode(Node):
         except Exception as e:  # disk full, bad path: say so loudly; the counts show what is missing
             self.write_error = f"bag writer stopped: {type(e).__name__}: {e}"
             rclpy.logging.get_logger("recorder").error(self.write_error)
+
+    def _select_envs(self, topic: _Topic, data: bytes) -> bytes:
+        """The rows of the `record_envs` arenas of a batched message (what arrived, if it is not valid)."""
+        from rclpy.serialization import serialize_message
+
+        from .schema import message_class
+
+        msg = ros_io.deserialize_or_none(data, message_class(topic.type_name))
+        if msg is None:
+            return data  # a rogue's bytes: recorded as they came (the bag records the wire)
+        try:
+            return serialize_message(ros_io.select_envs(msg, self.record_envs or []))
+        except ros_io.MessageError:
+            return data
+
+    @staticmethod
+    def _episodes_in(topic: _Topic, data: bytes) -> int:
+        """Episodes one result message ends: 1, or the rows of an EpisodeResultBatch."""
+        if topic.type_name == EPISODE_RESULT_TYPE:
+            return 1
+        from uav_duel_msgs.msg import EpisodeResultBatch
+
+        msg = ros_io.deserialize_or_none(data, EpisodeResultBatch)
+        return int(msg.n_envs) if msg is not None else 0
 
     def finish(self) -> str:
         """Write everything queued, close the bag (metadata.yaml); returns the summary line."""

@@ -31,6 +31,7 @@ import argparse
 import json
 import logging
 import sys
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,7 +39,15 @@ from typing import Any
 import numpy as np
 import yaml
 
-from uav_duel_msgs.msg import ArenaState, EpisodeResult, TransitionBatch, UavAction
+from uav_duel_msgs.msg import (
+    ArenaState,
+    ArenaStateBatch,
+    EpisodeResult,
+    EpisodeResultBatch,
+    RolloutBatch,
+    TransitionBatch,
+    UavAction,
+)
 from uav_duel_sim import ros_io
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.params import Action, ArenaParams
@@ -49,8 +58,11 @@ __all__ = [
     "Divergence",
     "EpisodeCheck",
     "EpisodeRecord",
+    "RoundRecord",
     "check_episode",
+    "check_round",
     "load_episodes",
+    "load_rounds",
     "main",
     "resimulate",
 ]
@@ -298,6 +310,225 @@ def check_episode(
     return out
 
 
+# ---------------------------------------------------------------------- batched arena nodes (n_envs > 1)
+@dataclass
+class RoundRecord:
+    """What a bag holds of one round of a batched arena node: N episodes played together."""
+
+    arena: str
+    episode: int  # arena 0's episode id; arena k plays (episode + k) mod 2**32
+    states: dict[int, ros_io.StateBatchArrays] = field(default_factory=dict)  # step -> state batch
+    rollouts: list[ros_io.RolloutArrays] = field(default_factory=list)
+    actions: dict[int, dict[str, ros_io.ActionBatchArrays]] = field(default_factory=dict)  # step -> name ->
+    result: ros_io.EpisodeResultArrays | None = None
+
+
+_BATCH_KINDS = (
+    (ros_io.ARENA_STATE_BATCH_TOPIC, "uav_duel_msgs/msg/ArenaStateBatch"),
+    (ros_io.ROLLOUT_TOPIC, "uav_duel_msgs/msg/RolloutBatch"),
+    (ros_io.EPISODE_RESULT_BATCH_TOPIC, "uav_duel_msgs/msg/EpisodeResultBatch"),
+    (ros_io.ACTION_BATCH_TOPIC, "uav_duel_msgs/msg/ActionBatch"),
+)
+
+
+def load_rounds(
+    bag: str | Path,
+    namespaces: Sequence[str] | None = None,
+    start_time: int | None = None,
+    end_time: int | None = None,
+) -> dict[tuple[str, int], RoundRecord]:
+    """Every (arena namespace, round) of the bag's batched messages (an arena node with n_envs > 1);
+    optionally only these arenas' and the messages logged in [start_time, end_time) (ns)."""
+    kind: dict[str, tuple[str, str]] = {}
+    for name, info in bag_topics(bag).items():
+        for suffix, type_name in _BATCH_KINDS:
+            ns = _suffix_ns(name, suffix)
+            if ns is not None and info.type_name == type_name and (namespaces is None or ns in namespaces):
+                kind[name] = (ns, suffix)
+    rounds: dict[tuple[str, int], RoundRecord] = {}
+
+    def rec(ns: str, ep: int) -> RoundRecord:
+        return rounds.setdefault((ns, int(ep)), RoundRecord(ns, int(ep)))
+
+    undecodable = 0
+    for m in iter_raw_messages(bag, topics=list(kind), start_time=start_time, end_time=end_time):
+        ns, suffix = kind[m.topic]
+        try:
+            if suffix == ros_io.ARENA_STATE_BATCH_TOPIC:
+                s = ros_io.state_batch_from_msg(_deserialize(m.data, ArenaStateBatch))
+                rec(ns, s.episode).states[s.step] = s
+            elif suffix == ros_io.ROLLOUT_TOPIC:
+                r = ros_io.rollout_from_msg(_deserialize(m.data, RolloutBatch))
+                rec(ns, r.episode).rollouts.append(r)
+            elif suffix == ros_io.EPISODE_RESULT_BATCH_TOPIC:
+                res = ros_io.episode_results_from_msg(_deserialize(m.data, EpisodeResultBatch))
+                rec(ns, res.episode).result = res
+            else:
+                a = ros_io.action_batch_from_bytes(m.data)
+                rec(ns, a.episode).actions.setdefault(a.step, {})[a.name] = a
+        except ros_io.MessageError:
+            undecodable += 1
+    if undecodable:
+        log.warning("%s: %d batched messages are not valid for their topic's type: skipped", bag, undecodable)
+    return rounds
+
+
+def _deserialize(data: bytes, msg_type: type) -> Any:
+    msg = ros_io.deserialize_or_none(data, msg_type)
+    if msg is None:
+        raise ros_io.MessageError(f"not a valid {msg_type.__name__}")
+    return msg
+
+
+def _rows(ids: np.ndarray, envs: np.ndarray) -> np.ndarray | None:
+    """Rows of arenas `envs` in a message whose rows are arenas `ids` (None: some are not in it)."""
+    rows = np.searchsorted(ids, envs)
+    if rows.size and (
+        rows.max() >= ids.size or not np.array_equal(ids[np.minimum(rows, ids.size - 1)], envs)
+    ):
+        return None
+    return rows
+
+
+def round_params(first: ros_io.StateBatchArrays, params: ArenaParams | None) -> ArenaParams:
+    """`params` checked against a round's first state batch; without them the defaults, fitted to it."""
+    a = len(first.names)
+    p = params or ArenaParams()
+    if (p.t_max, p.n_red, p.n_blue) != (first.t_max, first.n_red, a - first.n_red):
+        if params is not None:
+            raise ValueError(
+                f"--params say t_max={p.t_max}, {p.n_red}v{p.n_blue}; the bag says t_max={first.t_max}, "
+                f"{first.n_red}v{a - first.n_red}"
+            )
+        p = p.replace(t_max=first.t_max, n_red=first.n_red, n_blue=a - first.n_red)
+    return p
+
+
+def round_actions(
+    rec: RoundRecord, step: int, envs: np.ndarray, default_action: int = 0
+) -> np.ndarray | None:
+    """The actions (K, A) the arenas `envs` applied at `step`: the rollout's (defaults included), else
+    the agents' ActionBatches (`default_action` for a missing one); None when neither was recorded."""
+    for r in rec.rollouts:
+        rows = _rows(r.env_ids, envs)
+        if rows is not None and r.first_step <= step < r.first_step + r.n_steps:
+            return r.actions[step - r.first_step][rows]
+    sent_at = rec.actions.get(step)
+    if sent_at is None or 0 not in rec.states:
+        return None
+    names = rec.states[0].names
+    actions = np.full((envs.size, len(names)), default_action, np.int64)
+    for i, nm in enumerate(names):
+        sent = sent_at.get(nm)
+        if sent is None:
+            continue
+        ids = sent.env_ids.astype(np.int64) if sent.env_ids.size else np.arange(sent.actions.size)
+        rows = _rows(ids, envs)
+        if rows is not None:
+            actions[:, i] = sent.actions[rows]
+    return actions
+
+
+def check_round(
+    rec: RoundRecord, params: ArenaParams | None = None, default_action: int = 0
+) -> list[EpisodeCheck]:
+    """Re-simulate the recorded arenas of one round together (one BatchArena) from their step-0 state.
+
+    Compared per arena, as `check_episode` does for one: the state batches' float64 x, y, yaw, speed bit for
+    bit and the cooldowns exactly; the rollouts' float32 states and rewards bit for bit after rounding the
+    core's values; the results exactly. One EpisodeCheck per arena; an arena's first divergence ends its
+    comparison (the others go on).
+    """
+    first = rec.states.get(0)
+    if first is None:
+        ids = {int(e) for r in rec.rollouts for e in r.episodes()} or {rec.episode}
+        reason = "no ArenaStateBatch of step 0: the float64 state to start from is missing"
+        return [EpisodeCheck(rec.arena, e, "skipped", reason=reason) for e in sorted(ids)]
+    a = len(first.names)
+    p = round_params(first, params)
+    envs, names = first.env_ids, first.names
+    checks = [EpisodeCheck(rec.arena, int(e), "ok", first_step=0) for e in first.episodes()]
+    live = np.ones(envs.size, bool)
+
+    def compare(
+        step: int, fld: str, subfields: Sequence[str], recorded: np.ndarray, simulated: np.ndarray
+    ) -> None:
+        """Mark the arenas whose `recorded` (K, A[, F]) differ from `simulated` (a live arena's first only)."""
+        bad = (recorded != simulated).reshape(envs.size, a, -1)
+        for k in np.flatnonzero(bad.any(axis=(1, 2)) & live):
+            i, j = (int(x[0]) for x in np.nonzero(bad[k]))
+            got, want = np.reshape(recorded, bad.shape)[k, i, j], np.reshape(simulated, bad.shape)[k, i, j]
+            where = f"{fld}.{subfields[j]}" if len(subfields) > 1 else fld
+            checks[k].status = "diverged"
+            checks[k].divergence = Divergence(
+                rec.arena, checks[k].episode, step, names[i], where, got.item(), want.item()
+            )
+            live[k] = False
+
+    core = BatchArena(p, n_envs=envs.size)
+    s0 = first.state
+    core.set_state(pos=s0[..., :2], yaw=s0[..., 2], speed=s0[..., 3], cooldown=first.cooldown, t=0)
+    # step -> (rollout, index, rows): its state at that step, and its step from it (s < n_steps)
+    states_at: dict[int, tuple[ros_io.RolloutArrays, int, np.ndarray]] = {}
+    steps_at: dict[int, tuple[ros_io.RolloutArrays, int, np.ndarray]] = {}
+    for r in rec.rollouts:
+        rows = _rows(r.env_ids, envs)
+        if rows is not None:
+            for s in range(r.n_steps + 1):
+                states_at.setdefault(r.first_step + s, (r, s, rows))
+                if s < r.n_steps:
+                    steps_at[r.first_step + s] = (r, s, rows)
+    xyzv = ("x", "y", "yaw", "speed")
+
+    def packed() -> tuple[np.ndarray, np.ndarray]:
+        st = core.state
+        return np.concatenate([st.pos, st.yaw[..., None], st.speed[..., None]], axis=-1), st.cooldown
+
+    for step in range(p.t_max + 1):
+        state, cool = packed()
+        recorded = rec.states.get(step)
+        rows = _rows(recorded.env_ids, envs) if recorded is not None else None
+        if rows is not None:
+            compare(step, "state", xyzv, recorded.state[rows], state)
+            compare(step, "cooldown", ("",), recorded.cooldown[rows], cool)
+        if step in states_at:
+            r, s, rr = states_at[step]
+            compare(step, "rollout.state", xyzv, r.states[s][rr], state.astype(np.float32))
+            compare(step, "rollout.cooldown", ("",), r.cooldowns[s][rr], cool)
+        if step == p.t_max or not live.any():
+            break
+        actions = round_actions(rec, step, envs, default_action)
+        if actions is None:
+            for k in np.flatnonzero(live):
+                checks[k].status, checks[k].reason = "incomplete", f"no actions recorded for step {step}"
+            live[:] = False
+            break
+        res = core.step(actions)
+        if step in steps_at:
+            r, s, rr = steps_at[step]
+            compare(step, "rollout.reward", ("",), r.rewards[s][rr], res.rewards)
+        for k in np.flatnonzero(live):
+            checks[k].steps_checked += 1
+    if rec.result is not None and live.any():
+        res_rows = _rows(rec.result.env_ids, envs)
+        if res_rows is not None:
+            r, st = rec.result, core.state
+            step = p.t_max
+            compare(step, "result.returns", ("",), r.returns[res_rows], st.returns.astype(np.float32))
+            compare(step, "result.hits", ("",), r.hits[res_rows], st.hits)
+            compare(step, "result.misses", ("",), r.misses[res_rows], st.misses + st.cooldown_fires)
+            compare(step, "result.times_hit", ("",), r.times_hit[res_rows], st.times_hit)
+            team = core.team_returns().astype(np.float32)
+            for fld, got, want in (
+                ("result.red_return", r.red_return[res_rows], team[:, 0]),
+                ("result.blue_return", r.blue_return[res_rows], team[:, 1]),
+                ("result.winner", r.winner[res_rows], core.winner().astype(np.int64)),
+            ):
+                wide = np.repeat(got[:, None], a, axis=1), np.repeat(want[:, None], a, axis=1)
+                compare(step, fld, ("",), *wide)
+    return checks
+
+
 def load_params_file(path: str) -> ArenaParams:
     """ArenaParams from a YAML/JSON mapping of its fields (an ``arena:`` section is accepted)."""
     try:
@@ -337,11 +568,16 @@ def resimulate(
     """
     stored = {} if params is not None else bag_arena_params(bag)
     recs = load_episodes(bag)
-    return [
+    out = [
         check_episode(recs[k], params or stored.get(k[0]) or stored.get("*"), default_action)
         for k in sorted(recs)
         if episodes is None or k[1] in episodes
     ]
+    rounds = load_rounds(bag)  # batched arena nodes: every arena of a round at once
+    for k in sorted(rounds):
+        checks = check_round(rounds[k], params or stored.get(k[0]) or stored.get("*"), default_action)
+        out += [c for c in checks if episodes is None or c.episode in episodes]
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
