@@ -5,6 +5,14 @@ six actions in -> step -> next state out) and each process's CPU per step. Not a
 
     python benchmarks/bench_lockstep.py                  # 3v3, red scripted, blue random, 20 episodes
     python benchmarks/bench_lockstep.py --episodes 50 --agent support   # the minimal agent of tests/support
+    python benchmarks/bench_lockstep.py --n-envs 256 --red-policy actor --blue-policy actor --explore
+
+With ``--n-envs N`` the arena node steps N arenas (the batched messages, docs/arena-node.md) and the
+figure that counts is arena-steps/s (steps/s x N); it is printed beside the core's own rate measured in
+this process in the same run (`BatchArena` of N arenas on random actions, and the same plus the six
+actors' batched forward passes: what a headless trainer does per step), with the ratio, and the
+serialized size of each batched message at this N. ``actor`` agents fly ``--policy-file`` (blue UAV k
+flies red actor k's network), greedy unless ``--explore`` (sampled, with behaviour log-probabilities).
 
 The latency is measured by this process from the arrival times of the arena's `clock` messages (tiny,
 cheap to receive): the clock value tells the step, so a lost best-effort sample only removes a sample.
@@ -26,6 +34,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 INSTALL = REPO / "ros2_ws" / "install"
 SUPPORT_AGENT = REPO / "tests" / "support" / "lockstep_agent.py"
+SHIPPED_POLICY = REPO / "ros2_ws" / "src" / "uav_duel_agents" / "policies" / "cm_maddpg_red.safetensors"
 # Per-UAV topics and markers cost nothing while nobody subscribes (the arena checks), so the variants
 # differ only when a recorder or a visualiser listens.
 VARIANTS = {
@@ -71,7 +80,10 @@ def run_variant(label: str, extra: list[str], args: argparse.Namespace, domain: 
     p = ArenaParams()
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    ns = f"/bench{domain}"
+    # Per run: another benchmark on the same domain (the machine is shared) must not answer this arena.
+    ns = f"/bench{domain}_{os.getpid()}"
+    logdir = Path(f"/tmp/bench_lockstep_{os.getpid()}")
+    logdir.mkdir(exist_ok=True)
     procs: dict[str, subprocess.Popen[bytes]] = {}
     logs = {}
     for k, uav in enumerate(p.names):
@@ -79,10 +91,18 @@ def run_variant(label: str, extra: list[str], args: argparse.Namespace, domain: 
         if args.agent == "real":
             argv = [exe("uav_duel_agents", "agent"), "--ros-args", "-r", f"__ns:={ns}"]
             argv += ["-p", f"uav:={uav}", "-p", f"policy:={policy}", "-p", f"seed:={k + 1}"]
+            if policy == "actor":
+                argv += ["-p", f"policy_file:={args.policy_file}", "-p", "live_weights:=false"]
+                argv += [
+                    "-p",
+                    f"actor_name:={p.names[k % p.n_red]}",
+                    "-p",
+                    f"explore:={str(args.explore).lower()}",
+                ]
         else:
             argv = [sys.executable, str(SUPPORT_AGENT), uav, "--pilot", policy, "--seed", str(k + 1)]
             argv += ["--ros-args", "-r", f"__ns:={ns}"]
-        logs[uav] = open(f"/tmp/bench_lockstep_{uav}.log", "wb")  # noqa: SIM115
+        logs[uav] = open(logdir / f"{uav}.log", "wb")  # noqa: SIM115
         procs[uav] = subprocess.Popen(argv, env=env, stdout=logs[uav], stderr=subprocess.STDOUT)
 
     arrivals: list[tuple[int, float]] = []
@@ -101,8 +121,9 @@ def run_variant(label: str, extra: list[str], args: argparse.Namespace, domain: 
     executor = rclpy.experimental.EventsExecutor(context=ctx)
     executor.add_node(node)
     argv = [exe("uav_duel_sim", "arena"), "--ros-args", "-r", f"__ns:={ns}"]
-    argv += ["-p", f"episodes:={args.episodes}", "-p", "action_timeout_s:=2.0", *extra]
-    logs["arena"] = open("/tmp/bench_lockstep_arena.log", "wb")  # noqa: SIM115
+    argv += ["-p", f"episodes:={args.episodes * args.n_envs}", "-p", "action_timeout_s:=2.0", *extra]
+    argv += ["-p", f"n_envs:={args.n_envs}"]
+    logs["arena"] = open(logdir / "arena.log", "wb")  # noqa: SIM115
     procs["arena"] = subprocess.Popen(argv, env=env, stdout=logs["arena"], stderr=subprocess.STDOUT)
 
     per_ep = p.t_max + 1  # clock ticks per episode: steps 0..t_max
@@ -140,7 +161,7 @@ def run_variant(label: str, extra: list[str], args: argparse.Namespace, domain: 
         for fh in logs.values():
             fh.close()
     if rc != 0 or first is None or last is None or last[0][0] <= first[0][0]:
-        sys.exit(f"{label}: the arena exited {rc} or ran too briefly; see /tmp/bench_lockstep_*.log")
+        sys.exit(f"{label}: the arena exited {rc} or ran too briefly; see {logdir}/*.log")
 
     ticks = dict(arrivals)
     (t_first, cpu0), (t_last, cpu1) = first, last
@@ -152,16 +173,102 @@ def run_variant(label: str, extra: list[str], args: argparse.Namespace, domain: 
     lat = np.array([ticks[k] - ticks[k - 1] for k in every])
     cpu = {n: (cpu1[n] - cpu0[n]) / n_steps * 1e6 for n in procs}
     agents_us = sum(v for n, v in cpu.items() if n != "arena")
+    arena_steps = n_steps / wall * args.n_envs
     print(
-        f"{label:>26}: {n_steps / wall:7.0f} steps/s over {n_steps} steps | latency p50 {np.percentile(lat, 50) * 1e3:.2f}"
+        f"{label:>26}: {n_steps / wall:7.0f} steps/s over {n_steps} steps"
+        + (f" = {arena_steps:,.0f} arena-steps/s (N = {args.n_envs})" if args.n_envs > 1 else "")
+        + f" | latency p50 {np.percentile(lat, 50) * 1e3:.2f}"
         f" ms, p99 {np.percentile(lat, 99) * 1e3:.2f} ms, max {lat.max() * 1e3:.1f} ms ({len(lat)} samples) |"
         f" CPU/step: arena {cpu['arena']:.0f} us, agents {agents_us:.0f} us in all"
     )
     return {
         "steps_per_s": n_steps / wall,
+        "arena_steps_per_s": arena_steps,
         "p50": float(np.percentile(lat, 50)),
         "p99": float(np.percentile(lat, 99)),
     }
+
+
+def core_rates(n_envs: int, policy_file: Path) -> tuple[float, float]:
+    """`core_rates_here` in a child process with the nodes' environment (one BLAS thread, threads.pin_env):
+    this process's numpy was loaded unpinned, and a batched matmul would spin up BLAS threads here."""
+    from uav_duel_sim.threads import pin_env
+
+    out = subprocess.run(
+        [sys.executable, __file__, "--core-rates", str(n_envs), "--policy-file", str(policy_file)],
+        env=pin_env(dict(os.environ)), capture_output=True, text=True, check=True, timeout=120,
+    )  # fmt: skip
+    core, with_policy = out.stdout.split()[-2:]
+    return float(core), float(with_policy)
+
+
+def core_rates_here(n_envs: int, policy_file: Path, seconds: float = 3.0) -> tuple[float, float]:
+    """Arena-steps/s of the core alone (BatchArena of N arenas, random actions), and of the core plus six
+    actors' batched forward passes on their observations (what a headless step does)."""
+    from uav_duel_agents.policy_file import load_policy
+    from uav_duel_sim.core.arena import BatchArena
+    from uav_duel_sim.core.params import ArenaParams
+
+    p = ArenaParams()
+    arena = BatchArena(p, n_envs=n_envs, seed=0)
+    actors = list(load_policy(policy_file).actors.values())
+    rng = np.random.default_rng(0)
+    rates = []
+    for with_policy in (False, True):
+        obs = arena.reset()
+        steps, t0 = 0, time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            if with_policy:
+                acts = np.stack(
+                    [
+                        actors[k % len(actors)].greedy(np.ascontiguousarray(obs[:, k]))
+                        for k in range(p.n_agents)
+                    ],
+                    1,
+                )
+            else:
+                acts = rng.integers(0, 6, (n_envs, p.n_agents))
+            res = arena.step(acts)
+            obs = res.obs
+            steps += 1
+            if res.truncated[0]:
+                obs = arena.reset()
+        rates.append(steps * n_envs / (time.perf_counter() - t0))
+    return rates[0], rates[1]
+
+
+def message_sizes(n_envs: int) -> dict[str, int]:
+    """Serialized bytes of each batched message at N arenas (3v3, a rollout of one whole episode)."""
+    from rclpy.serialization import serialize_message
+
+    from uav_duel_msgs.msg import ActionBatch
+    from uav_duel_sim import ros_io
+    from uav_duel_sim.core.params import ArenaParams
+
+    p = ArenaParams()
+    n, a, s = n_envs, p.n_agents, p.t_max
+    state = ros_io.fill_state_batch(
+        ros_io.make_state_batch(p.names, p.n_red, s, n), 0, 0, ros_io.sim_time(0, p.dt),
+        np.zeros((n, a, 4)), np.zeros((n, a), int),
+    )  # fmt: skip
+    action = ros_io.fill_action_batch(ActionBatch(name="adv1"), 0, 0, 1, np.zeros(n, int), np.zeros(n))
+    rollout = ros_io.RolloutArrays(
+        "/bench/arena", 0, 0, 0, p.n_red, np.arange(n), np.zeros((s + 1, n, a, 4), np.float32),
+        np.zeros((s + 1, n, a), int), np.zeros((s, n, a), int), np.zeros((s, n, a), np.float32),
+        np.zeros((s, n, p.n_red), np.float32), np.zeros((s, a), np.uint32), np.zeros((s, a), bool),
+        np.zeros(s, bool), np.zeros(s, bool),
+    )  # fmt: skip
+    z = np.zeros((n, a))
+    result = ros_io.episode_results_to_msg(
+        "/bench/arena", 0, s, p.names, p.n_red, z, z, z, z, z, np.zeros(n, int)
+    )
+    msgs = {
+        "ArenaStateBatch": state,
+        "ActionBatch (with log-probs)": action,
+        f"RolloutBatch ({s} steps)": ros_io.rollout_to_msg(rollout),
+        "EpisodeResultBatch": result,
+    }
+    return {k: len(serialize_message(m)) for k, m in msgs.items()}
 
 
 def main() -> None:
@@ -173,6 +280,12 @@ def main() -> None:
     ap.add_argument("--red-policy", default="scripted", help="agent policy of the red UAVs")
     ap.add_argument("--blue-policy", default="random", help="agent policy of the blue UAVs")
     ap.add_argument(
+        "--n-envs", type=int, default=1, help="arenas of the arena node (N > 1: batched messages)"
+    )
+    ap.add_argument("--policy-file", type=Path, default=SHIPPED_POLICY, help="what actor agents fly")
+    ap.add_argument("--explore", action="store_true", help="actor agents sample (with log-probabilities)")
+    ap.add_argument("--core-rates", type=int, default=0, help=argparse.SUPPRESS)  # the child of core_rates
+    ap.add_argument(
         "--agent",
         default="real",
         choices=("real", "support"),
@@ -180,12 +293,30 @@ def main() -> None:
     )
     ap.add_argument("--timeout", type=float, default=300.0, help="seconds per variant at most")
     args = ap.parse_args()
+    if args.core_rates:
+        print(*core_rates_here(args.core_rates, args.policy_file))
+        return
     print(
-        f"lockstep benchmark: arena + 6 {args.agent} agent processes (red {args.red_policy}, blue {args.blue_policy}), "
-        f"{args.episodes} episodes x 100 steps per variant, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}"
+        f"lockstep benchmark: arena + 6 {args.agent} agent processes (red {args.red_policy}, blue {args.blue_policy}"
+        f"{', exploring' if args.explore else ''}), N = {args.n_envs} arenas, "
+        f"{args.episodes} episodes x 100 steps per variant, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}, "
+        f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', '(unset: the nodes pin 1)')}"
     )
-    for k, label in enumerate(args.variants.split(",")):
+    if args.n_envs > 1:
+        sizes = message_sizes(args.n_envs)
+        print("serialized sizes: " + ", ".join(f"{k} {v:,} B" for k, v in sizes.items()))
+    results = [
         run_variant(label, VARIANTS[label], args, domain=90 + (os.getpid() + k) % 10)
+        for k, label in enumerate(args.variants.split(","))
+    ]
+    if args.n_envs > 1:
+        core, core_policy = core_rates(args.n_envs, args.policy_file)
+        best = max(r["arena_steps_per_s"] for r in results)
+        print(
+            f"core alone in this process: {core:,.0f} arena-steps/s; core + six actors' forward passes: "
+            f"{core_policy:,.0f}; through DDS (best variant): {best:,.0f} = {best / core:.1%} of the core alone, "
+            f"{best / core_policy:.1%} of core + policy (load {os.getloadavg()[0]:.1f})"
+        )
 
 
 if __name__ == "__main__":
