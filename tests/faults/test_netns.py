@@ -33,13 +33,24 @@ from fault_support import LEARNER_PARAMS, NAMES, RED, ros_args, write_config
 from rclpy.serialization import deserialize_message
 
 from support.ros_procs import Proc, RosProcesses, executable, wait_for
-from uav_duel_msgs.msg import ArenaState, EpisodeResult, NodeStatus, TransitionBatch, UavAction
+from uav_duel_msgs.msg import (
+    ArenaState,
+    ArenaStateBatch,
+    EpisodeResult,
+    NodeStatus,
+    RolloutBatch,
+    TransitionBatch,
+    UavAction,
+)
 from uav_duel_sim import ros_io
 from uav_duel_sim.bag.mcap_bag import iter_raw_messages
 
 pytestmark = pytest.mark.ros
 
 T_MAX, EPISODES = 20, 20
+# Then a batched arena over the same network: 512 arenas make a 101 KB ArenaStateBatch per step (above the
+# 64 KB of one UDP datagram: fragmented), rollouts of 10 steps ~0.74 MB.
+BATCH_N, BATCH_ROUNDS, BATCH_STEPS = 512, 2, 10
 
 
 def _ip(*args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
@@ -178,6 +189,20 @@ def test_arena_agents_and_learner_in_separate_network_namespaces(
     out = arena.output()
     assert "starting: 6 action publishers and 7 state subscribers" in out, out  # all discovered over the net
     assert f"played {EPISODES} episodes: {EPISODES * T_MAX} steps" in out, out
+    single_bytes = {role: net.port_bytes(role) - before[role] for role in Net.ROLES}
+
+    # The same agents, learner and recorder with a batched arena: large samples over UDP.
+    batched = start(
+        "ar", "uav_duel_sim", "arena",
+        *ros_args(n_envs=BATCH_N, episodes=BATCH_N * BATCH_ROUNDS, t_max=T_MAX, first_episode=1000,
+                  transition_batch_steps=BATCH_STEPS, action_timeout_s=10.0, start_min_subscribers=7,
+                  start_wait_s=90.0, markers_rate_hz=0.0),
+        name="arena_batched",
+    )  # fmt: skip
+    assert batched.popen.wait(400) == 0, batched.output()
+    out = batched.output()
+    assert "starting: 6 action publishers and 7 state subscribers" in out, out
+    assert f"played {BATCH_N * BATCH_ROUNDS} episodes: {BATCH_ROUNDS * T_MAX} steps, 0 defaulted" in out, out
     for p in (learner, recorder, *agents):
         assert p.alive(), p.output()
     assert recorder.stop(30) == 0, recorder.output()
@@ -208,6 +233,29 @@ def test_arena_agents_and_learner_in_separate_network_namespaces(
     c = dict(zip(status[-1].counter_names, status[-1].counter_values, strict=True))
     assert c["batches_received"] >= 1 and c["batches_lost"] == 0 and c["weights_published"] >= 2, c
     assert all(b > 100_000 for b in crossed.values()), crossed  # every role's port carried the traffic
+    # The batched run crossed too: every state batch reached the recorder, every rollout the learner.
+    states = [
+        ros_io.state_batch_from_msg(deserialize_message(r.data, ArenaStateBatch))
+        for r in iter_raw_messages(bag, ["/arena/state_batch"])
+    ]
+    assert sorted((s.episode, s.step) for s in states) == [
+        (1000 + r * BATCH_N, t) for r in range(BATCH_ROUNDS) for t in range(T_MAX + 1)
+    ], "a state batch did not cross"
+    rollouts = [
+        ros_io.rollout_from_msg(deserialize_message(r.data, RolloutBatch))
+        for r in iter_raw_messages(bag, ["/rollouts"])
+    ]
+    assert sum(r.n_steps for r in rollouts) == BATCH_ROUNDS * T_MAX and not any(
+        r.defaulted.any() for r in rollouts
+    )
+    assert c["transitions_received"] == EPISODES * T_MAX + BATCH_ROUNDS * T_MAX * BATCH_N, c
+    # Figures, not assertions: the batched lockstep over the veths, and what large samples cost.
+    stamps = [r.log_time for r in iter_raw_messages(bag, ["/arena/state_batch"])]
+    wall = (max(stamps) - min(stamps)) / 1e9
+    steps = BATCH_ROUNDS * (T_MAX + 1) - 1
     print(
-        f"bytes through the bridge ports: {crossed}; discovery: {'static peers' if static else 'multicast'}"
+        f"bytes through the bridge ports: {crossed} (single arena: {single_bytes}); discovery: "
+        f"{'static peers' if static else 'multicast'}; batched N = {BATCH_N} over UDP: {steps / wall:.1f} steps/s "
+        f"= {steps * BATCH_N / wall:,.0f} arena-steps/s, ArenaStateBatch {len(next(iter_raw_messages(bag, ['/arena/state_batch'])).data):,} B, "
+        f"RolloutBatch {max(len(r.data) for r in iter_raw_messages(bag, ['/rollouts'])):,} B"
     )

@@ -4,7 +4,8 @@
 /**:
   ros__parameters:
     seed: 0  # seed of the spawn generator (and of the internal pilots)
-    episodes: 0  # episodes to play before exiting 0 (0 = forever)
+    n_envs: 1  # arenas stepped together (1: ArenaState/UavAction/...; N > 1: the batched messages)
+    episodes: 0  # episodes to play before exiting 0 (0 = forever); n_envs = N: whole rounds of N
     first_episode: 0  # id of the first episode (-1 = wall clock in ms: a restarted arena gets new ids)
     mode: "lockstep"  # lockstep: step when all actions are in; realtime: one step per dt
     action_timeout_s: 0.5  # lockstep: a missing action is replaced by HOLD after this (0 = wait forever)
@@ -17,6 +18,7 @@
     learner_status_timeout_s: 5.0  # back-pressure: a learner silent this long is not waited for
     transition_batch_steps: 0  # steps per TransitionBatch (0 = the whole episode, capped at 65535)
     publish_uav_topics: true  # also publish each UAV's UavState on uav/<name>/state
+    uav_topic_envs: [0]  # n_envs > 1: arenas with UavState topics (0: uav/<name>/state, k: env<k>/uav/...)
     publish_clock: true  # publish sim time on clock (rosgraph_msgs/Clock)
     markers_rate_hz: 10.0  # MarkerArray publications per second of wall time at most (0 = off)
     status_period_s: 1.0  # seconds between NodeStatus publications (also at every episode end)
