@@ -9,7 +9,7 @@ six actions in -> step -> next state out) and each process's CPU per step. Not a
 
 With ``--n-envs N`` the arena node steps N arenas (the batched messages, docs/arena-node.md) and the
 figure that counts is arena-steps/s (steps/s x N); it is printed beside the core's own rate measured in
-this process in the same run (`BatchArena` of N arenas on random actions, and the same plus the six
+a pinned child process in the same run (`BatchArena` of N arenas on random actions, and the same plus the six
 actors' batched forward passes: what a headless trainer does per step), with the ratio, and the
 serialized size of each batched message at this N. ``actor`` agents fly ``--policy-file`` (blue UAV k
 flies red actor k's network), greedy unless ``--explore`` (sampled, with behaviour log-probabilities).
@@ -175,9 +175,8 @@ def run_variant(label: str, extra: list[str], args: argparse.Namespace, domain: 
     agents_us = sum(v for n, v in cpu.items() if n != "arena")
     arena_steps = n_steps / wall * args.n_envs
     print(
-        f"{label:>26}: {n_steps / wall:7.0f} steps/s over {n_steps} steps"
-        + (f" = {arena_steps:,.0f} arena-steps/s (N = {args.n_envs})" if args.n_envs > 1 else "")
-        + f" | latency p50 {np.percentile(lat, 50) * 1e3:.2f}"
+        f"{label:>26}: {n_steps / wall:7.0f} steps/s over {n_steps} steps = {arena_steps:,.0f} arena-steps/s"
+        f" (N = {args.n_envs})" + f" | latency p50 {np.percentile(lat, 50) * 1e3:.2f}"
         f" ms, p99 {np.percentile(lat, 99) * 1e3:.2f} ms, max {lat.max() * 1e3:.1f} ms ({len(lat)} samples) |"
         f" CPU/step: arena {cpu['arena']:.0f} us, agents {agents_us:.0f} us in all"
     )
@@ -309,14 +308,13 @@ def main() -> None:
         run_variant(label, VARIANTS[label], args, domain=90 + (os.getpid() + k) % 10)
         for k, label in enumerate(args.variants.split(","))
     ]
-    if args.n_envs > 1:
-        core, core_policy = core_rates(args.n_envs, args.policy_file)
-        best = max(r["arena_steps_per_s"] for r in results)
-        print(
-            f"core alone in this process: {core:,.0f} arena-steps/s; core + six actors' forward passes: "
-            f"{core_policy:,.0f}; through DDS (best variant): {best:,.0f} = {best / core:.1%} of the core alone, "
-            f"{best / core_policy:.1%} of core + policy (load {os.getloadavg()[0]:.1f})"
-        )
+    core, core_policy = core_rates(args.n_envs, args.policy_file)
+    best = max(r["arena_steps_per_s"] for r in results)
+    print(
+        f"core alone (one pinned process, same run): {core:,.0f} arena-steps/s; core + six actors' forward "
+        f"passes: {core_policy:,.0f}; through DDS (best variant): {best:,.0f} = {best / core:.1%} of the core "
+        f"alone, {best / core_policy:.1%} of core + policy (load {os.getloadavg()[0]:.1f})"
+    )
 
 
 if __name__ == "__main__":

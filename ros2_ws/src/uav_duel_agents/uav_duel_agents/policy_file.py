@@ -119,9 +119,8 @@ class NumpyActor:
 
     def sample(self, obs: np.ndarray, tau: float, rng: np.random.Generator) -> int | np.ndarray:
         """A sample of softmax(logits / tau) (Gumbel-max): an int for one observation, an array for a batch."""
-        z = self._tempered(obs, tau)
-        a = (z + _gumbel(z.shape, rng)).argmax(-1)
-        return int(a) if z.ndim == 1 else a
+        a, _ = self._draw(obs, tau, rng, with_log_prob=False)
+        return int(a) if a.ndim == 0 else a
 
     def sample_with_log_prob(
         self, obs: np.ndarray, tau: float, rng: np.random.Generator
@@ -131,21 +130,25 @@ class NumpyActor:
         The same draws as `sample` (the same actions for the same generator state); the log-probability
         is the behaviour policy's, for on-policy learners (<= 0: computed as z_a - logsumexp(z)).
         """
-        z = self._tempered(obs, tau)
-        a = (z + _gumbel(z.shape, rng)).argmax(-1)
-        top = z.max(-1, keepdims=True)
-        lse = top[..., 0] + np.log(np.exp(z - top).sum(-1))
-        return a, np.take_along_axis(z, a[..., None], -1)[..., 0] - lse
+        a, log_prob = self._draw(obs, tau, rng, with_log_prob=True)
+        return a, log_prob  # type: ignore[return-value]
 
-    def _tempered(self, obs: np.ndarray, tau: float) -> np.ndarray:
+    def _draw(
+        self, obs: np.ndarray, tau: float, rng: np.random.Generator, with_log_prob: bool
+    ) -> tuple[np.ndarray, np.ndarray | None]:
         if not (isinstance(tau, int | float) and math.isfinite(tau) and tau > 0):
             raise ValueError(f"tau: {tau!r} must be a finite number > 0")
-        return self.logits(obs) / np.float32(tau)
-
-
-def _gumbel(shape: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
-    """Standard Gumbel noise (float32): argmax(z + noise) samples softmax(z)."""
-    return -np.log(-np.log(rng.random(shape, dtype=np.float32).clip(1e-12, None)))
+        z = self.logits(obs) / np.float32(tau)
+        g = -np.log(-np.log(rng.random(z.shape, dtype=np.float32).clip(1e-12, None)))  # Gumbel noise
+        # Actions first: numpy reduces a short last axis slowly, the leading axis in long elementwise loops
+        # (the sampling of 512 observations took ~2x less). The noise is drawn in (..., actions) order.
+        zt = np.ascontiguousarray(np.moveaxis(z, -1, 0))
+        a = (zt + np.moveaxis(g, -1, 0)).argmax(0)
+        if not with_log_prob:
+            return a, None
+        top = np.maximum.reduce(zt, axis=0)
+        lse = top + np.log(np.add.reduce(np.exp(zt - top), axis=0))
+        return a, np.take_along_axis(zt, a[None], 0)[0] - lse
 
 
 def _as_float32(a: Any, name: str) -> np.ndarray:

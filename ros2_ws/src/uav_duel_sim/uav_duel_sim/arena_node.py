@@ -66,7 +66,7 @@ from uav_duel_msgs.msg import (
 )
 from uav_duel_sim import ros_io
 from uav_duel_sim.core.arena import BatchArena
-from uav_duel_sim.core.observation import STATE_SPEED, STATE_X, STATE_Y, STATE_YAW
+from uav_duel_sim.core.observation import STATE_X, STATE_Y, STATE_YAW
 from uav_duel_sim.core.params import N_ACTIONS, Action, ArenaParams
 from uav_duel_sim.core.pilots import PILOTS
 from uav_duel_sim.ros_io import EPISODE_IDS
@@ -321,6 +321,14 @@ class _Rollout:
         self.truncated = np.zeros(rows, bool)
         self.first_step = 0
         self.n = 0
+
+
+@dataclass(frozen=True)
+class _Pose:
+    """Positions (N, A, 2) and yaws (N, A): what the markers read of a state."""
+
+    pos: np.ndarray
+    yaw: np.ndarray
 
 
 class ArenaNode(Node):
@@ -750,10 +758,8 @@ class ArenaNode(Node):
         self._obs = res.obs
         self.t += 1
         self.counters["steps"] += 1
-        st = self._arena.state
-        if self._markers is not None:
-            self._markers.note_shots(res.info, st)
-        self._publish_state(st)
+        # n_envs > 1: the packed state is enough (the full `state` copies ten arrays of N arenas)
+        self._publish_state(None if self._batched else self._arena.state, res.info)
         done = bool(res.truncated[0] or res.terminated[0])
         if done or b.n == b.actions.shape[0]:
             self._publish_batch()
@@ -762,14 +768,14 @@ class ArenaNode(Node):
         else:
             self._open_step()
 
-    def _publish_state(self, st: Any = None) -> None:
+    def _publish_state(self, st: Any = None, info: Any = None) -> None:
+        """Publish step self.t (`st`: the core's state, None = ask; `info`: the step's, for the markers)."""
         p = self.params
-        st = self._arena.state if st is None else st
         stamp = ros_io.sim_time(self.t, p.dt, self._episodes_begun * (p.t_max + 1) * p.dt)
-        self._cooldown = st.cooldown
         if self._batched:
-            self._publish_state_batch(st, stamp)
+            st = self._publish_state_batch(stamp)
         else:
+            st = self._arena.state if st is None else st
             args = (
                 st.pos[0],
                 st.yaw[0],
@@ -789,27 +795,32 @@ class ArenaNode(Node):
             for pub, uav in zip(self._uav_pubs.get(0, []), msg.uavs, strict=False):
                 if pub.get_subscription_count():
                     pub.publish(uav)
+            self._cooldown = st.cooldown
         if self._clock_pub is not None and self._clock_pub.get_subscription_count():
             self._clock_pub.publish(Clock(clock=stamp))
         if self._markers is not None:
+            if info is not None:
+                self._markers.note_shots(info, st)
             self._markers.maybe_publish(st, stamp)
 
-    def _publish_state_batch(self, st: Any, stamp: Any) -> None:
-        """n_envs > 1: one ArenaStateBatch of every arena, the rollout's state row, the chosen arenas' UAVs."""
-        p, packed = self.params, self._packed
-        packed[..., STATE_X : STATE_Y + 1] = st.pos
-        packed[..., STATE_YAW] = st.yaw
-        packed[..., STATE_SPEED] = st.speed
+    def _publish_state_batch(self, stamp: Any) -> Any:
+        """n_envs > 1: one ArenaStateBatch of every arena, the rollout's state row, the chosen arenas' UAVs;
+        returns what the markers read (positions and yaws of the N arenas)."""
+        p = self.params
+        packed = self._arena.packed_state(self._packed)
+        self._cooldown = cool = self._arena.cooldown
         if self._state_msg is None:
             self._state_msg = ros_io.make_state_batch(self.names, p.n_red, p.t_max, self.n_envs)
-        msg = ros_io.fill_state_batch(self._state_msg, self.episode, self.t, stamp, packed, st.cooldown)
+        msg = ros_io.fill_state_batch(self._state_msg, self.episode, self.t, stamp, packed, cool)
         self._state_pub.publish(msg)
         b = self._batch
         b.states[self.t - b.first_step] = packed
-        b.cooldowns[self.t - b.first_step] = st.cooldown
+        b.cooldowns[self.t - b.first_step] = cool
+        st = None
         for k, pubs in self._uav_pubs.items():
             if not any(pub.get_subscription_count() for pub in pubs):
                 continue
+            st = self._arena.state if st is None else st  # returns and hits: only for these topics
             ep = (self.episode + k) % EPISODE_IDS
             args = (
                 st.pos[k],
@@ -828,6 +839,7 @@ class ArenaNode(Node):
             for pub, uav in zip(pubs, one.uavs, strict=True):
                 if pub.get_subscription_count():
                     pub.publish(uav)
+        return _Pose(packed[..., STATE_X : STATE_Y + 1], packed[..., STATE_YAW])
 
     def _publish_batch(self) -> None:
         b = self._batch

@@ -620,6 +620,17 @@ class BatchArena:
             cooldown_fires=ints(cum[_C_COOLFIRES]),
         )
 
+    def packed_state(self, out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """x, y, yaw, speed of every UAV (N, A, 4) float64, the observation's packed layout
+        (observation.STATE_*): the part of `state` a step's observation needs, without its other copies
+        (the batched arena node publishes it every step). Written into `out` when given."""
+        self._need_ready("packed_state")
+        if out is None:
+            out = np.empty((self.n_envs, self.n_agents, _OBS_ROWS))
+        for e, sl in zip(self._engines, self._slices, strict=True):
+            out[sl] = e._s_nmajor
+        return out
+
     @property
     def cooldown(self) -> NDArray[np.int64]:
         """(N, A) cooldowns (what a pilot needs each step, cheaper than `state`)."""
