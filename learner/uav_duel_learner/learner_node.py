@@ -231,32 +231,23 @@ class LearnerNode(Node):
         self._updates_at_start = self.core.algo.updates
         # One subscription per distinct arena (a namespace listed twice would deliver every batch twice).
         namespaces = list(dict.fromkeys(arena_topic(ns, "") for ns in p["arena_namespaces"] or [""]))
-        for ns in namespaces:
-            self.create_subscription(
-                TransitionBatch,
-                arena_topic(ns, ros_io.TRANSITIONS_TOPIC),
-                lambda msg, ns=ns: self._on_transitions(msg, ns),
-                ros_io.TRANSITIONS_QOS,
-            )
-            self.create_subscription(
-                EpisodeResult,
-                arena_topic(ns, ros_io.EPISODE_RESULT_TOPIC),
-                lambda msg, ns=ns: self._on_episode_result(msg, ns),
-                ros_io.RESULT_QOS,
-            )
+        inputs = (
+            (TransitionBatch, ros_io.TRANSITIONS_TOPIC, self._on_transitions, ros_io.TRANSITIONS_QOS),
+            (EpisodeResult, ros_io.EPISODE_RESULT_TOPIC, self._on_episode_result, ros_io.RESULT_QOS),
             # An arena node with n_envs > 1 sends these instead: N arenas' steps and results per message.
-            self.create_subscription(
-                RolloutBatch,
-                arena_topic(ns, ros_io.ROLLOUT_TOPIC),
-                lambda msg, ns=ns: self._on_rollout(msg, ns),
-                ros_io.ROLLOUT_QOS,
-            )
-            self.create_subscription(
+            (RolloutBatch, ros_io.ROLLOUT_TOPIC, self._on_transitions, ros_io.ROLLOUT_QOS),
+            (
                 EpisodeResultBatch,
-                arena_topic(ns, ros_io.EPISODE_RESULT_BATCH_TOPIC),
-                lambda msg, ns=ns: self._on_episode_results(msg, ns),
+                ros_io.EPISODE_RESULT_BATCH_TOPIC,
+                self._on_episode_result,
                 ros_io.RESULT_QOS,
-            )
+            ),
+        )
+        for ns in namespaces:
+            for msg_type, topic, callback, qos in inputs:
+                self.create_subscription(
+                    msg_type, arena_topic(ns, topic), lambda msg, ns=ns, cb=callback: cb(msg, ns), qos
+                )
         self.create_timer(float(p["status_period"]), self.publish_status)
         self._worker = threading.Thread(target=self._work, name="learner-updates", daemon=True)
         c = self.cfg
@@ -383,32 +374,22 @@ class LearnerNode(Node):
         self._status_pub.publish(self.node_status_msg())
 
     # --- callbacks (executor thread) ----------------------------------------------------------------
-    def _on_transitions(self, msg: TransitionBatch, ns: str) -> None:
+    def _on_transitions(self, msg: TransitionBatch | RolloutBatch, ns: str) -> None:
+        """A TransitionBatch, or a RolloutBatch (N arenas): its S * N joint transitions, the same rules."""
         try:
-            t = ros_io.transitions_from_msg(
-                msg, n_agents=len(self.names), obs_dim=self.obs_dim, n_actions=N_ACTIONS
-            )
+            if isinstance(msg, RolloutBatch):
+                r = ros_io.rollout_from_msg(msg, n_agents=len(self.names), n_red=len(self.red_names))
+                t = r.as_transitions()
+            else:
+                t = ros_io.transitions_from_msg(
+                    msg, n_agents=len(self.names), obs_dim=self.obs_dim, n_actions=N_ACTIONS
+                )
         except ros_io.MessageError as e:
             arena = msg.arena or arena_topic(ns, "")
-            reason = f"TransitionBatch from {arena!r} seq {msg.seq}: {e}"
+            reason = f"{type(msg).__name__} from {arena!r} seq {msg.seq}: {e}"
             self.core.reject_batch(arena, int(msg.seq), reason)
             self.get_logger().warning(f"rejected {reason}", throttle_duration_sec=1.0)
             return
-        self._ingest(t, ns)
-
-    def _on_rollout(self, msg: RolloutBatch, ns: str) -> None:
-        """N arenas' steps: the same rules as a TransitionBatch, on its S * N joint transitions."""
-        try:
-            r = ros_io.rollout_from_msg(msg, n_agents=len(self.names), n_red=len(self.red_names))
-        except ros_io.MessageError as e:
-            arena = msg.arena or arena_topic(ns, "")
-            reason = f"RolloutBatch from {arena!r} seq {msg.seq}: {e}"
-            self.core.reject_batch(arena, int(msg.seq), reason)
-            self.get_logger().warning(f"rejected {reason}", throttle_duration_sec=1.0)
-            return
-        self._ingest(r.as_transitions(), ns)
-
-    def _ingest(self, t: ros_io.TransitionArrays, ns: str) -> None:
         if not t.arena:
             t.arena = arena_topic(ns, "")
         res = self.core.ingest(t)
@@ -416,25 +397,18 @@ class LearnerNode(Node):
             self.get_logger().warning(f"rejected {res.reason}", throttle_duration_sec=1.0)
         self._wake.set()
 
-    def _on_episode_result(self, msg: EpisodeResult, ns: str) -> None:
+    def _on_episode_result(self, msg: EpisodeResult | EpisodeResultBatch, ns: str) -> None:
+        """An EpisodeResult, or an EpisodeResultBatch: N episodes, each one episode of the schedule."""
         try:
-            out = ros_io.episode_outcome_from_msg(msg, self.names)
+            if isinstance(msg, EpisodeResultBatch):
+                outcomes = ros_io.episode_results_from_msg(msg, self.names).outcomes()
+            else:
+                outcomes = [ros_io.episode_outcome_from_msg(msg, self.names)]
         except ros_io.MessageError as e:
-            self.core.reject("episode_results_rejected", f"EpisodeResult: {e}")
-            self.get_logger().warning(f"rejected EpisodeResult: {e}", throttle_duration_sec=1.0)
+            self.core.reject("episode_results_rejected", f"{type(msg).__name__}: {e}")
+            self.get_logger().warning(f"rejected {type(msg).__name__}: {e}", throttle_duration_sec=1.0)
             return
-        self.core.add_episode_result(out.arena or arena_topic(ns, ""), out.episode, out.steps, out.red_won)
-        self._wake.set()
-
-    def _on_episode_results(self, msg: EpisodeResultBatch, ns: str) -> None:
-        """The N episodes of a round, each one episode of the schedule (as N EpisodeResults would be)."""
-        try:
-            results = ros_io.episode_results_from_msg(msg, self.names)
-        except ros_io.MessageError as e:
-            self.core.reject("episode_results_rejected", f"EpisodeResultBatch: {e}")
-            self.get_logger().warning(f"rejected EpisodeResultBatch: {e}", throttle_duration_sec=1.0)
-            return
-        for out in results.outcomes():
+        for out in outcomes:
             self.core.add_episode_result(
                 out.arena or arena_topic(ns, ""), out.episode, out.steps, out.red_won
             )

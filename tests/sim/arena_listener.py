@@ -17,7 +17,41 @@ from uav_duel_sim import ros_io
 LISTEN_QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
 
 
-class ArenaListener:
+class Listening:
+    """What every listener of an arena does: its topics, the executor, the arena's newest counters."""
+
+    node: Any
+    ns: str
+    executor: Any
+    status: list[NodeStatus]
+
+    def topic(self, rel: str) -> str:
+        return ros_io.arena_topic(self.ns, rel)
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
+        def check() -> bool:
+            self.executor.spin_once(timeout_sec=0.02)
+            return predicate()
+
+        wait_for(check, timeout, what, interval=0.0)
+
+    def drain(self, seconds: float = 0.5) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def counters(self) -> dict[str, int]:
+        """The newest NodeStatus as a dict ({} before the first)."""
+        if not self.status:
+            return {}
+        s = self.status[-1]
+        return dict(zip(s.counter_names, (int(v) for v in s.counter_values), strict=True))
+
+    def close(self) -> None:
+        self.node.destroy_node()
+
+
+class ArenaListener(Listening):
     """Collects an arena's states, transitions, results and status; `spin_until` drives the executor."""
 
     def __init__(
@@ -53,28 +87,6 @@ class ArenaListener:
         self.executor = executor if executor is not None else SingleThreadedExecutor(context=ctx)
         self.executor.add_node(self.node)  # a shared executor spins every listener of a test
 
-    def topic(self, rel: str) -> str:
-        return ros_io.arena_topic(self.ns, rel)
-
-    def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
-        def check() -> bool:
-            self.executor.spin_once(timeout_sec=0.02)
-            return predicate()
-
-        wait_for(check, timeout, what, interval=0.0)
-
-    def drain(self, seconds: float = 0.5) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.02)
-
-    def counters(self) -> dict[str, int]:
-        """The newest NodeStatus as a dict ({} before the first)."""
-        if not self.status:
-            return {}
-        s = self.status[-1]
-        return dict(zip(s.counter_names, (int(v) for v in s.counter_values), strict=True))
-
     def send(self, name: str, episode: int, step: int, action: int, version: int = 0) -> None:
         self.actions.publish(
             UavAction(episode=episode, step=step, name=name, action=action, policy_version=version)
@@ -102,6 +114,3 @@ class ArenaListener:
             "defaulted",
         )
         return {k: np.concatenate([getattr(t, k) for t in parts]) for k in keys}
-
-    def close(self) -> None:
-        self.node.destroy_node()

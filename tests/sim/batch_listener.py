@@ -3,19 +3,16 @@
 from __future__ import annotations
 
 import itertools
-import time
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from arena_listener import LISTEN_QOS
+from arena_listener import LISTEN_QOS, Listening
 
-from support.ros_procs import wait_for
 from uav_duel_msgs.msg import ActionBatch, ArenaStateBatch, EpisodeResultBatch, NodeStatus, RolloutBatch
 from uav_duel_sim import ros_io
 
 
-class BatchListener:
+class BatchListener(Listening):
     """Collects a batched arena's states, every agent's ActionBatch, rollouts, results and status."""
 
     def __init__(self, ctx: Any, namespace: str, name: str = "batch_listener") -> None:
@@ -62,27 +59,6 @@ class BatchListener:
     def _on_state(self, msg: ArenaStateBatch) -> None:
         self.states.append(ros_io.state_batch_from_msg(msg))
 
-    def topic(self, rel: str) -> str:
-        return ros_io.arena_topic(self.ns, rel)
-
-    def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
-        def check() -> bool:
-            self.executor.spin_once(timeout_sec=0.02)
-            return predicate()
-
-        wait_for(check, timeout, what, interval=0.0)
-
-    def drain(self, seconds: float = 0.5) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.02)
-
-    def counters(self) -> dict[str, int]:
-        if not self.status:
-            return {}
-        s = self.status[-1]
-        return dict(zip(s.counter_names, (int(v) for v in s.counter_values), strict=True))
-
     def send(
         self, name: str, episode: int, step: int, actions: Any, version: int = 0, log_probs: Any = None
     ) -> None:
@@ -119,6 +95,3 @@ class BatchListener:
             np.concatenate([parts[0].states[:1], *(r.states[1:] for r in parts)]),
             np.concatenate([parts[0].cooldowns[:1], *(r.cooldowns[1:] for r in parts)]), **cat,
         )  # fmt: skip
-
-    def close(self) -> None:
-        self.node.destroy_node()

@@ -16,6 +16,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from batch_listener import BatchListener
+from test_arena_node import ros_args
 
 from support.ros_procs import RosProcesses, ros_context
 from uav_duel_agents.policy_file import load_policy
@@ -35,13 +36,6 @@ POLICY = REPO / "ros2_ws" / "src" / "uav_duel_agents" / "policies" / "cm_maddpg_
 # network greedily, agt1 and agt2 are the scripted and the random pilot.
 SEEDS = {uav: 10 + k for k, uav in enumerate(NAMES)}
 TIE = 1e-4  # a batched and a one-row matmul may differ in the last bits: a closer choice is a tie
-
-
-def ros_args(ns: str, **params: object) -> list[str]:
-    args = ["--ros-args", "-r", f"__ns:={ns}"]
-    for k, v in params.items():
-        args += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
-    return args
 
 
 def start_agents(ros: RosProcesses, ns: str, **params: object) -> dict[str, object]:

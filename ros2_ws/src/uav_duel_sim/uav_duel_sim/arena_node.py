@@ -290,14 +290,11 @@ def _check(name: str, value: Any, opt: _Opt) -> Any:
     return value
 
 
-class _Batch:
-    """Preallocated rows of one TransitionBatch (reused: the message conversion copies them)."""
+class _Rows:
+    """Preallocated rows of the transitions message being filled (reused: the conversion copies them):
+    what every step has once per agent or once, whatever the number of arenas."""
 
-    def __init__(self, rows: int, n_agents: int, obs_dim: int) -> None:
-        self.obs = np.zeros((rows, n_agents, obs_dim), np.float32)
-        self.next_obs = np.zeros_like(self.obs)
-        self.actions = np.zeros((rows, n_agents), np.int64)
-        self.rewards = np.zeros((rows, n_agents), np.float32)
+    def __init__(self, rows: int, n_agents: int) -> None:
         self.versions = np.zeros((rows, n_agents), np.uint32)
         self.defaulted = np.zeros((rows, n_agents), bool)
         self.terminated = np.zeros(rows, bool)
@@ -306,21 +303,27 @@ class _Batch:
         self.n = 0
 
 
-class _Rollout:
-    """Preallocated rows of one RolloutBatch of N arenas (n_envs > 1): S steps and S + 1 states."""
+class _Batch(_Rows):
+    """One TransitionBatch (n_envs = 1)."""
+
+    def __init__(self, rows: int, n_agents: int, obs_dim: int) -> None:
+        super().__init__(rows, n_agents)
+        self.obs = np.zeros((rows, n_agents, obs_dim), np.float32)
+        self.next_obs = np.zeros_like(self.obs)
+        self.actions = np.zeros((rows, n_agents), np.int64)
+        self.rewards = np.zeros((rows, n_agents), np.float32)
+
+
+class _Rollout(_Rows):
+    """One RolloutBatch of N arenas (n_envs > 1): S steps and S + 1 states."""
 
     def __init__(self, rows: int, n_envs: int, n_agents: int, n_red: int) -> None:
+        super().__init__(rows, n_agents)
         self.states = np.zeros((rows + 1, n_envs, n_agents, 4), np.float32)
         self.cooldowns = np.zeros((rows + 1, n_envs, n_agents), np.uint8)
         self.actions = np.zeros((rows, n_envs, n_agents), np.uint8)
         self.rewards = np.zeros((rows, n_envs, n_agents), np.float32)
         self.log_probs = np.zeros((rows, n_envs, n_red), np.float32)
-        self.versions = np.zeros((rows, n_agents), np.uint32)
-        self.defaulted = np.zeros((rows, n_agents), bool)
-        self.terminated = np.zeros(rows, bool)
-        self.truncated = np.zeros(rows, bool)
-        self.first_step = 0
-        self.n = 0
 
 
 @dataclass(frozen=True)
@@ -451,7 +454,7 @@ class ArenaNode(Node):
         self._packed = np.zeros((n_envs, n, 4), np.float64)  # n_envs > 1: the published state
         self._cooldown = np.zeros((n_envs, n), np.int64)  # of the published state (the pilots' input)
         rows = min(cfg["transition_batch_steps"] or p.t_max, p.t_max, 65535)
-        self._batch: _Batch | _Rollout = (
+        self._batch: _Rows = (
             _Rollout(rows, n_envs, n, p.n_red) if self._batched else _Batch(rows, n, p.obs_dim)
         )
         self._seq = 0

@@ -595,12 +595,25 @@ def episode_result_to_msg(
     msg.misses = [int(x) for x in misses]
     msg.times_hit = [int(x) for x in times_hit]
     msg.defaulted_actions = [int(x) for x in defaulted]
-    msg.red_return = float(np.sum(returns[:n_red], dtype=np.float64))
-    msg.blue_return = float(np.sum(returns[n_red:], dtype=np.float64))
-    if winner not in (EpisodeResult.WINNER_RED, EpisodeResult.WINNER_BLUE, EpisodeResult.DRAW):
+    red, blue = team_returns(returns, n_red)
+    msg.red_return, msg.blue_return = float(red), float(blue)
+    if not winners_valid(winner):
         raise ValueError(f"winner={winner} is not one of EpisodeResult's constants")
     msg.winner = int(winner)
     return msg
+
+
+def team_returns(returns: np.ndarray, n_red: int) -> tuple[np.ndarray, np.ndarray]:
+    """Red's and blue's summed returns of UAV returns (..., A), in float64 (the results' team returns)."""
+    r = np.asarray(returns)
+    return r[..., :n_red].sum(axis=-1, dtype=np.float64), r[..., n_red:].sum(axis=-1, dtype=np.float64)
+
+
+def winners_valid(winner: Any) -> bool:
+    """Every value is one of EpisodeResult's WINNER_RED / WINNER_BLUE / DRAW."""
+    return bool(
+        np.isin(winner, (EpisodeResult.WINNER_RED, EpisodeResult.WINNER_BLUE, EpisodeResult.DRAW)).all()
+    )
 
 
 @dataclass
@@ -629,7 +642,7 @@ def episode_outcome_from_msg(
             raise MessageError(
                 f"EpisodeResult.{field} has {len(getattr(msg, field))} values, expected {len(names)}"
             )
-    if msg.winner not in (EpisodeResult.WINNER_RED, EpisodeResult.WINNER_BLUE, EpisodeResult.DRAW):
+    if not winners_valid(msg.winner):
         raise MessageError(f"EpisodeResult.winner={msg.winner} is not one of its constants")
     return EpisodeOutcome(
         arena=msg.arena, episode=int(msg.episode), steps=int(msg.steps), winner=int(msg.winner)
@@ -1100,12 +1113,11 @@ def episode_results_to_msg(
     msg.misses = _typed_array("H", misses, np.uint16)
     msg.times_hit = _typed_array("H", times_hit, np.uint16)
     msg.defaulted_actions = _typed_array("H", np.broadcast_to(defaulted, (n, a)), np.uint16)
-    msg.red_return = _typed_array("f", returns[:, :n_red].sum(axis=1, dtype=np.float64), np.float32)
-    msg.blue_return = _typed_array("f", returns[:, n_red:].sum(axis=1, dtype=np.float64), np.float32)
-    win = np.asarray(winner)
-    if not np.isin(win, (EpisodeResult.WINNER_RED, EpisodeResult.WINNER_BLUE, EpisodeResult.DRAW)).all():
+    red, blue = team_returns(returns, n_red)
+    msg.red_return, msg.blue_return = _typed_array("f", red, np.float32), _typed_array("f", blue, np.float32)
+    if not winners_valid(winner):
         raise ValueError("winner holds a value that is not one of EpisodeResult's constants")
-    msg.winner = _typed_array("B", win, np.uint8)
+    msg.winner = _typed_array("B", winner, np.uint8)
     return msg
 
 
@@ -1123,7 +1135,7 @@ def episode_results_from_msg(
     for field in ("red_return", "blue_return", "winner"):
         _sized(w, field, getattr(msg, field), n)
     win = np.frombuffer(bytes(msg.winner), dtype=np.uint8).astype(np.int64)
-    if not np.isin(win, (EpisodeResult.WINNER_RED, EpisodeResult.WINNER_BLUE, EpisodeResult.DRAW)).all():
+    if not winners_valid(win):
         raise MessageError(f"{w}.winner holds a value that is not one of EpisodeResult's constants")
     returns = np.asarray(msg.returns, dtype=np.float32).reshape(n, a)
     red, blue = np.asarray(msg.red_return, np.float32), np.asarray(msg.blue_return, np.float32)
