@@ -231,17 +231,19 @@ class LearnerNode(Node):
         self._updates_at_start = self.core.algo.updates
         # One subscription per distinct arena (a namespace listed twice would deliver every batch twice).
         namespaces = list(dict.fromkeys(arena_topic(ns, "") for ns in p["arena_namespaces"] or [""]))
+        # Results before transitions: a participant announces its readers in creation order, so an arena
+        # that waits for a transitions reader (start_min_transition_subscribers) has matched the results
+        # reader too. An arena node with n_envs > 1 sends the batched kinds instead.
         inputs = (
-            (TransitionBatch, ros_io.TRANSITIONS_TOPIC, self._on_transitions, ros_io.TRANSITIONS_QOS),
             (EpisodeResult, ros_io.EPISODE_RESULT_TOPIC, self._on_episode_result, ros_io.RESULT_QOS),
-            # An arena node with n_envs > 1 sends these instead: N arenas' steps and results per message.
-            (RolloutBatch, ros_io.ROLLOUT_TOPIC, self._on_transitions, ros_io.ROLLOUT_QOS),
             (
                 EpisodeResultBatch,
                 ros_io.EPISODE_RESULT_BATCH_TOPIC,
                 self._on_episode_result,
                 ros_io.RESULT_QOS,
             ),
+            (TransitionBatch, ros_io.TRANSITIONS_TOPIC, self._on_transitions, ros_io.TRANSITIONS_QOS),
+            (RolloutBatch, ros_io.ROLLOUT_TOPIC, self._on_transitions, ros_io.ROLLOUT_QOS),
         )
         for ns in namespaces:
             for msg_type, topic, callback, qos in inputs:

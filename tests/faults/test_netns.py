@@ -194,14 +194,15 @@ def test_arena_agents_and_learner_in_separate_network_namespaces(
     # The same agents, learner and recorder with a batched arena: large samples over UDP.
     batched = start(
         "ar", "uav_duel_sim", "arena",
+        # (a new participant: the learner's and the recorder's readers must be matched over the net first)
         *ros_args(n_envs=BATCH_N, episodes=BATCH_N * BATCH_ROUNDS, t_max=T_MAX, first_episode=1000,
                   transition_batch_steps=BATCH_STEPS, action_timeout_s=10.0, start_min_subscribers=7,
-                  start_wait_s=90.0, markers_rate_hz=0.0),
+                  start_min_transition_subscribers=2, start_wait_s=90.0, markers_rate_hz=0.0),
         name="arena_batched",
     )  # fmt: skip
     assert batched.popen.wait(400) == 0, batched.output()
     out = batched.output()
-    assert "starting: 6 action publishers and 7 state subscribers" in out, out
+    assert "starting: 6 action publishers and 7 state subscribers and 2 transitions" in out, out
     assert f"played {BATCH_N * BATCH_ROUNDS} episodes: {BATCH_ROUNDS * T_MAX} steps, 0 defaulted" in out, out
     for p in (learner, recorder, *agents):
         assert p.alive(), p.output()

@@ -41,7 +41,7 @@ class BatchListener(Listening):
         )
         sub(NodeStatus, t(ros_io.ARENA_STATUS_TOPIC), self.status.append, LISTEN_QOS)
         self.garbage = 0  # ActionBatch bytes that are none (a test's malformed ones)
-        sub(ActionBatch, t(ros_io.ACTION_BATCH_TOPIC), self._on_sent, LISTEN_QOS, raw=True)
+        self.sent_sub = sub(ActionBatch, t(ros_io.ACTION_BATCH_TOPIC), self._on_sent, LISTEN_QOS, raw=True)
         # The state reader last: the arena's start gate counts it (see ArenaListener).
         sub(ArenaStateBatch, t(ros_io.ARENA_STATE_BATCH_TOPIC), self._on_state, LISTEN_QOS)
         self.actions = self.node.create_publisher(

@@ -100,6 +100,10 @@ def test_batched_lockstep_agrees_with_the_core_and_with_single_agent_calls(ros: 
         uav_states: dict[int, list[UavState]] = {0: [], 5: []}
         for k, topic in ((0, "uav/agt2/state"), (5, "env5/uav/agt2/state")):
             lis.node.create_subscription(UavState, lis.topic(topic), uav_states[k].append, 10000)
+        # Every agent's answer is compared: this reader must have matched all six writers before step 0.
+        lis.spin_until(
+            lambda: lis.sent_sub.get_publisher_count() >= 6, 120, "the six agents' ActionBatch writers"
+        )
         arena = ros.run(
             "uav_duel_sim", "arena",
             *ros_args(ns, n_envs=n, episodes=n * rounds, t_max=t_max, seed=seed, transition_batch_steps=5,
