@@ -197,7 +197,8 @@ def test_arena_agents_and_learner_in_separate_network_namespaces(
         # (a new participant: the learner's and the recorder's readers must be matched over the net first)
         *ros_args(n_envs=BATCH_N, episodes=BATCH_N * BATCH_ROUNDS, t_max=T_MAX, first_episode=1000,
                   transition_batch_steps=BATCH_STEPS, action_timeout_s=10.0, start_min_subscribers=7,
-                  start_min_transition_subscribers=2, start_wait_s=90.0, markers_rate_hz=0.0),
+                  start_min_transition_subscribers=2, start_wait_s=90.0, markers_rate_hz=0.0,
+                  exit_ack_wait_s=15.0),  # a lost fragment is repaired only while the writer lives
         name="arena_batched",
     )  # fmt: skip
     assert batched.popen.wait(400) == 0, batched.output()

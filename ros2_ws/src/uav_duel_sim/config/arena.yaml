@@ -17,6 +17,7 @@
     learner_prefix: /learner  # the learner's topic prefix (its training_status)
     learner_status_timeout_s: 5.0  # back-pressure: a learner silent this long is not waited for
     transition_batch_steps: 0  # steps per TransitionBatch (0 = the whole episode, capped at 65535)
+    exit_ack_wait_s: 1.0  # at exit, wait up to this long in all for the readers' acknowledgements
     publish_uav_topics: true  # also publish each UAV's UavState on uav/<name>/state
     uav_topic_envs: [0]  # n_envs > 1: arenas with UavState topics (0: uav/<name>/state, k: env<k>/uav/...)
     publish_clock: true  # publish sim time on clock (rosgraph_msgs/Clock)

@@ -204,6 +204,13 @@ NODE_PARAMS: dict[str, _Opt] = {
     "transition_batch_steps": _Opt(
         0, "steps per TransitionBatch (0 = the whole episode, capped at 65535)", 0, 65535
     ),
+    "exit_ack_wait_s": _Opt(
+        1.0,
+        "at exit, wait up to this long in all for the readers' acknowledgements of transitions, results, "
+        "status and states (a repair of a large sample over a real network needs a few seconds)",
+        0.0,
+        3600.0,
+    ),
     "publish_uav_topics": _Opt(True, "also publish each UAV's UavState on uav/<name>/state"),
     "uav_topic_envs": _Opt(
         [0],
@@ -918,19 +925,22 @@ class ArenaNode(Node):
         msg.last_rejection = self._last_rejection
         self._status_pub.publish(msg)
 
-    def close(self, ack_budget_s: float = 1.0) -> None:
+    def close(self, ack_budget_s: float | None = None) -> None:
         """Stop: publish what is pending (partial transitions, the counters), wait a little for the acks.
 
         The data is on its way at publish(); waiting for acknowledgements only covers a retransmission.
         Fast DDS acknowledges on its heartbeat period (a second or more), so the wait is capped at
-        `ack_budget_s` in all, and topics nobody reads are not waited for.
+        `ack_budget_s` in all (default: the `exit_ack_wait_s` parameter), and topics nobody reads are not
+        waited for. A sample a reader still has to repair (a fragment of a large one lost on a real
+        network) is lost with the writer: give such runs a longer budget.
         """
         self.finished = True
         if self._batch.n:
             self._publish_batch()  # the steps of an interrupted episode are valid transitions too
         self.publish_status()
-        deadline = time.monotonic() + ack_budget_s
-        for pub in (self._trans_pub, self._result_pub, self._status_pub):
+        budget = self._cfg["exit_ack_wait_s"] if ack_budget_s is None else ack_budget_s
+        deadline = time.monotonic() + budget
+        for pub in (self._trans_pub, self._result_pub, self._status_pub, self._state_pub):
             left = deadline - time.monotonic()
             if left > 0 and pub.get_subscription_count():
                 pub.wait_for_all_acked(rclpy.duration.Duration(seconds=left))
