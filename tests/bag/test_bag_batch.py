@@ -38,6 +38,9 @@ def run_arena(ros: RosProcesses) -> None:
         "-p", f"t_max:={T_MAX}", "-p", f"transition_batch_steps:={STEPS}", "-p", "red_pilot:=scripted",
         "-p", "blue_pilot:=random", "-p", "start_min_subscribers:=1", "-p", "start_min_transition_subscribers:=1",
         "-p", "start_wait_s:=60.0", "-p", "status_period_s:=0.2",
+        # A run of a fraction of a second right after discovery: the recorder may match a writer only
+        # after its first samples (they are repaired then), so the arena waits for its acks at exit.
+        "-p", "exit_ack_wait_s:=20.0",
     )  # fmt: skip
     assert arena.popen.wait(180) == 0, arena.output()
 
@@ -48,7 +51,10 @@ def test_a_batched_arena_is_recorded_whole_and_resimulates_per_arena(
 ) -> None:
     bag = tmp_path / "bag"
     extra = [] if subset is None else [f"record_envs:={subset}"]
-    rec = start_recorder(ros, bag, "flush_period:=0.5", *extra)
+    # (no /clock: best effort, it may lose ticks by design; everything else must arrive)
+    rec = start_recorder(
+        ros, bag, "flush_period:=0.5", "arena_messages:=batched", "record_clock:=false", *extra
+    )
     run_arena(ros)
     recorder_status(ros.domain_id, lambda c: c.get("received:/episode_result_batch") == ROUNDS, 60)
     assert rec.stop() == 0, rec.output()

@@ -156,8 +156,9 @@ def test_arena_agents_and_learner_in_separate_network_namespaces(
         "-p", "publish_every_updates:=5", "-p", "status_period:=0.5", name="learner",
     )  # fmt: skip
     recorder = start(
-        "le", "uav_duel_sim", "recorder", *ros_args(output=bag, flush_period=0.5), name="recorder"
-    )
+        "le", "uav_duel_sim", "recorder", *ros_args(output=bag, flush_period=0.5, arena_messages="both"),
+        name="recorder",
+    )  # fmt: skip
     agents = []
     for k, uav in enumerate(NAMES):
         policy = {"policy": "actor"} if uav in RED else {"policy": "random", "seed": k + 1}

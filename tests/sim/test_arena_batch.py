@@ -200,34 +200,46 @@ def test_batched_lockstep_agrees_with_the_core_and_with_single_agent_calls(ros: 
 
 
 def test_killed_agent_is_defaulted_in_every_arena_and_the_rollouts_mark_it(ros: RosProcesses) -> None:
+    """agt3 is killed at step 3 of the first round. The test flies adv1 itself, so the arena cannot run
+    ahead of the kill (a batched arena plays these 30 steps in a fraction of a second)."""
     ns, n, t_max, rounds = "/bkill", 4, 10, 3
     agents = {}
-    for uav in NAMES:
+    for uav in NAMES[1:]:
         policy = "scripted" if uav.startswith("adv") else "random"
         agents[uav] = ros.run(
-            "uav_duel_agents",
-            "agent",
-            *ros_args(ns, uav=uav, policy=policy, seed=SEEDS[uav], t_max=t_max),
-            name=uav,
-        )
+            "uav_duel_agents", "agent", *ros_args(ns, uav=uav, policy=policy, seed=SEEDS[uav], t_max=t_max), name=uav
+        )  # fmt: skip
     with ros_context(ros.domain_id) as ctx:
         lis = BatchListener(ctx, ns)
         arena = ros.run(
             "uav_duel_sim", "arena",
             # 1.5 s: above the stalls of every process at once seen on the shared CI machine (test_arena_node)
             *ros_args(ns, n_envs=n, episodes=n * rounds, t_max=t_max, action_timeout_s=1.5,
-                      start_min_subscribers=7, transition_batch_steps=4),
+                      start_min_subscribers=6, transition_batch_steps=4),
         )  # fmt: skip
-        lis.spin_until(lambda: any(s.step >= 3 for s in lis.states), 60, "step 3")
-        agents["agt3"].kill9()  # mid-rollout: somewhere after step 3 of the first round
-        lis.spin_until(lambda: arena.popen.poll() is not None, 180, "the arena to finish its rounds")
+        answered: set[tuple[int, int]] = set()
+
+        def fly_adv1() -> bool:
+            """Answer every new state for adv1 (HOLD); kill agt3 before answering step 3 of round 0."""
+            for s in lis.states:
+                key = (s.episode, s.step)
+                if s.step >= t_max or key in answered:
+                    continue
+                if key == (0, 3):
+                    agents["agt3"].kill9()
+                lis.send("adv1", *key, np.zeros(n, int))
+                answered.add(key)
+            return arena.popen.poll() is not None
+
+        lis.spin_until(fly_adv1, 240, "the arena to finish its rounds")
         lis.drain(0.3)
         assert arena.popen.returncode == 0, arena.output()
     k = NAMES.index("agt3")
     rolls = [lis.round_rollout(base) for base in range(0, n * rounds, n)]
     missed = np.concatenate([r.defaulted[:, k] for r in rolls])
     first = int(np.argmax(missed))
-    assert 3 <= first < (rounds - 1) * t_max and missed[first:].all() and not missed[:first].any()
+    # agt3 may have answered step 3 just before it was killed
+    assert first in (3, 4) and missed[first:].all() and not missed[:first].any(), missed
     acts = np.concatenate([r.actions[:, :, k] for r in rolls])  # (steps, N)
     assert (acts[missed] == Action.HOLD).all()  # every arena's action of a missing agent is the default
     assert all(not np.delete(r.defaulted, k, axis=1).any() for r in rolls), "a live agent was defaulted"

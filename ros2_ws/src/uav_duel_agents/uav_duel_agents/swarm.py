@@ -318,6 +318,10 @@ def parse_swarm(data: Any, base_dir: str | os.PathLike[str] = ".", source: str =
                 "n_red": n_red,
                 "n_blue": n_blue,
                 "learner_prefix": learner_prefix,
+                # the messages this arena speaks (n_envs > 1: the batched ones)
+                "arena_messages": "batched"
+                if _int(extra.get("n_envs", 1), f"{where}.params.n_envs", 1) > 1
+                else "single",
             }
             own = _params(rec.get("params"), f"{where}.recorder.params")
             for key in own:

@@ -1223,13 +1223,15 @@ class TopicSpec:
     """One topic of the system: its name as its publisher uses it, its type and its QoS.
 
     `group` lets a tool pick topics by role: "states", "actions", "results", "transitions", "status",
-    "markers", "clock", "learner", "weights".
+    "markers", "clock", "learner", "weights". `arena_messages` says which arena nodes publish it: "single"
+    (n_envs = 1), "batched" (n_envs > 1) or "both".
     """
 
     name: str
     type_name: str  # e.g. "uav_duel_msgs/msg/ArenaState"
     qos: QoSProfile
     group: str
+    arena_messages: str = "both"
 
 
 def arena_topic(namespace: str, topic: str) -> str:
@@ -1243,22 +1245,26 @@ def arena_topic(namespace: str, topic: str) -> str:
 def arena_topic_specs(names: Sequence[str]) -> list[TopicSpec]:
     """Every topic one arena and its agents publish (relative names: resolve them with `arena_topic`)."""
     state, status = "uav_duel_msgs/msg/UavState", "uav_duel_msgs/msg/NodeStatus"
-    pkg = "uav_duel_msgs/msg"
+    pkg, one, batched = "uav_duel_msgs/msg", "single", "batched"
     return [
-        TopicSpec(ARENA_STATE_TOPIC, "uav_duel_msgs/msg/ArenaState", STATE_WRITER_QOS, "states"),
+        TopicSpec(ARENA_STATE_TOPIC, "uav_duel_msgs/msg/ArenaState", STATE_WRITER_QOS, "states", one),
         *(TopicSpec(uav_state_topic(n), state, STATE_WRITER_QOS, "states") for n in names),
-        TopicSpec(ACTIONS_TOPIC, "uav_duel_msgs/msg/UavAction", ACTION_QOS, "actions"),
-        TopicSpec(EPISODE_RESULT_TOPIC, "uav_duel_msgs/msg/EpisodeResult", RESULT_QOS, "results"),
-        TopicSpec(TRANSITIONS_TOPIC, "uav_duel_msgs/msg/TransitionBatch", TRANSITIONS_QOS, "transitions"),
+        TopicSpec(ACTIONS_TOPIC, "uav_duel_msgs/msg/UavAction", ACTION_QOS, "actions", one),
+        TopicSpec(EPISODE_RESULT_TOPIC, "uav_duel_msgs/msg/EpisodeResult", RESULT_QOS, "results", one),
+        TopicSpec(
+            TRANSITIONS_TOPIC, "uav_duel_msgs/msg/TransitionBatch", TRANSITIONS_QOS, "transitions", one
+        ),
         TopicSpec(ARENA_STATUS_TOPIC, status, STATUS_QOS, "status"),
         *(TopicSpec(agent_status_topic(n), status, STATUS_QOS, "status") for n in names),
         TopicSpec(MARKERS_TOPIC, "visualization_msgs/msg/MarkerArray", MARKERS_QOS, "markers"),
         TopicSpec(CLOCK_TOPIC, "rosgraph_msgs/msg/Clock", CLOCK_QOS, "clock"),
-        # an arena node with n_envs > 1: the same roles, batched (only one of the two sets carries traffic)
-        TopicSpec(ARENA_STATE_BATCH_TOPIC, f"{pkg}/ArenaStateBatch", STATE_BATCH_WRITER_QOS, "states"),
-        TopicSpec(ACTION_BATCH_TOPIC, f"{pkg}/ActionBatch", ACTION_QOS, "actions"),
-        TopicSpec(EPISODE_RESULT_BATCH_TOPIC, f"{pkg}/EpisodeResultBatch", RESULT_QOS, "results"),
-        TopicSpec(ROLLOUT_TOPIC, f"{pkg}/RolloutBatch", ROLLOUT_QOS, "transitions"),
+        # an arena node with n_envs > 1: the same roles, batched
+        TopicSpec(
+            ARENA_STATE_BATCH_TOPIC, f"{pkg}/ArenaStateBatch", STATE_BATCH_WRITER_QOS, "states", batched
+        ),
+        TopicSpec(ACTION_BATCH_TOPIC, f"{pkg}/ActionBatch", ACTION_QOS, "actions", batched),
+        TopicSpec(EPISODE_RESULT_BATCH_TOPIC, f"{pkg}/EpisodeResultBatch", RESULT_QOS, "results", batched),
+        TopicSpec(ROLLOUT_TOPIC, f"{pkg}/RolloutBatch", ROLLOUT_QOS, "transitions", batched),
     ]
 
 

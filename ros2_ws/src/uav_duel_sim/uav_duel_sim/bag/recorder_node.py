@@ -60,6 +60,9 @@ DRAIN_IDLE_S = 0.3  # after a stop signal: keep taking messages until none came 
 # stop signal must stop the recorder (docs/faults.md).
 DRAIN_MAX_S = 2.0
 DRAIN_MAX = 10_000  # messages one callback takes from its subscription at most (then the others' turn)
+# Single-arena or batched arena messages (or both). Not both by default: a subscribed topic nobody publishes
+# holds every message back for the whole reorder window, which under load let an episode split fall early.
+ARENA_MESSAGES = ("single", "batched", "both")
 
 T = ParameterType
 PARAMETERS: dict[str, tuple[Any, str, int]] = {
@@ -86,6 +89,7 @@ PARAMETERS: dict[str, tuple[Any, str, int]] = {
     "record_markers": (False, "the arena's MarkerArray", T.PARAMETER_BOOL),
     "record_clock": (True, "the arena's /clock", T.PARAMETER_BOOL),
     "record_arena_params": (True, "ask each arena node for its ArenaParams, store them in custom_data (for resim)", T.PARAMETER_BOOL),
+    "arena_messages": ("single", "which arenas' messages: single (n_envs = 1: ArenaState, UavAction, ...) | batched (n_envs > 1: ArenaStateBatch, ActionBatch, ...) | both", T.PARAMETER_STRING),
     "record_envs": ([-1], "arena nodes with n_envs > 1: keep only these arenas' rows of the batched messages ([-1] = all)", T.PARAMETER_INTEGER_ARRAY),
     "split_episodes": (0, "start a new file every N episode results (0 = never)", T.PARAMETER_INTEGER),
     "max_bytes": (0, "start a new file when one reaches this many bytes (0 = never)", T.PARAMETER_INTEGER),
@@ -174,6 +178,8 @@ class RecorderNode(Node):
         if g("flush_period") <= 0 or g("status_period") <= 0:
             raise ValueError("parameters flush_period and status_period must be > 0")
         self.depth = max(1, int(g("depth")))
+        if g("arena_messages") not in ARENA_MESSAGES:
+            raise ValueError(f"parameter arena_messages must be one of {', '.join(ARENA_MESSAGES)}")
         if g("history") not in ("keep_all", "keep_last"):
             raise ValueError(f"parameter history must be keep_all or keep_last, got {g('history')!r}")
         self.keep_all = g("history") == "keep_all"
@@ -263,6 +269,8 @@ class RecorderNode(Node):
             if g(flag):
                 groups.add(group)
         uav_state = {ros_io.uav_state_topic(n) for n in names}
+        kinds = {"single": ("single", "both"), "batched": ("batched", "both"), "both": ARENA_MESSAGES}
+        arena = [s for s in arena if s.arena_messages in kinds[g("arena_messages")]]
         for ns in self._namespaces:
             for s in arena:
                 if s.group in groups and (g("record_uav_states") or s.name not in uav_state):
