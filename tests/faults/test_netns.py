@@ -241,9 +241,9 @@ def test_arena_agents_and_learner_in_separate_network_namespaces(
         ros_io.state_batch_from_msg(deserialize_message(r.data, ArenaStateBatch))
         for r in iter_raw_messages(bag, ["/arena/state_batch"])
     ]
-    assert sorted((s.episode, s.step) for s in states) == [
+    assert {(s.episode, s.step) for s in states} == {
         (1000 + r * BATCH_N, t) for r in range(BATCH_ROUNDS) for t in range(T_MAX + 1)
-    ], "a state batch did not cross"
+    }, "a state batch did not cross"  # (a re-sent state, when actions were slow, is there twice)
     rollouts = [
         ros_io.rollout_from_msg(deserialize_message(r.data, RolloutBatch))
         for r in iter_raw_messages(bag, ["/rollouts"])

@@ -942,8 +942,13 @@ class ArenaNode(Node):
         deadline = time.monotonic() + budget
         for pub in (self._trans_pub, self._result_pub, self._status_pub, self._state_pub):
             left = deadline - time.monotonic()
-            if left > 0 and pub.get_subscription_count():
-                pub.wait_for_all_acked(rclpy.duration.Duration(seconds=left))
+            if pub.get_subscription_count() and not (
+                left > 0 and pub.wait_for_all_acked(rclpy.duration.Duration(seconds=left))
+            ):
+                self.get_logger().warning(
+                    f"exit: {pub.topic_name} not acknowledged by every reader within {budget:g} s "
+                    "(exit_ack_wait_s): a reader may miss its newest samples"
+                )
 
 
 class _Markers:
