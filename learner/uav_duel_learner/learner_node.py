@@ -38,8 +38,10 @@ from uav_duel_agents import weights as wmod
 from uav_duel_msgs.msg import (
     ActorWeights,
     EpisodeResult,
+    EpisodeResultBatch,
     Exploration,
     NodeStatus,
+    RolloutBatch,
     TrainingStatus,
     TransitionBatch,
 )
@@ -229,19 +231,25 @@ class LearnerNode(Node):
         self._updates_at_start = self.core.algo.updates
         # One subscription per distinct arena (a namespace listed twice would deliver every batch twice).
         namespaces = list(dict.fromkeys(arena_topic(ns, "") for ns in p["arena_namespaces"] or [""]))
-        for ns in namespaces:
-            self.create_subscription(
-                TransitionBatch,
-                arena_topic(ns, ros_io.TRANSITIONS_TOPIC),
-                lambda msg, ns=ns: self._on_transitions(msg, ns),
-                ros_io.TRANSITIONS_QOS,
-            )
-            self.create_subscription(
-                EpisodeResult,
-                arena_topic(ns, ros_io.EPISODE_RESULT_TOPIC),
-                lambda msg, ns=ns: self._on_episode_result(msg, ns),
+        # Results before transitions: a participant announces its readers in creation order, so an arena
+        # that waits for a transitions reader (start_min_transition_subscribers) has matched the results
+        # reader too. An arena node with n_envs > 1 sends the batched kinds instead.
+        inputs = (
+            (EpisodeResult, ros_io.EPISODE_RESULT_TOPIC, self._on_episode_result, ros_io.RESULT_QOS),
+            (
+                EpisodeResultBatch,
+                ros_io.EPISODE_RESULT_BATCH_TOPIC,
+                self._on_episode_result,
                 ros_io.RESULT_QOS,
-            )
+            ),
+            (TransitionBatch, ros_io.TRANSITIONS_TOPIC, self._on_transitions, ros_io.TRANSITIONS_QOS),
+            (RolloutBatch, ros_io.ROLLOUT_TOPIC, self._on_transitions, ros_io.ROLLOUT_QOS),
+        )
+        for ns in namespaces:
+            for msg_type, topic, callback, qos in inputs:
+                self.create_subscription(
+                    msg_type, arena_topic(ns, topic), lambda msg, ns=ns, cb=callback: cb(msg, ns), qos
+                )
         self.create_timer(float(p["status_period"]), self.publish_status)
         self._worker = threading.Thread(target=self._work, name="learner-updates", daemon=True)
         c = self.cfg
@@ -368,14 +376,19 @@ class LearnerNode(Node):
         self._status_pub.publish(self.node_status_msg())
 
     # --- callbacks (executor thread) ----------------------------------------------------------------
-    def _on_transitions(self, msg: TransitionBatch, ns: str) -> None:
+    def _on_transitions(self, msg: TransitionBatch | RolloutBatch, ns: str) -> None:
+        """A TransitionBatch, or a RolloutBatch (N arenas): its S * N joint transitions, the same rules."""
         try:
-            t = ros_io.transitions_from_msg(
-                msg, n_agents=len(self.names), obs_dim=self.obs_dim, n_actions=N_ACTIONS
-            )
+            if isinstance(msg, RolloutBatch):
+                r = ros_io.rollout_from_msg(msg, n_agents=len(self.names), n_red=len(self.red_names))
+                t = r.as_transitions()
+            else:
+                t = ros_io.transitions_from_msg(
+                    msg, n_agents=len(self.names), obs_dim=self.obs_dim, n_actions=N_ACTIONS
+                )
         except ros_io.MessageError as e:
             arena = msg.arena or arena_topic(ns, "")
-            reason = f"TransitionBatch from {arena!r} seq {msg.seq}: {e}"
+            reason = f"{type(msg).__name__} from {arena!r} seq {msg.seq}: {e}"
             self.core.reject_batch(arena, int(msg.seq), reason)
             self.get_logger().warning(f"rejected {reason}", throttle_duration_sec=1.0)
             return
@@ -386,14 +399,21 @@ class LearnerNode(Node):
             self.get_logger().warning(f"rejected {res.reason}", throttle_duration_sec=1.0)
         self._wake.set()
 
-    def _on_episode_result(self, msg: EpisodeResult, ns: str) -> None:
+    def _on_episode_result(self, msg: EpisodeResult | EpisodeResultBatch, ns: str) -> None:
+        """An EpisodeResult, or an EpisodeResultBatch: N episodes, each one episode of the schedule."""
         try:
-            out = ros_io.episode_outcome_from_msg(msg, self.names)
+            if isinstance(msg, EpisodeResultBatch):
+                outcomes = ros_io.episode_results_from_msg(msg, self.names).outcomes()
+            else:
+                outcomes = [ros_io.episode_outcome_from_msg(msg, self.names)]
         except ros_io.MessageError as e:
-            self.core.reject("episode_results_rejected", f"EpisodeResult: {e}")
-            self.get_logger().warning(f"rejected EpisodeResult: {e}", throttle_duration_sec=1.0)
+            self.core.reject("episode_results_rejected", f"{type(msg).__name__}: {e}")
+            self.get_logger().warning(f"rejected {type(msg).__name__}: {e}", throttle_duration_sec=1.0)
             return
-        self.core.add_episode_result(out.arena or arena_topic(ns, ""), out.episode, out.steps, out.red_won)
+        for out in outcomes:
+            self.core.add_episode_result(
+                out.arena or arena_topic(ns, ""), out.episode, out.steps, out.red_won
+            )
         self._wake.set()
 
     # --- worker thread ------------------------------------------------------------------------------
