@@ -32,8 +32,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import paperlib as pl
 from report import _plt, compact_png, git_commit, replace_block
 
+from uav_duel_agents.policy_file import flight_of
 from uav_duel_learner.evaluation import evaluate
-from uav_duel_learner.opponents import file_policy, flight_of, pilot_policy
+from uav_duel_learner.opponents import file_policy, pilot_policy
 from uav_duel_sim.core.params import ArenaParams
 
 log = logging.getLogger("fight_table")

@@ -20,7 +20,7 @@ from typing import Any
 
 import yaml
 
-from uav_duel_agents.schedule import Phase, parse_schedule, schedule_to_data
+from uav_duel_sim.core.schedule import Phase, parse_schedule, schedule_to_data
 
 #: algorithm name -> (critic, meta). The only definition of the four names.
 ALGORITHMS: dict[str, tuple[str, bool]] = {
@@ -335,7 +335,7 @@ def is_opponent_spec(spec: Any, self_play: bool = False) -> bool:
 
 def parse_curriculum(data: Any) -> tuple[Phase, ...] | None:
     """A curriculum from YAML: a list of {episodes: N | null, opponents: SPEC | {SPEC: weight, ...}}
-    (`uav_duel_agents.schedule`: the same schedules a batched blue agent flies). The E arenas of a block are
+    (`uav_duel_sim.core.schedule`: the same schedules a batched blue agent flies). The E arenas of a block are
     split among a phase's opponents by weight; only the last phase may be open-ended (null). None or an
     empty list: no curriculum."""
     return parse_schedule(

@@ -6,7 +6,9 @@ headless trainer's algorithm code (MADDPG over LearnerConfig: the same config fi
 schedule), and publishes every red actor's weights every `publish_every_updates` updates with a rising
 version on a latched topic, plus the exploration temperature (whenever it changes), training status and
 its counters. The rules a distributed run needs (sequence gaps, stale data, the update ratio, versions
-across restarts) live in `node_core.DistributedLearner`; this module is the ROS adapter.
+across restarts) live in `node_core` (`DistributedLearner` for the MADDPG family, `OnPolicyLearner` for
+MAPPO: RolloutBatches of an arena node with n_envs > 1, one PPO update per `min_rollout_steps` arena-steps,
+weights after every `publish_every_updates` updates); this module is the ROS adapter.
 
 Threads: ROS callbacks (a single-threaded executor) only validate messages and append to the buffer under
 a lock; one worker thread does every gradient update, episode-end schedule step, Reptile step, publication
@@ -49,10 +51,13 @@ from uav_duel_sim import ros_io
 from uav_duel_sim.core.observation import observation_index
 from uav_duel_sim.core.params import N_ACTIONS, uav_names
 
-from .config import ALGORITHMS, LearnerConfig
+from .config import ALL_ALGORITHMS, ON_POLICY_ALGORITHMS, LearnerConfig, PPOConfig
+from .mappo import WIN_WINDOW
 from .node_core import (
     DistributedLearner,
+    LearnerCore,
     NodeSettings,
+    OnPolicyLearner,
     export_policy,
     latest_checkpoint,
     load_checkpoint,
@@ -65,13 +70,16 @@ EXIT_OK, EXIT_FAILURE, EXIT_BAD_CONFIG = 0, 1, 2
 
 
 # --- configuration ------------------------------------------------------------------------------------
-def load_learner_config(config_file: str, algorithm: str, updates_per_step: float) -> LearnerConfig:
-    """LearnerConfig from a YAML file and/or an algorithm name; ValueError naming the field otherwise.
+def load_learner_config(
+    config_file: str, algorithm: str, updates_per_step: float
+) -> LearnerConfig | PPOConfig:
+    """LearnerConfig (the MADDPG family) or PPOConfig (mappo) from a YAML file and/or an algorithm name;
+    ValueError naming the field otherwise.
 
-    The file is either a LearnerConfig mapping (its fields at the top level) or a headless trainer config
+    The file is either the config's mapping (its fields at the top level) or a headless trainer config
     (`algo:` and a `learner:` section, as `python -m uav_duel_learner.train --config` reads), so one file
     drives both. `algorithm` (if given) must agree with the file's switches; `updates_per_step` >= 0
-    overrides the file's value.
+    overrides the file's value (the MADDPG family only).
     """
     data: dict[str, Any] = {}
     file_algo = ""
@@ -91,16 +99,22 @@ def load_learner_config(config_file: str, algorithm: str, updates_per_step: floa
                 raise ValueError(f"config_file: {config_file}: learner: must be a mapping")
             data = dict(section)
             file_algo = raw.get("algo", "")
-            if file_algo and file_algo not in ALGORITHMS:
-                raise ValueError(f"algo: {file_algo!r} in {config_file} is not one of {sorted(ALGORITHMS)}")
+            if file_algo and file_algo not in ALL_ALGORITHMS:
+                raise ValueError(
+                    f"algo: {file_algo!r} in {config_file} is not one of {sorted(ALL_ALGORITHMS)}"
+                )
         else:
             data = dict(raw)
-    if updates_per_step >= 0:
-        data["updates_per_step"] = float(updates_per_step)
     if algorithm and file_algo and algorithm != file_algo:
         raise ValueError(f"algorithm: {algorithm!r} contradicts algo: {file_algo!r} of {config_file}")
     name = algorithm or file_algo
     try:
+        if name in ON_POLICY_ALGORITHMS:
+            if updates_per_step >= 0:
+                raise ValueError("updates_per_step: the on-policy learner makes one update per rollout")
+            return PPOConfig.from_dict(data)
+        if updates_per_step >= 0:
+            data["updates_per_step"] = float(updates_per_step)
         if name:
             return LearnerConfig.for_algorithm(name, data)
         return LearnerConfig.from_dict(data)
@@ -144,14 +158,17 @@ def _typed(name: str, value: Any, default: Any) -> Any:
 T = ParameterType
 PARAMETERS: dict[str, tuple[Any, str, int]] = {
     "config_file": ("", "LearnerConfig YAML (or a headless trainer config with a learner: section)", T.PARAMETER_STRING),
-    "algorithm": ("", "maddpg | critic-maddpg | meta-maddpg | cm-maddpg ('' = from config_file, else cm-maddpg)", T.PARAMETER_STRING),
-    "updates_per_step": (-1.0, "gradient updates per stored transition (< 0: the config's value)", T.PARAMETER_DOUBLE),
+    "algorithm": ("", "maddpg | critic-maddpg | meta-maddpg | cm-maddpg | mappo ('' = from config_file, else cm-maddpg)", T.PARAMETER_STRING),
+    "updates_per_step": (-1.0, "MADDPG family: gradient updates per stored transition (< 0: the config's value)", T.PARAMETER_DOUBLE),
+    "min_rollout_steps": (NodeSettings.min_rollout_steps, "mappo: arena-steps of rollouts gathered for one PPO update", T.PARAMETER_INTEGER),
+    "t_max": (NodeSettings.t_max, "mappo: the arenas' steps per episode (the critic's clock)", T.PARAMETER_INTEGER),
+    "t_cool": (NodeSettings.t_cool, "mappo: the arenas' cooldown steps (the critic's weapon state)", T.PARAMETER_INTEGER),
     "arena_namespaces": ([""], "namespaces of the arenas to learn from ('' = root namespace)", T.PARAMETER_STRING_ARRAY),
     "n_red": (3, "red (learned) team size", T.PARAMETER_INTEGER),
     "n_blue": (3, "blue team size", T.PARAMETER_INTEGER),
     "learner_prefix": (ros_io.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics", T.PARAMETER_STRING),
     "publish_every_updates": (50, "publish every red actor's weights every K updates", T.PARAMETER_INTEGER),
-    "max_policy_lag": (0, "drop transitions whose red weights are > L versions old (0: keep all)", T.PARAMETER_INTEGER),
+    "max_policy_lag": (0, "drop transitions (mappo: whole rollouts) whose red weights are > L versions old (0: keep all)", T.PARAMETER_INTEGER),
     "max_update_backlog": (1000, "update credit kept when updates fall behind the data (0: unbounded)", T.PARAMETER_INTEGER),
     "key_file": ("", "HMAC key file for weights/exploration (else UAV_DUEL_HMAC_KEY[_FILE] env; none: untagged)", T.PARAMETER_STRING),
     "checkpoint_dir": ("", "checkpoints are written here and resumed from at start ('' = no checkpoints)", T.PARAMETER_STRING),
@@ -192,8 +209,12 @@ class LearnerNode(Node):
             max_update_backlog=int(p["max_update_backlog"]),
             max_updates=int(p["max_updates"]),
             max_episodes=int(p["max_episodes"]),
+            min_rollout_steps=int(p["min_rollout_steps"]),
+            t_max=int(p["t_max"]),
+            t_cool=int(p["t_cool"]),
         )
-        self.core = DistributedLearner(
+        family = OnPolicyLearner if isinstance(self.cfg, PPOConfig) else DistributedLearner
+        self.core: LearnerCore = family(
             self.cfg, n_red, n_blue, self.obs_dim, N_ACTIONS, settings, int(p["seed"])
         )
         self.key = wmod.load_key(p["key_file"] or None)
@@ -253,10 +274,14 @@ class LearnerNode(Node):
         self.create_timer(float(p["status_period"]), self.publish_status)
         self._worker = threading.Thread(target=self._work, name="learner-updates", daemon=True)
         c = self.cfg
+        schedule = (
+            f"one PPO update per {settings.min_rollout_steps} arena-steps of rollouts (lag <= {settings.max_policy_lag or 'any'})"
+            if isinstance(c, PPOConfig)
+            else f"batch {c.batch_size}, warm-up {c.warmup_steps}, {c.updates_per_step} updates/transition"
+        )
         self.get_logger().info(
             f"{c.algorithm} for {self.red_names} from arenas {[arena_topic(ns, '') for ns in namespaces]}: "
-            f"batch {c.batch_size}, warm-up {c.warmup_steps}, {c.updates_per_step} updates/transition, "
-            f"weights every {settings.publish_every_updates} updates (version {self.core.version}), "
+            f"{schedule}, weights every {settings.publish_every_updates} updates (version {self.core.version}), "
             f"hmac {'on' if self.key else 'off'}, "
             + (f"resumed from {self.resumed_from}" if self.resumed_from else "fresh start")
         )
@@ -267,7 +292,7 @@ class LearnerNode(Node):
             if not ok:
                 raise ValueError(f"parameter {name}={p[name]!r} {why}")
 
-        for name in ("publish_every_updates", "torch_threads"):
+        for name in ("publish_every_updates", "torch_threads", "min_rollout_steps", "t_max", "t_cool"):
             need(p[name] >= 1, name, "must be >= 1")
         for name in (
             "max_policy_lag",
@@ -286,7 +311,7 @@ class LearnerNode(Node):
             "must be >= 0",
         )
         need(math.isfinite(p["updates_per_step"]), "updates_per_step", "must be finite")
-        need(p["algorithm"] in ("", *ALGORITHMS), "algorithm", f"must be one of {sorted(ALGORITHMS)}")
+        need(p["algorithm"] in ("", *ALL_ALGORITHMS), "algorithm", f"must be one of {sorted(ALL_ALGORITHMS)}")
 
     # --- resume / checkpoint ------------------------------------------------------------------------
     def _resume(self) -> str:
@@ -350,7 +375,7 @@ class LearnerNode(Node):
         msg.updates = algo.updates
         wr, tau = self.core.schedule_snapshot()
         msg.win_rate = float(wr) if math.isfinite(wr) else 0.0  # 0 with episodes == 0: no data yet
-        msg.win_window = self.cfg.win_window
+        msg.win_window = getattr(self.cfg, "win_window", WIN_WINDOW)
         msg.tau_exp = tau
         msg.agents = list(self.red_names)
         msg.policy_versions = [int(self.core.version)] * len(self.red_names)
@@ -377,11 +402,17 @@ class LearnerNode(Node):
 
     # --- callbacks (executor thread) ----------------------------------------------------------------
     def _on_transitions(self, msg: TransitionBatch | RolloutBatch, ns: str) -> None:
-        """A TransitionBatch, or a RolloutBatch (N arenas): its S * N joint transitions, the same rules."""
+        """A TransitionBatch, or a RolloutBatch (N arenas): its S * N joint transitions, the same rules
+        (MADDPG family); the rollout itself (mappo, which learns from RolloutBatches only)."""
+        on_policy = isinstance(self.core, OnPolicyLearner)
         try:
             if isinstance(msg, RolloutBatch):
                 r = ros_io.rollout_from_msg(msg, n_agents=len(self.names), n_red=len(self.red_names))
-                t = r.as_transitions()
+                t = r if on_policy else r.as_transitions()
+            elif on_policy:
+                raise ros_io.MessageError(
+                    "mappo learns from RolloutBatch (an arena node with n_envs > 1 and the actions' log-probs)"
+                )
             else:
                 t = ros_io.transitions_from_msg(
                     msg, n_agents=len(self.names), obs_dim=self.obs_dim, n_actions=N_ACTIONS

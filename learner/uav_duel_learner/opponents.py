@@ -24,9 +24,10 @@ from typing import Any
 
 import numpy as np
 
-from uav_duel_agents.schedule import Phase, assignments
+from uav_duel_agents.policy_file import flight_of
 from uav_duel_sim.core.observation import mirror_observations
 from uav_duel_sim.core.params import ArenaParams
+from uav_duel_sim.core.schedule import Phase, ScheduleState, assignments
 
 from .config import MIRRORED_PREFIX, POLICY_PREFIX, SELF_PLAY
 
@@ -35,8 +36,6 @@ log = logging.getLogger(__name__)
 #: A team policy: (obs (E, K, O), rng, cooldown (E, K) or None) -> actions (E, K). The cooldown is the UAVs'
 #: own weapon state (the core's pilots use it: the random pilot never fires while cooling down).
 TeamPolicy = Callable[[np.ndarray, np.random.Generator, "np.ndarray | None"], np.ndarray]
-
-FLIGHT_MODES = ("greedy", "sample")
 
 
 def pilot_policy(name: str, params: ArenaParams | None = None) -> TeamPolicy:
@@ -51,20 +50,6 @@ def pilot_policy(name: str, params: ArenaParams | None = None) -> TeamPolicy:
         return np.asarray(pilot(obs, rng, params, cooldown=cooldown), dtype=np.int64)
 
     return act
-
-
-def flight_of(metadata: dict[str, Any]) -> tuple[str, float]:
-    """(mode, tau) a policy file asks to be flown with (its "flight" metadata); files without it were
-    trained to be flown greedily (the MADDPG family's evaluation)."""
-    fl = metadata.get("flight") if isinstance(metadata, dict) else None
-    if not isinstance(fl, dict):
-        return "greedy", 1.0
-    mode, tau = fl.get("mode", "greedy"), fl.get("tau", 1.0)
-    if mode not in FLIGHT_MODES:
-        raise ValueError(f"flight.mode: {mode!r} is not one of {FLIGHT_MODES}")
-    if isinstance(tau, bool) or not isinstance(tau, int | float) or not (math.isfinite(tau) and tau > 0):
-        raise ValueError(f"flight.tau: {tau!r} must be a finite number > 0")
-    return mode, float(tau)
 
 
 def actors_policy(
@@ -163,28 +148,29 @@ class Curriculum:
     def __init__(
         self, phases: Sequence[Phase], params: ArenaParams, pool: SelfPlayPool | None = None
     ) -> None:
-        self.phases = tuple(phases)
+        self.place = ScheduleState(phases)
+        self.phases = self.place.phases
         self.params = params
         self.pool = pool
-        self.phase = 0
-        self.phase_start = 0  # episode count at which the current phase began
         self._fixed: dict[str, TeamPolicy] = {}
+
+    @property
+    def phase(self) -> int:
+        return self.place.phase
+
+    @property
+    def phase_start(self) -> int:
+        """The episode count at which the current phase began."""
+        return self.place.phase_start
 
     def observe_block(self, episodes: int, red_hits: float) -> bool:
         """After a block: `episodes` done in all, the block's mean red hits per episode. True if the phase
         advanced (at most one phase per block)."""
-        if self.phase >= len(self.phases) - 1:
-            return False
-        ph = self.phases[self.phase]
-        done = ph.episodes is not None and episodes - self.phase_start >= ph.episodes
-        gate = ph.until_red_hits is not None and red_hits >= ph.until_red_hits
-        if done or gate:
-            self.phase += 1
-            self.phase_start = episodes
-            log.info("curriculum: phase %d (%s) from episode %d (%s)", self.phase, self.describe(),
-                     episodes, f"gate: {red_hits:.2f} red hits per episode" if gate else "length")  # fmt: skip
-            return True
-        return False
+        why = self.place.observe_block(episodes, red_hits)
+        if why:
+            log.info("curriculum: phase %d (%s) from episode %d (%s)", self.phase, self.describe(), episodes,
+                     f"gate: {red_hits:.2f} red hits per episode" if why == "gate" else "length")  # fmt: skip
+        return bool(why)
 
     def mix(self, n_envs: int, rng: np.random.Generator) -> OpponentMix:
         """The current phase's opponents over n_envs arenas. A self-play share goes to one pool member per
@@ -207,16 +193,10 @@ class Curriculum:
         return "+".join(f"{s}:{w:g}" for s, w in self.phases[self.phase].opponents)
 
     def state(self) -> dict[str, int]:
-        return {"phase": self.phase, "phase_start": self.phase_start}
+        return self.place.state()
 
     def load_state(self, st: dict[str, Any]) -> None:
-        ph, start = st.get("phase"), st.get("phase_start")
-        for k, v in (("phase", ph), ("phase_start", start)):
-            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                raise ValueError(f"curriculum.{k}: {v!r} is not a non-negative integer")
-        if ph >= len(self.phases):
-            raise ValueError(f"curriculum.phase: {ph} but the curriculum has {len(self.phases)} phases")
-        self.phase, self.phase_start = ph, start
+        self.place.load_state(st)
 
 
 class SelfPlayPool:

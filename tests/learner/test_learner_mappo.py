@@ -10,7 +10,6 @@ import pytest
 import torch
 
 from uav_duel_agents.policy_file import NumpyActor, load_policy
-from uav_duel_agents.schedule import split_counts
 from uav_duel_learner.checkpoint import load_checkpoint
 from uav_duel_learner.config import PPOConfig, TrainConfig, parse_curriculum
 from uav_duel_learner.export import actors_from_checkpoint
@@ -19,6 +18,7 @@ from uav_duel_learner.opponents import Curriculum
 from uav_duel_learner.train import PPOTrainer
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.params import ArenaParams
+from uav_duel_sim.core.schedule import split_counts
 
 R, B, OBS, NA = 3, 3, 14, 6
 
@@ -173,7 +173,7 @@ def test_curriculum_phases_and_splits() -> None:
     capped = Curriculum(parse_curriculum([{"episodes": 8, "until_red_hits": 3, "opponents": "random"},
                                           {"opponents": "scripted"}]), ArenaParams())  # fmt: skip
     assert capped.observe_block(8, 0.0)
-    from uav_duel_agents.schedule import parse_schedule
+    from uav_duel_sim.core.schedule import parse_schedule
 
     with pytest.raises(ValueError, match="until_red_hits"):  # no gate where only episode ids are seen
         parse_schedule([{"until_red_hits": 3, "opponents": "random"}, {"opponents": "idle"}], lambda s: True)

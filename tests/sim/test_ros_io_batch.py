@@ -36,8 +36,9 @@ def state_batch(
     state = rng.normal(size=(n, 6, 4))
     cool = rng.integers(0, 6, (n, 6))
     ros_io.fill_state_batch(
-        msg, int(rng.integers(0, 2**32)), int(rng.integers(0, 100)), ros_io.sim_time(3, 0.1), state, cool
-    )
+        msg, int(rng.integers(0, 2**32)), int(rng.integers(0, 100)), ros_io.sim_time(3, 0.1), state, cool,
+        opponent_phase=n % 3,
+    )  # fmt: skip
     return serialize_message(msg), state, cool
 
 
@@ -47,9 +48,10 @@ def test_state_batch_decoder_agrees_with_rclpy_and_refuses_what_does_not_fit() -
     for n in (1, 2, 7, 256):
         for frame in ("", "a", "ab", "abc", "arena"):
             data, state, cool = state_batch(rng, n, frame)
-            episode, step, t_max, got, got_cool = dec.decode(data)
+            episode, step, t_max, got, got_cool, phase = dec.decode(data)
             slow = ros_io.state_batch_from_msg(deserialize_message(data, ArenaStateBatch), NAMES)
-            assert (episode, step, t_max) == (slow.episode, slow.step, slow.t_max)
+            assert (episode, step, t_max, phase) == (slow.episode, slow.step, slow.t_max, slow.opponent_phase)
+            assert phase == n % 3  # state_batch() sets it: the field between n_envs and env_ids is read
             np.testing.assert_array_equal(got, state)
             np.testing.assert_array_equal(slow.state, state)
             np.testing.assert_array_equal(got_cool, cool)

@@ -35,7 +35,7 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
 from uav_duel_agents import weights as wmod
-from uav_duel_agents.policy_file import NumpyActor, load_policy
+from uav_duel_agents.policy_file import NumpyActor, flight_of, load_policy
 from uav_duel_msgs.msg import (
     ActionBatch,
     ActorWeights,
@@ -49,9 +49,11 @@ from uav_duel_sim import ros_io
 from uav_duel_sim.core.observation import STATE_YAW, gather_observations, observation_index, wrap_angle
 from uav_duel_sim.core.params import N_ACTIONS, TEAM_BLUE, TEAM_RED, Action, ArenaParams, uav_names
 from uav_duel_sim.core.pilots import PILOTS, Pilot
+from uav_duel_sim.core.schedule import assignments
 from uav_duel_sim.threads import blas_threads
 
-POLICIES = ("actor", "random", "scripted", "idle")
+POLICIES = ("actor", "random", "scripted", "idle", "schedule")
+FLIGHTS = ("file", "greedy", "sample")
 # An actor on live weights that has none yet (no policy file) does not answer states for up to this long
 # after the first state it receives: a restarted agent's latched weights are on their way (discovery of the
 # learner can finish after the arena's, so its publisher count says nothing yet), the arena re-sends the
@@ -173,7 +175,23 @@ class AgentNode(Node):
                 "the learner's topic prefix",
                 t.PARAMETER_STRING,
             ),
-            "explore": (False, "actor: sample softmax(logits/tau_exp) instead of greedy", t.PARAMETER_BOOL),
+            "explore": (
+                False,
+                "actor: sample softmax(logits/tau_exp), tau_exp from the learner (training)",
+                t.PARAMETER_BOOL,
+            ),
+            "flight": (
+                "file",
+                "actor without explore: file (as the policy file's flight metadata says) | greedy | sample "
+                "(at tau_default)",
+                t.PARAMETER_STRING,
+            ),
+            "pilot_schedule": (
+                "",
+                "policy schedule: pilots by episode, YAML [{episodes: N|null, opponents: PILOT|{PILOT: weight}}]"
+                " (uav_duel_sim.core.schedule: a round's arenas split between a phase's pilots by weight)",
+                t.PARAMETER_STRING,
+            ),
             "tau_default": (
                 1.0,
                 "actor+explore: tau_exp until the learner publishes one",
@@ -230,6 +248,17 @@ class AgentNode(Node):
             raise ValueError(f"parameter policy={self.policy!r} is not one of {', '.join(POLICIES)}")
         if not (math.isfinite(self.tau) and self.tau > 0):
             raise ValueError(f"parameter tau_default={self.tau} must be finite and > 0")
+        self.flight: str = g("flight").value
+        if self.flight not in FLIGHTS:
+            raise ValueError(f"parameter flight={self.flight!r} is not one of {', '.join(FLIGHTS)}")
+        self._schedule = None
+        if self.policy == "schedule":
+            # gates allowed: a batched arena announces the phase it decided (ArenaStateBatch.opponent_phase)
+            self._schedule = ros_io.pilot_schedule_param(
+                "pilot_schedule", g("pilot_schedule").value, gates=True
+            )
+        elif g("pilot_schedule").value:
+            raise ValueError("parameter pilot_schedule needs policy:=schedule")
         unknown = ros_io.unknown_parameters(self)
         if unknown:
             raise ValueError(f"unknown parameter(s): {', '.join(unknown)} (a typo?)")
@@ -263,7 +292,7 @@ class AgentNode(Node):
         self._last_key: tuple[int, int] | None = None
         self._last_action = int(Action.HOLD)
         self._last_version = 0  # the version that chose _last_action (a re-sent state gets both again)
-        self._pilot = None if self.policy == "actor" else PILOTS[self.policy]
+        self._pilot = None if self.policy in ("actor", "schedule") else PILOTS[self.policy]
         self._team = TEAM_RED if self.index < n_red else TEAM_BLUE
         self._cooldown = 0  # own weapon cooldown from the state (the pilots' `cooldown`, not in the obs)
         self._key: bytes | None = None
@@ -281,7 +310,14 @@ class AgentNode(Node):
         )
 
         if self.policy == "actor":
-            self._setup_actor(g("policy_file").value, g("actor_name").value or self.uav)
+            file_flight = self._setup_actor(g("policy_file").value, g("actor_name").value or self.uav)
+            self._follow_learner_tau = self.explore  # training: the learner's exploration temperature
+            if not self.explore and (
+                self.flight == "sample" or (self.flight == "file" and file_flight[0] == "sample")
+            ):
+                # Fly the team the way it wins (its file's flight metadata): sampled, at the file's tau.
+                self.explore = True
+                self.tau = file_flight[1] if self.flight == "file" else self.tau
             prefix = g("learner_prefix").value
             if err := ros_io.learner_prefix_error(prefix):
                 raise ValueError(err)
@@ -291,7 +327,7 @@ class AgentNode(Node):
                 self._weights_sub = self.create_subscription(
                     ActorWeights, ros_io.weights_topic(self.uav, prefix), self._on_weights, ros_io.LATCHED_QOS
                 )
-            if self.explore:
+            if self._follow_learner_tau:
                 self.create_subscription(
                     Exploration, ros_io.exploration_topic(prefix), self._on_exploration, ros_io.LATCHED_QOS
                 )
@@ -324,10 +360,11 @@ class AgentNode(Node):
         )
 
     # --- policy ---------------------------------------------------------------------------------------
-    def _setup_actor(self, policy_file: str, actor_name: str) -> None:
+    def _setup_actor(self, policy_file: str, actor_name: str) -> tuple[str, float]:
+        """Load the policy file (if any); returns the (mode, tau) its flight metadata asks for."""
         if not policy_file:
             self.get_logger().info(f"{self.uav}: no policy file: HOLD (version 0) until live weights arrive")
-            return
+            return "greedy", self.tau
         pf = load_policy(policy_file)
         if actor_name not in pf.actors:
             raise ValueError(
@@ -348,11 +385,26 @@ class AgentNode(Node):
             version = 0
         self.version = version
         self.counters["policy_version"] = self.version
+        try:
+            return flight_of(pf.metadata)
+        except ValueError as e:
+            raise ValueError(f"policy file {policy_file}: {e}") from None
 
     def _choose(
-        self, obs: np.ndarray, cooldown: Any, log_probs: bool
+        self, obs: np.ndarray, cooldown: Any, log_probs: bool, episode: int = 0, phase: int | None = None
     ) -> tuple[np.ndarray, np.ndarray | None]:
-        """This UAV's actions for observations (N, obs_dim) (N = 1: the single arena), see choose_actions."""
+        """This UAV's actions for observations (N, obs_dim) (N = 1: the single arena), see choose_actions.
+
+        A pilot schedule flies each arena's pilot of the phase the arena announces (`phase`, batched arenas)
+        or, a single arena, of the phase of `episode` by the episode count."""
+        if self._schedule is not None:
+            acts = np.empty(obs.shape[0], np.int64)
+            cool = np.broadcast_to(np.asarray(cooldown), obs.shape[:1])
+            for spec, sl in assignments(self._schedule, int(episode), obs.shape[0], phase):
+                acts[sl] = PILOTS[spec](
+                    obs[sl], self.rng, self.arena_params, team=self._team, cooldown=cool[sl]
+                )
+            return acts, None
         if self.actor is None and self._pilot is None:  # actor without weights yet
             self.counters["actions_without_policy"] += obs.shape[0]
         return choose_actions(
@@ -408,7 +460,7 @@ class AgentNode(Node):
         t0 = time.perf_counter_ns()
         c = self.counters
         try:
-            episode, step, t_max, state, cooldown = self._batch_decoder.decode(data)
+            episode, step, t_max, state, cooldown, phase = self._batch_decoder.decode(data)
         except ros_io.UnsupportedEncoding:
             c["states_slow_path"] += 1
             try:
@@ -418,15 +470,21 @@ class AgentNode(Node):
                 self._reject_state(ros_io.MessageError(f"ArenaStateBatch: {e}"))
                 return
             episode, step, t_max, state, cooldown = msg.episode, msg.step, msg.t_max, msg.state, msg.cooldown
+            phase = msg.opponent_phase
         except ros_io.MessageError as e:
             c["states_received"] += 1
             self._reject_state(e)
             return
         c["states_received"] += 1
         c["n_envs"] = state.shape[0]
+        if self._schedule is not None and phase >= len(self._schedule):
+            self._reject_state(ros_io.MessageError(
+                f"ArenaStateBatch.opponent_phase {phase}: this agent's pilot_schedule has {len(self._schedule)} phases"
+            ))  # fmt: skip
+            return
         if step >= t_max:
             return
-        self._answer((episode, step), t0, batch=(state, cooldown[:, self.index]))
+        self._answer((episode, step), t0, batch=(state, cooldown[:, self.index], phase))
 
     def _reject_state(self, err: Exception) -> None:
         self.counters["states_rejected"] += 1
@@ -440,13 +498,20 @@ class AgentNode(Node):
         return now < self._wait_weights_until
 
     def _answer(
-        self, key: tuple[int, int], t0: int, batch: tuple[np.ndarray, np.ndarray] | None = None
+        self, key: tuple[int, int], t0: int, batch: tuple[np.ndarray, np.ndarray, int] | None = None
     ) -> None:
         """Choose (unless this state was answered already) and publish the action for state ``key``.
 
-        `batch`: N arenas' (state (N, A, 4), this UAV's cooldown (N,)), answered with one ActionBatch.
+        `batch`: N arenas' (state (N, A, 4), this UAV's cooldown (N,), the opponent phase), answered with one
+        ActionBatch.
         """
         c = self.counters
+        if batch is None and self._schedule is not None and any(ph.until_red_hits for ph in self._schedule):
+            # A gate is the arena's to decide; a single arena's ArenaState announces no phase.
+            self._reject_state(
+                ros_io.MessageError("a pilot_schedule with gates needs a batched arena (n_envs > 1)")
+            )
+            return
         if key == self._last_key:
             # The same state again (the arena re-sent it): send the same action, do not re-sample.
             c["states_repeated"] += 1
@@ -456,10 +521,10 @@ class AgentNode(Node):
         else:
             self._last_version = self.version if self.actor is not None else 0
             if batch is None:
-                self._last_action = int(self._choose(self._obs2, self._cooldown, log_probs=False)[0][0])
+                self._last_action = int(self._choose(self._obs2, self._cooldown, False, key[0])[0][0])
             else:
                 obs = self._observe_batch(batch[0])
-                acts, logp = self._choose(obs, batch[1], log_probs=True)
+                acts, logp = self._choose(obs, batch[1], True, key[0], batch[2])
                 ros_io.fill_action_batch(self._batch_action, *key, self._last_version, acts, logp)
             self._last_key = key
         if batch is None:

@@ -39,6 +39,26 @@ _ACTOR_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_\-]{0,63}$")
 _TENSOR_NAME = re.compile(r"^fc(0|[1-9][0-9]?)\.(weight|bias)$")
 
 
+FLIGHT_MODES = ("greedy", "sample")
+
+
+def flight_of(metadata: dict[str, Any]) -> tuple[str, float]:
+    """(mode, tau) a policy file asks its team to be flown with (its "flight" metadata: docs/policy-file.md);
+    a file without it was trained to be flown greedily (the MADDPG family's evaluation). ValueError if the
+    metadata is malformed."""
+    fl = metadata.get("flight") if isinstance(metadata, dict) else None
+    if fl is None:
+        return "greedy", 1.0
+    if not isinstance(fl, dict):
+        raise ValueError(f"flight: {fl!r} must be an object")
+    mode, tau = fl.get("mode", "greedy"), fl.get("tau", 1.0)
+    if mode not in FLIGHT_MODES:
+        raise ValueError(f"flight.mode: {mode!r} is not one of {FLIGHT_MODES}")
+    if isinstance(tau, bool) or not isinstance(tau, int | float) or not (math.isfinite(tau) and tau > 0):
+        raise ValueError(f"flight.tau: {tau!r} must be a finite number > 0")
+    return mode, float(tau)
+
+
 class PolicyFileError(ValueError):
     """A policy file or actor tensor set that cannot be flown (the message says what and where)."""
 

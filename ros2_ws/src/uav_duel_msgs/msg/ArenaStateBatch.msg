@@ -10,6 +10,9 @@ uint32 episode                # episode id of arena 0 in this round; arena k pla
 uint32 step                   # step index t of every arena: 0 after reset, t_max at the end of the episode
 uint32 t_max                  # steps per episode
 uint32 n_envs                 # N: arenas (rows) in this message
+uint32 opponent_phase         # the phase of the arena's opponent schedule (arena parameter opponent_schedule)
+                              # this round is played in; 0 without a schedule. Agents flying a pilot schedule
+                              # fly this phase's pilots (uav_duel_agents.schedule, docs/agents.md)
 uint32[] env_ids              # [N] arena index of each row; empty = 0..N-1 (a recorder's subset is not)
 string[] names                # A UAV names in arena order: adv1..advR (red) first, then agt1..agtB (blue)
 uint16 n_red                  # R: the first R names are red

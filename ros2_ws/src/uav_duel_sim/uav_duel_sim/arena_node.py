@@ -68,6 +68,7 @@ from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.observation import STATE_X, STATE_Y, STATE_YAW
 from uav_duel_sim.core.params import N_ACTIONS, Action, ArenaParams
 from uav_duel_sim.core.pilots import PILOTS
+from uav_duel_sim.core.schedule import ScheduleState
 from uav_duel_sim.ros_io import EPISODE_IDS, ConfigError
 from uav_duel_sim.ros_io import ParamOpt as _Opt
 from uav_duel_sim.ros_io import check_param as _check
@@ -117,6 +118,7 @@ COUNTERS = (
     "episodes_held",  # next episode held back while the learner was behind (max_learner_backlog)
     "held_ms",  # wall time spent holding, in ms
     "n_envs",  # arenas stepped together (a setting, reported so that a reader can scale the counters)
+    "opponent_phase",  # the opponent schedule's current phase (0 without one)
     "blas_threads",  # numpy's BLAS threads in this process (uav_duel_sim.threads: 1 unless the user set it)
 )
 
@@ -138,6 +140,13 @@ NODE_PARAMS: dict[str, _Opt] = {
         "so ceil(episodes / N) rounds",
         0,
         2**31 - 1,
+    ),
+    "opponent_schedule": _Opt(
+        "",
+        "n_envs > 1: the opponents' schedule, YAML [{episodes: N|null, until_red_hits: H, opponents: "
+        "PILOT|{PILOT: weight}}] (uav_duel_sim.core.schedule): the arena keeps the place, gates on its own "
+        "rounds' red hits, announces the phase in every ArenaStateBatch; blue agents with the same "
+        "pilot_schedule fly it ('' = none)",
     ),
     "first_episode": _Opt(
         0,
@@ -303,6 +312,14 @@ class ArenaNode(Node):
         self._pilot_rng = np.random.default_rng([cfg["seed"], 1])
         self.n_envs = n_envs = cfg["n_envs"]
         self._batched = n_envs > 1  # the batched messages; the protocol below is the same for any N
+        self._schedule: ScheduleState | None = None
+        if cfg["opponent_schedule"]:
+            if not self._batched:
+                raise ConfigError(
+                    "parameter 'opponent_schedule' needs n_envs > 1 (it rides on ArenaStateBatch)"
+                )
+            phases = ros_io.pilot_schedule_param("opponent_schedule", cfg["opponent_schedule"], gates=True)
+            self._schedule = ScheduleState(phases)
         self._arena = BatchArena(p, n_envs=n_envs, seed=cfg["seed"])
         self._lockstep = cfg["mode"] == "lockstep"
         self._timeout = cfg["action_timeout_s"]
@@ -762,7 +779,8 @@ class ArenaNode(Node):
         self._cooldown = cool = self._arena.cooldown
         if self._state_msg is None:
             self._state_msg = ros_io.make_state_batch(self.names, p.n_red, p.t_max, self.n_envs)
-        msg = ros_io.fill_state_batch(self._state_msg, self.episode, self.t, stamp, packed, cool)
+        phase = self._schedule.phase if self._schedule is not None else 0
+        msg = ros_io.fill_state_batch(self._state_msg, self.episode, self.t, stamp, packed, cool, phase)
         self._state_pub.publish(msg)
         b = self._batch
         b.states[self.t - b.first_step] = packed
@@ -850,6 +868,11 @@ class ArenaNode(Node):
                 f"winner {('red', 'blue', 'draw')[result.winner]}"
             )
         self.counters["episodes"] += self.n_envs
+        if self._schedule is not None:  # the round's red hits may open the opponents' next phase
+            hits = float(st.hits[:, : p.n_red].sum(1).mean())
+            if why := self._schedule.observe_block(self.counters["episodes"], hits):
+                text += f"; opponents: phase {self._schedule.phase} from the next round ({why}, {hits:.2f} red hits)"
+            self.counters["opponent_phase"] = self._schedule.phase
         self.publish_status()
         self.get_logger().info(f"{text}, defaulted {int(self._ep_defaulted.sum())}")
         if self._cfg["episodes"] and self.counters["episodes"] >= self._cfg["episodes"]:

@@ -246,6 +246,20 @@ def check_param(name: str, value: Any, opt: ParamOpt) -> Any:
     return value
 
 
+def pilot_schedule_param(name: str, text: str, gates: bool = False) -> Any:
+    """A node's schedule parameter (YAML text) as core.schedule phases; ConfigError naming the parameter."""
+    import yaml
+
+    from uav_duel_sim.core.schedule import parse_pilot_schedule
+
+    try:
+        return parse_pilot_schedule(yaml.safe_load(text), gates=gates, what=f"parameter '{name}'")
+    except yaml.YAMLError as e:
+        raise ConfigError(f"parameter '{name}': not YAML: {e}") from None
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
 def declare_params(node: Node, table: Mapping[str, ParamOpt]) -> dict[str, Any]:
     """Declare every parameter of `table` on `node` and return their checked values.
 
@@ -429,7 +443,7 @@ class UnsupportedEncoding(MessageError):
 _U32 = struct.Struct("<I")
 _U32X2 = struct.Struct("<II")
 _U32X3 = struct.Struct("<III")
-_U32X4 = struct.Struct("<IIII")
+_U32X5 = struct.Struct("<IIIII")
 _F64X3 = struct.Struct("<ddd")
 _F32 = struct.Struct("<f")
 _F32U16X2 = struct.Struct("<fHH")
@@ -909,11 +923,18 @@ def make_state_batch(names: Sequence[str], n_red: int, t_max: int, n_envs: int) 
 
 
 def fill_state_batch(
-    msg: ArenaStateBatch, episode: int, step: int, stamp: Time, state: np.ndarray, cooldown: np.ndarray
+    msg: ArenaStateBatch,
+    episode: int,
+    step: int,
+    stamp: Time,
+    state: np.ndarray,
+    cooldown: np.ndarray,
+    opponent_phase: int = 0,
 ) -> ArenaStateBatch:
-    """One step into a message of `make_state_batch`: `state` (N, A, 4) float64, `cooldown` (N, A)."""
+    """One step into a message of `make_state_batch`: `state` (N, A, 4) float64, `cooldown` (N, A), the
+    phase of the arena's opponent schedule."""
     msg.header.stamp = stamp
-    msg.episode, msg.step = episode, step
+    msg.episode, msg.step, msg.opponent_phase = episode, step, opponent_phase
     msg.state = _typed_array("d", state, np.float64)
     msg.cooldown = _typed_array("B", cooldown, np.uint8)
     return msg
@@ -931,6 +952,7 @@ class StateBatchArrays:
     env_ids: np.ndarray  # (N,) int64
     state: np.ndarray  # (N, A, 4) float64: x, y, yaw, speed (core.observation.STATE_*)
     cooldown: np.ndarray  # (N, A) int64
+    opponent_phase: int = 0
 
     def episodes(self) -> np.ndarray:
         """(N,) int64: the episode id of each arena row."""
@@ -960,6 +982,7 @@ def state_batch_from_msg(
         env_ids=env_rows(msg.env_ids, n, w),
         state=state.copy(),
         cooldown=np.frombuffer(msg.cooldown, dtype=np.uint8).reshape(n, a).astype(np.int64),
+        opponent_phase=int(msg.opponent_phase),
     )
 
 
@@ -978,8 +1001,9 @@ class StateBatchDecoder:
         self.n_red = n_red
         self._name_fields = [n.encode("utf-8") + b"\x00" for n in self.names]
 
-    def decode(self, data: bytes) -> tuple[int, int, int, np.ndarray, np.ndarray]:
-        """(episode, step, t_max, state (N, A, 4) float64, cooldown (N, A) uint8): read-only views of `data`."""
+    def decode(self, data: bytes) -> tuple[int, int, int, np.ndarray, np.ndarray, int]:
+        """(episode, step, t_max, state (N, A, 4) float64, cooldown (N, A) uint8, opponent_phase): the
+        arrays are read-only views of `data`."""
         if data[:4] != _CDR_LE:
             raise UnsupportedEncoding(
                 f"ArenaStateBatch: CDR encapsulation {bytes(data[:4]).hex()} is not 00010000"
@@ -990,11 +1014,11 @@ class StateBatchDecoder:
         try:
             (n,) = u32(buf, 8)  # header: stamp, then frame_id (length with the NUL)
             pos = (12 + n + 3) & ~3
-            episode, step, t_max, n_envs = _U32X4.unpack_from(buf, pos)
-            (k,) = u32(buf, pos + 16)  # env_ids
+            episode, step, t_max, n_envs, phase = _U32X5.unpack_from(buf, pos)
+            (k,) = u32(buf, pos + 20)  # env_ids
             if k not in (0, n_envs):
                 raise MessageError(f"ArenaStateBatch.env_ids has {k} values, expected {n_envs} (or none)")
-            pos += 20 + 4 * k
+            pos += 24 + 4 * k
             (count,) = u32(buf, pos)
             if count != a:
                 raise MessageError(f"ArenaStateBatch has {count} UAVs, expected {a}")
@@ -1028,7 +1052,7 @@ class StateBatchDecoder:
             raise MessageError("ArenaStateBatch: the serialized message does not end where its layout ends")
         if not np.isfinite(state).all():
             raise MessageError("ArenaStateBatch.state holds NaN or inf")
-        return episode, step, t_max, state, cooldown
+        return episode, step, t_max, state, cooldown, phase
 
 
 def fill_action_batch(

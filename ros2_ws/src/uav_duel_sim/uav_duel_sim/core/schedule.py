@@ -1,11 +1,11 @@
 """Opponent schedules: phases of opponents by episode count, each phase's arenas split between them by weight.
 
-PURE (no ROS, no torch). One definition for the two places that play a schedule:
+PURE (numpy; no ROS, no torch). One definition for the places that play a schedule:
 
 - the learner's curriculum (`TrainConfig.curriculum`, headless; its specs also name policy files and the
   self-play pool, which the learner adds to the validation);
-- a batched agent node flying a pilot schedule (`pilot_schedule`): the blue team of a distributed run whose
-  opponents change as training goes on, keyed on the episode ids the arena sends with every state.
+- an arena node's `opponent_schedule` and the agent nodes flying it (`pilot_schedule`): the blue team of a
+  distributed run whose opponents change as training goes on.
 
 A schedule is a list of phases `{episodes: N | null, opponents: SPEC | {SPEC: weight, ...}}`, N the phase's
 length in episodes (only the last may be open-ended, null). The episodes of one round of an arena node with N
@@ -13,10 +13,12 @@ arenas (or one block of the headless trainer) start together, so one phase serve
 the round's first episode id. Its arenas are split between the phase's opponents in proportion to the
 weights, as contiguous slices in the order the opponents are listed (`split_counts`).
 
-A phase of the headless trainer's curriculum may also end on a gate, `until_red_hits: H`: after the first
-block whose red team hits H times per episode on average (then `episodes`, if given, is its longest
-length). A gate depends on how training goes, not on the episode count, so a batched agent (which sees only
-episode ids) refuses it: `phase_index` is the episode-count rule.
+A phase may also end on a gate, `until_red_hits: H`: after the first block whose red team hits H times per
+episode on average (then `episodes`, if given, is its longest length). A gate depends on how training goes,
+not on the episode count, so it needs someone who sees the hits to keep the place (`ScheduleState`): the
+headless trainer's curriculum, or an arena node with N arenas (`opponent_schedule`), which announces the
+phase in every ArenaStateBatch for the blue agents to follow. Without gates `phase_index` (the episode-count
+rule) is enough.
 """
 
 from __future__ import annotations
@@ -143,3 +145,54 @@ def assignments(
         out.append((spec, slice(start, start + count)))
         start += count
     return out
+
+
+class ScheduleState:
+    """Where a run is in a schedule with gates: the current phase and the episode count it began at.
+
+    `observe_block` after every block (the headless trainer) or round (an arena node with N arenas) of
+    episodes: the phase advances when its `episodes` are done or its gate `until_red_hits` is met by the
+    block's mean red hits per episode (at most one phase per block). The learner's curriculum and the arena
+    node's `opponent_schedule` both keep their place in the schedule with this."""
+
+    def __init__(self, phases: Sequence[Phase]) -> None:
+        self.phases = tuple(phases)
+        self.phase = 0
+        self.phase_start = 0
+
+    def observe_block(self, episodes: int, red_hits: float) -> str:
+        """`episodes` done in all, the block's mean red hits per episode: "" (same phase), or why the phase
+        advanced ("length" or "gate")."""
+        if self.phase >= len(self.phases) - 1:
+            return ""
+        ph = self.phases[self.phase]
+        gate = ph.until_red_hits is not None and red_hits >= ph.until_red_hits
+        if gate or (ph.episodes is not None and episodes - self.phase_start >= ph.episodes):
+            self.phase += 1
+            self.phase_start = episodes
+            return "gate" if gate else "length"
+        return ""
+
+    def state(self) -> dict[str, int]:
+        return {"phase": self.phase, "phase_start": self.phase_start}
+
+    def load_state(self, st: dict[str, Any]) -> None:
+        ph, start = st.get("phase"), st.get("phase_start")
+        for k, v in (("phase", ph), ("phase_start", start)):
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"schedule.{k}: {v!r} is not a non-negative integer")
+        if ph >= len(self.phases):
+            raise ValueError(f"schedule.phase: {ph} but the schedule has {len(self.phases)} phases")
+        self.phase, self.phase_start = ph, start
+
+
+def parse_pilot_schedule(data: Any, gates: bool = False, what: str = "pilot_schedule") -> tuple[Phase, ...]:
+    """A schedule of the core's pilots (parsed YAML: the nodes read their parameter's text): a pilot-flying
+    agent's `pilot_schedule`, the arena node's `opponent_schedule` (`gates`: the arena evaluates them and
+    announces the phase). ValueError naming what is wrong."""
+    from .pilots import PILOTS
+
+    phases = parse_schedule(data, lambda spec: spec in PILOTS, what, f"one of {sorted(PILOTS)}", gates)
+    if phases is None:
+        raise ValueError(f"{what}: needs a non-empty schedule")
+    return phases
