@@ -9,6 +9,7 @@ evaluation speak the same language (docs/learner.md "Fire diagnostics").
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -120,3 +121,45 @@ def evaluate(
     out["p_fire_opportunity"] = taken_sum / opp_sum if opp_sum else float("nan")
     out["red_fires"] = float(np.mean(fire_means))
     return out
+
+
+def play_side(
+    team: TeamPolicy,
+    opponent: TeamPolicy,
+    side: str,
+    episodes: int,
+    seed: int,
+    params: ArenaParams | None = None,
+    n_envs: int = 250,
+) -> dict[str, float]:
+    """A team against an opponent with the team on `side` ("red" or "blue"), from the team's view: its win
+    rate, its hits and the opponent's hits per episode. A red-trained team flies blue through
+    `file_policy(mirrored=True)` / `actors_policy(mirrored=True)` (the caller builds it so)."""
+    if side not in ("red", "blue"):
+        raise ValueError(f"side: {side!r} is not red or blue")
+    red, blue = (team, opponent) if side == "red" else (opponent, team)
+    ev = evaluate(red, blue, episodes, seed, params, n_envs=n_envs)
+    if side == "red":
+        return {"win": ev["win_rate"], "hits": ev["red_hits"], "opp_hits": ev["blue_hits"]}
+    return {
+        "win": 1.0 - ev["win_rate"] - ev["draw_rate"],
+        "hits": ev["blue_hits"],
+        "opp_hits": ev["red_hits"],
+    }
+
+
+def choose_flight(
+    team: Any,
+    opponent: TeamPolicy,
+    episodes: int,
+    seed: int,
+    params: ArenaParams | None = None,
+    tau: float = 1.0,
+) -> tuple[dict[str, Any], dict[str, dict[str, float]]]:
+    """Fly a team the way it wins: `team(greedy, tau)` -> TeamPolicy, played greedy and sampled (at tau)
+    against `opponent` (the scripted pilot); the better win rate is the flight (ties: greedy). Returns the
+    policy file's `flight` metadata and both results."""
+    res = {mode: play_side(team(mode == "greedy", tau), opponent, "red", episodes, seed, params)
+           for mode in ("greedy", "sample")}  # fmt: skip
+    best = "sample" if res["sample"]["win"] > res["greedy"]["win"] else "greedy"
+    return ({"mode": "sample", "tau": tau} if best == "sample" else {"mode": "greedy"}), res

@@ -50,7 +50,7 @@ from uav_duel_sim.core.params import N_ACTIONS, WIN_RED, ArenaParams, uav_names
 from .buffer import NStepAccumulator, ReplayBuffer
 from .checkpoint import CheckpointError, load_checkpoint, restore_rng, rng_state, save_checkpoint
 from .config import ALL_ALGORITHMS, SELF_PLAY, TrainConfig
-from .evaluation import FireStats, evaluate
+from .evaluation import FireStats, choose_flight, evaluate
 from .export import export_policy, policy_metadata
 from .maddpg import MADDPG
 from .mappo import MAPPO, Rollout, global_state, win_sign
@@ -328,11 +328,9 @@ class _Runner:
             return {"mode": "greedy"}, None
         if self.cfg.flight == "sample":
             return {"mode": "sample", "tau": tau}, None
-        rows = self.evaluate_now()
-        by_mode = {r["mode"]: r for r in rows}
-        best = "sample" if by_mode["sample"]["win_rate"] > by_mode["greedy"]["win_rate"] else "greedy"
-        flight = {"mode": best, "tau": tau} if best == "sample" else {"mode": "greedy"}
-        return flight, {m: {k: by_mode[m][k] for k in ("win_rate", "red_hits", "blue_hits")} for m in by_mode}
+        scripted = pilot_policy("scripted", self.params)
+        n = self.cfg.eval_episodes
+        return choose_flight(self.team_policy, scripted, n, EVAL_SEED, self.params, tau)
 
     def export_policy(self, path: str | Path) -> Path:
         """The red actors in the agents' policy-file format, with provenance and the flight mode."""

@@ -31,7 +31,7 @@ RED = ("adv1", "adv2", "adv3")
 @pytest.mark.ros
 @pytest.mark.slow
 @pytest.mark.timeout(240)
-def test_demo_trains_online_over_ros(ros, tmp_path: Path) -> None:
+def test_the_maddpg_demo_trains_online_over_ros(ros, tmp_path: Path) -> None:
     # A tiny schedule: learning starts with the first episode's batch (warm-up 0, batch 16), a new
     # weights version every 2 updates, so new versions reach the agents while the later episodes run.
     learner_cfg = tmp_path / "learner.yaml"
@@ -49,7 +49,7 @@ def test_demo_trains_online_over_ros(ros, tmp_path: Path) -> None:
     )
     out = tmp_path / "run"
     demo = ros.python(
-        "-m", "uav_duel_learner.demo", "--episodes", str(EPISODES), "--t-max", str(T_MAX),
+        "-m", "uav_duel_learner.demo", "--algo", "cm-maddpg", "--episodes", str(EPISODES), "--t-max", str(T_MAX),
         "--out", str(out), "--learner-config", str(learner_cfg), "--publish-every", "2",
         "--no-baselines", "--no-progress", "--seed", "3",
         name="demo",

@@ -15,8 +15,8 @@ REPO = Path(__file__).resolve().parents[2]
 FLY = REPO / "ros2_ws" / "src" / "uav_duel_agents" / "config" / "fly_shipped.yaml"
 
 
-def test_demo_swarm_is_arena_six_agents_recorder_learner(tmp_path: Path) -> None:
-    cfg = write_run_files(DemoOptions(episodes=7, seed=5, t_max=40), tmp_path)
+def test_the_maddpg_demo_swarm_is_one_arena_six_agents_recorder_learner(tmp_path: Path) -> None:
+    cfg = write_run_files(DemoOptions(algo="cm-maddpg", episodes=7, seed=5, t_max=40), tmp_path)
     roles = [p.role for p in cfg.processes]
     assert roles == ["arena"] + ["agent"] * 6 + ["recorder", "learner"]
     arena = cfg.processes[0]
@@ -38,17 +38,47 @@ def test_demo_swarm_is_arena_six_agents_recorder_learner(tmp_path: Path) -> None
     assert Path(rec["output"]) == (tmp_path / "bag").resolve()
 
 
+def test_the_mappo_demo_swarm_batches_arenas_and_schedules_the_opponents(tmp_path: Path) -> None:
+    from uav_duel_learner.demo.spec import MAPPO_N_ENVS, MAPPO_OPPONENTS
+
+    cfg = write_run_files(DemoOptions(seed=2), tmp_path)
+    assert [p.role for p in cfg.processes] == ["arena"] + ["agent"] * 6 + ["recorder", "learner"]
+    arena = cfg.processes[0].params
+    assert arena["n_envs"] == MAPPO_N_ENVS and arena["max_learner_backlog"] == 1
+    assert yaml.safe_load(arena["opponent_schedule"]) == MAPPO_OPPONENTS  # the arena keeps the place
+    agents = {p.params["uav"]: p.params for p in cfg.processes if p.role == "agent"}
+    for uav in ("agt1", "agt2", "agt3"):  # ... and the blue agents fly the phase it announces
+        assert (
+            agents[uav]["policy"] == "schedule"
+            and agents[uav]["pilot_schedule"] == arena["opponent_schedule"]
+        )
+    assert all(agents[u]["policy"] == "actor" and agents[u]["explore"] for u in ("adv1", "adv2", "adv3"))
+    learner = cfg.processes[-1].params
+    assert learner["algorithm"] == "mappo" and learner["min_rollout_steps"] == MAPPO_N_ENVS * 100
+    assert learner["publish_every_updates"] == 1 and learner["max_policy_lag"] == 3
+    assert yaml.safe_load((tmp_path / "learner.yaml").read_text()) == {}  # PPOConfig defaults: the recipe
+    rec = cfg.processes[-2].params
+    assert rec["record_envs"] == [0, MAPPO_N_ENVS - 1] and rec["arena_messages"] == "batched"
+    with pytest.raises(ValueError, match="n_envs"):
+        write_run_files(DemoOptions(n_envs=1), tmp_path / "x")
+    with pytest.raises(ValueError, match="opponents"):
+        write_run_files(DemoOptions(opponents=[{"opponents": "nobody"}]), tmp_path / "y")
+
+
 def test_time_budget_leaves_episodes_to_the_demo(tmp_path: Path) -> None:
     data = build_swarm(DemoOptions(minutes=1.0), tmp_path)
     assert data["episodes"] >= 100_000  # the time budget ends the run, not the arena
     assert "t_max" not in data["arenas"][0]["params"]
+    assert DemoOptions().budget_minutes == 10.0 and DemoOptions(algo="maddpg").budget_minutes == 5.0
 
 
 def test_bad_learner_override_is_refused_naming_the_field(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="gamma"):
         write_run_files(DemoOptions(learner={"gamma": 1.5}), tmp_path)
     with pytest.raises(ValueError, match="batch_sise"):
-        write_run_files(DemoOptions(learner={"batch_sise": 3}), tmp_path)
+        write_run_files(DemoOptions(algo="cm-maddpg", learner={"batch_sise": 3}), tmp_path)
+    with pytest.raises(ValueError, match="batch_size"):  # a MADDPG field is no PPOConfig field
+        write_run_files(DemoOptions(learner={"batch_size": 3}), tmp_path)
     assert not (tmp_path / "swarm.yaml").exists()
 
 

@@ -43,11 +43,13 @@ from typing import IO, Any
 import yaml
 
 from uav_duel_sim.core.params import ArenaParams, uav_names
+from uav_duel_sim.core.schedule import parse_pilot_schedule
 from uav_duel_sim.threads import pin_env
 
 log = logging.getLogger("uav_duel_agents.swarm")
 
-POLICIES = ("actor", "random", "scripted", "idle")
+POLICIES = ("actor", "random", "scripted", "idle", "schedule")
+FLIGHTS = ("file", "greedy", "sample")
 ON_FAILURE = ("stop", "continue")
 
 # Executables of the swarm's node kinds: (package, executable), as `ros2 run` names them.
@@ -57,8 +59,28 @@ LEARNER_EXE = ("uav_duel_learner", "learner")
 RECORDER_EXE = ("uav_duel_sim", "recorder")
 
 _TOP_KEYS = {"episodes", "on_failure", "grace_s", "learner_prefix", "key_file", "arenas", "learner"}
-_ARENA_KEYS = {"namespace", "seed", "n_red", "n_blue", "params", "red", "blue", "agents", "recorder"}
-_AGENT_KEYS = {"policy", "policy_file", "actor_name", "live_weights", "explore", "tau_default", "seed"}
+_ARENA_KEYS = {
+    "namespace",
+    "seed",
+    "n_red",
+    "n_blue",
+    "params",
+    "red",
+    "blue",
+    "agents",
+    "recorder",
+    "opponents",
+}
+_AGENT_KEYS = {
+    "policy",
+    "policy_file",
+    "actor_name",
+    "live_weights",
+    "explore",
+    "tau_default",
+    "flight",
+    "seed",
+}
 _NODE_KEYS = {"params"}
 
 _ARENA_DEFAULTS = ArenaParams().to_dict()  # every ArenaParams field is an arena and an agent parameter
@@ -276,6 +298,20 @@ def parse_swarm(data: Any, base_dir: str | os.PathLike[str] = ".", source: str =
         except ValueError as e:
             raise SwarmFileError(f"{where}.params: {e}") from None
         arena_params.update(extra)
+        # The opponents' schedule (uav_duel_sim.core.schedule): the arena keeps the place and announces the
+        # phase; the agents with `policy: schedule` fly that phase's pilots. One JSON text for both.
+        schedule_text = ""
+        if arena.get("opponents") is not None:
+            try:
+                parse_pilot_schedule(arena["opponents"], gates=True, what=f"{where}.opponents")
+            except ValueError as e:
+                raise SwarmFileError(str(e)) from None
+            if _int(extra.get("n_envs", 1), f"{where}.params.n_envs", 1) < 2:
+                raise SwarmFileError(
+                    f"{where}.opponents: needs params.n_envs > 1 (the batched arena announces the phase)"
+                )
+            schedule_text = json.dumps(arena["opponents"])
+            arena_params["opponent_schedule"] = schedule_text
         procs.append(ProcessSpec(f"{label}/arena", "arena", *ARENA_EXE, ns, "arena", arena_params))
 
         names = uav_names(n_red, n_blue)
@@ -302,6 +338,12 @@ def parse_swarm(data: Any, base_dir: str | os.PathLike[str] = ".", source: str =
                     settings = {}  # another policy: the team's settings for its policy do not apply
                 settings.update(own)
             _check_agent(settings, where_uav)
+            if settings["policy"] == "schedule":
+                if not schedule_text:
+                    raise SwarmFileError(
+                        f"{where_uav}.policy: schedule needs {where}.opponents (the schedule)"
+                    )
+                settings["pilot_schedule"] = schedule_text
             params: dict[str, ParamValue] = {"uav": uav, "n_red": n_red, "n_blue": n_blue, **shared}
             # A distinct, reproducible seed per UAV unless one is given (equal seeds would fly in unison).
             params["seed"] = seed * 1000 + k + 1
@@ -376,6 +418,8 @@ def _agent(value: Any, where: str, base: Path, team_level: bool) -> dict[str, An
             out[key] = _bool(a[key], f"{where}.{key}")
     if "tau_default" in a:
         out["tau_default"] = _float(a["tau_default"], f"{where}.tau_default")
+    if "flight" in a:
+        out["flight"] = _choice(a["flight"], f"{where}.flight", FLIGHTS)
     if "seed" in a:
         if team_level:
             raise SwarmFileError(f"{where}.seed: seeds are per UAV (under agents:), a team seed would repeat")
@@ -385,7 +429,7 @@ def _agent(value: Any, where: str, base: Path, team_level: bool) -> dict[str, An
 
 def _check_agent(settings: dict[str, Any], where: str) -> None:
     if settings["policy"] != "actor":
-        for key in ("policy_file", "actor_name", "live_weights", "explore", "tau_default"):
+        for key in ("policy_file", "actor_name", "live_weights", "explore", "tau_default", "flight"):
             if key in settings:
                 raise SwarmFileError(
                     f"{where}.{key}: only for policy: actor (this UAV flies {settings['policy']})"
