@@ -49,7 +49,8 @@ def test_swarm_flies_six_agents_in_the_real_arena_and_exits_with_it(
             {
                 "namespace": "arena1",
                 # this test's listener is matched before step 0 (five episodes can take under a second)
-                "params": {"start_min_transition_subscribers": 1},
+                # and no step is given up on: a loaded machine can keep an agent from answering in 0.5 s
+                "params": {"start_min_transition_subscribers": 1, "action_timeout_s": 0.0},
                 "red": {"policy": "scripted"},
                 "blue": {"policy": "random"},
                 "agents": {

@@ -6,6 +6,7 @@
     seed: 0  # seed of the spawn generator (and of the internal pilots)
     n_envs: 1  # arenas stepped together (1: ArenaState/UavAction/...; N > 1: the batched messages)
     episodes: 0  # episodes to play before exiting 0 (0 = forever); n_envs = N: whole rounds of N
+    opponent_schedule: ""  # n_envs > 1: YAML list of {episodes|until_red_hits, opponents} phases ("" = none)
     first_episode: 0  # id of the first episode (-1 = wall clock in ms: a restarted arena gets new ids)
     mode: "lockstep"  # lockstep: step when all actions are in; realtime: one step per dt
     action_timeout_s: 0.5  # lockstep: a missing action is replaced by HOLD after this (0 = wait forever)
