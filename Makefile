@@ -11,13 +11,13 @@ SWARM_ARGS ?=
 setup:
 	@bash setup/setup.sh
 
-demo: setup  ## the main job: online CM-MADDPG training across ROS nodes, then bag, report, policy file
+demo: setup  ## the main job: MAPPO trained across ROS nodes on 256 batched arenas, then bag, report, policy file
 	@$(ENV) && python -m uav_duel_learner.demo $(DEMO_ARGS)
 
 test: setup  ## the whole test suite
 	@$(ENV) && python -m pytest tests $(PYTEST_ARGS)
 
-swarm: setup  ## fly the shipped red policy against a blue team, record, print win rate and hits
+swarm: setup  ## fly the shipped red team (MAPPO) against scripted blue, record, print win rate and hits
 	@$(ENV) && python -m uav_duel_agents.fly ros2_ws/src/uav_duel_agents/config/fly_shipped.yaml $(SWARM_ARGS)
 
 lint: setup

@@ -650,14 +650,26 @@ class OnPolicyLearner(LearnerCore):
             return self.pending_steps >= self.settings.min_rollout_steps
 
     def update_once(self) -> dict[str, float]:
-        """One PPO update on the pending rollouts of one length (the most data), which it consumes."""
+        """One PPO update on the oldest `min_rollout_steps` of pending rollouts of one length (the length with
+        the most data; rollouts of one length concatenate), which it consumes.
+
+        One update per `min_rollout_steps`, as the headless trainer does per round: a learner slower than its
+        arenas does not learn from ever bigger batches (the clip bounds each update's step, so fewer, bigger
+        updates would move the policy less per arena-step); the arena's back-pressure on `update_backlog`
+        keeps the queue short instead.
+        """
         with self.lock:
             by_len: dict[int, list[Rollout]] = {}
             for r in self.pending:
                 by_len.setdefault(r.obs.shape[0], []).append(r)
             t_len = max(by_len, key=lambda k: sum(r.steps for r in by_len[k]))
-            take = by_len[t_len]
-            self.pending = [r for r in self.pending if r.obs.shape[0] != t_len]
+            take: list[Rollout] = []
+            for r in by_len[t_len]:  # oldest first
+                take.append(r)
+                if sum(x.steps for x in take) >= self.settings.min_rollout_steps:
+                    break
+            taken = {id(r) for r in take}
+            self.pending = [r for r in self.pending if id(r) not in taken]
             self.pending_steps = sum(r.steps for r in self.pending)
             self._refresh_counters()
         ro = concat_rollouts(take)

@@ -85,6 +85,24 @@ def test_a_rollout_becomes_the_arenas_own_observations_and_states_and_one_update
     assert c["transitions_accepted"] == N * T_MAX and c["buffer_size"] == 0 and c["update_backlog"] == 0
 
 
+def test_one_update_takes_min_rollout_steps_oldest_first_and_leaves_the_rest() -> None:
+    core = _core()
+    rollouts = [_episode(core, k, seed=k)[0] for k in range(3)]
+    for ro in rollouts:
+        core.ingest(ro)
+    c, _ = core.snapshot()
+    assert c["buffer_size"] == 3 * N * T_MAX and c["update_backlog"] == 3
+    core.update_once()  # one round's worth: the oldest rollout
+    assert core.algo.updates == 1 and core.env_steps == N * T_MAX
+    assert [r.obs.shape for r in core.pending] == [core._to_rollout(rollouts[1]).obs.shape] * 2
+    np.testing.assert_array_equal(core.pending[0].actions, core._to_rollout(rollouts[1]).actions)
+    c, _ = core.snapshot()
+    assert c["buffer_size"] == 2 * N * T_MAX and c["update_backlog"] == 2
+    core.update_once()
+    core.update_once()
+    assert core.algo.updates == 3 and not core.update_ready() and not core.pending
+
+
 def test_a_stale_rollout_is_dropped_whole_and_counted() -> None:
     core = _core(max_policy_lag=2)
     core.mark_published(5)

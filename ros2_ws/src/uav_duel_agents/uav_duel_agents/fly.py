@@ -3,8 +3,8 @@
     python -m uav_duel_agents.fly [SWARM_FILE] [--policy FILE] [--blue random|scripted|idle]
         [--episodes N] [--out runs/fly-<timestamp>]
 
-Default SWARM_FILE: the installed config/fly_shipped.yaml, which flies the shipped CM-MADDPG red policy
-(policies/cm_maddpg_red.safetensors, greedy, no learner) against the random blue team. The options change
+Default SWARM_FILE: the installed config/fly_shipped.yaml, which flies the shipped MAPPO red team
+(policies/mappo_red.safetensors, flown as its file says, no learner) against the scripted pursuit pilot. The options change
 the file's settings without editing it: `--policy` gives every red UAV that policy file (the actor of
 the same name), `--blue` the blue team's pilot, `--episodes` the number of episodes. Every arena gets a
 recorder writing to OUT/bag (OUT/bag_<arena> with several arenas); the effective swarm file is written to
