@@ -155,3 +155,60 @@ def test_shipped_layout_is_the_generated_one() -> None:
     for topic in ("/arena/scene", "/arena/markers", "/learner/status.win_rate", "/learner/status.tau_exp"):
         assert topic in text
     assert "/learner/progress.updates_per_s" in text and "/episode_result" in text
+
+
+def batched_fight(p: ArenaParams, n: int, episodes: int, seed: int):  # type: ignore[no-untyped-def]
+    """(serialized ArenaStateBatch, arena 0's episode, the core's state, its step info or None at step 0)
+    for every step of `episodes` rounds of N arenas, scripted red vs random blue: the bytes as the arena
+    node publishes them."""
+    from rclpy.serialization import serialize_message
+
+    from uav_duel_sim import ros_io
+
+    arena, rng = BatchArena(p, n_envs=n, seed=seed), np.random.default_rng(seed)
+    team = np.asarray(p.teams)
+    msg = ros_io.make_state_batch(p.names, p.n_red, p.t_max, n)
+    stamp = ros_io.sim_time(0, p.dt)
+    for ep in range(episodes):
+        obs, info = arena.reset(), None
+        for t in range(p.t_max + 1):
+            if t > 0:
+                red = PILOTS["scripted"](obs, rng, p, team=team, cooldown=arena.cooldown)
+                blue = PILOTS["random"](obs, rng, p, team=team, cooldown=arena.cooldown)
+                res = arena.step(np.where(team == 0, red, blue))
+                obs, info = res.obs, res.info
+            ros_io.fill_state_batch(msg, ep * n, t, stamp, arena.packed_state(), arena.cooldown)
+            yield serialize_message(msg), ep * n, arena.state, info
+
+
+@pytest.mark.parametrize(
+    "params", [{}, {"t_cool": 2, "r_hit": 0.3}, {"cooldown_starts_on": "hit"}, {"fire_timing": "before_move"}]
+)
+def test_batched_frames_keep_the_cores_hit_counters(params: dict[str, object]) -> None:
+    """Arena k of an ArenaStateBatch: its poses, and hit counters from the core's firing test that equal
+    the core's own counters step by step (so shots, hits and victims are drawn as for ArenaState)."""
+    from uav_duel_sim.viewer.frames import ARENA_STATE_BATCH_TYPE, STATE_DECODERS
+
+    p, n, k = ArenaParams(**params), 4, 2
+    reader = STATE_DECODERS[ARENA_STATE_BATCH_TYPE]
+    dec = reader.make(p)
+    prev, n_hits = None, 0
+    for data, episode, st, info in batched_fight(p, n, episodes=3, seed=5):
+        assert reader.frame(data, n, dec) is None  # not an arena of the message
+        assert reader.frame(data, k, dec) is not None  # (a re-sent state changes nothing: read twice)
+        cur = reader.frame(data, k, dec)
+        assert cur is not None and (cur.episode, cur.t_max) == (episode + k, p.t_max)
+        pos = st.pos[k]
+        want_pose = (pos[:, 0].tolist(), pos[:, 1].tolist(), st.yaw[k].tolist(), st.speed[k].tolist())
+        assert (cur.x, cur.y, cur.yaw, cur.speed) == want_pose
+        assert list(cur.hits) == st.hits[k].tolist() and list(cur.times_hit) == st.times_hit[k].tolist()
+        if info is not None:
+            shots, victims = events_between(prev, cur, p)
+            hit = info["hits"][k]
+            want = np.flatnonzero(info["shot"][k] if p.cooldown_starts_on == "shot" else hit).tolist()
+            assert [s.shooter for s in shots] == want and [s.hit for s in shots] == hit[want].tolist()
+            assert [v.uav for v in victims] == np.flatnonzero(info["times_hit"][k]).tolist()
+            n_hits += int(hit.sum())
+        prev = cur
+    assert n_hits > 0 and dec.unjudged == 0
+    assert reader.holds(dec) == "arenas 0..3 (n_envs 4)" and reader.arenas(dec) == [0, 1, 2, 3]

@@ -1000,10 +1000,13 @@ class StateBatchDecoder:
         self.names = list(expected_names)
         self.n_red = n_red
         self._name_fields = [n.encode("utf-8") + b"\x00" for n in self.names]
+        # the last message's env_ids (uint32 view, empty = rows 0..N-1): agents ignore it, the viewer
+        # finds arena k's row with it (a replayed recorder's subset)
+        self.env_ids: np.ndarray = np.zeros(0, np.uint32)
 
     def decode(self, data: bytes) -> tuple[int, int, int, np.ndarray, np.ndarray, int]:
         """(episode, step, t_max, state (N, A, 4) float64, cooldown (N, A) uint8, opponent_phase): the
-        arrays are read-only views of `data`."""
+        arrays are read-only views of `data`; ``self.env_ids`` is set too."""
         if data[:4] != _CDR_LE:
             raise UnsupportedEncoding(
                 f"ArenaStateBatch: CDR encapsulation {bytes(data[:4]).hex()} is not 00010000"
@@ -1018,6 +1021,7 @@ class StateBatchDecoder:
             (k,) = u32(buf, pos + 20)  # env_ids
             if k not in (0, n_envs):
                 raise MessageError(f"ArenaStateBatch.env_ids has {k} values, expected {n_envs} (or none)")
+            env_ids = np.frombuffer(data, np.uint32, k, 4 + pos + 24)
             pos += 24 + 4 * k
             (count,) = u32(buf, pos)
             if count != a:
@@ -1052,6 +1056,7 @@ class StateBatchDecoder:
             raise MessageError("ArenaStateBatch: the serialized message does not end where its layout ends")
         if not np.isfinite(state).all():
             raise MessageError("ArenaStateBatch.state holds NaN or inf")
+        self.env_ids = env_ids
         return episode, step, t_max, state, cooldown, phase
 
 

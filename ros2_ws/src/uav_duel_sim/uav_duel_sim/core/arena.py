@@ -767,6 +767,23 @@ class BatchArena:
             truncated = _read_only(self.t >= t_max)
         return StepResult(obs, rewards, self._all_false, truncated, StepInfo(parts))
 
+    def shot_test(self) -> tuple[NDArray[np.bool_], NDArray[np.int64]]:
+        """The step's firing test (§6) on the current state: (in_cone (N, A) bool: a shot judged on this
+        state hits, target (N, A): each UAV's nearest opponent, the one it would hit).
+
+        For readers that see states but no hit counters (the live viewer on ArenaStateBatch): set_state to
+        the state a shot was judged on (the state after its step; before it with fire_timing
+        "before_move"), then this. The same geometry and slack tests as `step`, so the same answer.
+        """
+        self._need_ready("shot_test")
+        cones, targets = [], []
+        for e in self._engines:
+            _dmin, dmin2, target, align = e._geo
+            in_cone = (e._c_r_hit2 - dmin2 >= 0.0) & (align - e._c_c_min >= 0.0)
+            cones.append(in_cone.T)
+            targets.append((target // e.n_envs).T.astype(np.int64))
+        return self._cat(cones), self._cat(targets)
+
     def winner(self) -> NDArray[np.int8]:
         """Per arena WIN_RED (0), WIN_BLUE (1) or DRAW (2) from the returns so far (docs/arena-spec.md §8).
 

@@ -41,7 +41,7 @@ class _Arena:
     ) -> None:
         self.namespace, self.channel_id = namespace, channel_id
         self.track = SceneTrack(params, label=namespace.strip("/"), linger_s=linger_s)
-        self.decoder = STATE_DECODERS[state_type].make(params.names)
+        self.decoder = STATE_DECODERS[state_type].make(params)
         self.next_ns = 0
         self.scenes = self.undrawable = 0
 

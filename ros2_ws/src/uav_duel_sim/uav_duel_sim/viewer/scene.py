@@ -61,7 +61,7 @@ class ArenaFrame:
     yaw: Sequence[float]
     speed: Sequence[float]
     cooldown: Sequence[int]
-    returns: Sequence[float]
+    returns: Sequence[float]  # NaN where the message has none (ArenaStateBatch)
     hits: Sequence[int]  # so far in the episode
     times_hit: Sequence[int]  # so far in the episode
 
@@ -117,6 +117,11 @@ def events_between(
         if same and cur.times_hit[i] > prev.times_hit[i]:
             victims.append(Victim(cur.episode, cur.step, i, cur.x[i], cur.y[i]))
     return shots, victims
+
+
+def _number(x: float) -> str:
+    """A return as the metadata shows it; NaN = not in the message (ArenaStateBatch has no returns)."""
+    return f"{x:.3f}" if math.isfinite(x) else "n/a"
 
 
 def _color(rgb: drawing.RGB, a: float = 1.0) -> Color:
@@ -208,7 +213,7 @@ class SceneBuilder:
                         KeyValuePair(key="cooldown", value=str(int(frame.cooldown[i]))),
                         KeyValuePair(key="hits", value=str(int(frame.hits[i]))),
                         KeyValuePair(key="times_hit", value=str(int(frame.times_hit[i]))),
-                        KeyValuePair(key="return", value=f"{frame.returns[i]:.3f}"),
+                        KeyValuePair(key="return", value=_number(frame.returns[i])),
                     ],
                     arrows=[
                         ArrowPrimitive(

@@ -5,7 +5,8 @@ The Foxglove SDK runs the WebSocket server in this process (docs/viewer.md). Wha
 * the system's ROS topics as they are: schema encoding ``ros2msg`` with the bag writer's full definition
   text (``bag.schema.full_definition_text``), message encoding ``cdr``, the bytes of a raw subscription;
 * per arena namespace a ``foxglove.SceneUpdate`` channel ``<ns>/arena/scene`` that draws the arena
-  (``viewer.scene``), from its state topic (``viewer.frames.STATE_DECODERS``);
+  (``viewer.scene``), from its state topics (``viewer.frames.STATE_DECODERS``: ArenaState, or arena
+  ``arena_index`` of a batched arena's ArenaStateBatch);
 * ``<learner_prefix>/progress``: TrainingStatus as flat JSON with updates/s, for the Plot panel.
 
 Cost: a DDS subscription exists only while a client is subscribed to a channel that needs it (checked
@@ -19,6 +20,7 @@ otherwise; the protocol has no authentication.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import signal
 import sys
@@ -83,8 +85,8 @@ PARAMS: dict[str, ParamOpt] = {
     ),
     "arena_index": ParamOpt(
         0,
-        "which arena to draw of a state message that carries several (ArenaState carries one: 0); settable "
-        "while running",
+        "which arena to draw: k of a batched arena's ArenaStateBatch (n_envs > 1: 0..n_envs-1), 0 of an "
+        "ArenaState; settable while running (an arena the states show missing is refused)",
         0,
         1_000_000,
         read_only=False,
@@ -158,13 +160,19 @@ class _Source:
 
 
 class _ArenaView:
-    """The scene of one arena namespace: frames decoded from its state topic into a SceneTrack."""
+    """The scene of one arena namespace: frames decoded from its state topics into a SceneTrack.
 
-    def __init__(self, node: ViewerNode, namespace: str, state_type: str, params: ArenaParams) -> None:
-        self.node, self.namespace, self.state_type = node, namespace, state_type
+    Every state type of STATE_DECODERS feeds it (ArenaState and ArenaStateBatch): which one an arena node
+    publishes depends on its n_envs, which the viewer does not know in advance; a topic nobody publishes
+    costs a reader that never receives anything.
+    """
+
+    def __init__(self, node: ViewerNode, namespace: str, params: ArenaParams) -> None:
+        self.node, self.namespace = node, namespace
         self.channel = SceneUpdateChannel(node.resolve(namespace, ros_io.SCENE_TOPIC), context=node.fox)
         self.track = SceneTrack(params, label=namespace.strip("/"), linger_s=node.shot_linger_s)
-        self.decoder = STATE_DECODERS[state_type].make(params.names)
+        self.decoders: dict[str, Any] = {}
+        self._make_decoders()
         self.frames = self.decode_errors = self.scenes = 0
         self.params_known = False
         self._missing_warned = False
@@ -173,23 +181,37 @@ class _ArenaView:
     def params(self) -> ArenaParams:
         return self.track.p
 
+    def _make_decoders(self) -> None:
+        self.decoders = {t: r.make(self.params) for t, r in STATE_DECODERS.items()}
+
     def set_params(self, p: ArenaParams) -> None:
-        self.decoder = STATE_DECODERS[self.state_type].make(p.names)
         self.track.set_params(p)
+        self._make_decoders()
 
     def reset(self) -> None:
+        """Start afresh (another arena drawn): the batched reader's hit counters belong to the old one."""
         self.track.reset()
+        self._make_decoders()
         self._missing_warned = False
+
+    def arenas(self) -> list[int] | None:
+        """The arenas the last state held (None: not known, no batched state seen)."""
+        for t, dec in self.decoders.items():
+            held = STATE_DECODERS[t].arenas(dec)
+            if held is not None:
+                return held
+        return None
 
     def watched(self) -> bool:
         return self.node.scene_period > 0 and self.channel.has_sinks()
 
-    def on_state(self, data: bytes) -> None:
+    def on_state(self, state_type: str, data: bytes) -> None:
         if not self.watched():
             self.track.pause()  # the next frame after a pause has no predecessor (no stale shots)
             return
+        reader, dec = STATE_DECODERS[state_type], self.decoders[state_type]
         try:
-            frame = STATE_DECODERS[self.state_type].frame(data, self.node.arena_index, self.decoder)
+            frame = reader.frame(data, self.node.arena_index, dec)
         except ros_io.MessageError as exc:
             self.decode_errors += 1
             self.node.get_logger().warning(
@@ -201,8 +223,9 @@ class _ArenaView:
             if not self._missing_warned:
                 self._missing_warned = True
                 self.node.get_logger().warning(
-                    f"{self.namespace or '/'}: {self.state_type} holds no arena {self.node.arena_index}: "
-                    "nothing to draw (a per-arena ArenaState holds arena 0 only)"
+                    f"{self.namespace or '/'}: {state_type.rsplit('/', 1)[-1]} holds no arena "
+                    f"{self.node.arena_index}: nothing to draw (it holds {reader.holds(dec)}; "
+                    "set arena_index to one of them)"
                 )
             return
         self.frames += 1
@@ -317,7 +340,7 @@ class ViewerNode(Node):
         names = params.names
         uav_state = {ros_io.uav_state_topic(n) for n in names}
         for ns in dict.fromkeys(self.cfg["arena_namespaces"] or [""]):
-            view_made = False
+            view: _ArenaView | None = None
             for spec in ros_io.arena_topic_specs(names):
                 group = "uav_states" if spec.name in uav_state else spec.group
                 src = None
@@ -326,13 +349,14 @@ class ViewerNode(Node):
                         self.resolve(ns, spec.name), spec.type_name, spec.qos, group in PER_STEP_GROUPS
                     )
                     self._serve(src)
-                if spec.type_name in STATE_DECODERS and not view_made and self.cfg["scene_rate_hz"] > 0:
+                if spec.type_name in STATE_DECODERS and self.cfg["scene_rate_hz"] > 0:
                     src = src or self._source(self.resolve(ns, spec.name), spec.type_name, spec.qos, True)
-                    view = _ArenaView(self, ns, spec.type_name, params)
-                    src.consumers.append((view.watched, view.on_state))
-                    self.views.append(view)
-                    view_made = True
-                    if self.cfg["ask_arena_params"]:
+                    first = view is None
+                    if view is None:
+                        view = _ArenaView(self, ns, params)
+                        self.views.append(view)
+                    src.consumers.append((view.watched, functools.partial(view.on_state, spec.type_name)))
+                    if first and self.cfg["ask_arena_params"]:
                         arena = f"{src.name.rsplit('/' + spec.name, 1)[0]}/{ARENA_NODE_NAME}"
                         self._param_asks.append([view, AsyncParameterClient(self, arena), 0.0])
         prefix = self.cfg["learner_prefix"]
@@ -431,12 +455,24 @@ class ViewerNode(Node):
                 value = ros_io.check_param(prm.name, prm.value, PARAMS[prm.name])
             except ConfigError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
+            if problem := self._arena_index_problem(value):
+                self.get_logger().warning(f"arena_index {value} rejected: {problem}")
+                return SetParametersResult(successful=False, reason=problem)
             if value != self.arena_index:
                 self.arena_index = value
                 for view in self.views:
                     view.reset()
                 self.get_logger().info(f"drawing arena_index {value}")
         return SetParametersResult(successful=True)
+
+    def _arena_index_problem(self, value: int) -> str | None:
+        """Why `value` draws nothing, if every arena whose states say what they hold lacks it."""
+        held = {v.namespace or "/": v.arenas() for v in self.views}
+        known = {ns: ids for ns, ids in held.items() if ids is not None}
+        if not known or any(value in ids for ids in known.values()):
+            return None
+        where = "; ".join(f"{ns} (it holds {_span(ids)})" for ns, ids in known.items())
+        return f"no arena {value} in {where}"
 
     def summary(self) -> str:
         got = sum(s.received for s in self.sources.values())
@@ -452,6 +488,10 @@ class ViewerNode(Node):
         self.server.stop()
         self._reader.destroy_node()
         self.destroy_node()
+
+
+def _span(ids: list[int]) -> str:
+    return f"0..{len(ids) - 1}" if ids == list(range(len(ids))) else str(ids)
 
 
 def main(argv: list[str] | None = None) -> int:
