@@ -59,6 +59,12 @@ def test_state_batch_decoder_agrees_with_rclpy_and_refuses_what_does_not_fit() -
             assert slow.env_ids.tolist() == list(range(n)) and slow.episodes().tolist() == [
                 (episode + k) % 2**32 for k in range(n)
             ]
+            assert dec.env_ids.size == 0  # none in the message: rows 0..N-1
+    # A recorder's subset (ros_io.select_envs): the decoder keeps its env_ids (the viewer finds arena k)
+    sub = ros_io.select_envs(deserialize_message(data, ArenaStateBatch), [1, 5, 200])
+    _, _, _, got, _, _ = dec.decode(serialize_message(sub))
+    assert dec.env_ids.tolist() == [1, 5, 200]
+    np.testing.assert_array_equal(got, state[[1, 5, 200]])
     for cut in (0, 5, 40, len(data) // 2, len(data) - 1):
         with pytest.raises(ros_io.MessageError):
             dec.decode(data[:cut])
