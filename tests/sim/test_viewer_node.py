@@ -17,6 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message
 
@@ -28,7 +29,7 @@ from arena_listener import LISTEN_QOS
 
 from support.foxglove_client import FoxgloveClient
 from support.ros_procs import Proc, RosProcesses, ros_context, wait_for
-from uav_duel_msgs.msg import ArenaState, TrainingStatus
+from uav_duel_msgs.msg import ArenaState, ArenaStateBatch, TrainingStatus
 from uav_duel_sim import ros_io
 from uav_duel_sim.bag.schema import full_definition_text
 from uav_duel_sim.core.params import uav_names
@@ -224,6 +225,128 @@ def test_client_gets_the_arena_state_scene_and_progress(ros: RosProcesses) -> No
         assert viewer.alive() and arena.alive()
         assert viewer.stop() == 0
         assert "scenes from" in viewer.output()
+
+
+class BatchProbe(Probe):
+    """The probe of a batched arena (n_envs > 1): every ArenaStateBatch, keyed by (arena 0's episode, step),
+    as the project reads it (ros_io.state_batch_from_msg)."""
+
+    def __init__(self, ctx: Any, ns: str) -> None:
+        super().__init__(ctx, ns)
+        self.batches: dict[tuple[int, int], ros_io.StateBatchArrays] = {}
+        self.batch_topic = ros_io.arena_topic(ns, ros_io.ARENA_STATE_BATCH_TOPIC)
+
+        def on_batch(m: ArenaStateBatch) -> None:
+            b = ros_io.state_batch_from_msg(m, NAMES)
+            self.batches[b.episode, b.step] = b
+
+        self.node.create_subscription(ArenaStateBatch, self.batch_topic, on_batch, LISTEN_QOS)
+
+    def readers(self) -> int:
+        return self.node.count_subscribers(self.batch_topic)
+
+
+def set_param_result(probe: Probe, index: int) -> Any:
+    """`ros2 param set /viewer arena_index N`: the SetParametersResult."""
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(probe.node, "/viewer")
+    until(probe, [], client.services_are_ready, "the viewer's parameter service")
+    future = client.set_parameters([Parameter("arena_index", value=index)])
+    until(probe, [], future.done, "the parameter to be set")
+    return future.result().results[0]
+
+
+def test_batched_arena_scene_draws_arena_k(ros: RosProcesses) -> None:
+    """A batched arena node (n_envs 4, its own pilots): the scene draws arena arena_index of the
+    ArenaStateBatch, the raw batch is served as it is, and an arena the batch lacks is refused."""
+    ns, n, k = "/vbt", 4, 2
+    batch_topic, scene_topic = f"{ns}/arena/state_batch", f"{ns}/arena/scene"
+    with ros_context(ros.domain_id) as ctx:
+        probe = BatchProbe(ctx, ns)
+        viewer, port = start_viewer(ros, ns, arena_index=k)
+        arena = ros.run(
+            "uav_duel_sim", "arena",
+            *ros_args(ns, n_envs=n, mode="realtime", dt=0.05, red_pilot="scripted", blue_pilot="random",
+                      start_min_subscribers=1),
+        )  # fmt: skip
+        until(probe, [], lambda: len(probe.batches) > 0, "the arena's first ArenaStateBatch")
+
+        client = FoxgloveClient(f"ws://127.0.0.1:{port}")
+        client.subscribe(batch_topic, scene_topic)
+        ch = client.channels[batch_topic]
+        assert (ch["encoding"], ch["schemaEncoding"], ch["schemaName"]) == (
+            "cdr",
+            "ros2msg",
+            "uav_duel_msgs/msg/ArenaStateBatch",
+        )
+        assert ch["schema"] == full_definition_text("uav_duel_msgs/msg/ArenaStateBatch")
+
+        def enough() -> bool:
+            return len(client.messages[batch_topic]) >= 3 and len(client.messages[scene_topic]) >= 20
+
+        until(probe, [client], enough, "batched states and scenes over the WebSocket")
+
+        # The raw batch: decoded from the advertised schema, the very states the arena published.
+        decode_batch = client.decoder(batch_topic)
+        for _, data in client.messages[batch_topic]:
+            got = decode_batch(data)
+            key = (got.episode, got.step)
+            until(probe, [], lambda kk=key: kk in probe.batches, "the probe to hear that batch")
+            assert list(got.state) == probe.batches[key].state.ravel().tolist()
+
+        decode_scene = client.decoder(scene_topic)
+
+        def drawn(data: bytes, j: int) -> dict[str, Any]:
+            """The scene's entities, checked to be arena j's: its episode id (arena 0's + j), its poses."""
+            ents = {e.id: e for e in decode_scene(data).entities}
+            info = {kv.key: int(kv.value) for kv in ents["info"].metadata}
+            key = (info["episode"] - j, info["step"])
+            until(probe, [], lambda: key in probe.batches, f"the batch of arena {j}'s scene")
+            sent = probe.batches[key]
+            assert sent.episodes()[j] == info["episode"]
+            for i, name in enumerate(NAMES):
+                e = ents[f"uav/{name}"]
+                assert e.frame_id == "arena" and e.texts[0].text == name
+                pos = e.arrows[0].pose.position
+                assert (pos.x, pos.y) == tuple(sent.state[j, i, :2].tolist())
+            assert not np.array_equal(sent.state[j], sent.state[0])  # another arena than arena 0
+            return ents
+
+        for _, data in client.messages[scene_topic]:
+            drawn(data, k)
+        # Shots are drawn as for one arena: a firing cone in arena k's scene sooner or later.
+        until(
+            probe,
+            [client],
+            lambda: any(drawn(d, k)["shots"].lines for _, d in client.messages[scene_topic][-5:]),
+            "a firing cone in arena k's scene",
+        )
+
+        # An arena the batch does not hold is refused, and the viewer draws arena k on.
+        res = set_param_result(probe, n + 3)
+        assert not res.successful and "no arena 7" in res.reason and "0..3" in res.reason, res.reason
+        seen = len(client.messages[scene_topic])
+        until(probe, [client], lambda: len(client.messages[scene_topic]) > seen + 2, "scenes after it")
+        drawn(client.messages[scene_topic][-1][1], k)
+        # Switched while running: the first scene of arena 3 clears the panel, and arena 3 is drawn on.
+        seen = len(client.messages[scene_topic])
+        assert set_param_result(probe, 3).successful
+        scenes = client.messages[scene_topic]
+
+        def switched() -> list[bytes]:
+            later = [d for _, d in scenes[seen:]]
+            fresh = [i for i, d in enumerate(later) if decode_scene(d).deletions]
+            return later[fresh[0] :] if fresh and len(later) - fresh[0] >= 3 else []
+
+        until(probe, [client], lambda: bool(switched()), "scenes of arena 3")
+        for data in switched():
+            drawn(data, 3)
+        client.close()
+        assert viewer.alive() and arena.alive()
+        assert viewer.stop() == 0
+        assert "(0 undrawable)" in viewer.output(), viewer.output()
 
 
 def test_bad_clients_do_not_take_the_viewer_down(ros: RosProcesses) -> None:
