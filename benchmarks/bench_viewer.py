@@ -11,6 +11,10 @@ Variants, run in turn in the same run (rounds interleave them, so a change in th
 
     python benchmarks/bench_viewer.py                    # 2 rounds x 3 variants x 20 episodes
     python benchmarks/bench_viewer.py --rounds 3 --episodes 30 --agent support
+    python benchmarks/bench_viewer.py --n-envs 16 --episodes 5   # a batched arena (ArenaStateBatch)
+
+With ``--n-envs N`` the arena node steps N arenas and publishes ArenaStateBatch (the six agents answer
+with ActionBatch); the client watches the batched state, and the viewer draws arena ``--arena-index``.
 
 Prints bench_lockstep's line per run (steps/s, latency, CPU per step of every process, the viewer's and
 the client's too), then the mean steps/s per variant and its change against `none`. Not a test: figures.
@@ -36,10 +40,11 @@ VARIANTS = ("none", "idle", "watched")
 CLIENT_VARIANTS = ("watched", "raw")
 
 
-def client_topics(variant: str, ns: str) -> list[str]:
+def client_topics(variant: str, ns: str, n_envs: int = 1) -> list[str]:
     from uav_duel_sim import ros_io
 
-    state = ros_io.arena_topic(ns, ros_io.ARENA_STATE_TOPIC)
+    topic = ros_io.ARENA_STATE_BATCH_TOPIC if n_envs > 1 else ros_io.ARENA_STATE_TOPIC
+    state = ros_io.arena_topic(ns, topic)
     if variant == "raw":
         return [state]
     return [ros_io.arena_topic(ns, ros_io.SCENE_TOPIC), state, ros_io.learner_progress_topic()]
@@ -60,11 +65,11 @@ def viewer_side(variant: str, args: argparse.Namespace):  # type: ignore[no-unty
         port = free_port()
         argv = [exe("uav_duel_sim", "viewer"), "--ros-args", "-p", f"port:={port}"]
         argv += ["-p", f"arena_namespaces:=['{ns}']", "-p", f"scene_rate_hz:={args.scene_rate_hz}"]
-        argv += ["-p", f"topic_rate_hz:={args.topic_rate_hz}"]
+        argv += ["-p", f"topic_rate_hz:={args.topic_rate_hz}", "-p", f"arena_index:={args.arena_index}"]
         log = open(f"/tmp/bench_viewer_{variant}.log", "wb")  # noqa: SIM115 - lives as long as the process
         procs = {"viewer": subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT)}
         if variant in CLIENT_VARIANTS:
-            topics = client_topics(variant, ns)
+            topics = client_topics(variant, ns, args.n_envs)
             clog = open("/tmp/bench_viewer_client.log", "wb")  # noqa: SIM115
             procs["client"] = subprocess.Popen(
                 [sys.executable, str(CLIENT), f"ws://127.0.0.1:{port}", *topics],
@@ -87,11 +92,16 @@ def main() -> None:
     ap.add_argument("--red-policy", default="scripted")
     ap.add_argument("--blue-policy", default="random")
     ap.add_argument("--agent", default="real", choices=("real", "support"))
+    ap.add_argument(
+        "--n-envs", type=int, default=1, help="arenas of the arena node (N > 1: batched messages)"
+    )
+    ap.add_argument("--arena-index", type=int, default=0, help="the arena the viewer draws")
     ap.add_argument("--timeout", type=float, default=300.0, help="seconds per run at most")
     args = ap.parse_args()
     variants = args.variants.split(",")
     print(
-        f"viewer benchmark: arena + 6 {args.agent} agents (red {args.red_policy}, blue {args.blue_policy}), "
+        f"viewer benchmark: arena of N = {args.n_envs} + 6 {args.agent} agents (red {args.red_policy}, "
+        f"blue {args.blue_policy}), "
         f"{args.episodes} episodes per run, {args.rounds} rounds of {', '.join(variants)}; scene "
         f"{args.scene_rate_hz:g} Hz, topics {args.topic_rate_hz:g} Hz; {os.cpu_count()} CPUs, "
         f"load {os.getloadavg()[0]:.1f} at the start"
