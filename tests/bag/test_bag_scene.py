@@ -91,3 +91,47 @@ def test_bag_scene_rate_and_cli(tmp_path: Path) -> None:
     empty = tmp_path / "empty.mcap"
     empty.write_bytes(b"not an mcap")
     assert bag_scene_main([str(empty)]) == 2
+
+
+def test_bag_scene_draws_arena_k_of_a_batched_bag(tmp_path: Path) -> None:
+    """A batched arena's bag (ArenaStateBatch of a recorder subset: env_ids 0 and 2 of 3): arena 2 drawn."""
+    import numpy as np
+    from rclpy.serialization import serialize_message
+
+    from uav_duel_sim import ros_io
+    from uav_duel_sim.bag.mcap_bag import BagWriter, TopicInfo
+    from uav_duel_sim.bag.qos import profile_dict
+    from uav_duel_sim.core.arena import BatchArena
+
+    p, n, k = ArenaParams(t_max=30), 3, 2
+    arena, rng = BatchArena(p, n_envs=n, seed=2), np.random.default_rng(2)
+    msg = ros_io.make_state_batch(p.names, p.n_red, p.t_max, n)
+    topic = "/arena1/arena/state_batch"
+    bag, sent = tmp_path / "batched", []
+    with BagWriter(bag) as w:
+        w.add_topic(TopicInfo(topic, "uav_duel_msgs/msg/ArenaStateBatch", [profile_dict(ros_io.STATE_QOS)]))
+        arena.reset()
+        for t in range(p.t_max + 1):
+            if t:
+                arena.step(rng.integers(0, 6, (n, p.n_agents)))
+            ros_io.fill_state_batch(msg, 6, t, ros_io.sim_time(t, p.dt), arena.packed_state(), arena.cooldown)
+            sub = serialize_message(ros_io.select_envs(msg, [0, k]))
+            w.write(topic, sub, log_time=1_700_000_000_000_000_000 + t * 100_000)
+            sent.append((t, arena.packed_state()[k].copy()))
+    out = tmp_path / "batched_scene.mcap"
+    assert write_scene_bag(bag, out, rate_hz=0.0, arena_index=k) == {"/arena1": len(sent)}
+    with open(out, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    sc = next(s for s in summary.schemas.values() if s.name == "foxglove.SceneUpdate")
+    decode = scene_decoder(sc.data)
+    drawn = [decode(d) for t, _, d, _ in read_all(out) if t == "/arena1/arena/scene"]
+    assert len(drawn) == len(sent)
+    for scene, (t, state) in zip(drawn, sent, strict=True):
+        ents = {e.id: e for e in scene.entities}
+        meta = {kv.key: int(kv.value) for kv in ents["info"].metadata}
+        assert (meta["episode"], meta["step"]) == (6 + k, t)  # arena k plays the round's episode + k
+        for i, name in enumerate(p.names):
+            pos = ents[f"uav/{name}"].arrows[0].pose.position
+            assert (pos.x, pos.y) == tuple(state[i, :2].tolist())
+    # an arena the subset does not hold: nothing drawn
+    assert write_scene_bag(bag, tmp_path / "none.mcap", rate_hz=0.0, arena_index=1) == {"/arena1": 0}
