@@ -86,7 +86,7 @@ class StateBatchFrames:
                 raise ros_io.MessageError(f"ArenaStateBatch: not deserializable ({exc})") from None
             b = ros_io.state_batch_from_msg(msg, self.p.names)  # validated as the decoder validates
             if b.n_red != self.p.n_red:
-                raise ros_io.MessageError(f"ArenaStateBatch.n_red is not {self.p.n_red}") from None
+                raise ros_io.MessageError(f"ArenaStateBatch.n_red is not {self.p.n_red}")
             return b.episode, b.step, b.t_max, b.state, b.cooldown, b.env_ids
 
     def frame(self, data: bytes, arena_index: int) -> ArenaFrame | None:
