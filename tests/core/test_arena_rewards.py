@@ -189,3 +189,27 @@ def test_hit_at_exactly_r_hit() -> None:
     res = step1(arena, [FIRE, H, H, H, H, H])
     assert res.info["dmin"][0, 0] == 0.15
     assert res.info["hits"][0, 0]
+
+
+@pytest.mark.parametrize("params", [{"n_red": 2, "n_blue": 3}, {"fire_timing": "before_move"}, {}])
+def test_shot_test_is_the_steps_firing_test(params: dict[str, object]) -> None:
+    """shot_test() on the state a step's shots were judged on (after it; before it with "before_move"),
+    chunked (7 arenas in engines of 3), says what they did: a shot hit iff in_cone, against `target`."""
+    from uav_duel_sim.core.arena import BatchArena
+
+    p = ArenaParams(r_hit=0.6, c_min=0.2, **params)  # wide cones: random flyers hit now and then
+    arena, rng = BatchArena(p, n_envs=7, seed=4, chunk=3), np.random.default_rng(4)
+    arena.reset()
+    compared, before = 0, arena.shot_test()
+    for _ in range(60):
+        res = arena.step(rng.integers(0, 6, (7, p.n_agents)))
+        if p.fire_timing == "before_move":
+            in_cone, target = before
+        else:
+            in_cone, target = arena.shot_test()
+        shot = res.info["shot"]
+        np.testing.assert_array_equal(in_cone[shot], res.info["hits"][shot])
+        np.testing.assert_array_equal(target, res.info["target"])
+        compared += int(res.info["hits"].sum())
+        before = arena.shot_test()  # what the next step's shots are judged on with "before_move"
+    assert compared > 0
