@@ -200,6 +200,8 @@ def test_shot_test_is_the_steps_firing_test(params: dict[str, object]) -> None:
     p = ArenaParams(r_hit=0.6, c_min=0.2, **params)  # wide cones: random flyers hit now and then
     arena, rng = BatchArena(p, n_envs=7, seed=4, chunk=3), np.random.default_rng(4)
     arena.reset()
+    reader = BatchArena(p, n_envs=7, seed=9, chunk=3)  # judges published states: shot_test(packed)
+    reader.reset()
     compared, before = 0, arena.shot_test()
     for _ in range(60):
         res = arena.step(rng.integers(0, 6, (7, p.n_agents)))
@@ -212,4 +214,7 @@ def test_shot_test_is_the_steps_firing_test(params: dict[str, object]) -> None:
         np.testing.assert_array_equal(target, res.info["target"])
         compared += int(res.info["hits"].sum())
         before = arena.shot_test()  # what the next step's shots are judged on with "before_move"
+        got = reader.shot_test(arena.packed_state())
+        np.testing.assert_array_equal(got[0], before[0])
+        np.testing.assert_array_equal(got[1], before[1])
     assert compared > 0

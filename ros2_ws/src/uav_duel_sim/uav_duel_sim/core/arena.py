@@ -767,15 +767,26 @@ class BatchArena:
             truncated = _read_only(self.t >= t_max)
         return StepResult(obs, rewards, self._all_false, truncated, StepInfo(parts))
 
-    def shot_test(self) -> tuple[NDArray[np.bool_], NDArray[np.int64]]:
+    def shot_test(
+        self, packed: NDArray[np.float64] | None = None
+    ) -> tuple[NDArray[np.bool_], NDArray[np.int64]]:
         """The step's firing test (§6) on the current state: (in_cone (N, A) bool: a shot judged on this
         state hits, target (N, A): each UAV's nearest opponent, the one it would hit).
 
-        For readers that see states but no hit counters (the live viewer on ArenaStateBatch): set_state to
+        For readers that see states but no hit counters (the live viewer on ArenaStateBatch): the test on
         the state a shot was judged on (the state after its step; before it with fire_timing
-        "before_move"), then this. The same geometry and slack tests as `step`, so the same answer.
+        "before_move"). The same geometry and slack tests as `step`, so the same answer. `packed` (N, A, 4)
+        in packed_state's layout (a published state) first becomes the arena's x, y, yaw and speed,
+        unvalidated (set_state's checks cost several times the test; a published state passed them), with
+        cooldown, t, returns and counters left alone (an arena that was reset or set_state before).
         """
         self._need_ready("shot_test")
+        if packed is not None:
+            if np.shape(packed) != (self.n_envs, self.n_agents, _OBS_ROWS):
+                raise ValueError(f"shot_test: packed must be ({self.n_envs}, {self.n_agents}, 4)")
+            for e, sl in zip(self._engines, self._slices, strict=True):
+                e._s[:_OBS_ROWS] = packed[sl].transpose(2, 1, 0)
+                e.after_state_change()
         cones, targets = [], []
         for e in self._engines:
             _dmin, dmin2, target, align = e._geo

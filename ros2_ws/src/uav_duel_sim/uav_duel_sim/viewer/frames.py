@@ -63,6 +63,7 @@ class StateBatchFrames:
         self.p = p
         self.decoder = ros_io.StateBatchDecoder(p.names, p.n_red)
         self.judge = BatchArena(p, n_envs=1)  # the core's test, on one arena's state
+        self.judge.reset(seed=0)  # (any state: shot_test overwrites it with the judged one)
         # cooldown == t_cool after a step: its UAV shot (or, cooldown_starts_on "hit", hit) in that step
         self.cool = p.t_cool if p.t_cool > 0 else -1
         self.arena_ids: np.ndarray | None = None  # arenas the last message held (None: none decoded yet)
@@ -70,7 +71,7 @@ class StateBatchFrames:
         self.prev_state: np.ndarray | None = None  # its (A, 4) state: "before_move" judges on it
         self.hits = [0] * p.n_agents
         self.times_hit = [0] * p.n_agents
-        self.unjudged = 0  # shots whose state the core's test refused (ArenaParams not the arena's yet)
+        self.unjudged = 0  # shot steps not judged: the state before them was not seen ("before_move")
 
     def read(self, data: bytes) -> tuple[int, int, int, np.ndarray, np.ndarray, np.ndarray]:
         """(episode of row 0, step, t_max, state (N, A, 4), cooldown (N, A), arena id of each row)."""
@@ -86,7 +87,7 @@ class StateBatchFrames:
                 raise ros_io.MessageError(f"ArenaStateBatch: not deserializable ({exc})") from None
             b = ros_io.state_batch_from_msg(msg, self.p.names)  # validated as the decoder validates
             if b.n_red != self.p.n_red:
-                raise ros_io.MessageError(f"ArenaStateBatch.n_red is not {self.p.n_red}")
+                raise ros_io.MessageError(f"ArenaStateBatch.n_red is not {self.p.n_red}") from None
             return b.episode, b.step, b.t_max, b.state, b.cooldown, b.env_ids
 
     def frame(self, data: bytes, arena_index: int) -> ArenaFrame | None:
@@ -116,12 +117,7 @@ class StateBatchFrames:
         if missing or s is None:
             self.unjudged += 1  # the state they were judged on was not seen: drawn as misses
             return
-        try:
-            self.judge.set_state(pos=s[None, :, :2], yaw=s[None, :, 2], speed=s[None, :, 3])
-        except ValueError:  # outside the viewer's ArenaParams (the arena's are not known yet)
-            self.unjudged += 1
-            return
-        in_cone, target = self.judge.shot_test()
+        in_cone, target = self.judge.shot_test(s[None])
         for i, c in enumerate(cool):
             # with cooldown_starts_on "hit" only a hit restarts the cooldown: the test names the victim
             if c == self.cool and (in_cone[0, i] or self.p.cooldown_starts_on == "hit"):
