@@ -266,6 +266,13 @@ class PPOConfig:
     entropy_coef: float = 0.01
     max_grad_norm: float = 0.5
     normalize_advantages: bool = True  # per minibatch, over the valid samples
+    # Data from older weights (the learner node: agents fly weights one or two updates old while it learns).
+    # False: standard PPO, the clip is around the behaviour policy mu, so stale samples start clipped and
+    # teach little. True (decoupled PPO, Hilton et al. 2021): the clip is around pi_prox, the weights at the
+    # start of this update, and each sample's surrogate is weighted by pi_prox / mu, capped at
+    # behaviour_weight_cap. On on-policy data (the headless trainer) pi_prox = mu: the same objective.
+    decoupled_clip: bool = False
+    behaviour_weight_cap: float = 2.0
 
     def __post_init__(self) -> None:
         _validate_ppo(self)
@@ -293,7 +300,7 @@ def _validate_ppo(c: PPOConfig) -> None:
         v = getattr(c, name)
         need(isinstance(v, tuple) and len(v) >= 1 and all(isinstance(h, int) and h >= 1 for h in v), name,
              "must be a non-empty list of positive integers")  # fmt: skip
-    for name in ("share_actor", "relative_inputs", "team_reward", "normalize_advantages"):
+    for name in ("share_actor", "relative_inputs", "team_reward", "normalize_advantages", "decoupled_clip"):
         need(isinstance(getattr(c, name), bool), name, "must be true or false")
     need(0.0 <= c.gamma <= 1.0, "gamma", "must be in [0, 1]")
     need(0.0 <= c.gae_lambda <= 1.0, "gae_lambda", "must be in [0, 1]")
@@ -309,6 +316,7 @@ def _validate_ppo(c: PPOConfig) -> None:
     need(c.entropy_coef >= 0.0, "entropy_coef", "must be >= 0")
     need(c.max_grad_norm > 0.0, "max_grad_norm", "must be > 0")
     need(c.win_bonus >= 0.0, "win_bonus", "must be >= 0")
+    need(c.behaviour_weight_cap >= 1.0, "behaviour_weight_cap", "must be >= 1")
 
 
 OPPONENTS = ("random", "scripted", "idle")

@@ -253,16 +253,21 @@ def ppo_losses(
     adv: Tensor,
     valid: Tensor,
     clip: float,
+    weight: Tensor | None = None,
 ) -> tuple[Tensor, Tensor, dict[str, Tensor]]:
     """The clipped surrogate (to minimise) and the mean entropy over the valid samples.
 
-    logits (..., nA), actions/old_logp/adv/valid (...). adv is used as given (normalise before).
+    logits (..., nA), actions/old_logp/adv/valid (...). adv is used as given (normalise before). old_logp is
+    the log-probability the ratio is clipped around: the behaviour policy's (standard PPO) or, decoupled, the
+    update's starting weights', with `weight` = pi_prox / mu per sample (no gradient).
     """
     logp_all = torch.log_softmax(logits, -1)
     logp = logp_all.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
     log_ratio = logp - old_logp
     ratio = log_ratio.exp()
     surr = torch.minimum(ratio * adv, ratio.clamp(1.0 - clip, 1.0 + clip) * adv)
+    if weight is not None:
+        surr = surr * weight
     w = valid.to(logits.dtype)
     n = w.sum().clamp(min=1.0)
     policy_loss = -(surr * w).sum() / n
@@ -310,6 +315,14 @@ class ValueNorm:
         if not (0 <= vals["debias"] <= 1 and 0 < vals["beta"] <= 1 and vals["mean_sq"] >= 0):
             raise ValueError("value_norm: debias/beta/mean_sq out of range")
         self.mean, self.mean_sq, self.debias, self.beta = (float(vals[k]) for k in vals)
+
+
+def _config_of(data: Any) -> PPOConfig | None:
+    """A checkpoint's MAPPO config (fields added since it was written take their defaults), None if none."""
+    try:
+        return PPOConfig.from_dict(data) if isinstance(data, dict) else None
+    except ValueError:
+        return None
 
 
 def _orthogonal_(mlp: BatchedMLP, out_gain: float, gen: torch.Generator) -> None:
@@ -440,6 +453,12 @@ class MAPPO:
         state = torch.from_numpy(np.ascontiguousarray(ro.state.reshape(n, self.state_dim)))
         act = torch.from_numpy(ro.actions.reshape(n, self.n_red).astype(np.int64))
         old_logp = torch.from_numpy(ro.logp.reshape(n, self.n_red).astype(np.float32))
+        weight = None
+        if c.decoupled_clip:  # clip around the weights as they are now; weight by pi_prox / mu
+            with torch.no_grad():
+                prox = torch.log_softmax(self.logits(obs), -1).gather(-1, act.unsqueeze(-1)).squeeze(-1)
+            weight = (prox - old_logp).exp().clamp(max=c.behaviour_weight_cap)
+            old_logp = prox
         adv_t = torch.from_numpy(adv.reshape(n, self.n_red))
         ret_n = torch.from_numpy(((ret - mean) / std).reshape(n, self.n_red).astype(np.float32))
         valid = (
@@ -460,7 +479,8 @@ class MAPPO:
                     sel = a_mb[v_mb]
                     if sel.numel() > 1:
                         a_mb = (a_mb - sel.mean()) / (sel.std() + 1e-8)
-                pl, ent, diag = ppo_losses(self.logits(obs[idx]), act[idx], old_logp[idx], a_mb, v_mb, c.clip)
+                pl, ent, diag = ppo_losses(self.logits(obs[idx]), act[idx], old_logp[idx], a_mb, v_mb, c.clip,
+                                           None if weight is None else weight[idx])  # fmt: skip
                 self.actor_opt.zero_grad(set_to_none=True)
                 (pl - c.entropy_coef * ent).backward()
                 a_norm = nn.utils.clip_grad_norm_(self.actor.parameters(), c.max_grad_norm)
@@ -534,7 +554,7 @@ class MAPPO:
         """Restore `state_tensors()` / `state_json()`; ValueError before anything is changed if any part
         is missing, misshapen or non-finite."""
         torch_state.check_shapes(meta, self)
-        if meta.get("config") != self.cfg.to_dict():
+        if _config_of(meta.get("config")) != self.cfg:
             raise ValueError("config: checkpoint was written with a different MAPPO config")
         counters = torch_state.counters_from(meta, ("updates", "episodes", "env_steps"))
         vn = ValueNorm()

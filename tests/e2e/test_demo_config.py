@@ -39,13 +39,14 @@ def test_the_maddpg_demo_swarm_is_one_arena_six_agents_recorder_learner(tmp_path
 
 
 def test_the_mappo_demo_swarm_batches_arenas_and_schedules_the_opponents(tmp_path: Path) -> None:
-    from uav_duel_learner.demo.spec import MAPPO_N_ENVS, MAPPO_OPPONENTS
+    from uav_duel_learner.demo.spec import GATE_HITS, MAPPO_N_ENVS, MAPPO_OPPONENTS
 
     cfg = write_run_files(DemoOptions(seed=2), tmp_path)
     assert [p.role for p in cfg.processes] == ["arena"] + ["agent"] * 6 + ["recorder", "learner"]
     arena = cfg.processes[0].params
     assert arena["n_envs"] == MAPPO_N_ENVS and arena["max_learner_backlog"] == 1
     assert yaml.safe_load(arena["opponent_schedule"]) == MAPPO_OPPONENTS  # the arena keeps the place
+    assert MAPPO_OPPONENTS[0] == {"episodes": None, "until_red_hits": GATE_HITS, "opponents": "random"}
     agents = {p.params["uav"]: p.params for p in cfg.processes if p.role == "agent"}
     for uav in ("agt1", "agt2", "agt3"):  # ... and the blue agents fly the phase it announces
         assert (
@@ -56,7 +57,8 @@ def test_the_mappo_demo_swarm_batches_arenas_and_schedules_the_opponents(tmp_pat
     learner = cfg.processes[-1].params
     assert learner["algorithm"] == "mappo" and learner["min_rollout_steps"] == MAPPO_N_ENVS * 100
     assert learner["publish_every_updates"] == 1 and learner["max_policy_lag"] == 3
-    assert yaml.safe_load((tmp_path / "learner.yaml").read_text()) == {}  # PPOConfig defaults: the recipe
+    # PPOConfig defaults, the recipe's, with decoupled PPO for the weights a version or two old
+    assert yaml.safe_load((tmp_path / "learner.yaml").read_text()) == {"decoupled_clip": True}
     rec = cfg.processes[-2].params
     assert rec["record_envs"] == [0, MAPPO_N_ENVS - 1] and rec["arena_messages"] == "batched"
     with pytest.raises(ValueError, match="n_envs"):

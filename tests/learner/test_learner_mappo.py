@@ -59,6 +59,42 @@ def test_clipped_loss_on_two_samples() -> None:
     assert loss1.item() == pytest.approx(-1.2, rel=1e-6)
 
 
+def test_decoupled_clip_weights_stale_samples_instead_of_clipping_them() -> None:
+    # a sample whose behaviour probability mu = 0.25 is now pi = 0.5 (weights moved on since it was flown):
+    # standard PPO has ratio 2, clipped at 1.2 with A > 0, so it gives no gradient; decoupled, the ratio is
+    # pi / pi_prox = 1 at the update's start and the surrogate is weighted by pi_prox / mu = 2 (cap 2)
+    logits = torch.log(torch.tensor([[0.5, 0.5]])).requires_grad_(True)
+    actions, adv, valid = torch.tensor([0]), torch.tensor([1.0]), torch.tensor([True])
+    mu = torch.log(torch.tensor([0.25]))
+    loss, _, diag = ppo_losses(logits, actions, mu, adv, valid, clip=0.2)
+    (g_std,) = torch.autograd.grad(loss, logits)
+    assert diag["clip_frac"].item() == 1.0 and torch.count_nonzero(g_std) == 0
+    prox = torch.log(torch.tensor([0.5]))
+    loss_d, _, diag_d = ppo_losses(logits, actions, prox, adv, valid, clip=0.2, weight=torch.tensor([2.0]))
+    (g_dec,) = torch.autograd.grad(loss_d, logits)
+    assert loss_d.item() == pytest.approx(-2.0) and diag_d["clip_frac"].item() == 0.0
+    # d(-2 pi_0 / pi_0,prox)/d logit_0 = -2 (1 - 0.5) = -1: the sample still teaches, twice as much
+    assert g_dec[0].tolist() == pytest.approx([-1.0, 1.0])
+
+
+def test_decoupled_clip_is_standard_ppo_on_on_policy_data() -> None:
+    ro = _rollout(t=6, e=4)
+    std = _algo()
+    dec = _algo(decoupled_clip=True)
+    dec.actor.load_state_dict(std.actor.state_dict())
+    dec.critic.load_state_dict(std.critic.state_dict())
+    with torch.no_grad():  # the rollout's log-probs are the current weights': what on-policy data carries
+        lp = torch.log_softmax(std.logits(torch.from_numpy(ro.obs.reshape(-1, R, OBS))), -1)
+        ro.logp = lp.gather(-1, torch.from_numpy(ro.actions.reshape(-1, R, 1))).reshape(ro.logp.shape).numpy()
+    a, b = std.learn(ro), dec.learn(ro)
+    assert a["policy_loss"] == pytest.approx(b["policy_loss"], rel=1e-4, abs=1e-6)
+    for p, q in zip(std.actor.parameters(), dec.actor.parameters(), strict=True):
+        torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-6)
+    # on stale data (behaviour log-probs of other weights) standard PPO starts clipped, decoupled does not
+    stale = _rollout(t=6, e=4, seed=1)
+    assert dec.learn(stale)["clip_frac"] < 0.5 * std.learn(stale)["clip_frac"]
+
+
 def _rollout(t: int = 4, e: int = 5, seed: int = 0) -> Rollout:
     rng = np.random.default_rng(seed)
     s = global_state_dim(R + B)

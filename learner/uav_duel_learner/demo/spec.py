@@ -7,8 +7,9 @@ Two recipes, one per algorithm family (`DemoOptions.algo`):
   all of them (red: the learner's live weights, sampled; blue: the opponents' schedule the arena announces),
   the MAPPO learner node (one PPO update per round of rollouts, new weights after every update) and the
   recorder keeping `MAPPO_RECORD_ENVS` of the arenas. The opponents: random blue until the red team lands
-  `GATE_HITS` hits per episode (at most `GATE_EPISODES` episodes), then half the arenas against the
-  scripted pursuit pilot and half against random (`MAPPO_OPPONENTS`).
+  `GATE_HITS` hits per episode, then half the arenas against the scripted pursuit pilot and half against
+  random (`MAPPO_OPPONENTS`). The learner: PPOConfig with `DEMO_PPO` (decoupled PPO for weights a few
+  versions old).
 - **the MADDPG family** (`--algo cm-maddpg` etc., the demo before MAPPO): one arena, the learner's replay
   buffer and update ratio (`DEMO_LEARNER`), blue flying one pilot.
 """
@@ -37,11 +38,17 @@ UNLIMITED_EPISODES = 1_000_000_000  # the swarm file needs a number; the time bu
 # --- the MAPPO recipe (experiments/protocols/mappo_fight.yaml, through ROS) ----------------------------
 MAPPO_N_ENVS = 256  # arenas per arena node: 25,600 arena-steps per round of 100-step episodes
 GATE_HITS = 4.0  # red hits per episode (a round's mean) that end the random-blue phase
-GATE_EPISODES = 25_600  # ... or after this many episodes
+# Unlike the headless recipe (at most 25,600 episodes of random blue), no cap on the first phase: a demo's
+# budget ends before a cap would matter, and a team put against scripted blue before it has learned to hit
+# learns to evade instead (docs/RESULTS.md "Learners that fight"; the demo's runs with the cap did that).
 MAPPO_OPPONENTS: list[dict[str, Any]] = [
-    {"episodes": GATE_EPISODES, "until_red_hits": GATE_HITS, "opponents": "random"},
+    {"episodes": None, "until_red_hits": GATE_HITS, "opponents": "random"},
     {"episodes": None, "opponents": {"scripted": 1, "random": 1}},
 ]
+#: PPOConfig defaults except these. The agents fly weights one or two updates old while the learner learns
+#: (the arena collects the next round meanwhile): decoupled PPO clips around the weights at the update's
+#: start and weights each sample by pi_prox / mu, where standard PPO would start those samples clipped.
+DEMO_PPO: dict[str, Any] = {"decoupled_clip": True}
 MAPPO_RECORD_ENVS = [0, MAPPO_N_ENVS - 1]  # arena 0: random, then scripted; the last: random throughout
 # One round in flight beside the one being learnt: the arena holds its next round while more than one
 # update's worth of rollouts waits (OnPolicyLearner reports pending rounds as its update_backlog); the agents
@@ -125,7 +132,7 @@ class DemoOptions:
 def learner_config_dict(opts: DemoOptions) -> dict[str, Any]:
     """The demo's learner config fields (validated before anything starts; ValueError naming the field)."""
     if opts.on_policy:
-        data = dict(opts.learner)
+        data = {**DEMO_PPO, **opts.learner}
         PPOConfig.from_dict(data)
         return data
     data = {**DEMO_LEARNER, **opts.learner}
