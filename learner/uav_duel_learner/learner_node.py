@@ -485,6 +485,8 @@ class LearnerNode(Node):
             did = True
             if core.publish_due():
                 self._publish_weights()
+                # at once, not at the next status period: an arena with wait_for_weights holds for it
+                self._training_pub.publish(self.training_status_msg())
             if core.finished():
                 return True
             every = int(self.p["checkpoint_every_updates"])

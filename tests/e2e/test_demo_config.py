@@ -44,7 +44,7 @@ def test_the_mappo_demo_swarm_batches_arenas_and_schedules_the_opponents(tmp_pat
     cfg = write_run_files(DemoOptions(seed=2), tmp_path)
     assert [p.role for p in cfg.processes] == ["arena"] + ["agent"] * 6 + ["recorder", "learner"]
     arena = cfg.processes[0].params
-    assert arena["n_envs"] == MAPPO_N_ENVS and arena["max_learner_backlog"] == 1
+    assert arena["n_envs"] == MAPPO_N_ENVS and arena["wait_for_weights"] is True  # synchronous PPO
     assert yaml.safe_load(arena["opponent_schedule"]) == MAPPO_OPPONENTS  # the arena keeps the place
     assert MAPPO_OPPONENTS[0] == {"episodes": None, "until_red_hits": GATE_HITS, "opponents": "random"}
     agents = {p.params["uav"]: p.params for p in cfg.processes if p.role == "agent"}
@@ -57,8 +57,8 @@ def test_the_mappo_demo_swarm_batches_arenas_and_schedules_the_opponents(tmp_pat
     learner = cfg.processes[-1].params
     assert learner["algorithm"] == "mappo" and learner["min_rollout_steps"] == MAPPO_N_ENVS * 100
     assert learner["publish_every_updates"] == 1 and learner["max_policy_lag"] == 3
-    # PPOConfig defaults, the recipe's, with decoupled PPO for the weights a version or two old
-    assert yaml.safe_load((tmp_path / "learner.yaml").read_text()) == {"decoupled_clip": True}
+    assert yaml.safe_load((tmp_path / "learner.yaml").read_text()) == {}  # PPOConfig defaults: the recipe
+    assert learner["torch_threads"] == 2  # the arena and the agents wait while it learns
     rec = cfg.processes[-2].params
     assert rec["record_envs"] == [0, MAPPO_N_ENVS - 1] and rec["arena_messages"] == "batched"
     with pytest.raises(ValueError, match="n_envs"):

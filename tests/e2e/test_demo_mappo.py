@@ -5,7 +5,8 @@ What must hold, checked against what the nodes published or recorded:
 - every arena-step of every round reached the learner as rollouts and was learned from (none lost, stale or
   rejected), one PPO update per round's worth of rollouts;
 - new weights after every update reached every red agent and were flown: the agents' ActionBatches in the
-  bag carry rising versions and the behaviour log-probabilities of sampled actions;
+  bag carry rising versions and the behaviour log-probabilities of sampled actions; each round waited for
+  the weights learnt from the rounds before it (synchronous PPO);
 - the arena's opponent schedule moved to its second phase after its first phase's episodes, and the blue
   agents flew it: from then on the recorded first arena's blue team flies the scripted pilot (its actions
   are the scripted pilot's on the recorded states);
@@ -72,6 +73,7 @@ def test_the_mappo_demo_trains_over_a_batched_arena(ros, tmp_path: Path) -> None
         states[(s.episode, s.step)] = s
     assert {s.env_ids.tolist() == [0, N - 1] for s in states.values()} == {True}
     versions: dict[str, list[int]] = {u: [] for u in RED}
+    round_versions: dict[int, set[int]] = {}
     scripted_checked = 0
     p = ArenaParams(t_max=T_MAX)
     for m in iter_raw_messages(bag, topics=[f"/arena1/{ros_io.ACTION_BATCH_TOPIC}"]):
@@ -79,6 +81,7 @@ def test_the_mappo_demo_trains_over_a_batched_arena(ros, tmp_path: Path) -> None
         acts = np.asarray(a.actions, np.int64)
         if a.name in RED:
             versions[a.name].append(int(a.policy_version))
+            round_versions.setdefault(a.episode // N, set()).add(int(a.policy_version))
             lp = np.asarray(a.log_probs, np.float32)
             assert (
                 lp.size == acts.size and (lp <= 0).all() and (lp < 0).any()
@@ -93,6 +96,12 @@ def test_the_mappo_demo_trains_over_a_batched_arena(ros, tmp_path: Path) -> None
     assert scripted_checked >= T_MAX
     for uav, v in versions.items():
         assert min(v) >= 1 and v == sorted(v) and max(v) > v[0], (uav, v[:5], v[-5:])
+    # synchronous PPO (wait_for_weights): round k is flown by version k + 1, the weights learnt from rounds
+    # 0..k-1 (version 1: the first weights); only its first steps may still see version k, before the new
+    # weights reach an agent. An arena running ahead of the learner would fly older versions.
+    assert sorted(round_versions) == list(range(ROUNDS))
+    for k, vs in round_versions.items():
+        assert max(vs) == k + 1 and vs <= {k, k + 1}, (k, vs)
 
     results = [deserialize_message(m.data, EpisodeResultBatch)
                for m in iter_raw_messages(bag, topics=[f"/arena1/{ros_io.EPISODE_RESULT_BATCH_TOPIC}"])]  # fmt: skip

@@ -8,8 +8,8 @@ Two recipes, one per algorithm family (`DemoOptions.algo`):
   the MAPPO learner node (one PPO update per round of rollouts, new weights after every update) and the
   recorder keeping `MAPPO_RECORD_ENVS` of the arenas. The opponents: random blue until the red team lands
   `GATE_HITS` hits per episode, then half the arenas against the scripted pursuit pilot and half against
-  random (`MAPPO_OPPONENTS`). The learner: PPOConfig with `DEMO_PPO` (decoupled PPO for weights a few
-  versions old).
+  random (`MAPPO_OPPONENTS`). The learner: the recipe's PPOConfig; each round waits for the weights learnt
+  from the one before (synchronous PPO, `wait_for_weights`).
 - **the MADDPG family** (`--algo cm-maddpg` etc., the demo before MAPPO): one arena, the learner's replay
   buffer and update ratio (`DEMO_LEARNER`), blue flying one pilot.
 """
@@ -45,16 +45,15 @@ MAPPO_OPPONENTS: list[dict[str, Any]] = [
     {"episodes": None, "until_red_hits": GATE_HITS, "opponents": "random"},
     {"episodes": None, "opponents": {"scripted": 1, "random": 1}},
 ]
-#: PPOConfig defaults except these. The agents fly weights one or two updates old while the learner learns
-#: (the arena collects the next round meanwhile): decoupled PPO clips around the weights at the update's
-#: start and weights each sample by pi_prox / mu, where standard PPO would start those samples clipped.
-DEMO_PPO: dict[str, Any] = {"decoupled_clip": True}
 MAPPO_RECORD_ENVS = [0, MAPPO_N_ENVS - 1]  # arena 0: random, then scripted; the last: random throughout
-# One round in flight beside the one being learnt: the arena holds its next round while more than one
-# update's worth of rollouts waits (OnPolicyLearner reports pending rounds as its update_backlog); the agents
-# fly weights at most a few versions old, inside the learner's staleness rule.
-MAPPO_MAX_LEARNER_BACKLOG = 1
+# Synchronous PPO through ROS: the arena holds each round until the learner has published the weights learnt
+# from the last one (`wait_for_weights`), so every round is flown by the newest weights, as in the headless
+# trainer. The learner is the slower part on two cores either way; overlapping collection with learning
+# (the arena one or two rounds ahead) made the data one or two versions stale and, in three 10-minute runs,
+# none left "stop firing" by 25,000 episodes where the headless seeds had by 10,000-17,000. The learner gets
+# two torch threads: while it learns, the arena and the agents wait. MAPPO_MAX_POLICY_LAG stays as a guard.
 MAPPO_MAX_POLICY_LAG = 3
+MAPPO_TORCH_THREADS = 2
 
 # --- the MADDPG family's demo (one arena, replay buffer) ------------------------------------------------
 #: Table 3 / LearnerConfig defaults except these (docs/learner.md). Chosen so that learning shows within five
@@ -132,7 +131,7 @@ class DemoOptions:
 def learner_config_dict(opts: DemoOptions) -> dict[str, Any]:
     """The demo's learner config fields (validated before anything starts; ValueError naming the field)."""
     if opts.on_policy:
-        data = {**DEMO_PPO, **opts.learner}
+        data = dict(opts.learner)  # PPOConfig defaults: the headless recipe's
         PPOConfig.from_dict(data)
         return data
     data = {**DEMO_LEARNER, **opts.learner}
@@ -178,7 +177,7 @@ def build_swarm(opts: DemoOptions, run_dir: Path) -> dict[str, Any]:
     }
     if opts.on_policy:
         n = opts.envs
-        arena_params.update(n_envs=n, max_learner_backlog=MAPPO_MAX_LEARNER_BACKLOG)
+        arena_params.update(n_envs=n, wait_for_weights=True)
         if opts.blue is None:
             arena["opponents"] = opts.opponents if opts.opponents is not None else MAPPO_OPPONENTS
             arena["blue"] = {"policy": "schedule"}
@@ -191,6 +190,7 @@ def build_swarm(opts: DemoOptions, run_dir: Path) -> dict[str, Any]:
             t_max=t_max,
             t_cool=ArenaParams().t_cool,
             max_policy_lag=MAPPO_MAX_POLICY_LAG,
+            torch_threads=MAPPO_TORCH_THREADS,
             publish_every_updates=int(opts.publish_every_updates or 1),
         )
     else:

@@ -190,6 +190,12 @@ NODE_PARAMS: dict[str, _Opt] = {
         0,
         2**31 - 1,
     ),
+    "wait_for_weights": _Opt(
+        False,
+        "on-policy back-pressure: hold each episode (round) until the learner has published weights newer "
+        "than every red action of the last one (TrainingStatus.policy_versions), so each is flown by the "
+        "weights learnt from the one before (synchronous PPO: no stale data)",
+    ),
     "learner_prefix": _Opt(
         ros_io.DEFAULT_LEARNER_PREFIX, "the learner's topic prefix (its training_status, for back-pressure)"
     ),
@@ -378,7 +384,12 @@ class ArenaNode(Node):
         self._backlog_at = time.monotonic()
         self._episodes_on_status = 0  # episodes begun since the last status (EPISODES_PER_STATUS)
         self._held_since: float | None = None  # the next episode is held back since then
-        if self._max_backlog > 0:
+        # wait_for_weights: the newest weights version the learner has published (TrainingStatus), and the
+        # newest red version that has flown (the next episode waits for newer weights).
+        self._wait_weights = bool(cfg["wait_for_weights"])
+        self._learner_version = 0
+        self._flown_version = 0
+        if self._max_backlog > 0 or self._wait_weights:
             prefix = cfg["learner_prefix"]
             if err := ros_io.learner_prefix_error(prefix):
                 raise ConfigError(err)
@@ -534,6 +545,7 @@ class ArenaNode(Node):
     def _on_training_status(self, msg: TrainingStatus) -> None:
         self._backlog, self._backlog_at = int(msg.update_backlog), time.monotonic()
         self._episodes_on_status = 0
+        self._learner_version = max(msg.policy_versions, default=0)
 
     @property
     def held(self) -> bool:
@@ -551,12 +563,14 @@ class ArenaNode(Node):
         reported for learner_status_timeout_s (dead, or none at all) is not waited for.
         """
         stale = now - self._backlog_at > self._cfg["learner_status_timeout_s"]
-        behind = (
+        behind = bool(self._max_backlog) and (
             self._backlog is None  # unknown counts as behind
             or self._backlog > self._max_backlog
             or self._episodes_on_status >= EPISODES_PER_STATUS  # old news: wait for the next status
         )
-        if self._max_backlog and behind and not stale:
+        # version 0 flew nothing learnt (pilots, or actors before their first weights): nothing to wait for
+        behind = behind or (self._wait_weights and self._learner_version <= self._flown_version)
+        if behind and not stale:
             if self._held_since is None:
                 self._held_since = now
                 self.counters["episodes_held"] += 1
@@ -720,6 +734,8 @@ class ArenaNode(Node):
             b.rewards[row] = res.rewards[0]
             b.next_obs[row] = res.obs[0]
         b.versions[row] = self._ver
+        # wait_for_weights: the next episode waits for weights newer than any that flew (versions only rise)
+        self._flown_version = max(self._flown_version, *self._ver[: self.params.n_red])
         b.terminated[row] = res.terminated[0]  # the N arenas end together (fixed t_max)
         b.truncated[row] = res.truncated[0]
         b.n = row + 1
