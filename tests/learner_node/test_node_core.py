@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from uav_duel_learner.config import LearnerConfig
 from uav_duel_learner.node_core import (
@@ -172,8 +173,16 @@ def test_checkpoint_resume_restores_networks_counters_and_versions(tmp_path: Pat
             np.testing.assert_array_equal(a[k], b[k])
     np.testing.assert_array_equal(again.buffer.state_arrays()["obs"], core.buffer.state_arrays()["obs"])
     # Continuing both gives the same update (same batch sampling RNG, same Gumbel noise, same Adam state).
-    sa, sb = core.update_once(), again.update_once()
-    assert sa == sb
+    # The losses are computed before the optimiser step, so they cannot see the Adam moments: compare what
+    # the step wrote, every network, target, optimiser state and generator, bit for bit, after two more
+    # updates (the second one's losses come from weights the first one's Adam step moved).
+    for _ in range(2):
+        sa, sb = core.update_once(), again.update_once()
+        assert sa == sb
+    ta, tb = core.algo.state_tensors(), again.algo.state_tensors()
+    assert ta.keys() == tb.keys() and any("opt" in k for k in ta)
+    differ = [k for k in ta if not torch.equal(ta[k], tb[k])]
+    assert differ == []
 
 
 def test_checkpoint_of_another_config_is_refused_naming_the_fields(tmp_path: Path) -> None:
