@@ -10,12 +10,14 @@ import evaluate_opponents as ev
 import numpy as np
 import yaml
 
+from support.mirror_game import heading_policy, linear_policy, mirror_game_blue_actions, random_states
+from uav_duel_agents.policy_file import load_policy
 from uav_duel_learner.config import TrainConfig
 from uav_duel_learner.evaluation import evaluate
-from uav_duel_learner.opponents import file_policy
+from uav_duel_learner.opponents import file_policy, make_opponent
 from uav_duel_learner.train import Trainer
 from uav_duel_sim.core.arena import BatchArena
-from uav_duel_sim.core.observation import mirror_observations
+from uav_duel_sim.core.observation import local_observations, mirror_observations
 from uav_duel_sim.core.params import ArenaParams
 
 
@@ -42,11 +44,35 @@ def test_mirrored_blue_observation_looks_like_a_red_spawn() -> None:
 
 
 def test_a_policy_against_its_own_mirror_image_plays_a_symmetric_game(tmp_path: Path) -> None:
-    """If the mirror (frame, slots, list orders) were wrong, one side would be systematically favoured."""
-    path = _policy_file(tmp_path / "policy.safetensors")
+    """If the mirror (frame, slots, list orders) were wrong, one side would be systematically favoured.
+
+    The policy must act on what it sees (an untrained one flies the same in any frame): every actor heads
+    for +x and fires, which is "at the enemy" only in red's frame. Mirrored, blue meets red head on and
+    both teams hit; shown its raw frame, blue would fly away and nobody would hit (measured: 0.04 - 0.00).
+    """
+    path = heading_policy(tmp_path / "policy.safetensors")
     res = evaluate(file_policy(path), file_policy(path, mirrored=True), 400, seed=5)
     assert abs(res["win_rate"] - 0.5) < 0.1, res  # binomial sd 0.025
     assert abs(res["red_return"] - res["blue_return"]) < 0.5 * max(1.0, abs(res["red_return"])), res
+    assert res["red_hits"] > 0.2 and res["blue_hits"] > 0.2, res  # measured 0.37 - 0.39: an engagement
+    assert abs(res["red_hits"] - res["blue_hits"]) < 0.15, res
+
+
+def test_a_mirrored_policy_flies_blue_as_red_flies_the_mirror_image_game(tmp_path: Path) -> None:
+    """Action by action: the mirrored file policy (and the `policy-mirrored:` opponent) on blue's raw
+    observations does what red actor n-1-k does in the game turned by 180 degrees, built from the world
+    state; with random linear actors (one per slot) every feature, the frame and the slot order count."""
+    p = ArenaParams()
+    path = linear_policy(tmp_path / "linear.safetensors", p.n_red)
+    actors = list(load_policy(path).actors.values())
+    pos, yaw, speed = random_states(500, p.n_red, p.n_blue, seed=2)
+    blue_obs = local_observations(pos, yaw, speed, p.n_red)[:, p.n_red :]
+    want = mirror_game_blue_actions(actors, pos, yaw, speed, p.n_red)
+    raw = np.stack([actors[k].greedy(blue_obs[:, k]) for k in range(p.n_blue)], 1)
+    assert (raw != want).mean() > 0.5  # the check can tell a raw (or unmirrored) frame from the mirror
+    rng = np.random.default_rng(0)
+    for pol in (file_policy(path, mirrored=True), make_opponent(f"policy-mirrored:{path}", p)):
+        np.testing.assert_array_equal(pol(blue_obs, rng, None), want)
 
 
 def test_evaluate_opponents_tiny(tmp_path: Path) -> None:

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from support.mirror_game import linear_policy, mirror_game_blue_actions
 from uav_duel_agents.policy_file import load_policy
 from uav_duel_learner.config import TrainConfig
 from uav_duel_learner.evaluation import evaluate
@@ -112,6 +113,19 @@ def test_training_against_its_own_frozen_policy_mirrored(tmp_path: Path) -> None
         load_policy(second / "policy.safetensors").metadata["provenance"]["opponent"]
         == f"policy-mirrored:{frozen}"
     )
+    # Action by action: the blue actions the trainer stored are the file's actors flown in the mirror-image
+    # game (built from the world state the stored observations hold), with actors that act on what they see.
+    linear = linear_policy(tmp_path / "linear.safetensors")
+    trainer = Trainer(TrainConfig.from_dict({"n_envs": 4, "tensorboard": False, "opponent":
+                                             f"policy-mirrored:{linear}", "arena": {"t_max": 20}}), None)  # fmt: skip
+    trainer.run_block()
+    n, r = len(trainer.buffer), trainer.n_red
+    obs, actions = trainer.buffer.obs[:n].astype(np.float64), trainer.buffer.actions[:n]
+    assert n == 80
+    pos, yaw, speed = obs[:, :, :2], obs[:, :, -1], obs[:, :, -2]  # each UAV's own row
+    want = mirror_game_blue_actions(list(load_policy(linear).actors.values()), pos, yaw, speed, r)
+    np.testing.assert_array_equal(actions[:, r:], want)
+    assert len(np.unique(want)) > 3  # the actors' choices vary with what they see
     with pytest.raises(ValueError, match="policy-mirrored:FILE"):
         TrainConfig.from_dict({"opponent": "policy-mirrored:"})
     with pytest.raises(ValueError, match="the mirrored team needs 5"):
