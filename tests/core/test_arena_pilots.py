@@ -126,6 +126,9 @@ def test_pilots_take_a_single_observation() -> None:
     obs = BatchArena(n_envs=1, seed=3).reset()[0]  # (A, obs_dim)
     for name, pilot in PILOTS.items():
         batched = pilot(obs, np.random.default_rng(0))
-        single = [int(pilot(obs[i], np.random.default_rng(0))) for i in range(len(obs))]
-        if name != "random":
-            assert single == batched.tolist(), name
+        # One generator for the rows in order: the random pilot's draws are then the batched call's.
+        rng = np.random.default_rng(0)
+        single = [pilot(obs[i], rng) for i in range(len(obs))]
+        assert all(np.ndim(a) == 0 for a in single), name
+        assert [int(a) for a in single] == batched.tolist(), name
+    assert len(set(PILOTS["random"](np.repeat(obs[:1], 60, 0), np.random.default_rng(1)).tolist())) == 6
