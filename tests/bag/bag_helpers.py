@@ -4,6 +4,7 @@ comparison of messages decoded by different libraries (rclpy, rosbags, mcap-ros2
 from __future__ import annotations
 
 import dataclasses
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +16,9 @@ from uav_duel_sim import ros_io
 from uav_duel_sim.bag.mcap_bag import BagWriter, TopicInfo
 from uav_duel_sim.bag.qos import profile_dict
 from uav_duel_sim.core.params import ArenaParams
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "core"))  # the spec's naive oracle
+from arena_reference import RefState, ref_step
 
 
 def norm(value: Any) -> Any:
@@ -62,3 +66,36 @@ def write_fake_bag(bag: Path, episodes: int, seed: int, **writer_kw: Any) -> lis
             w.write(full, data, log_time=1_700_000_000_000_000_000 + k * 100_000)
             sent.append((full, data))
     return sent
+
+
+def reference_episodes(stream: list[tuple[str, Any]], params: ArenaParams | None = None) -> dict[int, dict]:
+    """What the spec says happened in each episode of a fake arena stream, independently of the core: the
+    naive oracle (tests/core/arena_reference.py) stepped from the episode's first ArenaState with the
+    UavActions sent. Per episode: "states" (a RefState after each step, step 0 first), per-UAV "returns",
+    "hits", "misses" (cooling shots included, as EpisodeResult counts them), "times_hit", the team
+    returns and the "winner" by the spec's rule (§8)."""
+    p = params or ArenaParams()
+    first: dict[int, Any] = {}
+    actions: dict[tuple[int, int], dict[str, int]] = {}
+    for topic, msg in stream:
+        if topic.endswith(ros_io.ARENA_STATE_TOPIC) and msg.step == 0:
+            first[msg.episode] = ros_io.state_from_msg(msg, p.names)
+        elif topic.endswith(ros_io.ACTIONS_TOPIC):
+            actions.setdefault((msg.episode, msg.step), {})[msg.name] = msg.action
+    out: dict[int, dict] = {}
+    for ep, st in first.items():
+        ref = RefState(st.pos.tolist(), st.yaw.tolist(), st.speed.tolist(), st.cooldown.tolist())
+        tot = {k: [0] * p.n_agents for k in ("hits", "misses", "times_hit")}
+        states = [ref]
+        for t in range(p.t_max):
+            ref, _, ev = ref_step(p, ref, [actions[ep, t][n] for n in p.names])
+            states.append(ref)
+            for i in range(p.n_agents):
+                tot["hits"][i] += ev["hits"][i]
+                tot["misses"][i] += ev["missed"][i] + ev["cooldown_fire"][i]
+                tot["times_hit"][i] += ev["times_hit"][i]
+        red, blue = sum(ref.returns[: p.n_red]), sum(ref.returns[p.n_red :])
+        winner = "red" if red - blue > p.draw_tol else "blue" if blue - red > p.draw_tol else "draw"
+        out[ep] = {"states": states, "returns": ref.returns, **tot, "red_return": red, "blue_return": blue,
+                   "winner": winner}  # fmt: skip
+    return out

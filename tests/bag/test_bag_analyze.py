@@ -7,12 +7,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bag_helpers import write_fake_bag
+from bag_helpers import fake_stream, reference_episodes, write_fake_bag
+from rclpy.serialization import serialize_message
 
-from uav_duel_msgs.msg import ArenaState, UavState
+from uav_duel_msgs.msg import ArenaState, EpisodeResult, UavState
+from uav_duel_sim import ros_io
 from uav_duel_sim.bag import analysis
 from uav_duel_sim.bag.analyze import _shots, episode_rows
 from uav_duel_sim.bag.analyze import main as analyze_main
+from uav_duel_sim.bag.mcap_bag import BagWriter, TopicInfo
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -31,14 +34,20 @@ def test_analyze_a_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
 
     rows = analysis.read_csv(out / "episodes.csv")
     assert [r["episode"] for r in rows] == [0, 1, 2]
+    # Against what happened, by the spec's naive oracle stepped with the actions the bag's arena sent.
+    truth = reference_episodes(fake_stream(3, seed=6))
+    names = analysis.names_of(rows)
+    assert names == ["adv1", "adv2", "adv3", "agt1", "agt2", "agt3"]
     for r in rows:
-        names = analysis.names_of(rows)
-        assert names == ["adv1", "adv2", "adv3", "agt1", "agt2", "agt3"]
-        red = sum(r[f"return_{n}"] for n in names[:3])
-        assert r["red_return"] == pytest.approx(red, abs=1e-4)
-        margin = r["red_return"] - r["blue_return"]
-        assert r["winner"] == ("red" if margin > 1e-6 else "blue" if margin < -1e-6 else r["winner"])
-        assert r["red_win"] == int(r["winner"] == "red")
+        t = truth[r["episode"]]
+        assert r["winner"] == t["winner"] and r["red_win"] == int(t["winner"] == "red"), (r, t["winner"])
+        assert r["red_return"] == pytest.approx(t["red_return"], abs=1e-4)
+        assert r["blue_return"] == pytest.approx(t["blue_return"], abs=1e-4)
+        for i, n in enumerate(names):
+            assert r[f"return_{n}"] == pytest.approx(t["returns"][i], abs=1e-4), n
+            assert (r[f"hits_{n}"], r[f"misses_{n}"], r[f"times_hit_{n}"]) == (
+                t["hits"][i], t["misses"][i], t["times_hit"][i]), n  # fmt: skip
+    assert sum(sum(t["hits"]) + sum(t["misses"]) for t in truth.values()) > 0  # shots were taken
     assert rows == episode_rows(bag)[0]  # the CSV round-trips to what the bag gives
 
     doc = json.loads((out / "episodes.json").read_text())
@@ -58,6 +67,27 @@ def test_analyze_a_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
     assert len(removals) == 12
     x = float(lines[lines.index("#0") + 1].split("T=")[1].split("|")[0])
     assert -0.01 < x < 0  # red spawns west of the centre: 0.5..0.85 arena lengths = 500..850 m
+
+
+def test_a_drawn_and_a_lost_episode_are_tabled_as_the_arena_published_them(tmp_path: Path) -> None:
+    """Rows from EpisodeResults as an arena publishes them: a draw (equal team returns) is no red win."""
+    names = ["adv1", "adv2", "adv3", "agt1", "agt2", "agt3"]
+    zeros = np.zeros(6, np.int64)
+    results = [  # (returns, winner): a mirror-image draw, then blue ahead
+        (np.array([-1.0, 0.5, 0.25, 0.25, 0.5, -1.0]), EpisodeResult.DRAW),
+        (np.array([-2.0, 0.0, 0.0, 0.0, 0.0, 1.0]), EpisodeResult.WINNER_BLUE),
+    ]
+    with BagWriter(tmp_path / "b") as w:
+        w.add_topic(TopicInfo("/episode_result", "uav_duel_msgs/msg/EpisodeResult"))
+        for ep, (returns, winner) in enumerate(results):
+            msg = ros_io.episode_result_to_msg("/arena", ep, 100, names, 3, returns, zeros + ep, zeros + 2, zeros,
+                                               zeros, winner)  # fmt: skip
+            w.write("/episode_result", serialize_message(msg), log_time=10**18 + ep)
+    rows, _ = episode_rows(tmp_path / "b")
+    assert [(r["winner"], r["red_win"]) for r in rows] == [("draw", 0), ("blue", 0)]
+    assert [(r["red_return"], r["blue_return"]) for r in rows] == [(-0.25, -0.25), (-2.0, 1.0)]
+    assert rows[1]["hits_adv1"] == 1 and rows[1]["misses_agt3"] == 2
+    assert analysis.summary(rows)["win_rate"] == 0.0
 
 
 def test_analyze_refuses_unknown_episodes_and_missing_bags(tmp_path: Path) -> None:

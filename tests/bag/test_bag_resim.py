@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bag_helpers import fake_stream
+from bag_helpers import fake_stream, reference_episodes
 from rclpy.serialization import serialize_message
 
 from support.ros_procs import executable
@@ -27,7 +27,30 @@ def write_bag(bag: Path, stream: list[tuple[str, object]], custom: dict[str, str
 
 
 def test_a_faithful_bag_reproduces_bit_for_bit(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
-    write_bag(tmp_path / "ok", fake_stream(2, seed=2, namespace="/a1"))
+    stream = fake_stream(2, seed=2, namespace="/a1")
+    # Faithful to the spec, not only to the core that resim shares with the fake arena: every recorded
+    # state and result is what the naive oracle gives for the recorded actions.
+    truth = reference_episodes(stream)
+    n_states = 0
+    for topic, msg in stream:
+        if topic == "/a1/arena/state":
+            st, ref = ros_io.state_from_msg(msg), truth[msg.episode]["states"][msg.step]
+            np.testing.assert_allclose(st.pos, ref.pos, atol=1e-9)
+            np.testing.assert_allclose(np.cos(st.yaw - np.asarray(ref.yaw)), 1.0, atol=1e-12)
+            np.testing.assert_allclose(st.speed, ref.speed, atol=1e-6)  # float32 on the wire
+            assert st.cooldown.tolist() == ref.cooldown
+            n_states += 1
+        elif topic == "/a1/episode_result":
+            t = truth[msg.episode]
+            np.testing.assert_allclose(msg.returns, t["returns"], atol=1e-4)
+            assert (list(msg.hits), list(msg.misses), list(msg.times_hit)) == (
+                t["hits"],
+                t["misses"],
+                t["times_hit"],
+            )
+            assert ("red", "blue", "draw")[msg.winner] == t["winner"]
+    assert n_states == 2 * 101
+    write_bag(tmp_path / "ok", stream)
     checks = resimulate(tmp_path / "ok")
     assert [(c.arena, c.episode, c.status, c.steps_checked) for c in checks] == [
         ("/a1", e, "ok", 100) for e in range(2)
