@@ -174,7 +174,13 @@ def main() -> int:
                 while time.perf_counter() < t0 + steps * period:
                     time.sleep(min(period, 0.001))
     elapsed = time.perf_counter() - t0
-    summary = {"counts": counts, "steps": steps, "elapsed_s": elapsed, "unmatched": unmatched}
+    summary = {
+        "counts": counts,
+        "steps": steps,
+        "elapsed_s": elapsed,
+        "unmatched": unmatched,
+        "rate": args.rate,
+    }
     print(json.dumps(summary))
     if args.summary:
         with open(args.summary, "w") as fh:

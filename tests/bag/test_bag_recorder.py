@@ -55,13 +55,14 @@ def run_fake(ros: RosProcesses, tmp_path: Path, episodes: int, *args: str, rate:
         "--summary",
         str(summary),
         "--rate",
-        LOCKSTEP_RATE,
+        rate,
         *args,
         name="fake_arena",
     )
     assert fake.popen.wait(120) == 0, fake.output()
     data = json.loads(summary.read_text())
     assert not data["unmatched"], fake.output()
+    assert data["rate"] == float(rate), data  # the fake was paced as asked
     return data
 
 
@@ -220,11 +221,15 @@ def test_records_a_real_arena_that_resim_reproduces(ros: RosProcesses, tmp_path:
     bag = tmp_path / "arena"
     rec = start_recorder(ros, bag, "record_uav_states:=true", "record_markers:=true")
     names = ["adv1", "adv2", "adv3", "agt1", "agt2", "agt3"]
-    agent = ros.python(str(LOCKSTEP_AGENT), "adv1", "--pilot", "scripted", name="agent")
-    wait_for(lambda: "flying" in agent.output(), 30, "the agent to start")
-    time.sleep(
-        1.0
-    )  # discovery between the agent's action publisher and the recorder (not the arena's concern)
+    # Discovery between the agent's action publisher and the recorder (not the arena's concern), both
+    # ways: the agent's writer matched the recorder's reader ("flying"), and the recorder's reader the
+    # agent's writer (its status counts the publishers it matched).
+    agent = ros.python(
+        str(LOCKSTEP_AGENT), "adv1", "--pilot", "scripted", "--wait-subscribers", "1", name="agent"
+    )
+    wait_for(lambda: "flying" in agent.output() or not agent.alive(), 60, "the agent to match the recorder")
+    assert agent.alive(), agent.output()
+    recorder_status(ros.domain_id, lambda c: c["publishers:/actions"] >= 1, timeout=60)
     arena = ros.run(
         "uav_duel_sim", "arena", "--ros-args", "-p", "episodes:=3", "-p", "seed:=7", "-p", "red_pilot:=scripted",
         "-p", "blue_pilot:=random", "-p", "pilot.adv1:=agent", "-p", "start_min_subscribers:=3",
@@ -249,7 +254,15 @@ def test_records_a_real_arena_that_resim_reproduces(ros: RosProcesses, tmp_path:
             ex.spin_once(timeout_sec=0.1)
         gate.destroy_node()
     assert arena.popen.wait(10) == 0, arena.output()
-    time.sleep(0.5)  # the arena's last NodeStatus is in flight when it exits
+    # The arena's last messages can be in flight when it exits: wait until the recorder has every episode
+    # result, every state (each UAV's as many as the arena's) and every action of the 300 steps.
+    recorder_status(
+        ros.domain_id,
+        lambda c: c["received:/episode_result"] == 3 and c["received:/arena/state"] >= 303
+        and c["received:/actions"] >= 300
+        and all(c[f"received:/uav/{n}/state"] == c["received:/arena/state"] for n in names),
+        timeout=60,
+    )  # fmt: skip
     assert rec.stop() == 0
     counts = Counter(r.topic for r in iter_raw_messages(bag))
     assert "played 3 episodes: 300 steps" in arena.output()

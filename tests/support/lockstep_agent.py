@@ -1,7 +1,7 @@
 """A minimal agent process for arena tests and the lockstep benchmark: arena/state in, UavAction out.
 
     python tests/support/lockstep_agent.py adv1 [agt2 ...] [--pilot scripted|random|idle] [--version N]
-        [--ros-args -r __ns:=/arena1]
+        [--wait-subscribers N] [--ros-args -r __ns:=/arena1]
 
 It flies one or more UAVs with a core pilot on the core's observation (core.observation.local_observations)
 and answers every state of an episode that is not over (step < t_max); a re-sent state gets the same
@@ -33,6 +33,8 @@ def main() -> None:
     ap.add_argument("--pilot", default="scripted", choices=sorted(PILOTS))
     ap.add_argument("--version", type=int, default=0, help="policy_version to put on the actions")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--wait-subscribers", type=int, default=0,
+                    help="say 'flying' only once the action publisher has matched N subscriptions")  # fmt: skip
     args = ap.parse_args(args_ros[1:])
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     stop: list[int] = []
@@ -73,6 +75,8 @@ def main() -> None:
     node.create_timer(0.1, lambda: None)  # lets Python run the signal handler promptly
     executor = rclpy.experimental.EventsExecutor(context=node.context)
     executor.add_node(node)
+    while pub.get_subscription_count() < args.wait_subscribers and not stop:
+        executor.spin_once(timeout_sec=0.05)
     node.get_logger().info(f"flying {args.names} with the {args.pilot} pilot")
     while not stop:
         executor.spin_once(timeout_sec=0.1)
