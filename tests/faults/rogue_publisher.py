@@ -8,7 +8,7 @@ over and over for SECONDS, everything an attacker without the key can make:
 - weights and exploration tagged with a key of its own,
 - the captured real message with a higher version (its tag no longer matches),
 - the captured real message unchanged (a replay: not newer than what the agent flies).
-Prints one line per kind sent, then "rogue done".
+Prints one line per kind sent, then, once its readers have acknowledged everything, "rogue done".
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 
 from uav_duel_agents import weights as wmod
@@ -80,6 +81,8 @@ def main() -> int:
             exploration.publish(msg)
             print(f"rogue: exploration {kind}", flush=True)
         ex.spin_once(timeout_sec=0.2)
+    for pub in (weights, exploration):  # every forgery reached the readers before "done"
+        pub.wait_for_all_acked(Duration(seconds=10))
     print("rogue done", flush=True)
     node.destroy_node()
     rclpy.try_shutdown()

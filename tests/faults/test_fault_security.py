@@ -53,7 +53,13 @@ def test_a_rogue_publisher_cannot_make_an_agent_fly_its_weights(ros: RosProcesse
         )  # fmt: skip
         rogue = ros.python(str(ROGUE), "adv1", "6", name="rogue")
         w.spin_until(lambda: "rogue done" in rogue.output(), 60, "the rogue's attempts", [learner, agent])
-        w.spin(1.0)
+        # Every forgery reached the agent ("done" comes after the acknowledgements): wait for its status to
+        # count the refusals (it may not count each one: its reader keeps the newest sample only).
+        w.spin_until(
+            lambda: all(c().get(f"weights_rejected_{r}", 0) >= 1 for r in ("untagged", "stale_version"))
+            and c().get("weights_rejected_bad_tag", 0) >= 2 and c().get("exploration_rejected", 0) >= 2,
+            30, "the agent to count the refusals", [learner, agent],
+        )  # fmt: skip
         got = c()
         for reason in ("untagged", "bad_tag", "stale_version"):
             assert got[f"weights_rejected_{reason}"] >= 1, (reason, got)
