@@ -62,6 +62,7 @@ def test_kill9_arena_restarts_with_new_ids_and_a_killed_recorders_bag_is_recover
         w = Watch(ctx)
         results = w.collect(EpisodeResult, f"{NS}/episode_result")
         batches = w.collect(TransitionBatch, f"{NS}/transitions")
+        states = w.collect(ArenaState, f"{NS}/arena/state")
         learner_st, recorder_st = ros_io.learner_node_status_topic(), f"{NS}/recorder/status"
         w.watch_status(learner_st, arena_status_topic(NS), recorder_st)
 
@@ -76,24 +77,38 @@ def test_kill9_arena_restarts_with_new_ids_and_a_killed_recorders_bag_is_recover
             lambda: learner("episode_results_received") >= 2 and len(results) >= 2, 60, "episodes",
             [first, learner_proc],
         )  # fmt: skip
-        first.kill9()  # mid-episode (10 of every 11 states are)
+
+        # Kill mid-episode: once a state early in the episode after the last result has arrived (realtime:
+        # at least T_MAX / 2 steps of 0.1 s are left before that episode can end).
+        def early_in_next_episode() -> bool:
+            st = states[-1][1] if states else None
+            return st is not None and st.episode == results[-1][1].episode + 1 and 1 <= st.step <= T_MAX // 2
+
+        w.spin_until(early_in_next_episode, 60, "a state early in an episode", [first])
+        partial = states[-1][1].episode  # the episode the kill interrupts
+        first.kill9()
         phase("arena 1 killed")
-        w.spin(1.0)
+        # What this test saw of the first run reaches the learner and the recorder. (Waits for counts to
+        # reach what this test saw: a message still in flight from the killed process could only add to
+        # them, and the checks below count the first run from this test's readers, not from a snapshot.)
+        n1_batches = len(batches)
+        w.spin_until(
+            lambda: learner("episode_results_received") >= len(results) and learner("batches_received") >= n1_batches
+            and w.counters(recorder_st).get(f"received:{NS}/episode_result", 0) >= len(results),
+            60, "the first run in the learner and the recorder", [learner_proc, recorder],
+        )  # fmt: skip
         at_kill = w.counters(learner_st)
-        # The first run as the recorder received it (its "episodes" counts what it has written, which
-        # lags by up to its 2 s reorder window): the wait below then means "two episodes of the second
-        # run written and flushed", whatever any other reader saw.
-        recorded_at_kill = w.counters(recorder_st).get(f"received:{NS}/episode_result", 0)
         run1 = [m.episode for _, m in results]
-        assert run1 == list(range(run1[0], run1[0] + len(run1)))
+        assert run1 == list(range(run1[0], partial)), (run1, partial)
         since_start = (run1[0] - t_start) % 2**32  # the wall clock in ms modulo 2**32
         assert since_start <= time.time_ns() // 1_000_000 - t_start, "first_episode -1 is not the clock"
-        partial = run1[-1] + 1  # the episode the kill interrupted (if it did not fall between two)
 
         second = ros.run("uav_duel_sim", "arena", *arena_args, name="arena_2")
+        # (The recorder's "episodes" counts what it has written, which lags by up to its 2 s reorder
+        # window: this means "two episodes of the second run written and flushed".)
         w.spin_until(
-            lambda: learner("episode_results_received") >= at_kill["episode_results_received"] + 2
-            and w.counters(recorder_st).get("episodes", 0) >= recorded_at_kill + 2,
+            lambda: learner("episode_results_received") >= len(run1) + 2
+            and w.counters(recorder_st).get("episodes", 0) >= len(run1) + 2,
             60, "episodes of the second run in the learner and the bag", [second, learner_proc, recorder],
         )  # fmt: skip
         recorder.kill9()
@@ -102,12 +117,22 @@ def test_kill9_arena_restarts_with_new_ids_and_a_killed_recorders_bag_is_recover
         w.spin_until(lambda: len(results) >= n + 1, 30, "one more episode", [second, learner_proc])
         second.stop()
         assert second.popen.returncode == 0, second.output()
-        w.spin(1.5)
+
+        # The stopped run's last messages (its last results, the partial batch of the episode SIGINT
+        # interrupted) are in flight: wait until the learner's account (every batch received or counted
+        # lost, every result) agrees with what this test received, and take both views at that moment.
+        def learner_agrees() -> bool:
+            run2_seqs = [m.seq for _, m in batches if m.episode not in run1]
+            sent = n1_batches + (max(run2_seqs) + 1 if run2_seqs else 0)
+            return (learner("batches_received") + learner("batches_lost") == sent
+                    and learner("episode_results_received") == len(results))  # fmt: skip
+
+        w.spin_until(learner_agrees, 60, "the learner's account of the second run", [learner_proc])
+        end, batches, results = w.counters(learner_st), list(batches), list(results)
+        w.close()
         run2 = [m.episode for _, m in results][len(run1) :]
         assert min(run2) > max(run1) and not set(run2) & set(run1), (run1, run2)
         assert run2 == list(range(run2[0], run2[0] + len(run2)))
-        end = w.counters(learner_st)
-        w.close()
     assert learner_proc.stop() == 0, learner_proc.output()
     phase("learner stopped")
 
@@ -116,8 +141,10 @@ def test_kill9_arena_restarts_with_new_ids_and_a_killed_recorders_bag_is_recover
     # before it had discovered the new arena process).
     assert end["episode_results_duplicate"] == 0 and end["batches_duplicate"] == 0, end
     assert end["arena_restarts"] == 1 and end["batches_rejected"] == 0 and at_kill["batches_lost"] == 0, end
+    # (the first run's batches all reached it: none was in flight at the kill, mid-episode)
+    assert at_kill["batches_received"] == n1_batches == sum(m.episode in run1 for _, m in batches), at_kill
     run2_batches = [m.seq for _, m in batches if m.episode in set(run2) | {run2[-1] + 1}]
-    got = end["batches_received"] - at_kill["batches_received"]
+    got = end["batches_received"] - n1_batches
     missed = end["batches_lost"] - at_kill["batches_lost"]
     assert got + missed == run2_batches[-1] + 1, (got, missed, run2_batches)
     # The killed run's unfinished episode never reached a batch (transition_batch_steps 0: one per
@@ -146,9 +173,10 @@ def test_kill9_arena_restarts_with_new_ids_and_a_killed_recorders_bag_is_recover
     phase("resimulated")
     for ep in got:  # every finished episode of both runs re-simulates bit for bit from the bag
         assert checks[ep].status == "ok", checks[ep]
-    # The killed arena's last episode: its states are in the bag, its actions died with it.
+    # The killed arena's last episode: its states are in the bag, its result and actions died with it.
     bag_states = [
         deserialize_message(r.data, ArenaState) for r in iter_raw_messages(bag, [f"{NS}/arena/state"])
     ]
-    if any(st.episode == partial for st in bag_states):  # the kill interrupted an episode (10 in 11 do)
-        assert checks[partial].status == "incomplete", checks[partial]
+    assert partial not in got and partial not in [m.episode for _, m in results], partial
+    assert any(st.episode == partial for st in bag_states), partial
+    assert checks[partial].status == "incomplete", checks[partial]
