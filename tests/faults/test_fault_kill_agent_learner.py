@@ -32,6 +32,7 @@ from fault_support import (
     Watch,
     agent_status_topic,
     arena_status_topic,
+    counters_of,
     ros_args,
     start_agent,
     start_learner,
@@ -42,7 +43,7 @@ from rclpy.serialization import deserialize_message
 
 from support.ros_procs import RosProcesses, ros_context
 from uav_duel_learner.node_core import latest_checkpoint
-from uav_duel_msgs.msg import ActorWeights, ArenaState, EpisodeResult, TransitionBatch, UavAction
+from uav_duel_msgs.msg import ActorWeights, ArenaState, EpisodeResult, NodeStatus, TransitionBatch, UavAction
 from uav_duel_sim import ros_io
 from uav_duel_sim.bag.mcap_bag import iter_raw_messages
 from uav_duel_sim.core.params import Action
@@ -52,6 +53,11 @@ pytestmark = pytest.mark.ros
 NS, T_MAX, VICTIM = "/f1", 20, "adv2"
 RELIABLE, TRANSIENT_LOCAL = ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL
 K = NAMES.index(VICTIM)
+
+
+def sent_ns(m: UavAction) -> int:
+    """When an agent sent the action (its wall clock, on this host)."""
+    return m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
 
 
 def test_kill9_agent_then_learner_the_swarm_flies_on_and_loses_nothing(
@@ -88,6 +94,7 @@ def test_kill9_agent_then_learner_the_swarm_flies_on_and_loses_nothing(
         weights = w.collect(ActorWeights, ros_io.weights_topic(VICTIM), latched_deep)
         arena_st, learner_st = arena_status_topic(NS), ros_io.learner_node_status_topic()
         w.watch_status(arena_st, learner_st, *(agent_status_topic(NS, u) for u in NAMES))
+        learner_statuses = w.collect(NodeStatus, learner_st)
         # the state reader last: the arena's start gate counts it, and readers are announced in creation
         # order, so the readers above are matched by then too
         states = w.collect(ArenaState, f"{NS}/arena/state")
@@ -120,13 +127,20 @@ def test_kill9_agent_then_learner_the_swarm_flies_on_and_loses_nothing(
         phase("the arena defaults the killed agent")
         latest_at_restart = max(m.version for _, m in weights)
         n_actions_before = len(actions)
+        # The killed agent's last actions can still be in this process's queue: the restarted agent's are
+        # those sent (stamped with the sender's wall clock) after the killed process was reaped.
+        restart_ns = time.time_ns()
+
+        def from_restarted(m: UavAction) -> bool:
+            return m.name == VICTIM and sent_ns(m) > restart_ns
+
         agents[VICTIM] = start_agent(ros, NS, VICTIM, key_file, name=f"{VICTIM}_restarted")
         everyone.append(agents[VICTIM])
         w.spin_until(
-            lambda: any(m.name == VICTIM for _, m in actions[n_actions_before:]),
+            lambda: any(from_restarted(m) for _, m in actions[n_actions_before:]),
             START_TIMEOUT, "the restarted agent to act", everyone,
         )  # fmt: skip
-        first = next(m for _, m in actions[n_actions_before:] if m.name == VICTIM)
+        first = next(m for _, m in actions[n_actions_before:] if from_restarted(m))
         # The newest weights are on the latched topic: its very first action flies them.
         assert first.policy_version >= latest_at_restart > 1, (first, latest_at_restart)
         phase("the restarted agent acts")
@@ -142,24 +156,32 @@ def test_kill9_agent_then_learner_the_swarm_flies_on_and_loses_nothing(
         assert before_kill["batches_lost"] == 0 and before_kill["batches_duplicate"] == 0, before_kill
         assert before_kill["batches_rejected"] == 0, before_kill
         learner.kill9()
+        kill_ns = time.time_ns()
         everyone.remove(learner)
-        w.spin(1.0)  # weights the learner sent just before it died may still be on their way
-        v_flown = {u: version(u) for u in RED}
         steps_at_kill = w.counters(arena_st)["steps"]
         n_actions = len(actions)
+
+        def orphan(m: UavAction) -> bool:  # sent after the learner was reaped (this process's queue lags)
+            return m.name in RED and sent_ns(m) > kill_ns
+
         w.spin_until(
             lambda: w.counters(arena_st)["steps"] >= steps_at_kill + 2 * T_MAX, 60, "steps", everyone
         )
         # (the status can overtake the actions in this process's queue: wait for them too)
         w.spin_until(
-            lambda: sum(m.name in RED for _, m in actions[n_actions:]) >= len(RED) * T_MAX, 30, "red actions"
+            lambda: sum(orphan(m) for _, m in actions[n_actions:]) >= len(RED) * T_MAX, 30, "red actions"
         )
-        orphaned = [m for _, m in actions[n_actions:] if m.name in RED]
-        assert orphaned and all(m.policy_version == v_flown[m.name] for m in orphaned), (
-            "an agent changed its weights while the learner was dead"
-        )
+        orphaned = [m for _, m in actions[n_actions:] if orphan(m)]
         # The newest version the learner published, from its sidecar file (written before each publication).
         last_published = json.loads((ckpt / "versions.json").read_text())["version"]
+        # No new weights while the learner is dead: each agent flies one version, or changes once (to the
+        # weights the learner had sent just before it died, still in flight at the kill). (Waiting a fixed
+        # time for those to land, then reading the agents' status, was what this test did.)
+        for u in RED:
+            flown = [m.policy_version for m in orphaned if m.name == u]
+            assert flown and flown == sorted(flown) and len(set(flown)) <= 2, (u, flown)
+            assert flown[-1] <= last_published, (u, flown, last_published)
+        v_flown = {u: next(m.policy_version for m in reversed(orphaned) if m.name == u) for u in RED}
         seen = max(m.version for _, m in weights)
         assert all(1 < v <= last_published for v in v_flown.values()) and seen <= last_published, (
             v_flown, seen, last_published,
@@ -192,10 +214,19 @@ def test_kill9_agent_then_learner_the_swarm_flies_on_and_loses_nothing(
         arena.stop()
         assert arena.popen.returncode == 0, arena.output()
         everyone.remove(arena)
-        w.spin(2.0)  # the final batch is delivered at once; the learner's status comes every 0.2 s
+
+        # The arena's final batch (the steps of the episode SIGINT interrupted) and the learner's status
+        # after it are in flight. This test has every batch once they hold every step the arena says it
+        # played; the learner acknowledged them before the arena exited (docs/arena-node.md, exit), and
+        # three of its statuses later its count has them.
+        total = int(arena.output().split("stopped by signal: ")[1].split(" steps")[0])
+        w.spin_until(lambda: sum(m.n_steps for _, m in batches) >= total, 60, "the arena's last batch")
+        n_status = len(learner_statuses)
+        w.spin_until(lambda: len(learner_statuses) >= n_status + 3, 30, "the learner's status", everyone)
+        final, batches = counters_of(learner_statuses[-1][1]), list(batches)
+        assert sum(m.n_steps for _, m in batches) == total, (total, len(batches))
         sent = [m.seq for _, m in batches]
         assert sent == list(range(len(sent))), "the arena's own sequence has a gap"
-        final = w.counters(learner_st)
         assert final["batches_lost"] == 0 and final["batches_duplicate"] == 0, final
         assert final["batches_rejected"] == 0 and final["arena_restarts"] == 0, final
         # What the second learner received is exactly the tail of what the arena sent: nothing lost.
