@@ -2,6 +2,7 @@
 """A stand-in node process for the swarm runner's tests (no ROS): behaviour set by its --ros-args parameters.
 
 -p exit_after:=S     exit by itself after S seconds (with -p exit_code:=N, default 0)
+-p exit_when:=PATH   exit by itself once PATH exists (a test creates it when it has seen what it waits for)
 -p ignore_sigint:=true   ignore SIGINT (the swarm must SIGKILL it after its grace period)
 -p grandchild:=true  start a child process of its own (sleep) and print its pid
 Prints "fake <name> pid <pid>" at start; SIGINT/SIGTERM: exit 0.
@@ -13,6 +14,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 
 def main() -> int:
@@ -34,7 +36,8 @@ def main() -> int:
         child = subprocess.Popen(["sleep", "300"])
         print(f"grandchild pid {child.pid}", flush=True)
     deadline = time.monotonic() + float(params.get("exit_after", "1e9"))
-    while time.monotonic() < deadline:
+    exit_when = params.get("exit_when")
+    while time.monotonic() < deadline and not (exit_when and Path(exit_when).exists()):
         time.sleep(0.05)
     print(f"fake {name} exiting", flush=True)
     return int(params.get("exit_code", "0"))

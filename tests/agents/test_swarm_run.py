@@ -71,9 +71,12 @@ def swarm_file(episodes: int = 1, **top: Any) -> dict[str, Any]:
 
 @pytest.mark.ros
 def test_swarm_exits_when_the_arena_finishes_and_leaves_nothing(ros: RosProcesses, tmp_path: Path) -> None:
-    run = SwarmRun(ros, tmp_path, swarm_file(), {"a1/arena": {"exit_after": 6.0}})
+    arena_done = tmp_path / "arena.exit"
+    run = SwarmRun(ros, tmp_path, swarm_file(), {"a1/arena": {"exit_when": str(arena_done)}})
     pids = run.wait_started(3)
     assert sorted(pids) == ["a1/adv1", "a1/agt1", "a1/arena"]
+    wait_for(lambda: "adv1: policy scripted" in run.output(), 60, "the real agent up")
+    arena_done.touch()  # the arena finishes once the real agent is up
     rc = run.wait_exit()
     out = run.output()
     assert rc == 0, out
@@ -105,10 +108,16 @@ def test_ctrl_c_stops_every_child_sigkills_the_stubborn_and_leaves_no_orphan(
 
 @pytest.mark.ros
 def test_a_child_that_dies_is_reported_and_stops_the_swarm(ros: RosProcesses, tmp_path: Path) -> None:
+    agt1_dies = tmp_path / "agt1.exit"
     run = SwarmRun(
-        ros, tmp_path, swarm_file(), {"a1/arena": {}, "a1/agt1": {"exit_after": 2.0, "exit_code": 3}}
+        ros,
+        tmp_path,
+        swarm_file(),
+        {"a1/arena": {}, "a1/agt1": {"exit_when": str(agt1_dies), "exit_code": 3}},
     )
     pids = run.wait_started(3)
+    wait_for(lambda: "fake agt1" in run.output(), 30, "the fake agt1 up")
+    agt1_dies.touch()
     rc = run.wait_exit()
     out = run.output()
     assert rc == 1, out
@@ -121,9 +130,18 @@ def test_a_child_that_dies_is_reported_and_stops_the_swarm(ros: RosProcesses, tm
 def test_on_failure_continue_keeps_flying_and_exits_nonzero_at_the_end(
     ros: RosProcesses, tmp_path: Path
 ) -> None:
-    fakes = {"a1/agt1": {"exit_after": 1.0, "exit_code": 4}, "a1/arena": {"exit_after": 8.0}}
+    agt1_dies, arena_done = tmp_path / "agt1.exit", tmp_path / "arena.exit"
+    fakes = {
+        "a1/agt1": {"exit_when": str(agt1_dies), "exit_code": 4},
+        "a1/arena": {"exit_when": str(arena_done)},
+    }
     run = SwarmRun(ros, tmp_path, swarm_file(on_failure="continue"), fakes)
     pids = run.wait_started(3)
+    wait_for(lambda: "fake agt1" in run.output() and "fake arena" in run.output(), 30, "the fakes up")
+    agt1_dies.touch()
+    wait_for(lambda: "died unexpectedly with exit code 4" in run.output(), 30, "the death reported")
+    assert run.proc.alive(), run.output()  # on_failure: continue
+    arena_done.touch()  # then the arena finishes
     rc = run.wait_exit()
     out = run.output()
     assert rc == 1, out
