@@ -143,7 +143,11 @@ def test_arena_back_pressure_keeps_the_learner_on_its_update_ratio(ros: RosProce
                 f"the control: a free-running arena outran the slow learner ({probe.counters})"
             )
             play("/arena2", 50, 2400)
-            probe.spin(0.5)
+            # Each arena's last status (sent as it closes, before it exits) counts its 60 episodes.
+            probe.spin_until(
+                lambda: all(arena_status.get(ns, {}).get("episodes", 0) >= 60 for ns in ("/arena1", "/arena2")),
+                30, "the arenas' last status",
+            )  # fmt: skip
             c = probe.counters
             print(f"learner {c}\narenas {arena_status}")  # in the report if an assertion fails
             assert c["updates_skipped"] == skipped, f"back-pressure on, still written off: {c}"
