@@ -6,7 +6,6 @@ test is about agents), and listens to it from the test process like any other no
 
 from __future__ import annotations
 
-import re
 import signal
 import sys
 from pathlib import Path
@@ -307,7 +306,7 @@ def test_two_arenas_in_namespaces_do_not_collide(ros: RosProcesses) -> None:
 
 
 def test_realtime_mode_steps_on_wall_time_with_defaults(ros: RosProcesses) -> None:
-    t_max, dt = 8, 0.1
+    t_max = 8  # dt: the default 0.1 s
     with ros_context(ros.domain_id) as ctx:
         lis = ArenaListener(ctx, "/rt")
         # adv1 is agent-flown but no agent runs: every one of its actions is the default.
@@ -323,6 +322,7 @@ def test_realtime_mode_steps_on_wall_time_with_defaults(ros: RosProcesses) -> No
                 blue_pilot="random",
                 **{"pilot.adv1": "agent"},
                 start_min_subscribers=1,
+                status_period_s=0.03,
             ),
         )
         lis.spin_until(lambda: arena.popen.poll() is not None, 30, "the realtime episode")
@@ -332,14 +332,13 @@ def test_realtime_mode_steps_on_wall_time_with_defaults(ros: RosProcesses) -> No
         assert list(result.defaulted_actions) == [t_max, 0, 0, 0, 0, 0]
         ep = check_episode(lis, result, t_max)
         assert (ep["actions"][:, 0] == Action.HOLD).all()
-        # One step per dt of wall time: the episode cannot have been faster than that. Measured on the
-        # arena's own log stamps (episode start -> end), a lower bound that a slow machine cannot break.
-        out = arena.output()
-        stamps = {
-            what: float(re.search(rf"\[(\d+\.\d+)\] \[rt\.arena\]: {what}", out).group(1))
-            for what in ("starting", "episode 0 done")
-        }
-        assert stamps["episode 0 done"] - stamps["starting"] >= (t_max - 1) * dt, out
+        # One step per dt of wall time, paced, not in a burst: the arena's status timer (every 0.03 s)
+        # runs between its step ticks (every dt = 0.1 s), so its statuses count the steps one by one. An
+        # arena that ran its episode in one go would show none of the counts in between. (An order of
+        # events, not a wall-clock bound: a late tick or a slow machine changes neither.)
+        between = {c["steps"] for c in (dict(zip(m.counter_names, m.counter_values, strict=True))
+                                        for m in lis.status)} & set(range(1, t_max))  # fmt: skip
+        assert len(between) >= t_max // 2, (sorted(between), arena.output())
         assert len(lis.states) == t_max + 1
         lis.close()
 
