@@ -7,6 +7,7 @@ status and the agent's actions. The arena-driven test is in test_learner_with_ar
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 from pathlib import Path
@@ -31,6 +32,8 @@ from learner_probe import (
 from support.ros_procs import INSTALL, RosProcesses, ros_context
 from uav_duel_agents import weights as wmod
 from uav_duel_agents.policy_file import load_policy
+from uav_duel_learner.checkpoint import BUFFER_FILE, STATE_FILE
+from uav_duel_learner.node_core import latest_checkpoint
 from uav_duel_msgs.msg import EpisodeResult, TransitionBatch
 from uav_duel_sim import ros_io
 
@@ -222,6 +225,61 @@ def test_kill9_and_restart_resumes_with_rising_versions_then_exports_and_exits_0
             np.testing.assert_array_equal(pf.actors["adv2"].tensors()["fc0.weight"], last["fc0.weight"])
         finally:
             probe.close()
+
+
+def test_checkpoint_buffer_true_resumes_with_the_replay_buffer_and_no_new_warm_up(
+    ros: RosProcesses, tmp_path: Path
+) -> None:
+    """`checkpoint_buffer: true`: the restarted learner holds the checkpointed transitions (buffer_size)
+    and updates on the next batch at once; with an empty buffer those 50 transitions would still be
+    inside the 100 of warm-up, and no update would come."""
+    cfg = write_config(tmp_path / "learner.yaml")  # batch 32, warm-up 100, 1 update per transition
+    ckpt = tmp_path / "ckpt"
+    common = [
+        "-p",
+        f"checkpoint_dir:={ckpt}",
+        "-p",
+        "checkpoint_every_updates:=50",
+        "-p",
+        "checkpoint_buffer:=true",
+    ]
+    first = ros.run("uav_duel_learner", "learner", *learner_args(cfg, *common), name="learner_first")
+    with ros_context(ros.domain_id) as ctx:
+        probe = LearnerProbe(ctx)
+        try:
+            probe.wait_connected(START_TIMEOUT, alive=first)
+            for seq in range(4):  # 200 transitions: 150 updates (as in the test above), no credit left
+                probe.transitions_pub.publish(batch_msg(seq))
+            probe.spin_until(
+                lambda: probe.counters.get("updates", 0) >= 150 and probe.counters.get("checkpoints_written", 0) >= 3,
+                60, "150 updates and their checkpoint", first,
+            )  # fmt: skip
+            first.kill9()
+            newest = latest_checkpoint(ckpt)
+            assert newest is not None and (newest / BUFFER_FILE).is_file(), newest
+            st = json.loads((newest / STATE_FILE).read_text())["state"]
+            saved = {"buffer_size": st["buffer"]["size"], "updates": st["algo"]["updates"]}
+            assert saved == {"buffer_size": 200, "updates": 150}, saved
+
+            second = ros.run(
+                "uav_duel_learner", "learner", *learner_args(cfg, *common), name="learner_second"
+            )
+            probe.spin_until(lambda: "resumed from" in second.output(), START_TIMEOUT, "the resume", second)
+            probe.wait_connected(10, alive=second)
+            probe.spin_until(
+                lambda: probe.counters.get("buffer_size", 0) == saved["buffer_size"]
+                and probe.counters.get("updates", -1) == saved["updates"],
+                30, "the restored buffer in the status", second,
+            )  # fmt: skip
+            probe.transitions_pub.publish(batch_msg(4))
+            probe.spin_until(
+                lambda: probe.counters.get("updates", 0) >= saved["updates"] + 50,
+                60, "50 updates on the next 50 transitions (no new warm-up)", second,
+            )  # fmt: skip
+            assert probe.counters["buffer_size"] == saved["buffer_size"] + 50
+        finally:
+            probe.close()
+    assert second.stop() == 0, second.output()
 
 
 def test_bad_config_is_one_clear_error_and_a_nonzero_exit(ros: RosProcesses, tmp_path: Path) -> None:
