@@ -66,7 +66,7 @@ if [ "$(cat "$STAMPS/requirements" 2>/dev/null)" != "$req_hash" ]; then
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r "$REQS" 2>&1 \
     | quiet "is ignored: it is neither a file nor a directory" || fail "pip could not install the pins"
   "$VENV/bin/python" -m pip check >/dev/null || fail "pip check: $("$VENV/bin/python" -m pip check | head -3)"
-  "$VENV/bin/python" -c 'import numpy, torch, mcap, rosbags, safetensors, yaml, foxglove' \
+  "$VENV/bin/python" -c 'import numpy, torch, mcap, rosbags, safetensors, yaml, foxglove, cryptography' \
     || fail "a pinned package does not import"
   if [ "$MODE" = pip ]; then "$VENV/bin/python" -c 'import rclpy, colcon_core' || fail "rclpy/colcon do not import"; fi
   echo "$req_hash" > "$STAMPS/requirements"

@@ -47,7 +47,7 @@ from uav_duel_msgs.msg import (
     TrainingStatus,
     TransitionBatch,
 )
-from uav_duel_sim import ros_io
+from uav_duel_sim import auth, ros_io
 from uav_duel_sim.core.observation import observation_index
 from uav_duel_sim.core.params import N_ACTIONS, uav_names
 
@@ -171,6 +171,7 @@ PARAMETERS: dict[str, tuple[Any, str, int]] = {
     "max_policy_lag": (0, "drop transitions (mappo: whole rollouts) whose red weights are > L versions old (0: keep all)", T.PARAMETER_INTEGER),
     "max_update_backlog": (1000, "update credit kept when updates fall behind the data (0: unbounded)", T.PARAMETER_INTEGER),
     "key_file": ("", "HMAC key file for weights/exploration (else UAV_DUEL_HMAC_KEY[_FILE] env; none: untagged)", T.PARAMETER_STRING),
+    "keyring": ("", "this run's keyring file (else $UAV_DUEL_KEYRING): weights/exploration signed with its Ed25519 key (none: unsigned)", T.PARAMETER_STRING),
     "checkpoint_dir": ("", "checkpoints are written here and resumed from at start ('' = no checkpoints)", T.PARAMETER_STRING),
     "checkpoint_every_updates": (5000, "checkpoint every N updates (0: off)", T.PARAMETER_INTEGER),
     "checkpoint_every_s": (300.0, "checkpoint every S seconds of wall time (0: off)", T.PARAMETER_DOUBLE),
@@ -218,6 +219,9 @@ class LearnerNode(Node):
             self.cfg, n_red, n_blue, self.obs_dim, N_ACTIONS, settings, int(p["seed"])
         )
         self.key = wmod.load_key(p["key_file"] or None)
+        self.ring = auth.load_keyring(p["keyring"] or None)
+        if self.ring is not None and self.ring.signing_key is None:
+            raise auth.KeyringError(f"keyring {self.ring.source}: no signing key (it is not the learner's)")
         self.ckpt_dir = Path(p["checkpoint_dir"]) if p["checkpoint_dir"] else None
         prefix = p["learner_prefix"]
         if err := ros_io.learner_prefix_error(prefix):
@@ -283,6 +287,7 @@ class LearnerNode(Node):
             f"{c.algorithm} for {self.red_names} from arenas {[arena_topic(ns, '') for ns in namespaces]}: "
             f"{schedule}, weights every {settings.publish_every_updates} updates (version {self.core.version}), "
             f"hmac {'on' if self.key else 'off'}, "
+            f"signed {'on (run ' + self.ring.run_id.hex()[:8] + ')' if self.ring else 'OFF'}, "
             + (f"resumed from {self.resumed_from}" if self.resumed_from else "fresh start")
         )
 
@@ -346,7 +351,9 @@ class LearnerNode(Node):
             version = self.core.next_version()
             stamp = self.get_clock().now().to_msg()
             msgs = [
-                wmod.weights_to_msg(name, version, self.cfg.algorithm, tensors, key=self.key, stamp=stamp)
+                wmod.weights_to_msg(
+                    name, version, self.cfg.algorithm, tensors, key=self.key, stamp=stamp, ring=self.ring
+                )
                 for name, tensors in zip(self.red_names, self.core.actor_tensors(), strict=True)
             ]
             if self.ckpt_dir is not None:  # before the messages leave: a crash can never reuse this version
@@ -358,7 +365,9 @@ class LearnerNode(Node):
     def _publish_exploration(self) -> None:
         with self._publish_lock:
             seq, tau = self.core.next_exploration()
-            msg = wmod.exploration_to_msg(seq, tau, key=self.key, stamp=self.get_clock().now().to_msg())
+            msg = wmod.exploration_to_msg(
+                seq, tau, key=self.key, stamp=self.get_clock().now().to_msg(), ring=self.ring
+            )
             if self.ckpt_dir is not None:
                 write_versions_file(self.ckpt_dir, self.core.version, seq)
             self._exploration_pub.publish(msg)

@@ -80,11 +80,14 @@ def test_action_bytes_decode_like_rclpy_and_bad_bytes_are_refused() -> None:
             name="".join(rng.choice(list("adv1gtzé漢"), size=int(rng.integers(0, 12)))),
             action=int(rng.integers(0, 256)),
             policy_version=int(rng.integers(0, 2**32)),
+            auth=rng.integers(0, 256, 32 if rng.random() < 0.5 else 0).tolist(),  # a tag, or none
         )
         m.header.frame_id = "x" * int(rng.integers(0, 7))  # moves every later field's alignment
         m.header.stamp.sec = int(rng.integers(-(2**31), 2**31))
         data = serialize_message(m)
-        assert ros_io.action_from_bytes(data) == (m.episode, m.step, m.name, m.action, m.policy_version)
+        assert ros_io.action_from_bytes(data) == (
+            m.episode, m.step, m.name, m.action, m.policy_version, bytes(m.auth),
+        )  # fmt: skip
         for cut in (0, 5, len(data) // 2, len(data) - 1):
             with pytest.raises(ros_io.MessageError):
                 ros_io.action_from_bytes(data[:cut])

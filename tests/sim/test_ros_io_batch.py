@@ -94,8 +94,11 @@ def test_action_batch_bytes_decode_like_rclpy_and_bad_bytes_are_refused() -> Non
         ros_io.fill_action_batch(m, m.episode, m.step, m.policy_version, rng.integers(0, 256, n), logp)
         if rng.random() < 0.3:
             m.env_ids = arr("I", np.arange(n) * 2)
+        if rng.random() < 0.5:
+            m.auth = arr("B", rng.integers(0, 256, 32))
         data = serialize_message(m)
         got = ros_io.action_batch_from_bytes(data)
+        assert got.auth == bytes(m.auth)
         assert (got.episode, got.step, got.name, got.policy_version) == (
             m.episode, m.step, m.name, m.policy_version,
         )  # fmt: skip

@@ -48,6 +48,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--publish-every", type=int, default=None, help="updates per weights version")
     ap.add_argument("--no-baselines", action="store_true", help="skip the evaluation runs in the core")
     ap.add_argument("--no-progress", action="store_true", help="periodic status lines instead of a live line")
+    ap.add_argument("--insecure", action="store_true",
+                    help="make no keys for the run: nothing is authenticated (docs/faults.md)")  # fmt: skip
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     if args.minutes is not None and not (math.isfinite(args.minutes) and args.minutes > 0):
@@ -76,6 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         minutes=args.minutes,
         episodes=args.episodes,
         out=args.out,
+        insecure=args.insecure,
         seed=args.seed,
         blue=args.blue,
         n_envs=args.n_envs,

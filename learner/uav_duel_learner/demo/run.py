@@ -78,7 +78,7 @@ def run_swarm(opts: DemoOptions) -> tuple[Path, dict[str, Any]]:
         file_handler.setFormatter(logging.Formatter("[swarm] %(message)s"))
         swarm_logger.addHandler(file_handler)
         swarm_logger.propagate = False  # its start/stop lines go to swarm.log; failures are raised here
-        swarm = Swarm(config, out=swarm_log)
+        swarm = Swarm(config, out=swarm_log, keys_dir=run_dir / "keys", insecure=opts.insecure)
         what = f"{opts.envs} arenas" if opts.envs > 1 else "one arena"
         print(f"demo: {opts.algo}, {len(config.processes)} node processes (arena of {what}, 6 agents, learner, "
               f"recorder) -> {run_dir}")  # fmt: skip

@@ -88,6 +88,7 @@ class DemoOptions:
     baselines: bool = True  # evaluate fixed red teams and the exported policy in the core at the end
     progress: bool | None = None  # live console line: None = a refreshed line on a terminal, else periodic
     command: str = ""  # recorded in the exported policy's provenance
+    insecure: bool = False  # no keys for the run (the swarm's --insecure): nothing is authenticated
 
     @property
     def on_policy(self) -> bool:

@@ -17,10 +17,17 @@ whichever of the two state topics its arena publishes.
 Live weights arrive on a reliable transient-local topic, so that a late or restarted agent gets the newest
 weights at once. Every update goes through uav_duel_agents.weights: a rejected update is logged with its
 reason and counted (NodeStatus on uav/<uav>/agent_status) and the agent keeps flying its last good policy.
+
+Authentication (uav_duel_sim.auth, docs/faults.md): with this run's keyring (parameter ``keyring`` or
+``UAV_DUEL_KEYRING``; the swarm runner hands each agent its own) every action carries the HMAC tag of its
+run, UAV, episode, step and content under this UAV's own key, and weights and exploration must carry the
+learner's Ed25519 signature. Without a keyring the agent says so at start and sends untagged actions, which
+an arena that holds the run's keys refuses.
 """
 
 from __future__ import annotations
 
+import array
 import math
 import sys
 import time
@@ -45,7 +52,7 @@ from uav_duel_msgs.msg import (
     NodeStatus,
     UavAction,
 )
-from uav_duel_sim import ros_io
+from uav_duel_sim import auth, ros_io
 from uav_duel_sim.core.observation import STATE_YAW, gather_observations, observation_index, wrap_angle
 from uav_duel_sim.core.params import N_ACTIONS, TEAM_BLUE, TEAM_RED, Action, ArenaParams, uav_names
 from uav_duel_sim.core.pilots import PILOTS, Pilot
@@ -203,6 +210,11 @@ class AgentNode(Node):
                 "HMAC key file for weights (else UAV_DUEL_HMAC_KEY[_FILE] env)",
                 t.PARAMETER_STRING,
             ),
+            "keyring": (
+                "",
+                f"this run's keyring file (else ${auth.KEYRING_ENV}; none: actions untagged, weights unsigned)",
+                t.PARAMETER_STRING,
+            ),
             "executor": (
                 "events",
                 "events (EventsExecutor, fast) | single (SingleThreadedExecutor)",
@@ -296,6 +308,12 @@ class AgentNode(Node):
         self._team = TEAM_RED if self.index < n_red else TEAM_BLUE
         self._cooldown = 0  # own weapon cooldown from the state (the pilots' `cooldown`, not in the obs)
         self._key: bytes | None = None
+        # This run's keyring: the action tags (this UAV's own key) and the learner's public key.
+        self._ring = auth.load_keyring(g("keyring").value or None)
+        self._action_key = b""
+        self._action_label = auth.action_label(self.get_namespace(), self.uav)
+        if self._ring is not None:
+            self._action_key = self._ring.hmac_key(self._action_label)
         self._weights_sub: Any = None
         self._wait_weights_until: float | None = None  # set by the first state (WEIGHTS_WAIT_S)
         self._log_gate: dict[tuple[str, str], tuple[float, int]] = {}
@@ -323,6 +341,8 @@ class AgentNode(Node):
                 raise ValueError(err)
             key_file = g("key_file").value
             self._key = wmod.load_key(key_file or None)
+            if bool(g("live_weights").value) and self._ring is not None and self._ring.verify_key is None:
+                raise auth.KeyringError(f"{self._ring.source}: no learner public key for live weights")
             if bool(g("live_weights").value):
                 self._weights_sub = self.create_subscription(
                     ActorWeights, ros_io.weights_topic(self.uav, prefix), self._on_weights, ros_io.LATCHED_QOS
@@ -350,6 +370,11 @@ class AgentNode(Node):
             raw=True,
         )
         self.create_timer(status_period, self.publish_status)
+        if self._ring is None:
+            self.get_logger().warning(
+                f"{self.uav}: no keyring (parameter keyring / ${auth.KEYRING_ENV}): actions are sent "
+                "untagged (an arena with this run's keys refuses them) and weights are not signature-checked"
+            )
         self.get_logger().info(
             f"{self.uav}: policy {self.policy}"
             + (
@@ -357,6 +382,7 @@ class AgentNode(Node):
                 if self.policy == "actor"
                 else ""
             )
+            + f", auth {'on (run ' + self._ring.run_id.hex()[:8] + ')' if self._ring else 'OFF'}"
         )
 
     # --- policy ---------------------------------------------------------------------------------------
@@ -536,6 +562,8 @@ class AgentNode(Node):
             pub: Any = self._pub
         else:
             a, pub = self._batch_action, self._batch_pub
+        if self._ring is not None:
+            a.auth = self._tag(a, batch is not None)
         ns = time.time_ns()
         a.header.stamp.sec, a.header.stamp.nanosec = divmod(ns, 1_000_000_000)
         pub.publish(a)
@@ -544,6 +572,21 @@ class AgentNode(Node):
         c["act_ns_total"] += dt
         if dt > c["act_ns_max"]:
             c["act_ns_max"] = dt
+
+    def _tag(self, a: Any, batched: bool) -> Any:
+        """The action message's auth tag (uav_duel_sim.auth): run, this UAV, episode, step, content."""
+        assert self._ring is not None
+        run = self._ring.run_id
+        if batched:
+            payload = auth.action_batch_payload(
+                run, self._action_label, a.episode, a.step, a.policy_version,
+                a.env_ids.tobytes(), a.actions.tobytes(), a.log_probs.tobytes(),
+            )  # fmt: skip
+        else:
+            payload = auth.action_payload(
+                run, self._action_label, a.episode, a.step, a.action, a.policy_version
+            )
+        return array.array("B", auth.tag(self._action_key, payload))
 
     def _observe_batch(self, state: np.ndarray) -> np.ndarray:
         """This UAV's observations (N, obs_dim) in N arenas from their packed state (N, A, 4) (a view)."""
@@ -575,7 +618,13 @@ class AgentNode(Node):
     def _on_weights(self, msg: ActorWeights) -> None:
         try:
             version, tensors = wmod.weights_from_msg(
-                msg, self.uav, self.obs_dim, N_ACTIONS, current_version=self.version, key=self._key
+                msg,
+                self.uav,
+                self.obs_dim,
+                N_ACTIONS,
+                current_version=self.version,
+                key=self._key,
+                ring=self._ring,
             )
             actor = NumpyActor(tensors)
         except wmod.WeightsRejected as e:
@@ -590,7 +639,9 @@ class AgentNode(Node):
 
     def _on_exploration(self, msg: Exploration) -> None:
         try:
-            seq, tau = wmod.exploration_from_msg(msg, self.exploration_sequence, key=self._key)
+            seq, tau = wmod.exploration_from_msg(
+                msg, self.exploration_sequence, key=self._key, ring=self._ring
+            )
         except wmod.WeightsRejected as e:
             self._reject("exploration", e.reason, e)
             return

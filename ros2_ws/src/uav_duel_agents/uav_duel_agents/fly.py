@@ -136,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--blue", choices=("random", "scripted", "idle"), help="blue team's pilot")
     ap.add_argument("--episodes", type=int, help="episodes per arena")
     ap.add_argument("--out", type=Path, help="run directory (default runs/fly-<timestamp>)")
+    ap.add_argument("--insecure", action="store_true", help="make no keys: nothing is authenticated")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[fly] %(message)s", stream=sys.stdout)
     if args.episodes is not None and args.episodes < 1:
@@ -170,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     log.info("flying red %s vs blue %s, %d episodes per arena -> %s", ", ".join(sorted(red)),
              ", ".join(sorted(blue)), arenas[0].params["episodes"], out)  # fmt: skip
     with (out / "swarm.log").open("w") as f:
-        rc = Swarm(config, out=f).run()
+        rc = Swarm(config, out=f, keys_dir=out / "keys", insecure=args.insecure).run()
     if rc != 0:
         log.error("the swarm exited with code %d: see %s", rc, out / "swarm.log")
         return rc

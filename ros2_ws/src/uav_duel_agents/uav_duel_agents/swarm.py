@@ -18,7 +18,13 @@ Process handling, and why:
 - Ctrl-C / SIGTERM: SIGINT to every child's process group, SIGKILL after ``grace_s``, every child reaped;
 - a child that dies unexpectedly is reported with its exit code; ``on_failure: stop`` stops the swarm,
   ``continue`` keeps the rest flying; either way the swarm then exits 1;
-- the swarm exits (0) when every arena has finished its episodes (exit code 0).
+- the swarm exits (0) when every arena has finished its episodes (exit code 0);
+- keys (uav_duel_sim.auth, docs/faults.md): before the first child starts, the swarm makes a fresh key set
+  for the run (a new run id, one action key per UAV, the learner's Ed25519 key pair) in an owner-only key
+  directory (``keys_dir``: the demo's and ``make swarm``'s run directory; else a temporary one, removed at
+  the end) and hands each child the path of its own keyring in ``UAV_DUEL_KEYRING``: an agent gets only its
+  own action key and the learner's public key, the arena its UAVs' action keys, the learner its private
+  key, the recorder nothing. ``--insecure`` turns this off (with a warning on every start).
 """
 
 from __future__ import annotations
@@ -30,9 +36,11 @@ import logging
 import math
 import os
 import shlex
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -42,6 +50,7 @@ from typing import IO, Any
 
 import yaml
 
+from uav_duel_sim import auth
 from uav_duel_sim.core.params import ArenaParams, uav_names
 from uav_duel_sim.core.schedule import parse_pilot_schedule
 from uav_duel_sim.threads import pin_env
@@ -401,6 +410,36 @@ def parse_swarm(data: Any, base_dir: str | os.PathLike[str] = ".", source: str =
     return SwarmConfig(procs, on_failure, grace_s, source)
 
 
+def key_needs(config: SwarmConfig) -> dict[str, auth.KeyNeeds]:
+    """The keys each process of the swarm needs (process name -> KeyNeeds); absent: none (the recorder).
+
+    An arena: the action keys of its UAVs (it checks their actions); an agent: its own action key (it tags
+    its actions) and the learner's public key (it checks weights and exploration); the learner: the signing
+    key. One definition for the swarm runner and the launch file.
+    """
+    needs: dict[str, auth.KeyNeeds] = {}
+    for spec in config.processes:
+        if spec.role == "arena":
+            names = uav_names(int(spec.params["n_red"]), int(spec.params["n_blue"]))  # type: ignore[arg-type]
+            needs[spec.name] = auth.KeyNeeds([auth.action_label(spec.namespace, u) for u in names])
+        elif spec.role == "agent":
+            label = auth.action_label(spec.namespace, str(spec.params["uav"]))
+            needs[spec.name] = auth.KeyNeeds([label], verify=True)
+        elif spec.role == "learner":
+            needs[spec.name] = auth.KeyNeeds(sign=True)
+    return needs
+
+
+def make_keys(config: SwarmConfig, keys_dir: str | os.PathLike[str]) -> dict[str, Path]:
+    """A fresh key set for one run of ``config`` in ``keys_dir`` (keyrings of an earlier run are replaced);
+    returns process name -> its keyring file."""
+    d = Path(keys_dir)
+    if d.is_dir():
+        for old in d.glob("*.keyring.json"):
+            old.unlink()
+    return auth.make_run_keys(d, key_needs(config))
+
+
 def _agent(value: Any, where: str, base: Path, team_level: bool) -> dict[str, Any]:
     """One agent's (or a team's default) settings, types validated; _check_agent checks the combination."""
     a = _mapping(value, where, _AGENT_KEYS)
@@ -537,8 +576,13 @@ class Swarm:
         out: IO[str] | None = None,
         env: Mapping[str, str] | None = None,
         resolve: Callable[[str, str], str | os.PathLike[str]] = executable_path,
+        keys_dir: str | os.PathLike[str] | None = None,
+        insecure: bool = False,
     ) -> None:
         self.config = config
+        self.keys_dir = None if keys_dir is None else Path(keys_dir)
+        self.insecure = insecure
+        self._temp_keys: Path | None = None
         self.resolve = resolve  # (package, executable) -> path; executable_path = what `ros2 run` runs
         self.out = out or sys.stdout
         self.env = dict(os.environ if env is None else env)
@@ -567,9 +611,14 @@ class Swarm:
     def start(self) -> None:
         """Resolve every executable first (nothing starts if one is missing), then start all children."""
         argvs = [spec.argv(self.resolve(spec.package, spec.executable)) for spec in self.config.processes]
+        rings = self._make_keys()
         try:
             for spec, argv in zip(self.config.processes, argvs, strict=True):
-                child = _Child(spec, argv, self.env)
+                env = dict(self.env)
+                env.pop(auth.KEYRING_ENV, None)  # only the keyring of this run and child
+                if spec.name in rings:
+                    env[auth.KEYRING_ENV] = str(rings[spec.name])
+                child = _Child(spec, argv, env)
                 self.children.append(child)
                 log.info("started %s (pid %d): %s", spec.name, child.pid, shlex.join(argv))
         finally:
@@ -577,6 +626,21 @@ class Swarm:
             for child in self.children:
                 child.reader = threading.Thread(target=self._pump, args=(child,), daemon=True)
                 child.reader.start()
+
+    def _make_keys(self) -> dict[str, Path]:
+        if self.insecure:
+            log.warning(
+                "INSECURE: no keys for this run: actions are not authenticated and weights not signed; "
+                "anything that reaches this DDS domain can fly the UAVs and feed the agents (docs/faults.md)"
+            )
+            return {}
+        if self.keys_dir is None:
+            self._temp_keys = Path(tempfile.mkdtemp(prefix="uav_duel_keys-"))  # mode 0700
+        d = self.keys_dir or self._temp_keys
+        assert d is not None
+        rings = make_keys(self.config, d)
+        log.info("keys of this run: %s (%d keyrings, owner-only)", d, len(rings))
+        return rings
 
     def _on_signal(self, signum: int, _frame: Any) -> None:
         if self._stop_signal is None:
@@ -592,6 +656,8 @@ class Swarm:
             self.stop()
             for s, handler in old.items():
                 signal.signal(s, handler)
+            if self._temp_keys is not None:
+                shutil.rmtree(self._temp_keys, ignore_errors=True)
 
     def _supervise(self) -> int:
         arenas = [c for c in self.children if c.spec.role == "arena"]
@@ -660,6 +726,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--print", action="store_true", help="validate, print the command lines, start nothing"
     )
+    parser.add_argument(
+        "--keys-dir", help="where to write this run's keyrings (default: a temporary directory)"
+    )
+    parser.add_argument(
+        "--insecure", action="store_true", help="make no keys: nothing is authenticated (docs/faults.md)"
+    )
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[swarm] %(message)s", stream=sys.stdout)
     path = args.swarm_file or str(default_swarm_file())
@@ -669,7 +741,7 @@ def main(argv: list[str] | None = None) -> int:
             for spec in config.processes:
                 print(f"{spec.name}: {shlex.join(spec.argv(executable_path(spec.package, spec.executable)))}")
             return 0
-        return Swarm(config).run()
+        return Swarm(config, keys_dir=args.keys_dir, insecure=args.insecure).run()
     except SwarmFileError as e:
         log.error("%s", e)
         return 2

@@ -5,8 +5,13 @@ security: anyone who can reach the DDS domain could publish to that topic. So ev
 before it is flown, and nothing of a rejected update is applied (the agent keeps its last good policy):
 
 - ``wrong_agent``: the message names another UAV;
-- ``untagged`` / ``bad_tag``: a key is configured and the message has no tag, or a tag that is not the
-  HMAC-SHA256 of the canonical payload under that key (compared with ``hmac.compare_digest``);
+- ``unsigned`` / ``bad_signature``: the agent holds this run's keyring (the learner's Ed25519 public key)
+  and the message carries no signature, or one that is not the learner's signature of the run id and the
+  canonical payload (``signed_payload``): only the learner holds the private key, so neither an agent nor
+  an arena nor anyone else can make weights or a temperature that an agent flies;
+- ``untagged`` / ``bad_tag``: a shared HMAC key is configured (the fallback for nodes started without a
+  keyring) and the message has no tag, or a tag that is not the HMAC-SHA256 of the canonical payload under
+  that key (compared with ``hmac.compare_digest``);
 - ``stale_version``: the version is not newer than the one flown (also stops replays of old updates);
 - ``architecture``: an unknown architecture, or obs_dim / n_actions other than the agent's;
 - ``size``: the data length is not the sum of the tensor shapes' sizes (or exceeds the limits below);
@@ -21,7 +26,9 @@ The header (stamp) is not covered: it decides nothing.
 
 The key comes from a file (``key_file`` parameter, or the path in ``UAV_DUEL_HMAC_KEY_FILE``) or from the
 ``UAV_DUEL_HMAC_KEY`` environment variable, never from a command-line value (command lines are visible to
-every user of the machine through ``ps``). See docs/agents.md.
+every user of the machine through ``ps``). See docs/agents.md. The keyring (``uav_duel_sim.auth``) comes from
+the ``keyring`` parameter or ``UAV_DUEL_KEYRING``; the swarm runner makes one per process and run. Both
+checks apply when both are configured.
 
 Pure: imports no rclpy; messages are duck-typed (anything with the fields works), and ``uav_duel_msgs`` is
 imported only where a message is built.
@@ -43,6 +50,7 @@ import numpy as np
 
 from uav_duel_agents.policy_file import ARCHITECTURE as ARCHITECTURE_MLP_RELU
 from uav_duel_agents.policy_file import NumpyActor
+from uav_duel_sim.auth import Keyring
 
 # The architectures an agent can fly; "mlp-relu" is policy_file.NumpyActor: fc0..fc{L-1}, ReLU between.
 SUPPORTED_ARCHITECTURES = frozenset({ARCHITECTURE_MLP_RELU})
@@ -59,9 +67,12 @@ KEY_FILE_ENV = "UAV_DUEL_HMAC_KEY_FILE"
 
 _WEIGHTS_DOMAIN = b"uav_duel/ActorWeights/v1\x00"
 _EXPLORATION_DOMAIN = b"uav_duel/Exploration/v1\x00"
+_SIGNED_DOMAIN = b"uav_duel/learner-signed/v1\x00"
 
 REASONS = (
     "wrong_agent",
+    "unsigned",
+    "bad_signature",
     "untagged",
     "bad_tag",
     "stale_version",
@@ -127,6 +138,29 @@ def _check_tag(key: bytes | None, payload_fn: Any, msg: Any) -> None:
         )
 
 
+def signed_payload(run_id: bytes, payload: bytes) -> bytes:
+    """What the learner's Ed25519 signature covers: a domain string, the run id and a canonical payload
+    (``weights_payload`` / ``exploration_payload``, each with its own domain)."""
+    return _SIGNED_DOMAIN + run_id + payload
+
+
+def _check_signature(ring: Keyring | None, payload_fn: Any, msg: Any) -> None:
+    if ring is None or ring.verify_key is None:
+        return  # no keyring: signatures are neither required nor checked (the node said so at start)
+    got = bytes(msg.signature)
+    if not got:
+        raise WeightsRejected("unsigned", "this run's keyring is configured but the message has no signature")
+    if not ring.signature_valid(signed_payload(ring.run_id, payload_fn(msg)), got):
+        raise WeightsRejected(
+            "bad_signature", "the signature is not the learner's Ed25519 signature for this run"
+        )
+
+
+def _sign(ring: Keyring | None, payload_fn: Any, msg: Any) -> None:
+    if ring is not None and ring.signing_key is not None:
+        msg.signature = array.array("B", ring.sign(signed_payload(ring.run_id, payload_fn(msg))))
+
+
 # --- canonical payloads -------------------------------------------------------------------------------
 def _str(s: str) -> bytes:
     b = s.encode("utf-8")
@@ -177,11 +211,13 @@ def weights_to_msg(
     key: bytes | None = None,
     architecture: str = ARCHITECTURE_MLP_RELU,
     stamp: Any = None,
+    ring: Keyring | None = None,
 ) -> Any:
     """An ActorWeights message for one actor (tensors in network order: fc0.weight, fc0.bias, ...).
 
     obs_dim and n_actions are read off the network itself, and the tensors are validated like a receiver
-    would, so that a learner cannot publish what every agent would reject. Tagged when ``key`` is given.
+    would, so that a learner cannot publish what every agent would reject. Tagged when ``key`` is given,
+    signed when ``ring`` holds the learner's signing key.
     """
     from uav_duel_msgs.msg import ActorWeights, TensorInfo
 
@@ -205,6 +241,7 @@ def weights_to_msg(
     msg.data = data
     if key is not None:
         msg.auth_tag = array.array("B", tag(key, weights_payload(msg)))
+    _sign(ring, weights_payload, msg)
     return msg
 
 
@@ -215,6 +252,7 @@ def weights_from_msg(
     expected_n_actions: int,
     current_version: int = 0,
     key: bytes | None = None,
+    ring: Keyring | None = None,
 ) -> tuple[int, dict[str, np.ndarray]]:
     """Validate an ActorWeights message; returns (version, tensors) or raises WeightsRejected.
 
@@ -225,6 +263,7 @@ def weights_from_msg(
         raise WeightsRejected(
             "wrong_agent", f"weights are for {msg.agent!r}, this agent is {expected_agent!r}"
         )
+    _check_signature(ring, weights_payload, msg)
     _check_tag(key, weights_payload, msg)
     version = int(msg.version)
     if version <= current_version:
@@ -289,8 +328,14 @@ def weights_from_msg(
 
 
 # --- Exploration --------------------------------------------------------------------------------------
-def exploration_to_msg(sequence: int, tau_exp: float, key: bytes | None = None, stamp: Any = None) -> Any:
-    """An Exploration message, tagged when ``key`` is given."""
+def exploration_to_msg(
+    sequence: int,
+    tau_exp: float,
+    key: bytes | None = None,
+    stamp: Any = None,
+    ring: Keyring | None = None,
+) -> Any:
+    """An Exploration message, tagged when ``key`` is given, signed when ``ring`` holds the signing key."""
     from uav_duel_msgs.msg import Exploration
 
     if not (math.isfinite(tau_exp) and tau_exp > 0):
@@ -304,11 +349,15 @@ def exploration_to_msg(sequence: int, tau_exp: float, key: bytes | None = None, 
     msg.tau_exp = float(tau_exp)
     if key is not None:
         msg.auth_tag = array.array("B", tag(key, exploration_payload(msg)))
+    _sign(ring, exploration_payload, msg)
     return msg
 
 
-def exploration_from_msg(msg: Any, current_sequence: int = 0, key: bytes | None = None) -> tuple[int, float]:
+def exploration_from_msg(
+    msg: Any, current_sequence: int = 0, key: bytes | None = None, ring: Keyring | None = None
+) -> tuple[int, float]:
     """Validate an Exploration message; returns (sequence, tau_exp) or raises WeightsRejected."""
+    _check_signature(ring, exploration_payload, msg)
     _check_tag(key, exploration_payload, msg)
     sequence = int(msg.sequence)
     if sequence <= current_sequence:

@@ -12,3 +12,5 @@ uint8[] actions               # [N] one per arena, in the state's row order; eac
 float32[] log_probs           # [N] behaviour log-probability (natural log, <= 0) of each action under the
                               # distribution it was drawn from: softmax(logits / tau_exp) when exploring,
                               # 0 (probability 1) when greedy; empty when not from a learned policy (pilots)
+uint8[] auth                  # HMAC-SHA256 (32 bytes) of uav_duel_sim.auth.action_batch_payload under this
+                              # UAV's per-run action key (its keyring); empty from an agent without keys

@@ -1,6 +1,7 @@
 # The parameters of one decentralised actor, pushed by the learner on a reliable, transient-local topic.
 # data is the concatenation of every tensor in `tensors` order, each flattened in row-major order.
-# auth_tag: HMAC-SHA256 over the canonical payload (see uav_duel_agents.weights), empty when no key is set.
+# auth_tag: HMAC-SHA256 over the canonical payload (see uav_duel_agents.weights), empty when no key is set
+# (the shared-key fallback); signature: the per-run Ed25519 signature (docs/faults.md, Security).
 
 std_msgs/Header header
 string agent                  # UAV these weights are for (adv1..)
@@ -12,3 +13,5 @@ uint32 n_actions
 TensorInfo[] tensors
 float32[] data
 uint8[<=32] auth_tag
+uint8[<=64] signature         # Ed25519 signature by the learner's per-run private key over the signed payload
+                              # (uav_duel_agents.weights.signed_payload); empty when the learner has no keyring

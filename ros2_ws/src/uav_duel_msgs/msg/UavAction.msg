@@ -13,3 +13,5 @@ uint32 step                   # step of the state this action answers (applied t
 string name                   # the acting UAV (adv1..advN, agt1..agtN)
 uint8 action                  # one of the constants above
 uint32 policy_version         # version of the weights that chose it (0: not a learned policy)
+uint8[] auth                  # HMAC-SHA256 (32 bytes) of uav_duel_sim.auth.action_payload under this UAV's
+                              # per-run action key (its keyring); empty from an agent without keys

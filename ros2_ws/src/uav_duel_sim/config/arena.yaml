@@ -15,6 +15,7 @@
     start_min_subscribers: -1  # before the first step, wait (up to start_wait_s) for this many arena/state subscribers (-1 = one per agent-flown UAV)
     start_min_transition_subscribers: 0  # before the first step, also wait for this many transitions subscribers (e.g. 1: the learner)
     max_learner_backlog: 0  # back-pressure: hold the next episode while the learner's update_backlog is above this (0 = off)
+    keyring: ""  # this run's keyring file (else $UAV_DUEL_KEYRING; none: actions are not authenticated)
     learner_prefix: /learner  # the learner's topic prefix (its training_status)
     learner_status_timeout_s: 5.0  # back-pressure: a learner silent this long is not waited for
     transition_batch_steps: 0  # steps per TransitionBatch (0 = the whole episode, capped at 65535)

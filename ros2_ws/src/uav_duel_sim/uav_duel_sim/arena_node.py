@@ -63,7 +63,7 @@ from uav_duel_msgs.msg import (
     UavAction,
     UavState,
 )
-from uav_duel_sim import drawing, ros_io
+from uav_duel_sim import auth, drawing, ros_io
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.observation import STATE_X, STATE_Y, STATE_YAW
 from uav_duel_sim.core.params import N_ACTIONS, Action, ArenaParams
@@ -104,6 +104,8 @@ REJECT_REASONS = (
     "duplicate",
     "wrong_size",  # n_envs > 1: an ActionBatch whose actions / log_probs / env_ids do not fit the N arenas
     "bad_log_prob",  # n_envs > 1: a log-probability that is NaN, infinite or above 0
+    "untagged",  # with a keyring: an action without an auth tag (its agent has no keys of this run)
+    "bad_tag",  # with a keyring: a tag that is not this run's tag of the action for its UAV and step
 )
 COUNTERS = (
     "steps",
@@ -189,6 +191,10 @@ NODE_PARAMS: dict[str, _Opt] = {
         "this, so that the learner keeps to its update ratio (0 = off)",
         0,
         2**31 - 1,
+    ),
+    "keyring": _Opt(
+        "",
+        f"this run's keyring file (else ${auth.KEYRING_ENV}; none: actions are not authenticated)",
     ),
     "learner_prefix": _Opt(
         ros_io.DEFAULT_LEARNER_PREFIX, "the learner's topic prefix (its training_status, for back-pressure)"
@@ -322,6 +328,7 @@ class ArenaNode(Node):
             self._schedule = ScheduleState(phases)
         self._arena = BatchArena(p, n_envs=n_envs, seed=cfg["seed"])
         self._lockstep = cfg["mode"] == "lockstep"
+        self._setup_auth(cfg["keyring"])
         self._timeout = cfg["action_timeout_s"]
         self._resend = cfg["state_resend_s"]
 
@@ -437,8 +444,49 @@ class ArenaNode(Node):
             + f"episodes={cfg['episodes'] or 'forever'} from id {self.first_episode}, "
             f"{self.n_external} agent-flown UAVs"
             + (f", internal pilots: {pilots}" if pilots else "")
-            + f", {self.counters['blas_threads']} BLAS thread(s)"
+            + f", {self.counters['blas_threads']} BLAS thread(s), "
+            + (f"actions authenticated (run {self._run_id.hex()[:8]})" if self._keys else "auth OFF")
         )
+        if self._keys is None:
+            self.get_logger().warning(
+                f"no keyring (parameter keyring / ${auth.KEYRING_ENV}): actions are NOT authenticated; "
+                "anything that reaches this DDS domain can fly this arena's UAVs (docs/faults.md)"
+            )
+
+    def _setup_auth(self, keyring: str) -> None:
+        """This run's action keys, one per agent-flown UAV (uav_duel_sim.auth), or None without a keyring."""
+        try:
+            ring = auth.load_keyring(keyring or None)
+        except auth.KeyringError as exc:
+            raise ConfigError(str(exc)) from None
+        self._run_id = b""
+        self._keys: list[bytes] | None = None
+        self._labels = [auth.action_label(self.get_namespace(), nm) for nm in self.names]
+        if ring is None:
+            return
+        self._run_id = ring.run_id
+        self._keys = [ring.hmac_keys.get(label, b"") for label in self._labels]
+        missing = [
+            nm for nm, k, i in zip(self.names, self._keys, self._internal, strict=True) if not (k or i)
+        ]
+        if missing:
+            raise ConfigError(f"keyring {ring.source}: no action key for {', '.join(missing)}")
+
+    def _auth_problem(self, i: int, episode: int, step: int, a: Any, version: int, m: Any, got: bytes) -> str:
+        """ "" when the action's tag is this run's for UAV i, else the refusal reason (text logged by caller)."""
+        assert self._keys is not None
+        if self._batched:
+            payload = auth.action_batch_payload(
+                self._run_id, self._labels[i], episode, step, version,
+                m.env_ids.tobytes(), m.actions.tobytes(), m.log_probs.tobytes(),
+            )  # fmt: skip
+        else:
+            payload = auth.action_payload(self._run_id, self._labels[i], episode, step, a, version)
+        try:
+            auth.check_tag(self._keys[i], payload, got)
+        except auth.AuthError as exc:
+            return exc.reason
+        return ""
 
     # ------------------------------------------------------------------ parameters
     def _read_parameters(self) -> tuple[dict[str, Any], ArenaParams, dict[str, str]]:
@@ -584,13 +632,27 @@ class ArenaNode(Node):
             if self._batched:
                 m = ros_io.action_batch_from_bytes(data)
                 episode, step, name, a, version = m.episode, m.step, m.name, m.actions, m.policy_version
+                tag = m.auth
             else:
-                episode, step, name, a, version = ros_io.action_from_bytes(data)
+                m = None
+                episode, step, name, a, version, tag = ros_io.action_from_bytes(data)
         except ros_io.MessageError as exc:
             return self._reject("malformed", str(exc))
         i = self._index.get(name)
         if i is None:
             return self._reject("unknown_uav", f"unknown UAV {name!r}")
+        # Authentication first: a forged action must not count as the UAV's answer (nor make the real one a
+        # duplicate); a refused one is counted and logged with its reason.
+        if self._keys is not None and (why := self._auth_problem(i, episode, step, a, version, m, tag)):
+            return self._reject(
+                why,
+                f"{name}: step {step} of episode {episode}: "
+                + (
+                    "no auth tag (an agent started without this run's keyring?)"
+                    if why == "untagged"
+                    else "not this run's tag for this UAV and step (forged, replayed or another run's)"
+                ),
+            )
         if self._batched:
             if problem := self._batch_problem(name, m):
                 return self._reject(*problem)

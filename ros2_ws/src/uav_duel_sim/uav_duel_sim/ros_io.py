@@ -650,8 +650,9 @@ def deserialize_or_none(data: bytes, msg_type: type) -> object | None:
         return None
 
 
-def action_from_bytes(data: bytes) -> tuple[int, int, str, int, int]:
-    """(episode, step, name, action, policy_version) of a serialized UavAction (a raw subscription's bytes).
+def action_from_bytes(data: bytes) -> tuple[int, int, str, int, int, bytes]:
+    """(episode, step, name, action, policy_version, auth) of a serialized UavAction (a raw subscription's
+    bytes); ``auth`` is the tag as sent (b"" when none; uav_duel_sim.auth checks it).
 
     The arena's per-message path: rclpy's typed take builds a UavAction with its header (about 20-40 us on
     the project's machine, six per step); this reads the fields with struct (a few us). The layout is
@@ -668,7 +669,7 @@ def action_from_bytes(data: bytes) -> tuple[int, int, str, int, int]:
             m = deserialize_message(data, UavAction)
         except Exception as exc:  # whatever rclpy raises for bytes it cannot read
             raise MessageError(f"UavAction: not deserializable ({exc})") from None
-        return m.episode, m.step, m.name, m.action, m.policy_version
+        return m.episode, m.step, m.name, m.action, m.policy_version, bytes(m.auth)
     buf = memoryview(data)[4:]
     try:
         (n,) = _U32.unpack_from(buf, 8)  # header: stamp sec, nanosec, then frame_id (length with the NUL)
@@ -680,14 +681,19 @@ def action_from_bytes(data: bytes) -> tuple[int, int, str, int, int]:
         name = str(buf[pos + 12 : end - 1], "utf-8")
         action = buf[end]
         pos = (end + 1 + 3) & ~3
-        (version,) = _U32.unpack_from(buf, pos)
+        version, k = _U32X2.unpack_from(buf, pos)  # policy_version, len(auth)
+        pos += 8
+        auth = bytes(buf[pos : pos + k])
+        pos += k
+        if len(auth) != k:
+            raise IndexError
     except (struct.error, IndexError):
         raise MessageError("UavAction: the serialized message is truncated") from None
     except UnicodeDecodeError:
         raise MessageError("UavAction: the name is not UTF-8") from None
-    if not 0 <= len(buf) - pos - 4 <= 3:  # CDR pads the end to 4 bytes at most
+    if not 0 <= len(buf) - pos <= 3:  # CDR pads the end to 4 bytes at most
         raise MessageError("UavAction: the serialized message does not end where UavAction ends")
-    return episode, step, name, action, version
+    return episode, step, name, action, version, auth
 
 
 # --- transitions --------------------------------------------------------------------------------------
@@ -1081,6 +1087,7 @@ class ActionBatchArrays:
     env_ids: np.ndarray  # (k,) uint32: empty unless a recorder kept a subset of arenas
     actions: np.ndarray  # (N,) uint8, as sent (range checks are the caller's)
     log_probs: np.ndarray  # (N,) or (0,) float32, as sent
+    auth: bytes = b""  # the tag as sent (uav_duel_sim.auth checks it)
 
 
 def action_batch_from_bytes(data: bytes) -> ActionBatchArrays:
@@ -1100,7 +1107,7 @@ def action_batch_from_bytes(data: bytes) -> ActionBatchArrays:
         return ActionBatchArrays(
             m.episode, m.step, m.name, m.policy_version,
             np.asarray(m.env_ids, np.uint32), np.frombuffer(m.actions, np.uint8),
-            np.asarray(m.log_probs, np.float32),
+            np.asarray(m.log_probs, np.float32), bytes(m.auth),
         )  # fmt: skip
     buf = memoryview(data)[4:]
     u32 = _U32.unpack_from
@@ -1122,6 +1129,11 @@ def action_batch_from_bytes(data: bytes) -> ActionBatchArrays:
         (k,) = u32(buf, pos)
         log_probs = np.frombuffer(data, np.float32, k, 4 + pos + 4)
         pos += 4 + 4 * k
+        (k,) = u32(buf, pos)
+        auth = bytes(buf[pos + 4 : pos + 4 + k])
+        pos += 4 + k
+        if len(auth) != k:
+            raise IndexError
     except UnicodeDecodeError:
         raise MessageError("ActionBatch: the name is not UTF-8") from None
     except (struct.error, IndexError, ValueError) as exc:
@@ -1130,7 +1142,7 @@ def action_batch_from_bytes(data: bytes) -> ActionBatchArrays:
         raise MessageError("ActionBatch: the serialized message is truncated") from None
     if not 0 <= len(buf) - pos <= 3:
         raise MessageError("ActionBatch: the serialized message does not end where ActionBatch ends")
-    return ActionBatchArrays(episode, step, name, version, env_ids, actions, log_probs)
+    return ActionBatchArrays(episode, step, name, version, env_ids, actions, log_probs, auth)
 
 
 @dataclass
