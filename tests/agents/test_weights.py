@@ -5,6 +5,7 @@ from __future__ import annotations
 import array
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,7 @@ from uav_duel_agents.weights import (
     weights_payload,
     weights_to_msg,
 )
+from uav_duel_sim import auth
 
 KEY = b"k" * 32
 OBS, ACT = 14, 6
@@ -206,3 +208,59 @@ def test_weights_module_imports_no_ros() -> None:
 
     code = "import sys, uav_duel_agents.weights; sys.exit(1 if 'rclpy' in sys.modules else 0)"
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
+
+
+def _rings(tmp_path: Path) -> tuple[auth.Keyring, auth.Keyring, auth.Keyring]:
+    """This run's learner and agent keyrings, and another run's learner (a rogue's own key pair)."""
+    needs = {"learner": auth.KeyNeeds(sign=True), "adv1": auth.KeyNeeds(["action:/adv1"], verify=True)}
+    paths = auth.make_run_keys(tmp_path / "run", needs)
+    other = auth.make_run_keys(tmp_path / "other", needs)
+    rings = [auth.load_keyring(p) for p in (paths["learner"], paths["adv1"], other["learner"])]
+    assert all(r is not None for r in rings)
+    return rings[0], rings[1], rings[2]  # type: ignore[return-value]
+
+
+def test_signed_weights_verify_with_the_public_key_only(tmp_path: Path) -> None:
+    learner, agent, rogue = _rings(tmp_path)
+    msg = weights_to_msg("adv1", 3, "cm-maddpg", tensors(), ring=learner)
+    assert len(msg.signature) == auth.SIGNATURE_SIZE and not len(msg.auth_tag)
+    assert check_signed(msg, agent)[0] == 3
+    unsigned = weights_to_msg("adv1", 4, "x", tensors(1))
+    agent_tagged = weights_to_msg("adv1", 4, "x", tensors(1), key=agent.hmac_key("action:/adv1"))
+    other_run = weights_to_msg("adv1", 4, "x", tensors(1), ring=rogue)
+    own_pair_this_run = weights_to_msg("adv1", 4, "x", tensors(1), ring=replace(rogue, run_id=agent.run_id))
+    raised = weights_to_msg("adv1", 3, "cm-maddpg", tensors(), ring=learner)
+    raised.version = 4  # keeps the learner's signature of version 3
+    for msg, reason in (
+        (unsigned, "unsigned"),
+        (agent_tagged, "unsigned"),
+        (other_run, "bad_signature"),
+        (own_pair_this_run, "bad_signature"),
+        (raised, "bad_signature"),
+    ):
+        with pytest.raises(WeightsRejected) as err:
+            check_signed(msg, agent)
+        assert err.value.reason == reason
+    # the same run's signature verifies in no other run (the run id is signed)
+    with pytest.raises(WeightsRejected, match="bad_signature"):
+        check_signed(
+            msg_v3 := weights_to_msg("adv1", 3, "x", tensors(), ring=learner),
+            replace(agent, run_id=bytes(16)),
+        )
+    assert check_signed(msg_v3, agent)[0] == 3
+
+
+def test_signed_exploration(tmp_path: Path) -> None:
+    learner, agent, rogue = _rings(tmp_path)
+    assert exploration_from_msg(exploration_to_msg(2, 0.5, ring=learner), ring=agent) == (2, 0.5)
+    for msg, reason in (
+        (exploration_to_msg(2, 0.5), "unsigned"),
+        (exploration_to_msg(2, 0.5, ring=rogue), "bad_signature"),
+    ):
+        with pytest.raises(WeightsRejected) as err:
+            exploration_from_msg(msg, ring=agent)
+        assert err.value.reason == reason
+
+
+def check_signed(msg, ring: auth.Keyring):
+    return weights_from_msg(msg, "adv1", OBS, ACT, ring=ring)

@@ -1,6 +1,6 @@
 """A rogue node on the swarm's DDS domain: forges the learner's weights and exploration for one UAV.
 
-    python rogue_publisher.py UAV SECONDS [--ros-args ...]
+    python rogue_publisher.py UAV SECONDS [KEYRING] [--ros-args ...]
 
 It captures the learner's real (tagged, latched) ActorWeights of UAV, then publishes on the same topics,
 over and over for SECONDS, everything an attacker without the key can make:
@@ -8,13 +8,18 @@ over and over for SECONDS, everything an attacker without the key can make:
 - weights and exploration tagged with a key of its own,
 - the captured real message with a higher version (its tag no longer matches),
 - the captured real message unchanged (a replay: not newer than what the agent flies).
+With KEYRING (an agent's keyring of the run: a compromised agent), also what that agent's keys can make:
+- weights and exploration tagged (auth_tag) with the agent's own action key, unsigned,
+- weights and exploration with this run's id, signed by an Ed25519 key of its own.
 Prints one line per kind sent, then "rogue done".
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -23,7 +28,7 @@ from rclpy.executors import SingleThreadedExecutor
 
 from uav_duel_agents import weights as wmod
 from uav_duel_msgs.msg import ActorWeights, Exploration
-from uav_duel_sim import ros_io
+from uav_duel_sim import auth, ros_io
 
 ROGUE_KEY = b"the-rogues-own-key-0123456789"
 
@@ -42,6 +47,7 @@ def tensors(hidden: int = 8) -> dict[str, np.ndarray]:
 
 def main() -> int:
     uav, seconds = sys.argv[1], float(sys.argv[2])
+    keyring = sys.argv[3] if len(sys.argv) > 3 and not sys.argv[3].startswith("-") else ""
     rclpy.init(args=sys.argv)
     node = rclpy.create_node("rogue")
     ex = SingleThreadedExecutor()
@@ -70,6 +76,22 @@ def main() -> int:
         ("untagged", wmod.exploration_to_msg(1000, 50.0)),
         ("own_key", wmod.exploration_to_msg(1001, 50.0, key=ROGUE_KEY)),
     ]
+    if keyring:
+        agent = auth.load_keyring(keyring)
+        assert agent is not None
+        (agent_key,) = agent.hmac_keys.values()
+        with tempfile.TemporaryDirectory() as d:  # a key pair of its own, carrying the run's id
+            own = auth.load_keyring(auth.make_run_keys(d, {"rogue": auth.KeyNeeds(sign=True)})["rogue"])
+        assert own is not None
+        own = dataclasses.replace(own, run_id=agent.run_id)
+        forged += [
+            ("agent_key", wmod.weights_to_msg(uav, real.version + 1002, "x", tensors(), key=agent_key)),
+            ("own_signature", wmod.weights_to_msg(uav, real.version + 1003, "x", tensors(), ring=own)),
+        ]
+        explore += [
+            ("agent_key", wmod.exploration_to_msg(1002, 50.0, key=agent_key)),
+            ("own_signature", wmod.exploration_to_msg(1003, 50.0, ring=own)),
+        ]
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         for kind, msg in forged:

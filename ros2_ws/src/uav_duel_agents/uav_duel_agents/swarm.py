@@ -732,6 +732,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--insecure", action="store_true", help="make no keys: nothing is authenticated (docs/faults.md)"
     )
+    parser.add_argument(
+        "--make-keys",
+        metavar="DIR",
+        help="write a key set for this swarm file into DIR (one keyring per node), print them, start nothing: "
+        "for nodes started by hand or on other hosts (docs/faults.md)",
+    )
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[swarm] %(message)s", stream=sys.stdout)
     path = args.swarm_file or str(default_swarm_file())
@@ -740,6 +746,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.print:
             for spec in config.processes:
                 print(f"{spec.name}: {shlex.join(spec.argv(executable_path(spec.package, spec.executable)))}")
+            return 0
+        if args.make_keys:
+            for name, ring in make_keys(config, args.make_keys).items():
+                print(f"{name}: {auth.KEYRING_ENV}={ring}")
             return 0
         return Swarm(config, keys_dir=args.keys_dir, insecure=args.insecure).run()
     except SwarmFileError as e:

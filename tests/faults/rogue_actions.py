@@ -1,0 +1,99 @@
+"""A rogue node on a keyed swarm's domain: forges one UAV's actions for the very step the arena waits on.
+
+    python rogue_actions.py NAMESPACE UAV KEYRING [--ros-args ...]
+
+KEYRING is another agent's keyring (a compromised agent: it holds that UAV's action key and the run id).
+For every new state of the arena it publishes, at once, actions named UAV for that episode and step:
+- ``untagged``: no tag (an attacker without keys, or an agent started without its keyring);
+- ``other_key``: tagged with the other UAV's key over UAV's payload (an agent forging a team mate);
+- ``other_label``: the other UAV's own valid tag, sent in UAV's name;
+- ``replay``: UAV's real action of the step before, with its tag, re-addressed to this step;
+and it re-sends each captured real action of UAV unchanged (a replay into a step that is over). It prints a
+line per state answered and "rogue done" when the arena has been silent for 3 s after its first state.
+"""
+
+from __future__ import annotations
+
+import array
+import sys
+import time
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+from uav_duel_msgs.msg import ArenaState, UavAction
+from uav_duel_sim import auth, ros_io
+from uav_duel_sim.core.params import Action
+
+
+def main() -> int:
+    ns, uav, keyring = sys.argv[1], sys.argv[2], sys.argv[3]
+    ring = auth.load_keyring(keyring)
+    assert ring is not None
+    (other_label,) = ring.hmac_keys
+    other_key = ring.hmac_keys[other_label]
+    other = other_label.rsplit("/", 1)[1]
+    label = auth.action_label(ns, uav)
+    rclpy.init(args=sys.argv)
+    node = rclpy.create_node("rogue_actions")
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    pub = node.create_publisher(UavAction, f"{ns}/{ros_io.ACTIONS_TOPIC}", ros_io.ACTION_QOS)
+    real: list[UavAction] = []
+    states: list[tuple[int, int]] = []
+    node.create_subscription(
+        UavAction, f"{ns}/{ros_io.ACTIONS_TOPIC}", lambda m: real.append(m) if m.name == uav else None,
+        ros_io.ACTION_QOS,
+    )  # fmt: skip
+    node.create_subscription(
+        ArenaState, f"{ns}/{ros_io.ARENA_STATE_TOPIC}", lambda m: states.append((m.episode, m.step)),
+        ros_io.STATE_QOS,
+    )  # fmt: skip
+
+    def action(episode: int, step: int, a: int, tag: bytes, name: str = uav) -> UavAction:
+        return UavAction(episode=episode, step=step, name=name, action=a, auth=array.array("B", tag))
+
+    answered: set[tuple[int, int]] = set()
+    sent = dict.fromkeys(("untagged", "other_key", "other_label", "replay", "stale"), 0)
+    last = time.monotonic() + 60.0  # the arena's first state may take a while (agents starting)
+    replayed = 0
+    while time.monotonic() - last < 3.0:
+        ex.spin_once(timeout_sec=0.01)
+        for ep, step in states:
+            last = time.monotonic()
+            if (ep, step) in answered:
+                continue
+            answered.add((ep, step))
+            forged = int(Action.FIRE)
+            payload = auth.action_payload(ring.run_id, label, ep, step, forged, 0)
+            msgs = {
+                "untagged": action(ep, step, forged, b""),
+                "other_key": action(ep, step, forged, auth.tag(other_key, payload)),
+                "other_label": action(
+                    ep,
+                    step,
+                    forged,
+                    auth.tag(other_key, auth.action_payload(ring.run_id, other_label, ep, step, forged, 0)),
+                ),
+            }
+            if real:
+                r = real[-1]
+                msgs["replay"] = action(ep, step, r.action, bytes(r.auth))
+                msgs["replay"].policy_version = r.policy_version
+            for kind, m in msgs.items():
+                pub.publish(m)
+                sent[kind] += 1
+        states.clear()
+        while replayed < len(real):  # the real actions again, unchanged, as soon as their step is over
+            pub.publish(real[replayed])
+            sent["stale"] += 1
+            replayed += 1
+    print(f"rogue: forged for {other} as {uav}: {sent}", flush=True)
+    print("rogue done", flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,172 @@
+"""Secure by default: the runner's per-run keys against rogue processes on the swarm's DDS domain.
+
+- Actions: a swarm started by the runner (keys on by default) flies two episodes while a rogue holding
+  another agent's keyring forges adv1's action for every step, the moment the arena publishes it
+  (untagged, tagged with the other agent's key, the other agent's own tag in adv1's name, adv1's real tag
+  of the step before, stale real actions). The arena refuses and counts each, and the run's transitions
+  are exactly those of the same seed flown without any rogue.
+- Weights: with this run's keyrings the learner signs (Ed25519) and the agent checks; a rogue holding the
+  agent's keys (its action key, the learner's public key, the run id) forges weights and temperatures:
+  unsigned, HMAC-tagged with the agent's key, signed with its own key, the real message with a raised
+  version, a replay. The agent keeps the learner's version and temperature and counts every refusal.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from fault_support import (
+    START_TIMEOUT,
+    Watch,
+    agent_status_topic,
+    arena_status_topic,
+    ros_args,
+    start_learner,
+    write_config,
+)
+
+from support.ros_procs import RosProcesses, ros_context, wait_for
+from uav_duel_msgs.msg import ArenaState, TransitionBatch, UavAction
+from uav_duel_sim import auth, ros_io
+
+HERE = Path(__file__).resolve().parent
+EPISODES, T_MAX = 2, 25
+
+
+def _steps(batches: list[TransitionBatch]) -> dict[str, np.ndarray]:
+    """The run's transitions (every episode, in order) as arrays: what must not change."""
+    ts = sorted((ros_io.transitions_from_msg(b) for b in batches), key=lambda t: (t.episode, t.first_step))
+    return {f: np.concatenate([getattr(t, f) for t in ts]) for f in ("obs", "actions", "rewards", "next_obs")}
+
+
+def _collect_run(ros: RosProcesses, ns: str, start: object, timeout: float = 120.0) -> tuple[dict, dict]:
+    """Start a run (``start()`` returns its processes, the first of which ends with it) and listen to its
+    arena: (its transitions as arrays, the arena's final counters)."""
+    with ros_context(ros.domain_id) as ctx:
+        w = Watch(ctx)
+        batches = w.collect(TransitionBatch, f"{ns}/{ros_io.TRANSITIONS_TOPIC}", ros_io.TRANSITIONS_QOS)
+        w.watch_status(arena_status_topic(ns))
+        procs = start()  # type: ignore[operator]
+        w.spin_until(lambda: not procs[0].alive(), timeout, f"the run in {ns} to end", procs[1:])
+        w.spin_until(
+            lambda: w.counters(arena_status_topic(ns)).get("episodes") == EPISODES, 10, "final status"
+        )
+        w.close()
+    assert procs[0].popen.returncode == 0, procs[0].output()[-3000:]
+    assert len(batches) == EPISODES, len(batches)
+    return _steps([m for _, m in batches]), w.counters(arena_status_topic(ns))
+
+
+@pytest.mark.ros
+def test_forged_actions_are_refused_and_the_run_is_unchanged(ros: RosProcesses, tmp_path: Path) -> None:
+    common = {"t_max": T_MAX, "start_min_transition_subscribers": 1, "action_timeout_s": 0.0}
+    keys = tmp_path / "keys"
+    swarm = {
+        "episodes": EPISODES,
+        "arenas": [
+            {
+                "namespace": "arena1",
+                "seed": 7,
+                # the six agents and the rogue (it reads the states) before step 0
+                "params": {**common, "start_min_subscribers": 7},
+                "red": {"policy": "scripted"},
+                "blue": {"policy": "scripted"},
+            }
+        ],
+    }
+    f = tmp_path / "swarm.yaml"
+    f.write_text(yaml.safe_dump(swarm))
+    rogue_ring = keys / auth.keyring_file_name("arena1/adv2")
+
+    def start_swarm() -> list:
+        proc = ros.run("uav_duel_agents", "swarm", str(f), "--keys-dir", str(keys), name="swarm")
+        wait_for(rogue_ring.exists, START_TIMEOUT, "the run's keyrings")
+        rogue = ros.python(str(HERE / "rogue_actions.py"), "/arena1", "adv1", str(rogue_ring), name="rogue")
+        return [proc, rogue]
+
+    attacked, counters = _collect_run(ros, "/arena1", start_swarm)
+    rogue = next(p for p in ros.procs if p.name == "rogue")
+    rogue.popen.wait(30)
+    assert "rogue done" in rogue.output(), rogue.output()
+    out = ros.logs()
+    # every forgery refused and counted, by reason; no real action lost
+    assert counters["rejected_untagged"] >= EPISODES * T_MAX // 2, counters
+    assert counters["rejected_bad_tag"] >= 2 * counters["rejected_untagged"], counters
+    assert counters["actions_defaulted"] == 0 and counters["actions_accepted"] == 6 * EPISODES * T_MAX
+    assert "action rejected (untagged)" in out and "action rejected (bad_tag)" in out
+    assert "actions authenticated" in out
+    # the same arena (seed, pilots) without any rogue: bit for bit the same run
+    ref_args = ros_args(
+        "/ref", seed=7, episodes=EPISODES, red_pilot="scripted", blue_pilot="scripted", **common
+    )
+    clean, _ = _collect_run(ros, "/ref", lambda: [ros.run("uav_duel_sim", "arena", *ref_args, name="ref")])
+    for field in clean:
+        np.testing.assert_array_equal(attacked[field], clean[field], err_msg=field)
+
+
+@pytest.mark.ros
+def test_weights_forged_with_an_agents_keys_are_refused(ros: RosProcesses, tmp_path: Path) -> None:
+    from agent_harness import state_msg
+
+    rings = auth.make_run_keys(
+        tmp_path / "keys",
+        {
+            "learner": auth.KeyNeeds(sign=True),
+            "adv1": auth.KeyNeeds([auth.action_label("/s1", "adv1")], verify=True),
+        },
+    )
+    learner = start_learner(
+        ros, write_config(tmp_path / "learner.yaml"), env={auth.KEYRING_ENV: str(rings["learner"])}
+    )
+    agent = ros.run(
+        "uav_duel_agents", "agent",
+        *ros_args("/s1", uav="adv1", policy="actor", explore=True, status_period=0.2),
+        name="agent", env={auth.KEYRING_ENV: str(rings["adv1"])},
+    )  # fmt: skip
+    with ros_context(ros.domain_id) as ctx:
+        w = Watch(ctx)
+        topic = agent_status_topic("/s1", "adv1")
+        w.watch_status(topic)
+        actions = w.collect(UavAction, "/s1/actions", ros_io.ACTION_QOS)
+        states = w.publisher(ArenaState, "/s1/arena/state", ros_io.STATE_QOS)
+
+        def c() -> dict[str, int]:
+            return w.counters(topic)
+
+        w.spin_until(
+            lambda: c().get("policy_version") == 1 and c().get("exploration_sequence") == 1,
+            START_TIMEOUT, "the learner's signed weights (version 1) and temperature", [learner, agent],
+        )  # fmt: skip
+        rogue = ros.python(str(HERE / "rogue_publisher.py"), "adv1", "4", str(rings["adv1"]), name="rogue")
+        w.spin_until(lambda: "rogue done" in rogue.output(), 60, "the rogue's attempts", [learner, agent])
+        w.spin_until(
+            lambda: c().get("weights_rejected_bad_signature", 0) >= 2 and c().get("exploration_rejected", 0) >= 4,
+            10, "the last refusals",
+        )  # fmt: skip
+        got = c()
+        # unsigned: no signature at all, or only an HMAC tag (the agent's own key or another)
+        assert got["weights_rejected_unsigned"] >= 3, got
+        assert got["weights_rejected_bad_signature"] >= 2, got  # its own key pair; the raised real copy
+        assert got["weights_rejected_stale_version"] >= 1, got  # the replay
+        assert got["weights_accepted"] == 1 and got["policy_version"] == 1, got
+        assert got["exploration_accepted"] == 1 and got["exploration_sequence"] == 1, got
+        for step in range(2):  # and it flies the learner's actor
+            n = len(actions)
+            msg = state_msg(0, step)
+            w.spin_until(
+                lambda msg=msg, n=n: (states.publish(msg), w.spin(0.1), len(actions) > n)[-1],
+                20, "an answer", [agent],
+            )  # fmt: skip
+            a = actions[-1][1]
+            assert a.policy_version == 1 and len(a.auth) == auth.TAG_SIZE
+        w.close()
+    assert learner.alive() and agent.alive()
+    log = agent.output()
+    assert "(unsigned)" in log and "(bad_signature)" in log and "still flying version 1" in log
