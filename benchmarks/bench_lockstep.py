@@ -6,6 +6,11 @@ six actions in -> step -> next state out) and each process's CPU per step. Not a
     python benchmarks/bench_lockstep.py                  # 3v3, red scripted, blue random, 20 episodes
     python benchmarks/bench_lockstep.py --episodes 50 --agent support   # the minimal agent of tests/support
     python benchmarks/bench_lockstep.py --n-envs 256 --red-policy actor --blue-policy actor --explore
+    python benchmarks/bench_lockstep.py --auth-compare --rounds 2   # keys off / on, alternating, same run
+
+``--auth-compare`` runs the default variant without keys and with this run's keyrings (uav_duel_sim.auth:
+agents tag their actions, the arena checks every tag), alternating ``--rounds`` times, and prints the
+mean of each and the change.
 
 With ``--n-envs N`` the arena node steps N arenas (the batched messages, docs/arena-node.md) and the
 figure that counts is arena-steps/s (steps/s x N); it is printed beside the core's own rate measured in
@@ -74,7 +79,12 @@ SideProcs = Callable[[dict[str, str], str], dict[str, "subprocess.Popen[bytes]"]
 
 
 def run_variant(
-    label: str, extra: list[str], args: argparse.Namespace, domain: int, side: SideProcs | None = None
+    label: str,
+    extra: list[str],
+    args: argparse.Namespace,
+    domain: int,
+    side: SideProcs | None = None,
+    keyed: bool = False,
 ) -> dict[str, float]:
     import rclpy
     import rclpy.experimental
@@ -93,6 +103,13 @@ def run_variant(
     logdir.mkdir(exist_ok=True)
     procs: dict[str, subprocess.Popen[bytes]] = {}
     logs = {}
+    rings: dict[str, Path] = {}
+    if keyed:  # what the swarm runner does: a fresh key set, each process its own keyring
+        from uav_duel_sim import auth
+
+        needs = {"arena": auth.KeyNeeds([auth.action_label(ns, u) for u in p.names])}
+        needs.update({u: auth.KeyNeeds([auth.action_label(ns, u)], verify=True) for u in p.names})
+        rings = auth.make_run_keys(logdir / f"keys_{label.replace(' ', '_')}_{time.monotonic_ns()}", needs)
     for k, uav in enumerate(p.names):
         policy = args.red_policy if k < p.n_red else args.blue_policy
         if args.agent == "real":
@@ -110,7 +127,8 @@ def run_variant(
             argv = [sys.executable, str(SUPPORT_AGENT), uav, "--pilot", policy, "--seed", str(k + 1)]
             argv += ["--ros-args", "-r", f"__ns:={ns}"]
         logs[uav] = open(logdir / f"{uav}.log", "wb")  # noqa: SIM115
-        procs[uav] = subprocess.Popen(argv, env=env, stdout=logs[uav], stderr=subprocess.STDOUT)
+        agent_env = dict(env, UAV_DUEL_KEYRING=str(rings[uav])) if keyed else env
+        procs[uav] = subprocess.Popen(argv, env=agent_env, stdout=logs[uav], stderr=subprocess.STDOUT)
 
     if side is not None:
         procs.update(side(env, ns))
@@ -133,7 +151,8 @@ def run_variant(
     argv += ["-p", f"episodes:={args.episodes * args.n_envs}", "-p", "action_timeout_s:=2.0", *extra]
     argv += ["-p", f"n_envs:={args.n_envs}"]
     logs["arena"] = open(logdir / "arena.log", "wb")  # noqa: SIM115
-    procs["arena"] = subprocess.Popen(argv, env=env, stdout=logs["arena"], stderr=subprocess.STDOUT)
+    arena_env = dict(env, UAV_DUEL_KEYRING=str(rings["arena"])) if keyed else env
+    procs["arena"] = subprocess.Popen(argv, env=arena_env, stdout=logs["arena"], stderr=subprocess.STDOUT)
 
     per_ep = p.t_max + 1  # clock ticks per episode: steps 0..t_max
     cpu_pids: dict[str, int] = {}
@@ -302,9 +321,28 @@ def main() -> None:
         help="real: uav_duel_agents' agent node; support: tests/support/lockstep_agent.py (minimal)",
     )
     ap.add_argument("--timeout", type=float, default=300.0, help="seconds per variant at most")
+    ap.add_argument(
+        "--auth-compare", action="store_true", help="the default variant without and with keys, alternating"
+    )
+    ap.add_argument("--rounds", type=int, default=2, help="--auth-compare: off/on pairs")
     args = ap.parse_args()
     if args.core_rates:
         print(*core_rates_here(args.core_rates, args.policy_file))
+        return
+    if args.auth_compare:
+        if args.agent != "real":
+            sys.exit("--auth-compare needs --agent real (the support agent sends no tags)")
+        rates: dict[bool, list[float]] = {False: [], True: []}
+        for r in range(args.rounds):
+            for keyed in (False, True) if r % 2 == 0 else (True, False):
+                label = f"auth {'on' if keyed else 'off'} (round {r + 1})"
+                res = run_variant(label, [], args, domain=90 + (os.getpid() + r) % 10, keyed=keyed)
+                rates[keyed].append(res["arena_steps_per_s"])
+        off, on = float(np.mean(rates[False])), float(np.mean(rates[True]))
+        print(
+            f"auth off {off:,.0f} / on {on:,.0f} arena-steps/s (N = {args.n_envs}, mean of {args.rounds}): "
+            f"{on / off - 1:+.1%} with authentication (load {os.getloadavg()[0]:.1f})"
+        )
         return
     print(
         f"lockstep benchmark: arena + 6 {args.agent} agent processes (red {args.red_policy}, blue {args.blue_policy}"

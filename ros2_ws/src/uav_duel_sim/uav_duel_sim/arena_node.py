@@ -473,7 +473,7 @@ class ArenaNode(Node):
             raise ConfigError(f"keyring {ring.source}: no action key for {', '.join(missing)}")
 
     def _auth_problem(self, i: int, episode: int, step: int, a: Any, version: int, m: Any, got: bytes) -> str:
-        """ "" when the action's tag is this run's for UAV i, else the refusal reason (text logged by caller)."""
+        """The refusal reason (auth.REASONS) of an action that is not tagged for UAV i in this run, else ""."""
         assert self._keys is not None
         if self._batched:
             payload = auth.action_batch_payload(
