@@ -13,10 +13,13 @@ import yaml
 
 from uav_duel_agents.swarm import (
     SwarmFileError,
+    key_needs,
     load_swarm_file,
+    make_keys,
     param_literal,
     parse_swarm,
 )
+from uav_duel_sim import auth
 
 PKG = Path(__file__).resolve().parents[2] / "ros2_ws" / "src" / "uav_duel_agents"
 DEFAULT = PKG / "config" / "swarm.yaml"
@@ -183,7 +186,9 @@ class _Recorder:
         _Recorder.made.append(self)
 
 
-def test_launch_file_builds_the_same_nodes_as_the_runner(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_launch_file_builds_the_same_nodes_as_the_runner(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
     """launch is not installed here: stub its classes and check the nodes the launch file asks for."""
     names = {
         "launch": ["LaunchDescription"],
@@ -223,8 +228,18 @@ def test_launch_file_builds_the_same_nodes_as_the_runner(monkeypatch: pytest.Mon
     _Recorder.made.clear()
     ld = module.generate_launch_description()
     opaque = next(a for a in ld.args[0] if type(a).__name__ == "OpaqueFunction")
-    actions = opaque.kwargs["function"]({"swarm_file": str(DEFAULT)})
+    keys = tmp_path / "keys"
+    actions = opaque.kwargs["function"](
+        {"swarm_file": str(DEFAULT), "keys_dir": str(keys), "insecure": "false"}
+    )
     nodes = [a for a in actions if type(a).__name__ == "Node"]
+    # each node gets its own keyring of this launch (as from the swarm runner), the recorder none
+    for n, p in zip(nodes, load_swarm_file(DEFAULT).processes, strict=True):
+        env = n.kwargs["additional_env"]
+        assert env == {"UAV_DUEL_KEYRING": str(keys / auth.keyring_file_name(p.name))}, p.name
+        assert auth.load_keyring(env["UAV_DUEL_KEYRING"]) is not None
+    insecure = opaque.kwargs["function"]({"swarm_file": str(DEFAULT), "keys_dir": "", "insecure": "true"})
+    assert all(a.kwargs.get("additional_env") is None for a in insecure if type(a).__name__ == "Node")
     expected = load_swarm_file(DEFAULT).processes
     got = [
         (
@@ -245,3 +260,22 @@ def test_launch_file_imports_without_launch_installed() -> None:
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     assert callable(module.generate_launch_description)
+
+
+def test_each_process_is_given_only_the_keys_it_needs(tmp_path: Path) -> None:
+    two = {"namespace": "a2"}
+    cfg = parse_swarm(minimal(arenas=[{"namespace": "a1", "recorder": {}}, two], learner={}))
+    needs = key_needs(cfg)
+    assert sorted(needs["a1/arena"].hmac_labels) == sorted(
+        f"action:/a1/{u}" for u in ("adv1", "adv2", "adv3", "agt1", "agt2", "agt3")
+    )
+    assert needs["a2/arena"].hmac_labels[0] == "action:/a2/adv1" and len(needs["a2/arena"].hmac_labels) == 6
+    assert list(needs["a1/agt2"].hmac_labels) == ["action:/a1/agt2"] and needs["a1/agt2"].verify
+    assert not needs["a1/agt2"].sign and needs["learner"].sign and not needs["learner"].hmac_labels
+    assert "a1/recorder" not in needs  # it checks nothing: no keys
+    first = make_keys(cfg, tmp_path / "k")
+    run1 = auth.load_keyring(first["a2/adv1"])
+    again = make_keys(cfg, tmp_path / "k")  # the same directory, a new run: every keyring replaced
+    run2 = auth.load_keyring(again["a2/adv1"])
+    assert run1 is not None and run2 is not None and run1.run_id != run2.run_id
+    assert sorted(p.name for p in (tmp_path / "k").iterdir()) == sorted(p.name for p in again.values())

@@ -6,7 +6,10 @@ launch_ros are imported inside generate_launch_description only: the pip ROS whe
 the rest of the package (and its tests) must import without them.
 
 Behaviour as in the swarm runner: launch ends when every arena has finished its episodes; with
-`on_failure: stop` any other node that exits also ends the launch.
+`on_failure: stop` any other node that exits also ends the launch. Keys as in the swarm runner
+(uav_duel_agents.swarm.make_keys): a fresh key set per launch in `keys_dir:=DIR` (default: a new temporary
+directory, owner-only), each node's own keyring in its UAV_DUEL_KEYRING; `insecure:=true` makes none.
+Not tested here (the pip wheels have no launch): the swarm runner is the tested path.
 """
 
 from __future__ import annotations
@@ -15,6 +18,8 @@ from typing import Any
 
 
 def generate_launch_description() -> Any:
+    import tempfile
+
     from launch import LaunchDescription
     from launch.actions import DeclareLaunchArgument, EmitEvent, LogInfo, OpaqueFunction, RegisterEventHandler
     from launch.event_handlers import OnProcessExit
@@ -22,11 +27,23 @@ def generate_launch_description() -> Any:
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 
-    from uav_duel_agents.swarm import default_swarm_file, load_swarm_file
+    from uav_duel_agents.swarm import default_swarm_file, load_swarm_file, make_keys
+    from uav_duel_sim.auth import KEYRING_ENV
 
     def setup(context: Any) -> list[Any]:
         config = load_swarm_file(LaunchConfiguration("swarm_file").perform(context))
         actions: list[Any] = []
+        rings: dict[str, Any] = {}
+        if LaunchConfiguration("insecure").perform(context).lower() in ("true", "1", "yes"):
+            actions.append(
+                LogInfo(msg="[swarm] INSECURE: no keys, nothing is authenticated (docs/faults.md)")
+            )
+        else:
+            keys_dir = LaunchConfiguration("keys_dir").perform(context) or tempfile.mkdtemp(
+                prefix="uav_duel_keys-"
+            )
+            rings = make_keys(config, keys_dir)
+            actions.append(LogInfo(msg=f"[swarm] keys of this run: {keys_dir}"))
         arenas: list[Any] = []
         finished: set[int] = set()
         for spec in config.processes:
@@ -38,6 +55,7 @@ def generate_launch_description() -> Any:
                 parameters=[dict(spec.params)],
                 output="screen",
                 emulate_tty=False,
+                additional_env={KEYRING_ENV: str(rings[spec.name])} if spec.name in rings else None,
             )
             actions.append(node)
             if spec.role == "arena":
@@ -72,6 +90,10 @@ def generate_launch_description() -> Any:
             DeclareLaunchArgument(
                 "swarm_file", default_value=str(default_swarm_file()), description="the YAML swarm file"
             ),
+            DeclareLaunchArgument(
+                "keys_dir", default_value="", description="this run's keys (default: temp)"
+            ),
+            DeclareLaunchArgument("insecure", default_value="false", description="true: make no keys"),
             OpaqueFunction(function=setup),
         ]
     )
