@@ -64,13 +64,11 @@ def start_agent(
     )
 
 
-def start_learner(
-    ros: RosProcesses, config: Path, name: str = "learner", env: dict[str, str] | None = None, **params: Any
-) -> Proc:
+def start_learner(ros: RosProcesses, config: Path, name: str = "learner", **params: Any) -> Proc:
     args = ["--ros-args", "--params-file", str(LEARNER_PARAMS), "-p", f"config_file:={config}"]
     for k, v in {"status_period": 0.2, **params}.items():
         args += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
-    return ros.run("uav_duel_learner", "learner", *args, name=name, env=env)
+    return ros.run("uav_duel_learner", "learner", *args, name=name)
 
 
 def counters_of(msg: NodeStatus | None) -> dict[str, int]:

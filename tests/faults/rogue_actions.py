@@ -9,17 +9,19 @@ For every new state of the arena it publishes, at once, actions named UAV for th
 - ``other_label``: the other UAV's own valid tag, sent in UAV's name;
 - ``replay``: UAV's real action of the step before, with its tag, re-addressed to this step;
 and it re-sends each captured real action of UAV unchanged (a replay into a step that is over). It prints a
-line per state answered and "rogue done" when the arena has been silent for 3 s after its first state.
+line per state answered and "rogue done" when the arena has been silent for 10 s after its first state.
 """
 
 from __future__ import annotations
 
 import array
+import signal
 import sys
 import time
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
 
 from uav_duel_msgs.msg import ArenaState, UavAction
 from uav_duel_sim import auth, ros_io
@@ -34,17 +36,26 @@ def main() -> int:
     other_key = ring.hmac_keys[other_label]
     other = other_label.rsplit("/", 1)[1]
     label = auth.action_label(ns, uav)
-    rclpy.init(args=sys.argv)
+    rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop: list[int] = []  # SIGINT: the test is done with the rogue
+    signal.signal(signal.SIGINT, lambda s, _f: stop.append(s))
     node = rclpy.create_node("rogue_actions")
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     pub = node.create_publisher(UavAction, f"{ns}/{ros_io.ACTIONS_TOPIC}", ros_io.ACTION_QOS)
     real: list[UavAction] = []
+    seen: set[tuple[int, int, int, bytes]] = set()  # UAV's real actions and everything the rogue sent
+
+    def key(m: UavAction) -> tuple[int, int, int, bytes]:
+        return (m.episode, m.step, m.action, bytes(m.auth))
+
+    def on_action(m: UavAction) -> None:  # each real action of UAV once (not the rogue's own messages)
+        if m.name == uav and key(m) not in seen:
+            seen.add(key(m))
+            real.append(m)
+
     states: list[tuple[int, int]] = []
-    node.create_subscription(
-        UavAction, f"{ns}/{ros_io.ACTIONS_TOPIC}", lambda m: real.append(m) if m.name == uav else None,
-        ros_io.ACTION_QOS,
-    )  # fmt: skip
+    node.create_subscription(UavAction, f"{ns}/{ros_io.ACTIONS_TOPIC}", on_action, ros_io.ACTION_QOS)
     node.create_subscription(
         ArenaState, f"{ns}/{ros_io.ARENA_STATE_TOPIC}", lambda m: states.append((m.episode, m.step)),
         ros_io.STATE_QOS,
@@ -57,37 +68,45 @@ def main() -> int:
     sent = dict.fromkeys(("untagged", "other_key", "other_label", "replay", "stale"), 0)
     last = time.monotonic() + 60.0  # the arena's first state may take a while (agents starting)
     replayed = 0
-    while time.monotonic() - last < 3.0:
-        ex.spin_once(timeout_sec=0.01)
-        for ep, step in states:
-            last = time.monotonic()
-            if (ep, step) in answered:
-                continue
-            answered.add((ep, step))
-            forged = int(Action.FIRE)
-            payload = auth.action_payload(ring.run_id, label, ep, step, forged, 0)
-            msgs = {
-                "untagged": action(ep, step, forged, b""),
-                "other_key": action(ep, step, forged, auth.tag(other_key, payload)),
-                "other_label": action(
-                    ep,
-                    step,
-                    forged,
-                    auth.tag(other_key, auth.action_payload(ring.run_id, other_label, ep, step, forged, 0)),
-                ),
-            }
-            if real:
-                r = real[-1]
-                msgs["replay"] = action(ep, step, r.action, bytes(r.auth))
-                msgs["replay"].policy_version = r.policy_version
-            for kind, m in msgs.items():
-                pub.publish(m)
-                sent[kind] += 1
-        states.clear()
-        while replayed < len(real):  # the real actions again, unchanged, as soon as their step is over
-            pub.publish(real[replayed])
-            sent["stale"] += 1
-            replayed += 1
+
+    def loop() -> None:
+        nonlocal last, replayed
+        while time.monotonic() - last < 10.0 and not stop:
+            ex.spin_once(timeout_sec=0.01)
+            for ep, step in states:
+                last = time.monotonic()
+                if (ep, step) in answered:
+                    continue
+                answered.add((ep, step))
+                forged = int(Action.FIRE)
+                payload = auth.action_payload(ring.run_id, label, ep, step, forged, 0)
+                msgs = {
+                    "untagged": action(ep, step, forged, b""),
+                    "other_key": action(ep, step, forged, auth.tag(other_key, payload)),
+                    "other_label": action(
+                        ep,
+                        step,
+                        forged,
+                        auth.tag(
+                            other_key, auth.action_payload(ring.run_id, other_label, ep, step, forged, 0)
+                        ),
+                    ),
+                }
+                if real:
+                    r = real[-1]
+                    msgs["replay"] = action(ep, step, r.action, bytes(r.auth))
+                    msgs["replay"].policy_version = r.policy_version
+                for kind, m in msgs.items():
+                    seen.add(key(m))
+                    pub.publish(m)
+                    sent[kind] += 1
+            states.clear()
+            while replayed < len(real):  # the real actions again, unchanged, as soon as their step is over
+                pub.publish(real[replayed])
+                sent["stale"] += 1
+                replayed += 1
+
+    loop()
     print(f"rogue: forged for {other} as {uav}: {sent}", flush=True)
     print("rogue done", flush=True)
     node.destroy_node()

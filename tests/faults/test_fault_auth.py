@@ -5,14 +5,15 @@
   (untagged, tagged with the other agent's key, the other agent's own tag in adv1's name, adv1's real tag
   of the step before, stale real actions). The arena refuses and counts each, and the run's transitions
   are exactly those of the same seed flown without any rogue.
-- Weights: with this run's keyrings the learner signs (Ed25519) and the agent checks; a rogue holding the
-  agent's keys (its action key, the learner's public key, the run id) forges weights and temperatures:
+- Weights: with this run's keyrings the learner signs (Ed25519; here the test process, with the
+  learner's keyring) and the agent checks; a rogue holding the agent's keys (its action key, the learner's public key, the run id) forges weights and temperatures:
   unsigned, HMAC-tagged with the agent's key, signed with its own key, the real message with a raised
   version, a replay. The agent keeps the learner's version and temperature and counts every refusal.
 """
 
 from __future__ import annotations
 
+import signal
 import sys
 from pathlib import Path
 
@@ -22,15 +23,7 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from fault_support import (
-    START_TIMEOUT,
-    Watch,
-    agent_status_topic,
-    arena_status_topic,
-    ros_args,
-    start_learner,
-    write_config,
-)
+from fault_support import START_TIMEOUT, Watch, agent_status_topic, arena_status_topic, ros_args
 
 from support.ros_procs import RosProcesses, ros_context, wait_for
 from uav_duel_msgs.msg import ArenaState, TransitionBatch, UavAction
@@ -54,7 +47,7 @@ def _collect_run(ros: RosProcesses, ns: str, start: object, timeout: float = 120
         batches = w.collect(TransitionBatch, f"{ns}/{ros_io.TRANSITIONS_TOPIC}", ros_io.TRANSITIONS_QOS)
         w.watch_status(arena_status_topic(ns))
         procs = start()  # type: ignore[operator]
-        w.spin_until(lambda: not procs[0].alive(), timeout, f"the run in {ns} to end", procs[1:])
+        w.spin_until(lambda: not procs[0].alive(), timeout, f"the run in {ns} to end")
         w.spin_until(
             lambda: w.counters(arena_status_topic(ns)).get("episodes") == EPISODES, 10, "final status"
         )
@@ -93,6 +86,7 @@ def test_forged_actions_are_refused_and_the_run_is_unchanged(ros: RosProcesses, 
 
     attacked, counters = _collect_run(ros, "/arena1", start_swarm)
     rogue = next(p for p in ros.procs if p.name == "rogue")
+    rogue.signal(signal.SIGINT)
     rogue.popen.wait(30)
     assert "rogue done" in rogue.output(), rogue.output()
     out = ros.logs()
@@ -100,7 +94,8 @@ def test_forged_actions_are_refused_and_the_run_is_unchanged(ros: RosProcesses, 
     assert counters["rejected_untagged"] >= EPISODES * T_MAX // 2, counters
     assert counters["rejected_bad_tag"] >= 2 * counters["rejected_untagged"], counters
     assert counters["actions_defaulted"] == 0 and counters["actions_accepted"] == 6 * EPISODES * T_MAX
-    assert "action rejected (untagged)" in out and "action rejected (bad_tag)" in out
+    # (the arena logs one refusal a second, whatever its reason: the counters are exact)
+    assert "action rejected (untagged)" in out or "action rejected (bad_tag)" in out
     assert "actions authenticated" in out
     # the same arena (seed, pilots) without any rogue: bit for bit the same run
     ref_args = ros_args(
@@ -113,7 +108,13 @@ def test_forged_actions_are_refused_and_the_run_is_unchanged(ros: RosProcesses, 
 
 @pytest.mark.ros
 def test_weights_forged_with_an_agents_keys_are_refused(ros: RosProcesses, tmp_path: Path) -> None:
-    from agent_harness import state_msg
+    """The test process publishes as the learner (its keyring, weights_to_msg: what the learner node calls;
+    the demo's end-to-end test runs the real learner with the runner's keys)."""
+    from agent_harness import biased_tensors, state_msg
+
+    from uav_duel_agents import weights as wmod
+    from uav_duel_msgs.msg import ActorWeights, Exploration
+    from uav_duel_sim.core.params import Action
 
     rings = auth.make_run_keys(
         tmp_path / "keys",
@@ -122,9 +123,8 @@ def test_weights_forged_with_an_agents_keys_are_refused(ros: RosProcesses, tmp_p
             "adv1": auth.KeyNeeds([auth.action_label("/s1", "adv1")], verify=True),
         },
     )
-    learner = start_learner(
-        ros, write_config(tmp_path / "learner.yaml"), env={auth.KEYRING_ENV: str(rings["learner"])}
-    )
+    learner = auth.load_keyring(rings["learner"])
+    assert learner is not None
     agent = ros.run(
         "uav_duel_agents", "agent",
         *ros_args("/s1", uav="adv1", policy="actor", explore=True, status_period=0.2),
@@ -136,16 +136,20 @@ def test_weights_forged_with_an_agents_keys_are_refused(ros: RosProcesses, tmp_p
         w.watch_status(topic)
         actions = w.collect(UavAction, "/s1/actions", ros_io.ACTION_QOS)
         states = w.publisher(ArenaState, "/s1/arena/state", ros_io.STATE_QOS)
+        weights = w.publisher(ActorWeights, ros_io.weights_topic("adv1"), ros_io.LATCHED_QOS)
+        exploration = w.publisher(Exploration, ros_io.exploration_topic(), ros_io.LATCHED_QOS)
+        weights.publish(wmod.weights_to_msg("adv1", 1, "maddpg", biased_tensors(Action.FIRE), ring=learner))
+        exploration.publish(wmod.exploration_to_msg(1, 0.01, ring=learner))
 
         def c() -> dict[str, int]:
             return w.counters(topic)
 
         w.spin_until(
             lambda: c().get("policy_version") == 1 and c().get("exploration_sequence") == 1,
-            START_TIMEOUT, "the learner's signed weights (version 1) and temperature", [learner, agent],
+            START_TIMEOUT, "the learner's signed weights (version 1) and temperature", [agent],
         )  # fmt: skip
-        rogue = ros.python(str(HERE / "rogue_publisher.py"), "adv1", "4", str(rings["adv1"]), name="rogue")
-        w.spin_until(lambda: "rogue done" in rogue.output(), 60, "the rogue's attempts", [learner, agent])
+        rogue = ros.python(str(HERE / "rogue_publisher.py"), "adv1", "2", str(rings["adv1"]), name="rogue")
+        w.spin_until(lambda: "rogue done" in rogue.output(), 60, "the rogue's attempts", [agent])
         w.spin_until(
             lambda: c().get("weights_rejected_bad_signature", 0) >= 2 and c().get("exploration_rejected", 0) >= 4,
             10, "the last refusals",
@@ -157,7 +161,7 @@ def test_weights_forged_with_an_agents_keys_are_refused(ros: RosProcesses, tmp_p
         assert got["weights_rejected_stale_version"] >= 1, got  # the replay
         assert got["weights_accepted"] == 1 and got["policy_version"] == 1, got
         assert got["exploration_accepted"] == 1 and got["exploration_sequence"] == 1, got
-        for step in range(2):  # and it flies the learner's actor
+        for step in range(2):  # and it flies the learner's actor (FIRE at tau 0.01), its actions tagged
             n = len(actions)
             msg = state_msg(0, step)
             w.spin_until(
@@ -165,8 +169,8 @@ def test_weights_forged_with_an_agents_keys_are_refused(ros: RosProcesses, tmp_p
                 20, "an answer", [agent],
             )  # fmt: skip
             a = actions[-1][1]
-            assert a.policy_version == 1 and len(a.auth) == auth.TAG_SIZE
+            assert (a.action, a.policy_version, len(a.auth)) == (Action.FIRE, 1, auth.TAG_SIZE)
         w.close()
-    assert learner.alive() and agent.alive()
+    assert agent.alive()
     log = agent.output()
     assert "(unsigned)" in log and "(bad_signature)" in log and "still flying version 1" in log

@@ -14,6 +14,7 @@
   <exec_depend>uav_duel_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-cryptography</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- from pip (setup/requirements.txt; rosdep has no keys for them): mcap, zstandard -->
   <test_depend>python3-pytest</test_depend>
