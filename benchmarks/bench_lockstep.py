@@ -218,6 +218,29 @@ def run_variant(
     }
 
 
+def auth_costs(n_envs: int, reps: int = 20000) -> tuple[float, float]:
+    """Microseconds per action message of the agent's tag and the arena's check (uav_duel_sim.auth, what
+    agent_node._tag and arena_node._auth_problem do): a load-independent view of what keys cost a step."""
+    from uav_duel_sim import auth
+
+    key, run, label = bytes(32), bytes(16), auth.action_label("/bench", "adv1")
+    actions, logp = bytes(n_envs), bytes(4 * n_envs)
+
+    def payload() -> bytes:
+        if n_envs == 1:
+            return auth.action_payload(run, label, 3, 7, 5, 12)
+        return auth.action_batch_payload(run, label, 3, 7, 12, b"", actions, logp)
+
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        tag = auth.tag(key, payload())
+    t1 = time.perf_counter()
+    for _ in range(reps):
+        auth.check_tag(key, payload(), tag)
+    t2 = time.perf_counter()
+    return (t1 - t0) / reps * 1e6, (t2 - t1) / reps * 1e6
+
+
 def core_rates(n_envs: int, policy_file: Path) -> tuple[float, float]:
     """`core_rates_here` in a child process with the nodes' environment (one BLAS thread, threads.pin_env):
     this process's numpy was loaded unpinned, and a batched matmul would spin up BLAS threads here."""
@@ -339,6 +362,11 @@ def main() -> None:
                 res = run_variant(label, [], args, domain=90 + (os.getpid() + r) % 10, keyed=keyed)
                 rates[keyed].append(res["arena_steps_per_s"])
         off, on = float(np.mean(rates[False])), float(np.mean(rates[True]))
+        tag_us, check_us = auth_costs(args.n_envs)
+        print(
+            f"per action message: tag {tag_us:.2f} us (agent), check {check_us:.2f} us (arena); per step "
+            f"{6 * tag_us:.1f} us of agent CPU and {6 * check_us:.1f} us of arena CPU for 3v3"
+        )
         print(
             f"auth off {off:,.0f} / on {on:,.0f} arena-steps/s (N = {args.n_envs}, mean of {args.rounds}): "
             f"{on / off - 1:+.1%} with authentication (load {os.getloadavg()[0]:.1f})"
