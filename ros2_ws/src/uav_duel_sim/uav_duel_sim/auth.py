@@ -29,7 +29,6 @@ Pure: no rclpy; ``cryptography`` is imported only where an Ed25519 key is made o
 from __future__ import annotations
 
 import functools
-import hashlib
 import hmac
 import json
 import os
@@ -312,12 +311,3 @@ def action_batch_payload(
     carries, so that a receiver tags what it decoded without converting anything."""
     head = struct.pack("<IIIIII", episode, step, version, len(env_ids), len(actions), len(log_probs))
     return b"".join((_ACTION_BATCH_DOMAIN, run_id, _label(label), head, env_ids, actions, log_probs))
-
-
-def digest(*parts: bytes) -> bytes:
-    """SHA-256 of length-prefixed parts (for payloads over large arrays)."""
-    h = hashlib.sha256()
-    for p in parts:
-        h.update(struct.pack("<Q", len(p)))
-        h.update(p)
-    return h.digest()
