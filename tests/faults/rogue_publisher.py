@@ -92,6 +92,13 @@ def main() -> int:
             ("agent_key", wmod.exploration_to_msg(1002, 50.0, key=agent_key)),
             ("own_signature", wmod.exploration_to_msg(1003, 50.0, ring=own)),
         ]
+    # Matched by the agent before the first forgery (its own subscription is the weights' other reader):
+    # on a loaded machine discovery can take longer than the attempts.
+    deadline = time.monotonic() + 30
+    while (
+        weights.get_subscription_count() < 2 or exploration.get_subscription_count() < 1
+    ) and time.monotonic() < deadline:
+        ex.spin_once(timeout_sec=0.05)
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         for kind, msg in forged:
