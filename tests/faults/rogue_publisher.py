@@ -11,7 +11,7 @@ over and over for SECONDS, everything an attacker without the key can make:
 With KEYRING (an agent's keyring of the run: a compromised agent), also what that agent's keys can make:
 - weights and exploration tagged (auth_tag) with the agent's own action key, unsigned,
 - weights and exploration with this run's id, signed by an Ed25519 key of its own.
-Prints one line per kind sent, then "rogue done".
+Prints one line per kind sent, then, once its readers have acknowledged everything, "rogue done".
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ import time
 
 import numpy as np
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 
 from uav_duel_agents import weights as wmod
@@ -109,6 +110,8 @@ def main() -> int:
             exploration.publish(msg)
             print(f"rogue: exploration {kind}", flush=True)
         ex.spin_once(timeout_sec=0.2)
+    for pub in (weights, exploration):  # every forgery reached the readers before "done"
+        pub.wait_for_all_acked(Duration(seconds=10))
     print("rogue done", flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
