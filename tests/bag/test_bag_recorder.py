@@ -234,6 +234,9 @@ def test_records_a_real_arena_that_resim_reproduces(ros: RosProcesses, tmp_path:
         "uav_duel_sim", "arena", "--ros-args", "-p", "episodes:=3", "-p", "seed:=7", "-p", "red_pilot:=scripted",
         "-p", "blue_pilot:=random", "-p", "pilot.adv1:=agent", "-p", "start_min_subscribers:=3",
         "-p", "reward_base:=-0.004", "-p", "omega_mode:=per_step",
+        # a loaded machine's recorder can be seconds behind: the arena waits for its acks before exiting,
+        # else the last episode's samples die with the writer (seen in a suite run: 257 of 303 states)
+        "-p", "exit_ack_wait_s:=30.0",
     )  # fmt: skip
     # The arena starts at its third arena/state subscriber: this test's, added once the recorder has the
     # arena's parameters (a 1.5 s run is shorter than service discovery can take on a loaded machine).

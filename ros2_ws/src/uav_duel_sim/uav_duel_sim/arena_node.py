@@ -972,7 +972,7 @@ class ArenaNode(Node):
 
         The data is on its way at publish(); waiting for acknowledgements only covers a retransmission.
         Fast DDS acknowledges on its heartbeat period (a second or more), so the wait is capped at
-        `ack_budget_s` in all (default: the `exit_ack_wait_s` parameter), and topics nobody reads are not
+        `ack_budget_s` in all (default: the `exit_ack_wait_s` parameter; the per-UAV state topics too), and topics nobody reads are not
         waited for. A sample a reader still has to repair (a fragment of a large one lost on a real
         network) is lost with the writer: give such runs a longer budget.
         """
@@ -982,7 +982,8 @@ class ArenaNode(Node):
         self.publish_status()
         budget = self._cfg["exit_ack_wait_s"] if ack_budget_s is None else ack_budget_s
         deadline = time.monotonic() + budget
-        for pub in (self._trans_pub, self._result_pub, self._status_pub, self._state_pub):
+        uav_pubs = [pub for pubs in self._uav_pubs.values() for pub in pubs]
+        for pub in (self._trans_pub, self._result_pub, self._status_pub, self._state_pub, *uav_pubs):
             left = deadline - time.monotonic()
             if pub.get_subscription_count() and not (
                 left > 0 and pub.wait_for_all_acked(rclpy.duration.Duration(seconds=left))
