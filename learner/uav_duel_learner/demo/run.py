@@ -34,7 +34,9 @@ log = logging.getLogger("uav_duel_learner.demo")
 
 GATE_TIMEOUT_S = 300.0  # the learner (torch import) and the agents must be up by then
 END_WAIT_S = 20.0  # after the arena stopped: time for the learner to take the last batch and result
-REPORT_RESERVE_S = 60.0  # of the time budget, kept for stopping, the analysis and the export
+# Of the time budget, kept for stopping, the analysis, the export and the final team's games in the core:
+# measured 95-105 s after the MAPPO demo's training on 2 cores (60 s made a 10-minute run last 10:45).
+REPORT_RESERVE_S = 110.0
 MIN_TRAIN_S = 30.0  # training time even when the start-up ate the budget
 
 
