@@ -797,7 +797,8 @@ class ArenaNode(Node):
             b.next_obs[row] = res.obs[0]
         b.versions[row] = self._ver
         # wait_for_weights: the next episode waits for weights newer than any that flew (versions only rise)
-        self._flown_version = max(self._flown_version, *self._ver[: self.params.n_red])
+        if self._wait_weights:
+            self._flown_version = max(self._flown_version, *self._ver[: self.params.n_red])
         b.terminated[row] = res.terminated[0]  # the N arenas end together (fixed t_max)
         b.truncated[row] = res.truncated[0]
         b.n = row + 1
