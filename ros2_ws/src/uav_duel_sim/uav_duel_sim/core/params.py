@@ -80,8 +80,24 @@ def uav_names(n_red: int, n_blue: int) -> list[str]:
     return [f"adv{k + 1}" for k in range(n_red)] + [f"agt{k + 1}" for k in range(n_blue)]
 
 
-_INT_FIELDS = frozenset({"t_max", "t_cool", "n_red", "n_blue"})
-_STR_FIELDS = {"omega_mode": OMEGA_MODES, "fire_timing": FIRE_TIMINGS, "cooldown_starts_on": COOLDOWN_STARTS}
+def _field(
+    default: float | str,
+    description: str,
+    *,
+    range: tuple[float | None, float | None] | None = None,
+    choices: tuple[str, ...] = (),
+) -> Any:
+    """A field with its description and its range (inclusive, None: unbounded) or choices as metadata.
+
+    The metadata is the one definition: `_validate` checks the range and the choices, and the nodes
+    declare each field as a ROS parameter with that description and range (uav_duel_sim.node_params).
+    """
+    meta: dict[str, Any] = {"description": description}
+    if range is not None:
+        meta["range"] = range
+    if choices:
+        meta["choices"] = choices
+    return dataclasses.field(default=default, metadata=meta)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,45 +110,65 @@ class ArenaParams:
     """
 
     # --- domain and time (paper §1.1-1.2) ---
-    half_size: float = 1.0  # S: the domain is [-S, S]^2
-    dt: float = 0.1  # Δt, seconds per step
-    t_max: int = 100  # steps per episode
+    half_size: float = _field(1.0, "S: the domain is [-S, S]^2", range=(0.0, None))
+    dt: float = _field(0.1, "Δt, seconds per step", range=(0.0, None))
+    t_max: int = _field(100, "steps per episode", range=(1, None))
     # --- dynamics (paper §1.2-1.3) ---
-    v_min: float = 0.0
-    v_max: float = 1.0
-    omega_max: float = 2.0  # rad/s when omega_mode == "rate" (turn per step = omega_max*dt), else rad/step
-    a_max: float = 0.2  # speed change per step
+    v_min: float = _field(0.0, "minimum speed", range=(0.0, None))
+    v_max: float = _field(1.0, "maximum speed")
+    omega_max: float = _field(
+        2.0,
+        'rad/s when omega_mode == "rate" (turn per step = omega_max*dt), else rad/step',
+        range=(0.0, None),
+    )
+    a_max: float = _field(0.2, "speed change per step", range=(0.0, None))
     # --- firing and geometry (paper §1.2, §1.4) ---
-    r_hit: float = 0.15  # hit distance threshold
-    c_min: float = 0.75  # alignment threshold for a valid shot
-    s_safe: float = 0.92  # boundary safety factor: penalty when max(|x|,|y|) > s_safe * half_size
-    d_team: float = 0.25  # formation penalty when a teammate is closer than this
-    t_cool: int = 5  # steps after a shot during which FIRE is refused
+    r_hit: float = _field(0.15, "hit distance threshold", range=(0.0, None))
+    c_min: float = _field(0.75, "alignment threshold for a valid shot", range=(-1.0, 1.0))
+    s_safe: float = _field(
+        0.92, "boundary safety factor: penalty when max(|x|,|y|) > s_safe * half_size", range=(0.0, 1.0)
+    )
+    d_team: float = _field(0.25, "formation penalty when a teammate is closer than this", range=(0.0, None))
+    t_cool: int = _field(5, "steps after a shot during which FIRE is refused", range=(0, None))
     # --- team sizes ---
-    n_red: int = 3
-    n_blue: int = 3
+    n_red: int = _field(3, "red team size (adv1..advN)", range=(1, None))
+    n_blue: int = _field(3, "blue team size (agt1..agtM)", range=(1, None))
     # --- rewards (paper Table 1) ---
-    reward_base: float = -0.003
-    reward_chase_gain: float = 0.015  # times dmin(t-1) - dmin(t)
-    reward_align_gain: float = 0.008  # times a_i(t)
-    reward_boundary: float = -0.012
-    reward_formation: float = -0.012
-    reward_hit: float = 10.0  # to the shooter, per hit
-    reward_victim: float = -10.0  # to the victim, per hit received
-    reward_miss: float = -0.12  # a shot taken (FIRE while ready) that hits nobody
-    reward_cooldown_fire: float = -0.012  # FIRE pressed while cooling: 0.1 x reward_miss in the paper
+    reward_base: float = _field(-0.003, "reward of every step")
+    reward_chase_gain: float = _field(0.015, "times dmin(t-1) - dmin(t)")
+    reward_align_gain: float = _field(0.008, "times a_i(t)")
+    reward_boundary: float = _field(-0.012, "per step outside s_safe * half_size")
+    reward_formation: float = _field(-0.012, "per step with a teammate closer than d_team")
+    reward_hit: float = _field(10.0, "to the shooter, per hit")
+    reward_victim: float = _field(-10.0, "to the victim, per hit received")
+    reward_miss: float = _field(-0.12, "a shot taken (FIRE while ready) that hits nobody")
+    reward_cooldown_fire: float = _field(-0.012, "FIRE pressed while cooling: 0.1 x reward_miss in the paper")
     # --- choices where the paper is silent (docs/arena-spec.md §12) ---
-    omega_mode: str = "rate"  # "rate": turn step = omega_max*dt (0.2 rad); "per_step": omega_max rad
-    fire_timing: str = "after_move"  # judge shots on the state after the move ("before_move": before)
-    cooldown_starts_on: str = "shot"  # cooldown starts on every shot taken ("hit": only on a hit)
-    draw_tol: float = 1e-9  # |R_red - R_blue| <= draw_tol is a draw (0 = the paper's strict comparison)
+    omega_mode: str = _field(
+        "rate", '"rate": turn step = omega_max*dt (0.2 rad); "per_step": omega_max rad', choices=OMEGA_MODES
+    )
+    fire_timing: str = _field(
+        "after_move", 'judge shots on the state after the move ("before_move": before)', choices=FIRE_TIMINGS
+    )
+    cooldown_starts_on: str = _field(
+        "shot", 'cooldown starts on every shot taken ("hit": only on a hit)', choices=COOLDOWN_STARTS
+    )
+    draw_tol: float = _field(
+        1e-9, "|R_red - R_blue| <= draw_tol is a draw (0 = the paper's strict comparison)", range=(0.0, None)
+    )
     # spawn (docs/arena-spec.md §9): red at x in [-far, -near], blue mirrored at x in [near, far]
-    spawn_x_near: float = 0.5
-    spawn_x_far: float = 0.85
-    spawn_y_span: float = 0.7  # a team's UAVs sit at y evenly spaced in [-span, span]
-    spawn_y_jitter: float = 0.05  # plus uniform noise in [-jitter, jitter]
-    spawn_yaw_jitter: float = 0.3  # rad, around facing the other side (red 0, blue pi)
-    spawn_speed: float = 0.5
+    spawn_x_near: float = _field(
+        0.5, "red spawns at x in [-spawn_x_far, -spawn_x_near], blue mirrored", range=(0.0, None)
+    )
+    spawn_x_far: float = _field(0.85, "blue spawns at x <= spawn_x_far, red mirrored (at most half_size)")
+    spawn_y_span: float = _field(
+        0.7, "a team's UAVs sit at y evenly spaced in [-span, span]", range=(0.0, None)
+    )
+    spawn_y_jitter: float = _field(0.05, "plus uniform noise in [-jitter, jitter]", range=(0.0, None))
+    spawn_yaw_jitter: float = _field(
+        0.3, "rad, around facing the other side (red 0, blue pi)", range=(0.0, None)
+    )
+    spawn_speed: float = _field(0.5, "speed at spawn")
 
     def __post_init__(self) -> None:
         self._validate()
@@ -207,14 +243,13 @@ class ArenaParams:
     def _validate(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if f.name in _INT_FIELDS:
+            choices = f.metadata.get("choices")
+            if f.type == "int":
                 if isinstance(value, bool) or not isinstance(value, int):
                     raise ValueError(f"ArenaParams.{f.name} must be an int, got {value!r}")
-            elif f.name in _STR_FIELDS:
-                if value not in _STR_FIELDS[f.name]:
-                    raise ValueError(
-                        f"ArenaParams.{f.name} must be one of {_STR_FIELDS[f.name]}, got {value!r}"
-                    )
+            elif choices:
+                if value not in choices:
+                    raise ValueError(f"ArenaParams.{f.name} must be one of {choices}, got {value!r}")
             else:
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
                     raise ValueError(f"ArenaParams.{f.name} must be a number, got {value!r}")
@@ -222,6 +257,16 @@ class ArenaParams:
                     raise ValueError(f"ArenaParams.{f.name} must be finite, got {value!r}")
                 # Normalise ints to float so that equal params compare and hash equal.
                 object.__setattr__(self, f.name, float(value))
+            lo, hi = f.metadata.get("range", (None, None))
+            if (lo is not None and value < lo) or (hi is not None and value > hi):
+                what = (
+                    f"must be >= {lo:g}"
+                    if hi is None
+                    else f"must be <= {hi:g}"
+                    if lo is None
+                    else f"must be in [{lo:g}, {hi:g}]"
+                )
+                raise ValueError(f"ArenaParams.{f.name} {what}, got {value!r}")
 
         def need(ok: bool, name: str, what: str) -> None:
             if not ok:
@@ -229,27 +274,13 @@ class ArenaParams:
 
         need(self.half_size > 0, "half_size", "must be > 0")
         need(self.dt > 0, "dt", "must be > 0")
-        need(self.t_max >= 1, "t_max", "must be >= 1")
-        need(self.v_min >= 0, "v_min", "must be >= 0")
         need(self.v_max >= self.v_min, "v_max", "must be >= v_min")
-        need(self.omega_max >= 0, "omega_max", "must be >= 0")
-        need(self.a_max >= 0, "a_max", "must be >= 0")
-        need(self.r_hit >= 0, "r_hit", "must be >= 0")
-        need(-1.0 <= self.c_min <= 1.0, "c_min", "must be in [-1, 1]")
-        need(0 < self.s_safe <= 1.0, "s_safe", "must be in (0, 1]")
-        need(self.d_team >= 0, "d_team", "must be >= 0")
-        need(self.t_cool >= 0, "t_cool", "must be >= 0")
-        need(self.n_red >= 1, "n_red", "must be >= 1")
-        need(self.n_blue >= 1, "n_blue", "must be >= 1")
-        need(self.draw_tol >= 0, "draw_tol", "must be >= 0")
+        need(self.s_safe > 0, "s_safe", "must be in (0, 1]")
         need(0 <= self.spawn_x_near <= self.spawn_x_far, "spawn_x_near", "must be in [0, spawn_x_far]")
         need(self.spawn_x_far <= self.half_size, "spawn_x_far", "must be <= half_size")
-        need(self.spawn_y_span >= 0, "spawn_y_span", "must be >= 0")
-        need(self.spawn_y_jitter >= 0, "spawn_y_jitter", "must be >= 0")
         need(
             self.spawn_y_span + self.spawn_y_jitter <= self.half_size,
             "spawn_y_span",
             "plus spawn_y_jitter must be <= half_size",
         )
-        need(self.spawn_yaw_jitter >= 0, "spawn_yaw_jitter", "must be >= 0")
         need(self.v_min <= self.spawn_speed <= self.v_max, "spawn_speed", "must be in [v_min, v_max]")
