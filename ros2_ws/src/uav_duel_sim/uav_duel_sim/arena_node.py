@@ -28,11 +28,7 @@ All are read-only. A bad value is one error line naming the parameter and exit c
 
 from __future__ import annotations
 
-import dataclasses
-import inspect
 import math
-import re
-import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -41,11 +37,8 @@ from typing import Any
 import numpy as np
 import rclpy
 import rclpy.duration
-import rclpy.experimental
 from geometry_msgs.msg import Point
-from rclpy.exceptions import ParameterException
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
@@ -63,16 +56,16 @@ from uav_duel_msgs.msg import (
     UavAction,
     UavState,
 )
-from uav_duel_sim import auth, drawing, ros_io
+from uav_duel_sim import auth, drawing, node_params, ros_io
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.observation import STATE_X, STATE_Y, STATE_YAW
 from uav_duel_sim.core.params import N_ACTIONS, Action, ArenaParams
 from uav_duel_sim.core.pilots import PILOTS
 from uav_duel_sim.core.schedule import ScheduleState
-from uav_duel_sim.ros_io import EPISODE_IDS, ConfigError
-from uav_duel_sim.ros_io import ParamOpt as _Opt
-from uav_duel_sim.ros_io import check_param as _check
-from uav_duel_sim.ros_io import param_descriptor as _descriptor
+from uav_duel_sim.node_params import ConfigError
+from uav_duel_sim.node_params import Param as _Opt
+from uav_duel_sim.node_runner import run_node
+from uav_duel_sim.ros_io import EPISODE_IDS
 from uav_duel_sim.threads import blas_threads
 
 DEFAULT_ACTION = int(Action.HOLD)  # applied for an action missing at the lockstep timeout
@@ -125,7 +118,8 @@ COUNTERS = (
 )
 
 
-# The node's own parameters (the ArenaParams fields are added from the dataclass).
+# Every ArenaParams field, from the dataclass's metadata (description, range, choices), and the node's own.
+ARENA_PARAMS: dict[str, _Opt] = node_params.arena_param_table()
 NODE_PARAMS: dict[str, _Opt] = {
     "seed": _Opt(0, "seed of the spawn generator (and of the internal pilots)", 0, 2**31 - 1),
     "n_envs": _Opt(
@@ -250,15 +244,6 @@ EPISODES_PER_STATUS = 2
 PILOT_PARAM_PREFIX = "pilot."  # pilot.<uav>: per-UAV override of red_pilot / blue_pilot ("" = the team's)
 
 
-def _field_comments() -> dict[str, str]:
-    """ArenaParams' inline field comments, used as parameter descriptions (no second copy of them)."""
-    try:
-        src = inspect.getsource(ArenaParams)
-    except (OSError, TypeError):
-        return {}
-    return dict(re.findall(r"^\s+(\w+): [^=\n]+=[^#\n]+#\s*(.+)$", src, flags=re.MULTILINE))
-
-
 class _Rows:
     """Preallocated rows of the transitions message being filled (reused: the conversion copies them):
     what every step has once per agent or once, whatever the number of arenas."""
@@ -330,7 +315,7 @@ class ArenaNode(Node):
                 raise ConfigError(
                     "parameter 'opponent_schedule' needs n_envs > 1 (it rides on ArenaStateBatch)"
                 )
-            phases = ros_io.pilot_schedule_param("opponent_schedule", cfg["opponent_schedule"], gates=True)
+            phases = node_params.pilot_schedule("opponent_schedule", cfg["opponent_schedule"], gates=True)
             self._schedule = ScheduleState(phases)
         self._arena = BatchArena(p, n_envs=n_envs, seed=cfg["seed"])
         self._lockstep = cfg["mode"] == "lockstep"
@@ -501,46 +486,22 @@ class ArenaNode(Node):
 
     # ------------------------------------------------------------------ parameters
     def _read_parameters(self) -> tuple[dict[str, Any], ArenaParams, dict[str, str]]:
-        comments = _field_comments()
-        defaults = ArenaParams()
-        arena_opts = {
-            f.name: _Opt(
-                getattr(defaults, f.name),
-                f"ArenaParams.{f.name}: {comments.get(f.name, 'see docs/arena-spec.md')}",
-            )
-            for f in dataclasses.fields(ArenaParams)
-        }
-        values: dict[str, Any] = {}
-        try:
-            for name, opt in {**arena_opts, **NODE_PARAMS}.items():
-                values[name] = self.declare_parameter(name, opt.default, _descriptor(name, opt)).value
-        except ParameterException as exc:
-            raise ConfigError(f"parameter error: {exc}") from None
-        try:
-            params = ArenaParams.from_dict({k: values[k] for k in arena_opts})
-        except ValueError as exc:
-            m = re.search(r"ArenaParams\.(\w+)", str(exc))
-            field = m.group(1) if m else "?"
-            raise ConfigError(f"parameter '{field}': {exc}") from None
-        cfg = {name: _check(name, values[name], opt) for name, opt in NODE_PARAMS.items()}
-
-        pilot_of: dict[str, str] = {}
-        for i, uav in enumerate(params.names):
-            team = "red_pilot" if i < params.n_red else "blue_pilot"
-            name = PILOT_PARAM_PREFIX + uav
-            opt = _Opt(
+        # pilot.<uav> names depend on n_red / n_blue: unknown names are refused after those are declared.
+        values = node_params.declare(self, {**ARENA_PARAMS, **NODE_PARAMS}, refuse_unknown=False)
+        params = node_params.arena_params_from(values)
+        cfg = {name: values[name] for name in NODE_PARAMS}
+        teams = {uav: "red_pilot" if i < params.n_red else "blue_pilot" for i, uav in enumerate(params.names)}
+        pilot_params = {
+            PILOT_PARAM_PREFIX + uav: _Opt(
                 "", f"who flies {uav}: '' ({team}), agent, or a core pilot", choices=("", *PILOT_CHOICES)
             )
-            try:
-                value = self.declare_parameter(name, "", _descriptor(name, opt)).value
-            except ParameterException as exc:
-                raise ConfigError(f"parameter error: {exc}") from None
-            kind = _check(name, value, opt) or cfg[team]
+            for uav, team in teams.items()
+        }
+        pilots = node_params.declare(self, pilot_params)
+        pilot_of: dict[str, str] = {}
+        for uav, team in teams.items():
+            kind = pilots[PILOT_PARAM_PREFIX + uav] or cfg[team]
             pilot_of[uav] = AGENT if kind == "none" else kind
-
-        unknown = ros_io.unknown_parameters(self)
-        if unknown:
-            raise ConfigError(f"unknown parameter(s): {', '.join(unknown)} (a typo?)")
         return cfg, params, pilot_of
 
     # ------------------------------------------------------------------ the protocol
@@ -1086,42 +1047,33 @@ class _Markers:
         return MarkerArray(markers=out)
 
 
+def _between_spins(node: ArenaNode) -> float:
+    """Internal pilots only (lockstep): step here, between spins, so nothing waits on DDS."""
+    if node.n_external == 0 and node._lockstep:
+        node.step_internal(50)
+        return 0.0 if node._started and not node.held else 0.05
+    return 0.1
+
+
+def _finish(node: ArenaNode, stopped: bool) -> None:
+    node.get_logger().info(
+        ("stopped by signal" if stopped else f"played {node.counters['episodes']} episodes")
+        + f": {node.counters['steps']} steps, {node.counters['actions_defaulted']} defaulted, "
+        f"{node.counters['actions_rejected']} rejected actions"
+    )
+    node.close()  # publishes what is pending: the runner's own signal handling keeps the context up
+
+
 def main(argv: list[str] | None = None) -> int:
-    # Our own SIGINT/SIGTERM handling: the node publishes what is pending before the context goes down.
-    if not ros_io.init_or_error(argv, "arena", signal_handler_options=SignalHandlerOptions.NO):
-        return 2
-    try:
-        node = ArenaNode()
-    except ConfigError as exc:
-        rclpy.logging.get_logger("arena").error(str(exc))
-        rclpy.try_shutdown()
-        return 2
-    stop: list[int] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda s, _f: stop.append(s))
-    # EventsExecutor: rclpy's default executor costs about a third of the lockstep rate. Its spin() and
-    # spin_until_future_complete() misbehave in the Jazzy wheels (no callbacks / busy loop), spin_once works.
-    executor = rclpy.experimental.EventsExecutor(context=node.context)
-    executor.add_node(node)
-    internal_only = node.n_external == 0 and node._lockstep
-    try:
-        while not node.finished and not stop:
-            if internal_only:
-                node.step_internal(50)
-                executor.spin_once(timeout_sec=0.0 if node._started and not node.held else 0.05)
-            else:
-                executor.spin_once(timeout_sec=0.1)
-        node.get_logger().info(
-            ("stopped by signal" if stop else f"played {node.counters['episodes']} episodes")
-            + f": {node.counters['steps']} steps, {node.counters['actions_defaulted']} defaulted, "
-            f"{node.counters['actions_rejected']} rejected actions"
-        )
-        node.close()
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(
+        ArenaNode,
+        name="arena",
+        argv=argv,
+        executor="events",
+        between_spins=_between_spins,
+        done=lambda node: node.finished,
+        finish=_finish,
+    )
 
 
 if __name__ == "__main__":

@@ -22,7 +22,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import logging
-import signal
 import sys
 import time
 from collections.abc import Callable
@@ -30,20 +29,19 @@ from typing import Any
 
 import foxglove
 import rclpy
-import rclpy.experimental
 from foxglove.channels import SceneUpdateChannel
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import HistoryPolicy, QoSProfile
-from rclpy.signals import SignalHandlerOptions
 
 from uav_duel_msgs.msg import TrainingStatus
-from uav_duel_sim import ros_io
+from uav_duel_sim import node_params, ros_io
 from uav_duel_sim.bag.schema import full_definition_text, message_class
 from uav_duel_sim.core.params import ArenaParams
-from uav_duel_sim.ros_io import ConfigError, ParamOpt
+from uav_duel_sim.node_params import ConfigError, Param
+from uav_duel_sim.node_runner import EXIT_FAILURE, Refusal, run_node
 from uav_duel_sim.viewer.frames import STATE_DECODERS
 from uav_duel_sim.viewer.progress import PROGRESS_SCHEMA, WindowRate, progress_record
 from uav_duel_sim.viewer.scene import SceneTrack
@@ -56,34 +54,32 @@ PER_STEP_GROUPS = ("states", "uav_states", "actions", "clock")  # throttled to t
 TOPIC_GROUPS = ("states", "uav_states", "actions", "results", "transitions", "status", "markers", "clock")
 TOPIC_GROUPS += ("learner", "weights")
 
-PARAMS: dict[str, ParamOpt] = {
-    "arena_namespaces": ParamOpt(
+PARAMS: dict[str, Param] = {
+    "arena_namespaces": Param(
         [""], "arenas to serve ('' = the node's own namespace, '/' = the root namespace)"
     ),
-    "n_red": ParamOpt(3, "red team size until the arena's own ArenaParams are known", 1, 255),
-    "n_blue": ParamOpt(3, "blue team size until the arena's own ArenaParams are known", 1, 255),
-    "learner_prefix": ParamOpt(ros_io.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics"),
-    "host": ParamOpt(
+    "n_red": Param(3, "red team size until the arena's own ArenaParams are known", 1, 255),
+    "n_blue": Param(3, "blue team size until the arena's own ArenaParams are known", 1, 255),
+    "learner_prefix": Param(ros_io.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics"),
+    "host": Param(
         "127.0.0.1",
         "address the WebSocket server binds to: 127.0.0.1 = this machine only; 0.0.0.0 = every interface "
         "(anyone who reaches the port sees every state and training status: the protocol has no auth)",
     ),
-    "port": ParamOpt(8765, "WebSocket port (0 = any free port; the log names it)", 0, 65535),
-    "topics": ParamOpt(
+    "port": Param(8765, "WebSocket port (0 = any free port; the log names it)", 0, 65535),
+    "topics": Param(
         ["states", "results", "status", "learner"],
         "groups of topics served as they are (ros_io TopicSpec groups; uav_states = the per-UAV UavState)",
         choices=TOPIC_GROUPS,
     ),
-    "topic_rate_hz": ParamOpt(
+    "topic_rate_hz": Param(
         20.0,
         "per-step topics (states, actions, clock) forwarded at most this often, each (0 = all)",
         0.0,
         1e6,
     ),
-    "scene_rate_hz": ParamOpt(
-        20.0, "SceneUpdates per second at most, each arena (0 = no scene)", 0.0, 1000.0
-    ),
-    "arena_index": ParamOpt(
+    "scene_rate_hz": Param(20.0, "SceneUpdates per second at most, each arena (0 = no scene)", 0.0, 1000.0),
+    "arena_index": Param(
         0,
         "which arena to draw: k of a batched arena's ArenaStateBatch (n_envs > 1: 0..n_envs-1), 0 of an "
         "ArenaState; settable while running (an arena the states show missing is refused)",
@@ -91,17 +87,17 @@ PARAMS: dict[str, ParamOpt] = {
         1_000_000,
         read_only=False,
     ),
-    "state_depth": ParamOpt(
+    "state_depth": Param(
         200,
         "per-step samples kept between two polls (newest win): with fewer steps than this per poll the scene "
         "sees every step and every shot",
         1,
         100000,
     ),
-    "shot_linger_s": ParamOpt(
+    "shot_linger_s": Param(
         0.5, "wall seconds a shot's cone and a hit stay drawn (a new episode clears them)", 0.0, 60.0
     ),
-    "ask_arena_params": ParamOpt(
+    "ask_arena_params": Param(
         True, "ask each arena node for its ArenaParams (team sizes, r_hit, c_min, t_cool, half_size)"
     ),
 }
@@ -273,7 +269,7 @@ class _RosLogHandler(logging.Handler):
 class ViewerNode(Node):
     def __init__(self) -> None:
         super().__init__("viewer")
-        cfg = ros_io.declare_params(self, PARAMS)
+        cfg = node_params.declare(self, PARAMS)
         if err := ros_io.learner_prefix_error(cfg["learner_prefix"]):
             raise ConfigError(err)
         self.cfg = cfg
@@ -452,7 +448,7 @@ class ViewerNode(Node):
             if prm.name != "arena_index":
                 continue
             try:
-                value = ros_io.check_param(prm.name, prm.value, PARAMS[prm.name])
+                value = node_params.check(prm.name, prm.value, PARAMS[prm.name])
             except ConfigError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
             if problem := self._arena_index_problem(value):
@@ -495,37 +491,20 @@ def _span(ids: list[int]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    if not ros_io.init_or_error(argv, "viewer", signal_handler_options=SignalHandlerOptions.NO):
-        return 2
-    stop: list[int] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda s, _f: stop.append(s))
-    logger = rclpy.logging.get_logger("viewer")
     sdk_log = logging.getLogger("foxglove")
-    sdk_log.addHandler(_RosLogHandler(logger))
+    sdk_log.addHandler(_RosLogHandler(rclpy.logging.get_logger("viewer")))
     sdk_log.propagate = False
     foxglove.set_log_level("INFO")
-    try:
-        node = ViewerNode()
-    except ConfigError as exc:
-        logger.error(str(exc))
-        rclpy.try_shutdown()
-        return 2
-    except RuntimeError as exc:  # the SDK could not listen (address in use, bad host)
-        logger.error(f"cannot serve: {exc}")
-        rclpy.try_shutdown()
-        return 1
-    executor = rclpy.experimental.EventsExecutor(context=node.context)
-    executor.add_node(node)
-    try:
-        while not stop and rclpy.ok(context=node.context):
-            executor.spin_once(timeout_sec=0.1)
-        node.get_logger().info(("stopped by signal: " if stop else "") + node.summary())
-    finally:
-        executor.shutdown()
-        node.close()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(
+        ViewerNode,
+        name="viewer",
+        argv=argv,
+        # RuntimeError: the SDK could not listen (address in use, bad host)
+        refusals=(Refusal(), Refusal((RuntimeError,), "cannot serve: ", EXIT_FAILURE)),
+        executor="events",
+        summary=lambda node, stopped: ("stopped by signal: " if stopped else "") + node.summary(),
+        close=ViewerNode.close,  # both nodes: this one and its reader
+    )
 
 
 if __name__ == "__main__":
