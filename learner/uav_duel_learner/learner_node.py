@@ -19,8 +19,8 @@ agents need the same few cores).
 
 from __future__ import annotations
 
+import dataclasses
 import math
-import signal
 import sys
 import threading
 import time
@@ -28,13 +28,9 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-import rclpy
 import torch
 import yaml
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 
 from uav_duel_agents import weights as wmod
 from uav_duel_msgs.msg import (
@@ -47,9 +43,11 @@ from uav_duel_msgs.msg import (
     TrainingStatus,
     TransitionBatch,
 )
-from uav_duel_sim import auth, ros_io
+from uav_duel_sim import auth, node_params, ros_io
 from uav_duel_sim.core.observation import observation_index
 from uav_duel_sim.core.params import N_ACTIONS, uav_names
+from uav_duel_sim.node_params import ConfigError, Param, arena_param
+from uav_duel_sim.node_runner import EXIT_FAILURE, EXIT_OK, Refusal, run_node
 
 from .config import ALL_ALGORITHMS, ON_POLICY_ALGORITHMS, LearnerConfig, PPOConfig
 from .mappo import WIN_WINDOW
@@ -65,8 +63,6 @@ from .node_core import (
     save_checkpoint,
     write_versions_file,
 )
-
-EXIT_OK, EXIT_FAILURE, EXIT_BAD_CONFIG = 0, 1, 2
 
 
 # --- configuration ------------------------------------------------------------------------------------
@@ -129,59 +125,33 @@ def arena_topic(namespace: str, topic: str) -> str:
     return f"/{ns}/{topic}" if ns else f"/{topic}"
 
 
-def _descriptor(text: str, ptype: int) -> ParameterDescriptor:
-    # Dynamic typing, so that a wrong type becomes our one-line error (see _typed) instead of rclpy's
-    # traceback, and `-p updates_per_step:=1` (an integer) is accepted for a double.
-    return ParameterDescriptor(description=text, type=ptype, read_only=True, dynamic_typing=True)
-
-
-def _typed(name: str, value: Any, default: Any) -> Any:
-    """A parameter value of the default's type (an int is fine for a float); ValueError naming it."""
-    if isinstance(default, bool):
-        ok = isinstance(value, bool)
-    elif isinstance(default, int):
-        ok = isinstance(value, int) and not isinstance(value, bool)
-    elif isinstance(default, float):
-        ok = isinstance(value, int | float) and not isinstance(value, bool)
-        value = float(value) if ok else value
-    elif isinstance(default, list):
-        value = list(value) if isinstance(value, list | tuple) else value
-        ok = isinstance(value, list) and all(isinstance(v, str) for v in value)
-    else:
-        ok = isinstance(value, str)
-    if not ok:
-        want = "a list of strings" if isinstance(default, list) else type(default).__name__
-        raise ValueError(f"parameter {name}: expected {want}, got {value!r}")
-    return value
-
-
-T = ParameterType
-PARAMETERS: dict[str, tuple[Any, str, int]] = {
-    "config_file": ("", "LearnerConfig YAML (or a headless trainer config with a learner: section)", T.PARAMETER_STRING),
-    "algorithm": ("", "maddpg | critic-maddpg | meta-maddpg | cm-maddpg | mappo ('' = from config_file, else cm-maddpg)", T.PARAMETER_STRING),
-    "updates_per_step": (-1.0, "MADDPG family: gradient updates per stored transition (< 0: the config's value)", T.PARAMETER_DOUBLE),
-    "min_rollout_steps": (NodeSettings.min_rollout_steps, "mappo: arena-steps of rollouts gathered for one PPO update", T.PARAMETER_INTEGER),
-    "t_max": (NodeSettings.t_max, "mappo: the arenas' steps per episode (the critic's clock)", T.PARAMETER_INTEGER),
-    "t_cool": (NodeSettings.t_cool, "mappo: the arenas' cooldown steps (the critic's weapon state)", T.PARAMETER_INTEGER),
-    "arena_namespaces": ([""], "namespaces of the arenas to learn from ('' = root namespace)", T.PARAMETER_STRING_ARRAY),
-    "n_red": (3, "red (learned) team size", T.PARAMETER_INTEGER),
-    "n_blue": (3, "blue team size", T.PARAMETER_INTEGER),
-    "learner_prefix": (ros_io.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics", T.PARAMETER_STRING),
-    "publish_every_updates": (50, "publish every red actor's weights every K updates", T.PARAMETER_INTEGER),
-    "max_policy_lag": (0, "drop transitions (mappo: whole rollouts) whose red weights are > L versions old (0: keep all)", T.PARAMETER_INTEGER),
-    "max_update_backlog": (1000, "update credit kept when updates fall behind the data (0: unbounded)", T.PARAMETER_INTEGER),
-    "key_file": ("", "HMAC key file for weights/exploration (else UAV_DUEL_HMAC_KEY[_FILE] env; none: untagged)", T.PARAMETER_STRING),
-    "keyring": ("", "this run's keyring file (else $UAV_DUEL_KEYRING): weights/exploration signed with its Ed25519 key (none: unsigned)", T.PARAMETER_STRING),
-    "checkpoint_dir": ("", "checkpoints are written here and resumed from at start ('' = no checkpoints)", T.PARAMETER_STRING),
-    "checkpoint_every_updates": (5000, "checkpoint every N updates (0: off)", T.PARAMETER_INTEGER),
-    "checkpoint_every_s": (300.0, "checkpoint every S seconds of wall time (0: off)", T.PARAMETER_DOUBLE),
-    "checkpoint_buffer": (False, "include the replay buffer in checkpoints (large)", T.PARAMETER_BOOL),
-    "max_updates": (0, "stop after this many updates: final checkpoint + policy export, exit 0 (0: forever)", T.PARAMETER_INTEGER),
-    "max_episodes": (0, "stop after this many episodes, like max_updates (0: forever)", T.PARAMETER_INTEGER),
-    "export_path": ("", "policy file written when max_updates/max_episodes is reached ('' = none)", T.PARAMETER_STRING),
-    "torch_threads": (1, "torch intra-op threads for the updates", T.PARAMETER_INTEGER),
-    "seed": (0, "seed of the networks' init, Gumbel noise and batch sampling", T.PARAMETER_INTEGER),
-    "status_period": (1.0, "seconds between TrainingStatus/NodeStatus publications", T.PARAMETER_DOUBLE),
+PARAMETERS: dict[str, Param] = {
+    "config_file": Param("", "LearnerConfig YAML (or a headless trainer config with a learner: section)"),
+    "algorithm": Param("", "maddpg | critic-maddpg | meta-maddpg | cm-maddpg | mappo ('' = from config_file, else cm-maddpg)", choices=("", *sorted(ALL_ALGORITHMS))),
+    "updates_per_step": Param(-1.0, "MADDPG family: gradient updates per stored transition (< 0: the config's value)"),
+    "min_rollout_steps": Param(NodeSettings.min_rollout_steps, "mappo: arena-steps of rollouts gathered for one PPO update", 1),
+    "t_max": arena_param("t_max", "mappo: the arenas' steps per episode, the critic's clock"),
+    # >= 1 here (the arena allows 0): the critic's weapon state is scaled by t_cool
+    "t_cool": dataclasses.replace(arena_param("t_cool", "mappo: the critic's weapon state; >= 1 here"), lo=1),
+    "arena_namespaces": Param([""], "namespaces of the arenas to learn from ('' = root namespace)"),
+    "n_red": arena_param("n_red", "the red team is the learned one"),
+    "n_blue": arena_param("n_blue"),
+    "learner_prefix": Param(ros_io.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics"),
+    "publish_every_updates": Param(50, "publish every red actor's weights every K updates", 1),
+    "max_policy_lag": Param(0, "drop transitions (mappo: whole rollouts) whose red weights are > L versions old (0: keep all)", 0),
+    "max_update_backlog": Param(1000, "update credit kept when updates fall behind the data (0: unbounded)", 0),
+    "key_file": Param("", "HMAC key file for weights/exploration (else UAV_DUEL_HMAC_KEY[_FILE] env; none: untagged)"),
+    "keyring": Param("", "this run's keyring file (else $UAV_DUEL_KEYRING): weights/exploration signed with its Ed25519 key (none: unsigned)"),
+    "checkpoint_dir": Param("", "checkpoints are written here and resumed from at start ('' = no checkpoints)"),
+    "checkpoint_every_updates": Param(5000, "checkpoint every N updates (0: off)", 0),
+    "checkpoint_every_s": Param(300.0, "checkpoint every S seconds of wall time (0: off)", 0.0),
+    "checkpoint_buffer": Param(False, "include the replay buffer in checkpoints (large)"),
+    "max_updates": Param(0, "stop after this many updates: final checkpoint + policy export, exit 0 (0: forever)", 0),
+    "max_episodes": Param(0, "stop after this many episodes, like max_updates (0: forever)", 0),
+    "export_path": Param("", "policy file written when max_updates/max_episodes is reached ('' = none)"),
+    "torch_threads": Param(1, "torch intra-op threads for the updates", 1),
+    "seed": Param(0, "seed of the networks' init, Gumbel noise and batch sampling", 0),
+    "status_period": Param(1.0, "seconds between TrainingStatus/NodeStatus publications (> 0)", 0.0),
 }  # fmt: skip
 
 
@@ -190,13 +160,9 @@ class LearnerNode(Node):
 
     def __init__(self, node_name: str = "learner", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        for name, (default, text, ptype) in PARAMETERS.items():
-            self.declare_parameter(name, default, _descriptor(text, ptype))
-        unknown = ros_io.unknown_parameters(self)
-        if unknown:
-            raise ValueError(f"unknown parameter(s): {', '.join(unknown)} (a typo?)")
-        p = {name: _typed(name, self.get_parameter(name).value, PARAMETERS[name][0]) for name in PARAMETERS}
-        self._check_params(p)
+        p = node_params.declare(self, PARAMETERS)
+        if p["status_period"] <= 0:  # an exclusive bound: the table's ranges are inclusive
+            raise ConfigError(f"parameter 'status_period': {p['status_period']} must be > 0")
         self.p = p
         torch.set_num_threads(int(p["torch_threads"]))
         self.cfg = load_learner_config(p["config_file"], p["algorithm"], float(p["updates_per_step"]))
@@ -290,33 +256,6 @@ class LearnerNode(Node):
             f"signed {'on (run ' + self.ring.run_id.hex()[:8] + ')' if self.ring else 'OFF'}, "
             + (f"resumed from {self.resumed_from}" if self.resumed_from else "fresh start")
         )
-
-    @staticmethod
-    def _check_params(p: dict[str, Any]) -> None:
-        def need(ok: bool, name: str, why: str) -> None:
-            if not ok:
-                raise ValueError(f"parameter {name}={p[name]!r} {why}")
-
-        for name in ("publish_every_updates", "torch_threads", "min_rollout_steps", "t_max", "t_cool"):
-            need(p[name] >= 1, name, "must be >= 1")
-        for name in (
-            "max_policy_lag",
-            "max_update_backlog",
-            "checkpoint_every_updates",
-            "max_updates",
-            "max_episodes",
-        ):
-            need(p[name] >= 0, name, "must be >= 0")
-        need(p["n_red"] >= 1 and p["n_blue"] >= 1, "n_red", "and n_blue must be >= 1")
-        need(p["seed"] >= 0, "seed", "must be >= 0")
-        need(math.isfinite(p["status_period"]) and p["status_period"] > 0, "status_period", "must be > 0")
-        need(
-            math.isfinite(p["checkpoint_every_s"]) and p["checkpoint_every_s"] >= 0,
-            "checkpoint_every_s",
-            "must be >= 0",
-        )
-        need(math.isfinite(p["updates_per_step"]), "updates_per_step", "must be finite")
-        need(p["algorithm"] in ("", *ALL_ALGORITHMS), "algorithm", f"must be one of {sorted(ALL_ALGORITHMS)}")
 
     # --- resume / checkpoint ------------------------------------------------------------------------
     def _resume(self) -> str:
@@ -533,45 +472,35 @@ class LearnerNode(Node):
         )
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the node; exit 0 when stopped (SIGINT/SIGTERM: final checkpoint) or done, 2 on a bad config."""
-    argv = sys.argv if argv is None else argv
-    # Our own SIGINT/SIGTERM handling: stop the worker and write the shutdown checkpoint while the
-    # context is still valid (rclpy's handler would shut the context down under the worker's feet).
-    if not ros_io.init_or_error(argv, "learner", signal_handler_options=SignalHandlerOptions.NO):
-        return EXIT_BAD_CONFIG
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    node: LearnerNode | None = None
-    code = EXIT_OK
-    try:
+def _finish(node: LearnerNode, _stopped: bool) -> int:
+    """Stop the worker; unless done (its own final checkpoint), a shutdown checkpoint: exit 1 if it fails."""
+    code = node.exit_code
+    node.stop()
+    if not node.done.is_set() and node.exit_code == EXIT_OK:
         try:
-            node = LearnerNode()
-        except (ValueError, OSError) as e:
-            rclpy.logging.get_logger("learner").fatal(f"cannot start: {e}")
-            return EXIT_BAD_CONFIG
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        node.start()
-        while rclpy.ok() and not node.done.is_set() and not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
-        code = node.exit_code
-    except ExternalShutdownException:
-        pass
-    finally:
-        if node is not None:
-            node.stop()
-            if not node.done.is_set() and node.exit_code == EXIT_OK:
-                try:
-                    node.checkpoint("shutdown")
-                except Exception as e:
-                    node.get_logger().error(f"shutdown checkpoint failed: {e}")
-                    code = EXIT_FAILURE
-            node.get_logger().info(node.summary())
-            node.destroy_node()
-        rclpy.try_shutdown()
+            node.checkpoint("shutdown")
+        except Exception as e:
+            node.get_logger().error(f"shutdown checkpoint failed: {e}")
+            code = EXIT_FAILURE
     return code
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the node; exit 0 when stopped (SIGINT/SIGTERM: final checkpoint) or done, 2 on a bad config.
+
+    The runner's own SIGINT/SIGTERM handling: the worker stops and the shutdown checkpoint is written while
+    the context is still valid (rclpy's handler would shut the context down under the worker's feet).
+    """
+    return run_node(
+        LearnerNode,
+        name="learner",
+        argv=argv,
+        refusals=(Refusal((ValueError, OSError), "cannot start: ", fatal=True),),
+        start=LearnerNode.start,
+        done=lambda node: node.done.is_set(),
+        finish=_finish,
+        summary=lambda node, _stopped: node.summary(),
+    )
 
 
 if __name__ == "__main__":

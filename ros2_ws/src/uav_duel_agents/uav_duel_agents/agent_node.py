@@ -34,10 +34,6 @@ import time
 from typing import Any
 
 import numpy as np
-import rclpy
-import rclpy.experimental
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
@@ -52,11 +48,13 @@ from uav_duel_msgs.msg import (
     NodeStatus,
     UavAction,
 )
-from uav_duel_sim import auth, ros_io
+from uav_duel_sim import auth, node_params, ros_io
 from uav_duel_sim.core.observation import STATE_YAW, gather_observations, observation_index, wrap_angle
 from uav_duel_sim.core.params import N_ACTIONS, TEAM_BLUE, TEAM_RED, Action, ArenaParams, uav_names
 from uav_duel_sim.core.pilots import PILOTS, Pilot
 from uav_duel_sim.core.schedule import assignments
+from uav_duel_sim.node_params import ConfigError, Param, arena_param_table
+from uav_duel_sim.node_runner import EXECUTORS, Refusal, run_node
 from uav_duel_sim.threads import blas_threads
 
 POLICIES = ("actor", "random", "scripted", "idle", "schedule")
@@ -153,8 +151,42 @@ def observe_raw(
     return ids
 
 
-def _descriptor(text: str, ptype: int, read_only: bool = True) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text, type=ptype, read_only=read_only)
+PARAMS: dict[str, Param] = {
+    "uav": Param("", "this agent's UAV (adv1..advN red, agt1..agtM blue)"),
+    "policy": Param("scripted", "actor | random | scripted | idle | schedule", choices=POLICIES),
+    "policy_file": Param("", "actor: policy file to fly until newer live weights arrive"),
+    "actor_name": Param("", "actor: which actor of the policy file to fly (default: uav)"),
+    "live_weights": Param(True, "actor: take live weights from the learner"),
+    "learner_prefix": Param(ros_io.DEFAULT_LEARNER_PREFIX, "the learner's topic prefix"),
+    "explore": Param(False, "actor: sample softmax(logits/tau_exp), tau_exp from the learner (training)"),
+    "flight": Param(
+        "file",
+        "actor without explore: file (as the policy file's flight metadata says) | greedy | sample "
+        "(at tau_default)",
+        choices=FLIGHTS,
+    ),
+    "pilot_schedule": Param(
+        "",
+        "policy schedule: pilots by episode, YAML [{episodes: N|null, opponents: PILOT|{PILOT: weight}}]"
+        " (uav_duel_sim.core.schedule: a round's arenas split between a phase's pilots by weight)",
+    ),
+    "tau_default": Param(1.0, "actor+explore: tau_exp until the learner publishes one (> 0)", 0.0),
+    "seed": Param(-1, "RNG seed for sampling and random pilots (-1: from the OS)", -1, 2**63 - 1),
+    "key_file": Param("", "HMAC key file for weights (else UAV_DUEL_HMAC_KEY[_FILE] env)"),
+    "keyring": Param(
+        "", f"this run's keyring file (else ${auth.KEYRING_ENV}; none: actions untagged, weights unsigned)"
+    ),
+    "executor": Param(
+        "events", "events (EventsExecutor, fast) | single (SingleThreadedExecutor)", choices=EXECUTORS
+    ),
+    "raw_state": Param(
+        True, "read ArenaState from its serialized bytes (ros_io.ArenaStateDecoder), not rclpy's objects"
+    ),
+    "status_period": Param(1.0, "seconds between NodeStatus publications (> 0)", 0.0),
+    # Every ArenaParams field too, with the arena node's names: n_red / n_blue fix the observation layout,
+    # r_hit, c_min and the turn step steer the pilots (the swarm passes the arena's values to its agents).
+    **arena_param_table(note="must match the arena's"),
+}
 
 
 class AgentNode(Node):
@@ -162,122 +194,30 @@ class AgentNode(Node):
 
     def __init__(self, node_name: str = "agent", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        t = ParameterType
-        p = {
-            "uav": ("", "this agent's UAV (adv1..advN red, agt1..agtM blue)", t.PARAMETER_STRING),
-            "policy": ("scripted", "actor | random | scripted | idle", t.PARAMETER_STRING),
-            "policy_file": (
-                "",
-                "actor: policy file to fly until newer live weights arrive",
-                t.PARAMETER_STRING,
-            ),
-            "actor_name": (
-                "",
-                "actor: which actor of the policy file to fly (default: uav)",
-                t.PARAMETER_STRING,
-            ),
-            "live_weights": (True, "actor: take live weights from the learner", t.PARAMETER_BOOL),
-            "learner_prefix": (
-                ros_io.DEFAULT_LEARNER_PREFIX,
-                "the learner's topic prefix",
-                t.PARAMETER_STRING,
-            ),
-            "explore": (
-                False,
-                "actor: sample softmax(logits/tau_exp), tau_exp from the learner (training)",
-                t.PARAMETER_BOOL,
-            ),
-            "flight": (
-                "file",
-                "actor without explore: file (as the policy file's flight metadata says) | greedy | sample "
-                "(at tau_default)",
-                t.PARAMETER_STRING,
-            ),
-            "pilot_schedule": (
-                "",
-                "policy schedule: pilots by episode, YAML [{episodes: N|null, opponents: PILOT|{PILOT: weight}}]"
-                " (uav_duel_sim.core.schedule: a round's arenas split between a phase's pilots by weight)",
-                t.PARAMETER_STRING,
-            ),
-            "tau_default": (
-                1.0,
-                "actor+explore: tau_exp until the learner publishes one",
-                t.PARAMETER_DOUBLE,
-            ),
-            "seed": (-1, "RNG seed for sampling and random pilots (-1: from the OS)", t.PARAMETER_INTEGER),
-            "key_file": (
-                "",
-                "HMAC key file for weights (else UAV_DUEL_HMAC_KEY[_FILE] env)",
-                t.PARAMETER_STRING,
-            ),
-            "keyring": (
-                "",
-                f"this run's keyring file (else ${auth.KEYRING_ENV}; none: actions untagged, weights unsigned)",
-                t.PARAMETER_STRING,
-            ),
-            "executor": (
-                "events",
-                "events (EventsExecutor, fast) | single (SingleThreadedExecutor)",
-                t.PARAMETER_STRING,
-            ),
-            "raw_state": (
-                True,
-                "read ArenaState from its serialized bytes (ros_io.ArenaStateDecoder), not rclpy's objects",
-                t.PARAMETER_BOOL,
-            ),
-            "status_period": (1.0, "seconds between NodeStatus publications", t.PARAMETER_DOUBLE),
-        }
-        for name, (default, text, ptype) in p.items():
-            self.declare_parameter(name, default, _descriptor(text, ptype))
-        # Every ArenaParams field is a parameter too, with the arena node's names: n_red / n_blue fix the
-        # observation layout, r_hit, c_min and the turn step steer the pilots. They must match the arena's
-        # (the swarm passes the arena's values to its agents).
-        arena_defaults = ArenaParams().to_dict()
-        kinds = {
-            bool: t.PARAMETER_BOOL,
-            int: t.PARAMETER_INTEGER,
-            float: t.PARAMETER_DOUBLE,
-            str: t.PARAMETER_STRING,
-        }
-        for name, default in arena_defaults.items():
-            text = f"ArenaParams.{name}: must match the arena's (docs/arena-spec.md)"
-            self.declare_parameter(name, default, _descriptor(text, kinds[type(default)]))
-        g = self.get_parameter
-        self.uav: str = g("uav").value
-        arena_values = {name: g(name).value for name in arena_defaults}
-        n_red, n_blue = int(arena_values["n_red"]), int(arena_values["n_blue"])
-        self.policy: str = g("policy").value
-        self.explore: bool = bool(g("explore").value)
-        self.tau: float = float(g("tau_default").value)
-        seed = int(g("seed").value)
-        status_period = float(g("status_period").value)
-
-        self.arena_params = ArenaParams.from_dict(arena_values)  # ValueError naming a bad field
+        cfg = node_params.declare(self, PARAMS)
+        self.cfg = cfg
+        self.uav: str = cfg["uav"]
+        self.policy: str = cfg["policy"]
+        self.explore: bool = cfg["explore"]
+        self.tau: float = cfg["tau_default"]
+        self.flight: str = cfg["flight"]
+        seed: int = cfg["seed"]
+        status_period: float = cfg["status_period"]
+        self.arena_params = node_params.arena_params_from(cfg)  # ConfigError naming a bad field
+        n_red, n_blue = self.arena_params.n_red, self.arena_params.n_blue
         self.names = uav_names(n_red, n_blue)
         if self.uav not in self.names:
-            raise ValueError(f"parameter uav={self.uav!r} is not one of {self.names}")
-        if self.policy not in POLICIES:
-            raise ValueError(f"parameter policy={self.policy!r} is not one of {', '.join(POLICIES)}")
-        if not (math.isfinite(self.tau) and self.tau > 0):
-            raise ValueError(f"parameter tau_default={self.tau} must be finite and > 0")
-        self.flight: str = g("flight").value
-        if self.flight not in FLIGHTS:
-            raise ValueError(f"parameter flight={self.flight!r} is not one of {', '.join(FLIGHTS)}")
+            raise ConfigError(f"parameter 'uav': {self.uav!r} is not one of {self.names}")
+        if self.tau <= 0:  # exclusive bounds: the table's ranges are inclusive
+            raise ConfigError(f"parameter 'tau_default': {self.tau} must be > 0")
+        if status_period <= 0:
+            raise ConfigError(f"parameter 'status_period': {status_period} must be > 0")
         self._schedule = None
         if self.policy == "schedule":
             # gates allowed: a batched arena announces the phase it decided (ArenaStateBatch.opponent_phase)
-            self._schedule = ros_io.pilot_schedule_param(
-                "pilot_schedule", g("pilot_schedule").value, gates=True
-            )
-        elif g("pilot_schedule").value:
-            raise ValueError("parameter pilot_schedule needs policy:=schedule")
-        unknown = ros_io.unknown_parameters(self)
-        if unknown:
-            raise ValueError(f"unknown parameter(s): {', '.join(unknown)} (a typo?)")
-        if g("executor").value not in ("events", "single"):
-            raise ValueError(f"parameter executor={g('executor').value!r} is not events or single")
-        if not (math.isfinite(status_period) and status_period > 0):
-            raise ValueError(f"parameter status_period={status_period} must be > 0")
+            self._schedule = node_params.pilot_schedule("pilot_schedule", cfg["pilot_schedule"], gates=True)
+        elif cfg["pilot_schedule"]:
+            raise ConfigError("parameter 'pilot_schedule' needs policy:=schedule")
         self.index = self.names.index(self.uav)
         self.rng = np.random.default_rng(None if seed < 0 else seed)
 
@@ -309,7 +249,7 @@ class AgentNode(Node):
         self._cooldown = 0  # own weapon cooldown from the state (the pilots' `cooldown`, not in the obs)
         self._key: bytes | None = None
         # This run's keyring: the action tags (this UAV's own key) and the learner's public key.
-        self._ring = auth.load_keyring(g("keyring").value or None)
+        self._ring = auth.load_keyring(cfg["keyring"] or None)
         self._action_key = b""
         self._action_label = auth.action_label(self.get_namespace(), self.uav)
         if self._ring is not None:
@@ -328,7 +268,7 @@ class AgentNode(Node):
         )
 
         if self.policy == "actor":
-            file_flight = self._setup_actor(g("policy_file").value, g("actor_name").value or self.uav)
+            file_flight = self._setup_actor(cfg["policy_file"], cfg["actor_name"] or self.uav)
             self._follow_learner_tau = self.explore  # training: the learner's exploration temperature
             if not self.explore and (
                 self.flight == "sample" or (self.flight == "file" and file_flight[0] == "sample")
@@ -336,14 +276,14 @@ class AgentNode(Node):
                 # Fly the team the way it wins (its file's flight metadata): sampled, at the file's tau.
                 self.explore = True
                 self.tau = file_flight[1] if self.flight == "file" else self.tau
-            prefix = g("learner_prefix").value
+            prefix = cfg["learner_prefix"]
             if err := ros_io.learner_prefix_error(prefix):
                 raise ValueError(err)
-            key_file = g("key_file").value
+            key_file = cfg["key_file"]
             self._key = wmod.load_key(key_file or None)
-            if bool(g("live_weights").value) and self._ring is not None and self._ring.verify_key is None:
+            if cfg["live_weights"] and self._ring is not None and self._ring.verify_key is None:
                 raise auth.KeyringError(f"{self._ring.source}: no learner public key for live weights")
-            if bool(g("live_weights").value):
+            if cfg["live_weights"]:
                 self._weights_sub = self.create_subscription(
                     ActorWeights, ros_io.weights_topic(self.uav, prefix), self._on_weights, ros_io.LATCHED_QOS
                 )
@@ -351,9 +291,9 @@ class AgentNode(Node):
                 self.create_subscription(
                     Exploration, ros_io.exploration_topic(prefix), self._on_exploration, ros_io.LATCHED_QOS
                 )
-            if self.actor is None and not bool(g("live_weights").value):
+            if self.actor is None and not cfg["live_weights"]:
                 raise ValueError("policy actor needs a policy_file or live_weights:=true")
-        if bool(g("raw_state").value):
+        if cfg["raw_state"]:
             self._decoder = ros_io.ArenaStateDecoder(self.names)
             self.create_subscription(
                 ArenaState, ros_io.ARENA_STATE_TOPIC, self._on_state_raw, ros_io.STATE_QOS, raw=True
@@ -682,36 +622,14 @@ def _node_name_from_args(argv: list[str]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv if argv is None else argv
-    if not ros_io.init_or_error(argv, "agent"):
-        return 2
-    node: AgentNode | None = None
-    try:
-        node = AgentNode(_node_name_from_args(argv))
-        if node.get_parameter("executor").value == "events":
-            executor: rclpy.executors.Executor = rclpy.experimental.EventsExecutor()
-        else:
-            executor = rclpy.executors.SingleThreadedExecutor()
-        executor.add_node(node)
-        # Not executor.spin(): the Jazzy wheels' EventsExecutor.spin() runs no callback at all (seen with
-        # rclpy 7.1.x), while its spin_once() works; the context's shutdown wakes spin_once at once.
-        while rclpy.ok(context=node.context):
-            executor.spin_once(timeout_sec=0.5)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception as e:
-        if not rclpy.ok():
-            return 0  # SIGINT/SIGTERM while starting up: the context went first, a clean stop
-        if node is None and isinstance(e, ValueError | OSError):
-            rclpy.logging.get_logger("agent").fatal(f"cannot start: {e}")
-            return 2
-        raise
-    finally:
-        if node is not None:
-            # Not the node's logger: the context may already be shut down (no rosout publisher left).
-            rclpy.logging.get_logger(node.get_name()).info(node.summary())
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(
+        lambda: AgentNode(_node_name_from_args(argv)),
+        name="agent",
+        argv=argv,
+        refusals=(Refusal((ValueError, OSError), "cannot start: ", fatal=True),),
+        executor=lambda node: node.cfg["executor"],
+        summary=lambda node, _stopped: node.summary(),
+    )
 
 
 if __name__ == "__main__":

@@ -31,6 +31,7 @@ from mcap.writer import CompressionType, Writer
 from .schema import dump_qos_profiles, full_definition_text, parse_qos_profiles, type_description_hash
 
 __all__ = [
+    "COMPRESSIONS",
     "METADATA_FILE",
     "METADATA_VERSION",
     "BagError",
@@ -49,6 +50,7 @@ METADATA_VERSION = 9  # rosbag2 in Jazzy
 ROS_DISTRO = "jazzy"
 PROFILE = "ros2"
 DEFAULT_CHUNK_SIZE = 1 << 20
+COMPRESSIONS = ("zstd", "lz4", "none")  # chunk compressions BagWriter knows
 
 
 class BagError(RuntimeError):
@@ -149,7 +151,7 @@ class BagWriter:
         if self.bag_dir.exists() and (not self.bag_dir.is_dir() or any(self.bag_dir.iterdir())):
             raise BagError(f"bag directory {self.bag_dir} already exists and is not empty (not overwritten)")
         self.bag_dir.mkdir(parents=True, exist_ok=True)
-        if compression not in ("zstd", "lz4", "none"):
+        if compression not in COMPRESSIONS:
             raise BagError(f"compression must be zstd, lz4 or none, got {compression!r}")
         self._compression = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}.get(
             compression, CompressionType.NONE

@@ -22,7 +22,6 @@ import datetime
 import heapq
 import itertools
 import json
-import signal
 import sys
 import threading
 import time
@@ -31,20 +30,20 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+import rclpy.executors
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
 from uav_duel_msgs.msg import NodeStatus
-from uav_duel_sim import ros_io
+from uav_duel_sim import node_params, ros_io
 from uav_duel_sim.core.params import ArenaParams, uav_names
+from uav_duel_sim.node_params import ConfigError, Param, arena_param
+from uav_duel_sim.node_runner import EXIT_FAILURE, EXIT_OK, Refusal, run_node
 
-from .mcap_bag import BagError, BagWriter, TopicInfo
+from .mcap_bag import COMPRESSIONS, BagError, BagWriter, TopicInfo
 from .qos import profile_dict
 
 __all__ = ["RecorderNode", "main"]
@@ -64,43 +63,37 @@ DRAIN_MAX = 10_000  # messages one callback takes from its subscription at most 
 # holds every message back for the whole reorder window, which under load let an episode split fall early.
 ARENA_MESSAGES = ("single", "batched", "both")
 
-T = ParameterType
-PARAMETERS: dict[str, tuple[Any, str, int]] = {
-    "output": ("", "bag directory to create ('' = ./uav_duel_YYYY_MM_DD-HH_MM_SS)", T.PARAMETER_STRING),
-    "topics": (
+PARAMETERS: dict[str, Param] = {
+    "output": Param("", "bag directory to create ('' = ./uav_duel_YYYY_MM_DD-HH_MM_SS)"),
+    "topics": Param(
         [""],
         "record exactly these topics (relative names resolve in the node's namespace; types from ros_io "
         "or discovered); [''] = the default set below",
-        T.PARAMETER_STRING_ARRAY,
     ),
-    "arena_namespaces": (
-        [""],
-        "arenas to record ('' = the node's own namespace, '/' = the root namespace)",
-        T.PARAMETER_STRING_ARRAY,
-    ),
-    "n_red": (3, "red team size (names the per-UAV topics)", T.PARAMETER_INTEGER),
-    "n_blue": (3, "blue team size", T.PARAMETER_INTEGER),
-    "learner_prefix": (ros_io.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics", T.PARAMETER_STRING),
-    "record_uav_states": (False, "also the per-UAV UavState topics (ArenaState holds them all)", T.PARAMETER_BOOL),
-    "record_transitions": (True, "the TransitionBatch topic", T.PARAMETER_BOOL),
-    "record_status": (True, "the arena's and the agents' NodeStatus topics", T.PARAMETER_BOOL),
-    "record_learner": (True, "TrainingStatus (weights versions), the learner's NodeStatus, Exploration", T.PARAMETER_BOOL),
-    "record_weights": (False, "the ActorWeights themselves (large)", T.PARAMETER_BOOL),
-    "record_markers": (False, "the arena's MarkerArray", T.PARAMETER_BOOL),
-    "record_clock": (True, "the arena's /clock", T.PARAMETER_BOOL),
-    "record_arena_params": (True, "ask each arena node for its ArenaParams, store them in custom_data (for resim)", T.PARAMETER_BOOL),
-    "arena_messages": ("single", "which arenas' messages: single (n_envs = 1: ArenaState, UavAction, ...) | batched (n_envs > 1: ArenaStateBatch, ActionBatch, ...) | both", T.PARAMETER_STRING),
-    "record_envs": ([-1], "arena nodes with n_envs > 1: keep only these arenas' rows of the batched messages ([-1] = all)", T.PARAMETER_INTEGER_ARRAY),
-    "split_episodes": (0, "start a new file every N episode results (0 = never)", T.PARAMETER_INTEGER),
-    "max_bytes": (0, "start a new file when one reaches this many bytes (0 = never)", T.PARAMETER_INTEGER),
-    "chunk_size": (1 << 20, "MCAP chunk size in bytes (before compression)", T.PARAMETER_INTEGER),
-    "compression": ("zstd", "chunk compression: zstd | lz4 | none", T.PARAMETER_STRING),
-    "reorder_window": (2.0, "s a message may wait for slower topics so the file is in receive-time order", T.PARAMETER_DOUBLE),
-    "flush_period": (2.0, "s: a received message reaches the file within this time (and at each episode end)", T.PARAMETER_DOUBLE),
-    "history": ("keep_all", "reader history: keep_all (nothing delivered is ever overwritten) | keep_last", T.PARAMETER_STRING),
-    "depth": (1000, "keep_last: reader history depth (at least the topic's own QoS depth)", T.PARAMETER_INTEGER),
-    "queue_limit": (1_000_000, "writer queue length at which the executor waits for the writer (no drop)", T.PARAMETER_INTEGER),
-    "status_period": (1.0, "s between NodeStatus publications", T.PARAMETER_DOUBLE),
+    "arena_namespaces": Param([""], "arenas to record ('' = the node's own namespace, '/' = the root namespace)"),
+    "n_red": arena_param("n_red", "names the per-UAV topics"),
+    "n_blue": arena_param("n_blue", "names the per-UAV topics"),
+    "learner_prefix": Param(ros_io.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics"),
+    "record_uav_states": Param(False, "also the per-UAV UavState topics (ArenaState holds them all)"),
+    "record_transitions": Param(True, "the TransitionBatch topic"),
+    "record_status": Param(True, "the arena's and the agents' NodeStatus topics"),
+    "record_learner": Param(True, "TrainingStatus (weights versions), the learner's NodeStatus, Exploration"),
+    "record_weights": Param(False, "the ActorWeights themselves (large)"),
+    "record_markers": Param(False, "the arena's MarkerArray"),
+    "record_clock": Param(True, "the arena's /clock"),
+    "record_arena_params": Param(True, "ask each arena node for its ArenaParams, store them in custom_data (for resim)"),
+    "arena_messages": Param("single", "which arenas' messages: single (n_envs = 1: ArenaState, UavAction, ...) | batched (n_envs > 1: ArenaStateBatch, ActionBatch, ...) | both", choices=ARENA_MESSAGES),
+    "record_envs": Param([-1], "arena nodes with n_envs > 1: keep only these arenas' rows of the batched messages ([-1] = all)", -1),
+    "split_episodes": Param(0, "start a new file every N episode results (0 = never)", 0),
+    "max_bytes": Param(0, "start a new file when one reaches this many bytes (0 = never)", 0),
+    "chunk_size": Param(1 << 20, "MCAP chunk size in bytes (before compression)", 0),
+    "compression": Param("zstd", "chunk compression: zstd | lz4 | none", choices=COMPRESSIONS),
+    "reorder_window": Param(2.0, "s a message may wait for slower topics so the file is in receive-time order", 0.0),
+    "flush_period": Param(2.0, "s: a received message reaches the file within this time (and at each episode end; > 0)", 0.0),
+    "history": Param("keep_all", "reader history: keep_all (nothing delivered is ever overwritten) | keep_last", choices=("keep_all", "keep_last")),
+    "depth": Param(1000, "keep_last: reader history depth (at least the topic's own QoS depth)", 0),
+    "queue_limit": Param(1_000_000, "writer queue length at which the executor waits for the writer (no drop)", 0),
+    "status_period": Param(1.0, "s between NodeStatus publications (> 0)", 0.0),
 }  # fmt: skip
 
 
@@ -153,30 +146,19 @@ def _arena_ns(state_topic: str) -> str:
 class RecorderNode(Node):
     def __init__(self) -> None:
         super().__init__("recorder")
-        for name, (default, text, ptype) in PARAMETERS.items():
-            self.declare_parameter(
-                name, default, ParameterDescriptor(description=text, type=ptype, read_only=True)
-            )
-        g = lambda n: self.get_parameter(n).value  # noqa: E731
-        unknown = ros_io.unknown_parameters(self)
-        if unknown:
-            raise ValueError(f"unknown parameter(s): {', '.join(unknown)} (a typo?)")
-        for n in ("split_episodes", "max_bytes", "chunk_size", "depth", "queue_limit"):
-            if g(n) < 0:
-                raise ValueError(f"parameter {n} must be >= 0, got {g(n)}")
-        if g("flush_period") <= 0 or g("status_period") <= 0:
-            raise ValueError("parameters flush_period and status_period must be > 0")
+        g = node_params.declare(self, PARAMETERS).__getitem__
+        for n in ("flush_period", "status_period"):  # exclusive bounds: the table's ranges are inclusive
+            if g(n) <= 0:
+                raise ConfigError(f"parameter '{n}': {g(n)} must be > 0")
         self.depth = max(1, int(g("depth")))
-        if g("arena_messages") not in ARENA_MESSAGES:
-            raise ValueError(f"parameter arena_messages must be one of {', '.join(ARENA_MESSAGES)}")
-        if g("history") not in ("keep_all", "keep_last"):
-            raise ValueError(f"parameter history must be keep_all or keep_last, got {g('history')!r}")
         self.keep_all = g("history") == "keep_all"
         self.queue_limit = max(1, int(g("queue_limit")))
         self.split_episodes = int(g("split_episodes"))
         envs = [int(k) for k in g("record_envs")]
         if envs != [-1] and (not envs or min(envs) < 0):
-            raise ValueError(f"parameter record_envs must be [-1] (all) or arena indices >= 0, got {envs}")
+            raise ConfigError(
+                f"parameter 'record_envs': must be [-1] (all) or arena indices >= 0, got {envs}"
+            )
         self.record_envs: list[int] | None = None if envs == [-1] else sorted(set(envs))
         self.flush_period = float(g("flush_period"))
         self.reorder_window = max(0.0, float(g("reorder_window")))
@@ -579,52 +561,46 @@ class RecorderNode(Node):
         )
 
 
+def _drain(node: RecorderNode, executor: rclpy.executors.Executor) -> None:
+    """After a stop signal: keep taking until the subscriptions were idle for DRAIN_IDLE_S (at most DRAIN_MAX_S)."""
+    idle_since, seen = time.monotonic(), -1
+    drain_end = idle_since + DRAIN_MAX_S
+    while (
+        rclpy.ok(context=node.context)
+        and time.monotonic() - idle_since < DRAIN_IDLE_S
+        and time.monotonic() < drain_end
+    ):
+        executor.spin_once(timeout_sec=0.02)
+        received = sum(t.received for t in node.topics.values())
+        if received != seen:
+            seen, idle_since = received, time.monotonic()
+
+
+def _finish(node: RecorderNode, _stopped: bool) -> int:
+    """Write everything queued, close the bag; the summary line; exit 1 if the bag failed."""
+    rclpy.logging.get_logger("uav_duel_recorder").info(node.finish())
+    return EXIT_FAILURE if node.write_error else EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> int:
     """Spin until SIGINT/SIGTERM, then take what DDS already delivered, then close the bag.
 
     rclpy's own handlers would shut the context at once and leave delivered-but-untaken messages in the
-    reader histories; here a signal only sets a flag, and the executor keeps taking until the
+    reader histories; the runner's handlers only set a flag, and `_drain` keeps taking until the
     subscriptions have been idle for `DRAIN_IDLE_S` (at most `DRAIN_MAX_S`), so a clean stop records
     everything received.
     """
-    argv = sys.argv if argv is None else argv
-    if not ros_io.init_or_error(argv, "recorder", signal_handler_options=SignalHandlerOptions.NO):
-        return 2
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    node: RecorderNode | None = None
-    try:
-        node = RecorderNode()
+    return run_node(
+        RecorderNode,
+        name="recorder",
+        argv=argv,
+        refusals=(Refusal((BagError, ValueError), "cannot record: ", fatal=True, running=True),),
         # Not the EventsExecutor: in the Jazzy wheels (rclpy 7.1.x) it fails on raw subscriptions whose
         # callbacks take the message info ("SystemError: null argument to internal routine").
-        executor = rclpy.executors.SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stop.is_set() and rclpy.ok(context=node.context):
-            executor.spin_once(timeout_sec=0.1)
-        idle_since, seen = time.monotonic(), -1
-        drain_end = idle_since + DRAIN_MAX_S
-        while (
-            rclpy.ok(context=node.context)
-            and time.monotonic() - idle_since < DRAIN_IDLE_S
-            and time.monotonic() < drain_end
-        ):
-            executor.spin_once(timeout_sec=0.02)
-            received = sum(t.received for t in node.topics.values())
-            if received != seen:
-                seen, idle_since = received, time.monotonic()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (BagError, ValueError) as e:
-        rclpy.logging.get_logger("recorder").fatal(f"cannot record: {e}")
-        return 2
-    finally:
-        if node is not None:
-            summary = node.finish()
-            rclpy.logging.get_logger("uav_duel_recorder").info(summary)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0 if node is None or not node.write_error else 1
+        executor="single",
+        after_stop=_drain,
+        finish=_finish,
+    )
 
 
 if __name__ == "__main__":

@@ -15,10 +15,12 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+
+from uav_duel_sim import node_params
+from uav_duel_sim.node_params import ConfigError, Param
+from uav_duel_sim.node_runner import Refusal, run_node
 
 from .mcap_bag import BagError, bag_topics, iter_raw_messages
 from .qos import replay_qos
@@ -26,17 +28,16 @@ from .schema import SchemaError, message_class
 
 __all__ = ["ReplayNode", "main", "remap"]
 
-T = ParameterType
-PARAMETERS: dict[str, tuple[Any, str, int]] = {
-    "bag": ("", "bag directory (or one .mcap file) to replay", T.PARAMETER_STRING),
-    "rate": (1.0, "speed factor of the recorded timing (2.0 = twice as fast; 0 = as fast as possible)", T.PARAMETER_DOUBLE),
-    "topics": ([""], "replay only these recorded topics ([''] = all)", T.PARAMETER_STRING_ARRAY),
-    "namespace": ("", "prefix every topic with this namespace ('' = the recorded names)", T.PARAMETER_STRING),
-    "depth": (1000, "history depth of the replay publishers", T.PARAMETER_INTEGER),
-    "start_delay": (0.5, "s to wait after creating the publishers (discovery) before the first message", T.PARAMETER_DOUBLE),
-    "wait_for": ([""], "recorded topics that must each have a subscriber before replay starts", T.PARAMETER_STRING_ARRAY),
-    "wait_timeout": (30.0, "s to wait for that subscriber before giving up", T.PARAMETER_DOUBLE),
-    "loop": (False, "start again at the end", T.PARAMETER_BOOL),
+PARAMETERS: dict[str, Param] = {
+    "bag": Param("", "bag directory (or one .mcap file) to replay (required)"),
+    "rate": Param(1.0, "speed factor of the recorded timing (2.0 = twice as fast; 0 = as fast as possible)", 0.0),
+    "topics": Param([""], "replay only these recorded topics ([''] = all)"),
+    "namespace": Param("", "prefix every topic with this namespace ('' = the recorded names)"),
+    "depth": Param(1000, "history depth of the replay publishers", 1),
+    "start_delay": Param(0.5, "s to wait after creating the publishers (discovery) before the first message", 0.0),
+    "wait_for": Param([""], "recorded topics that must each have a subscriber before replay starts"),
+    "wait_timeout": Param(30.0, "s to wait for that subscriber before giving up", 0.0),
+    "loop": Param(False, "start again at the end"),
 }  # fmt: skip
 
 
@@ -49,15 +50,10 @@ def remap(topic: str, namespace: str) -> str:
 class ReplayNode(Node):
     def __init__(self) -> None:
         super().__init__("replay")
-        for name, (default, text, ptype) in PARAMETERS.items():
-            self.declare_parameter(
-                name, default, ParameterDescriptor(description=text, type=ptype, read_only=True)
-            )
-        g = lambda n: self.get_parameter(n).value  # noqa: E731
+        self.cfg = node_params.declare(self, PARAMETERS)
+        g = self.cfg.__getitem__
         if not g("bag"):
-            raise ValueError("parameter bag is required (-p bag:=DIR)")
-        if g("rate") < 0:
-            raise ValueError(f"parameter rate must be >= 0, got {g('rate')}")
+            raise ConfigError("parameter 'bag' is required (-p bag:=DIR)")
         self.bag = Path(g("bag"))
         self.rate = float(g("rate"))
         recorded = bag_topics(self.bag)
@@ -135,28 +131,28 @@ class ReplayNode(Node):
         return f"replayed {total} messages of {self.bag}: {per}"
 
 
+def _play(node: ReplayNode) -> None:
+    if node.wait_ready():
+        while node.play_once() and node.cfg["loop"]:
+            pass
+        node.wait_acked()
+
+
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv if argv is None else argv
-    rclpy.init(args=argv)
-    node: ReplayNode | None = None
-    code = 0
-    try:
-        node = ReplayNode()
-        if node.wait_ready():
-            while node.play_once() and node.get_parameter("loop").value:
-                pass
-            node.wait_acked()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (BagError, SchemaError, ValueError, TimeoutError) as e:
-        rclpy.logging.get_logger("replay").fatal(f"cannot replay: {e}")
-        code = 2
-    finally:
-        if node is not None:
-            rclpy.logging.get_logger("uav_duel_replay").info(node.summary())
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(
+        ReplayNode,
+        name="replay",
+        argv=argv,
+        refusals=(
+            Refusal(
+                (BagError, SchemaError, ValueError, TimeoutError), "cannot replay: ", fatal=True, running=True
+            ),
+        ),
+        own_signals=False,  # rclpy's: a signal shuts the context down, which ends the sleeps of play_once
+        body=_play,
+        summary=lambda node, _stopped: node.summary(),
+        summary_logger="uav_duel_replay",
+    )
 
 
 if __name__ == "__main__":
