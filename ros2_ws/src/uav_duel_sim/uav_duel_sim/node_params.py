@@ -189,11 +189,11 @@ def declare(node: Node, table: Mapping[str, Param], *, refuse_unknown: bool = Tr
 
 
 # --- the ArenaParams fields as node parameters ---------------------------------------------------------
-def arena_param(name: str, note: str = "", default: Any = None) -> Param:
+def arena_param(name: str, note: str = "") -> Param:
     """The node parameter of ArenaParams field `name`: the core's default, description, range, choices.
 
-    `note` says what this node does with it; `default` replaces the core's (a node whose own default
-    differs, kept as it was).
+    `note` says what this node does with it. A node that needs a narrower range narrows this one
+    (`dataclasses.replace(arena_param("t_cool"), lo=1)`), never writes a second default.
     """
     fields = {f.name: f for f in dataclasses.fields(ArenaParams)}
     if name not in fields:
@@ -203,7 +203,7 @@ def arena_param(name: str, note: str = "", default: Any = None) -> Param:
     lo, hi = meta.get("range", (None, None))
     text = f"ArenaParams.{name}: {meta.get('description', 'see docs/arena-spec.md')}"
     return Param(
-        f.default if default is None else default,
+        f.default,
         text + (f" ({note})" if note else ""),
         lo,
         hi,

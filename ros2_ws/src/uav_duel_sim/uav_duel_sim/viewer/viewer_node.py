@@ -40,7 +40,7 @@ from uav_duel_msgs.msg import TrainingStatus
 from uav_duel_sim import node_params, ros_io
 from uav_duel_sim.bag.schema import full_definition_text, message_class
 from uav_duel_sim.core.params import ArenaParams
-from uav_duel_sim.node_params import ConfigError, Param
+from uav_duel_sim.node_params import ConfigError, Param, arena_param
 from uav_duel_sim.node_runner import EXIT_FAILURE, Refusal, run_node
 from uav_duel_sim.viewer.frames import STATE_DECODERS
 from uav_duel_sim.viewer.progress import PROGRESS_SCHEMA, WindowRate, progress_record
@@ -58,8 +58,11 @@ PARAMS: dict[str, Param] = {
     "arena_namespaces": Param(
         [""], "arenas to serve ('' = the node's own namespace, '/' = the root namespace)"
     ),
-    "n_red": Param(3, "red team size until the arena's own ArenaParams are known", 1, 255),
-    "n_blue": Param(3, "blue team size until the arena's own ArenaParams are known", 1, 255),
+    # The core's default and range (at most 255 here, as before), until the arena's own ArenaParams are known.
+    "n_red": dataclasses.replace(arena_param("n_red", "until the arena's own ArenaParams are known"), hi=255),
+    "n_blue": dataclasses.replace(
+        arena_param("n_blue", "until the arena's own ArenaParams are known"), hi=255
+    ),
     "learner_prefix": Param(ros_io.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics"),
     "host": Param(
         "127.0.0.1",
