@@ -32,6 +32,7 @@ TABLE = {
     "envs": Param([0], "arenas", 0, 7),
     "names": Param([""], "names"),
     "live": Param(5, "settable while running", 0, 9, read_only=False),
+    "threads": Param(1, "at least one", 1),
 }
 
 
@@ -75,8 +76,9 @@ def test_an_integer_is_a_double_and_values_are_checked(ctx: object) -> None:
         ("count", "many", ["'count'", "an integer", "'many'"]),  # bad type
         ("count", 1.5, ["'count'", "an integer", "1.5"]),  # a double for an integer
         ("flag", 1, ["'flag'", "a bool"]),
-        ("rate", 11.0, ["'rate'", "11.0"]),  # out of range
-        ("count", 0, ["'count'", "0"]),
+        ("rate", 11.0, ["'rate'", "11.0", "outside [0, 10]"]),  # out of range
+        ("count", 0, ["'count'", "0", "outside [1, 100]"]),
+        ("threads", 0, ["'threads'", "outside [1, inf]"]),  # a one-sided range
         ("mode", "c", ["'mode'", "'c'", "'a', 'b'"]),  # not one of the choices
         ("envs", [0, 9], ["'envs'", "9", "[0, 7]"]),  # an array's range applies to each entry
         ("names", [1, 2], ["'names'", "a list of strings"]),

@@ -181,6 +181,10 @@ def declare(node: Node, table: Mapping[str, Param], *, refuse_unknown: bool = Tr
         try:
             value = node.declare_parameter(name, opt.default, descriptor(name, opt)).value
         except ParameterException as exc:  # a value outside the descriptor's range, among others
+            # Our own words for it (rclpy's name the int64 bound of a one-sided range), else rclpy's.
+            given = getattr(node, "_parameter_overrides", {}).get(name)
+            if given is not None:
+                check(name, given.value, opt)
             raise ConfigError(f"parameter '{name}': {exc}") from None
         values[name] = check(name, value, opt)
     if refuse_unknown and (unknown := unknown_parameters(node)):
