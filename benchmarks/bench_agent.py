@@ -44,8 +44,8 @@ def in_process(steps: int) -> None:
     from uav_duel_agents.agent_node import AgentNode, observe
     from uav_duel_agents.policy_file import NumpyActor
     from uav_duel_msgs.msg import ArenaState
+    from uav_duel_sim.cdr import ArenaStateDecoder
     from uav_duel_sim.core.observation import observation_index
-    from uav_duel_sim.ros_io import ArenaStateDecoder
 
     msgs = [state_msg(1, k % 100) for k in range(100)]
     raw = [serialize_message(m) for m in msgs]

@@ -91,7 +91,7 @@ def run_variant(
     from rclpy.context import Context
     from rosgraph_msgs.msg import Clock
 
-    from uav_duel_sim import ros_io
+    from uav_duel_sim import ros_topics
     from uav_duel_sim.core.params import ArenaParams
 
     p = ArenaParams()
@@ -139,11 +139,11 @@ def run_variant(
     node = rclpy.create_node("bench_lockstep", context=ctx)
     node.create_subscription(
         Clock,
-        f"{ns}/{ros_io.CLOCK_TOPIC}",
+        f"{ns}/{ros_topics.CLOCK_TOPIC}",
         lambda m: arrivals.append(
             ((m.clock.sec * 1_000_000_000 + m.clock.nanosec + dt_ns // 2) // dt_ns, time.perf_counter())
         ),
-        ros_io.CLOCK_QOS,
+        ros_topics.CLOCK_QOS,
     )
     executor = rclpy.experimental.EventsExecutor(context=ctx)
     executor.add_node(node)
@@ -294,30 +294,30 @@ def message_sizes(n_envs: int) -> dict[str, int]:
     from rclpy.serialization import serialize_message
 
     from uav_duel_msgs.msg import ActionBatch
-    from uav_duel_sim import ros_io
+    from uav_duel_sim import convert
     from uav_duel_sim.core.params import ArenaParams
 
     p = ArenaParams()
     n, a, s = n_envs, p.n_agents, p.t_max
-    state = ros_io.fill_state_batch(
-        ros_io.make_state_batch(p.names, p.n_red, s, n), 0, 0, ros_io.sim_time(0, p.dt),
+    state = convert.fill_state_batch(
+        convert.make_state_batch(p.names, p.n_red, s, n), 0, 0, convert.sim_time(0, p.dt),
         np.zeros((n, a, 4)), np.zeros((n, a), int),
     )  # fmt: skip
-    action = ros_io.fill_action_batch(ActionBatch(name="adv1"), 0, 0, 1, np.zeros(n, int), np.zeros(n))
-    rollout = ros_io.RolloutArrays(
+    action = convert.fill_action_batch(ActionBatch(name="adv1"), 0, 0, 1, np.zeros(n, int), np.zeros(n))
+    rollout = convert.RolloutArrays(
         "/bench/arena", 0, 0, 0, p.n_red, np.arange(n), np.zeros((s + 1, n, a, 4), np.float32),
         np.zeros((s + 1, n, a), int), np.zeros((s, n, a), int), np.zeros((s, n, a), np.float32),
         np.zeros((s, n, p.n_red), np.float32), np.zeros((s, a), np.uint32), np.zeros((s, a), bool),
         np.zeros(s, bool), np.zeros(s, bool),
     )  # fmt: skip
     z = np.zeros((n, a))
-    result = ros_io.episode_results_to_msg(
+    result = convert.episode_results_to_msg(
         "/bench/arena", 0, s, p.names, p.n_red, z, z, z, z, z, np.zeros(n, int)
     )
     msgs = {
         "ArenaStateBatch": state,
         "ActionBatch (with log-probs)": action,
-        f"RolloutBatch ({s} steps)": ros_io.rollout_to_msg(rollout),
+        f"RolloutBatch ({s} steps)": convert.rollout_to_msg(rollout),
         "EpisodeResultBatch": result,
     }
     return {k: len(serialize_message(m)) for k, m in msgs.items()}

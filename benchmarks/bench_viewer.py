@@ -41,13 +41,13 @@ CLIENT_VARIANTS = ("watched", "raw")
 
 
 def client_topics(variant: str, ns: str, n_envs: int = 1) -> list[str]:
-    from uav_duel_sim import ros_io
+    from uav_duel_sim import ros_topics
 
-    topic = ros_io.ARENA_STATE_BATCH_TOPIC if n_envs > 1 else ros_io.ARENA_STATE_TOPIC
-    state = ros_io.arena_topic(ns, topic)
+    topic = ros_topics.ARENA_STATE_BATCH_TOPIC if n_envs > 1 else ros_topics.ARENA_STATE_TOPIC
+    state = ros_topics.arena_topic(ns, topic)
     if variant == "raw":
         return [state]
-    return [ros_io.arena_topic(ns, ros_io.SCENE_TOPIC), state, ros_io.learner_progress_topic()]
+    return [ros_topics.arena_topic(ns, ros_topics.SCENE_TOPIC), state, ros_topics.learner_progress_topic()]
 
 
 def free_port() -> int:

@@ -25,7 +25,7 @@ import rclpy.experimental
 from rclpy.signals import SignalHandlerOptions
 
 from uav_duel_msgs.msg import ArenaState, UavAction
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert, ros_topics
 from uav_duel_sim.core.params import uav_names
 
 
@@ -34,14 +34,14 @@ def peer(name: str) -> None:
     stop: list[int] = []
     signal.signal(signal.SIGINT, lambda s, _f: stop.append(s))
     node = rclpy.create_node(f"floor_{name}")
-    pub = node.create_publisher(UavAction, ros_io.ACTIONS_TOPIC, ros_io.ACTION_QOS)
+    pub = node.create_publisher(UavAction, ros_topics.ACTIONS_TOPIC, ros_topics.ACTION_QOS)
     answer = UavAction(name=name)
 
     def on_state(msg: ArenaState) -> None:
         answer.episode, answer.step = msg.episode, msg.step
         pub.publish(answer)
 
-    node.create_subscription(ArenaState, ros_io.ARENA_STATE_TOPIC, on_state, ros_io.STATE_QOS)
+    node.create_subscription(ArenaState, ros_topics.ARENA_STATE_TOPIC, on_state, ros_topics.STATE_QOS)
     node.create_timer(0.1, lambda: None)
     ex = rclpy.experimental.EventsExecutor(context=node.context)
     ex.add_node(node)
@@ -60,11 +60,11 @@ def hub(n_steps: int, n_peers: int) -> None:
     ]
     rclpy.init()
     node = rclpy.create_node("floor_hub")
-    pub = node.create_publisher(ArenaState, ros_io.ARENA_STATE_TOPIC, ros_io.STATE_QOS)
+    pub = node.create_publisher(ArenaState, ros_topics.ARENA_STATE_TOPIC, ros_topics.STATE_QOS)
     a = len(uav_names(3, 3))
     z = np.zeros(a)
-    state = ros_io.make_state_msgs(
-        uav_names(3, 3), 3, 100, 0, 0, ros_io.sim_time(0, 0.1), np.zeros((a, 2)), z, z, z, z, z, z
+    state = convert.make_state_msgs(
+        uav_names(3, 3), 3, 100, 0, 0, convert.sim_time(0, 0.1), np.zeros((a, 2)), z, z, z, z, z, z
     )
     got = [0]
     times: list[float] = []
@@ -79,7 +79,7 @@ def hub(n_steps: int, n_peers: int) -> None:
             state.step += 1
             pub.publish(state)
 
-    node.create_subscription(UavAction, ros_io.ACTIONS_TOPIC, on_action, ros_io.ACTION_QOS)
+    node.create_subscription(UavAction, ros_topics.ACTIONS_TOPIC, on_action, ros_topics.ACTION_QOS)
     ex = rclpy.experimental.EventsExecutor(context=node.context)
     ex.add_node(node)
     deadline = time.monotonic() + 60

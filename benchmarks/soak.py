@@ -111,7 +111,7 @@ def main() -> int:
             from rclpy.executors import SingleThreadedExecutor
 
             from uav_duel_msgs.msg import NodeStatus, TransitionBatch
-            from uav_duel_sim import ros_io
+            from uav_duel_sim import ros_topics
 
             node = rclpy.create_node("soak_monitor", context=ctx)
             ex = SingleThreadedExecutor(context=ctx)
@@ -126,16 +126,16 @@ def main() -> int:
 
                 return cb
 
-            learner_topic = ros_io.learner_node_status_topic()
-            node.create_subscription(NodeStatus, learner_topic, keep(learner_topic), ros_io.STATUS_QOS)
+            learner_topic = ros_topics.learner_node_status_topic()
+            node.create_subscription(NodeStatus, learner_topic, keep(learner_topic), ros_topics.STATUS_QOS)
             seen: dict[str, list[int]] = {ns: [] for ns in spaces}  # the seq numbers this script received
             for ns in spaces:
                 node.create_subscription(
-                    NodeStatus, f"{ns}/{ros_io.ARENA_STATUS_TOPIC}", keep(ns), ros_io.STATUS_QOS
+                    NodeStatus, f"{ns}/{ros_topics.ARENA_STATUS_TOPIC}", keep(ns), ros_topics.STATUS_QOS
                 )
                 node.create_subscription(
-                    TransitionBatch, f"{ns}/{ros_io.TRANSITIONS_TOPIC}",
-                    lambda m, ns=ns: seen[ns].append(int(m.seq)), ros_io.TRANSITIONS_QOS,
+                    TransitionBatch, f"{ns}/{ros_topics.TRANSITIONS_TOPIC}",
+                    lambda m, ns=ns: seen[ns].append(int(m.seq)), ros_topics.TRANSITIONS_QOS,
                 )  # fmt: skip
 
             def spin(seconds: float) -> None:

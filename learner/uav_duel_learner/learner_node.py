@@ -47,7 +47,7 @@ from uav_duel_msgs.msg import (
     TrainingStatus,
     TransitionBatch,
 )
-from uav_duel_sim import auth, ros_io
+from uav_duel_sim import auth, convert, ros_io, ros_topics
 from uav_duel_sim.core.observation import observation_index
 from uav_duel_sim.core.params import N_ACTIONS, uav_names
 
@@ -166,7 +166,7 @@ PARAMETERS: dict[str, tuple[Any, str, int]] = {
     "arena_namespaces": ([""], "namespaces of the arenas to learn from ('' = root namespace)", T.PARAMETER_STRING_ARRAY),
     "n_red": (3, "red (learned) team size", T.PARAMETER_INTEGER),
     "n_blue": (3, "blue team size", T.PARAMETER_INTEGER),
-    "learner_prefix": (ros_io.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics", T.PARAMETER_STRING),
+    "learner_prefix": (ros_topics.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics", T.PARAMETER_STRING),
     "publish_every_updates": (50, "publish every red actor's weights every K updates", T.PARAMETER_INTEGER),
     "max_policy_lag": (0, "drop transitions (mappo: whole rollouts) whose red weights are > L versions old (0: keep all)", T.PARAMETER_INTEGER),
     "max_update_backlog": (1000, "update credit kept when updates fall behind the data (0: unbounded)", T.PARAMETER_INTEGER),
@@ -224,21 +224,23 @@ class LearnerNode(Node):
             raise auth.KeyringError(f"keyring {self.ring.source}: no signing key (it is not the learner's)")
         self.ckpt_dir = Path(p["checkpoint_dir"]) if p["checkpoint_dir"] else None
         prefix = p["learner_prefix"]
-        if err := ros_io.learner_prefix_error(prefix):
+        if err := ros_topics.learner_prefix_error(prefix):
             raise ValueError(err)
 
         self._weights_pubs = {
-            name: self.create_publisher(ActorWeights, ros_io.weights_topic(name, prefix), ros_io.LATCHED_QOS)
+            name: self.create_publisher(
+                ActorWeights, ros_topics.weights_topic(name, prefix), ros_topics.LATCHED_QOS
+            )
             for name in self.red_names
         }
         self._exploration_pub = self.create_publisher(
-            Exploration, ros_io.exploration_topic(prefix), ros_io.LATCHED_QOS
+            Exploration, ros_topics.exploration_topic(prefix), ros_topics.LATCHED_QOS
         )
         self._training_pub = self.create_publisher(
-            TrainingStatus, ros_io.training_status_topic(prefix), ros_io.STATUS_QOS
+            TrainingStatus, ros_topics.training_status_topic(prefix), ros_topics.STATUS_QOS
         )
         self._status_pub = self.create_publisher(
-            NodeStatus, ros_io.learner_node_status_topic(prefix), ros_io.STATUS_QOS
+            NodeStatus, ros_topics.learner_node_status_topic(prefix), ros_topics.STATUS_QOS
         )
 
         self.resumed_from = self._resume()
@@ -260,15 +262,15 @@ class LearnerNode(Node):
         # that waits for a transitions reader (start_min_transition_subscribers) has matched the results
         # reader too. An arena node with n_envs > 1 sends the batched kinds instead.
         inputs = (
-            (EpisodeResult, ros_io.EPISODE_RESULT_TOPIC, self._on_episode_result, ros_io.RESULT_QOS),
+            (EpisodeResult, ros_topics.EPISODE_RESULT_TOPIC, self._on_episode_result, ros_topics.RESULT_QOS),
             (
                 EpisodeResultBatch,
-                ros_io.EPISODE_RESULT_BATCH_TOPIC,
+                ros_topics.EPISODE_RESULT_BATCH_TOPIC,
                 self._on_episode_result,
-                ros_io.RESULT_QOS,
+                ros_topics.RESULT_QOS,
             ),
-            (TransitionBatch, ros_io.TRANSITIONS_TOPIC, self._on_transitions, ros_io.TRANSITIONS_QOS),
-            (RolloutBatch, ros_io.ROLLOUT_TOPIC, self._on_transitions, ros_io.ROLLOUT_QOS),
+            (TransitionBatch, ros_topics.TRANSITIONS_TOPIC, self._on_transitions, ros_topics.TRANSITIONS_QOS),
+            (RolloutBatch, ros_topics.ROLLOUT_TOPIC, self._on_transitions, ros_topics.ROLLOUT_QOS),
         )
         for ns in namespaces:
             for msg_type, topic, callback, qos in inputs:
@@ -416,17 +418,17 @@ class LearnerNode(Node):
         on_policy = isinstance(self.core, OnPolicyLearner)
         try:
             if isinstance(msg, RolloutBatch):
-                r = ros_io.rollout_from_msg(msg, n_agents=len(self.names), n_red=len(self.red_names))
+                r = convert.rollout_from_msg(msg, n_agents=len(self.names), n_red=len(self.red_names))
                 t = r if on_policy else r.as_transitions()
             elif on_policy:
-                raise ros_io.MessageError(
+                raise convert.MessageError(
                     "mappo learns from RolloutBatch (an arena node with n_envs > 1 and the actions' log-probs)"
                 )
             else:
-                t = ros_io.transitions_from_msg(
+                t = convert.transitions_from_msg(
                     msg, n_agents=len(self.names), obs_dim=self.obs_dim, n_actions=N_ACTIONS
                 )
-        except ros_io.MessageError as e:
+        except convert.MessageError as e:
             arena = msg.arena or arena_topic(ns, "")
             reason = f"{type(msg).__name__} from {arena!r} seq {msg.seq}: {e}"
             self.core.reject_batch(arena, int(msg.seq), reason)
@@ -443,10 +445,10 @@ class LearnerNode(Node):
         """An EpisodeResult, or an EpisodeResultBatch: N episodes, each one episode of the schedule."""
         try:
             if isinstance(msg, EpisodeResultBatch):
-                outcomes = ros_io.episode_results_from_msg(msg, self.names).outcomes()
+                outcomes = convert.episode_results_from_msg(msg, self.names).outcomes()
             else:
-                outcomes = [ros_io.episode_outcome_from_msg(msg, self.names)]
-        except ros_io.MessageError as e:
+                outcomes = [convert.episode_outcome_from_msg(msg, self.names)]
+        except convert.MessageError as e:
             self.core.reject("episode_results_rejected", f"{type(msg).__name__}: {e}")
             self.get_logger().warning(f"rejected {type(msg).__name__}: {e}", throttle_duration_sec=1.0)
             return

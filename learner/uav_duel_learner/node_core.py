@@ -1,7 +1,7 @@
 """The learner node's logic without ROS: ingest transition batches, rate-limit updates, version the weights.
 
 `learner_node.py` is a thin adapter around `DistributedLearner`: it turns messages into arrays (with
-`uav_duel_sim.ros_io`, which validates them) and publishes what this class decides. Keeping the logic here
+`uav_duel_sim.convert`, which validates them) and publishes what this class decides. Keeping the logic here
 makes every rule below testable without DDS and keeps torch work out of the ROS callbacks.
 
 The algorithm is the headless trainer's (`MADDPG` over `LearnerConfig`, `ReplayBuffer`); the rules the
@@ -469,7 +469,7 @@ class DistributedLearner(LearnerCore):
         return max(self.cfg.warmup_steps, self.cfg.batch_size)
 
     def ingest(self, t: Any) -> IngestResult:
-        """Store one validated batch (`ros_io.TransitionArrays`); sequence and staleness rules applied."""
+        """Store one validated batch (`convert.TransitionArrays`); sequence and staleness rules applied."""
         a = self.n_red + self.n_blue
         wrong = f"has shape {t.obs.shape[1:]}, this learner needs {(a, self.obs_dim)}"
         if bad := self._refuse(t.arena, t.seq, wrong if t.obs.shape[1:] != (a, self.obs_dim) else ""):
@@ -600,7 +600,7 @@ class OnPolicyLearner(LearnerCore):
         self.pending_steps = 0
 
     def ingest(self, ro: Any) -> IngestResult:
-        """One validated rollout (`ros_io.RolloutArrays`): sequence and staleness rules, then queued."""
+        """One validated rollout (`convert.RolloutArrays`): sequence and staleness rules, then queued."""
         a = self.n_red + self.n_blue
         wrong = f"has {ro.n_agents} UAVs ({ro.n_red} red), this learner {a} ({self.n_red})"
         if bad := self._refuse(ro.arena, ro.seq, wrong if (ro.n_agents, ro.n_red) != (a, self.n_red) else ""):

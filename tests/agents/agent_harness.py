@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from uav_duel_msgs.msg import ActorWeights, ArenaState, Exploration, NodeStatus, UavAction
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert, ros_topics
 from uav_duel_sim.core.params import uav_names
 
 N_RED, N_BLUE = 3, 3
@@ -37,13 +37,13 @@ def biased_tensors(
 def state_msg(episode: int, step: int, t_max: int = 100, seed: int = 0) -> ArenaState:
     rng = np.random.default_rng(seed * 100_003 + step)
     a = len(NAMES)
-    return ros_io.make_state_msgs(
+    return convert.make_state_msgs(
         NAMES,
         N_RED,
         t_max,
         episode,
         step,
-        ros_io.sim_time(step, 0.1),
+        convert.sim_time(step, 0.1),
         rng.uniform(-1, 1, (a, 2)),
         rng.uniform(-np.pi, np.pi, a),
         rng.uniform(0, 1, a),
@@ -65,21 +65,25 @@ class Probe:
         self.actions: list[UavAction] = []
         self.status: dict[str, dict[str, int]] = {}
         self.last_rejection: dict[str, str] = {}
-        self.state_pub = self.node.create_publisher(ArenaState, ros_io.ARENA_STATE_TOPIC, ros_io.STATE_QOS)
-        self.node.create_subscription(UavAction, ros_io.ACTIONS_TOPIC, self.actions.append, ros_io.ACTION_QOS)
+        self.state_pub = self.node.create_publisher(
+            ArenaState, ros_topics.ARENA_STATE_TOPIC, ros_topics.STATE_QOS
+        )
+        self.node.create_subscription(
+            UavAction, ros_topics.ACTIONS_TOPIC, self.actions.append, ros_topics.ACTION_QOS
+        )
         self.weights_pubs = {
-            u: self.node.create_publisher(ActorWeights, ros_io.weights_topic(u), ros_io.LATCHED_QOS)
+            u: self.node.create_publisher(ActorWeights, ros_topics.weights_topic(u), ros_topics.LATCHED_QOS)
             for u in uavs
         }
         self.exploration_pub = self.node.create_publisher(
-            Exploration, ros_io.exploration_topic(), ros_io.LATCHED_QOS
+            Exploration, ros_topics.exploration_topic(), ros_topics.LATCHED_QOS
         )
         for u in uavs:
             self.node.create_subscription(
                 NodeStatus,
-                ros_io.agent_status_topic(u),
+                ros_topics.agent_status_topic(u),
                 lambda m, u=u: self._on_status(u, m),
-                ros_io.STATUS_QOS,
+                ros_topics.STATUS_QOS,
             )
         self.executor = SingleThreadedExecutor(context=ctx)
         self.executor.add_node(self.node)

@@ -18,7 +18,7 @@ from agent_harness import biased_tensors
 
 from support.ros_procs import RosProcesses, ros_context, wait_for
 from uav_duel_msgs.msg import EpisodeResult, TransitionBatch, UavAction
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert, ros_topics
 from uav_duel_sim.core.params import Action
 
 pytestmark = pytest.mark.ros
@@ -68,9 +68,9 @@ def test_swarm_flies_six_agents_in_the_real_arena_and_exits_with_it(
         batches: list[TransitionBatch] = []
         actions: list[UavAction] = []
         for topic, kind, store, qos in (
-            (ros_io.EPISODE_RESULT_TOPIC, EpisodeResult, results, ros_io.RESULT_QOS),
-            (ros_io.TRANSITIONS_TOPIC, TransitionBatch, batches, ros_io.TRANSITIONS_QOS),
-            (ros_io.ACTIONS_TOPIC, UavAction, actions, ros_io.ACTION_QOS),
+            (ros_topics.EPISODE_RESULT_TOPIC, EpisodeResult, results, ros_topics.RESULT_QOS),
+            (ros_topics.TRANSITIONS_TOPIC, TransitionBatch, batches, ros_topics.TRANSITIONS_QOS),
+            (ros_topics.ACTIONS_TOPIC, UavAction, actions, ros_topics.ACTION_QOS),
         ):
             node.create_subscription(kind, "/arena1/" + topic, store.append, qos)
         executor = SingleThreadedExecutor(context=ctx)
@@ -108,7 +108,7 @@ def test_swarm_flies_six_agents_in_the_real_arena_and_exits_with_it(
         assert list(r.names) == names and list(r.defaulted_actions) == [0] * 6, r
     assert len(batches) == episodes, out  # one per episode, every one (the arena waited for the listener)
     for b in batches:
-        t = ros_io.transitions_from_msg(b, n_agents=6, obs_dim=14)
+        t = convert.transitions_from_msg(b, n_agents=6, obs_dim=14)
         assert (t.actions[:, 0] == Action.FIRE).all() and (t.policy_versions[:, 0] == 42).all()  # the file
         assert (t.policy_versions[:, 1:] == 0).all() and not t.defaulted.any()
     for a in actions:  # whatever the listener saw of the action traffic is consistent with that

@@ -38,7 +38,7 @@ def mapped_files(pid: int) -> str:
 def test_observation_is_the_cores_local_observation() -> None:
     """The agent's allocation-free observation equals local_observations' row for every UAV."""
     msg = state_msg(3, 17)
-    st = __import__("uav_duel_sim.ros_io", fromlist=["state_from_msg"]).state_from_msg(msg, NAMES)
+    st = __import__("uav_duel_sim.convert", fromlist=["state_from_msg"]).state_from_msg(msg, NAMES)
     want = local_observations(st.pos, st.yaw + 4 * np.pi, st.speed, 3)  # unwrapped yaw in: both wrap it
     for u in msg.uavs:
         u.pose.theta += 4 * np.pi
@@ -87,9 +87,9 @@ def test_pilot_agent_answers_every_state_with_version_zero(ros: RosProcesses, ra
         probe.close()
     assert [a.step for a in acts] == list(range(6))
     # exactly the core's scripted pilot on agt2's own observation
+    from uav_duel_sim.convert import state_from_msg
     from uav_duel_sim.core.params import TEAM_BLUE, ArenaParams
     from uav_duel_sim.core.pilots import PILOTS
-    from uav_duel_sim.ros_io import state_from_msg
 
     want = []
     for k in range(6):

@@ -1,4 +1,4 @@
-"""ros_io.ArenaStateDecoder (the agents' raw-bytes fast path) against rclpy's own deserialization."""
+"""cdr.ArenaStateDecoder (the agents' raw-bytes fast path) against rclpy's own deserialization."""
 
 from __future__ import annotations
 
@@ -9,20 +9,20 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
 from uav_duel_msgs.msg import ArenaState
-from uav_duel_sim import ros_io
+from uav_duel_sim import cdr, convert
 from uav_duel_sim.core.params import uav_names
 
 
 def random_state(rng: np.random.Generator, n_red: int, n_blue: int) -> ArenaState:
     names = uav_names(n_red, n_blue)
     a = len(names)
-    msg = ros_io.make_state_msgs(
+    msg = convert.make_state_msgs(
         names,
         n_red,
         int(rng.integers(1, 1000)),
         int(rng.integers(0, 2**32)),
         int(rng.integers(0, 2**32)),
-        ros_io.sim_time(int(rng.integers(0, 10**6)), 0.1),
+        convert.sim_time(int(rng.integers(0, 10**6)), 0.1),
         rng.uniform(-1, 1, (a, 2)),
         rng.uniform(-math.pi, math.pi, a),
         rng.uniform(0, 1, a),
@@ -42,12 +42,12 @@ def random_state(rng: np.random.Generator, n_red: int, n_blue: int) -> ArenaStat
 def test_decoder_equals_deserialize_then_pack(n_red: int, n_blue: int) -> None:
     rng = np.random.default_rng(n_red * 31 + n_blue)
     names = uav_names(n_red, n_blue)
-    dec = ros_io.ArenaStateDecoder(names)
+    dec = cdr.ArenaStateDecoder(names)
     for _ in range(50):
         data = serialize_message(random_state(rng, n_red, n_blue))
         slow = deserialize_message(data, ArenaState)
         want = np.zeros((len(names), 4))
-        ros_io.pack_state_into(slow, want, names)
+        convert.pack_state_into(slow, want, names)
         got = np.full((len(names), 4), np.nan)
         assert dec.decode(data, got) == (slow.episode, slow.step, slow.t_max)
         np.testing.assert_array_equal(got, want)
@@ -60,32 +60,32 @@ def test_decoder_equals_deserialize_then_pack(n_red: int, n_blue: int) -> None:
 def test_decoder_rejects_what_pack_state_into_rejects() -> None:
     rng = np.random.default_rng(5)
     names = uav_names(3, 3)
-    dec = ros_io.ArenaStateDecoder(names)
+    dec = cdr.ArenaStateDecoder(names)
     out = np.zeros((6, 4))
     good = random_state(rng, 3, 3)
     data = serialize_message(good)
-    with pytest.raises(ros_io.MessageError, match="5 UAVs"):
+    with pytest.raises(convert.MessageError, match="5 UAVs"):
         dec.decode(serialize_message(random_state(rng, 3, 2)), out)
     swapped = random_state(rng, 3, 3)
     swapped.uavs[0].name, swapped.uavs[1].name = "adv2", "adv1"
-    with pytest.raises(ros_io.MessageError, match="arena order"):
+    with pytest.raises(convert.MessageError, match="arena order"):
         dec.decode(serialize_message(swapped), out)
     bad_index = random_state(rng, 3, 3)
     bad_index.uavs[2].index = 4
-    with pytest.raises(ros_io.MessageError, match="index"):
+    with pytest.raises(convert.MessageError, match="index"):
         dec.decode(serialize_message(bad_index), out)
     for field in ("x", "theta"):
         nan = random_state(rng, 3, 3)
         setattr(nan.uavs[3].pose, field, math.nan)
-        with pytest.raises(ros_io.MessageError, match="non-finite"):
+        with pytest.raises(convert.MessageError, match="non-finite"):
             dec.decode(serialize_message(nan), out)
-    with pytest.raises(ros_io.UnsupportedEncoding):
+    with pytest.raises(cdr.UnsupportedEncoding):
         dec.decode(b"\x00\x07\x00\x00" + data[4:], out)
     # every truncation, and trailing garbage, is a MessageError (never an IndexError or a wrong state)
     for cut in range(len(data)):
-        with pytest.raises(ros_io.MessageError):
+        with pytest.raises(convert.MessageError):
             dec.decode(data[:cut], out)
-    with pytest.raises(ros_io.MessageError, match="after the last UAV"):
+    with pytest.raises(convert.MessageError, match="after the last UAV"):
         dec.decode(data + b"\x00" * 8, out)
 
 
@@ -94,12 +94,12 @@ def test_fast_path_for_a_stream_of_one_layout_and_back_on_any_change() -> None:
     a message of another layout, or of the same length with a different skeleton, is walked again."""
     rng = np.random.default_rng(11)
     names = uav_names(3, 3)
-    dec = ros_io.ArenaStateDecoder(names)
+    dec = cdr.ArenaStateDecoder(names)
 
     def check(msg: ArenaState) -> None:
         data = serialize_message(msg)
         want = np.zeros((6, 4))
-        ros_io.pack_state_into(deserialize_message(data, ArenaState), want, names)
+        convert.pack_state_into(deserialize_message(data, ArenaState), want, names)
         got = np.full((6, 4), np.nan)
         assert dec.decode(data, got) == (msg.episode, msg.step, msg.t_max)
         np.testing.assert_array_equal(got, want)
@@ -133,7 +133,7 @@ def test_fast_path_for_a_stream_of_one_layout_and_back_on_any_change() -> None:
     for u, b in zip(swapped.uavs, same_len.uavs, strict=True):
         u.header.frame_id = b.header.frame_id
     swapped.uavs[0].name, swapped.uavs[1].name = "adv2", "adv1"
-    with pytest.raises(ros_io.MessageError, match="arena order"):
+    with pytest.raises(convert.MessageError, match="arena order"):
         dec.decode(serialize_message(swapped), np.zeros((6, 4)))
     nan = random_state(rng, 3, 3)
     nan.header.frame_id = same_len.header.frame_id
@@ -141,9 +141,9 @@ def test_fast_path_for_a_stream_of_one_layout_and_back_on_any_change() -> None:
         u.header.frame_id = b.header.frame_id
     check(nan)  # the learnt layout still serves
     nan.uavs[5].speed = math.nan
-    with pytest.raises(ros_io.MessageError, match="non-finite"):
+    with pytest.raises(convert.MessageError, match="non-finite"):
         dec.decode(serialize_message(nan), np.zeros((6, 4)))  # the fast path validates too
-    with pytest.raises(ros_io.MessageError, match="non-finite"):
+    with pytest.raises(convert.MessageError, match="non-finite"):
         dec.decode_fields(serialize_message(nan))
-    fresh = ros_io.ArenaStateDecoder(names)  # decode_fields walks (and learns) the first message too
+    fresh = cdr.ArenaStateDecoder(names)  # decode_fields walks (and learns) the first message too
     assert fresh.decode_fields(serialize_message(same_len)) == dec.decode_fields(serialize_message(same_len))

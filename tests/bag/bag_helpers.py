@@ -12,7 +12,7 @@ import numpy as np
 from fake_arena import message_stream, topic_specs
 from rclpy.serialization import serialize_message
 
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert, ros_topics
 from uav_duel_sim.bag.mcap_bag import BagWriter, TopicInfo
 from uav_duel_sim.bag.qos import profile_dict
 from uav_duel_sim.core.params import ArenaParams
@@ -50,7 +50,7 @@ def norm(value: Any) -> Any:
 
 def fake_stream(episodes: int, seed: int, namespace: str = "") -> list[tuple[str, Any]]:
     """(absolute topic, message) of the fake arena, in publication order."""
-    return [(ros_io.arena_topic(namespace, t), m) for t, m in message_stream(episodes, seed)]
+    return [(ros_topics.arena_topic(namespace, t), m) for t, m in message_stream(episodes, seed)]
 
 
 def write_fake_bag(bag: Path, episodes: int, seed: int, **writer_kw: Any) -> list[tuple[str, bytes]]:
@@ -59,7 +59,7 @@ def write_fake_bag(bag: Path, episodes: int, seed: int, **writer_kw: Any) -> lis
     sent: list[tuple[str, bytes]] = []
     with BagWriter(bag, **writer_kw) as w:
         for k, (topic, msg) in enumerate(message_stream(episodes, seed)):
-            full = ros_io.arena_topic("", topic)
+            full = ros_topics.arena_topic("", topic)
             spec = specs[topic]
             w.add_topic(TopicInfo(full, spec.type_name, [profile_dict(spec.qos)]))
             data = serialize_message(msg)
@@ -78,9 +78,9 @@ def reference_episodes(stream: list[tuple[str, Any]], params: ArenaParams | None
     first: dict[int, Any] = {}
     actions: dict[tuple[int, int], dict[str, int]] = {}
     for topic, msg in stream:
-        if topic.endswith(ros_io.ARENA_STATE_TOPIC) and msg.step == 0:
-            first[msg.episode] = ros_io.state_from_msg(msg, p.names)
-        elif topic.endswith(ros_io.ACTIONS_TOPIC):
+        if topic.endswith(ros_topics.ARENA_STATE_TOPIC) and msg.step == 0:
+            first[msg.episode] = convert.state_from_msg(msg, p.names)
+        elif topic.endswith(ros_topics.ACTIONS_TOPIC):
             actions.setdefault((msg.episode, msg.step), {})[msg.name] = msg.action
     out: dict[int, dict] = {}
     for ep, st in first.items():

@@ -2,7 +2,7 @@
 
 It publishes what the lockstep loop publishes - ArenaState at every step 0..t_max, one UavAction per UAV
 and one TransitionBatch per step, an EpisodeResult per episode, /clock - plus a NodeStatus and a
-TrainingStatus per episode, with the QoS of ros_io. Content is deterministic in the seed, so a test can
+TrainingStatus per episode, with the QoS of ros_topics. Content is deterministic in the seed, so a test can
 regenerate exactly what was sent (`message_stream`) and compare it with a bag byte for byte.
 
     python tests/bag/fake_arena.py --episodes 5 --seed 1 [--namespace /a1] [--rate 0] [--summary F.json]
@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert, ros_topics
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.params import ArenaParams
 
@@ -48,9 +48,9 @@ def message_stream(
         offset = ep * (p.t_max + 1) * p.dt
         for step in range(p.t_max + 1):
             st = core.state
-            stamp = ros_io.sim_time(step, p.dt, offset)
-            yield ros_io.CLOCK_TOPIC, Clock(clock=stamp)
-            yield ros_io.ARENA_STATE_TOPIC, ros_io.make_state_msgs(
+            stamp = convert.sim_time(step, p.dt, offset)
+            yield ros_topics.CLOCK_TOPIC, Clock(clock=stamp)
+            yield ros_topics.ARENA_STATE_TOPIC, convert.make_state_msgs(
                 names, p.n_red, p.t_max, ep, step, stamp,
                 st.pos[0], st.yaw[0], st.speed[0], st.cooldown[0], st.returns[0], st.hits[0], st.times_hit[0],
             )  # fmt: skip
@@ -60,35 +60,35 @@ def message_stream(
             for i, name in enumerate(names):
                 a = UavAction(episode=ep, step=step, name=name, action=int(actions[0, i]), policy_version=0)
                 a.header.stamp = stamp
-                yield ros_io.ACTIONS_TOPIC, a
+                yield ros_topics.ACTIONS_TOPIC, a
             res = core.step(actions)
-            t = ros_io.TransitionArrays(
+            t = convert.TransitionArrays(
                 arena=arena, seq=seq, episode=ep, first_step=step,
                 obs=obs[:, :, :], actions=actions, rewards=res.rewards, next_obs=res.obs,
                 terminated=res.terminated, truncated=res.truncated,
                 policy_versions=np.zeros((1, p.n_agents), np.uint32), defaulted=np.zeros((1, p.n_agents), bool),
             )  # fmt: skip
-            yield ros_io.TRANSITIONS_TOPIC, ros_io.transitions_to_msg(t, stamp)
+            yield ros_topics.TRANSITIONS_TOPIC, convert.transitions_to_msg(t, stamp)
             seq += 1
             obs = res.obs
         st = core.state
-        yield ros_io.EPISODE_RESULT_TOPIC, ros_io.episode_result_to_msg(
+        yield ros_topics.EPISODE_RESULT_TOPIC, convert.episode_result_to_msg(
             arena, ep, p.t_max, names, p.n_red, st.returns[0], st.hits[0],
             st.misses[0] + st.cooldown_fires[0], st.times_hit[0],  # EpisodeResult.misses: cooling shots too
             np.zeros(p.n_agents, np.int64), int(core.winner()[0]), stamp,
         )  # fmt: skip
         status = NodeStatus(node=arena, counter_names=["episodes"], counter_values=[ep + 1])
-        yield ros_io.ARENA_STATUS_TOPIC, status
+        yield ros_topics.ARENA_STATUS_TOPIC, status
         ts = TrainingStatus(
             algorithm="none", episodes=ep + 1, env_steps=(ep + 1) * p.t_max, agents=names[: p.n_red]
         )
         ts.policy_versions = [ep] * p.n_red
-        yield ros_io.training_status_topic(), ts
+        yield ros_topics.training_status_topic(), ts
 
 
-def topic_specs(names: list[str]) -> dict[str, ros_io.TopicSpec]:
-    specs = {s.name: s for s in ros_io.arena_topic_specs(names)}
-    specs.update({s.name: s for s in ros_io.learner_topic_specs(names)})
+def topic_specs(names: list[str]) -> dict[str, ros_topics.TopicSpec]:
+    specs = {s.name: s for s in ros_topics.arena_topic_specs(names)}
+    specs.update({s.name: s for s in ros_topics.learner_topic_specs(names)})
     return specs
 
 
@@ -100,7 +100,7 @@ def main() -> int:
     ap.add_argument("--rate", type=float, default=0.0, help="steps/s (0 = as fast as possible)")
     ap.add_argument("--summary", default="")
     ap.add_argument(
-        "--depth", type=int, default=0, help="override every publisher's history depth (0 = ros_io's)"
+        "--depth", type=int, default=0, help="override every publisher's history depth (0 = ros_topics')"
     )
     ap.add_argument(
         "--lockstep",
@@ -121,8 +121,8 @@ def main() -> int:
     node = rclpy.create_node("fake_arena")
     p = ArenaParams()
     specs = topic_specs(p.names)
-    used = [ros_io.CLOCK_TOPIC, ros_io.ARENA_STATE_TOPIC, ros_io.TRANSITIONS_TOPIC,
-            ros_io.EPISODE_RESULT_TOPIC, ros_io.ARENA_STATUS_TOPIC, ros_io.training_status_topic()]  # fmt: skip
+    used = [ros_topics.CLOCK_TOPIC, ros_topics.ARENA_STATE_TOPIC, ros_topics.TRANSITIONS_TOPIC,
+            ros_topics.EPISODE_RESULT_TOPIC, ros_topics.ARENA_STATUS_TOPIC, ros_topics.training_status_topic()]  # fmt: skip
     pubs = {}
 
     def qos_of(q: Any) -> Any:
@@ -137,12 +137,13 @@ def main() -> int:
     for t in used:
         s = specs[t]
         pubs[t] = node.create_publisher(
-            message_class(s.type_name), ros_io.arena_topic(args.namespace, t), qos_of(s.qos)
+            message_class(s.type_name), ros_topics.arena_topic(args.namespace, t), qos_of(s.qos)
         )
     # One action publisher per UAV, as each agent node has its own (each with ACTION_QOS's depth).
-    action_topic = ros_io.arena_topic(args.namespace, ros_io.ACTIONS_TOPIC)
+    action_topic = ros_topics.arena_topic(args.namespace, ros_topics.ACTIONS_TOPIC)
     agent_pubs = {
-        name: node.create_publisher(UavAction, action_topic, qos_of(ros_io.ACTION_QOS)) for name in p.names
+        name: node.create_publisher(UavAction, action_topic, qos_of(ros_topics.ACTION_QOS))
+        for name in p.names
     }
     ex = SingleThreadedExecutor()
     ex.add_node(node)
@@ -154,7 +155,7 @@ def main() -> int:
     if unmatched:
         print(f"fake_arena: no subscriber on {unmatched}", file=sys.stderr)
     time.sleep(0.5)  # let the matching settle on both sides (reliable handshake)
-    counts = {ros_io.arena_topic(args.namespace, t): 0 for t in [*used, ros_io.ACTIONS_TOPIC]}
+    counts = {ros_topics.arena_topic(args.namespace, t): 0 for t in [*used, ros_topics.ACTIONS_TOPIC]}
     period = 1.0 / args.rate if args.rate > 0 else 0.0
     from rclpy.duration import Duration
 
@@ -162,9 +163,9 @@ def main() -> int:
     t0 = time.perf_counter()
     steps = 0
     for topic, msg in message_stream(args.episodes, args.seed):
-        (agent_pubs[msg.name] if topic == ros_io.ACTIONS_TOPIC else pubs[topic]).publish(msg)
-        counts[ros_io.arena_topic(args.namespace, topic)] += 1
-        if topic == ros_io.CLOCK_TOPIC:
+        (agent_pubs[msg.name] if topic == ros_topics.ACTIONS_TOPIC else pubs[topic]).publish(msg)
+        counts[ros_topics.arena_topic(args.namespace, topic)] += 1
+        if topic == ros_topics.CLOCK_TOPIC:
             steps += 1
             if args.lockstep and steps > 1:
                 # Like the arena waiting for its agents: the previous step reached every subscriber.

@@ -11,7 +11,7 @@ from bag_helpers import fake_stream, reference_episodes, write_fake_bag
 from rclpy.serialization import serialize_message
 
 from uav_duel_msgs.msg import ArenaState, EpisodeResult, UavState
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert
 from uav_duel_sim.bag import analysis
 from uav_duel_sim.bag.analyze import _shots, episode_rows
 from uav_duel_sim.bag.analyze import main as analyze_main
@@ -80,7 +80,7 @@ def test_a_drawn_and_a_lost_episode_are_tabled_as_the_arena_published_them(tmp_p
     with BagWriter(tmp_path / "b") as w:
         w.add_topic(TopicInfo("/episode_result", "uav_duel_msgs/msg/EpisodeResult"))
         for ep, (returns, winner) in enumerate(results):
-            msg = ros_io.episode_result_to_msg("/arena", ep, 100, names, 3, returns, zeros + ep, zeros + 2, zeros,
+            msg = convert.episode_result_to_msg("/arena", ep, 100, names, 3, returns, zeros + ep, zeros + 2, zeros,
                                                zeros, winner)  # fmt: skip
             w.write("/episode_result", serialize_message(msg), log_time=10**18 + ep)
     rows, _ = episode_rows(tmp_path / "b")

@@ -16,7 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_bag_recorder import recorder_status, start_recorder
 
 from support.ros_procs import RosProcesses
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert
 from uav_duel_sim.bag import analyze, resim
 from uav_duel_sim.bag.mcap_bag import bag_topics, iter_raw_messages
 from uav_duel_sim.bag.schema import full_definition_text, message_class, type_description_hash
@@ -64,7 +64,7 @@ def test_a_batched_arena_is_recorded_whole_and_resimulates_per_arena(
     assert counts["/rollouts"] == ROUNDS * T_MAX // STEPS and counts["/episode_result_batch"] == ROUNDS
     envs = list(range(N)) if subset is None else subset
     for m in iter_raw_messages(bag, ["/rollouts"]):
-        r = ros_io.rollout_from_msg(
+        r = convert.rollout_from_msg(
             deserialize_message(m.data, message_class("uav_duel_msgs/msg/RolloutBatch"))
         )
         assert r.env_ids.tolist() == envs and r.n_steps == STEPS

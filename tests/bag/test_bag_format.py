@@ -18,7 +18,7 @@ from rosbags.highlevel import AnyReader
 
 import uav_duel_msgs.msg as m
 from support.msg_fill import fill
-from uav_duel_sim import ros_io
+from uav_duel_sim import ros_topics
 from uav_duel_sim.bag import schema
 from uav_duel_sim.bag.mcap_bag import BagError, BagWriter, TopicInfo, iter_raw_messages, read_metadata
 from uav_duel_sim.bag.qos import profile_dict, qos_from_profile_dict, replay_qos
@@ -58,7 +58,7 @@ def test_type_names_and_errors() -> None:
         schema.parse_qos_profiles("- [unclosed")
 
 
-@pytest.mark.parametrize("spec", [ros_io.STATE_QOS, ros_io.LATCHED_QOS, ros_io.CLOCK_QOS])
+@pytest.mark.parametrize("spec", [ros_topics.STATE_QOS, ros_topics.LATCHED_QOS, ros_topics.CLOCK_QOS])
 def test_qos_profiles_round_trip(spec) -> None:  # type: ignore[no-untyped-def]
     d = profile_dict(spec)
     assert list(d) == [
@@ -77,14 +77,14 @@ def test_qos_profiles_round_trip(spec) -> None:  # type: ignore[no-untyped-def]
 
 def test_replay_qos_follows_the_recorded_offers() -> None:
     offered = {
-        **profile_dict(ros_io.LATCHED_QOS),
+        **profile_dict(ros_topics.LATCHED_QOS),
         "history": "unknown",
         "depth": 0,
     }  # as discovery reports it
     q = replay_qos([offered], depth=7)
     assert (q.history, q.depth) == (HistoryPolicy.KEEP_LAST, 7)
     assert (q.reliability, q.durability) == (ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL)
-    mixed = replay_qos([offered, profile_dict(ros_io.CLOCK_QOS)], depth=7)
+    mixed = replay_qos([offered, profile_dict(ros_topics.CLOCK_QOS)], depth=7)
     assert (mixed.reliability, mixed.durability) == (ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE)
 
 
@@ -95,7 +95,7 @@ def _every_type_bag(bag: Path) -> dict[str, object]:
             type_name = name if "/" in name else f"uav_duel_msgs/msg/{name}"
             msg = fill(schema.message_class(type_name)(), k + 1)
             topic = f"/every/{type_name.rsplit('/', 1)[1]}"
-            w.add_topic(TopicInfo(topic, type_name, [profile_dict(ros_io.STATE_QOS)]))
+            w.add_topic(TopicInfo(topic, type_name, [profile_dict(ros_topics.STATE_QOS)]))
             w.write(
                 topic, serialize_message(msg), log_time=10**18 + k, publish_time=10**18 + k - 1, sequence=k
             )
@@ -114,7 +114,7 @@ def test_every_type_decodes_with_rosbags_using_only_the_bags_schemas(tmp_path: P
     assert sorted(got) == sorted(sent)
     for topic, msg in sent.items():
         assert norm(got[topic]) == norm(msg), topic
-        assert qos[topic][0].depth == ros_io.STATE_QOS.depth
+        assert qos[topic][0].depth == ros_topics.STATE_QOS.depth
 
 
 def test_every_type_decodes_with_mcap_ros2(tmp_path: Path) -> None:

@@ -1,7 +1,7 @@
 """The recorder node over DDS: a fake arena publishes at full speed, the recorder records it all.
 
 Each test starts the installed `recorder` executable and the fake arena (tests/bag/fake_arena.py: the
-core stepped with random actions on the real topics with ros_io's QoS), then reads the bag back with
+core stepped with random actions on the real topics with ros_topics' QoS), then reads the bag back with
 rosbags (types from the bag only) and mcap's ROS 2 decoder and compares it with what was published.
 """
 
@@ -21,7 +21,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.highlevel import AnyReader
 
 from support.ros_procs import Proc, RosProcesses, ros_context, wait_for
-from uav_duel_sim import ros_io
+from uav_duel_sim import ros_topics
 from uav_duel_sim.bag.mcap_bag import BagError, bag_files, bag_topics, iter_raw_messages, read_metadata
 from uav_duel_sim.bag.recover import recover_bag
 from uav_duel_sim.bag.schema import message_class, type_description_hash
@@ -32,7 +32,7 @@ FAKE = str(Path(__file__).with_name("fake_arena.py"))
 LOCKSTEP_AGENT = Path(__file__).resolve().parents[1] / "support" / "lockstep_agent.py"
 # Steps per second of the fake arena ("0": unpaced, faster than any lockstep loop, which waits for its
 # agents every step). Nothing may be lost then: the state/action writers keep 1000 samples
-# (ros_io.STATE_WRITER_QOS, ACTION_QOS) and the recorder's readers keep all.
+# (ros_topics.STATE_WRITER_QOS, ACTION_QOS) and the recorder's readers keep all.
 LOCKSTEP_RATE = "0"
 
 
@@ -80,7 +80,9 @@ def recorder_status(domain_id: int, until, timeout: float = 30.0) -> dict[str, i
             last.clear()
             last.update(zip(msg.counter_names, msg.counter_values, strict=True))
 
-        node.create_subscription(NodeStatus, "/" + ros_io.RECORDER_STATUS_TOPIC, on_status, ros_io.STATUS_QOS)
+        node.create_subscription(
+            NodeStatus, "/" + ros_topics.RECORDER_STATUS_TOPIC, on_status, ros_topics.STATUS_QOS
+        )
         ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         deadline = time.monotonic() + timeout
@@ -248,7 +250,7 @@ def test_records_a_real_arena_that_resim_reproduces(ros: RosProcesses, tmp_path:
     with ros_context(ros.domain_id) as ctx:
         gate = rclpy.create_node("start_gate", context=ctx)
         gate.create_subscription(
-            ArenaState, "/" + ros_io.ARENA_STATE_TOPIC, lambda _m: None, ros_io.STATE_QOS
+            ArenaState, "/" + ros_topics.ARENA_STATE_TOPIC, lambda _m: None, ros_topics.STATE_QOS
         )
         ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
         ex.add_node(gate)

@@ -12,7 +12,7 @@ from bag_helpers import fake_stream, reference_episodes
 from rclpy.serialization import serialize_message
 
 from support.ros_procs import executable
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert, ros_topics
 from uav_duel_sim.bag.mcap_bag import BagWriter, TopicInfo, read_metadata
 from uav_duel_sim.bag.resim import main as resim_main
 from uav_duel_sim.bag.resim import resimulate
@@ -34,7 +34,7 @@ def test_a_faithful_bag_reproduces_bit_for_bit(tmp_path: Path, caplog: pytest.Lo
     n_states = 0
     for topic, msg in stream:
         if topic == "/a1/arena/state":
-            st, ref = ros_io.state_from_msg(msg), truth[msg.episode]["states"][msg.step]
+            st, ref = convert.state_from_msg(msg), truth[msg.episode]["states"][msg.step]
             np.testing.assert_allclose(st.pos, ref.pos, atol=1e-9)
             np.testing.assert_allclose(np.cos(st.yaw - np.asarray(ref.yaw)), 1.0, atol=1e-12)
             np.testing.assert_allclose(st.speed, ref.speed, atol=1e-6)  # float32 on the wire
@@ -127,5 +127,5 @@ def test_installed_resim_entry_point(tmp_path: Path) -> None:
 
 
 def test_arena_topic_helper() -> None:
-    assert ros_io.arena_topic("", "arena/state") == "/arena/state"
-    assert ros_io.arena_topic("/a1/", "arena/state") == "/a1/arena/state"
+    assert ros_topics.arena_topic("", "arena/state") == "/arena/state"
+    assert ros_topics.arena_topic("/a1/", "arena/state") == "/a1/arena/state"

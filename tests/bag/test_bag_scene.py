@@ -98,24 +98,28 @@ def test_bag_scene_draws_arena_k_of_a_batched_bag(tmp_path: Path) -> None:
     import numpy as np
     from rclpy.serialization import serialize_message
 
-    from uav_duel_sim import ros_io
+    from uav_duel_sim import convert, ros_topics
     from uav_duel_sim.bag.mcap_bag import BagWriter, TopicInfo
     from uav_duel_sim.bag.qos import profile_dict
     from uav_duel_sim.core.arena import BatchArena
 
     p, n, k = ArenaParams(t_max=30), 3, 2
     arena, rng = BatchArena(p, n_envs=n, seed=2), np.random.default_rng(2)
-    msg = ros_io.make_state_batch(p.names, p.n_red, p.t_max, n)
+    msg = convert.make_state_batch(p.names, p.n_red, p.t_max, n)
     topic = "/arena1/arena/state_batch"
     bag, sent = tmp_path / "batched", []
     with BagWriter(bag) as w:
-        w.add_topic(TopicInfo(topic, "uav_duel_msgs/msg/ArenaStateBatch", [profile_dict(ros_io.STATE_QOS)]))
+        w.add_topic(
+            TopicInfo(topic, "uav_duel_msgs/msg/ArenaStateBatch", [profile_dict(ros_topics.STATE_QOS)])
+        )
         arena.reset()
         for t in range(p.t_max + 1):
             if t:
                 arena.step(rng.integers(0, 6, (n, p.n_agents)))
-            ros_io.fill_state_batch(msg, 6, t, ros_io.sim_time(t, p.dt), arena.packed_state(), arena.cooldown)
-            sub = serialize_message(ros_io.select_envs(msg, [0, k]))
+            convert.fill_state_batch(
+                msg, 6, t, convert.sim_time(t, p.dt), arena.packed_state(), arena.cooldown
+            )
+            sub = serialize_message(convert.select_envs(msg, [0, k]))
             w.write(topic, sub, log_time=1_700_000_000_000_000_000 + t * 100_000)
             sent.append((t, arena.packed_state()[k].copy()))
     out = tmp_path / "batched_scene.mcap"

@@ -25,7 +25,7 @@ from rclpy.serialization import deserialize_message
 
 from uav_duel_agents.policy_file import flight_of, load_policy
 from uav_duel_msgs.msg import ActionBatch, ArenaStateBatch, EpisodeResultBatch
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert, ros_topics
 from uav_duel_sim.bag.mcap_bag import iter_raw_messages
 from uav_duel_sim.core.observation import local_observations
 from uav_duel_sim.core.params import ArenaParams
@@ -67,16 +67,16 @@ def test_the_mappo_demo_trains_over_a_batched_arena(ros, tmp_path: Path) -> None
 
     bag = out / "bag"
     # the recorded arenas' states (their rows only: record_envs [0, N-1]) and every agent's answers
-    states: dict[tuple[int, int], ros_io.StateBatchArrays] = {}
-    for m in iter_raw_messages(bag, topics=[f"/arena1/{ros_io.ARENA_STATE_BATCH_TOPIC}"]):
-        s = ros_io.state_batch_from_msg(deserialize_message(m.data, ArenaStateBatch))
+    states: dict[tuple[int, int], convert.StateBatchArrays] = {}
+    for m in iter_raw_messages(bag, topics=[f"/arena1/{ros_topics.ARENA_STATE_BATCH_TOPIC}"]):
+        s = convert.state_batch_from_msg(deserialize_message(m.data, ArenaStateBatch))
         states[(s.episode, s.step)] = s
     assert {s.env_ids.tolist() == [0, N - 1] for s in states.values()} == {True}
     versions: dict[str, list[int]] = {u: [] for u in RED}
     round_versions: dict[int, set[int]] = {}
     scripted_checked = 0
     p = ArenaParams(t_max=T_MAX)
-    for m in iter_raw_messages(bag, topics=[f"/arena1/{ros_io.ACTION_BATCH_TOPIC}"]):
+    for m in iter_raw_messages(bag, topics=[f"/arena1/{ros_topics.ACTION_BATCH_TOPIC}"]):
         a = deserialize_message(m.data, ActionBatch)
         acts = np.asarray(a.actions, np.int64)
         if a.name in RED:
@@ -104,7 +104,7 @@ def test_the_mappo_demo_trains_over_a_batched_arena(ros, tmp_path: Path) -> None
         assert max(vs) == k + 1 and vs <= {k, k + 1}, (k, vs)
 
     results = [deserialize_message(m.data, EpisodeResultBatch)
-               for m in iter_raw_messages(bag, topics=[f"/arena1/{ros_io.EPISODE_RESULT_BATCH_TOPIC}"])]  # fmt: skip
+               for m in iter_raw_messages(bag, topics=[f"/arena1/{ros_topics.EPISODE_RESULT_BATCH_TOPIC}"])]  # fmt: skip
     assert len(results) == ROUNDS and fig["bag_episodes"] == 2 * ROUNDS
     for name in ("episodes.csv", "episodes.json", "win_rate.png", "table.txt"):
         assert (out / "report" / name).stat().st_size > 0, name

@@ -25,7 +25,7 @@ from learner_probe import write_config  # noqa: E402
 
 from support.ros_procs import INSTALL, Proc, RosProcesses  # noqa: E402
 from uav_duel_msgs.msg import NodeStatus  # noqa: E402
-from uav_duel_sim import ros_io  # noqa: E402
+from uav_duel_sim import ros_topics  # noqa: E402
 from uav_duel_sim.core.params import uav_names  # noqa: E402
 
 NAMES = uav_names(3, 3)
@@ -142,11 +142,11 @@ class Watch:
 
 
 def arena_status_topic(ns: str) -> str:
-    return ros_io.arena_topic(ns, ros_io.ARENA_STATUS_TOPIC)
+    return ros_topics.arena_topic(ns, ros_topics.ARENA_STATUS_TOPIC)
 
 
 def agent_status_topic(ns: str, uav: str) -> str:
-    return ros_io.arena_topic(ns, ros_io.agent_status_topic(uav))
+    return ros_topics.arena_topic(ns, ros_topics.agent_status_topic(uav))
 
 
 def wait_exit(proc: Proc, timeout: float) -> int:

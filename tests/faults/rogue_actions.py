@@ -24,7 +24,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from uav_duel_msgs.msg import ArenaState, UavAction
-from uav_duel_sim import auth, ros_io
+from uav_duel_sim import auth, ros_topics
 from uav_duel_sim.core.params import Action
 
 
@@ -42,7 +42,7 @@ def main() -> int:
     node = rclpy.create_node("rogue_actions")
     ex = SingleThreadedExecutor()
     ex.add_node(node)
-    pub = node.create_publisher(UavAction, f"{ns}/{ros_io.ACTIONS_TOPIC}", ros_io.ACTION_QOS)
+    pub = node.create_publisher(UavAction, f"{ns}/{ros_topics.ACTIONS_TOPIC}", ros_topics.ACTION_QOS)
     real: list[UavAction] = []
     seen: set[tuple[int, int, int, bytes]] = set()  # UAV's real actions and everything the rogue sent
 
@@ -55,10 +55,10 @@ def main() -> int:
             real.append(m)
 
     states: list[tuple[int, int]] = []
-    node.create_subscription(UavAction, f"{ns}/{ros_io.ACTIONS_TOPIC}", on_action, ros_io.ACTION_QOS)
+    node.create_subscription(UavAction, f"{ns}/{ros_topics.ACTIONS_TOPIC}", on_action, ros_topics.ACTION_QOS)
     node.create_subscription(
-        ArenaState, f"{ns}/{ros_io.ARENA_STATE_TOPIC}", lambda m: states.append((m.episode, m.step)),
-        ros_io.STATE_QOS,
+        ArenaState, f"{ns}/{ros_topics.ARENA_STATE_TOPIC}", lambda m: states.append((m.episode, m.step)),
+        ros_topics.STATE_QOS,
     )  # fmt: skip
 
     def action(episode: int, step: int, a: int, tag: bytes, name: str = uav) -> UavAction:

@@ -29,7 +29,7 @@ from rclpy.executors import SingleThreadedExecutor
 
 from uav_duel_agents import weights as wmod
 from uav_duel_msgs.msg import ActorWeights, Exploration
-from uav_duel_sim import auth, ros_io
+from uav_duel_sim import auth, ros_topics
 
 ROGUE_KEY = b"the-rogues-own-key-0123456789"
 
@@ -54,9 +54,11 @@ def main() -> int:
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     captured: list[ActorWeights] = []
-    node.create_subscription(ActorWeights, ros_io.weights_topic(uav), captured.append, ros_io.LATCHED_QOS)
-    weights = node.create_publisher(ActorWeights, ros_io.weights_topic(uav), ros_io.LATCHED_QOS)
-    exploration = node.create_publisher(Exploration, ros_io.exploration_topic(), ros_io.LATCHED_QOS)
+    node.create_subscription(
+        ActorWeights, ros_topics.weights_topic(uav), captured.append, ros_topics.LATCHED_QOS
+    )
+    weights = node.create_publisher(ActorWeights, ros_topics.weights_topic(uav), ros_topics.LATCHED_QOS)
+    exploration = node.create_publisher(Exploration, ros_topics.exploration_topic(), ros_topics.LATCHED_QOS)
     deadline = time.monotonic() + 30
     while not captured and time.monotonic() < deadline:
         ex.spin_once(timeout_sec=0.1)

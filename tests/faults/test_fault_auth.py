@@ -27,7 +27,7 @@ from fault_support import START_TIMEOUT, Watch, agent_status_topic, arena_status
 
 from support.ros_procs import RosProcesses, ros_context, wait_for
 from uav_duel_msgs.msg import ArenaState, TransitionBatch, UavAction
-from uav_duel_sim import auth, ros_io
+from uav_duel_sim import auth, convert, ros_topics
 
 HERE = Path(__file__).resolve().parent
 EPISODES, T_MAX = 2, 25
@@ -35,7 +35,7 @@ EPISODES, T_MAX = 2, 25
 
 def _steps(batches: list[TransitionBatch]) -> dict[str, np.ndarray]:
     """The run's transitions (every episode, in order) as arrays: what must not change."""
-    ts = sorted((ros_io.transitions_from_msg(b) for b in batches), key=lambda t: (t.episode, t.first_step))
+    ts = sorted((convert.transitions_from_msg(b) for b in batches), key=lambda t: (t.episode, t.first_step))
     return {f: np.concatenate([getattr(t, f) for t in ts]) for f in ("obs", "actions", "rewards", "next_obs")}
 
 
@@ -44,7 +44,9 @@ def _collect_run(ros: RosProcesses, ns: str, start: object, timeout: float = 120
     arena: (its transitions as arrays, the arena's final counters)."""
     with ros_context(ros.domain_id) as ctx:
         w = Watch(ctx)
-        batches = w.collect(TransitionBatch, f"{ns}/{ros_io.TRANSITIONS_TOPIC}", ros_io.TRANSITIONS_QOS)
+        batches = w.collect(
+            TransitionBatch, f"{ns}/{ros_topics.TRANSITIONS_TOPIC}", ros_topics.TRANSITIONS_QOS
+        )
         w.watch_status(arena_status_topic(ns))
         procs = start()  # type: ignore[operator]
         w.spin_until(lambda: not procs[0].alive(), timeout, f"the run in {ns} to end")
@@ -134,10 +136,10 @@ def test_weights_forged_with_an_agents_keys_are_refused(ros: RosProcesses, tmp_p
         w = Watch(ctx)
         topic = agent_status_topic("/s1", "adv1")
         w.watch_status(topic)
-        actions = w.collect(UavAction, "/s1/actions", ros_io.ACTION_QOS)
-        states = w.publisher(ArenaState, "/s1/arena/state", ros_io.STATE_QOS)
-        weights = w.publisher(ActorWeights, ros_io.weights_topic("adv1"), ros_io.LATCHED_QOS)
-        exploration = w.publisher(Exploration, ros_io.exploration_topic(), ros_io.LATCHED_QOS)
+        actions = w.collect(UavAction, "/s1/actions", ros_topics.ACTION_QOS)
+        states = w.publisher(ArenaState, "/s1/arena/state", ros_topics.STATE_QOS)
+        weights = w.publisher(ActorWeights, ros_topics.weights_topic("adv1"), ros_topics.LATCHED_QOS)
+        exploration = w.publisher(Exploration, ros_topics.exploration_topic(), ros_topics.LATCHED_QOS)
         weights.publish(wmod.weights_to_msg("adv1", 1, "maddpg", biased_tensors(Action.FIRE), ring=learner))
         exploration.publish(wmod.exploration_to_msg(1, 0.01, ring=learner))
 

@@ -47,7 +47,7 @@ from uav_duel_msgs.msg import (
     TransitionBatch,
     UavAction,
 )
-from uav_duel_sim import ros_io
+from uav_duel_sim import cdr, convert, ros_topics
 from uav_duel_sim.bag.mcap_bag import iter_raw_messages
 from uav_duel_sim.core.params import Action
 
@@ -80,7 +80,7 @@ def test_arena_and_recorder_take_fuzzed_actions_and_apply_none(ros: RosProcesses
         w = Watch(ctx)
         status = arena_status_topic(ns)
         w.watch_status(status, f"{ns}/recorder/status")
-        pub = w.publisher(UavAction, f"{ns}/actions", ros_io.ACTION_QOS)
+        pub = w.publisher(UavAction, f"{ns}/actions", ros_topics.ACTION_QOS)
         w.spin_until(lambda: w.counters(status).get("steps", 0) > 5, 60, "the arena stepping", alive)
         w.wait_matched(pub, 2, 20, "the arena and the recorder", alive)
         current = w.counters(status)["episodes"] + 1000
@@ -136,11 +136,11 @@ def test_arena_and_recorder_take_fuzzed_actions_and_apply_none(ros: RosProcesses
         assert any(r.data[: len(g)] == g and len(r.data) - len(g) < 4 for r in raw_actions), g
     real = {}
     for r in raw_actions:
-        a = ros_io.deserialize_or_none(r.data, UavAction)
+        a = cdr.deserialize_or_none(r.data, UavAction)
         if a is not None and a.name in RED and a.policy_version == 0 and a.action < 6:
             real.setdefault((a.episode, a.step, a.name), a.action)
     batches = [
-        ros_io.transitions_from_msg(deserialize_message(r.data, TransitionBatch))
+        convert.transitions_from_msg(deserialize_message(r.data, TransitionBatch))
         for r in iter_raw_messages(bag, [f"{ns}/transitions"])
     ]
     rows = 0
@@ -211,10 +211,10 @@ def test_agent_refuses_fuzzed_states_weights_and_exploration_and_keeps_flying(ro
         w = Watch(ctx)
         st_topic = agent_status_topic(ns, "adv1")
         w.watch_status(st_topic)
-        actions = w.collect(UavAction, f"{ns}/actions", ros_io.ACTION_QOS)
-        states = w.publisher(ArenaState, f"{ns}/arena/state", ros_io.STATE_QOS)
-        weights = w.publisher(ActorWeights, ros_io.weights_topic("adv1"), ros_io.LATCHED_QOS)
-        exploration = w.publisher(Exploration, ros_io.exploration_topic(), ros_io.LATCHED_QOS)
+        actions = w.collect(UavAction, f"{ns}/actions", ros_topics.ACTION_QOS)
+        states = w.publisher(ArenaState, f"{ns}/arena/state", ros_topics.STATE_QOS)
+        weights = w.publisher(ActorWeights, ros_topics.weights_topic("adv1"), ros_topics.LATCHED_QOS)
+        exploration = w.publisher(Exploration, ros_topics.exploration_topic(), ros_topics.LATCHED_QOS)
         w.wait_matched(states, 1, START_TIMEOUT, "the agent", [agent])
         w.wait_matched(exploration, 1, 10, "the agent's exploration subscription", [agent])
         w.wait_matched(weights, 1, 10, "the agent's weights subscription", [agent])
@@ -332,11 +332,11 @@ def test_learner_refuses_fuzzed_batches_and_results_and_learns_from_the_good_one
     )
     with ros_context(ros.domain_id) as ctx:
         w = Watch(ctx)
-        st = ros_io.learner_node_status_topic()
+        st = ros_topics.learner_node_status_topic()
         w.watch_status(st)
-        versions = w.collect(ActorWeights, ros_io.weights_topic("adv1"), ros_io.LATCHED_QOS)
-        trans = w.publisher(TransitionBatch, f"{ns}/transitions", ros_io.TRANSITIONS_QOS)
-        results = w.publisher(EpisodeResult, f"{ns}/episode_result", ros_io.RESULT_QOS)
+        versions = w.collect(ActorWeights, ros_topics.weights_topic("adv1"), ros_topics.LATCHED_QOS)
+        trans = w.publisher(TransitionBatch, f"{ns}/transitions", ros_topics.TRANSITIONS_QOS)
+        results = w.publisher(EpisodeResult, f"{ns}/episode_result", ros_topics.RESULT_QOS)
         w.wait_matched(trans, 1, START_TIMEOUT, "the learner", [learner])
         w.wait_matched(results, 1, 10, "the learner's results subscription", [learner])
         arena = "/z3/arena"
@@ -368,13 +368,13 @@ def test_learner_refuses_fuzzed_batches_and_results_and_learns_from_the_good_one
         # Sequence numbers 4..11 in order: a refused batch still advances its arena's tracking, so no gap.
         rejected = [
             bad(4, n_steps=65535),  # claims 65535 steps, carries 50
-            ros_io.transitions_to_msg(nan_obs),
-            ros_io.transitions_to_msg(inf_next),
-            ros_io.transitions_to_msg(ninf_r),
+            convert.transitions_to_msg(nan_obs),
+            convert.transitions_to_msg(inf_next),
+            convert.transitions_to_msg(ninf_r),
             bad(8, actions=bytes([200]) * (50 * 6)),  # no such action
             bad(9, n_agents=4),
             bad(10, obs_dim=0),
-            ros_io.transitions_to_msg(big_wrong),
+            convert.transitions_to_msg(big_wrong),
             bad(12, seq=10**15),  # a future sequence number: believing it would drop every later batch
             batch_msg(0, arena=HUGE_NAME),  # a megabyte arena name
         ]
@@ -429,5 +429,5 @@ def test_cdr_garbage_is_what_the_tests_think_it_is() -> None:
     """The garbage above is really undecodable for every type it is sent as (else a test proves less)."""
     for msg_type in (UavAction, ArenaState, ActorWeights, Exploration, TransitionBatch, EpisodeResult):
         for data in garbage_bytes():
-            assert ros_io.deserialize_or_none(data, msg_type) is None, (msg_type, data)
+            assert cdr.deserialize_or_none(data, msg_type) is None, (msg_type, data)
     assert struct.calcsize("<I") == 4

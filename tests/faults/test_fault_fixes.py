@@ -25,7 +25,7 @@ from uav_duel_learner.node_core import (
     SeqTracker,
 )
 from uav_duel_msgs.msg import ArenaState, EpisodeResult
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert
 from uav_duel_sim.arena_node import EPISODE_IDS, wall_clock_episode_id
 from uav_duel_sim.bag.resim import EpisodeRecord, check_episode
 from uav_duel_sim.core.arena import BatchArena
@@ -42,8 +42,8 @@ def test_resim_counts_shots_pressed_while_cooling_as_misses_like_the_arena() -> 
 
     def state_msg(step: int) -> ArenaState:
         st = core.state
-        msg = ros_io.make_state_msgs(
-            p.names, p.n_red, p.t_max, 0, step, ros_io.sim_time(step, p.dt),
+        msg = convert.make_state_msgs(
+            p.names, p.n_red, p.t_max, 0, step, convert.sim_time(step, p.dt),
             st.pos[0], st.yaw[0], st.speed[0], st.cooldown[0], st.returns[0], st.hits[0], st.times_hit[0],
         )  # fmt: skip
         return deserialize_message(serialize_message(msg), ArenaState)  # float32 fields as a bag has them
@@ -59,7 +59,7 @@ def test_resim_counts_shots_pressed_while_cooling_as_misses_like_the_arena() -> 
     st = core.state
     assert st.cooldown_fires[0, 0] == 1, "the case is not exercised"
     z = np.zeros(p.n_agents)
-    rec.result = ros_io.episode_result_to_msg(
+    rec.result = convert.episode_result_to_msg(
         "/arena", 0, p.t_max, p.names, p.n_red, st.returns[0], st.hits[0],
         st.misses[0] + st.cooldown_fires[0],  # what the arena node publishes
         st.times_hit[0], z, int(core.winner()[0]),
@@ -97,9 +97,9 @@ def small_learner() -> DistributedLearner:
     return DistributedLearner(cfg, 3, 3, OBS, 6, NodeSettings(), seed=0)
 
 
-def batch(arena: str, seq: int, episode: int, steps: int = 5) -> ros_io.TransitionArrays:
+def batch(arena: str, seq: int, episode: int, steps: int = 5) -> convert.TransitionArrays:
     rng = np.random.default_rng(seq)
-    return ros_io.TransitionArrays(
+    return convert.TransitionArrays(
         arena=arena, seq=seq, episode=episode, first_step=0,
         obs=rng.normal(size=(steps, A, OBS)).astype(np.float32), actions=rng.integers(0, 6, (steps, A)),
         rewards=np.zeros((steps, A), np.float32), next_obs=rng.normal(size=(steps, A, OBS)).astype(np.float32),

@@ -44,7 +44,7 @@ from rclpy.serialization import deserialize_message
 from support.ros_procs import RosProcesses, ros_context
 from uav_duel_learner.node_core import latest_checkpoint
 from uav_duel_msgs.msg import ActorWeights, ArenaState, EpisodeResult, NodeStatus, TransitionBatch, UavAction
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert, ros_topics
 from uav_duel_sim.bag.mcap_bag import iter_raw_messages
 from uav_duel_sim.core.params import Action
 
@@ -87,12 +87,12 @@ def test_kill9_agent_then_learner_the_swarm_flies_on_and_loses_nothing(
     agents = {u: start_agent(ros, NS, u, key_file) for u in NAMES}
     with ros_context(ros.domain_id) as ctx:
         w = Watch(ctx)
-        actions = w.collect(UavAction, f"{NS}/actions", ros_io.ACTION_QOS)
+        actions = w.collect(UavAction, f"{NS}/actions", ros_topics.ACTION_QOS)
         batches = w.collect(TransitionBatch, f"{NS}/transitions")
         results = w.collect(EpisodeResult, f"{NS}/episode_result")
         latched_deep = QoSProfile(depth=1000, reliability=RELIABLE, durability=TRANSIENT_LOCAL)
-        weights = w.collect(ActorWeights, ros_io.weights_topic(VICTIM), latched_deep)
-        arena_st, learner_st = arena_status_topic(NS), ros_io.learner_node_status_topic()
+        weights = w.collect(ActorWeights, ros_topics.weights_topic(VICTIM), latched_deep)
+        arena_st, learner_st = arena_status_topic(NS), ros_topics.learner_node_status_topic()
         w.watch_status(arena_st, learner_st, *(agent_status_topic(NS, u) for u in NAMES))
         learner_statuses = w.collect(NodeStatus, learner_st)
         # the state reader last: the arena's start gate counts it, and readers are announced in creation
@@ -264,7 +264,7 @@ def test_kill9_agent_then_learner_the_swarm_flies_on_and_loses_nothing(
         if a.name == VICTIM:
             answered.setdefault((a.episode, a.step), a)
     # Every applied step in order: (episode, step), the victim's applied action, version, defaulted flag.
-    trans = [ros_io.transitions_from_msg(b) for b in bag_batches]
+    trans = [convert.transitions_from_msg(b) for b in bag_batches]
     rows = [
         (
             (tr.episode, tr.first_step + k),

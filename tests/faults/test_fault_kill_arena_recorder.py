@@ -23,7 +23,7 @@ from rclpy.serialization import deserialize_message
 
 from support.ros_procs import RosProcesses, ros_context
 from uav_duel_msgs.msg import ArenaState, EpisodeResult, TransitionBatch
-from uav_duel_sim import ros_io
+from uav_duel_sim import ros_topics
 from uav_duel_sim.bag.mcap_bag import BagError, iter_raw_messages
 from uav_duel_sim.bag.recover import recover_bag
 from uav_duel_sim.bag.resim import resimulate
@@ -63,7 +63,7 @@ def test_kill9_arena_restarts_with_new_ids_and_a_killed_recorders_bag_is_recover
         results = w.collect(EpisodeResult, f"{NS}/episode_result")
         batches = w.collect(TransitionBatch, f"{NS}/transitions")
         states = w.collect(ArenaState, f"{NS}/arena/state")
-        learner_st, recorder_st = ros_io.learner_node_status_topic(), f"{NS}/recorder/status"
+        learner_st, recorder_st = ros_topics.learner_node_status_topic(), f"{NS}/recorder/status"
         w.watch_status(learner_st, arena_status_topic(NS), recorder_st)
 
         def learner(key: str) -> int:

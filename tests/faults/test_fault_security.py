@@ -20,7 +20,7 @@ from fault_support import KEY_TEXT, START_TIMEOUT, Watch, agent_status_topic, st
 
 from support.ros_procs import REPO, RosProcesses, ros_context
 from uav_duel_msgs.msg import ArenaState, UavAction
-from uav_duel_sim import ros_io
+from uav_duel_sim import ros_topics
 
 ROGUE = Path(__file__).resolve().parent / "rogue_publisher.py"
 
@@ -41,8 +41,8 @@ def test_a_rogue_publisher_cannot_make_an_agent_fly_its_weights(ros: RosProcesse
         w = Watch(ctx)
         topic = agent_status_topic("/s1", "adv1")
         w.watch_status(topic)
-        actions = w.collect(UavAction, "/s1/actions", ros_io.ACTION_QOS)
-        states = w.publisher(ArenaState, "/s1/arena/state", ros_io.STATE_QOS)
+        actions = w.collect(UavAction, "/s1/actions", ros_topics.ACTION_QOS)
+        states = w.publisher(ArenaState, "/s1/arena/state", ros_topics.STATE_QOS)
 
         def c() -> dict[str, int]:
             return w.counters(topic)

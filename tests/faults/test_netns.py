@@ -42,7 +42,7 @@ from uav_duel_msgs.msg import (
     TransitionBatch,
     UavAction,
 )
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert
 from uav_duel_sim.bag.mcap_bag import iter_raw_messages
 
 pytestmark = pytest.mark.ros
@@ -226,7 +226,7 @@ def test_arena_agents_and_learner_in_separate_network_namespaces(
     red = [a.policy_version for a in actions if a.name in RED]
     assert max(red) >= 2 and red[-1] == max(red), "the learner's updated weights did not reach the agents"
     batches = [
-        ros_io.transitions_from_msg(deserialize_message(r.data, TransitionBatch))
+        convert.transitions_from_msg(deserialize_message(r.data, TransitionBatch))
         for r in iter_raw_messages(bag, ["/transitions"])
     ]
     assert sum(b.n_steps for b in batches) == EPISODES * T_MAX and not any(b.defaulted.any() for b in batches)
@@ -238,14 +238,14 @@ def test_arena_agents_and_learner_in_separate_network_namespaces(
     assert all(b > 100_000 for b in crossed.values()), crossed  # every role's port carried the traffic
     # The batched run crossed too: every state batch reached the recorder, every rollout the learner.
     states = [
-        ros_io.state_batch_from_msg(deserialize_message(r.data, ArenaStateBatch))
+        convert.state_batch_from_msg(deserialize_message(r.data, ArenaStateBatch))
         for r in iter_raw_messages(bag, ["/arena/state_batch"])
     ]
     assert {(s.episode, s.step) for s in states} == {
         (1000 + r * BATCH_N, t) for r in range(BATCH_ROUNDS) for t in range(T_MAX + 1)
     }, "a state batch did not cross"  # (a re-sent state, when actions were slow, is there twice)
     rollouts = [
-        ros_io.rollout_from_msg(deserialize_message(r.data, RolloutBatch))
+        convert.rollout_from_msg(deserialize_message(r.data, RolloutBatch))
         for r in iter_raw_messages(bag, ["/rollouts"])
     ]
     assert sum(r.n_steps for r in rollouts) == BATCH_ROUNDS * T_MAX and not any(

@@ -21,7 +21,7 @@ from uav_duel_msgs.msg import (
     TransitionBatch,
     UavAction,
 )
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert, ros_topics
 from uav_duel_sim.core.params import uav_names
 
 N_RED, N_BLUE, OBS_DIM = 3, 3, 14
@@ -50,11 +50,11 @@ def write_config(path: Path, **learner: Any) -> Path:
 
 def batch_arrays(
     seq: int, steps: int = 50, version: int = 0, arena: str = "/arena1/arena"
-) -> ros_io.TransitionArrays:
+) -> convert.TransitionArrays:
     rng = np.random.default_rng(1000 + seq)
     trunc = np.zeros(steps, bool)
     trunc[-1] = True
-    return ros_io.TransitionArrays(
+    return convert.TransitionArrays(
         arena=arena,
         seq=seq,
         episode=seq,
@@ -71,18 +71,18 @@ def batch_arrays(
 
 
 def batch_msg(seq: int, **kw: Any) -> TransitionBatch:
-    return ros_io.transitions_to_msg(batch_arrays(seq, **kw))
+    return convert.transitions_to_msg(batch_arrays(seq, **kw))
 
 
 def result_msg(episode: int, winner: int, arena: str = "/arena1/arena", steps: int = 50) -> EpisodeResult:
     z = np.zeros(A)
-    return ros_io.episode_result_to_msg(arena, episode, steps, NAMES, N_RED, z, z, z, z, z, winner)
+    return convert.episode_result_to_msg(arena, episode, steps, NAMES, N_RED, z, z, z, z, z, winner)
 
 
 def state_msg(episode: int, step: int, t_max: int = 1000) -> ArenaState:
     rng = np.random.default_rng(step)
-    return ros_io.make_state_msgs(
-        NAMES, N_RED, t_max, episode, step, ros_io.sim_time(step, 0.1),
+    return convert.make_state_msgs(
+        NAMES, N_RED, t_max, episode, step, convert.sim_time(step, 0.1),
         rng.uniform(-1, 1, (A, 2)), rng.uniform(-np.pi, np.pi, A), rng.uniform(0.1, 1, A),
         np.zeros(A, np.int64), np.zeros(A), np.zeros(A, np.int64), np.zeros(A, np.int64),
     )  # fmt: skip
@@ -92,7 +92,7 @@ class LearnerProbe:
     """A node of the test process (inside `ros_context`) around one learner."""
 
     def __init__(
-        self, ctx: Any, namespace: str = "/arena1", prefix: str = ros_io.DEFAULT_LEARNER_PREFIX
+        self, ctx: Any, namespace: str = "/arena1", prefix: str = ros_topics.DEFAULT_LEARNER_PREFIX
     ) -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
@@ -107,27 +107,35 @@ class LearnerProbe:
         self.actions: list[UavAction] = []
         ns = namespace.rstrip("/")
         self.transitions_pub = n.create_publisher(
-            TransitionBatch, f"{ns}/{ros_io.TRANSITIONS_TOPIC}", ros_io.TRANSITIONS_QOS
+            TransitionBatch, f"{ns}/{ros_topics.TRANSITIONS_TOPIC}", ros_topics.TRANSITIONS_QOS
         )
         self.result_pub = n.create_publisher(
-            EpisodeResult, f"{ns}/{ros_io.EPISODE_RESULT_TOPIC}", ros_io.RESULT_QOS
+            EpisodeResult, f"{ns}/{ros_topics.EPISODE_RESULT_TOPIC}", ros_topics.RESULT_QOS
         )
-        self.state_pub = n.create_publisher(ArenaState, f"{ns}/{ros_io.ARENA_STATE_TOPIC}", ros_io.STATE_QOS)
+        self.state_pub = n.create_publisher(
+            ArenaState, f"{ns}/{ros_topics.ARENA_STATE_TOPIC}", ros_topics.STATE_QOS
+        )
         n.create_subscription(
-            UavAction, f"{ns}/{ros_io.ACTIONS_TOPIC}", self.actions.append, ros_io.ACTION_QOS
+            UavAction, f"{ns}/{ros_topics.ACTIONS_TOPIC}", self.actions.append, ros_topics.ACTION_QOS
         )
         for u in self.weights:
             n.create_subscription(
-                ActorWeights, ros_io.weights_topic(u, prefix), self.weights[u].append, ros_io.LATCHED_QOS
+                ActorWeights,
+                ros_topics.weights_topic(u, prefix),
+                self.weights[u].append,
+                ros_topics.LATCHED_QOS,
             )
         n.create_subscription(
-            Exploration, ros_io.exploration_topic(prefix), self.exploration.append, ros_io.LATCHED_QOS
+            Exploration, ros_topics.exploration_topic(prefix), self.exploration.append, ros_topics.LATCHED_QOS
         )
         n.create_subscription(
-            TrainingStatus, ros_io.training_status_topic(prefix), self.training.append, ros_io.STATUS_QOS
+            TrainingStatus,
+            ros_topics.training_status_topic(prefix),
+            self.training.append,
+            ros_topics.STATUS_QOS,
         )
         n.create_subscription(
-            NodeStatus, ros_io.learner_node_status_topic(prefix), self._on_status, ros_io.STATUS_QOS
+            NodeStatus, ros_topics.learner_node_status_topic(prefix), self._on_status, ros_topics.STATUS_QOS
         )
         self.executor = SingleThreadedExecutor(context=ctx)
         self.executor.add_node(n)

@@ -20,7 +20,7 @@ from learner_probe import LearnerProbe, write_config
 
 from support.ros_procs import RosProcesses, ros_context
 from uav_duel_msgs.msg import RolloutBatch
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert, ros_topics
 
 pytestmark = pytest.mark.ros
 
@@ -37,7 +37,7 @@ def test_learner_stores_every_arena_step_of_a_batched_arena_and_rejects_a_bad_ro
     with ros_context(ros.domain_id) as ctx:
         probe = LearnerProbe(ctx)
         forged = probe.node.create_publisher(
-            RolloutBatch, f"/arena1/{ros_io.ROLLOUT_TOPIC}", ros_io.ROLLOUT_QOS
+            RolloutBatch, f"/arena1/{ros_topics.ROLLOUT_TOPIC}", ros_topics.ROLLOUT_QOS
         )
         try:
             probe.spin_until(
@@ -45,13 +45,13 @@ def test_learner_stores_every_arena_step_of_a_batched_arena_and_rejects_a_bad_ro
             )
             rng = np.random.default_rng(0)
             s, a = 4, 6
-            bad = ros_io.RolloutArrays(
+            bad = convert.RolloutArrays(
                 "/forged/arena", 0, 0, 0, 3, np.arange(2), rng.random((s + 1, 2, a, 4), dtype=np.float32),
                 np.zeros((s + 1, 2, a), int), np.zeros((s, 2, a), int), np.full((s, 2, a), np.nan, np.float32),
                 np.zeros((s, 2, 3), np.float32), np.zeros((s, a), np.uint32), np.zeros((s, a), bool),
                 np.zeros(s, bool), np.zeros(s, bool),
             )  # fmt: skip
-            forged.publish(ros_io.rollout_to_msg(bad))
+            forged.publish(convert.rollout_to_msg(bad))
             arena = ros.run(
                 "uav_duel_sim", "arena", "--ros-args", "-r", "__ns:=/arena1", "-p", f"n_envs:={n}",
                 "-p", f"episodes:={n * rounds}", "-p", f"t_max:={t_max}", "-p", f"transition_batch_steps:={steps}",

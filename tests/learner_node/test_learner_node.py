@@ -35,7 +35,7 @@ from uav_duel_agents.policy_file import load_policy
 from uav_duel_learner.checkpoint import BUFFER_FILE, STATE_FILE
 from uav_duel_learner.node_core import latest_checkpoint
 from uav_duel_msgs.msg import EpisodeResult, TransitionBatch
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert, ros_topics
 
 pytestmark = pytest.mark.ros
 
@@ -69,9 +69,11 @@ def test_learns_from_batches_rejects_bad_ones_and_a_real_agent_flies_the_weights
     )  # fmt: skip
     with ros_context(ros.domain_id) as ctx:
         probe = LearnerProbe(ctx)
-        arena2 = probe.node.create_publisher(TransitionBatch, "/arena2/transitions", ros_io.TRANSITIONS_QOS)
+        arena2 = probe.node.create_publisher(
+            TransitionBatch, "/arena2/transitions", ros_topics.TRANSITIONS_QOS
+        )
         arena2_results = probe.node.create_publisher(
-            EpisodeResult, "/arena2/episode_result", ros_io.RESULT_QOS
+            EpisodeResult, "/arena2/episode_result", ros_topics.RESULT_QOS
         )
         try:
             probe.wait_connected(START_TIMEOUT, alive=learner)
@@ -105,7 +107,7 @@ def test_learns_from_batches_rejects_bad_ones_and_a_real_agent_flies_the_weights
             bad[3].obs = bad[3].obs[:-1]  # one value short
             bad[4].actions = bytes([9]) + bytes(bad[4].actions[1:])  # action 9 does not exist
             bad[5].rewards[0, 0] = np.nan
-            bad[5] = ros_io.transitions_to_msg(bad[5])
+            bad[5] = convert.transitions_to_msg(bad[5])
             for seq in [0, 1, 2, 3, 4, 5, 6, 7, 6, 9, 10, 11]:
                 probe.transitions_pub.publish(bad.get(seq) or batch_msg(seq))
             for ep, winner in enumerate(

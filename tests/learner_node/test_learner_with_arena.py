@@ -20,7 +20,7 @@ from learner_probe import LearnerProbe, write_config
 
 from support.ros_procs import Proc, RosProcesses, ros_context
 from uav_duel_msgs.msg import NodeStatus, TransitionBatch
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert, ros_topics
 
 pytestmark = pytest.mark.ros
 
@@ -45,13 +45,13 @@ def test_learner_takes_a_real_arenas_transitions_and_a_real_agent_flies_rising_v
     adv1_versions_in_data: list[int] = []
 
     def on_batch(msg: TransitionBatch) -> None:
-        t = ros_io.transitions_from_msg(msg)
+        t = convert.transitions_from_msg(msg)
         adv1_versions_in_data.append(int(t.policy_versions[:, 0].max()))
 
     with ros_context(ros.domain_id) as ctx:
         probe = LearnerProbe(ctx)
         probe.node.create_subscription(
-            TransitionBatch, f"/arena1/{ros_io.TRANSITIONS_TOPIC}", on_batch, ros_io.TRANSITIONS_QOS
+            TransitionBatch, f"/arena1/{ros_topics.TRANSITIONS_TOPIC}", on_batch, ros_topics.TRANSITIONS_QOS
         )
         try:
 
@@ -116,15 +116,15 @@ def test_arena_back_pressure_keeps_the_learner_on_its_update_ratio(ros: RosProce
             # an arena that ran its few seconds before the probe discovered it would leave no status here.
             probe.node.create_subscription(
                 TransitionBatch,
-                f"{ns}/{ros_io.TRANSITIONS_TOPIC}",
+                f"{ns}/{ros_topics.TRANSITIONS_TOPIC}",
                 lambda _m: None,
-                ros_io.TRANSITIONS_QOS,
+                ros_topics.TRANSITIONS_QOS,
                 raw=True,
             )
             probe.node.create_subscription(
-                NodeStatus, f"{ns}/{ros_io.ARENA_STATUS_TOPIC}",
+                NodeStatus, f"{ns}/{ros_topics.ARENA_STATUS_TOPIC}",
                 lambda m, ns=ns: arena_status.__setitem__(ns, dict(zip(m.counter_names, m.counter_values, strict=True))),
-                ros_io.STATUS_QOS,
+                ros_topics.STATUS_QOS,
             )  # fmt: skip
         try:
 

@@ -19,7 +19,7 @@ from uav_duel_learner.node_core import (
     save_checkpoint,
     write_versions_file,
 )
-from uav_duel_sim.ros_io import TransitionArrays
+from uav_duel_sim.convert import TransitionArrays
 
 N_RED, N_BLUE, OBS = 3, 3, 14
 A = N_RED + N_BLUE

@@ -10,7 +10,7 @@ import pytest
 from uav_duel_learner.config import PPOConfig
 from uav_duel_learner.mappo import global_state
 from uav_duel_learner.node_core import NodeSettings, OnPolicyLearner
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.params import ArenaParams
 from uav_duel_sim.core.pilots import random_pilot
@@ -26,7 +26,7 @@ def _core(**settings: int) -> OnPolicyLearner:
 
 
 def _episode(core: OnPolicyLearner, seq: int, version: int = 1, seed: int = 0,
-             defaulted_uav: int | None = None) -> tuple[ros_io.RolloutArrays, list[np.ndarray]]:  # fmt: skip
+             defaulted_uav: int | None = None) -> tuple[convert.RolloutArrays, list[np.ndarray]]:  # fmt: skip
     """One whole episode of N arenas as the arena node sends it; also the arena's own observations."""
     arena = BatchArena(P, n_envs=N, seed=seed)
     obs = arena.reset()
@@ -60,7 +60,7 @@ def _episode(core: OnPolicyLearner, seq: int, version: int = 1, seed: int = 0,
         versions[3:, defaulted_uav] = 0
     trunc = np.zeros(T_MAX, bool)
     trunc[-1] = True
-    ro = ros_io.RolloutArrays(
+    ro = convert.RolloutArrays(
         arena="/arena1/arena", seq=seq, episode=seq * N, first_step=0, n_red=P.n_red, env_ids=np.arange(N),
         states=states, cooldowns=cools, actions=acts, rewards=rews, log_probs=logp, policy_versions=versions,
         defaulted=defaulted, terminated=np.zeros(T_MAX, bool), truncated=trunc,

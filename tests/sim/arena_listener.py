@@ -11,7 +11,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from support.ros_procs import wait_for
 from uav_duel_msgs.msg import ArenaState, EpisodeResult, NodeStatus, TransitionBatch, UavAction, UavState
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert, ros_topics
 
 # Deep queues on the listening side, so that a busy test process loses nothing it was sent.
 LISTEN_QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
@@ -26,7 +26,7 @@ class Listening:
     status: list[NodeStatus]
 
     def topic(self, rel: str) -> str:
-        return ros_io.arena_topic(self.ns, rel)
+        return ros_topics.arena_topic(self.ns, rel)
 
     def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
         def check() -> bool:
@@ -74,16 +74,18 @@ class ArenaListener(Listening):
         self.status: list[NodeStatus] = []
         t = self.topic
         sub = self.node.create_subscription
-        sub(TransitionBatch, t(ros_io.TRANSITIONS_TOPIC), self.batches.append, LISTEN_QOS)
-        sub(EpisodeResult, t(ros_io.EPISODE_RESULT_TOPIC), self.results.append, LISTEN_QOS)
-        sub(NodeStatus, t(ros_io.ARENA_STATUS_TOPIC), self.status.append, LISTEN_QOS)
+        sub(TransitionBatch, t(ros_topics.TRANSITIONS_TOPIC), self.batches.append, LISTEN_QOS)
+        sub(EpisodeResult, t(ros_topics.EPISODE_RESULT_TOPIC), self.results.append, LISTEN_QOS)
+        sub(NodeStatus, t(ros_topics.ARENA_STATUS_TOPIC), self.status.append, LISTEN_QOS)
         if uav_topic is not None:
-            sub(UavState, t(ros_io.uav_state_topic(uav_topic)), self.uav_states.append, LISTEN_QOS)
+            sub(UavState, t(ros_topics.uav_state_topic(uav_topic)), self.uav_states.append, LISTEN_QOS)
         # The state reader last: it is what the arena's start gate counts (start_min_subscribers), and a
         # participant announces its readers in creation order, so once the arena has matched this one it
         # has matched the readers above too (and sends them every message from step 0).
-        sub(ArenaState, t(ros_io.ARENA_STATE_TOPIC), self.states.append, LISTEN_QOS)
-        self.actions = self.node.create_publisher(UavAction, t(ros_io.ACTIONS_TOPIC), ros_io.ACTION_QOS)
+        sub(ArenaState, t(ros_topics.ARENA_STATE_TOPIC), self.states.append, LISTEN_QOS)
+        self.actions = self.node.create_publisher(
+            UavAction, t(ros_topics.ACTIONS_TOPIC), ros_topics.ACTION_QOS
+        )
         self.executor = executor if executor is not None else SingleThreadedExecutor(context=ctx)
         self.executor.add_node(self.node)  # a shared executor spins every listener of a test
 
@@ -92,8 +94,8 @@ class ArenaListener(Listening):
             UavAction(episode=episode, step=step, name=name, action=action, policy_version=version)
         )
 
-    def transitions(self) -> list[ros_io.TransitionArrays]:
-        return [ros_io.transitions_from_msg(b) for b in self.batches]
+    def transitions(self) -> list[convert.TransitionArrays]:
+        return [convert.transitions_from_msg(b) for b in self.batches]
 
     def episode_arrays(self, episode: int) -> dict[str, np.ndarray]:
         """One episode's transitions concatenated in step order (checks that the batches tile it)."""

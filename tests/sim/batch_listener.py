@@ -9,7 +9,7 @@ import numpy as np
 from arena_listener import LISTEN_QOS, Listening
 
 from uav_duel_msgs.msg import ActionBatch, ArenaStateBatch, EpisodeResultBatch, NodeStatus, RolloutBatch
-from uav_duel_sim import ros_io
+from uav_duel_sim import cdr, convert, ros_topics
 
 
 class BatchListener(Listening):
@@ -21,54 +21,56 @@ class BatchListener(Listening):
 
         self.node = rclpy.create_node(name, context=ctx)
         self.ns = namespace
-        self.states: list[ros_io.StateBatchArrays] = []
-        self.sent: list[ros_io.ActionBatchArrays] = []  # every agent's answers, as they were sent
-        self.rollouts: list[ros_io.RolloutArrays] = []
-        self.results: list[ros_io.EpisodeResultArrays] = []
+        self.states: list[convert.StateBatchArrays] = []
+        self.sent: list[cdr.ActionBatchArrays] = []  # every agent's answers, as they were sent
+        self.rollouts: list[convert.RolloutArrays] = []
+        self.results: list[convert.EpisodeResultArrays] = []
         self.status: list[NodeStatus] = []
         t, sub = self.topic, self.node.create_subscription
         sub(
             RolloutBatch,
-            t(ros_io.ROLLOUT_TOPIC),
-            lambda m: self.rollouts.append(ros_io.rollout_from_msg(m)),
+            t(ros_topics.ROLLOUT_TOPIC),
+            lambda m: self.rollouts.append(convert.rollout_from_msg(m)),
             LISTEN_QOS,
         )
         sub(
             EpisodeResultBatch,
-            t(ros_io.EPISODE_RESULT_BATCH_TOPIC),
-            lambda m: self.results.append(ros_io.episode_results_from_msg(m)),
+            t(ros_topics.EPISODE_RESULT_BATCH_TOPIC),
+            lambda m: self.results.append(convert.episode_results_from_msg(m)),
             LISTEN_QOS,
         )
-        sub(NodeStatus, t(ros_io.ARENA_STATUS_TOPIC), self.status.append, LISTEN_QOS)
+        sub(NodeStatus, t(ros_topics.ARENA_STATUS_TOPIC), self.status.append, LISTEN_QOS)
         self.garbage = 0  # ActionBatch bytes that are none (a test's malformed ones)
-        self.sent_sub = sub(ActionBatch, t(ros_io.ACTION_BATCH_TOPIC), self._on_sent, LISTEN_QOS, raw=True)
+        self.sent_sub = sub(
+            ActionBatch, t(ros_topics.ACTION_BATCH_TOPIC), self._on_sent, LISTEN_QOS, raw=True
+        )
         # The state reader last: the arena's start gate counts it (see ArenaListener).
-        sub(ArenaStateBatch, t(ros_io.ARENA_STATE_BATCH_TOPIC), self._on_state, LISTEN_QOS)
+        sub(ArenaStateBatch, t(ros_topics.ARENA_STATE_BATCH_TOPIC), self._on_state, LISTEN_QOS)
         self.actions = self.node.create_publisher(
-            ActionBatch, t(ros_io.ACTION_BATCH_TOPIC), ros_io.ACTION_QOS
+            ActionBatch, t(ros_topics.ACTION_BATCH_TOPIC), ros_topics.ACTION_QOS
         )
         self.executor = SingleThreadedExecutor(context=ctx)
         self.executor.add_node(self.node)
 
     def _on_sent(self, data: bytes) -> None:
         try:
-            self.sent.append(ros_io.action_batch_from_bytes(data))
-        except ros_io.MessageError:
+            self.sent.append(cdr.action_batch_from_bytes(data))
+        except convert.MessageError:
             self.garbage += 1
 
     def _on_state(self, msg: ArenaStateBatch) -> None:
-        self.states.append(ros_io.state_batch_from_msg(msg))
+        self.states.append(convert.state_batch_from_msg(msg))
 
     def send(
         self, name: str, episode: int, step: int, actions: Any, version: int = 0, log_probs: Any = None
     ) -> None:
-        msg = ros_io.fill_action_batch(
+        msg = convert.fill_action_batch(
             ActionBatch(name=name), episode, step, version, np.asarray(actions),
             None if log_probs is None else np.asarray(log_probs),
         )  # fmt: skip
         self.actions.publish(msg)
 
-    def round_rollout(self, episode: int) -> ros_io.RolloutArrays:
+    def round_rollout(self, episode: int) -> convert.RolloutArrays:
         """One round's rollouts joined in step order (checks that they tile it and that states chain)."""
         parts = sorted((r for r in self.rollouts if r.episode == episode), key=lambda r: r.first_step)
         assert parts, f"no rollout of round {episode}"
@@ -90,7 +92,7 @@ class BatchListener(Listening):
                 "truncated",
             )
         }
-        return ros_io.RolloutArrays(
+        return convert.RolloutArrays(
             parts[0].arena, parts[0].seq, episode, 0, parts[0].n_red, parts[0].env_ids,
             np.concatenate([parts[0].states[:1], *(r.states[1:] for r in parts)]),
             np.concatenate([parts[0].cooldowns[:1], *(r.cooldowns[1:] for r in parts)]), **cat,

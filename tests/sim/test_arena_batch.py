@@ -21,7 +21,7 @@ from test_arena_node import ros_args
 from support.ros_procs import RosProcesses, ros_context
 from uav_duel_agents.policy_file import load_policy
 from uav_duel_msgs.msg import EpisodeResult, UavState
-from uav_duel_sim import ros_io
+from uav_duel_sim import cdr, convert
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.observation import local_observations
 from uav_duel_sim.core.params import TEAM_BLUE, Action, ArenaParams, uav_names
@@ -52,9 +52,9 @@ def start_agents(ros: RosProcesses, ns: str, **params: object) -> dict[str, obje
     return procs
 
 
-def sent_by_key(lis: BatchListener) -> dict[tuple[int, int], dict[str, ros_io.ActionBatchArrays]]:
+def sent_by_key(lis: BatchListener) -> dict[tuple[int, int], dict[str, cdr.ActionBatchArrays]]:
     """Each agent's answer to each state; an answer to a re-sent state must repeat the first."""
-    out: dict[tuple[int, int], dict[str, ros_io.ActionBatchArrays]] = {}
+    out: dict[tuple[int, int], dict[str, cdr.ActionBatchArrays]] = {}
     for a in lis.sent:
         first = out.setdefault((a.episode, a.step), {}).setdefault(a.name, a)
         assert first.actions.tobytes() == a.actions.tobytes() and first.policy_version == a.policy_version
@@ -269,7 +269,7 @@ def test_bad_batched_actions_are_rejected_counted_and_lose_nothing_else(ros: Ros
         # malformed: a frame_id longer than the message (DDS pads a payload to 4 bytes: a cut one may heal)
         lis.actions.publish(b"\x00\x01\x00\x00" + b"\xff" * 40)
         ids = ActionBatch(name="adv1", env_ids=[0, 1, 2])
-        ros_io.fill_action_batch(ids, 0, 0, 0, np.ones(n, int))
+        convert.fill_action_batch(ids, 0, 0, 0, np.ones(n, int))
         lis.actions.publish(ids)  # env_ids: an agent answers the whole state
         nan, plus = [-0.1, float("nan"), -0.2], [-0.1, 0.5, -0.2]
         for name, ep, step, acts, logp in [

@@ -375,16 +375,18 @@ def test_markers_and_clock(ros: RosProcesses) -> None:
     from rosgraph_msgs.msg import Clock
     from visualization_msgs.msg import MarkerArray
 
-    from uav_duel_sim import ros_io
+    from uav_duel_sim import ros_topics
 
     with ros_context(ros.domain_id) as ctx:
         lis = ArenaListener(ctx, "/viz")
         markers: list[MarkerArray] = []
         clocks: list[Clock] = []
         lis.node.create_subscription(
-            MarkerArray, "/viz/" + ros_io.MARKERS_TOPIC, markers.append, ros_io.MARKERS_QOS
+            MarkerArray, "/viz/" + ros_topics.MARKERS_TOPIC, markers.append, ros_topics.MARKERS_QOS
         )
-        lis.node.create_subscription(Clock, "/viz/" + ros_io.CLOCK_TOPIC, clocks.append, ros_io.CLOCK_QOS)
+        lis.node.create_subscription(
+            Clock, "/viz/" + ros_topics.CLOCK_TOPIC, clocks.append, ros_topics.CLOCK_QOS
+        )
         arena = ros.run(
             "uav_duel_sim",
             "arena",

@@ -1,4 +1,4 @@
-"""The ros_io conversions on the arena's per-step and per-batch paths (pure: no DDS, no node)."""
+"""The convert conversions on the arena's per-step and per-batch paths (pure: no DDS, no node)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
 from uav_duel_msgs.msg import ArenaState, TransitionBatch, UavAction
-from uav_duel_sim import ros_io
+from uav_duel_sim import cdr, convert
 from uav_duel_sim.core.params import uav_names
 
 NAMES = uav_names(3, 3)
@@ -33,12 +33,12 @@ def random_state(rng: np.random.Generator) -> tuple[np.ndarray, ...]:
 
 def test_refilled_state_message_equals_a_fresh_one() -> None:
     rng = np.random.default_rng(1)
-    msg = ros_io.make_state_msgs(NAMES, 3, 100, 0, 0, ros_io.sim_time(0, 0.1), *random_state(rng))
+    msg = convert.make_state_msgs(NAMES, 3, 100, 0, 0, convert.sim_time(0, 0.1), *random_state(rng))
     for step in (1, 2, 57):
         arrays = random_state(rng)
-        stamp = ros_io.sim_time(step, 0.1, 10.1)
-        fresh = ros_io.make_state_msgs(NAMES, 3, 100, 4, step, stamp, *arrays)
-        refilled = ros_io.fill_state_msgs(msg, 4, step, stamp, *arrays)
+        stamp = convert.sim_time(step, 0.1, 10.1)
+        fresh = convert.make_state_msgs(NAMES, 3, 100, 4, step, stamp, *arrays)
+        refilled = convert.fill_state_msgs(msg, 4, step, stamp, *arrays)
         assert refilled is msg
         assert wire(refilled) == wire(fresh)
 
@@ -46,7 +46,7 @@ def test_refilled_state_message_equals_a_fresh_one() -> None:
 def test_transition_batch_round_trips_through_cdr_and_passes_the_field_checks() -> None:
     rng = np.random.default_rng(2)
     s, a, o = 37, 6, 14
-    t = ros_io.TransitionArrays(
+    t = convert.TransitionArrays(
         arena="/arena1/arena",
         seq=3,
         episode=2,
@@ -60,11 +60,11 @@ def test_transition_batch_round_trips_through_cdr_and_passes_the_field_checks() 
         policy_versions=rng.integers(0, 2**32 - 1, (s, a)).astype(np.uint32),
         defaulted=rng.random((s, a)) < 0.5,
     )
-    msg = ros_io.transitions_to_msg(t)
+    msg = convert.transitions_to_msg(t)
     checked = TransitionBatch(check_fields=True)  # the generated setters' type checks accept every field
     for field in msg.get_fields_and_field_types():
         setattr(checked, field, getattr(msg, field))
-    back = ros_io.transitions_from_msg(deserialize_message(serialize_message(msg), TransitionBatch))
+    back = convert.transitions_from_msg(deserialize_message(serialize_message(msg), TransitionBatch))
     for field in ("obs", "actions", "rewards", "next_obs", "terminated", "truncated", "policy_versions"):
         np.testing.assert_array_equal(getattr(back, field), getattr(t, field), err_msg=field)
     np.testing.assert_array_equal(back.defaulted, t.defaulted)
@@ -85,11 +85,11 @@ def test_action_bytes_decode_like_rclpy_and_bad_bytes_are_refused() -> None:
         m.header.frame_id = "x" * int(rng.integers(0, 7))  # moves every later field's alignment
         m.header.stamp.sec = int(rng.integers(-(2**31), 2**31))
         data = serialize_message(m)
-        assert ros_io.action_from_bytes(data) == (
+        assert cdr.action_from_bytes(data) == (
             m.episode, m.step, m.name, m.action, m.policy_version, bytes(m.auth),
         )  # fmt: skip
         for cut in (0, 5, len(data) // 2, len(data) - 1):
-            with pytest.raises(ros_io.MessageError):
-                ros_io.action_from_bytes(data[:cut])
-    with pytest.raises(ros_io.MessageError, match="does not end"):
-        ros_io.action_from_bytes(data + bytes(8))
+            with pytest.raises(convert.MessageError):
+                cdr.action_from_bytes(data[:cut])
+    with pytest.raises(convert.MessageError, match="does not end"):
+        cdr.action_from_bytes(data + bytes(8))

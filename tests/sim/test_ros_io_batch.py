@@ -14,7 +14,7 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
 from uav_duel_msgs.msg import ActionBatch, ArenaStateBatch, EpisodeResultBatch, RolloutBatch
-from uav_duel_sim import ros_io
+from uav_duel_sim import cdr, convert
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.params import ArenaParams, uav_names
 
@@ -31,12 +31,12 @@ def arr(code: str, values: np.ndarray) -> array.array:
 def state_batch(
     rng: np.random.Generator, n: int, frame: str = "arena"
 ) -> tuple[bytes, np.ndarray, np.ndarray]:
-    msg = ros_io.make_state_batch(NAMES, 3, 100, n)
+    msg = convert.make_state_batch(NAMES, 3, 100, n)
     msg.header.frame_id = frame  # moves every later field's alignment
     state = rng.normal(size=(n, 6, 4))
     cool = rng.integers(0, 6, (n, 6))
-    ros_io.fill_state_batch(
-        msg, int(rng.integers(0, 2**32)), int(rng.integers(0, 100)), ros_io.sim_time(3, 0.1), state, cool,
+    convert.fill_state_batch(
+        msg, int(rng.integers(0, 2**32)), int(rng.integers(0, 100)), convert.sim_time(3, 0.1), state, cool,
         opponent_phase=n % 3,
     )  # fmt: skip
     return serialize_message(msg), state, cool
@@ -44,12 +44,12 @@ def state_batch(
 
 def test_state_batch_decoder_agrees_with_rclpy_and_refuses_what_does_not_fit() -> None:
     rng = np.random.default_rng(1)
-    dec = ros_io.StateBatchDecoder(NAMES, 3)
+    dec = cdr.StateBatchDecoder(NAMES, 3)
     for n in (1, 2, 7, 256):
         for frame in ("", "a", "ab", "abc", "arena"):
             data, state, cool = state_batch(rng, n, frame)
             episode, step, t_max, got, got_cool, phase = dec.decode(data)
-            slow = ros_io.state_batch_from_msg(deserialize_message(data, ArenaStateBatch), NAMES)
+            slow = convert.state_batch_from_msg(deserialize_message(data, ArenaStateBatch), NAMES)
             assert (episode, step, t_max, phase) == (slow.episode, slow.step, slow.t_max, slow.opponent_phase)
             assert phase == n % 3  # state_batch() sets it: the field between n_envs and env_ids is read
             np.testing.assert_array_equal(got, state)
@@ -60,29 +60,29 @@ def test_state_batch_decoder_agrees_with_rclpy_and_refuses_what_does_not_fit() -
                 (episode + k) % 2**32 for k in range(n)
             ]
             assert dec.env_ids.size == 0  # none in the message: rows 0..N-1
-    # A recorder's subset (ros_io.select_envs): the decoder keeps its env_ids (the viewer finds arena k)
-    sub = ros_io.select_envs(deserialize_message(data, ArenaStateBatch), [1, 5, 200])
+    # A recorder's subset (convert.select_envs): the decoder keeps its env_ids (the viewer finds arena k)
+    sub = convert.select_envs(deserialize_message(data, ArenaStateBatch), [1, 5, 200])
     _, _, _, got, _, _ = dec.decode(serialize_message(sub))
     assert dec.env_ids.tolist() == [1, 5, 200]
     np.testing.assert_array_equal(got, state[[1, 5, 200]])
     for cut in (0, 5, 40, len(data) // 2, len(data) - 1):
-        with pytest.raises(ros_io.MessageError):
+        with pytest.raises(convert.MessageError):
             dec.decode(data[:cut])
-    with pytest.raises(ros_io.MessageError, match="does not end"):
+    with pytest.raises(convert.MessageError, match="does not end"):
         dec.decode(data + bytes(8))
-    with pytest.raises(ros_io.MessageError, match="names"):
-        ros_io.StateBatchDecoder(uav_names(3, 3)[::-1], 3).decode(data)
-    with pytest.raises(ros_io.MessageError, match="n_red"):
-        ros_io.StateBatchDecoder(NAMES, 2).decode(data)
+    with pytest.raises(convert.MessageError, match="names"):
+        cdr.StateBatchDecoder(uav_names(3, 3)[::-1], 3).decode(data)
+    with pytest.raises(convert.MessageError, match="n_red"):
+        cdr.StateBatchDecoder(NAMES, 2).decode(data)
     msg = deserialize_message(data, ArenaStateBatch)
     msg.state[5] = float("nan")
-    with pytest.raises(ros_io.MessageError, match="NaN"):
+    with pytest.raises(convert.MessageError, match="NaN"):
         dec.decode(serialize_message(msg))
-    with pytest.raises(ros_io.MessageError, match="NaN"):
-        ros_io.state_batch_from_msg(msg)
+    with pytest.raises(convert.MessageError, match="NaN"):
+        convert.state_batch_from_msg(msg)
     msg.n_envs += 1
-    with pytest.raises(ros_io.MessageError, match="state has"):
-        ros_io.state_batch_from_msg(msg)
+    with pytest.raises(convert.MessageError, match="state has"):
+        convert.state_batch_from_msg(msg)
 
 
 def test_action_batch_bytes_decode_like_rclpy_and_bad_bytes_are_refused() -> None:
@@ -97,13 +97,13 @@ def test_action_batch_bytes_decode_like_rclpy_and_bad_bytes_are_refused() -> Non
         )
         m.header.frame_id = "x" * int(rng.integers(0, 7))
         logp = -rng.random(n) if rng.random() < 0.5 else None
-        ros_io.fill_action_batch(m, m.episode, m.step, m.policy_version, rng.integers(0, 256, n), logp)
+        convert.fill_action_batch(m, m.episode, m.step, m.policy_version, rng.integers(0, 256, n), logp)
         if rng.random() < 0.3:
             m.env_ids = arr("I", np.arange(n) * 2)
         if rng.random() < 0.5:
             m.auth = arr("B", rng.integers(0, 256, 32))
         data = serialize_message(m)
-        got = ros_io.action_batch_from_bytes(data)
+        got = cdr.action_batch_from_bytes(data)
         assert got.auth == bytes(m.auth)
         assert (got.episode, got.step, got.name, got.policy_version) == (
             m.episode, m.step, m.name, m.policy_version,
@@ -111,14 +111,16 @@ def test_action_batch_bytes_decode_like_rclpy_and_bad_bytes_are_refused() -> Non
         assert got.actions.tolist() == list(m.actions) and got.env_ids.tolist() == list(m.env_ids)
         np.testing.assert_array_equal(got.log_probs, np.asarray(m.log_probs, np.float32))
         for cut in (0, 5, len(data) // 2, len(data) - 1):
-            with pytest.raises(ros_io.MessageError):
-                ros_io.action_batch_from_bytes(data[:cut])
-    with pytest.raises(ros_io.MessageError, match="does not end"):
-        ros_io.action_batch_from_bytes(data + bytes(8))
+            with pytest.raises(convert.MessageError):
+                cdr.action_batch_from_bytes(data[:cut])
+    with pytest.raises(convert.MessageError, match="does not end"):
+        cdr.action_batch_from_bytes(data + bytes(8))
 
 
-def rollout(rng: np.random.Generator, s: int = 5, n: int = 4, a: int = 6, r: int = 3) -> ros_io.RolloutArrays:
-    return ros_io.RolloutArrays(
+def rollout(
+    rng: np.random.Generator, s: int = 5, n: int = 4, a: int = 6, r: int = 3
+) -> convert.RolloutArrays:
+    return convert.RolloutArrays(
         arena="/arena1/arena", seq=7, episode=2**32 - 2, first_step=10, n_red=r, env_ids=np.arange(n),
         states=rng.normal(size=(s + 1, n, a, 4)).astype(np.float32),
         cooldowns=rng.integers(0, 6, (s + 1, n, a)), actions=rng.integers(0, 6, (s, n, a)),
@@ -131,11 +133,11 @@ def rollout(rng: np.random.Generator, s: int = 5, n: int = 4, a: int = 6, r: int
 def test_rollout_round_trips_through_cdr_and_every_field_is_checked() -> None:
     rng = np.random.default_rng(3)
     r = rollout(rng)
-    msg = ros_io.rollout_to_msg(r)
+    msg = convert.rollout_to_msg(r)
     checked = RolloutBatch(check_fields=True)  # the generated setters' type checks accept every field
     for field in msg.get_fields_and_field_types():
         setattr(checked, field, getattr(msg, field))
-    back = ros_io.rollout_from_msg(deserialize_message(serialize_message(msg), RolloutBatch), 6, 3)
+    back = convert.rollout_from_msg(deserialize_message(serialize_message(msg), RolloutBatch), 6, 3)
     for field in ("env_ids", "states", "cooldowns", "actions", "rewards", "log_probs", "policy_versions",
                   "defaulted", "terminated", "truncated"):  # fmt: skip
         np.testing.assert_array_equal(getattr(back, field), getattr(r, field), err_msg=field)
@@ -149,8 +151,8 @@ def test_rollout_round_trips_through_cdr_and_every_field_is_checked() -> None:
         m = deserialize_message(serialize_message(msg), RolloutBatch)
         for k, v in change.items():
             setattr(m, k, v)
-        with pytest.raises(ros_io.MessageError) as e:
-            ros_io.rollout_from_msg(m, 6, 3)
+        with pytest.raises(convert.MessageError) as e:
+            convert.rollout_from_msg(m, 6, 3)
         return str(e.value)
 
     assert "rewards holds NaN" in bad(rewards=arr("f", np.full(5 * 4 * 6, np.nan)))
@@ -184,7 +186,7 @@ def test_rollout_observations_are_the_cores_and_its_transitions_are_its_rows() -
         acts.append(a)
         rews.append(res.rewards)
         snap()
-    r = ros_io.RolloutArrays(
+    r = convert.RolloutArrays(
         "/a/arena", 0, 5, 0, 3, np.arange(n), np.stack(packed), np.stack(cools), np.stack(acts),
         np.stack(rews), np.zeros((s, n, 3), np.float32), np.ones((s, 6), np.uint32), np.zeros((s, 6), bool),
         np.zeros(s, bool), np.arange(s) == s - 1,
@@ -208,11 +210,11 @@ def test_episode_results_round_trip_and_give_one_outcome_per_arena() -> None:
     n = 5
     returns = rng.normal(size=(n, 6))
     winner = rng.integers(0, 3, n)
-    msg = ros_io.episode_results_to_msg(
+    msg = convert.episode_results_to_msg(
         "/a/arena", 2**32 - 1, 100, NAMES, 3, returns, rng.integers(0, 9, (n, 6)), rng.integers(0, 9, (n, 6)),
         rng.integers(0, 9, (n, 6)), np.arange(6), winner,
     )  # fmt: skip
-    back = ros_io.episode_results_from_msg(
+    back = convert.episode_results_from_msg(
         deserialize_message(serialize_message(msg), EpisodeResultBatch), NAMES
     )
     np.testing.assert_array_equal(back.returns, returns.astype(np.float32))
@@ -223,29 +225,29 @@ def test_episode_results_round_trip_and_give_one_outcome_per_arena() -> None:
         ("/a/arena", (2**32 - 1 + k) % 2**32, 100, int(winner[k])) for k in range(n)
     ]
     msg.winner = arr("B", np.full(n, 3))
-    with pytest.raises(ros_io.MessageError, match="winner"):
-        ros_io.episode_results_from_msg(msg)
+    with pytest.raises(convert.MessageError, match="winner"):
+        convert.episode_results_from_msg(msg)
 
 
 def test_a_subset_of_arenas_is_a_valid_message_of_the_same_type() -> None:
     rng = np.random.default_rng(6)
     keep = [1, 3]
     data, state, cool = state_batch(rng, 4)
-    sub = ros_io.state_batch_from_msg(ros_io.select_envs(deserialize_message(data, ArenaStateBatch), keep))
+    sub = convert.state_batch_from_msg(convert.select_envs(deserialize_message(data, ArenaStateBatch), keep))
     assert sub.env_ids.tolist() == keep and sub.n_red == 3
     np.testing.assert_array_equal(sub.state, state[keep])
     np.testing.assert_array_equal(sub.cooldown, cool[keep])
     r = rollout(rng)
-    rs = ros_io.rollout_from_msg(ros_io.select_envs(ros_io.rollout_to_msg(r), keep))
+    rs = convert.rollout_from_msg(convert.select_envs(convert.rollout_to_msg(r), keep))
     assert rs.env_ids.tolist() == keep and rs.episodes().tolist() == r.episodes()[keep].tolist()
     for field in ("states", "cooldowns", "actions", "rewards", "log_probs"):
         np.testing.assert_array_equal(getattr(rs, field), getattr(r, field)[:, keep], err_msg=field)
     np.testing.assert_array_equal(rs.policy_versions, r.policy_versions)  # no arena axis: kept whole
-    a = ros_io.fill_action_batch(ActionBatch(name="adv1"), 0, 0, 1, np.array([1, 2, 3, 4]), -np.arange(4.0))
-    sa = ros_io.action_batch_from_bytes(serialize_message(ros_io.select_envs(a, keep)))
+    a = convert.fill_action_batch(ActionBatch(name="adv1"), 0, 0, 1, np.array([1, 2, 3, 4]), -np.arange(4.0))
+    sa = cdr.action_batch_from_bytes(serialize_message(convert.select_envs(a, keep)))
     assert sa.env_ids.tolist() == keep and sa.actions.tolist() == [2, 4] and sa.log_probs.tolist() == [-1, -3]
-    e = ros_io.episode_results_to_msg(
+    e = convert.episode_results_to_msg(
         "/a", 0, 9, NAMES, 3, np.ones((4, 6)), *[np.zeros((4, 6))] * 4, np.arange(4) % 3
     )
-    es = ros_io.episode_results_from_msg(ros_io.select_envs(e, keep))
+    es = convert.episode_results_from_msg(convert.select_envs(e, keep))
     assert es.episodes().tolist() == keep and es.winner.tolist() == [1, 0]

@@ -30,7 +30,7 @@ from arena_listener import LISTEN_QOS
 from support.foxglove_client import FoxgloveClient
 from support.ros_procs import Proc, RosProcesses, ros_context, wait_for
 from uav_duel_msgs.msg import ArenaState, ArenaStateBatch, TrainingStatus
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert, ros_topics
 from uav_duel_sim.bag.schema import full_definition_text
 from uav_duel_sim.core.params import uav_names
 
@@ -85,7 +85,7 @@ class Probe:
 
         self.node = rclpy.create_node("viewer_probe", context=ctx)
         self.states: dict[tuple[int, int], ArenaState] = {}
-        self.state_topic = ros_io.arena_topic(ns, ros_io.ARENA_STATE_TOPIC)
+        self.state_topic = ros_topics.arena_topic(ns, ros_topics.ARENA_STATE_TOPIC)
         self.node.create_subscription(
             ArenaState,
             self.state_topic,
@@ -93,7 +93,7 @@ class Probe:
             LISTEN_QOS,
         )
         self.status_pub = self.node.create_publisher(
-            TrainingStatus, ros_io.training_status_topic(), ros_io.STATUS_QOS
+            TrainingStatus, ros_topics.training_status_topic(), ros_topics.STATUS_QOS
         )
         self.executor = SingleThreadedExecutor(context=ctx)
         self.executor.add_node(self.node)
@@ -138,7 +138,7 @@ def uav_poses(msg: Any) -> list[tuple[str, float, float, float]]:
 def test_client_gets_the_arena_state_scene_and_progress(ros: RosProcesses) -> None:
     ns = "/vw"
     state_topic, scene_topic = f"{ns}/arena/state", f"{ns}/arena/scene"
-    status_topic, progress_topic = ros_io.training_status_topic(), ros_io.learner_progress_topic()
+    status_topic, progress_topic = ros_topics.training_status_topic(), ros_topics.learner_progress_topic()
     with ros_context(ros.domain_id) as ctx:
         probe = Probe(ctx, ns)
         viewer, port = start_viewer(ros, ns)
@@ -229,15 +229,15 @@ def test_client_gets_the_arena_state_scene_and_progress(ros: RosProcesses) -> No
 
 class BatchProbe(Probe):
     """The probe of a batched arena (n_envs > 1): every ArenaStateBatch, keyed by (arena 0's episode, step),
-    as the project reads it (ros_io.state_batch_from_msg)."""
+    as the project reads it (convert.state_batch_from_msg)."""
 
     def __init__(self, ctx: Any, ns: str) -> None:
         super().__init__(ctx, ns)
-        self.batches: dict[tuple[int, int], ros_io.StateBatchArrays] = {}
-        self.batch_topic = ros_io.arena_topic(ns, ros_io.ARENA_STATE_BATCH_TOPIC)
+        self.batches: dict[tuple[int, int], convert.StateBatchArrays] = {}
+        self.batch_topic = ros_topics.arena_topic(ns, ros_topics.ARENA_STATE_BATCH_TOPIC)
 
         def on_batch(m: ArenaStateBatch) -> None:
-            b = ros_io.state_batch_from_msg(m, NAMES)
+            b = convert.state_batch_from_msg(m, NAMES)
             self.batches[b.episode, b.step] = b
 
         self.node.create_subscription(ArenaStateBatch, self.batch_topic, on_batch, LISTEN_QOS)

@@ -163,12 +163,12 @@ def batched_fight(p: ArenaParams, n: int, episodes: int, seed: int):  # type: ig
     node publishes them."""
     from rclpy.serialization import serialize_message
 
-    from uav_duel_sim import ros_io
+    from uav_duel_sim import convert
 
     arena, rng = BatchArena(p, n_envs=n, seed=seed), np.random.default_rng(seed)
     team = np.asarray(p.teams)
-    msg = ros_io.make_state_batch(p.names, p.n_red, p.t_max, n)
-    stamp = ros_io.sim_time(0, p.dt)
+    msg = convert.make_state_batch(p.names, p.n_red, p.t_max, n)
+    stamp = convert.sim_time(0, p.dt)
     for ep in range(episodes):
         obs, info = arena.reset(), None
         for t in range(p.t_max + 1):
@@ -177,7 +177,7 @@ def batched_fight(p: ArenaParams, n: int, episodes: int, seed: int):  # type: ig
                 blue = PILOTS["random"](obs, rng, p, team=team, cooldown=arena.cooldown)
                 res = arena.step(np.where(team == 0, red, blue))
                 obs, info = res.obs, res.info
-            ros_io.fill_state_batch(msg, ep * n, t, stamp, arena.packed_state(), arena.cooldown)
+            convert.fill_state_batch(msg, ep * n, t, stamp, arena.packed_state(), arena.cooldown)
             yield serialize_message(msg), ep * n, arena.state, info
 
 

@@ -20,7 +20,7 @@ import rclpy.experimental
 from rclpy.signals import SignalHandlerOptions
 
 from uav_duel_msgs.msg import ArenaState, UavAction, UavState
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert, ros_topics
 from uav_duel_sim.core.observation import local_observations
 from uav_duel_sim.core.params import ArenaParams
 from uav_duel_sim.core.pilots import PILOTS
@@ -41,7 +41,7 @@ def main() -> None:
     signal.signal(signal.SIGINT, lambda s, _f: stop.append(s))
     signal.signal(signal.SIGTERM, lambda s, _f: stop.append(s))
     node = rclpy.create_node("lockstep_agent_" + "_".join(args.names))
-    pub = node.create_publisher(UavAction, ros_io.ACTIONS_TOPIC, ros_io.ACTION_QOS)
+    pub = node.create_publisher(UavAction, ros_topics.ACTIONS_TOPIC, ros_topics.ACTION_QOS)
     pilot, rng = PILOTS[args.pilot], np.random.default_rng(args.seed)
     last: dict[tuple[int, int], list[UavAction]] = {}
     answered = [0]
@@ -52,7 +52,7 @@ def main() -> None:
             return
         key = (msg.episode, msg.step)
         if key not in last:
-            st = ros_io.state_from_msg(msg)
+            st = convert.state_from_msg(msg)
             n_red = sum(u.team == UavState.TEAM_RED for u in msg.uavs)
             if (n_red, len(msg.uavs)) not in sizes:
                 params = ArenaParams(n_red=n_red, n_blue=len(msg.uavs) - n_red)
@@ -71,7 +71,7 @@ def main() -> None:
         for a in last[key]:
             pub.publish(a)
 
-    node.create_subscription(ArenaState, ros_io.ARENA_STATE_TOPIC, on_state, ros_io.STATE_QOS)
+    node.create_subscription(ArenaState, ros_topics.ARENA_STATE_TOPIC, on_state, ros_topics.STATE_QOS)
     node.create_timer(0.1, lambda: None)  # lets Python run the signal handler promptly
     executor = rclpy.experimental.EventsExecutor(context=node.context)
     executor.add_node(node)

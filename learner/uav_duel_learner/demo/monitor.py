@@ -23,7 +23,7 @@ from uav_duel_msgs.msg import (
     NodeStatus,
     TrainingStatus,
 )
-from uav_duel_sim import ros_io
+from uav_duel_sim import ros_topics
 from uav_duel_sim.viewer.progress import WindowRate
 
 from .spec import ARENA_NS, LEARNER_PREFIX
@@ -63,30 +63,30 @@ class DemoMonitor(Node):
         self.arena_started_at: float | None = None
         self.steps_rate, self.updates_rate = WindowRate(), WindowRate()
         self._gate: Any = None
-        qos = ros_io.STATUS_QOS
+        qos = ros_topics.STATUS_QOS
         self.create_subscription(
-            TrainingStatus, ros_io.training_status_topic(LEARNER_PREFIX), self._on_training, qos
+            TrainingStatus, ros_topics.training_status_topic(LEARNER_PREFIX), self._on_training, qos
         )
         self.create_subscription(
-            NodeStatus, ros_io.learner_node_status_topic(LEARNER_PREFIX), self._on_learner, qos
+            NodeStatus, ros_topics.learner_node_status_topic(LEARNER_PREFIX), self._on_learner, qos
         )
         self.create_subscription(
-            NodeStatus, ros_io.arena_topic(ARENA_NS, ros_io.ARENA_STATUS_TOPIC), self._on_arena, qos
+            NodeStatus, ros_topics.arena_topic(ARENA_NS, ros_topics.ARENA_STATUS_TOPIC), self._on_arena, qos
         )
         if batched:
             self.create_subscription(
-                EpisodeResultBatch, ros_io.arena_topic(ARENA_NS, ros_io.EPISODE_RESULT_BATCH_TOPIC),
-                self._on_results, ros_io.RESULT_QOS,
+                EpisodeResultBatch, ros_topics.arena_topic(ARENA_NS, ros_topics.EPISODE_RESULT_BATCH_TOPIC),
+                self._on_results, ros_topics.RESULT_QOS,
             )  # fmt: skip
         else:
             self.create_subscription(
-                EpisodeResult, ros_io.arena_topic(ARENA_NS, ros_io.EPISODE_RESULT_TOPIC), self._on_result,
-                ros_io.RESULT_QOS,
+                EpisodeResult, ros_topics.arena_topic(ARENA_NS, ros_topics.EPISODE_RESULT_TOPIC), self._on_result,
+                ros_topics.RESULT_QOS,
             )  # fmt: skip
         for name in red:
             self.create_subscription(
                 NodeStatus,
-                ros_io.arena_topic(ARENA_NS, ros_io.agent_status_topic(name)),
+                ros_topics.arena_topic(ARENA_NS, ros_topics.agent_status_topic(name)),
                 lambda msg, name=name: self._on_agent(name, msg),
                 qos,
             )
@@ -148,12 +148,12 @@ class DemoMonitor(Node):
         """Subscribe to the arena's state: the last subscriber the arena waits for before it starts."""
         if self._gate is None:
             kind, topic = (
-                (ArenaStateBatch, ros_io.ARENA_STATE_BATCH_TOPIC)
+                (ArenaStateBatch, ros_topics.ARENA_STATE_BATCH_TOPIC)
                 if self.batched
-                else (ArenaState, ros_io.ARENA_STATE_TOPIC)
+                else (ArenaState, ros_topics.ARENA_STATE_TOPIC)
             )
             self._gate = self.create_subscription(
-                kind, ros_io.arena_topic(ARENA_NS, topic), self._on_state, ros_io.STATE_QOS
+                kind, ros_topics.arena_topic(ARENA_NS, topic), self._on_state, ros_topics.STATE_QOS
             )
 
     def _on_state(self, _msg: Any) -> None:

@@ -23,14 +23,14 @@ from typing import Any
 import yaml
 
 from uav_duel_agents.swarm import SwarmConfig, load_swarm_file
-from uav_duel_sim import ros_io
+from uav_duel_sim import ros_topics
 from uav_duel_sim.core.params import ArenaParams, uav_names
 from uav_duel_sim.core.schedule import parse_pilot_schedule
 
 from ..config import ALGORITHMS, ON_POLICY_ALGORITHMS, LearnerConfig, PPOConfig
 
 ARENA_NS = "/arena1"
-LEARNER_PREFIX = ros_io.DEFAULT_LEARNER_PREFIX
+LEARNER_PREFIX = ros_topics.DEFAULT_LEARNER_PREFIX
 DEFAULT_ALGO = "mappo"
 DEFAULT_MINUTES = {"mappo": 10.0, "maddpg-family": 5.0}
 UNLIMITED_EPISODES = 1_000_000_000  # the swarm file needs a number; the time budget ends the run first

@@ -52,7 +52,7 @@ from uav_duel_msgs.msg import (
     NodeStatus,
     UavAction,
 )
-from uav_duel_sim import auth, ros_io
+from uav_duel_sim import auth, cdr, convert, ros_io, ros_topics
 from uav_duel_sim.core.observation import STATE_YAW, gather_observations, observation_index, wrap_angle
 from uav_duel_sim.core.params import N_ACTIONS, TEAM_BLUE, TEAM_RED, Action, ArenaParams, uav_names
 from uav_duel_sim.core.pilots import PILOTS, Pilot
@@ -139,13 +139,13 @@ def choose_actions(
 def observe(
     msg: ArenaState, names: list[str], packed: np.ndarray, index: np.ndarray, out: np.ndarray
 ) -> np.ndarray:
-    """One UAV's observation from a deserialized ArenaState (raises ros_io.MessageError)."""
-    ros_io.pack_state_into(msg, packed, names)
+    """One UAV's observation from a deserialized ArenaState (raises convert.MessageError)."""
+    convert.pack_state_into(msg, packed, names)
     return finish_observation(packed, index, out)
 
 
 def observe_raw(
-    data: bytes, decoder: ros_io.ArenaStateDecoder, packed: np.ndarray, index: np.ndarray, out: np.ndarray
+    data: bytes, decoder: cdr.ArenaStateDecoder, packed: np.ndarray, index: np.ndarray, out: np.ndarray
 ) -> tuple[int, int, int]:
     """The same from a serialized ArenaState (the raw subscription); returns (episode, step, t_max)."""
     ids = decoder.decode(data, packed)
@@ -178,7 +178,7 @@ class AgentNode(Node):
             ),
             "live_weights": (True, "actor: take live weights from the learner", t.PARAMETER_BOOL),
             "learner_prefix": (
-                ros_io.DEFAULT_LEARNER_PREFIX,
+                ros_topics.DEFAULT_LEARNER_PREFIX,
                 "the learner's topic prefix",
                 t.PARAMETER_STRING,
             ),
@@ -222,7 +222,7 @@ class AgentNode(Node):
             ),
             "raw_state": (
                 True,
-                "read ArenaState from its serialized bytes (ros_io.ArenaStateDecoder), not rclpy's objects",
+                "read ArenaState from its serialized bytes (cdr.ArenaStateDecoder), not rclpy's objects",
                 t.PARAMETER_BOOL,
             ),
             "status_period": (1.0, "seconds between NodeStatus publications", t.PARAMETER_DOUBLE),
@@ -320,11 +320,13 @@ class AgentNode(Node):
 
         self._action = UavAction()
         self._action.name = self.uav
-        self._pub = self.create_publisher(UavAction, ros_io.ACTIONS_TOPIC, ros_io.ACTION_QOS)
+        self._pub = self.create_publisher(UavAction, ros_topics.ACTIONS_TOPIC, ros_topics.ACTION_QOS)
         self._batch_action = ActionBatch(name=self.uav)
-        self._batch_pub = self.create_publisher(ActionBatch, ros_io.ACTION_BATCH_TOPIC, ros_io.ACTION_QOS)
+        self._batch_pub = self.create_publisher(
+            ActionBatch, ros_topics.ACTION_BATCH_TOPIC, ros_topics.ACTION_QOS
+        )
         self._status_pub = self.create_publisher(
-            NodeStatus, ros_io.agent_status_topic(self.uav), ros_io.STATUS_QOS
+            NodeStatus, ros_topics.agent_status_topic(self.uav), ros_topics.STATUS_QOS
         )
 
         if self.policy == "actor":
@@ -337,7 +339,7 @@ class AgentNode(Node):
                 self.explore = True
                 self.tau = file_flight[1] if self.flight == "file" else self.tau
             prefix = g("learner_prefix").value
-            if err := ros_io.learner_prefix_error(prefix):
+            if err := ros_topics.learner_prefix_error(prefix):
                 raise ValueError(err)
             key_file = g("key_file").value
             self._key = wmod.load_key(key_file or None)
@@ -345,28 +347,36 @@ class AgentNode(Node):
                 raise auth.KeyringError(f"{self._ring.source}: no learner public key for live weights")
             if bool(g("live_weights").value):
                 self._weights_sub = self.create_subscription(
-                    ActorWeights, ros_io.weights_topic(self.uav, prefix), self._on_weights, ros_io.LATCHED_QOS
+                    ActorWeights,
+                    ros_topics.weights_topic(self.uav, prefix),
+                    self._on_weights,
+                    ros_topics.LATCHED_QOS,
                 )
             if self._follow_learner_tau:
                 self.create_subscription(
-                    Exploration, ros_io.exploration_topic(prefix), self._on_exploration, ros_io.LATCHED_QOS
+                    Exploration,
+                    ros_topics.exploration_topic(prefix),
+                    self._on_exploration,
+                    ros_topics.LATCHED_QOS,
                 )
             if self.actor is None and not bool(g("live_weights").value):
                 raise ValueError("policy actor needs a policy_file or live_weights:=true")
         if bool(g("raw_state").value):
-            self._decoder = ros_io.ArenaStateDecoder(self.names)
+            self._decoder = cdr.ArenaStateDecoder(self.names)
             self.create_subscription(
-                ArenaState, ros_io.ARENA_STATE_TOPIC, self._on_state_raw, ros_io.STATE_QOS, raw=True
+                ArenaState, ros_topics.ARENA_STATE_TOPIC, self._on_state_raw, ros_topics.STATE_QOS, raw=True
             )
         else:
-            self.create_subscription(ArenaState, ros_io.ARENA_STATE_TOPIC, self._on_state, ros_io.STATE_QOS)
-        # Batched arenas: always read raw (ros_io.StateBatchDecoder; another encapsulation falls back).
-        self._batch_decoder = ros_io.StateBatchDecoder(self.names, n_red)
+            self.create_subscription(
+                ArenaState, ros_topics.ARENA_STATE_TOPIC, self._on_state, ros_topics.STATE_QOS
+            )
+        # Batched arenas: always read raw (cdr.StateBatchDecoder; another encapsulation falls back).
+        self._batch_decoder = cdr.StateBatchDecoder(self.names, n_red)
         self.create_subscription(
             ArenaStateBatch,
-            ros_io.ARENA_STATE_BATCH_TOPIC,
+            ros_topics.ARENA_STATE_BATCH_TOPIC,
             self._on_state_batch_raw,
-            ros_io.STATE_QOS,
+            ros_topics.STATE_QOS,
             raw=True,
         )
         self.create_timer(status_period, self.publish_status)
@@ -450,28 +460,28 @@ class AgentNode(Node):
         if key != self._last_key:
             try:
                 observe(msg, self.names, self._packed, self._index, self._obs2)
-            except ros_io.MessageError as e:
+            except convert.MessageError as e:
                 self._reject_state(e)
                 return
             self._cooldown = msg.uavs[self.index].cooldown
         self._answer(key, t0)
 
     def _on_state_raw(self, data: bytes) -> None:
-        """Fast path: the serialized ArenaState read by ros_io.ArenaStateDecoder (no message objects)."""
+        """Fast path: the serialized ArenaState read by cdr.ArenaStateDecoder (no message objects)."""
         t0 = time.perf_counter_ns()
         try:
             episode, step, t_max = observe_raw(data, self._decoder, self._packed, self._index, self._obs2)
-        except ros_io.UnsupportedEncoding:
+        except cdr.UnsupportedEncoding:
             self.counters["states_slow_path"] += 1
             try:
                 msg = deserialize_message(data, ArenaState)
             except RuntimeError as e:  # rclpy's RMWError: the bytes are no ArenaState at all
                 self.counters["states_received"] += 1
-                self._reject_state(ros_io.MessageError(f"ArenaState: not deserializable: {e}"))
+                self._reject_state(convert.MessageError(f"ArenaState: not deserializable: {e}"))
                 return
             self._on_state(msg)
             return
-        except ros_io.MessageError as e:
+        except convert.MessageError as e:
             self.counters["states_received"] += 1
             self._reject_state(e)
             return
@@ -482,29 +492,29 @@ class AgentNode(Node):
         self._answer((episode, step), t0)
 
     def _on_state_batch_raw(self, data: bytes) -> None:
-        """N arenas: the serialized ArenaStateBatch (ros_io.StateBatchDecoder), answered with one ActionBatch."""
+        """N arenas: the serialized ArenaStateBatch (cdr.StateBatchDecoder), answered with one ActionBatch."""
         t0 = time.perf_counter_ns()
         c = self.counters
         try:
             episode, step, t_max, state, cooldown, phase = self._batch_decoder.decode(data)
-        except ros_io.UnsupportedEncoding:
+        except cdr.UnsupportedEncoding:
             c["states_slow_path"] += 1
             try:
-                msg = ros_io.state_batch_from_msg(deserialize_message(data, ArenaStateBatch), self.names)
-            except (RuntimeError, ros_io.MessageError) as e:  # RMWError: no ArenaStateBatch at all
+                msg = convert.state_batch_from_msg(deserialize_message(data, ArenaStateBatch), self.names)
+            except (RuntimeError, convert.MessageError) as e:  # RMWError: no ArenaStateBatch at all
                 c["states_received"] += 1
-                self._reject_state(ros_io.MessageError(f"ArenaStateBatch: {e}"))
+                self._reject_state(convert.MessageError(f"ArenaStateBatch: {e}"))
                 return
             episode, step, t_max, state, cooldown = msg.episode, msg.step, msg.t_max, msg.state, msg.cooldown
             phase = msg.opponent_phase
-        except ros_io.MessageError as e:
+        except convert.MessageError as e:
             c["states_received"] += 1
             self._reject_state(e)
             return
         c["states_received"] += 1
         c["n_envs"] = state.shape[0]
         if self._schedule is not None and phase >= len(self._schedule):
-            self._reject_state(ros_io.MessageError(
+            self._reject_state(convert.MessageError(
                 f"ArenaStateBatch.opponent_phase {phase}: this agent's pilot_schedule has {len(self._schedule)} phases"
             ))  # fmt: skip
             return
@@ -535,7 +545,7 @@ class AgentNode(Node):
         if batch is None and self._schedule is not None and any(ph.until_red_hits for ph in self._schedule):
             # A gate is the arena's to decide; a single arena's ArenaState announces no phase.
             self._reject_state(
-                ros_io.MessageError("a pilot_schedule with gates needs a batched arena (n_envs > 1)")
+                convert.MessageError("a pilot_schedule with gates needs a batched arena (n_envs > 1)")
             )
             return
         if key == self._last_key:
@@ -551,7 +561,7 @@ class AgentNode(Node):
             else:
                 obs = self._observe_batch(batch[0])
                 acts, logp = self._choose(obs, batch[1], True, key[0], batch[2])
-                ros_io.fill_action_batch(self._batch_action, *key, self._last_version, acts, logp)
+                convert.fill_action_batch(self._batch_action, *key, self._last_version, acts, logp)
             self._last_key = key
         if batch is None:
             c["n_envs"] = 1

@@ -1,7 +1,7 @@
 """`ros2 run uav_duel_sim arena`: N arenas (core.BatchArena, n_envs = N) stepped in lockstep over DDS.
 
 The node is a thin adapter: the physics, rewards, observation and win rule are the core's
-(docs/arena-spec.md); topic names, QoS and message conversions are ros_io's. What lives here is the
+(docs/arena-spec.md); topic names and QoS are ros_topics', message conversions convert's. What lives here is the
 protocol (docs/arena-node.md):
 
 * Each step t it publishes the packed ``arena/state`` (what agents use) and, unless turned off, every
@@ -63,13 +63,14 @@ from uav_duel_msgs.msg import (
     UavAction,
     UavState,
 )
-from uav_duel_sim import auth, drawing, ros_io
+from uav_duel_sim import auth, cdr, convert, drawing, ros_io, ros_topics
+from uav_duel_sim.convert import EPISODE_IDS
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.observation import STATE_X, STATE_Y, STATE_YAW
 from uav_duel_sim.core.params import N_ACTIONS, Action, ArenaParams
 from uav_duel_sim.core.pilots import PILOTS
 from uav_duel_sim.core.schedule import ScheduleState
-from uav_duel_sim.ros_io import EPISODE_IDS, ConfigError
+from uav_duel_sim.ros_io import ConfigError
 from uav_duel_sim.ros_io import ParamOpt as _Opt
 from uav_duel_sim.ros_io import check_param as _check
 from uav_duel_sim.ros_io import param_descriptor as _descriptor
@@ -203,7 +204,8 @@ NODE_PARAMS: dict[str, _Opt] = {
         "weights learnt from the one before (synchronous PPO: no stale data)",
     ),
     "learner_prefix": _Opt(
-        ros_io.DEFAULT_LEARNER_PREFIX, "the learner's topic prefix (its training_status, for back-pressure)"
+        ros_topics.DEFAULT_LEARNER_PREFIX,
+        "the learner's topic prefix (its training_status, for back-pressure)",
     ),
     "learner_status_timeout_s": _Opt(
         5.0,
@@ -347,42 +349,48 @@ class ArenaNode(Node):
         # arena -> its UAVs' publishers (n_envs = 1: arena 0 only, on uav/<name>/state)
         self._uav_pubs: dict[int, list[Any]] = {
             k: [
-                self.create_publisher(UavState, ros_io.uav_state_topic(nm, k), ros_io.STATE_WRITER_QOS)
+                self.create_publisher(
+                    UavState, ros_topics.uav_state_topic(nm, k), ros_topics.STATE_WRITER_QOS
+                )
                 for nm in self.names
             ]
             for k in (uav_envs if cfg["publish_uav_topics"] else [])
         }
         self._clock_pub = (
-            self.create_publisher(Clock, ros_io.CLOCK_TOPIC, ros_io.CLOCK_QOS)
+            self.create_publisher(Clock, ros_topics.CLOCK_TOPIC, ros_topics.CLOCK_QOS)
             if cfg["publish_clock"]
             else None
         )
         self._markers = _Markers(self, p, cfg["markers_rate_hz"]) if cfg["markers_rate_hz"] > 0 else None
         if self._batched:
             self._state_pub = self.create_publisher(
-                ArenaStateBatch, ros_io.ARENA_STATE_BATCH_TOPIC, ros_io.STATE_BATCH_WRITER_QOS
+                ArenaStateBatch, ros_topics.ARENA_STATE_BATCH_TOPIC, ros_topics.STATE_BATCH_WRITER_QOS
             )
-            self._trans_pub = self.create_publisher(RolloutBatch, ros_io.ROLLOUT_TOPIC, ros_io.ROLLOUT_QOS)
+            self._trans_pub = self.create_publisher(
+                RolloutBatch, ros_topics.ROLLOUT_TOPIC, ros_topics.ROLLOUT_QOS
+            )
             self._result_pub = self.create_publisher(
-                EpisodeResultBatch, ros_io.EPISODE_RESULT_BATCH_TOPIC, ros_io.RESULT_QOS
+                EpisodeResultBatch, ros_topics.EPISODE_RESULT_BATCH_TOPIC, ros_topics.RESULT_QOS
             )
             self._action_sub = self.create_subscription(
-                ActionBatch, ros_io.ACTION_BATCH_TOPIC, self._on_action, ros_io.ACTION_QOS, raw=True
+                ActionBatch, ros_topics.ACTION_BATCH_TOPIC, self._on_action, ros_topics.ACTION_QOS, raw=True
             )
         else:
             self._state_pub = self.create_publisher(
-                ArenaState, ros_io.ARENA_STATE_TOPIC, ros_io.STATE_WRITER_QOS
+                ArenaState, ros_topics.ARENA_STATE_TOPIC, ros_topics.STATE_WRITER_QOS
             )
             self._trans_pub = self.create_publisher(
-                TransitionBatch, ros_io.TRANSITIONS_TOPIC, ros_io.TRANSITIONS_QOS
+                TransitionBatch, ros_topics.TRANSITIONS_TOPIC, ros_topics.TRANSITIONS_QOS
             )
             self._result_pub = self.create_publisher(
-                EpisodeResult, ros_io.EPISODE_RESULT_TOPIC, ros_io.RESULT_QOS
+                EpisodeResult, ros_topics.EPISODE_RESULT_TOPIC, ros_topics.RESULT_QOS
             )
             self._action_sub = self.create_subscription(
-                UavAction, ros_io.ACTIONS_TOPIC, self._on_action, ros_io.ACTION_QOS, raw=True
+                UavAction, ros_topics.ACTIONS_TOPIC, self._on_action, ros_topics.ACTION_QOS, raw=True
             )  # raw: the typed take builds a message object per action, several times the decode's cost
-        self._status_pub = self.create_publisher(NodeStatus, ros_io.ARENA_STATUS_TOPIC, ros_io.STATUS_QOS)
+        self._status_pub = self.create_publisher(
+            NodeStatus, ros_topics.ARENA_STATUS_TOPIC, ros_topics.STATUS_QOS
+        )
         # Back-pressure (max_learner_backlog > 0): the learner's status says how far its updates are behind.
         self._max_backlog = cfg["max_learner_backlog"]
         # The learner's last update_backlog (None: no status yet) and when it came (at first: the start, so
@@ -398,13 +406,13 @@ class ArenaNode(Node):
         self._flown_version = 0
         if self._max_backlog > 0 or self._wait_weights:
             prefix = cfg["learner_prefix"]
-            if err := ros_io.learner_prefix_error(prefix):
+            if err := ros_topics.learner_prefix_error(prefix):
                 raise ConfigError(err)
             self.create_subscription(
                 TrainingStatus,
-                ros_io.training_status_topic(prefix),
+                ros_topics.training_status_topic(prefix),
                 self._on_training_status,
-                ros_io.STATUS_QOS,
+                ros_topics.STATUS_QOS,
             )
 
         # --- episode and step bookkeeping
@@ -640,17 +648,17 @@ class ArenaNode(Node):
             self._advance()
 
     def _on_action(self, data: bytes) -> None:
-        """Validate one action message (raw bytes: UavAction, or ActionBatch with n_envs > 1, see ros_io's
+        """Validate one action message (raw bytes: UavAction, or ActionBatch with n_envs > 1, see cdr's
         action_from_bytes / action_batch_from_bytes); the last missing one steps."""
         try:
             if self._batched:
-                m = ros_io.action_batch_from_bytes(data)
+                m = cdr.action_batch_from_bytes(data)
                 episode, step, name, a, version = m.episode, m.step, m.name, m.actions, m.policy_version
                 tag = m.auth
             else:
                 m = None
-                episode, step, name, a, version, tag = ros_io.action_from_bytes(data)
-        except ros_io.MessageError as exc:
+                episode, step, name, a, version, tag = cdr.action_from_bytes(data)
+        except convert.MessageError as exc:
             return self._reject("malformed", str(exc))
         i = self._index.get(name)
         if i is None:
@@ -703,7 +711,7 @@ class ArenaNode(Node):
             self._advance()
         return None
 
-    def _batch_problem(self, name: str, m: ros_io.ActionBatchArrays) -> tuple[str, str] | None:
+    def _batch_problem(self, name: str, m: cdr.ActionBatchArrays) -> tuple[str, str] | None:
         """(reason, text) when an ActionBatch does not fit the N arenas (sizes, ranges, log-probabilities)."""
         n = self.n_envs
         if m.actions.size != n or m.log_probs.size not in (0, n) or m.env_ids.size:
@@ -818,7 +826,7 @@ class ArenaNode(Node):
     def _publish_state(self, st: Any = None, info: Any = None) -> None:
         """Publish step self.t (`st`: the core's state, None = ask; `info`: the step's, for the markers)."""
         p = self.params
-        stamp = ros_io.sim_time(self.t, p.dt, self._episodes_begun * (p.t_max + 1) * p.dt)
+        stamp = convert.sim_time(self.t, p.dt, self._episodes_begun * (p.t_max + 1) * p.dt)
         if self._batched:
             st = self._publish_state_batch(stamp)
         else:
@@ -833,9 +841,11 @@ class ArenaNode(Node):
                 st.times_hit[0],
             )
             if self._state_msg is None:
-                msg = ros_io.make_state_msgs(self.names, p.n_red, p.t_max, self.episode, self.t, stamp, *args)
+                msg = convert.make_state_msgs(
+                    self.names, p.n_red, p.t_max, self.episode, self.t, stamp, *args
+                )
             else:  # one message object, refilled: a fraction of the cost of building it anew
-                msg = ros_io.fill_state_msgs(self._state_msg, self.episode, self.t, stamp, *args)
+                msg = convert.fill_state_msgs(self._state_msg, self.episode, self.t, stamp, *args)
             self._state_msg = msg
             self._state_pub.publish(msg)
             # Skipping topics nobody listens to saves most of their cost (a count is ~2 us, a publish ~15 us).
@@ -857,9 +867,9 @@ class ArenaNode(Node):
         packed = self._arena.packed_state(self._packed)
         self._cooldown = cool = self._arena.cooldown
         if self._state_msg is None:
-            self._state_msg = ros_io.make_state_batch(self.names, p.n_red, p.t_max, self.n_envs)
+            self._state_msg = convert.make_state_batch(self.names, p.n_red, p.t_max, self.n_envs)
         phase = self._schedule.phase if self._schedule is not None else 0
-        msg = ros_io.fill_state_batch(self._state_msg, self.episode, self.t, stamp, packed, cool, phase)
+        msg = convert.fill_state_batch(self._state_msg, self.episode, self.t, stamp, packed, cool, phase)
         self._state_pub.publish(msg)
         b = self._batch
         b.states[self.t - b.first_step] = packed
@@ -880,9 +890,9 @@ class ArenaNode(Node):
                 st.times_hit[k],
             )
             if k in self._uav_msgs:
-                one = ros_io.fill_state_msgs(self._uav_msgs[k], ep, self.t, stamp, *args)
+                one = convert.fill_state_msgs(self._uav_msgs[k], ep, self.t, stamp, *args)
             else:
-                one = ros_io.make_state_msgs(self.names, p.n_red, p.t_max, ep, self.t, stamp, *args)
+                one = convert.make_state_msgs(self.names, p.n_red, p.t_max, ep, self.t, stamp, *args)
                 self._uav_msgs[k] = one
             for pub, uav in zip(pubs, one.uavs, strict=True):
                 if pub.get_subscription_count():
@@ -896,24 +906,24 @@ class ArenaNode(Node):
         k = b.n
         stamp = self._state_msg.header.stamp
         if isinstance(b, _Rollout):
-            rollout = ros_io.RolloutArrays(
+            rollout = convert.RolloutArrays(
                 arena=self.arena_id, seq=self._seq, episode=self.episode, first_step=b.first_step,
                 n_red=self.params.n_red, env_ids=np.arange(self.n_envs), states=b.states[: k + 1],
                 cooldowns=b.cooldowns[: k + 1], actions=b.actions[:k], rewards=b.rewards[:k],
                 log_probs=b.log_probs[:k], policy_versions=b.versions[:k], defaulted=b.defaulted[:k],
                 terminated=b.terminated[:k], truncated=b.truncated[:k],
             )  # fmt: skip
-            self._trans_pub.publish(ros_io.rollout_to_msg(rollout, stamp))
+            self._trans_pub.publish(convert.rollout_to_msg(rollout, stamp))
             # The last state is the next rollout's first (an episode's end overwrites it at the reset).
             b.states[0], b.cooldowns[0] = b.states[k], b.cooldowns[k]
         else:
-            arrays = ros_io.TransitionArrays(
+            arrays = convert.TransitionArrays(
                 arena=self.arena_id, seq=self._seq, episode=self.episode, first_step=b.first_step,
                 obs=b.obs[:k], actions=b.actions[:k], rewards=b.rewards[:k], next_obs=b.next_obs[:k],
                 terminated=b.terminated[:k], truncated=b.truncated[:k], policy_versions=b.versions[:k],
                 defaulted=b.defaulted[:k],
             )  # fmt: skip
-            self._trans_pub.publish(ros_io.transitions_to_msg(arrays, stamp))
+            self._trans_pub.publish(convert.transitions_to_msg(arrays, stamp))
         self._seq += 1
         self.counters["transition_batches"] += 1
         b.first_step, b.n = self.t, 0
@@ -925,7 +935,7 @@ class ArenaNode(Node):
         misses = st.misses + st.cooldown_fires  # EpisodeResult.misses counts cooldown shots too
         if self._batched:
             self._result_pub.publish(
-                ros_io.episode_results_to_msg(
+                convert.episode_results_to_msg(
                     self.arena_id, self.episode, self.t, self.names, p.n_red, st.returns, st.hits, misses,
                     st.times_hit, self._ep_defaulted, winner, stamp,
                 )
@@ -937,7 +947,7 @@ class ArenaNode(Node):
                 f"{wins[EpisodeResult.DRAW]} of {self.n_envs}"
             )
         else:
-            result = ros_io.episode_result_to_msg(
+            result = convert.episode_result_to_msg(
                 self.arena_id, self.episode, self.t, self.names, p.n_red, st.returns[0], st.hits[0],
                 misses[0], st.times_hit[0], self._ep_defaulted, int(winner[0]), stamp,
             )  # fmt: skip
@@ -1007,7 +1017,7 @@ class _Markers:
         self._node, self._p = node, p
         self._period = 1.0 / rate_hz
         self._next = 0.0
-        self._pub = node.create_publisher(MarkerArray, ros_io.MARKERS_TOPIC, ros_io.MARKERS_QOS)
+        self._pub = node.create_publisher(MarkerArray, ros_topics.MARKERS_TOPIC, ros_topics.MARKERS_QOS)
         self._circle = drawing.range_circle(p)
         # (shooter x, y, target x, y, hit) of the shots since the last publication
         self._shots: list[tuple[float, float, float, float, bool]] = []

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from uav_duel_msgs.msg import ArenaState, EpisodeResult, EpisodeResultBatch, TransitionBatch, UavAction
-from uav_duel_sim import ros_io
+from uav_duel_sim import cdr, convert, ros_topics
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.params import Action, ArenaParams
 
@@ -60,17 +60,17 @@ def episode_rows(bag: str | Path) -> tuple[list[dict[str, Any]], list[int]]:
     An EpisodeResult is one row; an EpisodeResultBatch (a batched arena node) one row per arena.
     """
     bag = Path(bag)
-    topics = _topics_of(bag, ros_io.EPISODE_RESULT_TOPIC, "uav_duel_msgs/msg/EpisodeResult")
-    batched = _topics_of(bag, ros_io.EPISODE_RESULT_BATCH_TOPIC, "uav_duel_msgs/msg/EpisodeResultBatch")
+    topics = _topics_of(bag, ros_topics.EPISODE_RESULT_TOPIC, "uav_duel_msgs/msg/EpisodeResult")
+    batched = _topics_of(bag, ros_topics.EPISODE_RESULT_BATCH_TOPIC, "uav_duel_msgs/msg/EpisodeResultBatch")
     rows: list[dict[str, Any]] = []
     times: list[int] = []
     for m in iter_raw_messages(bag, topics=[*topics, *batched]):
         if m.topic in batched:
-            b = ros_io.deserialize_or_none(m.data, EpisodeResultBatch)
+            b = cdr.deserialize_or_none(m.data, EpisodeResultBatch)
             if b is None:
                 log.warning("%s: an EpisodeResultBatch that is not valid CDR: skipped", m.topic)
                 continue
-            res = ros_io.episode_results_from_msg(b)  # validated (MessageError)
+            res = convert.episode_results_from_msg(b)  # validated (MessageError)
             for k, ep in enumerate(res.episodes().tolist()):
                 rows.append(
                     _row(len(rows), batched[m.topic], ep, res.steps, int(res.winner[k]), res.red_return[k],
@@ -79,11 +79,11 @@ def episode_rows(bag: str | Path) -> tuple[list[dict[str, Any]], list[int]]:
                 )  # fmt: skip
                 times.append(m.log_time)
             continue
-        r = ros_io.deserialize_or_none(m.data, EpisodeResult)
+        r = cdr.deserialize_or_none(m.data, EpisodeResult)
         if r is None:  # a rogue's garbage recorded from the wire: not an episode
             log.warning("%s: an EpisodeResult that is not valid CDR: skipped", m.topic)
             continue
-        ros_io.episode_outcome_from_msg(r)  # validates sizes and the winner (MessageError)
+        convert.episode_outcome_from_msg(r)  # validates sizes and the winner (MessageError)
         rows.append(
             _row(len(rows), topics[m.topic], r.episode, r.steps, r.winner, r.red_return, r.blue_return,
                  r.names, r.returns, r.hits, r.misses, r.times_hit, r.defaulted_actions)
@@ -160,12 +160,12 @@ def trajectories(
     bag = Path(bag)
     wanted = list(wanted)
     batched = set(
-        _topics_of(bag, ros_io.ARENA_STATE_BATCH_TOPIC, "uav_duel_msgs/msg/ArenaStateBatch").values()
+        _topics_of(bag, ros_topics.ARENA_STATE_BATCH_TOPIC, "uav_duel_msgs/msg/ArenaStateBatch").values()
     )
     stored = bag_arena_params(bag) if batched else {}
-    states_t = _topics_of(bag, ros_io.ARENA_STATE_TOPIC, "uav_duel_msgs/msg/ArenaState")
-    trans_t = _topics_of(bag, ros_io.TRANSITIONS_TOPIC, "uav_duel_msgs/msg/TransitionBatch")
-    act_t = _topics_of(bag, ros_io.ACTIONS_TOPIC, "uav_duel_msgs/msg/UavAction")
+    states_t = _topics_of(bag, ros_topics.ARENA_STATE_TOPIC, "uav_duel_msgs/msg/ArenaState")
+    trans_t = _topics_of(bag, ros_topics.TRANSITIONS_TOPIC, "uav_duel_msgs/msg/TransitionBatch")
+    act_t = _topics_of(bag, ros_topics.ACTIONS_TOPIC, "uav_duel_msgs/msg/UavAction")
     out = []
     for arena, ep in wanted:
         lo, hi = (result_times or {}).get((arena, ep), (None, None))
@@ -183,17 +183,17 @@ def trajectories(
             bag, topics=topics, start_time=lo, end_time=None if hi is None else hi + 1
         ):
             if m.topic in states_t:
-                s = ros_io.deserialize_or_none(m.data, ArenaState)
+                s = cdr.deserialize_or_none(m.data, ArenaState)
                 if s is not None and s.episode == ep:
                     states[int(s.step)] = s
             elif m.topic in trans_t:
-                b = ros_io.deserialize_or_none(m.data, TransitionBatch)
+                b = cdr.deserialize_or_none(m.data, TransitionBatch)
                 if b is not None and b.episode == ep:
-                    t = ros_io.transitions_from_msg(b)
+                    t = convert.transitions_from_msg(b)
                     for k in range(t.n_steps):
                         actions[t.first_step + k] = t.actions[k]
             else:
-                a = ros_io.deserialize_or_none(m.data, UavAction)  # undecodable bytes (a rogue's): skipped
+                a = cdr.deserialize_or_none(m.data, UavAction)  # undecodable bytes (a rogue's): skipped
                 if a is not None and a.episode == ep:
                     uav_actions.setdefault(int(a.step), {})[a.name] = int(a.action)
         if not states:
@@ -314,7 +314,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         rows, times = episode_rows(bag)
         chosen = _chosen(rows, args.episodes)
-    except (BagError, ValueError, ros_io.MessageError) as e:
+    except (BagError, ValueError, convert.MessageError) as e:
         log.error("analyze: %s", e)
         return 2
     out.mkdir(parents=True, exist_ok=True)

@@ -41,7 +41,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from uav_duel_msgs.msg import NodeStatus
-from uav_duel_sim import ros_io
+from uav_duel_sim import cdr, convert, ros_io, ros_topics
 from uav_duel_sim.core.params import ArenaParams, uav_names
 
 from .mcap_bag import BagError, BagWriter, TopicInfo
@@ -69,7 +69,7 @@ PARAMETERS: dict[str, tuple[Any, str, int]] = {
     "output": ("", "bag directory to create ('' = ./uav_duel_YYYY_MM_DD-HH_MM_SS)", T.PARAMETER_STRING),
     "topics": (
         [""],
-        "record exactly these topics (relative names resolve in the node's namespace; types from ros_io "
+        "record exactly these topics (relative names resolve in the node's namespace; types from ros_topics "
         "or discovered); [''] = the default set below",
         T.PARAMETER_STRING_ARRAY,
     ),
@@ -80,7 +80,7 @@ PARAMETERS: dict[str, tuple[Any, str, int]] = {
     ),
     "n_red": (3, "red team size (names the per-UAV topics)", T.PARAMETER_INTEGER),
     "n_blue": (3, "blue team size", T.PARAMETER_INTEGER),
-    "learner_prefix": (ros_io.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics", T.PARAMETER_STRING),
+    "learner_prefix": (ros_topics.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics", T.PARAMETER_STRING),
     "record_uav_states": (False, "also the per-UAV UavState topics (ArenaState holds them all)", T.PARAMETER_BOOL),
     "record_transitions": (True, "the TransitionBatch topic", T.PARAMETER_BOOL),
     "record_status": (True, "the arena's and the agents' NodeStatus topics", T.PARAMETER_BOOL),
@@ -108,7 +108,7 @@ PARAMETERS: dict[str, tuple[Any, str, int]] = {
 class _Topic:
     name: str
     type_name: str
-    qos: QoSProfile  # the QoS its publisher uses (ros_io), or adapted from discovered offers
+    qos: QoSProfile  # the QoS its publisher uses (ros_topics), or adapted from discovered offers
     received: int = 0
     lost: int = 0  # samples the middleware reports lost before this reader got them (message_lost event)
     written: int = 0
@@ -137,13 +137,13 @@ class _Callback:
         sub = self.sub
         if sub is None:
             return
-        for data, info in ros_io.take_serialized(sub, DRAIN_MAX):
+        for data, info in cdr.take_serialized(sub, DRAIN_MAX):
             on_message(topic, data, info)
 
 
 def _arena_ns(state_topic: str) -> str:
     """The arena namespace of one of its state topics ("/a1/arena/state_batch" -> "/a1", root: "/")."""
-    for rel in (ros_io.ARENA_STATE_TOPIC, ros_io.ARENA_STATE_BATCH_TOPIC):
+    for rel in (ros_topics.ARENA_STATE_TOPIC, ros_topics.ARENA_STATE_BATCH_TOPIC):
         tail = "/" + rel
         if state_topic.endswith(tail):
             return state_topic[: -len(tail)] or "/"
@@ -215,7 +215,9 @@ class RecorderNode(Node):
         self._subs = [self._subscribe(t) for t in self.topics.values()]
         if g("record_arena_params"):
             self._prepare_arena_params()
-        self._status_pub = self.create_publisher(NodeStatus, ros_io.RECORDER_STATUS_TOPIC, ros_io.STATUS_QOS)
+        self._status_pub = self.create_publisher(
+            NodeStatus, ros_topics.RECORDER_STATUS_TOPIC, ros_topics.STATUS_QOS
+        )
         self.create_timer(float(g("status_period")), self._publish_status)
         if self._pending:
             self.create_timer(0.5, self._discover)
@@ -230,16 +232,16 @@ class RecorderNode(Node):
         names = uav_names(int(g("n_red")), int(g("n_blue")))
         node_ns = self.get_namespace()
         self._namespaces = [ns for ns in g("arena_namespaces")] or [""]
-        arena = ros_io.arena_topic_specs(names)
-        learner = ros_io.learner_topic_specs(names, str(g("learner_prefix")))
+        arena = ros_topics.arena_topic_specs(names)
+        learner = ros_topics.learner_topic_specs(names, str(g("learner_prefix")))
         explicit = [t for t in g("topics") if t]
         if explicit:
-            known: dict[str, ros_io.TopicSpec] = {}
+            known: dict[str, ros_topics.TopicSpec] = {}
             for ns in self._namespaces:
-                known.update({ros_io.resolve_arena_topic(ns, s.name, node_ns): s for s in arena})
+                known.update({ros_topics.resolve_arena_topic(ns, s.name, node_ns): s for s in arena})
             known.update({s.name: s for s in learner})
             for t in explicit:
-                full = ros_io.resolve_arena_topic("", t, node_ns)
+                full = ros_topics.resolve_arena_topic("", t, node_ns)
                 spec = known.get(full)
                 if spec is not None:
                     self.topics[full] = _Topic(full, spec.type_name, spec.qos)
@@ -257,13 +259,13 @@ class RecorderNode(Node):
         ):
             if g(flag):
                 groups.add(group)
-        uav_state = {ros_io.uav_state_topic(n) for n in names}
+        uav_state = {ros_topics.uav_state_topic(n) for n in names}
         kinds = {"single": ("single", "both"), "batched": ("batched", "both"), "both": ARENA_MESSAGES}
         arena = [s for s in arena if s.arena_messages in kinds[g("arena_messages")]]
         for ns in self._namespaces:
             for s in arena:
                 if s.group in groups and (g("record_uav_states") or s.name not in uav_state):
-                    full = ros_io.resolve_arena_topic(ns, s.name, node_ns)
+                    full = ros_topics.resolve_arena_topic(ns, s.name, node_ns)
                     self.topics[full] = _Topic(full, s.type_name, s.qos)
         for s in learner:
             if s.group in groups:
@@ -364,8 +366,8 @@ class RecorderNode(Node):
                 hash_ = hash_ or str(ep.topic_type_hash)
                 if topic.type_name in STATE_TYPES and self.get_parameter("record_arena_params").value:
                     self._ask_arena_params(topic.name, ep.node_namespace, ep.node_name)
-        except Exception as e:  # graph query failed: fall back to what ros_io says the publisher uses
-            self.get_logger().warning(f"{topic.name}: no publisher info ({e}); storing ros_io's QoS")
+        except Exception as e:  # graph query failed: fall back to what ros_topics says the publisher uses
+            self.get_logger().warning(f"{topic.name}: no publisher info ({e}); storing ros_topics' QoS")
         if not offers:
             offers = [profile_dict(topic.qos)]
         info = TopicInfo(topic.name, topic.type_name, offers, hash_ if hash_.startswith("RIHS01_") else "")
@@ -507,7 +509,7 @@ class RecorderNode(Node):
                     mark = 1 << 63
                 while heap and heap[0][0] <= mark:
                     log_time, _, topic, data, pub_time, seq = heapq.heappop(heap)
-                    if self.record_envs is not None and topic.type_name in ros_io.BATCHED_TYPES:
+                    if self.record_envs is not None and topic.type_name in convert.BATCHED_TYPES:
                         data = self._select_envs(topic, data)
                     bag.write(topic.name, data, log_time, pub_time, seq)
                     topic.written += 1
@@ -535,12 +537,12 @@ class RecorderNode(Node):
 
         from .schema import message_class
 
-        msg = ros_io.deserialize_or_none(data, message_class(topic.type_name))
+        msg = cdr.deserialize_or_none(data, message_class(topic.type_name))
         if msg is None:
             return data  # a rogue's bytes: recorded as they came (the bag records the wire)
         try:
-            return serialize_message(ros_io.select_envs(msg, self.record_envs or []))
-        except ros_io.MessageError:
+            return serialize_message(convert.select_envs(msg, self.record_envs or []))
+        except convert.MessageError:
             return data
 
     @staticmethod
@@ -550,7 +552,7 @@ class RecorderNode(Node):
             return 1
         from uav_duel_msgs.msg import EpisodeResultBatch
 
-        msg = ros_io.deserialize_or_none(data, EpisodeResultBatch)
+        msg = cdr.deserialize_or_none(data, EpisodeResultBatch)
         return int(msg.n_envs) if msg is not None else 0
 
     def finish(self) -> str:

@@ -48,7 +48,7 @@ from uav_duel_msgs.msg import (
     TransitionBatch,
     UavAction,
 )
-from uav_duel_sim import ros_io
+from uav_duel_sim import cdr, convert, ros_topics
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.params import Action, ArenaParams
 
@@ -101,10 +101,10 @@ def load_episodes(bag: str | Path) -> dict[tuple[str, int], EpisodeRecord]:
     kind: dict[str, tuple[str, str]] = {}
     for name, info in topics.items():
         for suffix, type_name in (
-            (ros_io.ARENA_STATE_TOPIC, "uav_duel_msgs/msg/ArenaState"),
-            (ros_io.TRANSITIONS_TOPIC, "uav_duel_msgs/msg/TransitionBatch"),
-            (ros_io.EPISODE_RESULT_TOPIC, "uav_duel_msgs/msg/EpisodeResult"),
-            (ros_io.ACTIONS_TOPIC, "uav_duel_msgs/msg/UavAction"),
+            (ros_topics.ARENA_STATE_TOPIC, "uav_duel_msgs/msg/ArenaState"),
+            (ros_topics.TRANSITIONS_TOPIC, "uav_duel_msgs/msg/TransitionBatch"),
+            (ros_topics.EPISODE_RESULT_TOPIC, "uav_duel_msgs/msg/EpisodeResult"),
+            (ros_topics.ACTIONS_TOPIC, "uav_duel_msgs/msg/UavAction"),
         ):
             ns = _suffix_ns(name, suffix)
             if ns is not None and info.type_name == type_name:
@@ -120,17 +120,17 @@ def load_episodes(bag: str | Path) -> dict[tuple[str, int], EpisodeRecord]:
     undecodable = 0
     for m in iter_raw_messages(bag, topics=list(kind)):
         ns, suffix = kind[m.topic]
-        if suffix == ros_io.ARENA_STATE_TOPIC:
-            s = ros_io.deserialize_or_none(m.data, ArenaState)
+        if suffix == ros_topics.ARENA_STATE_TOPIC:
+            s = cdr.deserialize_or_none(m.data, ArenaState)
             if s is None:
                 undecodable += 1
                 continue
             rec(ns, s.episode).states[int(s.step)] = s
-        elif suffix == ros_io.TRANSITIONS_TOPIC:
-            b = ros_io.deserialize_or_none(m.data, TransitionBatch)
+        elif suffix == ros_topics.TRANSITIONS_TOPIC:
+            b = cdr.deserialize_or_none(m.data, TransitionBatch)
             try:
-                t = ros_io.transitions_from_msg(b) if b is not None else None
-            except ros_io.MessageError:
+                t = convert.transitions_from_msg(b) if b is not None else None
+            except convert.MessageError:
                 t = None
             if t is None:
                 undecodable += 1
@@ -142,14 +142,14 @@ def load_episodes(bag: str | Path) -> dict[tuple[str, int], EpisodeRecord]:
                 r.rewards[step] = t.rewards[k]
                 r.obs[step] = t.obs[k]
                 r.next_obs[step] = t.next_obs[k]
-        elif suffix == ros_io.EPISODE_RESULT_TOPIC:
-            res = ros_io.deserialize_or_none(m.data, EpisodeResult)
+        elif suffix == ros_topics.EPISODE_RESULT_TOPIC:
+            res = cdr.deserialize_or_none(m.data, EpisodeResult)
             if res is None:
                 undecodable += 1
                 continue
             rec(ns, res.episode).result = res
         else:
-            a = ros_io.deserialize_or_none(m.data, UavAction)
+            a = cdr.deserialize_or_none(m.data, UavAction)
             if a is None:
                 undecodable += 1
                 continue
@@ -224,7 +224,7 @@ def check_episode(
     first = rec.states[step0]
     p = _params_for(params, first)
     names = [u.name for u in first.uavs]
-    sa = ros_io.state_from_msg(first, p.names)
+    sa = convert.state_from_msg(first, p.names)
     core = BatchArena(p, n_envs=1)
     obs = core.set_state(
         pos=sa.pos[None], yaw=sa.yaw[None], speed=sa.speed[None], cooldown=sa.cooldown[None], t=[step0]
@@ -317,17 +317,17 @@ class RoundRecord:
 
     arena: str
     episode: int  # arena 0's episode id; arena k plays (episode + k) mod 2**32
-    states: dict[int, ros_io.StateBatchArrays] = field(default_factory=dict)  # step -> state batch
-    rollouts: list[ros_io.RolloutArrays] = field(default_factory=list)
-    actions: dict[int, dict[str, ros_io.ActionBatchArrays]] = field(default_factory=dict)  # step -> name ->
-    result: ros_io.EpisodeResultArrays | None = None
+    states: dict[int, convert.StateBatchArrays] = field(default_factory=dict)  # step -> state batch
+    rollouts: list[convert.RolloutArrays] = field(default_factory=list)
+    actions: dict[int, dict[str, cdr.ActionBatchArrays]] = field(default_factory=dict)  # step -> name ->
+    result: convert.EpisodeResultArrays | None = None
 
 
 _BATCH_KINDS = (
-    (ros_io.ARENA_STATE_BATCH_TOPIC, "uav_duel_msgs/msg/ArenaStateBatch"),
-    (ros_io.ROLLOUT_TOPIC, "uav_duel_msgs/msg/RolloutBatch"),
-    (ros_io.EPISODE_RESULT_BATCH_TOPIC, "uav_duel_msgs/msg/EpisodeResultBatch"),
-    (ros_io.ACTION_BATCH_TOPIC, "uav_duel_msgs/msg/ActionBatch"),
+    (ros_topics.ARENA_STATE_BATCH_TOPIC, "uav_duel_msgs/msg/ArenaStateBatch"),
+    (ros_topics.ROLLOUT_TOPIC, "uav_duel_msgs/msg/RolloutBatch"),
+    (ros_topics.EPISODE_RESULT_BATCH_TOPIC, "uav_duel_msgs/msg/EpisodeResultBatch"),
+    (ros_topics.ACTION_BATCH_TOPIC, "uav_duel_msgs/msg/ActionBatch"),
 )
 
 
@@ -354,19 +354,19 @@ def load_rounds(
     for m in iter_raw_messages(bag, topics=list(kind), start_time=start_time, end_time=end_time):
         ns, suffix = kind[m.topic]
         try:
-            if suffix == ros_io.ARENA_STATE_BATCH_TOPIC:
-                s = ros_io.state_batch_from_msg(_deserialize(m.data, ArenaStateBatch))
+            if suffix == ros_topics.ARENA_STATE_BATCH_TOPIC:
+                s = convert.state_batch_from_msg(_deserialize(m.data, ArenaStateBatch))
                 rec(ns, s.episode).states[s.step] = s
-            elif suffix == ros_io.ROLLOUT_TOPIC:
-                r = ros_io.rollout_from_msg(_deserialize(m.data, RolloutBatch))
+            elif suffix == ros_topics.ROLLOUT_TOPIC:
+                r = convert.rollout_from_msg(_deserialize(m.data, RolloutBatch))
                 rec(ns, r.episode).rollouts.append(r)
-            elif suffix == ros_io.EPISODE_RESULT_BATCH_TOPIC:
-                res = ros_io.episode_results_from_msg(_deserialize(m.data, EpisodeResultBatch))
+            elif suffix == ros_topics.EPISODE_RESULT_BATCH_TOPIC:
+                res = convert.episode_results_from_msg(_deserialize(m.data, EpisodeResultBatch))
                 rec(ns, res.episode).result = res
             else:
-                a = ros_io.action_batch_from_bytes(m.data)
+                a = cdr.action_batch_from_bytes(m.data)
                 rec(ns, a.episode).actions.setdefault(a.step, {})[a.name] = a
-        except ros_io.MessageError:
+        except convert.MessageError:
             undecodable += 1
     if undecodable:
         log.warning("%s: %d batched messages are not valid for their topic's type: skipped", bag, undecodable)
@@ -374,9 +374,9 @@ def load_rounds(
 
 
 def _deserialize(data: bytes, msg_type: type) -> Any:
-    msg = ros_io.deserialize_or_none(data, msg_type)
+    msg = cdr.deserialize_or_none(data, msg_type)
     if msg is None:
-        raise ros_io.MessageError(f"not a valid {msg_type.__name__}")
+        raise convert.MessageError(f"not a valid {msg_type.__name__}")
     return msg
 
 
@@ -390,7 +390,7 @@ def _rows(ids: np.ndarray, envs: np.ndarray) -> np.ndarray | None:
     return rows
 
 
-def round_params(first: ros_io.StateBatchArrays, params: ArenaParams | None) -> ArenaParams:
+def round_params(first: convert.StateBatchArrays, params: ArenaParams | None) -> ArenaParams:
     """`params` checked against a round's first state batch; without them the defaults, fitted to it."""
     a = len(first.names)
     p = params or ArenaParams()
@@ -469,8 +469,8 @@ def check_round(
     s0 = first.state
     core.set_state(pos=s0[..., :2], yaw=s0[..., 2], speed=s0[..., 3], cooldown=first.cooldown, t=0)
     # step -> (rollout, index, rows): its state at that step, and its step from it (s < n_steps)
-    states_at: dict[int, tuple[ros_io.RolloutArrays, int, np.ndarray]] = {}
-    steps_at: dict[int, tuple[ros_io.RolloutArrays, int, np.ndarray]] = {}
+    states_at: dict[int, tuple[convert.RolloutArrays, int, np.ndarray]] = {}
+    steps_at: dict[int, tuple[convert.RolloutArrays, int, np.ndarray]] = {}
     for r in rec.rollouts:
         rows = _rows(r.env_ids, envs)
         if rows is not None:
@@ -594,7 +594,7 @@ def main(argv: list[str] | None = None) -> int:
         params = load_params_file(args.params) if args.params else None
         wanted = {int(x) for x in args.episodes.split(",")} if args.episodes else None
         checks = resimulate(bag, params, wanted, args.default_action)
-    except (BagError, ValueError, ros_io.MessageError) as e:
+    except (BagError, ValueError, convert.MessageError) as e:
         log.error("resim: %s", e)
         return 2
     counts: dict[str, int] = {}

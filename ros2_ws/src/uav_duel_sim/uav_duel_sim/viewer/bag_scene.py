@@ -23,7 +23,7 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert, ros_topics
 from uav_duel_sim.bag.mcap_bag import BagError, bag_files
 from uav_duel_sim.bag.resim import bag_arena_params
 from uav_duel_sim.core.params import ArenaParams
@@ -48,7 +48,7 @@ class _Arena:
 
 def _namespace(topic: str, type_name: str) -> str | None:
     """The arena namespace of a state topic ('/' for the root), None if `topic` is no state topic."""
-    for spec in ros_io.arena_topic_specs([]):
+    for spec in ros_topics.arena_topic_specs([]):
         if spec.type_name == type_name and type_name in STATE_DECODERS and topic.endswith("/" + spec.name):
             return topic[: -len(spec.name) - 1] or "/"
     return None
@@ -104,7 +104,7 @@ def write_scene_bag(
                     if arena is None:
                         params = stored.get(ns) or stored.get("*") or ArenaParams()
                         sid = schema_id(scene_schema.name, scene_schema.encoding, scene_schema.data)
-                        scene_topic = ros_io.arena_topic("" if ns == "/" else ns, ros_io.SCENE_TOPIC)
+                        scene_topic = ros_topics.arena_topic("" if ns == "/" else ns, ros_topics.SCENE_TOPIC)
                         scid = w.register_channel(
                             topic=scene_topic, message_encoding="protobuf", schema_id=sid
                         )
@@ -117,7 +117,7 @@ def write_scene_bag(
 def _draw(w: Writer, arena: _Arena, type_name: str, data: bytes, t: int, period_ns: int, index: int) -> None:
     try:
         frame = STATE_DECODERS[type_name].frame(data, index, arena.decoder)
-    except ros_io.MessageError as exc:
+    except convert.MessageError as exc:
         arena.undrawable += 1
         if arena.undrawable == 1:
             log.warning("%s: a state that cannot be drawn (%s); more are counted", arena.namespace, exc)

@@ -4,7 +4,7 @@ Each function takes the serialized message (a raw subscription's bytes), the ind
 and the per-arena decoding state, and returns that arena's frame, or None if the message does not hold
 that arena. ``STATE_DECODERS`` maps a type name to its StateReader (that function, how to make the
 decoding state from the arena's ArenaParams, and what the last message held); the viewer draws from the
-state topics of each arena namespace whose type is in it (``ros_io.arena_topic_specs``, group "states"):
+state topics of each arena namespace whose type is in it (``ros_topics.arena_topic_specs``, group "states"):
 ArenaState (one arena) and ArenaStateBatch (N arenas, ``n_envs`` > 1).
 
 ArenaStateBatch carries poses and cooldowns but no hit counters (docs/arena-node.md), so its reader keeps
@@ -25,7 +25,7 @@ import numpy as np
 from rclpy.serialization import deserialize_message
 
 from uav_duel_msgs.msg import ArenaState, ArenaStateBatch
-from uav_duel_sim import ros_io
+from uav_duel_sim import cdr, convert
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.params import ArenaParams
 from uav_duel_sim.viewer.scene import ArenaFrame
@@ -34,19 +34,19 @@ ARENA_STATE_TYPE = "uav_duel_msgs/msg/ArenaState"
 ARENA_STATE_BATCH_TYPE = "uav_duel_msgs/msg/ArenaStateBatch"
 
 
-def frame_from_arena_state(data: bytes, arena_index: int, dec: ros_io.ArenaStateDecoder) -> ArenaFrame | None:
-    """ArenaState holds one arena (index 0). Read with ros_io's struct decoder (validated: names in
+def frame_from_arena_state(data: bytes, arena_index: int, dec: cdr.ArenaStateDecoder) -> ArenaFrame | None:
+    """ArenaState holds one arena (index 0). Read with cdr's struct decoder (validated: names in
     arena order, finite poses); another CDR encapsulation falls back to rclpy's deserialization."""
     if arena_index != 0:
         return None
     try:
         return ArenaFrame.from_fields(dec.decode_fields(data))
-    except ros_io.UnsupportedEncoding:
+    except cdr.UnsupportedEncoding:
         try:
             msg = deserialize_message(data, ArenaState)
         except Exception as exc:  # rclpy raises RMWError (a RuntimeError) for bytes it cannot read
-            raise ros_io.MessageError(f"ArenaState: not deserializable ({exc})") from None
-        st = ros_io.state_from_msg(msg, dec.names)  # validated: names in order, finite values
+            raise convert.MessageError(f"ArenaState: not deserializable ({exc})") from None
+        st = convert.state_from_msg(msg, dec.names)  # validated: names in order, finite values
         u = msg.uavs
         return ArenaFrame(
             int(msg.episode), int(msg.step), int(msg.t_max), st.pos[:, 0].tolist(), st.pos[:, 1].tolist(),
@@ -56,12 +56,12 @@ def frame_from_arena_state(data: bytes, arena_index: int, dec: ros_io.ArenaState
 
 
 class StateBatchFrames:
-    """The decoding state of one drawn arena of an ArenaStateBatch: ros_io's decoder (the agents'), and
+    """The decoding state of one drawn arena of an ArenaStateBatch: cdr's decoder (the agents'), and
     the hit counters of the drawn arena's episode, kept from the core's firing test (module docstring)."""
 
     def __init__(self, p: ArenaParams) -> None:
         self.p = p
-        self.decoder = ros_io.StateBatchDecoder(p.names, p.n_red)
+        self.decoder = cdr.StateBatchDecoder(p.names, p.n_red)
         self.judge = BatchArena(p, n_envs=1)  # the core's test, on one arena's state
         self.judge.reset(seed=0)  # (any state: shot_test overwrites it with the judged one)
         # cooldown == t_cool after a step: its UAV shot (or, cooldown_starts_on "hit", hit) in that step
@@ -80,14 +80,14 @@ class StateBatchFrames:
             n = state.shape[0]
             ids = self.decoder.env_ids
             return episode, step, t_max, state, cooldown, ids if ids.size else np.arange(n)
-        except ros_io.UnsupportedEncoding:
+        except cdr.UnsupportedEncoding:
             try:
                 msg = deserialize_message(data, ArenaStateBatch)
             except Exception as exc:  # rclpy raises RMWError (a RuntimeError) for bytes it cannot read
-                raise ros_io.MessageError(f"ArenaStateBatch: not deserializable ({exc})") from None
-            b = ros_io.state_batch_from_msg(msg, self.p.names)  # validated as the decoder validates
+                raise convert.MessageError(f"ArenaStateBatch: not deserializable ({exc})") from None
+            b = convert.state_batch_from_msg(msg, self.p.names)  # validated as the decoder validates
             if b.n_red != self.p.n_red:
-                raise ros_io.MessageError(f"ArenaStateBatch.n_red is not {self.p.n_red}") from None
+                raise convert.MessageError(f"ArenaStateBatch.n_red is not {self.p.n_red}") from None
             return b.episode, b.step, b.t_max, b.state, b.cooldown, b.env_ids
 
     def frame(self, data: bytes, arena_index: int) -> ArenaFrame | None:
@@ -97,7 +97,7 @@ class StateBatchFrames:
         if rows.size == 0:
             return None
         s, cool = state[rows[0]], cooldown[rows[0]].tolist()
-        ep = int(ros_io.round_episodes(episode, np.asarray([arena_index]))[0])
+        ep = int(convert.round_episodes(episode, np.asarray([arena_index]))[0])
         key = (ep, step)
         if key != self.key:  # a re-sent state (the lockstep's) adds nothing
             if step == 0 or self.key is None or self.key[0] != ep:
@@ -157,7 +157,7 @@ class StateReader:
 
 STATE_DECODERS: dict[str, StateReader] = {
     ARENA_STATE_TYPE: StateReader(
-        lambda p: ros_io.ArenaStateDecoder(p.names), frame_from_arena_state, lambda _d: "arena 0 only",
+        lambda p: cdr.ArenaStateDecoder(p.names), frame_from_arena_state, lambda _d: "arena 0 only",
         lambda _d: None,
     ),
     ARENA_STATE_BATCH_TYPE: StateReader(

@@ -6,7 +6,7 @@
 Panels: a 3D panel on the arena's scene (the viewer's SceneUpdate, and the arena's MarkerArray where a
 bag holds it), a Plot of the learner's win rate and tau_exp (from TrainingStatus itself, so it plots a
 bag too), a Plot of updates/s and the weights version (the viewer's progress channel: live only), and a
-Raw Messages panel on the episode results. Topic names come from ros_io; the file in the repository
+Raw Messages panel on the episode results. Topic names come from ros_topics; the file in the repository
 is this module's output (a test checks they agree).
 """
 
@@ -18,18 +18,18 @@ from pathlib import Path
 
 import foxglove.layouts as fl
 
-from uav_duel_sim import ros_io
+from uav_duel_sim import ros_topics
 from uav_duel_sim.core.params import ArenaParams
 from uav_duel_sim.viewer.scene import FRAME_ID
 
 SHIPPED = Path(__file__).resolve().parents[2] / "config" / "foxglove_layout.json"  # in the source tree
 
 
-def viewer_layout(namespace: str = "", learner_prefix: str = ros_io.DEFAULT_LEARNER_PREFIX) -> fl.Layout:
+def viewer_layout(namespace: str = "", learner_prefix: str = ros_topics.DEFAULT_LEARNER_PREFIX) -> fl.Layout:
     """The layout for one arena namespace ('' = the root) and one learner."""
     half = ArenaParams().half_size
-    status = ros_io.training_status_topic(learner_prefix)
-    progress = ros_io.learner_progress_topic(learner_prefix)
+    status = ros_topics.training_status_topic(learner_prefix)
+    progress = ros_topics.learner_progress_topic(learner_prefix)
     arena = fl.ThreeDeePanel(
         title="arena",
         config=fl.ThreeDeeConfig(
@@ -43,12 +43,12 @@ def viewer_layout(namespace: str = "", learner_prefix: str = ros_io.DEFAULT_LEAR
                 target_offset=(0.0, 0.0, 0.0),
             ),
             topics={
-                ros_io.arena_topic(namespace, ros_io.SCENE_TOPIC): fl.BaseRendererSceneUpdateTopicSettings(
-                    visible=True
-                ),
-                ros_io.arena_topic(namespace, ros_io.MARKERS_TOPIC): fl.BaseRendererRosMarkerTopicSettings(
-                    visible=True
-                ),
+                ros_topics.arena_topic(
+                    namespace, ros_topics.SCENE_TOPIC
+                ): fl.BaseRendererSceneUpdateTopicSettings(visible=True),
+                ros_topics.arena_topic(
+                    namespace, ros_topics.MARKERS_TOPIC
+                ): fl.BaseRendererRosMarkerTopicSettings(visible=True),
             },
             layers={
                 "grid": fl.BaseRendererGridLayerSettings(
@@ -66,7 +66,7 @@ def viewer_layout(namespace: str = "", learner_prefix: str = ros_io.DEFAULT_LEAR
     results = fl.RawMessagesPanel(
         title="episode results",
         config=fl.RawMessagesConfig(
-            topic_path=ros_io.arena_topic(namespace, ros_io.EPISODE_RESULT_TOPIC), expansion="all"
+            topic_path=ros_topics.arena_topic(namespace, ros_topics.EPISODE_RESULT_TOPIC), expansion="all"
         ),
     )
     side = fl.SplitContainer(
@@ -98,7 +98,7 @@ def layout_json(layout: fl.Layout) -> str:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--namespace", default="", help="the arena namespace to show ('' = the root)")
-    ap.add_argument("--learner-prefix", default=ros_io.DEFAULT_LEARNER_PREFIX)
+    ap.add_argument("--learner-prefix", default=ros_topics.DEFAULT_LEARNER_PREFIX)
     ap.add_argument("--out", type=Path, help="write here instead of stdout")
     args = ap.parse_args(argv)
     text = layout_json(viewer_layout(args.namespace, args.learner_prefix))

@@ -67,7 +67,7 @@ class ArenaFrame:
 
     @classmethod
     def from_fields(cls, v: Sequence[Any]) -> ArenaFrame:
-        """From ros_io.ArenaStateDecoder.decode_fields' flat tuple (3 + 8 values per UAV)."""
+        """From cdr.ArenaStateDecoder.decode_fields' flat tuple (3 + 8 values per UAV)."""
         return cls(v[0], v[1], v[2], v[3::8], v[4::8], v[5::8], v[6::8], v[7::8], v[8::8], v[9::8], v[10::8])
 
 

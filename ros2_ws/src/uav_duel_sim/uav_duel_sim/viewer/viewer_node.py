@@ -40,7 +40,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
 from uav_duel_msgs.msg import TrainingStatus
-from uav_duel_sim import ros_io
+from uav_duel_sim import cdr, convert, ros_io, ros_topics
 from uav_duel_sim.bag.schema import full_definition_text, message_class
 from uav_duel_sim.core.params import ArenaParams
 from uav_duel_sim.ros_io import ConfigError, ParamOpt
@@ -62,7 +62,7 @@ PARAMS: dict[str, ParamOpt] = {
     ),
     "n_red": ParamOpt(3, "red team size until the arena's own ArenaParams are known", 1, 255),
     "n_blue": ParamOpt(3, "blue team size until the arena's own ArenaParams are known", 1, 255),
-    "learner_prefix": ParamOpt(ros_io.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics"),
+    "learner_prefix": ParamOpt(ros_topics.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics"),
     "host": ParamOpt(
         "127.0.0.1",
         "address the WebSocket server binds to: 127.0.0.1 = this machine only; 0.0.0.0 = every interface "
@@ -71,7 +71,7 @@ PARAMS: dict[str, ParamOpt] = {
     "port": ParamOpt(8765, "WebSocket port (0 = any free port; the log names it)", 0, 65535),
     "topics": ParamOpt(
         ["states", "results", "status", "learner"],
-        "groups of topics served as they are (ros_io TopicSpec groups; uav_states = the per-UAV UavState)",
+        "groups of topics served as they are (ros_topics TopicSpec groups; uav_states = the per-UAV UavState)",
         choices=TOPIC_GROUPS,
     ),
     "topic_rate_hz": ParamOpt(
@@ -140,7 +140,7 @@ class _Source:
         """Take the samples the reader holds (oldest first, at most `limit`), forward the newest."""
         if self.sub is None:
             return
-        taken = [data for data, _ in ros_io.take_serialized(self.sub, limit)]
+        taken = [data for data, _ in cdr.take_serialized(self.sub, limit)]
         if not taken:
             return
         self.received += len(taken)
@@ -169,7 +169,7 @@ class _ArenaView:
 
     def __init__(self, node: ViewerNode, namespace: str, params: ArenaParams) -> None:
         self.node, self.namespace = node, namespace
-        self.channel = SceneUpdateChannel(node.resolve(namespace, ros_io.SCENE_TOPIC), context=node.fox)
+        self.channel = SceneUpdateChannel(node.resolve(namespace, ros_topics.SCENE_TOPIC), context=node.fox)
         self.track = SceneTrack(params, label=namespace.strip("/"), linger_s=node.shot_linger_s)
         self.decoders: dict[str, Any] = {}
         self._make_decoders()
@@ -212,7 +212,7 @@ class _ArenaView:
         reader, dec = STATE_DECODERS[state_type], self.decoders[state_type]
         try:
             frame = reader.frame(data, self.node.arena_index, dec)
-        except ros_io.MessageError as exc:
+        except convert.MessageError as exc:
             self.decode_errors += 1
             self.node.get_logger().warning(
                 f"{self.namespace or '/'}: a state the viewer cannot draw ({self.decode_errors} so far): {exc}",
@@ -274,7 +274,7 @@ class ViewerNode(Node):
     def __init__(self) -> None:
         super().__init__("viewer")
         cfg = ros_io.declare_params(self, PARAMS)
-        if err := ros_io.learner_prefix_error(cfg["learner_prefix"]):
+        if err := ros_topics.learner_prefix_error(cfg["learner_prefix"]):
             raise ConfigError(err)
         self.cfg = cfg
         self.arena_index: int = cfg["arena_index"]
@@ -311,7 +311,7 @@ class ViewerNode(Node):
 
     # ------------------------------------------------------------------ what to serve
     def resolve(self, namespace: str, topic: str) -> str:
-        return ros_io.resolve_arena_topic(namespace, topic, self.get_namespace())
+        return ros_topics.resolve_arena_topic(namespace, topic, self.get_namespace())
 
     def _source(self, name: str, type_name: str, qos: Any, per_step: bool) -> _Source:
         src = self.sources.get(name)
@@ -338,10 +338,10 @@ class ViewerNode(Node):
     def _plan(self, params: ArenaParams) -> None:
         groups = set(self.cfg["topics"])
         names = params.names
-        uav_state = {ros_io.uav_state_topic(n) for n in names}
+        uav_state = {ros_topics.uav_state_topic(n) for n in names}
         for ns in dict.fromkeys(self.cfg["arena_namespaces"] or [""]):
             view: _ArenaView | None = None
-            for spec in ros_io.arena_topic_specs(names):
+            for spec in ros_topics.arena_topic_specs(names):
                 group = "uav_states" if spec.name in uav_state else spec.group
                 src = None
                 if group in groups:
@@ -360,13 +360,13 @@ class ViewerNode(Node):
                         arena = f"{src.name.rsplit('/' + spec.name, 1)[0]}/{ARENA_NODE_NAME}"
                         self._param_asks.append([view, AsyncParameterClient(self, arena), 0.0])
         prefix = self.cfg["learner_prefix"]
-        for spec in ros_io.learner_topic_specs(names, prefix):
+        for spec in ros_topics.learner_topic_specs(names, prefix):
             if spec.group in groups:
                 self._serve(self._source(spec.name, spec.type_name, spec.qos, False))
-        status = ros_io.training_status_topic(prefix)
-        src = self._source(status, "uav_duel_msgs/msg/TrainingStatus", ros_io.STATUS_QOS, False)
+        status = ros_topics.training_status_topic(prefix)
+        src = self._source(status, "uav_duel_msgs/msg/TrainingStatus", ros_topics.STATUS_QOS, False)
         self.progress = foxglove.Channel(
-            ros_io.learner_progress_topic(prefix), schema=PROGRESS_SCHEMA, context=self.fox
+            ros_topics.learner_progress_topic(prefix), schema=PROGRESS_SCHEMA, context=self.fox
         )
         src.consumers.append((self.progress.has_sinks, self._on_training_status))
 
@@ -400,7 +400,7 @@ class ViewerNode(Node):
                 view.publish_scene()
 
     def _on_training_status(self, data: bytes) -> None:
-        msg = ros_io.deserialize_or_none(data, TrainingStatus)
+        msg = cdr.deserialize_or_none(data, TrainingStatus)
         if msg is None:
             self.get_logger().warning(
                 "a TrainingStatus that is not valid CDR: skipped", throttle_duration_sec=5.0
