@@ -30,7 +30,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import paperlib as pl
-from report import _plt, compact_png, git_commit, replace_block
+from report import compact_png, git_commit, headless_pyplot, replace_block
 
 from uav_duel_agents.policy_file import flight_of
 from uav_duel_learner.evaluation import evaluate
@@ -105,7 +105,7 @@ def curves(results: Path, protocols: list[str], path: Path) -> Path | None:
     per block of episodes) over arena-steps, for every run of the protocols that logged them."""
     import csv
 
-    plt = _plt()
+    plt = headless_pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), dpi=80)
     colors = plt.get_cmap("tab10")
     k = 0

@@ -30,7 +30,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import paperlib as pl
-from report import COLORS, ROOT, _plt, compact_png, git_commit, replace_block
+from report import COLORS, ROOT, compact_png, git_commit, headless_pyplot, replace_block
 
 from uav_duel_learner.evaluation import evaluate
 from uav_duel_learner.opponents import TeamPolicy, file_policy, pilot_policy
@@ -115,7 +115,7 @@ def table(names: list[str], elo: np.ndarray, score: np.ndarray, games: np.ndarra
 
 
 def figure(names: list[str], elo: np.ndarray, path: Path) -> Path:
-    plt = _plt()
+    plt = headless_pyplot()
     order = np.argsort(elo)
     fig, ax = plt.subplots(figsize=(7, max(3.0, 0.18 * len(names))))
     colors = []

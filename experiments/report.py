@@ -79,7 +79,7 @@ def summarize_run(data: dict[str, np.ndarray], fraction: float, window: int = 20
 
 
 # --- figures -------------------------------------------------------------------------------------------
-def _plt() -> Any:
+def headless_pyplot() -> Any:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -90,7 +90,7 @@ def _plt() -> Any:
 
 def fig1_panels(runs: dict, path: Path, title: str, window: int = 200) -> Path:
     """One panel per algorithm: raw wins of every seed (faint dots) and each seed's moving average."""
-    plt = _plt()
+    plt = headless_pyplot()
     algos = list(runs)
     ncol = 2 if len(algos) > 1 else 1
     nrow = math.ceil(len(algos) / ncol)
@@ -126,7 +126,7 @@ def fig1_overlay(
     runs: dict, path: Path, title: str, window: int = 200, baselines: dict | None = None
 ) -> Path:
     """The algorithms' moving-average win rates: mean over seeds, band = min..max over seeds."""
-    plt = _plt()
+    plt = headless_pyplot()
     fig, ax = plt.subplots(figsize=(8, 4.2), dpi=80)
     for algo, seeds in runs.items():
         curves = [pl.moving_average(r["data"]["win"], window) for r in seeds.values()]

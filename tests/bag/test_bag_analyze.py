@@ -13,7 +13,7 @@ from rclpy.serialization import serialize_message
 from uav_duel_msgs.msg import ArenaState, EpisodeResult, UavState
 from uav_duel_sim import convert
 from uav_duel_sim.bag import analysis
-from uav_duel_sim.bag.analyze import _shots, episode_rows
+from uav_duel_sim.bag.analyze import episode_rows, shots_from_actions
 from uav_duel_sim.bag.analyze import main as analyze_main
 from uav_duel_sim.bag.mcap_bag import BagWriter, TopicInfo
 
@@ -148,7 +148,7 @@ def _state(step: int, cooldowns: list[int], hits: list[int], times_hit: list[int
 def test_shots_are_read_from_fire_actions_and_counters() -> None:
     s0 = _state(0, [0, 3, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0])
     s1 = _state(1, [5, 2, 5, 0], [1, 0, 0, 0], [0, 0, 1, 0])  # adv1 hit UAV 2; UAV 2 fired and missed
-    shots = _shots([s0, s1], {0: np.array([5, 5, 5, 0])})
+    shots = shots_from_actions([s0, s1], {0: np.array([5, 5, 5, 0])})
     assert [(s.shooter, s.kind, s.victim) for s in shots] == [
         (0, "hit", 2),
         (1, "cooling", -1),

@@ -12,16 +12,9 @@ from rclpy.serialization import deserialize_message
 from support.ros_procs import RosProcesses, ros_context
 from uav_duel_sim.bag.mcap_bag import bag_topics
 from uav_duel_sim.bag.qos import replay_qos
-from uav_duel_sim.bag.replay_node import remap
 from uav_duel_sim.bag.schema import message_class
 
 pytestmark = pytest.mark.ros
-
-
-def test_remap() -> None:
-    assert remap("/arena/state", "/replay") == "/replay/arena/state"
-    assert remap("/arena/state", "replay/") == "/replay/arena/state"
-    assert remap("/arena/state", "") == "/arena/state"
 
 
 def test_replay_republishes_the_bag_in_order_under_a_namespace(ros: RosProcesses, tmp_path: Path) -> None:
@@ -44,7 +37,7 @@ def test_replay_republishes_the_bag_in_order_under_a_namespace(ros: RosProcesses
             )
             node.create_subscription(
                 message_class(info.type_name),
-                remap(name, "/replay"),
+                "/replay" + name,
                 lambda data, n=name: got.append((n, data)),
                 qos,
                 raw=True,

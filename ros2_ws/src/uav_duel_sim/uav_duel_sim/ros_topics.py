@@ -132,20 +132,31 @@ class TopicSpec:
     arena_messages: str = "both"
 
 
-def arena_topic(namespace: str, topic: str) -> str:
-    """Absolute name of an arena topic: "" is the root namespace, "arena1" and "/arena1/" mean "/arena1"."""
+def arena_topic(namespace: str, topic: str, node_namespace: str = "/") -> str:
+    """Absolute name of `topic` in `namespace`: the one namespace rule of every node, tool and test.
+
+    An absolute `topic` is itself. `namespace` "" is `node_namespace` (a tool's own namespace for its
+    `arena_namespaces` entries; the root namespace by default); "/" is the root; "arena1", "/arena1/" and
+    " arena1 " all mean "/arena1". `topic` "" names the namespace itself ("/arena1/", root "/"): the learner's
+    key of an arena. A recorded (absolute) name moves under a namespace as a relative one: replay resolves
+    ``arena_topic(ns, recorded.lstrip("/"))``.
+    """
     if topic.startswith("/"):
         return topic
-    ns = namespace.strip().strip("/")
+    ns = (node_namespace if namespace == "" else namespace).strip().strip("/")
     return f"/{ns}/{topic}" if ns else f"/{topic}"
 
 
-def resolve_arena_topic(namespace: str, topic: str, node_namespace: str) -> str:
-    """An arena topic for a tool's `arena_namespaces` entry: '' = the tool node's own namespace, '/' = root."""
-    if topic.startswith("/"):
-        return topic
-    ns = node_namespace if namespace == "" else ("" if namespace.strip("/") == "" else namespace)
-    return arena_topic(ns, topic)
+def topic_namespace(topic: str, suffix: str) -> str | None:
+    """The namespace in which the relative `suffix` resolves to `topic` (the inverse of `arena_topic`), or None.
+
+    ("/a1/arena/state", "arena/state") -> "/a1"; the root namespace is "/"; a topic that does not end in
+    "/" + suffix is None (so "/a1arena/state" is no arena's state topic).
+    """
+    tail = "/" + suffix
+    if not topic.endswith(tail):
+        return None
+    return topic[: -len(tail)] or "/"
 
 
 def arena_topic_specs(names: Sequence[str]) -> list[TopicSpec]:

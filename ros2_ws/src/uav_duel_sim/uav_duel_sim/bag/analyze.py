@@ -37,9 +37,9 @@ from uav_duel_sim.core.params import Action, ArenaParams
 from . import analysis
 from .analysis import Shot, Trajectory
 from .mcap_bag import BagError, bag_topics, iter_raw_messages
-from .resim import _suffix_ns, bag_arena_params, load_rounds, round_actions, round_params
+from .resim import bag_arena_params, load_rounds, round_actions, round_params
 
-__all__ = ["episode_rows", "main", "trajectories"]
+__all__ = ["episode_rows", "main", "shots_from_actions", "trajectories"]
 
 log = logging.getLogger(__name__)
 
@@ -48,7 +48,7 @@ def _topics_of(bag: Path, suffix: str, type_name: str) -> dict[str, str]:
     """{topic: arena namespace} of the bag's `suffix` topics of `type_name`."""
     out = {}
     for name, info in bag_topics(bag).items():
-        ns = _suffix_ns(name, suffix)
+        ns = ros_topics.topic_namespace(name, suffix)
         if ns is not None and info.type_name == type_name:
             out[name] = ns
     return out
@@ -124,7 +124,7 @@ def _row(
     return row
 
 
-def _shots(states: list[ArenaState], actions: dict[int, np.ndarray]) -> list[Shot]:
+def shots_from_actions(states: list[ArenaState], actions: dict[int, np.ndarray]) -> list[Shot]:
     """Shots from the applied FIRE actions: ready -> a shot, hit if the shooter's hit counter rose."""
     by_step = {int(s.step): s for s in states}
     out = []
@@ -217,7 +217,7 @@ def trajectories(
                 times=np.array([s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 - t0 for s in seq]),
                 pos=np.array([[(u.pose.x, u.pose.y) for u in s.uavs] for s in seq]),
                 yaw=np.array([[u.pose.theta for u in s.uavs] for s in seq]),
-                shots=_shots(seq, actions),
+                shots=shots_from_actions(seq, actions),
                 half_size=half_size,
             )
         )

@@ -40,6 +40,7 @@ __all__ = [
     "bag_files",
     "bag_topics",
     "dump_metadata_yaml",
+    "dump_yaml",
     "iter_raw_messages",
     "read_metadata",
 ]
@@ -301,7 +302,7 @@ class BagWriter:
         )
 
     def _bag_info_yaml(self) -> str:
-        return _dump_yaml(self._bag_info()).rstrip("\n")
+        return dump_yaml(self._bag_info()).rstrip("\n")
 
     def _write_metadata_yaml(self) -> None:
         write_metadata_yaml(self.bag_dir, self._bag_info())
@@ -315,7 +316,7 @@ class _IndentedDumper(yaml.SafeDumper):
         super().increase_indent(flow, False)
 
 
-def _dump_yaml(data: Any) -> str:
+def dump_yaml(data: Any) -> str:
     return yaml.dump(
         data, Dumper=_IndentedDumper, sort_keys=False, default_flow_style=False, allow_unicode=True
     )
@@ -369,7 +370,7 @@ def bag_info(
 
 
 def dump_metadata_yaml(info: dict[str, Any]) -> str:
-    return _dump_yaml({"rosbag2_bagfile_information": info})
+    return dump_yaml({"rosbag2_bagfile_information": info})
 
 
 def write_metadata_yaml(bag_dir: Path, info: dict[str, Any]) -> None:

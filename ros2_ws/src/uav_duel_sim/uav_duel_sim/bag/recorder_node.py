@@ -144,9 +144,9 @@ class _Callback:
 def _arena_ns(state_topic: str) -> str:
     """The arena namespace of one of its state topics ("/a1/arena/state_batch" -> "/a1", root: "/")."""
     for rel in (ros_topics.ARENA_STATE_TOPIC, ros_topics.ARENA_STATE_BATCH_TOPIC):
-        tail = "/" + rel
-        if state_topic.endswith(tail):
-            return state_topic[: -len(tail)] or "/"
+        ns = ros_topics.topic_namespace(state_topic, rel)
+        if ns is not None:
+            return ns
     return state_topic
 
 
@@ -238,10 +238,10 @@ class RecorderNode(Node):
         if explicit:
             known: dict[str, ros_topics.TopicSpec] = {}
             for ns in self._namespaces:
-                known.update({ros_topics.resolve_arena_topic(ns, s.name, node_ns): s for s in arena})
+                known.update({ros_topics.arena_topic(ns, s.name, node_ns): s for s in arena})
             known.update({s.name: s for s in learner})
             for t in explicit:
-                full = ros_topics.resolve_arena_topic("", t, node_ns)
+                full = ros_topics.arena_topic("", t, node_ns)
                 spec = known.get(full)
                 if spec is not None:
                     self.topics[full] = _Topic(full, spec.type_name, spec.qos)
@@ -265,7 +265,7 @@ class RecorderNode(Node):
         for ns in self._namespaces:
             for s in arena:
                 if s.group in groups and (g("record_uav_states") or s.name not in uav_state):
-                    full = ros_topics.resolve_arena_topic(ns, s.name, node_ns)
+                    full = ros_topics.arena_topic(ns, s.name, node_ns)
                     self.topics[full] = _Topic(full, s.type_name, s.qos)
         for s in learner:
             if s.group in groups:

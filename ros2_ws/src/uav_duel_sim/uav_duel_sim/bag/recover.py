@@ -31,9 +31,9 @@ from .mcap_bag import (
     PROFILE,
     BagError,
     TopicInfo,
-    _dump_yaml,
     bag_files,
     bag_info,
+    dump_yaml,
     read_metadata,
     write_metadata_yaml,
 )
@@ -191,7 +191,7 @@ def recover_bag(bag_dir: str | os.PathLike[str]) -> list[FileReport]:
     kept = [r for r in reports if r.status != "empty"]
     custom["recovered_by"] = "uav_duel_sim.bag.recover"
     info = _bag_info(kept, custom)
-    record = _dump_yaml(info).rstrip("\n")
+    record = dump_yaml(info).rstrip("\n")
     for path in unfinished:
         tmp = path.with_name(path.name + ".recovering")
         tmp.unlink(missing_ok=True)

@@ -20,11 +20,13 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from uav_duel_sim import ros_topics
+
 from .mcap_bag import BagError, bag_topics, iter_raw_messages
 from .qos import replay_qos
 from .schema import SchemaError, message_class
 
-__all__ = ["ReplayNode", "main", "remap"]
+__all__ = ["ReplayNode", "main"]
 
 T = ParameterType
 PARAMETERS: dict[str, tuple[Any, str, int]] = {
@@ -38,12 +40,6 @@ PARAMETERS: dict[str, tuple[Any, str, int]] = {
     "wait_timeout": (30.0, "s to wait for that subscriber before giving up", T.PARAMETER_DOUBLE),
     "loop": (False, "start again at the end", T.PARAMETER_BOOL),
 }  # fmt: skip
-
-
-def remap(topic: str, namespace: str) -> str:
-    """`topic` (absolute, as recorded) under `namespace`: remap("/arena/state", "/replay") = "/replay/arena/state"."""
-    ns = namespace.strip().strip("/")
-    return f"/{ns}{topic}" if ns else topic
 
 
 class ReplayNode(Node):
@@ -76,11 +72,15 @@ class ReplayNode(Node):
                 self.get_logger().warning(f"not replaying {name}: {e}")
                 continue
             qos = replay_qos(info.offered_qos_profiles, int(g("depth")))
-            self.pubs[name] = self.create_publisher(cls, remap(name, self.namespace), qos)
+            self.pubs[name] = self.create_publisher(cls, self.out_name(name), qos)
         self.get_logger().info(
             f"replaying {len(self.pubs)} topics of {self.bag} at rate {self.rate or 'max'}"
             + (f" under {self.namespace}" if self.namespace else "")
         )
+
+    def out_name(self, recorded: str) -> str:
+        """Where a recorded (absolute) topic is republished: moved under the `namespace` parameter."""
+        return ros_topics.arena_topic(self.namespace, recorded.lstrip("/"))
 
     def _sleep_until(self, deadline: float) -> bool:
         while rclpy.ok(context=self.context):
@@ -100,9 +100,7 @@ class ReplayNode(Node):
                 raise ValueError(f"wait_for: {topic!r} is not a replayed topic")
             while self.pubs[topic].get_subscription_count() == 0:
                 if time.monotonic() > deadline:
-                    raise TimeoutError(
-                        f"no subscriber on {remap(topic, self.namespace)} after {g('wait_timeout')} s"
-                    )
+                    raise TimeoutError(f"no subscriber on {self.out_name(topic)} after {g('wait_timeout')} s")
                 if not self._sleep_until(time.monotonic() + 0.05):
                     return False
         return True
@@ -131,7 +129,7 @@ class ReplayNode(Node):
 
     def summary(self) -> str:
         total = sum(self.published.values())
-        per = ", ".join(f"{remap(n, self.namespace)} {c}" for n, c in self.published.items() if c)
+        per = ", ".join(f"{self.out_name(n)} {c}" for n, c in self.published.items() if c)
         return f"replayed {total} messages of {self.bag}: {per}"
 
 

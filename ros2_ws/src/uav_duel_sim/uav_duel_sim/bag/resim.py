@@ -70,16 +70,6 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 
-def _suffix_ns(topic: str, suffix: str) -> str | None:
-    """The arena namespace of `topic` if it is that arena's `suffix` topic ("/a1/arena/state" -> "/a1")."""
-    tail = "/" + suffix
-    if topic == tail:
-        return "/"
-    if topic.endswith(tail):
-        return topic[: -len(tail)]
-    return None
-
-
 @dataclass
 class EpisodeRecord:
     """What a bag holds of one episode of one arena."""
@@ -106,7 +96,7 @@ def load_episodes(bag: str | Path) -> dict[tuple[str, int], EpisodeRecord]:
             (ros_topics.EPISODE_RESULT_TOPIC, "uav_duel_msgs/msg/EpisodeResult"),
             (ros_topics.ACTIONS_TOPIC, "uav_duel_msgs/msg/UavAction"),
         ):
-            ns = _suffix_ns(name, suffix)
+            ns = ros_topics.topic_namespace(name, suffix)
             if ns is not None and info.type_name == type_name:
                 kind[name] = (ns, suffix)
     episodes: dict[tuple[str, int], EpisodeRecord] = {}
@@ -342,7 +332,7 @@ def load_rounds(
     kind: dict[str, tuple[str, str]] = {}
     for name, info in bag_topics(bag).items():
         for suffix, type_name in _BATCH_KINDS:
-            ns = _suffix_ns(name, suffix)
+            ns = ros_topics.topic_namespace(name, suffix)
             if ns is not None and info.type_name == type_name and (namespaces is None or ns in namespaces):
                 kind[name] = (ns, suffix)
     rounds: dict[tuple[str, int], RoundRecord] = {}

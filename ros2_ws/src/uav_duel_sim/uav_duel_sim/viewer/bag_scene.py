@@ -49,8 +49,9 @@ class _Arena:
 def _namespace(topic: str, type_name: str) -> str | None:
     """The arena namespace of a state topic ('/' for the root), None if `topic` is no state topic."""
     for spec in ros_topics.arena_topic_specs([]):
-        if spec.type_name == type_name and type_name in STATE_DECODERS and topic.endswith("/" + spec.name):
-            return topic[: -len(spec.name) - 1] or "/"
+        ns = ros_topics.topic_namespace(topic, spec.name)
+        if spec.type_name == type_name and type_name in STATE_DECODERS and ns is not None:
+            return ns
     return None
 
 
@@ -104,7 +105,7 @@ def write_scene_bag(
                     if arena is None:
                         params = stored.get(ns) or stored.get("*") or ArenaParams()
                         sid = schema_id(scene_schema.name, scene_schema.encoding, scene_schema.data)
-                        scene_topic = ros_topics.arena_topic("" if ns == "/" else ns, ros_topics.SCENE_TOPIC)
+                        scene_topic = ros_topics.arena_topic(ns, ros_topics.SCENE_TOPIC)
                         scid = w.register_channel(
                             topic=scene_topic, message_encoding="protobuf", schema_id=sid
                         )

@@ -311,7 +311,7 @@ class ViewerNode(Node):
 
     # ------------------------------------------------------------------ what to serve
     def resolve(self, namespace: str, topic: str) -> str:
-        return ros_topics.resolve_arena_topic(namespace, topic, self.get_namespace())
+        return ros_topics.arena_topic(namespace, topic, self.get_namespace())
 
     def _source(self, name: str, type_name: str, qos: Any, per_step: bool) -> _Source:
         src = self.sources.get(name)
