@@ -11,9 +11,9 @@ from bag_helpers import fake_stream, reference_episodes, write_fake_bag
 from rclpy.serialization import serialize_message
 
 from uav_duel_msgs.msg import ArenaState, EpisodeResult, UavState
-from uav_duel_sim import ros_io
+from uav_duel_sim import convert
 from uav_duel_sim.bag import analysis
-from uav_duel_sim.bag.analyze import _shots, episode_rows
+from uav_duel_sim.bag.analyze import episode_rows, shots_from_actions
 from uav_duel_sim.bag.analyze import main as analyze_main
 from uav_duel_sim.bag.mcap_bag import BagWriter, TopicInfo
 
@@ -80,7 +80,7 @@ def test_a_drawn_and_a_lost_episode_are_tabled_as_the_arena_published_them(tmp_p
     with BagWriter(tmp_path / "b") as w:
         w.add_topic(TopicInfo("/episode_result", "uav_duel_msgs/msg/EpisodeResult"))
         for ep, (returns, winner) in enumerate(results):
-            msg = ros_io.episode_result_to_msg("/arena", ep, 100, names, 3, returns, zeros + ep, zeros + 2, zeros,
+            msg = convert.episode_result_to_msg("/arena", ep, 100, names, 3, returns, zeros + ep, zeros + 2, zeros,
                                                zeros, winner)  # fmt: skip
             w.write("/episode_result", serialize_message(msg), log_time=10**18 + ep)
     rows, _ = episode_rows(tmp_path / "b")
@@ -148,7 +148,7 @@ def _state(step: int, cooldowns: list[int], hits: list[int], times_hit: list[int
 def test_shots_are_read_from_fire_actions_and_counters() -> None:
     s0 = _state(0, [0, 3, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0])
     s1 = _state(1, [5, 2, 5, 0], [1, 0, 0, 0], [0, 0, 1, 0])  # adv1 hit UAV 2; UAV 2 fired and missed
-    shots = _shots([s0, s1], {0: np.array([5, 5, 5, 0])})
+    shots = shots_from_actions([s0, s1], {0: np.array([5, 5, 5, 0])})
     assert [(s.shooter, s.kind, s.victim) for s in shots] == [
         (0, "hit", 2),
         (1, "cooling", -1),
