@@ -19,6 +19,7 @@ agents need the same few cores).
 
 from __future__ import annotations
 
+import array
 import math
 import signal
 import sys
@@ -243,6 +244,7 @@ class LearnerNode(Node):
 
         self.resumed_from = self._resume()
         self._publish_lock = threading.Lock()
+        self._status_lock = threading.Lock()
         self._publish_weights()  # at once: version 1 on a fresh start, last + 1 after a resume
         self._publish_exploration()
 
@@ -256,6 +258,16 @@ class LearnerNode(Node):
         self._updates_at_start = self.core.algo.updates
         # One subscription per distinct arena (a namespace listed twice would deliver every batch twice).
         namespaces = list(dict.fromkeys(arena_topic(ns, "") for ns in p["arena_namespaces"] or [""]))
+        # The feed of each arena (uav_duel_sim.auth.feed_label): checked when this keyring holds its key (the
+        # swarm runner's does, for every arena of the run); a replayed message is refused by its tag.
+        self._feed: dict[str, tuple[str, bytes, auth.SeenTags]] = {}
+        if self.ring is not None:
+            for ns in namespaces:
+                label = auth.feed_label(ns)
+                if key := self.ring.hmac_keys.get(label, b""):
+                    self._feed[ns] = (label, key, auth.SeenTags())
+        self._status_label = auth.training_status_label(prefix)
+        self._status_seq = time.time_ns() // 1000  # TrainingStatus.sequence: rises across restarts
         # Results before transitions: a participant announces its readers in creation order, so an arena
         # that waits for a transitions reader (start_min_transition_subscribers) has matched the results
         # reader too. An arena node with n_envs > 1 sends the batched kinds instead.
@@ -288,6 +300,7 @@ class LearnerNode(Node):
             f"{schedule}, weights every {settings.publish_every_updates} updates (version {self.core.version}), "
             f"hmac {'on' if self.key else 'off'}, "
             f"signed {'on (run ' + self.ring.run_id.hex()[:8] + ')' if self.ring else 'OFF'}, "
+            f"feeds checked {len(self._feed)}/{len(namespaces)}, "
             + (f"resumed from {self.resumed_from}" if self.resumed_from else "fresh start")
         )
 
@@ -393,6 +406,11 @@ class LearnerNode(Node):
         msg.batches_rejected = counters["batches_rejected"]
         msg.transitions_stale = counters["transitions_stale"]
         msg.update_backlog = max(int(counters["update_backlog"]), 0)
+        self._status_seq += 1  # (publish_training_status holds _status_lock: sequences go out in order)
+        msg.sequence = self._status_seq
+        if self.ring is not None:
+            payload = auth.training_status_payload(self.ring.run_id, self._status_label, msg)
+            msg.signature = array.array("B", self.ring.sign(payload))
         return msg
 
     def node_status_msg(self) -> NodeStatus:
@@ -405,14 +423,22 @@ class LearnerNode(Node):
         msg.last_rejection = last
         return msg
 
+    def publish_training_status(self) -> None:
+        """Build and publish under one lock (the timer and the worker both publish): an arena refuses a
+        sequence not above the last it took, so they must leave in the order they were numbered."""
+        with self._status_lock:
+            self._training_pub.publish(self.training_status_msg())
+
     def publish_status(self) -> None:
-        self._training_pub.publish(self.training_status_msg())
+        self.publish_training_status()
         self._status_pub.publish(self.node_status_msg())
 
     # --- callbacks (executor thread) ----------------------------------------------------------------
     def _on_transitions(self, msg: TransitionBatch | RolloutBatch, ns: str) -> None:
         """A TransitionBatch, or a RolloutBatch (N arenas): its S * N joint transitions, the same rules
         (MADDPG family); the rollout itself (mappo, which learns from RolloutBatches only)."""
+        if not self._authentic(msg, ns, "batches"):
+            return
         on_policy = isinstance(self.core, OnPolicyLearner)
         try:
             if isinstance(msg, RolloutBatch):
@@ -441,6 +467,8 @@ class LearnerNode(Node):
 
     def _on_episode_result(self, msg: EpisodeResult | EpisodeResultBatch, ns: str) -> None:
         """An EpisodeResult, or an EpisodeResultBatch: N episodes, each one episode of the schedule."""
+        if not self._authentic(msg, ns, "episode_results"):
+            return
         try:
             if isinstance(msg, EpisodeResultBatch):
                 outcomes = ros_io.episode_results_from_msg(msg, self.names).outcomes()
@@ -455,6 +483,22 @@ class LearnerNode(Node):
                 out.arena or arena_topic(ns, ""), out.episode, out.steps, out.red_won
             )
         self._wake.set()
+
+    def _authentic(self, msg: Any, ns: str, kind: str) -> bool:
+        """Whether a feed message carries its arena's tag of this run and was not taken before (always, for an
+        arena whose key this keyring lacks); a refused one is counted as ``<kind>_rejected_<reason>``."""
+        feed = self._feed.get(ns)
+        if feed is None:
+            return True
+        label, key, seen = feed
+        try:
+            seen.check(auth.check_feed_tag(key, self.ring.run_id, label, msg))
+        except auth.AuthError as e:
+            text = f"{type(msg).__name__} on {arena_topic(ns, '')} ({e.reason}): {e.detail}"
+            self.core.reject(f"{kind}_rejected_{e.reason}", text)
+            self.get_logger().warning(f"refused {text}", throttle_duration_sec=1.0)
+            return False
+        return True
 
     # --- worker thread ------------------------------------------------------------------------------
     def start(self) -> None:
@@ -485,7 +529,7 @@ class LearnerNode(Node):
                 self._publish_weights()  # a Reptile step moved the actors: let the agents fly them
             if core.exploration_due():
                 self._publish_exploration()
-            self._training_pub.publish(self.training_status_msg())
+            self.publish_training_status()
             did = True
             if core.finished():
                 return True
@@ -495,7 +539,7 @@ class LearnerNode(Node):
             if core.publish_due():
                 self._publish_weights()
                 # at once, not at the next status period: an arena with wait_for_weights holds for it
-                self._training_pub.publish(self.training_status_msg())
+                self.publish_training_status()
             if core.finished():
                 return True
             every = int(self.p["checkpoint_every_updates"])

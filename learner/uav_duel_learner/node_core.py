@@ -82,6 +82,14 @@ COUNTERS = (
     "episode_results_received",
     "episode_results_rejected",
     "episode_results_duplicate",
+    # with this run's feed keys (uav_duel_sim.auth): refused before validation, by reason; neither counts as
+    # received nor touches the arena's sequence tracking (a forged seq must not make real batches duplicates)
+    "batches_rejected_untagged",
+    "batches_rejected_bad_tag",
+    "batches_rejected_replayed",
+    "episode_results_rejected_untagged",
+    "episode_results_rejected_bad_tag",
+    "episode_results_rejected_replayed",
     "episodes",
     "updates",
     "updates_skipped",

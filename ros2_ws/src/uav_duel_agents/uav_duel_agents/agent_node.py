@@ -72,6 +72,8 @@ WEIGHTS_WAIT_S = 3.0
 COUNTERS = (
     "states_received",
     "states_rejected",
+    # with this UAV's state key: states refused, by reason (uav_duel_sim.auth.RECEIVE_REASONS)
+    *(f"states_rejected_{r}" for r in auth.RECEIVE_REASONS),
     "states_repeated",
     "states_slow_path",
     "actions_sent",
@@ -82,6 +84,7 @@ COUNTERS = (
     *(f"weights_rejected_{r}" for r in wmod.REASONS),
     "exploration_accepted",
     "exploration_rejected",
+    *(f"exploration_rejected_{r}" for r in wmod.REASONS),
     "policy_version",
     "exploration_sequence",
     "act_ns_total",
@@ -314,6 +317,10 @@ class AgentNode(Node):
         self._action_label = auth.action_label(self.get_namespace(), self.uav)
         if self._ring is not None:
             self._action_key = self._ring.hmac_key(self._action_label)
+        # The states' tag for this UAV (checked when this keyring holds its state key, as the swarm runner's do)
+        self._state_label = auth.state_label(self.get_namespace(), self.uav)
+        self._state_key = b"" if self._ring is None else self._ring.hmac_keys.get(self._state_label, b"")
+        self._state_order = auth.StateOrder()
         self._weights_sub: Any = None
         self._wait_weights_until: float | None = None  # set by the first state (WEIGHTS_WAIT_S)
         self._log_gate: dict[tuple[str, str], tuple[float, int]] = {}
@@ -383,6 +390,7 @@ class AgentNode(Node):
                 else ""
             )
             + f", auth {'on (run ' + self._ring.run_id.hex()[:8] + ')' if self._ring else 'OFF'}"
+            + (", states checked" if self._state_key else "")
         )
 
     # --- policy ---------------------------------------------------------------------------------------
@@ -444,15 +452,20 @@ class AgentNode(Node):
         t0 = time.perf_counter_ns()
         self.counters["states_received"] += 1
         step, episode = msg.step, msg.episode
+        try:
+            ros_io.pack_state_into(msg, self._packed, self.names)
+        except ros_io.MessageError as e:
+            self._reject_state(e)
+            return
+        if self._state_key and not self._state_authentic(
+            bytes(msg.auth), False, episode, step, msg.t_max, 0, self._packed, [u.cooldown for u in msg.uavs]
+        ):
+            return
         if step >= msg.t_max:
             return  # the episode's last state: there is no step left to act on
         key = (episode, step)
         if key != self._last_key:
-            try:
-                observe(msg, self.names, self._packed, self._index, self._obs2)
-            except ros_io.MessageError as e:
-                self._reject_state(e)
-                return
+            finish_observation(self._packed, self._index, self._obs2)
             self._cooldown = msg.uavs[self.index].cooldown
         self._answer(key, t0)
 
@@ -460,7 +473,7 @@ class AgentNode(Node):
         """Fast path: the serialized ArenaState read by ros_io.ArenaStateDecoder (no message objects)."""
         t0 = time.perf_counter_ns()
         try:
-            episode, step, t_max = observe_raw(data, self._decoder, self._packed, self._index, self._obs2)
+            episode, step, t_max = self._decoder.decode(data, self._packed)
         except ros_io.UnsupportedEncoding:
             self.counters["states_slow_path"] += 1
             try:
@@ -476,9 +489,15 @@ class AgentNode(Node):
             self._reject_state(e)
             return
         self.counters["states_received"] += 1
+        dec = self._decoder
+        if self._state_key and not self._state_authentic(
+            dec.auth, False, episode, step, t_max, 0, self._packed, dec.cooldown
+        ):
+            return
         if step >= t_max:
             return
-        self._cooldown = self._decoder.cooldown[self.index]
+        finish_observation(self._packed, self._index, self._obs2)
+        self._cooldown = dec.cooldown[self.index]
         self._answer((episode, step), t0)
 
     def _on_state_batch_raw(self, data: bytes) -> None:
@@ -496,12 +515,18 @@ class AgentNode(Node):
                 self._reject_state(ros_io.MessageError(f"ArenaStateBatch: {e}"))
                 return
             episode, step, t_max, state, cooldown = msg.episode, msg.step, msg.t_max, msg.state, msg.cooldown
-            phase = msg.opponent_phase
+            phase, tags, env_ids = msg.opponent_phase, msg.auth, msg.env_ids
         except ros_io.MessageError as e:
             c["states_received"] += 1
             self._reject_state(e)
             return
+        else:
+            tags, env_ids = self._batch_decoder.auth, self._batch_decoder.env_ids
         c["states_received"] += 1
+        if self._state_key and not self._state_authentic(
+            tags, True, episode, step, t_max, phase, state, cooldown, env_ids
+        ):
+            return
         c["n_envs"] = state.shape[0]
         if self._schedule is not None and phase >= len(self._schedule):
             self._reject_state(ros_io.MessageError(
@@ -514,8 +539,28 @@ class AgentNode(Node):
 
     def _reject_state(self, err: Exception) -> None:
         self.counters["states_rejected"] += 1
-        self.last_rejection = f"state: {err}"
-        self.get_logger().warning(f"rejected ArenaState: {err}", throttle_duration_sec=1.0)
+        self.last_rejection = f"state: {err}"[:500]
+        self.get_logger().warning(f"rejected ArenaState: {err}"[:500], throttle_duration_sec=1.0)
+
+    def _state_authentic(
+        self, tags: bytes, batched: bool, episode: int, step: int, t_max: int, phase: int, state: Any,
+        cooldown: Any, env_ids: Any = b"",
+    ) -> bool:  # fmt: skip
+        """Whether this UAV's tag in a state is this run's (uav_duel_sim.auth.check_state_tag) and the state
+        is not older than one taken; a refused state is counted by reason and logged (throttled)."""
+        assert self._ring is not None
+        try:
+            digest = auth.state_digest(state, cooldown, env_ids)
+            auth.check_state_tag(
+                self._state_key, self._ring.run_id, self._state_label, self.index, tags, batched, episode,
+                step, t_max, phase, digest,
+            )  # fmt: skip
+            self._state_order.check(episode, step)
+        except auth.AuthError as e:
+            self.counters[f"states_rejected_{e.reason}"] += 1
+            self._reject_state(e)
+            return False
+        return True
 
     def _waiting_for_weights(self) -> bool:
         now = time.monotonic()
@@ -599,8 +644,7 @@ class AgentNode(Node):
     def _reject(self, kind: str, reason: str, err: Exception) -> None:
         c = self.counters
         c[f"{kind}_rejected"] += 1
-        if kind == "weights":
-            c[f"weights_rejected_{reason}"] += 1
+        c[f"{kind}_rejected_{reason}"] += 1
         self.last_rejection = f"{kind}: {err}"[:500]  # (a forged name can be megabytes long)
         # Every rejection is logged, but a flood of one reason at most once a second (the counters are exact).
         now = time.monotonic()

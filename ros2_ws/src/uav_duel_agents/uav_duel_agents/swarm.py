@@ -413,20 +413,28 @@ def parse_swarm(data: Any, base_dir: str | os.PathLike[str] = ".", source: str =
 def key_needs(config: SwarmConfig) -> dict[str, auth.KeyNeeds]:
     """The keys each process of the swarm needs (process name -> KeyNeeds); absent: none (the recorder).
 
-    An arena: the action keys of its UAVs (it checks their actions); an agent: its own action key (it tags
-    its actions) and the learner's public key (it checks weights and exploration); the learner: the signing
-    key. One definition for the swarm runner and the launch file.
+    An arena: the action and state keys of its UAVs (it checks their actions, tags each one's states), its
+    feed key (it tags transitions/rollouts and episode results) and the learner's public key (it checks the
+    learner's status); an agent: its own action and state keys (it tags its actions, checks its tag in the
+    states) and the learner's public key (weights and exploration); the learner: the signing key and every
+    arena's feed key. One definition for the swarm runner and the launch file.
     """
     needs: dict[str, auth.KeyNeeds] = {}
+    feeds: list[str] = []
     for spec in config.processes:
         if spec.role == "arena":
             names = uav_names(int(spec.params["n_red"]), int(spec.params["n_blue"]))  # type: ignore[arg-type]
-            needs[spec.name] = auth.KeyNeeds([auth.action_label(spec.namespace, u) for u in names])
+            labels = [auth.action_label(spec.namespace, u) for u in names]
+            labels += [auth.state_label(spec.namespace, u) for u in names]
+            feeds.append(auth.feed_label(spec.namespace))
+            needs[spec.name] = auth.KeyNeeds([*labels, feeds[-1]], verify=True)
         elif spec.role == "agent":
-            label = auth.action_label(spec.namespace, str(spec.params["uav"]))
-            needs[spec.name] = auth.KeyNeeds([label], verify=True)
-        elif spec.role == "learner":
-            needs[spec.name] = auth.KeyNeeds(sign=True)
+            uav = str(spec.params["uav"])
+            labels = [auth.action_label(spec.namespace, uav), auth.state_label(spec.namespace, uav)]
+            needs[spec.name] = auth.KeyNeeds(labels, verify=True)
+    for spec in config.processes:
+        if spec.role == "learner":
+            needs[spec.name] = auth.KeyNeeds(feeds, sign=True)
     return needs
 
 

@@ -14,3 +14,7 @@ uint64 batches_lost           # sequence gaps
 uint64 batches_rejected       # malformed batches
 uint64 transitions_stale      # transitions older than the staleness limit (dropped, see docs)
 uint64 update_backlog          # update credit earned but not yet spent: how far the learner is behind the data (arenas with max_learner_backlog wait on it)
+uint64 sequence               # rises with every publication, across learner restarts (it starts from the
+                              # wall clock in microseconds): an arena refuses one not above the last it took
+uint8[] signature             # Ed25519 signature (64 bytes) of uav_duel_sim.auth.training_status_payload by the
+                              # learner's per-run key; empty without a keyring

@@ -18,3 +18,5 @@ bool[] terminated             # [S] true terminal state (no bootstrapping)
 bool[] truncated              # [S] time limit reached (t_max): the learner bootstraps through it
 uint32[] policy_versions      # [S, A] weights version that chose each action (0 = scripted/random)
 bool[] defaulted              # [S, A] action missing at the lockstep timeout and replaced by the default
+uint8[] auth                  # HMAC-SHA256 (32 bytes) of uav_duel_sim.auth.transitions_payload under the
+                              # arena's per-run feed key (arena -> learner); empty without keys

@@ -28,6 +28,7 @@ All are read-only. A bad value is one error line naming the parameter and exit c
 
 from __future__ import annotations
 
+import array
 import dataclasses
 import inspect
 import math
@@ -122,6 +123,9 @@ COUNTERS = (
     "n_envs",  # arenas stepped together (a setting, reported so that a reader can scale the counters)
     "opponent_phase",  # the opponent schedule's current phase (0 without one)
     "blas_threads",  # numpy's BLAS threads in this process (uav_duel_sim.threads: 1 unless the user set it)
+    "training_status_accepted",  # learner statuses taken (back-pressure / wait_for_weights)
+    # with the learner's public key: statuses refused, by reason (uav_duel_sim.auth.SIGNATURE_REASONS)
+    *(f"training_status_rejected_{r}" for r in auth.SIGNATURE_REASONS),
 )
 
 
@@ -456,7 +460,13 @@ class ArenaNode(Node):
             f"{self.n_external} agent-flown UAVs"
             + (f", internal pilots: {pilots}" if pilots else "")
             + f", {self.counters['blas_threads']} BLAS thread(s), "
-            + (f"actions authenticated (run {self._run_id.hex()[:8]})" if self._keys else "auth OFF")
+            + (
+                f"actions authenticated (run {self._run_id.hex()[:8]}), states tagged for "
+                f"{sum(map(bool, self._state_keys))} UAVs, feed {'tagged' if self._feed_key else 'UNTAGGED'}, "
+                f"learner status {'signature-checked' if self._status_ring else 'NOT checked'}"
+                if self._keys
+                else "auth OFF"
+            )
         )
         if self._keys is None:
             self.get_logger().warning(
@@ -472,10 +482,23 @@ class ArenaNode(Node):
             raise ConfigError(str(exc)) from None
         self._run_id = b""
         self._keys: list[bytes] | None = None
-        self._labels = [auth.action_label(self.get_namespace(), nm) for nm in self.names]
+        ns = self.get_namespace()
+        self._labels = [auth.action_label(ns, nm) for nm in self.names]
+        # The links out (part of the same keyring; each is tagged when the keyring holds its key: the swarm
+        # runner's keyrings hold them all, uav_duel_agents.swarm.key_needs): one state tag per UAV, the feed
+        # to the learner (transitions/rollouts, episode results), the learner's public key for its status.
+        self._state_labels = [auth.state_label(ns, nm) for nm in self.names]
+        self._state_keys: list[bytes] = [b""] * len(self.names)
+        self._feed_label = auth.feed_label(ns)
+        self._feed_key = b""
+        self._status_ring: auth.Keyring | None = None
+        self._status_seq = 0  # the last TrainingStatus.sequence taken (replay guard)
         if ring is None:
             return
         self._run_id = ring.run_id
+        self._state_keys = [ring.hmac_keys.get(label, b"") for label in self._state_labels]
+        self._feed_key = ring.hmac_keys.get(self._feed_label, b"")
+        self._status_ring = ring if ring.verify_key is not None else None
         self._keys = [ring.hmac_keys.get(label, b"") for label in self._labels]
         missing = [
             nm for nm, k, i in zip(self.names, self._keys, self._internal, strict=True) if not (k or i)
@@ -591,9 +614,36 @@ class ArenaNode(Node):
             self._state_pub.publish(self._state_msg)
 
     def _on_training_status(self, msg: TrainingStatus) -> None:
+        if self._status_ring is not None and (why := self._status_problem(msg)):
+            c = self.counters
+            c[f"training_status_rejected_{why[0]}"] += 1
+            self._last_rejection = f"training status {why[0]}: {why[1]}"[:300]
+            self.get_logger().warning(
+                f"learner status refused ({why[0]}): {why[1]}", throttle_duration_sec=2.0
+            )
+            return
+        self.counters["training_status_accepted"] += 1
         self._backlog, self._backlog_at = int(msg.update_backlog), time.monotonic()
         self._episodes_on_status = 0
         self._learner_version = max(msg.policy_versions, default=0)
+
+    def _status_problem(self, msg: TrainingStatus) -> tuple[str, str] | None:
+        """(reason, text) when a TrainingStatus is not the learner's of this run, or older than one taken."""
+        assert self._status_ring is not None
+        sig = bytes(msg.signature)
+        if not sig:
+            return "unsigned", "no signature (a learner without this run's keyring?)"
+        label = auth.training_status_label(self._cfg["learner_prefix"])
+        payload = auth.training_status_payload(self._run_id, label, msg)
+        if not self._status_ring.signature_valid(payload, sig):
+            return "bad_signature", "not this run's learner's signature (forged or another run's)"
+        if msg.sequence <= self._status_seq:
+            return (
+                auth.REPLAYED,
+                f"sequence {msg.sequence}, already took {self._status_seq} (re-sent capture)",
+            )
+        self._status_seq = msg.sequence
+        return None
 
     @property
     def held(self) -> bool:
@@ -837,6 +887,11 @@ class ArenaNode(Node):
             else:  # one message object, refilled: a fraction of the cost of building it anew
                 msg = ros_io.fill_state_msgs(self._state_msg, self.episode, self.t, stamp, *args)
             self._state_msg = msg
+            if self._keys is not None:
+                # what the agents read: x, y, yaw as sent (float64), the speed as sent (float32), cooldowns
+                speed = st.speed[0].astype(np.float32).astype(np.float64)
+                packed = np.column_stack((st.pos[0], st.yaw[0], speed))
+                self._tag_state(msg, False, 0, auth.state_digest(packed, st.cooldown[0]))
             self._state_pub.publish(msg)
             # Skipping topics nobody listens to saves most of their cost (a count is ~2 us, a publish ~15 us).
             for pub, uav in zip(self._uav_pubs.get(0, []), msg.uavs, strict=False):
@@ -860,6 +915,8 @@ class ArenaNode(Node):
             self._state_msg = ros_io.make_state_batch(self.names, p.n_red, p.t_max, self.n_envs)
         phase = self._schedule.phase if self._schedule is not None else 0
         msg = ros_io.fill_state_batch(self._state_msg, self.episode, self.t, stamp, packed, cool, phase)
+        if self._keys is not None:
+            self._tag_state(msg, True, phase, auth.state_digest(packed, cool))
         self._state_pub.publish(msg)
         b = self._batch
         b.states[self.t - b.first_step] = packed
@@ -889,6 +946,19 @@ class ArenaNode(Node):
                     pub.publish(uav)
         return _Pose(packed[..., STATE_X : STATE_Y + 1], packed[..., STATE_YAW])
 
+    def _tag_state(self, msg: Any, batched: bool, phase: int, digest: bytes) -> None:
+        """One tag per UAV under its state key (uav_duel_sim.auth.state_tags): each agent checks its own."""
+        msg.auth = array.array("B", auth.state_tags(
+            self._state_keys, self._run_id, self._state_labels, batched, self.episode, self.t,
+            self.params.t_max, phase, digest,
+        ))  # fmt: skip
+
+    def _feed(self, msg: Any) -> Any:
+        """Tag an arena -> learner message (uav_duel_sim.auth.feed_tag) when this run has the feed key."""
+        if self._feed_key:
+            msg.auth = array.array("B", auth.feed_tag(self._feed_key, self._run_id, self._feed_label, msg))
+        return msg
+
     def _publish_batch(self) -> None:
         b = self._batch
         if b.n == 0:
@@ -903,7 +973,7 @@ class ArenaNode(Node):
                 log_probs=b.log_probs[:k], policy_versions=b.versions[:k], defaulted=b.defaulted[:k],
                 terminated=b.terminated[:k], truncated=b.truncated[:k],
             )  # fmt: skip
-            self._trans_pub.publish(ros_io.rollout_to_msg(rollout, stamp))
+            self._trans_pub.publish(self._feed(ros_io.rollout_to_msg(rollout, stamp)))
             # The last state is the next rollout's first (an episode's end overwrites it at the reset).
             b.states[0], b.cooldowns[0] = b.states[k], b.cooldowns[k]
         else:
@@ -913,7 +983,7 @@ class ArenaNode(Node):
                 terminated=b.terminated[:k], truncated=b.truncated[:k], policy_versions=b.versions[:k],
                 defaulted=b.defaulted[:k],
             )  # fmt: skip
-            self._trans_pub.publish(ros_io.transitions_to_msg(arrays, stamp))
+            self._trans_pub.publish(self._feed(ros_io.transitions_to_msg(arrays, stamp)))
         self._seq += 1
         self.counters["transition_batches"] += 1
         b.first_step, b.n = self.t, 0
@@ -924,12 +994,12 @@ class ArenaNode(Node):
         stamp = self._state_msg.header.stamp
         misses = st.misses + st.cooldown_fires  # EpisodeResult.misses counts cooldown shots too
         if self._batched:
-            self._result_pub.publish(
+            self._result_pub.publish(self._feed(
                 ros_io.episode_results_to_msg(
                     self.arena_id, self.episode, self.t, self.names, p.n_red, st.returns, st.hits, misses,
                     st.times_hit, self._ep_defaulted, winner, stamp,
                 )
-            )  # fmt: skip
+            ))  # fmt: skip
             wins = np.bincount(winner, minlength=3)
             text = (
                 f"episodes {self.episode}..{(self.episode + self.n_envs - 1) % EPISODE_IDS} done: red won "
@@ -941,7 +1011,7 @@ class ArenaNode(Node):
                 self.arena_id, self.episode, self.t, self.names, p.n_red, st.returns[0], st.hits[0],
                 misses[0], st.times_hit[0], self._ep_defaulted, int(winner[0]), stamp,
             )  # fmt: skip
-            self._result_pub.publish(result)
+            self._result_pub.publish(self._feed(result))
             text = (
                 f"episode {self.episode} done: red {result.red_return:.3f} blue {result.blue_return:.3f} "
                 f"winner {('red', 'blue', 'draw')[result.winner]}"

@@ -28,7 +28,9 @@ Pure: no rclpy; ``cryptography`` is imported only where an Ed25519 key is made o
 
 from __future__ import annotations
 
+import collections
 import functools
+import hashlib
 import hmac
 import json
 import os
@@ -48,10 +50,18 @@ KEY_SIZE = 32
 MAX_KEYRING_BYTES = 1 << 20
 
 REASONS = ("untagged", "bad_tag")  # the receivers' refusal reasons for a tagged link
+REPLAYED = "replayed"  # a valid tag on a message already taken (or older than one already taken)
+RECEIVE_REASONS = (*REASONS, REPLAYED)  # states, feeds and training status: each receiver counts all three
+SIGNATURE_REASONS = ("unsigned", "bad_signature", REPLAYED)  # TrainingStatus (Ed25519, learner -> arenas)
 
 _ACTION_DOMAIN = b"uav_duel/UavAction/v1\x00"
 _ACTION_BATCH_DOMAIN = b"uav_duel/ActionBatch/v1\x00"
 _LABEL_DOMAIN = b"uav_duel/link-key/v1\x00"
+_STATE_DOMAIN = b"uav_duel/ArenaState/v1\x00"
+_STATE_BATCH_DOMAIN = b"uav_duel/ArenaStateBatch/v1\x00"
+_TRAINING_STATUS_DOMAIN = b"uav_duel/TrainingStatus/v1\x00"
+# The arena -> learner messages: one domain per type (a tag verifies as no other type's).
+FEED_TYPES = ("TransitionBatch", "RolloutBatch", "EpisodeResult", "EpisodeResultBatch")
 
 
 class AuthError(ValueError):
@@ -71,6 +81,21 @@ class KeyringError(ValueError):
 def action_label(namespace: str, uav: str) -> str:
     """The link of one UAV's actions in the arena of ``namespace`` ("/" or "" for the root, "/arena1")."""
     return f"action:{namespace.rstrip('/')}/{uav}"
+
+
+def state_label(namespace: str, uav: str) -> str:
+    """The link of the states the arena of ``namespace`` sends to UAV ``uav``'s agent (its tag in the state)."""
+    return f"state:{namespace.rstrip('/')}/{uav}"
+
+
+def feed_label(namespace: str) -> str:
+    """The link arena -> learner of the arena of ``namespace``: its transitions/rollouts and episode results."""
+    return f"feed:{namespace.rstrip('/')}/"
+
+
+def training_status_label(learner_prefix: str) -> str:
+    """What the learner of topic prefix ``learner_prefix`` signs its TrainingStatus as (Ed25519)."""
+    return f"training_status:{learner_prefix}"
 
 
 # --- keyrings ---------------------------------------------------------------------------------------------
@@ -311,3 +336,174 @@ def action_batch_payload(
     carries, so that a receiver tags what it decoded without converting anything."""
     head = struct.pack("<IIIIII", episode, step, version, len(env_ids), len(actions), len(log_probs))
     return b"".join((_ACTION_BATCH_DOMAIN, run_id, _label(label), head, env_ids, actions, log_probs))
+
+
+# --- states (arena -> agents): one tag per receiving UAV ---------------------------------------------------
+def state_digest(state: Any, cooldown: Any, env_ids: Any = b"") -> bytes:
+    """SHA-256 of what an agent acts on in a state: the packed state (..., A, 4) as float64 (x, y, yaw, speed:
+    an ArenaState's float32 speed widened exactly), the cooldowns (..., A) as uint8, the env_ids as uint32.
+
+    Hashed once per state; each UAV's tag then covers this digest (a small HMAC per agent instead of one
+    over the whole message per agent). Arrays of other dtypes are converted (the same bytes on both sides).
+    """
+    import numpy as np
+
+    st = np.ascontiguousarray(state, dtype="<f8")
+    cool = np.ascontiguousarray(cooldown, dtype=np.uint8)
+    ids = np.ascontiguousarray(np.frombuffer(env_ids, np.uint32) if isinstance(env_ids, bytes) else env_ids,
+                               dtype="<u4")  # fmt: skip
+    h = hashlib.sha256(struct.pack("<III", *(a.size for a in (st, cool, ids))))
+    for a in (st, cool, ids):
+        h.update(memoryview(a).cast("B"))
+    return h.digest()
+
+
+def state_payload(
+    run_id: bytes, label: str, batched: bool, episode: int, step: int, t_max: int, phase: int, digest: bytes
+) -> bytes:
+    """The canonical bytes of UAV ``label``'s tag in an ArenaState (``batched``: ArenaStateBatch)."""
+    domain = _STATE_BATCH_DOMAIN if batched else _STATE_DOMAIN
+    return b"".join(
+        (domain, run_id, _label(label), struct.pack("<IIII", episode, step, t_max, phase), digest)
+    )
+
+
+def state_tags(
+    keys: Sequence[bytes], run_id: bytes, labels: Sequence[str], batched: bool, episode: int, step: int,
+    t_max: int, phase: int, digest: bytes,
+) -> bytes:  # fmt: skip
+    """The ``auth`` field of a state: one 32-byte tag per UAV in arena order (zeros where ``keys`` has b"":
+    a UAV flown by the arena's own pilot has no agent to check it)."""
+    out = []
+    for key, label in zip(keys, labels, strict=True):
+        if key:
+            out.append(tag(key, state_payload(run_id, label, batched, episode, step, t_max, phase, digest)))
+        else:
+            out.append(bytes(TAG_SIZE))
+    return b"".join(out)
+
+
+def check_state_tag(
+    key: bytes, run_id: bytes, label: str, index: int, got: bytes, batched: bool, episode: int, step: int,
+    t_max: int, phase: int, digest: bytes,
+) -> None:  # fmt: skip
+    """Raise AuthError unless UAV ``index``'s tag in a state's ``auth`` field ``got`` is this run's."""
+    if not got:
+        raise AuthError("untagged", "the state carries no auth tags (an arena without this run's keys?)")
+    mine = got[index * TAG_SIZE : (index + 1) * TAG_SIZE]
+    payload = state_payload(run_id, label, batched, episode, step, t_max, phase, digest)
+    if len(mine) != TAG_SIZE or not hmac.compare_digest(mine, hmac.digest(key, payload, "sha256")):
+        raise AuthError(
+            "bad_tag", "this UAV's tag in the state is not this run's tag of it (forged or replayed?)"
+        )
+
+
+class StateOrder:
+    """An agent's replay guard on states: within an episode, a state older than the newest one taken is
+    refused (a re-sent state, the same step again, is not: the arena re-sends while it waits).
+
+    Why not across episodes: episode ids rise within an arena run but a restarted arena may start lower; a
+    captured state of an earlier episode is answered and its answer refused by the arena (wrong_episode).
+    """
+
+    def __init__(self) -> None:
+        self.episode: int | None = None
+        self.step = 0
+
+    def check(self, episode: int, step: int) -> None:
+        """Raise AuthError("replayed") for an older step of the current episode; else note this one."""
+        if episode == self.episode and step < self.step:
+            raise AuthError(
+                REPLAYED, f"step {step} of episode {episode} after step {self.step}: a captured state re-sent"
+            )
+        self.episode, self.step = episode, step
+
+
+# --- whole messages (arena -> learner feed, TrainingStatus) ------------------------------------------------
+_SCALARS = {
+    "boolean": "<?", "octet": "<B", "uint8": "<B", "int8": "<b", "uint16": "<H", "int16": "<h",
+    "uint32": "<I", "int32": "<i", "uint64": "<Q", "int64": "<q", "float": "<f", "double": "<d",
+}  # fmt: skip
+_ARRAYS = {"float": "f", "double": "d", "uint8": "B", "octet": "B", "uint16": "H", "uint32": "I", "uint64": "Q",
+           "int8": "b", "int16": "h", "int32": "i", "int64": "q"}  # fmt: skip
+
+
+def message_digest(msg: Any, skip: Sequence[str] = ("header", "auth", "signature")) -> bytes:
+    """SHA-256 of a generated ROS message's fields in declaration order (``skip`` left out), each field as
+    its name, then its value's little-endian bytes (strings UTF-8, sequences after their length), as the
+    message carries them (a float32 field as float32): what the sender set and what the receiver decoded
+    hash alike. Duck-typed on ``get_fields_and_field_types`` (no rclpy import); nested messages are refused.
+    """
+    import numpy as np
+
+    h = hashlib.sha256()
+    for name, kind in msg.get_fields_and_field_types().items():
+        if name in skip:
+            continue
+        value = getattr(msg, name)
+        h.update(_label(name))
+        if kind in _SCALARS:
+            h.update(struct.pack(_SCALARS[kind], value))
+        elif kind == "string":
+            h.update(_label(value))
+        elif kind.startswith("sequence<") and kind.endswith(">"):
+            inner = kind[len("sequence<") : -1]
+            h.update(struct.pack("<Q", len(value)))
+            if inner == "string":
+                for s in value:
+                    h.update(_label(s))
+            elif inner == "boolean":
+                h.update(np.asarray(value, dtype=np.bool_).tobytes())
+            elif inner in _ARRAYS:
+                a = np.asarray(value, dtype=np.dtype(_ARRAYS[inner]).newbyteorder("<"))
+                h.update(memoryview(np.ascontiguousarray(a)).cast("B"))
+            else:
+                raise TypeError(f"message_digest: field {name} of type {kind} is not supported")
+        else:
+            raise TypeError(f"message_digest: field {name} of type {kind} is not supported")
+    return h.digest()
+
+
+def feed_payload(run_id: bytes, label: str, msg_type: str, digest: bytes) -> bytes:
+    """The canonical bytes of an arena -> learner message (``FEED_TYPES``): its type, the run, the arena's
+    link, then the digest of every field (seq, episode and first step included: the ids that place it)."""
+    if msg_type not in FEED_TYPES:
+        raise ValueError(f"feed_payload: {msg_type!r} is not one of {FEED_TYPES}")
+    return b"".join((b"uav_duel/" + msg_type.encode() + b"/v1\x00", run_id, _label(label), digest))
+
+
+def feed_tag(key: bytes, run_id: bytes, label: str, msg: Any) -> bytes:
+    """The ``auth`` tag of a feed message (its type's name is the message class's)."""
+    return tag(key, feed_payload(run_id, label, type(msg).__name__, message_digest(msg)))
+
+
+def check_feed_tag(key: bytes, run_id: bytes, label: str, msg: Any) -> bytes:
+    """Raise AuthError unless ``msg.auth`` is this run's tag of ``msg`` for the arena of ``label``; returns the
+    tag (a receiver's replay guard keys on it)."""
+    got = bytes(msg.auth)
+    check_tag(key, feed_payload(run_id, label, type(msg).__name__, message_digest(msg)), got)
+    return got
+
+
+class SeenTags:
+    """A receiver's replay guard on messages that are never legitimately sent twice (a feed's batches and
+    results): the tags of the last ``limit`` messages taken; one seen again is a captured message re-sent."""
+
+    def __init__(self, limit: int = 1 << 16) -> None:
+        self._limit = limit
+        self._order: collections.deque[bytes] = collections.deque()
+        self._seen: set[bytes] = set()
+
+    def check(self, got: bytes) -> None:
+        """Raise AuthError("replayed") for a tag taken before; else remember it."""
+        if got in self._seen:
+            raise AuthError(REPLAYED, "a message already taken, sent again (captured and re-published?)")
+        self._seen.add(got)
+        self._order.append(got)
+        if len(self._order) > self._limit:
+            self._seen.discard(self._order.popleft())
+
+
+def training_status_payload(run_id: bytes, label: str, msg: Any) -> bytes:
+    """The canonical bytes the learner signs of a TrainingStatus (its sequence field included)."""
+    return b"".join((_TRAINING_STATUS_DOMAIN, run_id, _label(label), message_digest(msg)))

@@ -491,7 +491,9 @@ class ArenaStateDecoder:
         self.returns = np.zeros(len(self.names), dtype=np.float64)
         self.hits = np.zeros(len(self.names), dtype=np.int64)
         self.times_hit = np.zeros(len(self.names), dtype=np.int64)
+        self.auth = b""  # the last message's auth field as sent (uav_duel_sim.auth checks it)
         self._fast: _FixedLayout | None = None
+        self._fast_auth = (0, 0)  # (offset in the message, length) of the auth bytes in the learnt layout
 
     def decode(self, data: bytes, out: np.ndarray) -> tuple[int, int, int]:
         """Fill ``out`` (A, >=4) like ``pack_state_into``, and ``self.cooldown``, ``.returns``, ``.hits``,
@@ -509,6 +511,8 @@ class ArenaStateDecoder:
         if fast is not None and len(data) == fast.size:
             fields = fast.struct.unpack_from(data, 4)
             if fast.skeleton(fields) == fast.expected:
+                at, k = self._fast_auth
+                self.auth = bytes(data[at : at + k])
                 return fast.values(fields)
         return None
 
@@ -593,6 +597,13 @@ class ArenaStateDecoder:
                 row[STATE_Y] = y
                 row[STATE_YAW] = theta
                 row[STATE_SPEED] = v
+            pos = (pos + 3) & ~3
+            (n,) = u32(buf, pos)  # auth (uint8[]): its length is part of the skeleton, its bytes are not
+            layout.append((pos, "4s", True))
+            auth, auth_at = bytes(buf[pos + 4 : pos + 4 + n]), (4 + pos + 4, n)
+            if len(auth) != n:
+                raise MessageError("ArenaState: the serialized message is truncated")
+            pos += 4 + n
         except (struct.error, IndexError):
             raise MessageError("ArenaState: the serialized message is truncated") from None
         left = len(buf) - pos
@@ -601,6 +612,7 @@ class ArenaStateDecoder:
         if left > 3:  # CDR pads the end to 4 bytes at most
             raise MessageError(f"ArenaState: {left} bytes after the last UAV, the layout is not ArenaState's")
         self._fast = _learn_layout(layout, data)
+        self.auth, self._fast_auth = auth, auth_at
         return episode, step, t_max
 
 
@@ -959,6 +971,7 @@ class StateBatchArrays:
     state: np.ndarray  # (N, A, 4) float64: x, y, yaw, speed (core.observation.STATE_*)
     cooldown: np.ndarray  # (N, A) int64
     opponent_phase: int = 0
+    auth: bytes = b""  # the per-UAV tags as sent (uav_duel_sim.auth checks them)
 
     def episodes(self) -> np.ndarray:
         """(N,) int64: the episode id of each arena row."""
@@ -989,6 +1002,7 @@ def state_batch_from_msg(
         state=state.copy(),
         cooldown=np.frombuffer(msg.cooldown, dtype=np.uint8).reshape(n, a).astype(np.int64),
         opponent_phase=int(msg.opponent_phase),
+        auth=bytes(msg.auth),
     )
 
 
@@ -1009,6 +1023,7 @@ class StateBatchDecoder:
         # the last message's env_ids (uint32 view, empty = rows 0..N-1): agents ignore it, the viewer
         # finds arena k's row with it (a replayed recorder's subset)
         self.env_ids: np.ndarray = np.zeros(0, np.uint32)
+        self.auth = b""  # the last message's auth field as sent (uav_duel_sim.auth checks it)
 
     def decode(self, data: bytes) -> tuple[int, int, int, np.ndarray, np.ndarray, int]:
         """(episode, step, t_max, state (N, A, 4) float64, cooldown (N, A) uint8, opponent_phase): the
@@ -1053,6 +1068,11 @@ class StateBatchDecoder:
             if count != n_envs * a:
                 raise MessageError(f"ArenaStateBatch.cooldown has {count} values, expected {n_envs * a}")
             cooldown = np.frombuffer(data, np.uint8, count, 8 + pos).reshape(n_envs, a)
+            pos = (pos + 4 + count + 3) & ~3
+            (count,) = u32(buf, pos)  # auth
+            auth = bytes(buf[pos + 4 : pos + 4 + count])
+            if len(auth) != count:
+                raise MessageError("ArenaStateBatch: the serialized message is truncated")
             pos += 4 + count
         except (struct.error, IndexError, ValueError) as exc:
             if isinstance(exc, MessageError):
@@ -1062,7 +1082,7 @@ class StateBatchDecoder:
             raise MessageError("ArenaStateBatch: the serialized message does not end where its layout ends")
         if not np.isfinite(state).all():
             raise MessageError("ArenaStateBatch.state holds NaN or inf")
-        self.env_ids = env_ids
+        self.env_ids, self.auth = env_ids, auth
         return episode, step, t_max, state, cooldown, phase
 
 
