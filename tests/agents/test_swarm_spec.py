@@ -266,12 +266,18 @@ def test_each_process_is_given_only_the_keys_it_needs(tmp_path: Path) -> None:
     two = {"namespace": "a2"}
     cfg = parse_swarm(minimal(arenas=[{"namespace": "a1", "recorder": {}}, two], learner={}))
     needs = key_needs(cfg)
+    uavs = ("adv1", "adv2", "adv3", "agt1", "agt2", "agt3")
+    # an arena: its UAVs' action and state links, its feed to the learner, the learner's public key
     assert sorted(needs["a1/arena"].hmac_labels) == sorted(
-        f"action:/a1/{u}" for u in ("adv1", "adv2", "adv3", "agt1", "agt2", "agt3")
+        [*(f"action:/a1/{u}" for u in uavs), *(f"state:/a1/{u}" for u in uavs), "feed:/a1/"]
     )
-    assert needs["a2/arena"].hmac_labels[0] == "action:/a2/adv1" and len(needs["a2/arena"].hmac_labels) == 6
-    assert list(needs["a1/agt2"].hmac_labels) == ["action:/a1/agt2"] and needs["a1/agt2"].verify
-    assert not needs["a1/agt2"].sign and needs["learner"].sign and not needs["learner"].hmac_labels
+    assert needs["a1/arena"].verify and not needs["a1/arena"].sign
+    assert needs["a2/arena"].hmac_labels[0] == "action:/a2/adv1" and len(needs["a2/arena"].hmac_labels) == 13
+    # an agent: its own two links only (it cannot tag another UAV's actions nor forge its states)
+    assert list(needs["a1/agt2"].hmac_labels) == ["action:/a1/agt2", "state:/a1/agt2"] and needs["a1/agt2"].verify
+    # the learner: signs, and checks every arena's feed (and nothing else)
+    assert not needs["a1/agt2"].sign and needs["learner"].sign
+    assert sorted(needs["learner"].hmac_labels) == ["feed:/a1/", "feed:/a2/"]
     assert "a1/recorder" not in needs  # it checks nothing: no keys
     first = make_keys(cfg, tmp_path / "k")
     run1 = auth.load_keyring(first["a2/adv1"])

@@ -116,3 +116,128 @@ def test_only_the_learner_can_sign(tmp_path: Path) -> None:
     assert not adv1.signature_valid(b"weights", other.sign(b"weights"))
     with pytest.raises(auth.KeyringError, match="no signing key"):
         adv1.sign(b"weights")  # an agent holds no private key
+
+
+def _state_rings(d: Path) -> dict[str, auth.Keyring]:
+    """Keys as the swarm runner hands them out (uav_duel_agents.swarm.key_needs): the arena every UAV's state
+    key and its feed key, each agent its own state key, the learner the feed key."""
+    feed = auth.feed_label("/arena1")
+    paths = auth.make_run_keys(
+        d,
+        {
+            "arena": auth.KeyNeeds([*(auth.state_label("/arena1", u) for u in UAVS), feed], verify=True),
+            **{u: auth.KeyNeeds([auth.state_label("/arena1", u)]) for u in UAVS},
+            "learner": auth.KeyNeeds([feed], sign=True),
+        },
+    )
+    return {name: auth.load_keyring(path) for name, path in paths.items()}  # type: ignore[misc]
+
+
+def test_state_tags_one_per_uav_each_checked_with_its_own_key(tmp_path: Path) -> None:
+    np = pytest.importorskip("numpy")
+    rings = _state_rings(tmp_path / "k")
+    arena = rings["arena"]
+    labels = [auth.state_label("/arena1", u) for u in UAVS]
+    keys = [arena.hmac_key(lb) for lb in labels]
+    keys[2] = b""  # agt1 flown by the arena's pilot: no tag (zeros)
+    state, cool = np.arange(len(UAVS) * 4, dtype=np.float64).reshape(len(UAVS), 4), np.array([0, 3, 1])
+    digest = auth.state_digest(state, cool)
+    tags = auth.state_tags(keys, arena.run_id, labels, False, 7, 11, 100, 0, digest)
+    assert len(tags) == len(UAVS) * auth.TAG_SIZE and tags[2 * auth.TAG_SIZE :] == bytes(auth.TAG_SIZE)
+    for i, u in enumerate(UAVS[:2]):
+        ring = rings[u]
+        args = (ring.run_id, labels[i], i, tags, False, 7, 11, 100, 0, digest)
+        auth.check_state_tag(ring.hmac_key(labels[i]), *args)  # its own tag verifies
+    adv1 = rings["adv1"]
+    key1 = adv1.hmac_key(labels[0])
+
+    def refused(tags_: bytes, **change: object) -> str:
+        a = {"batched": False, "episode": 7, "step": 11, "t_max": 100, "phase": 0, "digest": digest, **change}
+        with pytest.raises(auth.AuthError) as e:
+            auth.check_state_tag(key1, adv1.run_id, labels[0], 0, tags_, **a)  # type: ignore[arg-type]
+        return e.value.reason
+
+    assert refused(b"") == "untagged"
+    assert refused(tags, step=12) == "bad_tag"  # a captured state replayed into another step
+    assert refused(tags, episode=8) == "bad_tag"
+    assert refused(tags, batched=True) == "bad_tag"  # not an ArenaStateBatch's tag
+    moved = state.copy()
+    moved[1, 0] += 1e-9
+    assert refused(tags, digest=auth.state_digest(moved, cool)) == "bad_tag"  # another UAV moved
+    assert refused(tags, digest=auth.state_digest(state, cool + 1)) == "bad_tag"
+    # adv1 (holding only its own state key) forges a state for adv2: adv2's slot does not verify
+    forged = tags[: auth.TAG_SIZE] + auth.tag(key1, auth.state_payload(
+        adv1.run_id, labels[1], False, 7, 11, 100, 0, digest)) + tags[2 * auth.TAG_SIZE :]  # fmt: skip
+    with pytest.raises(auth.AuthError, match="bad_tag"):
+        ring2 = rings["adv2"]
+        auth.check_state_tag(
+            ring2.hmac_key(labels[1]), ring2.run_id, labels[1], 1, forged, False, 7, 11, 100, 0, digest
+        )
+    # another run's keys: the same state does not verify
+    other = _state_rings(tmp_path / "k2")["adv1"]
+    with pytest.raises(auth.AuthError, match="bad_tag"):
+        auth.check_state_tag(
+            other.hmac_key(labels[0]), other.run_id, labels[0], 0, tags, False, 7, 11, 100, 0, digest
+        )
+
+
+def test_state_order_refuses_an_older_step_of_the_episode() -> None:
+    order = auth.StateOrder()
+    order.check(5, 3)
+    order.check(5, 3)  # a re-sent state: fine
+    order.check(5, 4)
+    with pytest.raises(auth.AuthError) as e:
+        order.check(5, 2)
+    assert e.value.reason == "replayed"
+    order.check(9, 0)  # a new episode
+    order.check(2, 0)  # an earlier id: a restarted arena may start lower (documented)
+
+
+def test_feed_tags_bind_type_run_arena_and_every_field(tmp_path: Path) -> None:
+    from uav_duel_msgs.msg import EpisodeResult, TransitionBatch
+
+    rings = _state_rings(tmp_path / "k")
+    arena, learner = rings["arena"], rings["learner"]
+    label = auth.feed_label("/arena1")
+    msg = TransitionBatch(arena="/arena1/arena", seq=3, episode=2, first_step=0, n_steps=1, n_agents=1)
+    msg.obs, msg.rewards, msg.terminated = [0.1, 0.2], [0.30000001], [False]
+    msg.auth = auth.feed_tag(arena.hmac_key(label), arena.run_id, label, msg)
+    key = learner.hmac_key(label)
+    assert auth.check_feed_tag(key, learner.run_id, label, msg) == bytes(msg.auth)
+    seen = auth.SeenTags(limit=2)
+    seen.check(bytes(msg.auth))
+    with pytest.raises(auth.AuthError, match="replayed"):
+        seen.check(bytes(msg.auth))  # the same message again: captured and re-sent
+
+    def reason(m: object, lab: str = label) -> str:
+        with pytest.raises(auth.AuthError) as e:
+            auth.check_feed_tag(key, learner.run_id, lab, m)
+        return e.value.reason
+
+    for field, value in (("seq", 4), ("episode", 3), ("first_step", 1), ("terminated", [True])):
+        changed = TransitionBatch(**{f: getattr(msg, f) for f in msg.get_fields_and_field_types()})
+        setattr(changed, field, value)
+        assert reason(changed) == "bad_tag", field
+    changed.terminated, changed.rewards = [False], [0.3]  # float32 on the wire: 0.3 is 0.30000001 there
+    assert auth.check_feed_tag(key, learner.run_id, label, changed)  # what the receiver decodes verifies
+    changed.rewards = [0.3001]
+    assert reason(changed) == "bad_tag"
+    assert reason(msg, auth.feed_label("/arena2")) == "bad_tag"  # another arena's link
+    assert reason(TransitionBatch()) == "untagged"
+    assert reason(EpisodeResult(episode=2, auth=msg.auth)) == "bad_tag"  # a tag of another type
+
+
+def test_training_status_payload_binds_sequence_and_run(tmp_path: Path) -> None:
+    from uav_duel_msgs.msg import TrainingStatus
+
+    rings = _state_rings(tmp_path / "k")
+    learner, arena = rings["learner"], rings["arena"]
+    label = auth.training_status_label("learner")
+    msg = TrainingStatus(sequence=5, update_backlog=3, policy_versions=[2, 2])
+    sig = learner.sign(auth.training_status_payload(learner.run_id, label, msg))
+    assert arena.signature_valid(auth.training_status_payload(arena.run_id, label, msg), sig)
+    msg.sequence = 6
+    assert not arena.signature_valid(auth.training_status_payload(arena.run_id, label, msg), sig)
+    msg.sequence = 5
+    other = auth.training_status_label("learner2")
+    assert not arena.signature_valid(auth.training_status_payload(arena.run_id, other, msg), sig)
