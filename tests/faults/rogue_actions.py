@@ -32,7 +32,7 @@ def main() -> int:
     ns, uav, keyring = sys.argv[1], sys.argv[2], sys.argv[3]
     ring = auth.load_keyring(keyring)
     assert ring is not None
-    (other_label,) = ring.hmac_keys
+    (other_label,) = (lb for lb in ring.hmac_keys if lb.startswith("action:"))  # (and its state key)
     other_key = ring.hmac_keys[other_label]
     other = other_label.rsplit("/", 1)[1]
     label = auth.action_label(ns, uav)
