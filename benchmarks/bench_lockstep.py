@@ -9,7 +9,8 @@ six actions in -> step -> next state out) and each process's CPU per step. Not a
     python benchmarks/bench_lockstep.py --auth-compare --rounds 2   # keys off / on, alternating, same run
 
 ``--auth-compare`` runs the default variant without keys and with this run's keyrings (uav_duel_sim.auth:
-agents tag their actions, the arena checks every tag), alternating ``--rounds`` times, and prints the
+agents tag their actions and check their tag in every state, the arena checks every action tag and tags
+every state per UAV and its feed), alternating ``--rounds`` times, and prints the
 mean of each and the change.
 
 With ``--n-envs N`` the arena node steps N arenas (the batched messages, docs/arena-node.md) and the
@@ -107,8 +108,16 @@ def run_variant(
     if keyed:  # what the swarm runner does: a fresh key set, each process its own keyring
         from uav_duel_sim import auth
 
-        needs = {"arena": auth.KeyNeeds([auth.action_label(ns, u) for u in p.names])}
-        needs.update({u: auth.KeyNeeds([auth.action_label(ns, u)], verify=True) for u in p.names})
+        # the swarm runner's needs (uav_duel_agents.swarm.key_needs): actions tagged by the agents, states
+        # tagged per UAV by the arena, the feed tagged (no learner here: nobody checks it, the arena pays)
+        links = [f(ns, u) for f in (auth.action_label, auth.state_label) for u in p.names]
+        needs = {"arena": auth.KeyNeeds([*links, auth.feed_label(ns)], verify=True)}
+        needs.update(
+            {
+                u: auth.KeyNeeds([auth.action_label(ns, u), auth.state_label(ns, u)], verify=True)
+                for u in p.names
+            }
+        )
         rings = auth.make_run_keys(logdir / f"keys_{label.replace(' ', '_')}_{time.monotonic_ns()}", needs)
     for k, uav in enumerate(p.names):
         policy = args.red_policy if k < p.n_red else args.blue_policy

@@ -20,6 +20,10 @@ script are matched on their transitions topic (`start_min_transition_subscribers
 and must arrive: the exit status is 1 if one did not (or a process died). Each arena runs in lockstep at
 full speed (episodes of `--t-max` steps, red flying the learner's live weights with exploration, blue the
 random pilot).
+
+Keys: like the swarm runner, a fresh key set per run (uav_duel_agents.swarm.make_keys for the same
+topology: actions, states and the feed tagged, the learner's weights and status signed), each process its
+own keyring in ``UAV_DUEL_KEYRING``; ``--insecure`` runs without (nothing authenticated).
 """
 
 from __future__ import annotations
@@ -56,6 +60,14 @@ SOAK_LEARNER = {
 }
 
 
+def run_keys(spaces: list[str], directory: Path) -> dict[str, Path]:
+    """This run's keyrings, process name -> file: the swarm runner's rule (key_needs) for the same topology."""
+    from uav_duel_agents.swarm import make_keys, parse_swarm
+
+    swarm = {"arenas": [{"namespace": ns[1:]} for ns in spaces], "learner": {}}
+    return make_keys(parse_swarm(swarm), directory)
+
+
 def rss_mb(pid: int) -> float | None:
     try:
         for line in Path(f"/proc/{pid}/status").read_text().splitlines():
@@ -82,6 +94,7 @@ def main() -> int:
     ap.add_argument("--t-max", type=int, default=100)
     ap.add_argument("--learner-config", help="LearnerConfig / trainer YAML (default: SOAK_LEARNER)")
     ap.add_argument("--json", help="write every sample and the summary here")
+    ap.add_argument("--insecure", action="store_true", help="no keys: nothing is authenticated")
     args = ap.parse_args()
 
     tmp = Path(tempfile.mkdtemp(prefix="uav_duel_soak."))
@@ -93,10 +106,16 @@ def main() -> int:
     stopping = []
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
     procs: dict[str, Proc] = {}
+    rings = {} if args.insecure else run_keys(spaces, tmp / "keys")
+
+    def key_env(name: str) -> dict[str, str]:
+        return {} if args.insecure else {"UAV_DUEL_KEYRING": str(rings[name])}
+
     try:
         procs["learner"] = ros.run(
             "uav_duel_learner", "learner", "--ros-args", "-p", f"config_file:={cfg}",
             "-p", f"arena_namespaces:={spaces!r}", "-p", "status_period:=1.0", name="learner",
+            env=key_env("learner"),
         )  # fmt: skip
         for ns in spaces:
             for k, uav in enumerate(NAMES):
@@ -104,7 +123,7 @@ def main() -> int:
                 extra = [x for p in policy for x in ("-p", p)]
                 procs[f"{ns[1:]}/{uav}"] = ros.run(
                     "uav_duel_agents", "agent", "--ros-args", "-r", f"__ns:={ns}", "-p", f"uav:={uav}",
-                    "-p", f"seed:={k + 1}", *extra, name=f"{ns[1:]}_{uav}",
+                    "-p", f"seed:={k + 1}", *extra, name=f"{ns[1:]}_{uav}", env=key_env(f"{ns[1:]}/{uav}"),
                 )  # fmt: skip
         with ros_context(ros.domain_id) as ctx:
             import rclpy
@@ -156,6 +175,7 @@ def main() -> int:
                     "-p", "status_period_s:=1.0", "-p", "action_timeout_s:=1.0",
                     # the learner and this script read every batch from the first one
                     "-p", "start_min_transition_subscribers:=2", "-p", "start_wait_s:=120.0", name=f"{ns[1:]}_arena",
+                    env=key_env(f"{ns[1:]}/arena"),
                 )  # fmt: skip
             spin(args.warmup)
             samples: list[dict] = []

@@ -274,7 +274,10 @@ def test_each_process_is_given_only_the_keys_it_needs(tmp_path: Path) -> None:
     assert needs["a1/arena"].verify and not needs["a1/arena"].sign
     assert needs["a2/arena"].hmac_labels[0] == "action:/a2/adv1" and len(needs["a2/arena"].hmac_labels) == 13
     # an agent: its own two links only (it cannot tag another UAV's actions nor forge its states)
-    assert list(needs["a1/agt2"].hmac_labels) == ["action:/a1/agt2", "state:/a1/agt2"] and needs["a1/agt2"].verify
+    assert (
+        list(needs["a1/agt2"].hmac_labels) == ["action:/a1/agt2", "state:/a1/agt2"]
+        and needs["a1/agt2"].verify
+    )
     # the learner: signs, and checks every arena's feed (and nothing else)
     assert not needs["a1/agt2"].sign and needs["learner"].sign
     assert sorted(needs["learner"].hmac_labels) == ["feed:/a1/", "feed:/a2/"]

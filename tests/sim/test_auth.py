@@ -190,7 +190,10 @@ def test_state_order_refuses_an_older_step_of_the_episode() -> None:
         order.check(5, 2)
     assert e.value.reason == "replayed"
     order.check(9, 0)  # a new episode
-    order.check(2, 0)  # an earlier id: a restarted arena may start lower (documented)
+    with pytest.raises(auth.AuthError, match="replayed"):
+        order.check(5, 4)  # a state of the episode left: a capture (it arrived after the next one began)
+    order.check(9, 1)
+    order.check(2, 0)  # an id never seen: a new run of an arena may start anywhere
 
 
 def test_feed_tags_bind_type_run_arena_and_every_field(tmp_path: Path) -> None:

@@ -399,23 +399,35 @@ def check_state_tag(
 
 
 class StateOrder:
-    """An agent's replay guard on states: within an episode, a state older than the newest one taken is
-    refused (a re-sent state, the same step again, is not: the arena re-sends while it waits).
+    """An agent's replay guard on states: a state older than the newest one taken of its episode, or of an
+    episode left since (one of the last ``remember`` left), is refused; the same step again is not (the arena
+    re-sends a state while it waits for actions).
 
-    Why not across episodes: episode ids rise within an arena run but a restarted arena may start lower; a
-    captured state of an earlier episode is answered and its answer refused by the arena (wrong_episode).
+    Why not "any lower episode id": ids rise within an arena run, but a new run may start anywhere. A restarted
+    arena that keeps its keys must not reuse the ids of its earlier run (``first_episode: -1``, the wall
+    clock: the learner's de-duplication of episode results needs that too).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, remember: int = 64) -> None:
         self.episode: int | None = None
         self.step = 0
+        self._left: collections.deque[int] = collections.deque(maxlen=remember)
 
     def check(self, episode: int, step: int) -> None:
-        """Raise AuthError("replayed") for an older step of the current episode; else note this one."""
-        if episode == self.episode and step < self.step:
+        """Raise AuthError("replayed") for an older step of the current episode or a state of an episode
+        left; else note this one."""
+        if episode == self.episode:
+            if step < self.step:
+                raise AuthError(
+                    REPLAYED,
+                    f"step {step} of episode {episode} after step {self.step}: a captured state re-sent",
+                )
+        elif episode in self._left:
             raise AuthError(
-                REPLAYED, f"step {step} of episode {episode} after step {self.step}: a captured state re-sent"
+                REPLAYED, f"a state of episode {episode}, left for {self.episode}: a captured state"
             )
+        elif self.episode is not None:
+            self._left.append(self.episode)
         self.episode, self.step = episode, step
 
 
