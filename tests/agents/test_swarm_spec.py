@@ -288,3 +288,28 @@ def test_each_process_is_given_only_the_keys_it_needs(tmp_path: Path) -> None:
     run2 = auth.load_keyring(again["a2/adv1"])
     assert run1 is not None and run2 is not None and run1.run_id != run2.run_id
     assert sorted(p.name for p in (tmp_path / "k").iterdir()) == sorted(p.name for p in again.values())
+
+
+def test_compose_gives_every_node_the_keyring_of_its_role() -> None:
+    """docker/compose.yaml (not runnable here: no Docker) is valid YAML whose `keys` service makes the keys of
+    docker/swarm.yaml, and every node container reads exactly the keyring key_needs gives its role."""
+    import yaml
+
+    repo = Path(__file__).resolve().parents[2]
+    compose = yaml.safe_load((repo / "docker" / "compose.yaml").read_text())
+    services = compose["services"]
+    keys = services.pop("keys")
+    assert "--make-keys" in keys["command"] and "/uav_duel/docker/swarm.yaml" in keys["command"]
+    needs = key_needs(parse_swarm(yaml.safe_load((repo / "docker" / "swarm.yaml").read_text())))
+    rings = {}
+    for name, svc in services.items():
+        assert svc["depends_on"]["keys"]["condition"] == "service_completed_successfully", name
+        assert "keys:/keys" in svc["volumes"] and svc["environment"]["ROS_DOMAIN_ID"] == "42", name
+        ring = svc["environment"].get("UAV_DUEL_KEYRING")
+        if ring is not None:
+            rings[ring] = name
+    expected = {f"/keys/{auth.keyring_file_name(p)}": p for p in needs}
+    assert sorted(rings) == sorted(expected)  # the recorder checks nothing: no keyring
+    for path, service in rings.items():
+        assert expected[path].split("/")[-1] == service, (path, service)
+    assert "recorder" in services and "UAV_DUEL_KEYRING" not in services["recorder"]["environment"]
