@@ -20,8 +20,18 @@ threat model):
   then the fields that decide what is done, arrays as their little-endian bytes: a captured message
   verifies neither in another step nor in another run.
 - **Ed25519** (``sign`` / ``signature_valid``, from ``cryptography``): what one sender broadcasts to many
-  receivers that must not be able to forge it (the learner's weights and exploration): the receivers hold
-  only the public key.
+  receivers that must not be able to forge it (the learner's weights, exploration and training status): the
+  receivers hold only the public key.
+- **states** (``state_tags`` / ``check_state_tag``): the arena hashes what agents act on once per state
+  (``state_digest``) and puts one tag per UAV in the message, each under that UAV's state key
+  (``state:<ns>/<uav>``): an agent checks only its own and cannot forge the others'. An HMAC per receiver
+  costs a few microseconds; an Ed25519 signature per step would cost the arena ~50 us and every agent ~130
+  us to verify (docs/faults.md, Security).
+- **the feed** (``feed_tag`` / ``check_feed_tag``): transitions, rollouts and episode results under the
+  arena's feed key (``feed:<ns>/``), over a digest of every field (``message_digest``, duck-typed on the
+  generated message class, no rclpy import).
+- **replays**: ``StateOrder`` (an agent: no older step of the episode, no episode left), ``SeenTags`` (the
+  learner: a feed tag taken before), the TrainingStatus ``sequence`` (an arena: rising).
 
 Pure: no rclpy; ``cryptography`` is imported only where an Ed25519 key is made or used.
 """
