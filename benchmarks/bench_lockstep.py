@@ -250,6 +250,64 @@ def auth_costs(n_envs: int, reps: int = 20000) -> tuple[float, float]:
     return (t1 - t0) / reps * 1e6, (t2 - t1) / reps * 1e6
 
 
+def state_auth_costs(n_envs: int, reps: int = 2000) -> dict[str, float]:
+    """Microseconds per state (3v3) of the arena's digest + six per-UAV tags and of one agent's digest +
+    check (uav_duel_sim.auth.state_tags / check_state_tag), beside Ed25519 (the alternative: one signature
+    per state, every agent verifying it), and per step of the feed's tag (one TransitionBatch / RolloutBatch
+    of 100 steps, per step of it): what arena_node._tag_state, agent_node._state_authentic and
+    arena_node._feed do."""
+    from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
+
+    from uav_duel_msgs.msg import RolloutBatch, TransitionBatch
+    from uav_duel_sim import auth
+
+    rng = np.random.default_rng(0)
+    run, names = bytes(16), [f"u{k}" for k in range(6)]
+    labels, keys = [auth.state_label("/b", u) for u in names], [bytes([k + 1]) * 32 for k in range(6)]
+    shape = (6,) if n_envs == 1 else (n_envs, 6)
+    state, cool = rng.standard_normal((*shape, 4)), rng.integers(0, 5, shape)
+    batched = n_envs > 1
+
+    def timed(fn: Callable[[], object], n: int = reps) -> float:
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        return (time.perf_counter() - t0) / n * 1e6
+
+    def arena() -> bytes:
+        d = auth.state_digest(state, cool)
+        return auth.state_tags(keys, run, labels, batched, 3, 7, 100, 0, d)
+
+    tags = arena()
+
+    def agent() -> None:
+        d = auth.state_digest(state, cool)
+        auth.check_state_tag(keys[2], run, labels[2], 2, tags, batched, 3, 7, 100, 0, d)
+
+    signer = Ed25519PrivateKey.generate()
+    verifier = signer.public_key()
+    payload = auth.state_payload(run, "state:/b", batched, 3, 7, 100, 0, auth.state_digest(state, cool))
+    sig = signer.sign(payload)
+    if batched:
+        feed = RolloutBatch(n_steps=100, n_envs=n_envs, n_agents=6, n_red=3)
+        feed.states = rng.standard_normal(101 * n_envs * 24).astype(np.float32).tolist()
+        feed.actions = rng.integers(0, 6, 100 * n_envs * 6).astype(np.uint8).tolist()
+        feed.rewards = feed.log_probs = rng.standard_normal(100 * n_envs * 6).astype(np.float32).tolist()
+    else:
+        feed = TransitionBatch(n_steps=100, n_agents=6, obs_dim=14)
+        feed.obs = feed.next_obs = rng.standard_normal(100 * 6 * 14).astype(np.float32).tolist()
+        feed.rewards = rng.standard_normal(600).astype(np.float32).tolist()
+    feed_key, feed_label = bytes(32), auth.feed_label("/b")
+    return {
+        "arena: digest + 6 tags": timed(arena),
+        "agent: digest + check": timed(agent),
+        # (Ed25519 would need the same digest first: these two exclude it)
+        "ed25519 sign (arena)": timed(lambda: signer.sign(payload), reps // 4),
+        "ed25519 verify (agent)": timed(lambda: verifier.verify(sig, payload), reps // 4),
+        "feed tag per step": timed(lambda: auth.feed_tag(feed_key, run, feed_label, feed), 20) / 100,
+    }
+
+
 def core_rates(n_envs: int, policy_file: Path) -> tuple[float, float]:
     """`core_rates_here` in a child process with the nodes' environment (one BLAS thread, threads.pin_env):
     this process's numpy was loaded unpinned, and a batched matmul would spin up BLAS threads here."""
@@ -376,6 +434,8 @@ def main() -> None:
             f"per action message: tag {tag_us:.2f} us (agent), check {check_us:.2f} us (arena); per step "
             f"{6 * tag_us:.1f} us of agent CPU and {6 * check_us:.1f} us of arena CPU for 3v3"
         )
+        costs = state_auth_costs(args.n_envs)
+        print("per state / step (us): " + ", ".join(f"{k} {v:.1f}" for k, v in costs.items()))
         print(
             f"auth off {off:,.0f} / on {on:,.0f} arena-steps/s (N = {args.n_envs}, mean of {args.rounds}): "
             f"{on / off - 1:+.1%} with authentication (load {os.getloadavg()[0]:.1f})"
