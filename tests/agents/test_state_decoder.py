@@ -44,7 +44,9 @@ def test_decoder_equals_deserialize_then_pack(n_red: int, n_blue: int) -> None:
     names = uav_names(n_red, n_blue)
     dec = ros_io.ArenaStateDecoder(names)
     for _ in range(50):
-        data = serialize_message(random_state(rng, n_red, n_blue))
+        msg = random_state(rng, n_red, n_blue)
+        msg.auth = rng.integers(0, 256, 32 * len(names) * int(rng.integers(0, 2))).astype(np.uint8).tolist()
+        data = serialize_message(msg)
         slow = deserialize_message(data, ArenaState)
         want = np.zeros((len(names), 4))
         ros_io.pack_state_into(slow, want, names)
@@ -55,6 +57,7 @@ def test_decoder_equals_deserialize_then_pack(n_red: int, n_blue: int) -> None:
         np.testing.assert_array_equal(dec.returns, [u.episode_return for u in slow.uavs])
         np.testing.assert_array_equal(dec.hits, [u.hits for u in slow.uavs])
         np.testing.assert_array_equal(dec.times_hit, [u.times_hit for u in slow.uavs])
+        assert dec.auth == bytes(slow.auth)  # the per-UAV tags as sent (empty without keys)
 
 
 def test_decoder_rejects_what_pack_state_into_rejects() -> None:
@@ -107,6 +110,9 @@ def test_fast_path_for_a_stream_of_one_layout_and_back_on_any_change() -> None:
         np.testing.assert_array_equal(dec.times_hit, [u.times_hit for u in msg.uavs])
         np.testing.assert_array_equal(dec.cooldown, [u.cooldown for u in msg.uavs])
         np.testing.assert_array_equal(dec.returns, np.float32([u.episode_return for u in msg.uavs]))
+        assert dec.auth == bytes(
+            msg.auth
+        )  # the fast path reads the tags of this message, not the learnt one's
         fields = dec.decode_fields(data)  # the same state as one flat tuple
         assert fields[:3] == (msg.episode, msg.step, msg.t_max)
         for k, u in enumerate(msg.uavs):
@@ -122,6 +128,7 @@ def test_fast_path_for_a_stream_of_one_layout_and_back_on_any_change() -> None:
         m.header.frame_id = base.header.frame_id
         for u, b in zip(m.uavs, base.uavs, strict=True):
             u.header.frame_id = b.header.frame_id
+        m.auth = rng.integers(0, 256, 6 * 32).astype(np.uint8).tolist()  # new tags, the same length
         check(m)
         assert dec._fast is not None and dec._fast.size == len(serialize_message(m))
     for _ in range(10):  # other frame id lengths: walked, then fast again

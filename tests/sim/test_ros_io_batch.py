@@ -39,6 +39,7 @@ def state_batch(
         msg, int(rng.integers(0, 2**32)), int(rng.integers(0, 100)), ros_io.sim_time(3, 0.1), state, cool,
         opponent_phase=n % 3,
     )  # fmt: skip
+    msg.auth = rng.integers(0, 256, 32 * 6 * (n % 2)).astype(np.uint8).tolist()  # tags (or none) as sent
     return serialize_message(msg), state, cool
 
 
@@ -56,6 +57,7 @@ def test_state_batch_decoder_agrees_with_rclpy_and_refuses_what_does_not_fit() -
             np.testing.assert_array_equal(slow.state, state)
             np.testing.assert_array_equal(got_cool, cool)
             np.testing.assert_array_equal(slow.cooldown, cool)
+            assert dec.auth == slow.auth and len(dec.auth) == 32 * 6 * (n % 2)
             assert slow.env_ids.tolist() == list(range(n)) and slow.episodes().tolist() == [
                 (episode + k) % 2**32 for k in range(n)
             ]

@@ -489,6 +489,7 @@ class ArenaNode(Node):
         # to the learner (transitions/rollouts, episode results), the learner's public key for its status.
         self._state_labels = [auth.state_label(ns, nm) for nm in self.names]
         self._state_keys: list[bytes] = [b""] * len(self.names)
+        self._tag_states = False  # some UAV's state key is in the keyring
         self._feed_label = auth.feed_label(ns)
         self._feed_key = b""
         self._status_ring: auth.Keyring | None = None
@@ -497,6 +498,7 @@ class ArenaNode(Node):
             return
         self._run_id = ring.run_id
         self._state_keys = [ring.hmac_keys.get(label, b"") for label in self._state_labels]
+        self._tag_states = any(self._state_keys)
         self._feed_key = ring.hmac_keys.get(self._feed_label, b"")
         self._status_ring = ring if ring.verify_key is not None else None
         self._keys = [ring.hmac_keys.get(label, b"") for label in self._labels]
@@ -887,7 +889,7 @@ class ArenaNode(Node):
             else:  # one message object, refilled: a fraction of the cost of building it anew
                 msg = ros_io.fill_state_msgs(self._state_msg, self.episode, self.t, stamp, *args)
             self._state_msg = msg
-            if self._keys is not None:
+            if self._tag_states:
                 # what the agents read: x, y, yaw as sent (float64), the speed as sent (float32), cooldowns
                 speed = st.speed[0].astype(np.float32).astype(np.float64)
                 packed = np.column_stack((st.pos[0], st.yaw[0], speed))
@@ -915,7 +917,7 @@ class ArenaNode(Node):
             self._state_msg = ros_io.make_state_batch(self.names, p.n_red, p.t_max, self.n_envs)
         phase = self._schedule.phase if self._schedule is not None else 0
         msg = ros_io.fill_state_batch(self._state_msg, self.episode, self.t, stamp, packed, cool, phase)
-        if self._keys is not None:
+        if self._tag_states:
             self._tag_state(msg, True, phase, auth.state_digest(packed, cool))
         self._state_pub.publish(msg)
         b = self._batch
