@@ -269,10 +269,11 @@ def state_auth_costs(n_envs: int, reps: int = 2000) -> dict[str, float]:
     batched = n_envs > 1
 
     def timed(fn: Callable[[], object], n: int = reps) -> float:
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        return (time.perf_counter() - t0) / n * 1e6
+        """The best of 10 rounds of n // 10 calls: on a loaded machine the mean measures the other load."""
+        import timeit
+
+        k = max(n // 10, 1)
+        return min(timeit.repeat(fn, number=k, repeat=10)) / k * 1e6
 
     def arena() -> bytes:
         d = auth.state_digest(state, cool)
