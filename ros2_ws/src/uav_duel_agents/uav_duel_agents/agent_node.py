@@ -21,8 +21,10 @@ reason and counted (NodeStatus on uav/<uav>/agent_status) and the agent keeps fl
 Authentication (uav_duel_sim.auth, docs/faults.md): with this run's keyring (parameter ``keyring`` or
 ``UAV_DUEL_KEYRING``; the swarm runner hands each agent its own) every action carries the HMAC tag of its
 run, UAV, episode, step and content under this UAV's own key, and weights and exploration must carry the
-learner's Ed25519 signature. Without a keyring the agent says so at start and sends untagged actions, which
-an arena that holds the run's keys refuses.
+learner's Ed25519 signature. With this UAV's state key too, every state must carry this UAV's tag (one per
+UAV in the state, uav_duel_sim.auth.check_state_tag) and be no older than one taken (auth.StateOrder); a
+refused state is counted by reason and never observed or answered. Without a keyring the agent says so at
+start and sends untagged actions, which an arena that holds the run's keys refuses.
 """
 
 from __future__ import annotations

@@ -16,6 +16,10 @@ protocol (docs/arena-node.md):
 * UAVs can be flown by the arena itself with a core pilot (``red_pilot``, ``blue_pilot``, ``pilot.<uav>``).
 * Transitions of all UAVs go out in ``TransitionBatch`` messages (every ``transition_batch_steps`` steps and
   at episode end), an ``EpisodeResult`` at each episode end, counters in ``NodeStatus`` on ``arena/status``.
+* With this run's keyring (``keyring`` / ``UAV_DUEL_KEYRING``, uav_duel_sim.auth, docs/faults.md): actions
+  are checked (each UAV's action key), every state carries one tag per UAV under its state key, transitions,
+  rollouts and results the feed key's tag, and the learner's TrainingStatus must carry its signature and a
+  rising sequence (refusals counted by reason).
 * **N arenas** (``n_envs`` > 1): one BatchArena of N arenas that step in lockstep and start and end their
   episodes together (a round of N episodes), with the batched messages: one ``ArenaStateBatch`` per step,
   one ``ActionBatch`` of N actions per agent per step, ``RolloutBatch`` and ``EpisodeResultBatch``. The
