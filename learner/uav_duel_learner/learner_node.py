@@ -492,7 +492,10 @@ class LearnerNode(Node):
             return True
         label, key, seen = feed
         try:
-            seen.check(auth.check_feed_tag(key, self.ring.run_id, label, msg))
+            # seq 0 reads as an arena restart however old: its tag is remembered for the whole run
+            seen.check(
+                auth.check_feed_tag(key, self.ring.run_id, label, msg), keep=getattr(msg, "seq", 1) == 0
+            )
         except auth.AuthError as e:
             text = f"{type(msg).__name__} on {arena_topic(ns, '')} ({e.reason}): {e.detail}"
             self.core.reject(f"{kind}_rejected_{e.reason}", text)

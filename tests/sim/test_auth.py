@@ -211,6 +211,14 @@ def test_feed_tags_bind_type_run_arena_and_every_field(tmp_path: Path) -> None:
     seen.check(bytes(msg.auth))
     with pytest.raises(auth.AuthError, match="replayed"):
         seen.check(bytes(msg.auth))  # the same message again: captured and re-sent
+    for k in range(3):  # the window is `limit` tags ...
+        seen.check(bytes([k]) * 32)
+    seen.check(bytes(msg.auth))  # (forgotten: the sequence tracking drops an old batch as a duplicate)
+    seen.check(b"\xff" * 32, keep=True)  # ... but a kept one (a seq-0 batch) is never forgotten
+    for k in range(3, 6):
+        seen.check(bytes([k]) * 32)
+    with pytest.raises(auth.AuthError, match="replayed"):
+        seen.check(b"\xff" * 32)
 
     def reason(m: object, lab: str = label) -> str:
         with pytest.raises(auth.AuthError) as e:

@@ -515,11 +515,16 @@ class SeenTags:
         self._limit = limit
         self._order: collections.deque[bytes] = collections.deque()
         self._seen: set[bytes] = set()
+        self._kept: set[bytes] = set()  # never forgotten (at most `limit` of them)
 
-    def check(self, got: bytes) -> None:
-        """Raise AuthError("replayed") for a tag taken before; else remember it."""
-        if got in self._seen:
+    def check(self, got: bytes, keep: bool = False) -> None:
+        """Raise AuthError("replayed") for a tag taken before; else remember it (``keep``: for the whole run,
+        e.g. a batch with sequence number 0, which the learner would take as an arena's restart however old)."""
+        if got in self._seen or got in self._kept:
             raise AuthError(REPLAYED, "a message already taken, sent again (captured and re-published?)")
+        if keep and len(self._kept) < self._limit:
+            self._kept.add(got)
+            return
         self._seen.add(got)
         self._order.append(got)
         if len(self._order) > self._limit:
