@@ -120,7 +120,9 @@ def test_forged_and_replayed_states_feed_and_status_are_refused(
                 *(lr.get(f"episode_results_rejected_{r}", 0) for r in auth.RECEIVE_REASONS),
                 *(a.get(f"training_status_rejected_{r}", 0) for r in auth.SIGNATURE_REASONS),
             ]
-            return all(need) and lr.get("batches_accepted", 0) >= ROUNDS + 1
+            # (each node reports on its own period: wait until each has reported the rounds compared)
+            flown = g.get("actions_sent", 0) >= ROUNDS * T_MAX and a.get("steps", 0) >= ROUNDS * T_MAX
+            return all(need) and flown and lr.get("batches_accepted", 0) >= ROUNDS + 1
 
         w.spin_until(all_refused, 240, "every forgery refused and the learner's batches", [swarm_proc, rogue])
         got = {t: w.counters(t) for t in (arena_st, adv1_st, learner_status)}
