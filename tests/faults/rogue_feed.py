@@ -39,7 +39,7 @@ from uav_duel_msgs.msg import (
     TrainingStatus,
     TransitionBatch,
 )
-from uav_duel_sim import auth, ros_io
+from uav_duel_sim import auth, ros_topics
 
 
 def _copy(m):
@@ -77,20 +77,27 @@ def main() -> int:
     node = rclpy.create_node("rogue_feed")
     ex = SingleThreadedExecutor()
     ex.add_node(node)
-    t = ros_io.arena_topic
+    t = ros_topics.arena_topic
     if batched:
         kinds = (
-            (ArenaStateBatch, t(ns, ros_io.ARENA_STATE_BATCH_TOPIC), ros_io.STATE_BATCH_WRITER_QOS, ros_io.STATE_QOS),
-            (RolloutBatch, t(ns, ros_io.ROLLOUT_TOPIC), ros_io.ROLLOUT_QOS, ros_io.ROLLOUT_QOS),
-            (EpisodeResultBatch, t(ns, ros_io.EPISODE_RESULT_BATCH_TOPIC), ros_io.RESULT_QOS, ros_io.RESULT_QOS),
+            (ArenaStateBatch, t(ns, ros_topics.ARENA_STATE_BATCH_TOPIC), ros_topics.STATE_BATCH_WRITER_QOS, ros_topics.STATE_QOS),
+            (RolloutBatch, t(ns, ros_topics.ROLLOUT_TOPIC), ros_topics.ROLLOUT_QOS, ros_topics.ROLLOUT_QOS),
+            (EpisodeResultBatch, t(ns, ros_topics.EPISODE_RESULT_BATCH_TOPIC), ros_topics.RESULT_QOS, ros_topics.RESULT_QOS),
         )  # fmt: skip
     else:
         kinds = (
-            (ArenaState, t(ns, ros_io.ARENA_STATE_TOPIC), ros_io.STATE_WRITER_QOS, ros_io.STATE_QOS),
-            (TransitionBatch, t(ns, ros_io.TRANSITIONS_TOPIC), ros_io.TRANSITIONS_QOS, ros_io.TRANSITIONS_QOS),
-            (EpisodeResult, t(ns, ros_io.EPISODE_RESULT_TOPIC), ros_io.RESULT_QOS, ros_io.RESULT_QOS),
+            (ArenaState, t(ns, ros_topics.ARENA_STATE_TOPIC), ros_topics.STATE_WRITER_QOS, ros_topics.STATE_QOS),
+            (TransitionBatch, t(ns, ros_topics.TRANSITIONS_TOPIC), ros_topics.TRANSITIONS_QOS, ros_topics.TRANSITIONS_QOS),
+            (EpisodeResult, t(ns, ros_topics.EPISODE_RESULT_TOPIC), ros_topics.RESULT_QOS, ros_topics.RESULT_QOS),
         )  # fmt: skip
-    kinds += ((TrainingStatus, ros_io.training_status_topic(prefix), ros_io.STATUS_QOS, ros_io.STATUS_QOS),)
+    kinds += (
+        (
+            TrainingStatus,
+            ros_topics.training_status_topic(prefix),
+            ros_topics.STATUS_QOS,
+            ros_topics.STATUS_QOS,
+        ),
+    )
     inbox: list[tuple[type, object]] = []
     pubs = {}
     mine: set[bytes] = set()  # what the rogue sent (its own messages come back to it)

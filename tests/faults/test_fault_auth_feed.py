@@ -26,7 +26,7 @@ from fault_support import START_TIMEOUT, Watch, agent_status_topic, arena_status
 
 from support.ros_procs import RosProcesses, ros_context, wait_for
 from uav_duel_msgs.msg import RolloutBatch, TransitionBatch
-from uav_duel_sim import auth, ros_io
+from uav_duel_sim import auth, convert, ros_topics
 
 HERE = Path(__file__).resolve().parent
 ROUNDS, T_MAX = 2, 20  # rounds compared (each one batch: whole-episode batches), steps per episode
@@ -42,9 +42,9 @@ def _arrays(msgs: list, n_agents: int = 6) -> list[dict[str, np.ndarray]]:
     out = []
     for m in sorted(msgs, key=lambda m: (m.episode, m.first_step))[:ROUNDS]:
         t = (
-            ros_io.rollout_from_msg(m, n_agents=n_agents, n_red=3)
+            convert.rollout_from_msg(m, n_agents=n_agents, n_red=3)
             if isinstance(m, RolloutBatch)
-            else ros_io.transitions_from_msg(m)
+            else convert.transitions_from_msg(m)
         )
         out.append({"episode": np.asarray(t.episode), **{f: getattr(t, f) for f in FIELDS[type(m)]}})
     return out
@@ -57,8 +57,10 @@ def test_forged_and_replayed_states_feed_and_status_are_refused(
 ) -> None:
     batched = n_envs > 1
     feed_type = RolloutBatch if batched else TransitionBatch
-    feed_topic = ros_io.arena_topic(NS, ros_io.ROLLOUT_TOPIC if batched else ros_io.TRANSITIONS_TOPIC)
-    feed_qos = ros_io.ROLLOUT_QOS if batched else ros_io.TRANSITIONS_QOS
+    feed_topic = ros_topics.arena_topic(
+        NS, ros_topics.ROLLOUT_TOPIC if batched else ros_topics.TRANSITIONS_TOPIC
+    )
+    feed_qos = ros_topics.ROLLOUT_QOS if batched else ros_topics.TRANSITIONS_QOS
     common = {"t_max": T_MAX, "action_timeout_s": 0.0, "n_envs": n_envs}
     keys = tmp_path / "keys"
     swarm = {
@@ -84,7 +86,7 @@ def test_forged_and_replayed_states_feed_and_status_are_refused(
     f.write_text(yaml.safe_dump(swarm))
     rogue_ring = keys / auth.keyring_file_name("arena1/adv2")
     learner_ring_path = keys / auth.keyring_file_name("learner")
-    learner_status = ros_io.learner_node_status_topic("/learner")
+    learner_status = ros_topics.learner_node_status_topic("/learner")
     with ros_context(ros.domain_id) as ctx:
         w = Watch(ctx)
         feed = w.collect(feed_type, feed_topic, feed_qos)
