@@ -6,8 +6,8 @@ adv2's keyring (its action and state keys, the learner's public key, the run id)
 with forgeries and replays (see its docstring): states to the agents, transitions/rollouts and episode
 results to the learner, the learner's TrainingStatus to the arena (which holds every episode for a valid
 one: ``max_learner_backlog``). Each receiver refuses each kind and counts it by reason, and the feed that
-verifies (the learner's keys; what the learner takes) is bit for bit that of the same arena and seed flown
-without agents, learner or rogue.
+verifies (the learner's keys; what the learner takes), transitions/rollouts and episode results, is bit for
+bit that of the same arena and seed flown without agents, learner or rogue.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fault_support import START_TIMEOUT, Watch, agent_status_topic, arena_status_topic, ros_args
 
 from support.ros_procs import RosProcesses, ros_context, wait_for
-from uav_duel_msgs.msg import RolloutBatch, TransitionBatch
+from uav_duel_msgs.msg import EpisodeResult, EpisodeResultBatch, RolloutBatch, TransitionBatch
 from uav_duel_sim import auth, convert, ros_topics
 
 HERE = Path(__file__).resolve().parent
@@ -61,6 +61,10 @@ def test_forged_and_replayed_states_feed_and_status_are_refused(
         NS, ros_topics.ROLLOUT_TOPIC if batched else ros_topics.TRANSITIONS_TOPIC
     )
     feed_qos = ros_topics.ROLLOUT_QOS if batched else ros_topics.TRANSITIONS_QOS
+    result_type = EpisodeResultBatch if batched else EpisodeResult
+    result_topic = ros_topics.arena_topic(
+        NS, ros_topics.EPISODE_RESULT_BATCH_TOPIC if batched else ros_topics.EPISODE_RESULT_TOPIC
+    )
     common = {"t_max": T_MAX, "action_timeout_s": 0.0, "n_envs": n_envs}
     keys = tmp_path / "keys"
     swarm = {
@@ -90,6 +94,7 @@ def test_forged_and_replayed_states_feed_and_status_are_refused(
     with ros_context(ros.domain_id) as ctx:
         w = Watch(ctx)
         feed = w.collect(feed_type, feed_topic, feed_qos)
+        results = w.collect(result_type, result_topic, ros_topics.RESULT_QOS)
         arena_st, adv1_st = arena_status_topic(NS), agent_status_topic(NS, "adv1")
         w.watch_status(arena_st, adv1_st, learner_status)
         swarm_proc = ros.run("uav_duel_agents", "swarm", str(f), "--keys-dir", str(keys), name="swarm")
@@ -102,10 +107,10 @@ def test_forged_and_replayed_states_feed_and_status_are_refused(
         label = auth.feed_label(NS)
         key = learner_ring.hmac_key(label)
 
-        def verified() -> list:
+        def verified(got: list) -> list:
             """The feed messages the learner's keys take (each once), in arrival order."""
             out = []
-            for _, m in feed:
+            for _, m in got:
                 try:
                     seen_now = auth.check_feed_tag(key, learner_ring.run_id, label, m)
                 except auth.AuthError:
@@ -132,7 +137,7 @@ def test_forged_and_replayed_states_feed_and_status_are_refused(
         rogue.signal(signal.SIGINT)
         assert swarm_proc.popen.wait(60) == 0, swarm_proc.output()[-3000:]
         rogue.popen.wait(30)
-        accepted = verified()
+        accepted, accepted_results = verified(feed), verified(results)
         w.close()
     assert "rogue done" in rogue.output(), rogue.output()[-3000:]
     arena, adv1, learner = got[arena_st], got[adv1_st], got[learner_status]
@@ -153,11 +158,37 @@ def test_forged_and_replayed_states_feed_and_status_are_refused(
         w = Watch(ctx)
         ref_topic = feed_topic.replace(NS, "/ref")
         clean = w.collect(feed_type, ref_topic, feed_qos)
+        clean_results = w.collect(result_type, result_topic.replace(NS, "/ref"), ros_topics.RESULT_QOS)
         ref = ros.run("uav_duel_sim", "arena", *ref_args, name="ref")
-        w.spin_until(lambda: not ref.alive() and len(clean) >= ROUNDS, 120, "the reference run")
+        w.spin_until(
+            lambda: not ref.alive() and len(clean) >= ROUNDS and len(clean_results) >= ROUNDS,
+            120, "the reference run",
+        )  # fmt: skip
         w.close()
     want, have = _arrays([m for _, m in clean]), _arrays(accepted)
     assert len(have) == ROUNDS and len(want) == ROUNDS
     for a, b in zip(have, want, strict=True):
         for field in a:
+            np.testing.assert_array_equal(a[field], b[field], err_msg=field)
+    # and the episode results that verify are the reference run's (every field but the arena's name)
+    fields = (
+        "episode",
+        "steps",
+        "returns",
+        "hits",
+        "misses",
+        "times_hit",
+        "red_return",
+        "blue_return",
+        "winner",
+    )
+
+    def firsts(msgs: list) -> list[dict[str, np.ndarray]]:
+        ms = sorted(msgs, key=lambda m: m.episode)[:ROUNDS]
+        return [{f: np.asarray(getattr(m, f)) for f in fields} for m in ms]
+
+    want_r, have_r = firsts([m for _, m in clean_results]), firsts(accepted_results)
+    assert len(have_r) == ROUNDS and len(want_r) == ROUNDS
+    for a, b in zip(have_r, want_r, strict=True):
+        for field in fields:
             np.testing.assert_array_equal(a[field], b[field], err_msg=field)
