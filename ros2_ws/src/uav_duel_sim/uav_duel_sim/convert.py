@@ -459,6 +459,7 @@ class StateBatchArrays:
     state: np.ndarray  # (N, A, 4) float64: x, y, yaw, speed (core.observation.STATE_*)
     cooldown: np.ndarray  # (N, A) int64
     opponent_phase: int = 0
+    auth: bytes = b""  # the per-UAV tags as sent (uav_duel_sim.auth checks them)
 
     def episodes(self) -> np.ndarray:
         """(N,) int64: the episode id of each arena row."""
@@ -489,6 +490,7 @@ def state_batch_from_msg(
         state=state.copy(),
         cooldown=np.frombuffer(msg.cooldown, dtype=np.uint8).reshape(n, a).astype(np.int64),
         opponent_phase=int(msg.opponent_phase),
+        auth=bytes(msg.auth),
     )
 
 
