@@ -1,61 +1,25 @@
-"""Swarm execution: one command starts a whole swarm from a YAML swarm file, each node its own process.
+"""What a swarm runs: the swarm file's schema, validated, as one ProcessSpec per node process.
 
-    ros2 run uav_duel_agents swarm FILE.yaml          (or: python -m uav_duel_agents.swarm FILE.yaml)
-    ros2 run uav_duel_agents swarm FILE.yaml --print  (validate and print the command lines, start nothing)
-
-Launch / launch_ros are absent from the pip ROS wheels, so this runner is the tested path; the launch file
-``launch/swarm.launch.py`` builds its nodes from the same ``parse_swarm`` so that the two cannot drift apart.
-The format is documented in docs/agents.md and in config/swarm.yaml (the default swarm).
-
-Process handling, and why:
-- every child is started from the install tree exactly as ``ros2 run PKG EXE`` would (its prefix from
-  ament_index), in a session of its own, so that the terminal's Ctrl-C reaches only the swarm and the swarm
-  stops the children in order; on Linux each child also gets PR_SET_PDEATHSIG=SIGTERM, so that even a
-  swarm killed with SIGKILL leaves no orphan nodes behind;
-- each child's output is prefixed with its name (``[arena1/adv2] ...``);
-- children get OPENBLAS_NUM_THREADS, OMP_NUM_THREADS and MKL_NUM_THREADS = 1 unless the environment sets
-  them (``uav_duel_sim.threads``): one BLAS thread per node, or their spinning threads starve each other;
-- Ctrl-C / SIGTERM: SIGINT to every child's process group, SIGKILL after ``grace_s``, every child reaped;
-- a child that dies unexpectedly is reported with its exit code; ``on_failure: stop`` stops the swarm,
-  ``continue`` keeps the rest flying; either way the swarm then exits 1;
-- the swarm exits (0) when every arena has finished its episodes (exit code 0);
-- keys (uav_duel_sim.auth, docs/faults.md): before the first child starts, the swarm makes a fresh key set
-  for the run (a new run id, one action key per UAV, the learner's Ed25519 key pair) in an owner-only key
-  directory (``keys_dir``: the demo's and ``make swarm``'s run directory; else a temporary one, removed at
-  the end) and hands each child the path of its own keyring in ``UAV_DUEL_KEYRING``: an agent gets only its
-  own action key and the learner's public key, the arena its UAVs' action keys, the learner its private
-  key, the recorder nothing. ``--insecure`` turns this off (with a warning on every start).
+Pure (yaml + the core's ArenaParams and schedule, no ROS, no processes): the swarm runner (`run.Swarm`)
+and the launch file ``launch/swarm.launch.py`` both build their nodes from ``parse_swarm``, so that the
+two cannot drift apart. The format is documented in docs/agents.md and in config/swarm.yaml (the default
+swarm). Each node's parameters travel on its command line (``--ros-args -p name:=value``,
+``ProcessSpec.ros_args``), not in parameter files.
 """
 
 from __future__ import annotations
 
-import argparse
-import contextlib
 import json
-import logging
 import math
 import os
-import shlex
-import shutil
-import signal
-import subprocess
-import sys
-import tempfile
-import threading
-import time
-from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import yaml
 
-from uav_duel_sim import auth
 from uav_duel_sim.core.params import ArenaParams, uav_names
 from uav_duel_sim.core.schedule import parse_pilot_schedule
-from uav_duel_sim.threads import pin_env
-
-log = logging.getLogger("uav_duel_agents.swarm")
 
 POLICIES = ("actor", "random", "scripted", "idle", "schedule")
 FLIGHTS = ("file", "greedy", "sample")
@@ -410,36 +374,6 @@ def parse_swarm(data: Any, base_dir: str | os.PathLike[str] = ".", source: str =
     return SwarmConfig(procs, on_failure, grace_s, source)
 
 
-def key_needs(config: SwarmConfig) -> dict[str, auth.KeyNeeds]:
-    """The keys each process of the swarm needs (process name -> KeyNeeds); absent: none (the recorder).
-
-    An arena: the action keys of its UAVs (it checks their actions); an agent: its own action key (it tags
-    its actions) and the learner's public key (it checks weights and exploration); the learner: the signing
-    key. One definition for the swarm runner and the launch file.
-    """
-    needs: dict[str, auth.KeyNeeds] = {}
-    for spec in config.processes:
-        if spec.role == "arena":
-            names = uav_names(int(spec.params["n_red"]), int(spec.params["n_blue"]))  # type: ignore[arg-type]
-            needs[spec.name] = auth.KeyNeeds([auth.action_label(spec.namespace, u) for u in names])
-        elif spec.role == "agent":
-            label = auth.action_label(spec.namespace, str(spec.params["uav"]))
-            needs[spec.name] = auth.KeyNeeds([label], verify=True)
-        elif spec.role == "learner":
-            needs[spec.name] = auth.KeyNeeds(sign=True)
-    return needs
-
-
-def make_keys(config: SwarmConfig, keys_dir: str | os.PathLike[str]) -> dict[str, Path]:
-    """A fresh key set for one run of ``config`` in ``keys_dir`` (keyrings of an earlier run are replaced);
-    returns process name -> its keyring file."""
-    d = Path(keys_dir)
-    if d.is_dir():
-        for old in d.glob("*.keyring.json"):
-            old.unlink()
-    return auth.make_run_keys(d, key_needs(config))
-
-
 def _agent(value: Any, where: str, base: Path, team_level: bool) -> dict[str, Any]:
     """One agent's (or a team's default) settings, types validated; _check_agent checks the combination."""
     a = _mapping(value, where, _AGENT_KEYS)
@@ -504,261 +438,4 @@ def default_swarm_file() -> Path:
             return installed
     except (ImportError, LookupError, ValueError):
         pass
-    return Path(__file__).resolve().parents[1] / "config" / "swarm.yaml"
-
-
-def executable_path(package: str, executable: str) -> Path:
-    """What `ros2 run PACKAGE EXECUTABLE` runs: <prefix>/lib/<package>/<executable> (prefix from ament_index)."""
-    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
-
-    try:
-        prefix = get_package_prefix(package)
-    except PackageNotFoundError:
-        raise SwarmFileError(
-            f"package {package} is not installed (source setup/env.sh, or build the workspace)"
-        ) from None
-    path = Path(prefix) / "lib" / package / executable
-    if not os.access(path, os.X_OK):
-        raise SwarmFileError(f"{path}: executable {executable} of package {package} is missing")
-    return path
-
-
-# --- running the swarm --------------------------------------------------------------------------------
-def _pdeathsig() -> Callable[[], None] | None:
-    """A preexec_fn making the child get SIGTERM when the swarm dies (Linux), else None."""
-    if not sys.platform.startswith("linux"):
-        return None
-    import ctypes
-
-    try:
-        prctl = ctypes.CDLL(None, use_errno=True).prctl
-    except (OSError, AttributeError):
-        return None
-    pr_set_pdeathsig = 1
-
-    def preexec() -> None:
-        prctl(pr_set_pdeathsig, signal.SIGTERM, 0, 0, 0)
-
-    return preexec
-
-
-class _Child:
-    def __init__(self, spec: ProcessSpec, argv: list[str], env: Mapping[str, str]) -> None:
-        self.spec = spec
-        self.argv = argv
-        self.popen = subprocess.Popen(
-            argv,
-            env=dict(env),
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,  # its own process group: signals reach the node and anything it started
-            preexec_fn=_pdeathsig(),
-        )
-        self.reader: threading.Thread | None = None
-        self.reported = False
-
-    @property
-    def pid(self) -> int:
-        return self.popen.pid
-
-    def signal_group(self, sig: int) -> None:
-        with contextlib.suppress(ProcessLookupError):  # the group is gone already
-            os.killpg(self.popen.pid, sig)
-
-
-class Swarm:
-    """Runs the processes of a SwarmConfig (see the module docstring for the behaviour)."""
-
-    def __init__(
-        self,
-        config: SwarmConfig,
-        out: IO[str] | None = None,
-        env: Mapping[str, str] | None = None,
-        resolve: Callable[[str, str], str | os.PathLike[str]] = executable_path,
-        keys_dir: str | os.PathLike[str] | None = None,
-        insecure: bool = False,
-    ) -> None:
-        self.config = config
-        self.keys_dir = None if keys_dir is None else Path(keys_dir)
-        self.insecure = insecure
-        self._temp_keys: Path | None = None
-        self.resolve = resolve  # (package, executable) -> path; executable_path = what `ros2 run` runs
-        self.out = out or sys.stdout
-        self.env = dict(os.environ if env is None else env)
-        self.env.setdefault("PYTHONUNBUFFERED", "1")
-        # One BLAS/OpenMP thread per node (unless set): spinning BLAS threads of several nodes starve each
-        # other on a few cores (uav_duel_sim.threads); the nodes' own guard does the same for `ros2 run`.
-        pin_env(self.env)
-        self.children: list[_Child] = []
-        self._lock = threading.Lock()
-        self._stop_signal: int | None = None
-        self.failed: list[str] = []
-
-    def _write(self, text: str) -> None:
-        with self._lock:
-            self.out.write(text)
-            self.out.flush()
-
-    def _pump(self, child: _Child) -> None:
-        prefix = f"[{child.spec.name}] "
-        stream = child.popen.stdout
-        assert stream is not None
-        for raw in iter(stream.readline, b""):
-            self._write(prefix + raw.decode("utf-8", "replace").rstrip("\n") + "\n")
-        stream.close()
-
-    def start(self) -> None:
-        """Resolve every executable first (nothing starts if one is missing), then start all children."""
-        argvs = [spec.argv(self.resolve(spec.package, spec.executable)) for spec in self.config.processes]
-        rings = self._make_keys()
-        try:
-            for spec, argv in zip(self.config.processes, argvs, strict=True):
-                env = dict(self.env)
-                env.pop(auth.KEYRING_ENV, None)  # only the keyring of this run and child
-                if spec.name in rings:
-                    env[auth.KEYRING_ENV] = str(rings[spec.name])
-                child = _Child(spec, argv, env)
-                self.children.append(child)
-                log.info("started %s (pid %d): %s", spec.name, child.pid, shlex.join(argv))
-        finally:
-            # Readers start after the last fork, so that no thread runs while a child's preexec_fn does.
-            for child in self.children:
-                child.reader = threading.Thread(target=self._pump, args=(child,), daemon=True)
-                child.reader.start()
-
-    def _make_keys(self) -> dict[str, Path]:
-        if self.insecure:
-            log.warning(
-                "INSECURE: no keys for this run: actions are not authenticated and weights not signed; "
-                "anything that reaches this DDS domain can fly the UAVs and feed the agents (docs/faults.md)"
-            )
-            return {}
-        if self.keys_dir is None:
-            self._temp_keys = Path(tempfile.mkdtemp(prefix="uav_duel_keys-"))  # mode 0700
-        d = self.keys_dir or self._temp_keys
-        assert d is not None
-        rings = make_keys(self.config, d)
-        log.info("keys of this run: %s (%d keyrings, owner-only)", d, len(rings))
-        return rings
-
-    def _on_signal(self, signum: int, _frame: Any) -> None:
-        if self._stop_signal is None:
-            self._stop_signal = signum
-
-    def run(self) -> int:
-        """Start, supervise, stop; returns the swarm's exit code (0: arenas done or stopped on request)."""
-        old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-        try:
-            self.start()
-            return self._supervise()
-        finally:
-            self.stop()
-            for s, handler in old.items():
-                signal.signal(s, handler)
-            if self._temp_keys is not None:
-                shutil.rmtree(self._temp_keys, ignore_errors=True)
-
-    def _supervise(self) -> int:
-        arenas = [c for c in self.children if c.spec.role == "arena"]
-        while True:
-            if self._stop_signal is not None:
-                log.info("%s: stopping the swarm", signal.Signals(self._stop_signal).name)
-                return 1 if self.failed else 0
-            for child in self.children:
-                rc = child.popen.poll()
-                if rc is None or child.reported:
-                    continue
-                child.reported = True
-                if child.spec.role != "agent" and rc == 0:
-                    # an arena done with its episodes, a learner at max_updates: finished, not failed
-                    log.info("%s finished (exit code 0)", child.spec.name)
-                    continue
-                self.failed.append(child.spec.name)
-                log.error("%s (pid %d) died unexpectedly with exit code %d", child.spec.name, child.pid, rc)
-                if self.config.on_failure == "stop":
-                    log.error("on_failure: stop -> stopping the swarm")
-                    return 1
-            if arenas and all(c.popen.poll() is not None for c in arenas):
-                log.info("every arena has finished: stopping the swarm")
-                return 1 if self.failed else 0
-            if all(c.popen.poll() is not None for c in self.children):
-                log.info("every child has exited")
-                return 1 if self.failed else 0
-            time.sleep(0.1)
-
-    def stop(self) -> None:
-        """SIGINT to every live child's process group, SIGKILL after the grace period; reap them all."""
-        live = [c for c in self.children if c.popen.poll() is None]
-        for child in live:
-            child.signal_group(signal.SIGINT)
-        deadline = time.monotonic() + self.config.grace_s
-        for child in live:
-            try:
-                child.popen.wait(max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                log.warning(
-                    "%s (pid %d) ignored SIGINT for %.1f s: SIGKILL",
-                    child.spec.name,
-                    child.pid,
-                    self.config.grace_s,
-                )
-                child.signal_group(signal.SIGKILL)
-                child.popen.wait()
-        for child in self.children:
-            child.popen.wait()  # reaped (no zombies)
-            # Anything the node started in its group (it should have stopped it): no orphan survives.
-            child.signal_group(signal.SIGKILL)
-            if child.reader is not None:
-                child.reader.join(timeout=2.0)
-        if live:
-            codes = ", ".join(f"{c.spec.name}={c.popen.returncode}" for c in live)
-            log.info("stopped %d children (exit codes: %s)", len(live), codes)
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="swarm", description="Start a uav-duel swarm from a YAML swarm file."
-    )
-    parser.add_argument(
-        "swarm_file", nargs="?", help="the swarm file (default: the installed config/swarm.yaml)"
-    )
-    parser.add_argument(
-        "--print", action="store_true", help="validate, print the command lines, start nothing"
-    )
-    parser.add_argument(
-        "--keys-dir", help="where to write this run's keyrings (default: a temporary directory)"
-    )
-    parser.add_argument(
-        "--insecure", action="store_true", help="make no keys: nothing is authenticated (docs/faults.md)"
-    )
-    parser.add_argument(
-        "--make-keys",
-        metavar="DIR",
-        help="write a key set for this swarm file into DIR (one keyring per node), print them, start nothing: "
-        "for nodes started by hand or on other hosts (docs/faults.md)",
-    )
-    args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="[swarm] %(message)s", stream=sys.stdout)
-    path = args.swarm_file or str(default_swarm_file())
-    try:
-        config = load_swarm_file(path)
-        if args.print:
-            for spec in config.processes:
-                print(f"{spec.name}: {shlex.join(spec.argv(executable_path(spec.package, spec.executable)))}")
-            return 0
-        if args.make_keys:
-            for name, ring in make_keys(config, args.make_keys).items():
-                print(f"{name}: {auth.KEYRING_ENV}={ring}")
-            return 0
-        return Swarm(config, keys_dir=args.keys_dir, insecure=args.insecure).run()
-    except SwarmFileError as e:
-        log.error("%s", e)
-        return 2
-    except OSError as e:  # a child that cannot be executed at all (the ones started are stopped already)
-        log.error("cannot start the swarm: %s", e)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return Path(__file__).resolve().parents[2] / "config" / "swarm.yaml"  # the package folder

@@ -1,0 +1,238 @@
+"""How a swarm runs: the supervisor that starts a SwarmConfig's processes, hands each its keyring, relays
+their output, and stops them (the behaviour is described in the package docstring, uav_duel_agents.swarm).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import IO, Any
+
+from uav_duel_sim import auth
+from uav_duel_sim.threads import pin_env
+
+from .keys import make_keys
+from .spec import ProcessSpec, SwarmConfig, SwarmFileError
+
+# One logger for the whole swarm runner, by name: the demo and `make swarm` send its lines to swarm.log.
+log = logging.getLogger("uav_duel_agents.swarm")
+
+
+def executable_path(package: str, executable: str) -> Path:
+    """What `ros2 run PACKAGE EXECUTABLE` runs: <prefix>/lib/<package>/<executable> (prefix from ament_index)."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    try:
+        prefix = get_package_prefix(package)
+    except PackageNotFoundError:
+        raise SwarmFileError(
+            f"package {package} is not installed (source setup/env.sh, or build the workspace)"
+        ) from None
+    path = Path(prefix) / "lib" / package / executable
+    if not os.access(path, os.X_OK):
+        raise SwarmFileError(f"{path}: executable {executable} of package {package} is missing")
+    return path
+
+
+# --- running the swarm --------------------------------------------------------------------------------
+def _pdeathsig() -> Callable[[], None] | None:
+    """A preexec_fn making the child get SIGTERM when the swarm dies (Linux), else None."""
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
+
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    pr_set_pdeathsig = 1
+
+    def preexec() -> None:
+        prctl(pr_set_pdeathsig, signal.SIGTERM, 0, 0, 0)
+
+    return preexec
+
+
+class _Child:
+    def __init__(self, spec: ProcessSpec, argv: list[str], env: Mapping[str, str]) -> None:
+        self.spec = spec
+        self.argv = argv
+        self.popen = subprocess.Popen(
+            argv,
+            env=dict(env),
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,  # its own process group: signals reach the node and anything it started
+            preexec_fn=_pdeathsig(),
+        )
+        self.reader: threading.Thread | None = None
+        self.reported = False
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def signal_group(self, sig: int) -> None:
+        with contextlib.suppress(ProcessLookupError):  # the group is gone already
+            os.killpg(self.popen.pid, sig)
+
+
+class Swarm:
+    """Runs the processes of a SwarmConfig (see the module docstring for the behaviour)."""
+
+    def __init__(
+        self,
+        config: SwarmConfig,
+        out: IO[str] | None = None,
+        env: Mapping[str, str] | None = None,
+        resolve: Callable[[str, str], str | os.PathLike[str]] = executable_path,
+        keys_dir: str | os.PathLike[str] | None = None,
+        insecure: bool = False,
+    ) -> None:
+        self.config = config
+        self.keys_dir = None if keys_dir is None else Path(keys_dir)
+        self.insecure = insecure
+        self._temp_keys: Path | None = None
+        self.resolve = resolve  # (package, executable) -> path; executable_path = what `ros2 run` runs
+        self.out = out or sys.stdout
+        self.env = dict(os.environ if env is None else env)
+        self.env.setdefault("PYTHONUNBUFFERED", "1")
+        # One BLAS/OpenMP thread per node (unless set): spinning BLAS threads of several nodes starve each
+        # other on a few cores (uav_duel_sim.threads); the nodes' own guard does the same for `ros2 run`.
+        pin_env(self.env)
+        self.children: list[_Child] = []
+        self._lock = threading.Lock()
+        self._stop_signal: int | None = None
+        self.failed: list[str] = []
+
+    def _write(self, text: str) -> None:
+        with self._lock:
+            self.out.write(text)
+            self.out.flush()
+
+    def _pump(self, child: _Child) -> None:
+        prefix = f"[{child.spec.name}] "
+        stream = child.popen.stdout
+        assert stream is not None
+        for raw in iter(stream.readline, b""):
+            self._write(prefix + raw.decode("utf-8", "replace").rstrip("\n") + "\n")
+        stream.close()
+
+    def start(self) -> None:
+        """Resolve every executable first (nothing starts if one is missing), then start all children."""
+        argvs = [spec.argv(self.resolve(spec.package, spec.executable)) for spec in self.config.processes]
+        rings = self._make_keys()
+        try:
+            for spec, argv in zip(self.config.processes, argvs, strict=True):
+                env = dict(self.env)
+                env.pop(auth.KEYRING_ENV, None)  # only the keyring of this run and child
+                if spec.name in rings:
+                    env[auth.KEYRING_ENV] = str(rings[spec.name])
+                child = _Child(spec, argv, env)
+                self.children.append(child)
+                log.info("started %s (pid %d): %s", spec.name, child.pid, shlex.join(argv))
+        finally:
+            # Readers start after the last fork, so that no thread runs while a child's preexec_fn does.
+            for child in self.children:
+                child.reader = threading.Thread(target=self._pump, args=(child,), daemon=True)
+                child.reader.start()
+
+    def _make_keys(self) -> dict[str, Path]:
+        if self.insecure:
+            log.warning(
+                "INSECURE: no keys for this run: actions are not authenticated and weights not signed; "
+                "anything that reaches this DDS domain can fly the UAVs and feed the agents (docs/faults.md)"
+            )
+            return {}
+        if self.keys_dir is None:
+            self._temp_keys = Path(tempfile.mkdtemp(prefix="uav_duel_keys-"))  # mode 0700
+        d = self.keys_dir or self._temp_keys
+        assert d is not None
+        rings = make_keys(self.config, d)
+        log.info("keys of this run: %s (%d keyrings, owner-only)", d, len(rings))
+        return rings
+
+    def _on_signal(self, signum: int, _frame: Any) -> None:
+        if self._stop_signal is None:
+            self._stop_signal = signum
+
+    def run(self) -> int:
+        """Start, supervise, stop; returns the swarm's exit code (0: arenas done or stopped on request)."""
+        old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            self.start()
+            return self._supervise()
+        finally:
+            self.stop()
+            for s, handler in old.items():
+                signal.signal(s, handler)
+            if self._temp_keys is not None:
+                shutil.rmtree(self._temp_keys, ignore_errors=True)
+
+    def _supervise(self) -> int:
+        arenas = [c for c in self.children if c.spec.role == "arena"]
+        while True:
+            if self._stop_signal is not None:
+                log.info("%s: stopping the swarm", signal.Signals(self._stop_signal).name)
+                return 1 if self.failed else 0
+            for child in self.children:
+                rc = child.popen.poll()
+                if rc is None or child.reported:
+                    continue
+                child.reported = True
+                if child.spec.role != "agent" and rc == 0:
+                    # an arena done with its episodes, a learner at max_updates: finished, not failed
+                    log.info("%s finished (exit code 0)", child.spec.name)
+                    continue
+                self.failed.append(child.spec.name)
+                log.error("%s (pid %d) died unexpectedly with exit code %d", child.spec.name, child.pid, rc)
+                if self.config.on_failure == "stop":
+                    log.error("on_failure: stop -> stopping the swarm")
+                    return 1
+            if arenas and all(c.popen.poll() is not None for c in arenas):
+                log.info("every arena has finished: stopping the swarm")
+                return 1 if self.failed else 0
+            if all(c.popen.poll() is not None for c in self.children):
+                log.info("every child has exited")
+                return 1 if self.failed else 0
+            time.sleep(0.1)
+
+    def stop(self) -> None:
+        """SIGINT to every live child's process group, SIGKILL after the grace period; reap them all."""
+        live = [c for c in self.children if c.popen.poll() is None]
+        for child in live:
+            child.signal_group(signal.SIGINT)
+        deadline = time.monotonic() + self.config.grace_s
+        for child in live:
+            try:
+                child.popen.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                log.warning(
+                    "%s (pid %d) ignored SIGINT for %.1f s: SIGKILL",
+                    child.spec.name,
+                    child.pid,
+                    self.config.grace_s,
+                )
+                child.signal_group(signal.SIGKILL)
+                child.popen.wait()
+        for child in self.children:
+            child.popen.wait()  # reaped (no zombies)
+            # Anything the node started in its group (it should have stopped it): no orphan survives.
+            child.signal_group(signal.SIGKILL)
+            if child.reader is not None:
+                child.reader.join(timeout=2.0)
+        if live:
+            codes = ", ".join(f"{c.spec.name}={c.popen.returncode}" for c in live)
+            log.info("stopped %d children (exit codes: %s)", len(live), codes)
