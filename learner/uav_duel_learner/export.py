@@ -1,25 +1,24 @@
 """One way out of the learner: the policy file every runner writes (docs/policy-file.md).
 
 `policy_metadata` builds the metadata of a policy file (algorithm, observation layout, action map, version,
-flight mode, provenance, configs) for the headless trainer, the learner node and the demo alike;
-`export_policy` writes actors + metadata; `actors_from_checkpoint` reads a checkpoint's actor tensors
-(either family) and turns them into the agents' per-UAV tensors without building a learner (no critic, no
-buffer, no optimiser).
+flight mode, provenance, configs) for the headless trainer, the learner node and the demo alike; the layout
+and the action map are the core's (uav_duel_sim.core.observation), never restated here. `export_policy`
+writes actors + metadata. `read_checkpoint_policy` reads a checkpoint (the learner node's or the headless
+trainer's) and `actors_from_checkpoint` turns its actor tensors (either family) into the agents' per-UAV
+tensors, without building a learner (no critic, no buffer, no optimiser).
 """
 
 from __future__ import annotations
 
 import datetime as _dt
 import subprocess
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from uav_duel_sim.core.observation import OBS_LAYOUT
-from uav_duel_sim.core.params import Action
-
-ACTION_MAP = {int(a): a.name.lower() for a in Action}
+from uav_duel_sim.core.observation import ACTION_MAP, OBS_LAYOUT
 
 
 def git_commit() -> str:
@@ -134,3 +133,50 @@ def actors_from_checkpoint(
     ws, bs = _stacked(tensors, "actors.mlp.")
     eye = np.eye(ws[0].shape[1], dtype=np.float32)
     return [fold_actor(ws, bs, i, eye, None) for i in range(n_red)]
+
+
+@dataclass(frozen=True)
+class CheckpointPolicy:
+    """A checkpoint's red actors and what its policy file's metadata takes from it (`policy_metadata`)."""
+
+    actors: list[dict[str, np.ndarray]]  # per red UAV, in arena order (contract tensors)
+    algorithm: str
+    policy_version: int  # the learner node's last published version; a trainer's: its update count
+    learner_config: dict[str, Any]
+    counters: dict[str, Any]  # updates, episodes, env_steps, checkpoint (its directory name): for provenance
+
+
+def read_checkpoint_policy(path: str | Path) -> CheckpointPolicy:
+    """The red actors of a learner node's or a headless trainer's checkpoint, from its tensors and JSON
+    alone. CheckpointError (a ValueError) if the checkpoint is unsafe, unknown or does not hold what it
+    claims."""
+    from . import checkpoint as ckpt
+
+    path = Path(path)
+    ck = ckpt.load_checkpoint(path)
+    st, algo = ck.state, ck.state.get("algo")
+    if not isinstance(algo, dict) or not isinstance(algo.get("algorithm"), str):
+        raise ckpt.CheckpointError(f"{path}: no algorithm state")
+    kind = st.get("kind")
+    if kind == "headless-trainer":  # the trainer exports its update count as the version (train.py)
+        learner_config = (st.get("train_config") or {}).get("learner")
+        version, env_steps = algo.get("updates"), algo.get("env_steps")  # MAPPO's; None for MADDPG's
+    else:  # the learner node's (node_core.save_checkpoint): the last published weights version
+        node = st.get("node") or {}
+        learner_config, version = st.get("learner_config"), node.get("version")
+        env_steps = node.get("env_steps")
+    if not isinstance(learner_config, dict):
+        raise ckpt.CheckpointError(f"{path}: no learner config (kind={kind!r})")
+    if isinstance(version, bool) or not isinstance(version, int) or version < 0:
+        raise ckpt.CheckpointError(f"{path}: no policy version (kind={kind!r})")
+    try:
+        actors = actors_from_checkpoint(ck.tensors, algo)
+    except (KeyError, TypeError, ValueError) as e:
+        raise ckpt.CheckpointError(f"{path}: {e}") from None
+    counters = {
+        "updates": algo.get("updates"),
+        "episodes": algo.get("episodes"),
+        "env_steps": env_steps,
+        "checkpoint": path.name,
+    }
+    return CheckpointPolicy(actors, algo["algorithm"], version, learner_config, counters)

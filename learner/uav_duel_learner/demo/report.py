@@ -16,9 +16,8 @@ from typing import Any
 
 from uav_duel_sim.core.params import ArenaParams, uav_names
 
-from .. import checkpoint as ckpt
 from ..evaluation import choose_flight, evaluate, play_side
-from ..export import actors_from_checkpoint, export_policy, policy_metadata
+from ..export import export_policy, policy_metadata, read_checkpoint_policy
 from ..node_core import latest_checkpoint
 from ..opponents import actors_policy, file_policy, pilot_policy
 from .run import DemoError
@@ -45,33 +44,26 @@ def export_from_checkpoint(
     path = latest_checkpoint(run_dir / "checkpoints")
     if path is None:
         raise DemoError(f"the learner wrote no checkpoint into {run_dir / 'checkpoints'}")
-    ck = ckpt.load_checkpoint(path)
-    tensors = actors_from_checkpoint(ck.tensors, ck.state["algo"])
+    cp = read_checkpoint_policy(path)
     from uav_duel_agents.policy_file import NumpyActor
 
-    actors = [NumpyActor(t) for t in tensors]
+    actors = [NumpyActor(t) for t in cp.actors]
     tau = 1.0  # MAPPO's policy itself; the MADDPG family's sampled flight: softmax(logits) as well
     flight, chosen_by = choose_flight(
         lambda greedy, t: actors_policy(actors, greedy=greedy, tau=t),
         pilot_policy("scripted", params), EVAL_EPISODES, opts.seed + EVAL_SEED_OFFSET, params, tau,
     )  # fmt: skip
-    node = ck.state.get("node", {})
-    algo = ck.state["algo"]
     prov = {
         "source": "uav_duel_learner demo (the learner node's last checkpoint)",
         "command": opts.command,
         "seed": opts.seed,
-        "updates": algo.get("updates"),
-        "episodes": algo.get("episodes"),
-        "env_steps": node.get("env_steps"),
-        "checkpoint": path.name,
+        **cp.counters,
         "flight_chosen_by": {"opponent": "scripted", "episodes": EVAL_EPISODES, **chosen_by},
     }
-    meta = policy_metadata(opts.algo, int(node.get("version", 0)), prov, ck.state.get("learner_config", {}),
-                           params.to_dict(), flight)  # fmt: skip
+    meta = policy_metadata(cp.algorithm, cp.policy_version, prov, cp.learner_config, params.to_dict(), flight)
     names = red_names()
     return export_policy(
-        run_dir / "policy.safetensors", dict(zip(names, tensors, strict=True)), meta
+        run_dir / "policy.safetensors", dict(zip(names, cp.actors, strict=True)), meta
     ), chosen_by
 
 

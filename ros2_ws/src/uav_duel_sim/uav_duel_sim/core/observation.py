@@ -21,9 +21,10 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .params import ArenaParams
+from .params import Action, ArenaParams
 
 __all__ = [
+    "ACTION_MAP",
     "OBS_LAYOUT",
     "STATE_SPEED",
     "STATE_X",
@@ -42,6 +43,9 @@ OBS_LAYOUT = (
     "[x_self, y_self, (x, y) of each teammate in arena order, (x, y) of each opponent in arena order, "
     "v_self, yaw_self] (uav_duel_sim.core.observation, docs/arena-spec.md)"
 )
+
+#: What a policy's output index means (its logits' order), for policy files: core.params.Action, in words.
+ACTION_MAP: dict[int, str] = {int(a): a.name.lower() for a in Action}
 
 # Column layout of a packed per-UAV state row (..., A, row_len): the arena's state array starts with
 # these columns, `local_observations` packs exactly these four.
