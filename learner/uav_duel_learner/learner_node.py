@@ -123,12 +123,6 @@ def load_learner_config(
         raise ValueError(f"{e}{where}") from None
 
 
-def arena_topic(namespace: str, topic: str) -> str:
-    """Absolute topic of one arena: "" is the root namespace, "arena1" and "/arena1/" mean "/arena1"."""
-    ns = namespace.strip().strip("/")
-    return f"/{ns}/{topic}" if ns else f"/{topic}"
-
-
 def _descriptor(text: str, ptype: int) -> ParameterDescriptor:
     # Dynamic typing, so that a wrong type becomes our one-line error (see _typed) instead of rclpy's
     # traceback, and `-p updates_per_step:=1` (an integer) is accepted for a double.
@@ -163,7 +157,7 @@ PARAMETERS: dict[str, tuple[Any, str, int]] = {
     "min_rollout_steps": (NodeSettings.min_rollout_steps, "mappo: arena-steps of rollouts gathered for one PPO update", T.PARAMETER_INTEGER),
     "t_max": (NodeSettings.t_max, "mappo: the arenas' steps per episode (the critic's clock)", T.PARAMETER_INTEGER),
     "t_cool": (NodeSettings.t_cool, "mappo: the arenas' cooldown steps (the critic's weapon state)", T.PARAMETER_INTEGER),
-    "arena_namespaces": ([""], "namespaces of the arenas to learn from ('' = root namespace)", T.PARAMETER_STRING_ARRAY),
+    "arena_namespaces": ([""], "absolute namespaces of the arenas to learn from: '' and '/' = the root namespace (never the learner's own), 'arena1' = '/arena1'", T.PARAMETER_STRING_ARRAY),
     "n_red": (3, "red (learned) team size", T.PARAMETER_INTEGER),
     "n_blue": (3, "blue team size", T.PARAMETER_INTEGER),
     "learner_prefix": (ros_io.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics", T.PARAMETER_STRING),
@@ -255,7 +249,9 @@ class LearnerNode(Node):
         self._t_start = time.monotonic()
         self._updates_at_start = self.core.algo.updates
         # One subscription per distinct arena (a namespace listed twice would deliver every batch twice).
-        namespaces = list(dict.fromkeys(arena_topic(ns, "") for ns in p["arena_namespaces"] or [""]))
+        # Entries are absolute (ros_io.arena_topic): '' is the root, as the swarm starts the learner there;
+        # the recorder's and the viewer's '' is their own namespace instead (ros_io.resolve_arena_topic).
+        namespaces = list(dict.fromkeys(ros_io.arena_topic(ns, "") for ns in p["arena_namespaces"] or [""]))
         # Results before transitions: a participant announces its readers in creation order, so an arena
         # that waits for a transitions reader (start_min_transition_subscribers) has matched the results
         # reader too. An arena node with n_envs > 1 sends the batched kinds instead.
@@ -273,7 +269,7 @@ class LearnerNode(Node):
         for ns in namespaces:
             for msg_type, topic, callback, qos in inputs:
                 self.create_subscription(
-                    msg_type, arena_topic(ns, topic), lambda msg, ns=ns, cb=callback: cb(msg, ns), qos
+                    msg_type, ros_io.arena_topic(ns, topic), lambda msg, ns=ns, cb=callback: cb(msg, ns), qos
                 )
         self.create_timer(float(p["status_period"]), self.publish_status)
         self._worker = threading.Thread(target=self._work, name="learner-updates", daemon=True)
@@ -284,7 +280,7 @@ class LearnerNode(Node):
             else f"batch {c.batch_size}, warm-up {c.warmup_steps}, {c.updates_per_step} updates/transition"
         )
         self.get_logger().info(
-            f"{c.algorithm} for {self.red_names} from arenas {[arena_topic(ns, '') for ns in namespaces]}: "
+            f"{c.algorithm} for {self.red_names} from arenas {[ros_io.arena_topic(ns, '') for ns in namespaces]}: "
             f"{schedule}, weights every {settings.publish_every_updates} updates (version {self.core.version}), "
             f"hmac {'on' if self.key else 'off'}, "
             f"signed {'on (run ' + self.ring.run_id.hex()[:8] + ')' if self.ring else 'OFF'}, "
@@ -427,13 +423,13 @@ class LearnerNode(Node):
                     msg, n_agents=len(self.names), obs_dim=self.obs_dim, n_actions=N_ACTIONS
                 )
         except ros_io.MessageError as e:
-            arena = msg.arena or arena_topic(ns, "")
+            arena = msg.arena or ros_io.arena_topic(ns, "")
             reason = f"{type(msg).__name__} from {arena!r} seq {msg.seq}: {e}"
             self.core.reject_batch(arena, int(msg.seq), reason)
             self.get_logger().warning(f"rejected {reason}", throttle_duration_sec=1.0)
             return
         if not t.arena:
-            t.arena = arena_topic(ns, "")
+            t.arena = ros_io.arena_topic(ns, "")
         res = self.core.ingest(t)
         if res.status == "rejected":
             self.get_logger().warning(f"rejected {res.reason}", throttle_duration_sec=1.0)
@@ -452,7 +448,7 @@ class LearnerNode(Node):
             return
         for out in outcomes:
             self.core.add_episode_result(
-                out.arena or arena_topic(ns, ""), out.episode, out.steps, out.red_won
+                out.arena or ros_io.arena_topic(ns, ""), out.episode, out.steps, out.red_won
             )
         self._wake.set()
 

@@ -75,7 +75,8 @@ PARAMETERS: dict[str, tuple[Any, str, int]] = {
     ),
     "arena_namespaces": (
         [""],
-        "arenas to record ('' = the node's own namespace, '/' = the root namespace)",
+        "arenas to record: '' = the recorder's own namespace (a recorder started in an arena's namespace "
+        "records that arena), '/' = the root namespace, any other entry absolute ('arena1' = '/arena1')",
         T.PARAMETER_STRING_ARRAY,
     ),
     "n_red": (3, "red team size (names the per-UAV topics)", T.PARAMETER_INTEGER),
