@@ -10,25 +10,7 @@ The format is documented in docs/agents.md and in config/swarm.yaml (the default
 One module a question: ``spec`` (what to run: the swarm file's schema, validated, as ProcessSpecs),
 ``keys`` (which keys each process gets), ``run`` (how to run it: the supervisor, ``Swarm``), ``cli`` (the
 command and its exit codes). The names below are the package's interface; import them from here.
-
-Process handling, and why:
-- every child is started from the install tree exactly as ``ros2 run PKG EXE`` would (its prefix from
-  ament_index), in a session of its own, so that the terminal's Ctrl-C reaches only the swarm and the swarm
-  stops the children in order; on Linux each child also gets PR_SET_PDEATHSIG=SIGTERM, so that even a
-  swarm killed with SIGKILL leaves no orphan nodes behind;
-- each child's output is prefixed with its name (``[arena1/adv2] ...``);
-- children get OPENBLAS_NUM_THREADS, OMP_NUM_THREADS and MKL_NUM_THREADS = 1 unless the environment sets
-  them (``uav_duel_sim.threads``): one BLAS thread per node, or their spinning threads starve each other;
-- Ctrl-C / SIGTERM: SIGINT to every child's process group, SIGKILL after ``grace_s``, every child reaped;
-- a child that dies unexpectedly is reported with its exit code; ``on_failure: stop`` stops the swarm,
-  ``continue`` keeps the rest flying; either way the swarm then exits 1;
-- the swarm exits (0) when every arena has finished its episodes (exit code 0);
-- keys (uav_duel_sim.auth, docs/faults.md): before the first child starts, the swarm makes a fresh key set
-  for the run (a new run id, one action key per UAV, the learner's Ed25519 key pair) in an owner-only key
-  directory (``keys_dir``: the demo's and ``make swarm``'s run directory; else a temporary one, removed at
-  the end) and hands each child the path of its own keyring in ``UAV_DUEL_KEYRING``: an agent gets only its
-  own action key and the learner's public key, the arena its UAVs' action keys, the learner its private
-  key, the recorder nothing. ``--insecure`` turns this off (with a warning on every start).
+How the supervisor treats its children (signals, exit codes, keys): ``run``'s docstring.
 """
 
 from .cli import main
