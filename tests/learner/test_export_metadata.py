@@ -16,6 +16,8 @@ from uav_duel_learner.config import TrainConfig
 from uav_duel_learner.demo.report import export_from_checkpoint
 from uav_duel_learner.demo.spec import DemoOptions
 from uav_duel_learner.export import read_checkpoint_policy
+from uav_duel_learner.maddpg import MADDPG
+from uav_duel_learner.mappo import MAPPO
 from uav_duel_learner.train import make_trainer
 from uav_duel_sim.core.observation import ACTION_MAP, OBS_LAYOUT
 from uav_duel_sim.core.params import N_ACTIONS, ArenaParams, uav_names
@@ -51,7 +53,9 @@ def _node_core(cfg: TrainConfig, params: ArenaParams) -> node_core.LearnerCore:
 
 
 @pytest.mark.parametrize("algo", sorted(LEARNERS))
-def test_trainer_node_and_checkpoint_exports_write_the_same_metadata(tmp_path: Path, algo: str) -> None:
+def test_trainer_node_and_checkpoint_exports_write_the_same_metadata(
+    tmp_path: Path, algo: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
     cfg = _train_cfg(algo)
     params = ArenaParams(t_max=T_MAX)
     red = uav_names(params.n_red, params.n_blue)[: params.n_red]
@@ -66,6 +70,12 @@ def test_trainer_node_and_checkpoint_exports_write_the_same_metadata(tmp_path: P
 
     run_dir = tmp_path / "demo"
     node_core.save_checkpoint(run_dir / "checkpoints", core)
+
+    def no_learner(*_: object, **__: object) -> None:
+        raise AssertionError("an export from a checkpoint built a learner")
+
+    for cls in (node_core.LearnerCore, MADDPG, MAPPO):  # it reads tensors: no learner, no algorithm
+        monkeypatch.setattr(cls, "__init__", no_learner)
     opts = DemoOptions(algo=algo, seed=cfg.seed, t_max=T_MAX, command="pytest demo")
     path, _ = export_from_checkpoint(run_dir, opts, params)
     from_checkpoint = load_policy(path).metadata
