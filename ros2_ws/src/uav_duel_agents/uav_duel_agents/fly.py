@@ -30,22 +30,14 @@ from typing import Any
 
 import yaml
 
-from .swarm import POLICIES, Swarm, SwarmFileError, load_swarm_file
+from .swarm import POLICIES, Swarm, SwarmFileError, load_swarm_file, shipped_swarm_file
 
 log = logging.getLogger("uav_duel_agents.fly")
 
 
 def default_fly_file() -> Path:
     """config/fly_shipped.yaml as installed (share/uav_duel_agents/config), else the source tree's copy."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        installed = Path(get_package_share_directory("uav_duel_agents")) / "config" / "fly_shipped.yaml"
-        if installed.exists():
-            return installed
-    except (ImportError, LookupError, ValueError):
-        pass
-    return Path(__file__).resolve().parents[1] / "config" / "fly_shipped.yaml"
+    return shipped_swarm_file("fly_shipped.yaml")
 
 
 def apply_overrides(

@@ -32,6 +32,7 @@ from .spec import (
     load_swarm_file,
     param_literal,
     parse_swarm,
+    shipped_swarm_file,
 )
 
 __all__ = [
@@ -55,4 +56,5 @@ __all__ = [
     "make_keys",
     "param_literal",
     "parse_swarm",
+    "shipped_swarm_file",
 ]

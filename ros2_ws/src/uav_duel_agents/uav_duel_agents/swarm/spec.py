@@ -428,14 +428,19 @@ def load_swarm_file(path: str | os.PathLike[str]) -> SwarmConfig:
         raise SwarmFileError(f"{path}: {e}") from None
 
 
-def default_swarm_file() -> Path:
-    """config/swarm.yaml as installed (share/uav_duel_agents/config), else the source tree's copy."""
+def shipped_swarm_file(name: str) -> Path:
+    """config/NAME as installed (share/uav_duel_agents/config), else the source tree's copy."""
     try:
         from ament_index_python.packages import get_package_share_directory
 
-        installed = Path(get_package_share_directory("uav_duel_agents")) / "config" / "swarm.yaml"
+        installed = Path(get_package_share_directory("uav_duel_agents")) / "config" / name
         if installed.exists():
             return installed
     except (ImportError, LookupError, ValueError):
         pass
-    return Path(__file__).resolve().parents[2] / "config" / "swarm.yaml"  # the package folder
+    return Path(__file__).resolve().parents[2] / "config" / name  # the package folder
+
+
+def default_swarm_file() -> Path:
+    """config/swarm.yaml (the default swarm), as installed, else the source tree's copy."""
+    return shipped_swarm_file("swarm.yaml")
