@@ -266,12 +266,21 @@ def test_each_process_is_given_only_the_keys_it_needs(tmp_path: Path) -> None:
     two = {"namespace": "a2"}
     cfg = parse_swarm(minimal(arenas=[{"namespace": "a1", "recorder": {}}, two], learner={}))
     needs = key_needs(cfg)
+    uavs = ("adv1", "adv2", "adv3", "agt1", "agt2", "agt3")
+    # an arena: its UAVs' action and state links, its feed to the learner, the learner's public key
     assert sorted(needs["a1/arena"].hmac_labels) == sorted(
-        f"action:/a1/{u}" for u in ("adv1", "adv2", "adv3", "agt1", "agt2", "agt3")
+        [*(f"action:/a1/{u}" for u in uavs), *(f"state:/a1/{u}" for u in uavs), "feed:/a1/"]
     )
-    assert needs["a2/arena"].hmac_labels[0] == "action:/a2/adv1" and len(needs["a2/arena"].hmac_labels) == 6
-    assert list(needs["a1/agt2"].hmac_labels) == ["action:/a1/agt2"] and needs["a1/agt2"].verify
-    assert not needs["a1/agt2"].sign and needs["learner"].sign and not needs["learner"].hmac_labels
+    assert needs["a1/arena"].verify and not needs["a1/arena"].sign
+    assert needs["a2/arena"].hmac_labels[0] == "action:/a2/adv1" and len(needs["a2/arena"].hmac_labels) == 13
+    # an agent: its own two links only (it cannot tag another UAV's actions nor forge its states)
+    assert (
+        list(needs["a1/agt2"].hmac_labels) == ["action:/a1/agt2", "state:/a1/agt2"]
+        and needs["a1/agt2"].verify
+    )
+    # the learner: signs, and checks every arena's feed (and nothing else)
+    assert not needs["a1/agt2"].sign and needs["learner"].sign
+    assert sorted(needs["learner"].hmac_labels) == ["feed:/a1/", "feed:/a2/"]
     assert "a1/recorder" not in needs  # it checks nothing: no keys
     first = make_keys(cfg, tmp_path / "k")
     run1 = auth.load_keyring(first["a2/adv1"])
@@ -279,3 +288,28 @@ def test_each_process_is_given_only_the_keys_it_needs(tmp_path: Path) -> None:
     run2 = auth.load_keyring(again["a2/adv1"])
     assert run1 is not None and run2 is not None and run1.run_id != run2.run_id
     assert sorted(p.name for p in (tmp_path / "k").iterdir()) == sorted(p.name for p in again.values())
+
+
+def test_compose_gives_every_node_the_keyring_of_its_role() -> None:
+    """docker/compose.yaml (not runnable here: no Docker) is valid YAML whose `keys` service makes the keys of
+    docker/swarm.yaml, and every node container reads exactly the keyring key_needs gives its role."""
+    import yaml
+
+    repo = Path(__file__).resolve().parents[2]
+    compose = yaml.safe_load((repo / "docker" / "compose.yaml").read_text())
+    services = compose["services"]
+    keys = services.pop("keys")
+    assert "--make-keys" in keys["command"] and "/uav_duel/docker/swarm.yaml" in keys["command"]
+    needs = key_needs(parse_swarm(yaml.safe_load((repo / "docker" / "swarm.yaml").read_text())))
+    rings = {}
+    for name, svc in services.items():
+        assert svc["depends_on"]["keys"]["condition"] == "service_completed_successfully", name
+        assert "keys:/keys" in svc["volumes"] and svc["environment"]["ROS_DOMAIN_ID"] == "42", name
+        ring = svc["environment"].get("UAV_DUEL_KEYRING")
+        if ring is not None:
+            rings[ring] = name
+    expected = {f"/keys/{auth.keyring_file_name(p)}": p for p in needs}
+    assert sorted(rings) == sorted(expected)  # the recorder checks nothing: no keyring
+    for path, service in rings.items():
+        assert expected[path].split("/")[-1] == service, (path, service)
+    assert "recorder" in services and "UAV_DUEL_KEYRING" not in services["recorder"]["environment"]

@@ -14,11 +14,11 @@ Process handling, and why:
   ``continue`` keeps the rest flying; either way the swarm then exits 1;
 - the swarm exits (0) when every arena has finished its episodes (exit code 0);
 - keys (uav_duel_sim.auth, docs/faults.md): before the first child starts, the swarm makes a fresh key set
-  for the run (a new run id, one action key per UAV, the learner's Ed25519 key pair) in an owner-only key
-  directory (``keys_dir``: the demo's and ``make swarm``'s run directory; else a temporary one, removed at
-  the end) and hands each child the path of its own keyring in ``UAV_DUEL_KEYRING``: an agent gets only its
-  own action key and the learner's public key, the arena its UAVs' action keys, the learner its private
-  key, the recorder nothing. ``--insecure`` turns this off (with a warning on every start).
+  for the run (a new run id, the per-UAV and per-arena keys, the learner's Ed25519 key pair) in an
+  owner-only key directory (``keys_dir``: the demo's and ``make swarm``'s run directory; else a temporary
+  one, removed at the end) and hands each child the path of its own keyring in ``UAV_DUEL_KEYRING``: each
+  node gets only the keys ``keys.key_needs`` names for it (the learner its private key, the recorder
+  nothing). ``--insecure`` turns this off (with a warning on every start).
 """
 
 from __future__ import annotations
