@@ -75,7 +75,8 @@ PARAMETERS: dict[str, tuple[Any, str, int]] = {
     ),
     "arena_namespaces": (
         [""],
-        "arenas to record ('' = the node's own namespace, '/' = the root namespace)",
+        "arenas to record: '' = the recorder's own namespace (a recorder started in an arena's namespace "
+        "records that arena), '/' = the root namespace, any other entry absolute ('arena1' = '/arena1')",
         T.PARAMETER_STRING_ARRAY,
     ),
     "n_red": (3, "red team size (names the per-UAV topics)", T.PARAMETER_INTEGER),
@@ -238,10 +239,10 @@ class RecorderNode(Node):
         if explicit:
             known: dict[str, ros_topics.TopicSpec] = {}
             for ns in self._namespaces:
-                known.update({ros_topics.arena_topic(ns, s.name, node_ns): s for s in arena})
+                known.update({ros_topics.arena_topic(ns, s.name, node_namespace=node_ns): s for s in arena})
             known.update({s.name: s for s in learner})
             for t in explicit:
-                full = ros_topics.arena_topic("", t, node_ns)
+                full = ros_topics.arena_topic("", t, node_namespace=node_ns)
                 spec = known.get(full)
                 if spec is not None:
                     self.topics[full] = _Topic(full, spec.type_name, spec.qos)
@@ -265,7 +266,7 @@ class RecorderNode(Node):
         for ns in self._namespaces:
             for s in arena:
                 if s.group in groups and (g("record_uav_states") or s.name not in uav_state):
-                    full = ros_topics.arena_topic(ns, s.name, node_ns)
+                    full = ros_topics.arena_topic(ns, s.name, node_namespace=node_ns)
                     self.topics[full] = _Topic(full, s.type_name, s.qos)
         for s in learner:
             if s.group in groups:
