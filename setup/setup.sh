@@ -15,6 +15,9 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${UAV_DUEL_VENV:-$ROOT/.venv}"
 WS="$ROOT/ros2_ws"
 STAMPS="$VENV/.uav_duel"
+# The build's stamp lives with the workspace it describes (checkouts may share one venv through
+# UAV_DUEL_VENV: a stamp in the venv let one checkout's build stand for another's); the venv is hashed in.
+BUILD_STAMP="$WS/install/.uav_duel_build"
 STEP="start"
 MODE="${UAV_DUEL_ROS:-pip}"
 
@@ -62,7 +65,7 @@ STEP="install setup/requirements.txt into $VENV"
 req_hash="$(hash_of "$REQS")"
 if [ "$(cat "$STAMPS/requirements" 2>/dev/null)" != "$req_hash" ]; then
   say "installing pinned packages (about a minute on a fresh machine)"
-  rm -f "$STAMPS/requirements" "$STAMPS/cmake-fix" "$STAMPS/build"
+  rm -f "$STAMPS/requirements" "$STAMPS/cmake-fix" "$BUILD_STAMP"
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r "$REQS" 2>&1 \
     | quiet "is ignored: it is neither a file nor a directory" || fail "pip could not install the pins"
   "$VENV/bin/python" -m pip check >/dev/null || fail "pip check: $("$VENV/bin/python" -m pip check | head -3)"
@@ -89,8 +92,8 @@ build_inputs() {
          -o -name 'setup.cfg' -o -name '*.launch.py' -o -path '*/config/*' -o -path '*/resource/*' \) \
       -not -path '*/__pycache__/*' | LC_ALL=C sort)
 }
-build_hash="$( (build_inputs; cd "$ROOT" && build_inputs | xargs cat) | sha256sum | cut -c1-16)"
-if [ "$(cat "$STAMPS/build" 2>/dev/null)" != "$build_hash" ] || [ ! -f "$WS/install/setup.bash" ]; then
+build_hash="$( (echo "$VENV"; build_inputs; cd "$ROOT" && build_inputs | xargs cat) | sha256sum | cut -c1-16)"
+if [ "$(cat "$BUILD_STAMP" 2>/dev/null)" != "$build_hash" ] || [ ! -f "$WS/install/setup.bash" ]; then
   say "colcon build"
   (
     set +u
@@ -102,6 +105,6 @@ if [ "$(cat "$STAMPS/build" 2>/dev/null)" != "$build_hash" ] || [ ! -f "$WS/inst
       --event-handlers console_cohesion- summary+ status- \
       --cmake-args -DPython3_EXECUTABLE="$VENV/bin/python" -DBUILD_TESTING=OFF
   ) 2>&1 | quiet "doesn't contain any 'local_setup" || fail "colcon build failed (logs: $WS/log/latest_build)"
-  echo "$build_hash" > "$STAMPS/build"
+  echo "$build_hash" > "$BUILD_STAMP"
 fi
 say "ready: source setup/env.sh"
