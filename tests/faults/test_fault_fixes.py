@@ -11,9 +11,8 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
+import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
 from uav_duel_learner.config import LearnerConfig
@@ -25,7 +24,7 @@ from uav_duel_learner.node_core import (
     SeqTracker,
 )
 from uav_duel_msgs.msg import ArenaState, EpisodeResult
-from uav_duel_sim import ros_io
+from uav_duel_sim import arena_node, ros_io
 from uav_duel_sim.arena_node import EPISODE_IDS, wall_clock_episode_id
 from uav_duel_sim.bag.resim import EpisodeRecord, check_episode
 from uav_duel_sim.core.arena import BatchArena
@@ -133,9 +132,20 @@ def test_overlong_arena_names_are_refused_and_not_kept() -> None:
     assert len(core.last_rejection) <= 500 and len(core.seq.next_seq) == 0
 
 
-def test_first_episode_from_the_wall_clock_is_a_uint32_that_rises_with_time() -> None:
+def test_first_episode_from_the_wall_clock_is_a_uint32_that_rises_with_time(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # The clock is the test's: a sleep between two real readings proves nothing on a machine whose wall
+    # clock may step (NTP), and a real reading cannot be put at the wrap-around.
+    now_ns = [1_765_000_000_123_456_789]
+    monkeypatch.setattr(arena_node.time, "time_ns", lambda: now_ns[0])
     a = wall_clock_episode_id()
-    time.sleep(0.01)
-    b = wall_clock_episode_id()
-    assert 0 <= a < EPISODE_IDS and 0 <= b < EPISODE_IDS
-    assert 10 <= (b - a) % EPISODE_IDS < 10_000  # milliseconds (modulo the 49.7-day wrap-around)
+    assert a == (now_ns[0] // 1_000_000) % EPISODE_IDS
+    now_ns[0] += 10_000_000  # 10 ms later
+    assert (wall_clock_episode_id() - a) % EPISODE_IDS == 10  # milliseconds
+    now_ns[0] = EPISODE_IDS * 1_000_000 - 1  # the last millisecond before the 49.7-day wrap-around
+    assert wall_clock_episode_id() == EPISODE_IDS - 1
+    now_ns[0] += 1
+    assert wall_clock_episode_id() == 0  # still a uint32
+    monkeypatch.undo()
+    assert 0 <= wall_clock_episode_id() < EPISODE_IDS  # the real clock's reading too
