@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 from bag_helpers import norm, write_fake_bag
+from fake_arena import message_stream, topic_specs
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
@@ -24,6 +25,7 @@ from uav_duel_sim.bag.mcap_bag import BagError, BagWriter, TopicInfo, iter_raw_m
 from uav_duel_sim.bag.qos import profile_dict, qos_from_profile_dict, replay_qos
 from uav_duel_sim.bag.recover import main as recover_main
 from uav_duel_sim.bag.recover import recover_bag
+from uav_duel_sim.core.params import ArenaParams
 
 MSG_DIR = Path(__file__).resolve().parents[2] / "ros2_ws" / "src" / "uav_duel_msgs" / "msg"
 OWN_TYPES = sorted(p.stem for p in MSG_DIR.glob("*.msg"))
@@ -239,6 +241,50 @@ def test_recover_cli_reports(tmp_path: Path, caplog: pytest.LogCaptureFixture) -
     assert recover_main([str(dead)]) == 0
     assert "recovered" in caplog.text and "unreadable" in caplog.text
     assert recover_main([str(tmp_path / "nope")]) == 2
+
+
+def test_a_split_bag_killed_in_its_third_file_is_refused_then_recovered_whole(tmp_path: Path) -> None:
+    """The recorder with `max_bytes`/`split_episodes` killed -9 after two splits: metadata.yaml (written at
+    each split) lists two files, the third is unfinished. Readers must not take the listed two for the bag;
+    recover keeps the finished files, recovers the third and lists all three."""
+    specs = topic_specs(ArenaParams().names)
+    live = tmp_path / "split"
+    w = BagWriter(live, max_bytes=40_000, chunk_size=8_000)
+    sent: list[tuple[str, bytes]] = []
+    dead, flushed = tmp_path / "dead", 0
+    for k, (topic, msg) in enumerate(message_stream(4, 1)):
+        full = ros_io.arena_topic("", topic)
+        w.add_topic(TopicInfo(full, specs[topic].type_name, [profile_dict(specs[topic].qos)]))
+        data = serialize_message(msg)
+        w.write(full, data, log_time=1_700_000_000_000_000_000 + k * 100_000)
+        sent.append((full, data))
+        if not flushed and len(w.files) == 3 and w.files[-1].message_count == 200:
+            w.flush()  # as the recorder does at each episode end: what comes before must survive the kill
+            flushed = len(sent)
+            shutil.copytree(live, dead)
+            with open(dead / "split_2.mcap", "ab") as fh:
+                fh.write(b"\x06\x20\x00\x00")  # a chunk record the kill cut short
+    w.close()
+    assert flushed, "the stream never reached a third file"
+    assert read_metadata(dead)["relative_file_paths"] == ["split_0.mcap", "split_1.mcap"]  # stale
+    with pytest.raises(BagError, match=r"bag\.recover"):
+        list(iter_raw_messages(dead))
+    with pytest.raises(BagError, match=r"bag\.recover"):
+        list(iter_raw_messages(dead / "split_2.mcap"))
+    reports = recover_bag(dead)
+    assert [(r.path, r.status) for r in reports] == [
+        ("split_0.mcap", "intact"),
+        ("split_1.mcap", "intact"),
+        ("split_2.mcap", "recovered"),
+    ]
+    info = read_metadata(dead)
+    assert info["relative_file_paths"] == ["split_0.mcap", "split_1.mcap", "split_2.mcap"]
+    assert [f["message_count"] for f in info["files"]] == [r.messages for r in reports]
+    got = [(r.topic, r.data) for r in iter_raw_messages(dead)]
+    # A prefix of what was written: every message before the flush, nothing invented, nothing reordered.
+    assert flushed <= len(got) < len(sent) and got == sent[: len(got)] and info["message_count"] == len(got)
+    with AnyReader([dead]) as reader:
+        assert [(c.topic, bytes(raw)) for c, _, raw in reader.messages()] == got
 
 
 if __name__ == "__main__":

@@ -419,6 +419,14 @@ def bag_files(bag: str | os.PathLike[str]) -> list[Path]:
         missing = [str(f) for f in files if not f.exists()]
         if missing:
             raise BagError(f"files listed in {path / METADATA_FILE} are missing: {missing}")
+        # A recorder killed after a split leaves metadata.yaml of the last split: the files after it are
+        # unlisted (and the last one unfinished). Reading only the listed ones would drop them silently.
+        unlisted = sorted(p.name for p in set(path.glob("*.mcap")) - set(files))
+        if unlisted:
+            raise BagError(
+                f"{path} holds .mcap files that {METADATA_FILE} does not list ({unlisted}): the recording "
+                f"did not finish; recover it with: python -m uav_duel_sim.bag.recover {path}"
+            )
         return files
 
     def index(p: Path) -> tuple[int, str]:
