@@ -19,6 +19,7 @@ import json
 import sys
 import time
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -109,6 +110,11 @@ def main() -> int:
         "waits for its agents' actions, which need the state)",
     )
     ap.add_argument("--wait", type=float, default=20.0, help="s to wait for subscribers")
+    ap.add_argument(
+        "--go-file",
+        default="",
+        help="once matched, print 'fake_arena: matched {topic: writers}' and start when this file exists",
+    )
     args = ap.parse_args()
 
     import rclpy
@@ -153,7 +159,21 @@ def main() -> int:
     unmatched = [t for t, pub in pubs.items() if pub.get_subscription_count() == 0]
     if unmatched:
         print(f"fake_arena: no subscriber on {unmatched}", file=sys.stderr)
-    time.sleep(0.5)  # let the matching settle on both sides (reliable handshake)
+    if args.go_file:
+        # Our writers matched; the readers may not have matched us yet (discovery runs both ways), and a
+        # volatile reader misses what was sent before. The test says go once the recorder's status
+        # counts every writer named here.
+        writers: dict[str, int] = {}
+        for t in [*pubs, *(ros_io.ACTIONS_TOPIC for _ in agent_pubs)]:
+            name = ros_io.arena_topic(args.namespace, t)
+            writers[name] = writers.get(name, 0) + 1
+        print(f"fake_arena: matched {json.dumps(writers)}", flush=True)
+        go = Path(args.go_file)
+        while not go.exists() and time.monotonic() < deadline + args.wait:
+            ex.spin_once(timeout_sec=0.05)
+        if not go.exists():
+            print(f"fake_arena: no go ({go}) within {2 * args.wait:.0f} s", file=sys.stderr)
+            return 3
     counts = {ros_io.arena_topic(args.namespace, t): 0 for t in [*used, ros_io.ACTIONS_TOPIC]}
     period = 1.0 / args.rate if args.rate > 0 else 0.0
     from rclpy.duration import Duration

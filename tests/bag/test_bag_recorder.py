@@ -47,7 +47,9 @@ def start_recorder(ros: RosProcesses, bag: Path, *params: str) -> Proc:
 
 
 def run_fake(ros: RosProcesses, tmp_path: Path, episodes: int, *args: str, rate: str = LOCKSTEP_RATE) -> dict:
+    """The fake arena's run, started once the recorder's readers matched each of its writers."""
     summary = tmp_path / f"fake-{len(ros.procs)}.json"
+    go = tmp_path / f"fake-{len(ros.procs)}.go"
     fake = ros.python(
         FAKE,
         "--episodes",
@@ -56,9 +58,26 @@ def run_fake(ros: RosProcesses, tmp_path: Path, episodes: int, *args: str, rate:
         str(summary),
         "--rate",
         rate,
+        "--go-file",
+        str(go),
         *args,
         name="fake_arena",
     )
+    wait_for(
+        lambda: "fake_arena: matched" in fake.output() or not fake.alive(), 60, "the fake arena's writers"
+    )
+    assert fake.alive(), fake.output()
+    line = next(ln for ln in fake.output().splitlines() if ln.startswith("fake_arena: matched "))
+    writers: dict[str, int] = json.loads(line.removeprefix("fake_arena: matched "))
+
+    def matched(c: dict[str, int]) -> bool:
+        recorded = {t: n for t, n in writers.items() if f"publishers:{t}" in c}
+        # the state and the actions are recorded whatever the parameters (an empty check would hold)
+        assert {t for t in writers if t.endswith(("/state", "/actions"))} <= set(recorded), (c, writers)
+        return all(c[f"publishers:{t}"] >= n for t, n in recorded.items())
+
+    recorder_status(ros.domain_id, matched, timeout=60)
+    go.touch()
     assert fake.popen.wait(120) == 0, fake.output()
     data = json.loads(summary.read_text())
     assert not data["unmatched"], fake.output()
