@@ -36,9 +36,24 @@ class Listening:
         wait_for(check, timeout, what, interval=0.0)
 
     def drain(self, seconds: float = 0.5) -> None:
+        """Take in what has arrived: spin for `seconds`, then on until a spin brings nothing new.
+
+        After the arena's exit (it waits for its readers' acknowledgements first) every message is in this
+        process's reader queues; a test process the loaded machine held up past `seconds` must still take
+        them all before the test counts them, so the end is an empty spin, not the clock alone.
+        """
+
+        def held() -> int:
+            return sum(len(v) for v in vars(self).values() if isinstance(v, list))
+
         end = time.monotonic() + seconds
-        while time.monotonic() < end:
+        while True:
+            before = held()
             self.executor.spin_once(timeout_sec=0.02)
+            now = time.monotonic()
+            # (a live arena's stream may never pause: then the old bound, generously, is the end)
+            if now >= end and (held() == before or now >= end + 30.0):
+                return
 
     def counters(self) -> dict[str, int]:
         """The newest NodeStatus as a dict ({} before the first)."""
