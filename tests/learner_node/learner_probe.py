@@ -171,6 +171,19 @@ class LearnerProbe:
             alive,
         )
 
+    def wait_disconnected(self, timeout: float) -> None:
+        """Until no learner reads this arena's topics. A learner killed -9 leaves its readers matched to
+        this probe's writers until its DDS lease runs out (seconds); until then `wait_connected` is met
+        by the dead learner's readers, and a message sent to a restarted one could reach only those."""
+        self.spin_until(
+            lambda: (
+                self.transitions_pub.get_subscription_count() == 0
+                and self.result_pub.get_subscription_count() == 0
+            ),
+            timeout,
+            "the killed learner's subscriptions to go",
+        )
+
     def close(self) -> None:
         self.executor.shutdown()
         self.node.destroy_node()

@@ -187,6 +187,7 @@ def test_kill9_and_restart_resumes_with_rising_versions_then_exports_and_exits_0
             before = probe.latest_version()
             assert before >= 20
             first.kill9()
+            probe.wait_disconnected(120)  # before the restart: only its readers may match then
             updates_at_kill = probe.counters["updates"]
 
             # The restart resumes from the newest checkpoint (written at <= 250 updates) and publishes
@@ -255,6 +256,7 @@ def test_checkpoint_buffer_true_resumes_with_the_replay_buffer_and_no_new_warm_u
                 60, "150 updates and their checkpoint", first,
             )  # fmt: skip
             first.kill9()
+            probe.wait_disconnected(120)  # before the restart: only its readers may match then
             newest = latest_checkpoint(ckpt)
             assert newest is not None and (newest / BUFFER_FILE).is_file(), newest
             st = json.loads((newest / STATE_FILE).read_text())["state"]
