@@ -76,8 +76,11 @@ class Proc:
         self.signal(signal.SIGKILL)
         self.popen.wait(10)
 
-    def stop(self, timeout: float = 10.0) -> int | None:
-        """SIGINT, then SIGKILL after `timeout`; returns the exit code."""
+    def stop(self, timeout: float = 30.0) -> int | None:
+        """SIGINT, then SIGKILL after `timeout`; returns the exit code.
+
+        30 s: on the loaded two-core machine a learner took more than 10 s from its summary line to its
+        exit (torch and DDS teardown), and the SIGKILL then failed a test that asserts exit code 0."""
         if self.alive():
             self.signal(signal.SIGINT)
             try:
