@@ -15,7 +15,7 @@ from rclpy.serialization import deserialize_message
 
 from support.ros_procs import RosProcesses
 from uav_duel_msgs.msg import EpisodeResult
-from uav_duel_sim import ros_io
+from uav_duel_sim import ros_topics
 from uav_duel_sim.bag.mcap_bag import iter_raw_messages
 
 pytestmark = pytest.mark.ros
@@ -55,7 +55,7 @@ def test_fly_records_the_swarm_and_reports_what_the_bag_says(ros: RosProcesses, 
     results = [
         deserialize_message(r.data, EpisodeResult)
         for r in iter_raw_messages(
-            out / "bag", topics=[ros_io.arena_topic("/fly1", ros_io.EPISODE_RESULT_TOPIC)]
+            out / "bag", topics=[ros_topics.arena_topic("/fly1", ros_topics.EPISODE_RESULT_TOPIC)]
         )
     ]
     assert [r.episode for r in results] == sorted({r.episode for r in results}) and len(results) == EPISODES
