@@ -96,15 +96,23 @@ def test_keep_leaves_the_clone(repo: Path, tmp_path: Path) -> None:
     assert (Path(clone) / ".ci" / "run").exists() and f"kept {clone}" in res.stdout
 
 
-def test_commits_only_a_clean_repository_is_rehearsed(repo: Path, tmp_path: Path) -> None:
+def test_uncommitted_changes_are_refused_untracked_files_named(repo: Path, tmp_path: Path) -> None:
     (repo / "README.md").write_text("changed\n")
     res = rehearse(tmp_path, str(repo))
-    assert res.returncode == 2 and "uncommitted or untracked" in res.stderr and "README.md" in res.stderr
-    subprocess.run(["git", "-C", str(repo), "checkout", "-q", "README.md"], check=True)
-    (repo / "new_test.py").write_text("")
-    res = rehearse(tmp_path, str(repo))
-    assert res.returncode == 2 and "new_test.py" in res.stderr
+    assert res.returncode == 2 and "uncommitted changes" in res.stderr and "README.md" in res.stderr
+    subprocess.run(["git", "-C", str(repo), "add", "README.md"], check=True)
+    res = rehearse(tmp_path, str(repo))  # staged is not committed either
+    assert res.returncode == 2 and "uncommitted changes" in res.stderr
     assert stub_runs(tmp_path) == []
+    subprocess.run(["git", "-C", str(repo), "reset", "-q", "--hard"], check=True)
+    (repo / "new_test.py").write_text("")  # untracked: named, not refused, and not in the clone
+    res = rehearse(tmp_path, "--busy", "0", str(repo))
+    assert (
+        res.returncode == 0
+        and "untracked files are not in the clone" in res.stderr
+        and "new_test.py" in res.stderr
+    )
+    assert len(stub_runs(tmp_path)) == 1 and "3 passed" in res.stdout
 
 
 @pytest.mark.parametrize(
