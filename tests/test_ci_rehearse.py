@@ -133,3 +133,15 @@ def test_bad_arguments_and_unknown_paths_are_refused(tmp_path: Path, args: list[
     res = rehearse(tmp_path, *[a.replace("{tmp}", str(tmp_path / "plain")) for a in args])
     assert res.returncode == 2 and message in res.stderr, res.stderr
     assert stub_runs(tmp_path) == []
+
+
+def test_a_closed_output_pipe_still_kills_the_busy_loop(repo: Path, tmp_path: Path) -> None:
+    """`.ci/rehearse | head -1`: the script dies of the closed pipe and its busy neighbour with it."""
+    env = {**os.environ, "TMPDIR": str(tmp_path), "STUB_COUNT": str(tmp_path / "count")}
+    proc = subprocess.Popen(["bash", str(REHEARSE), str(repo)], stdout=subprocess.PIPE, text=True, env=env)
+    assert proc.stdout is not None
+    first = proc.stdout.readline()
+    proc.stdout.close()  # the next line written (the run's) finds no reader
+    assert proc.wait(timeout=120) != 0
+    (busy,) = re.findall(r"busy loop pid\(s\) (\d+)", first)
+    assert not alive(int(busy))
