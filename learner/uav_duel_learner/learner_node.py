@@ -158,7 +158,7 @@ PARAMETERS: dict[str, tuple[Any, str, int]] = {
     "min_rollout_steps": (NodeSettings.min_rollout_steps, "mappo: arena-steps of rollouts gathered for one PPO update", T.PARAMETER_INTEGER),
     "t_max": (NodeSettings.t_max, "mappo: the arenas' steps per episode (the critic's clock)", T.PARAMETER_INTEGER),
     "t_cool": (NodeSettings.t_cool, "mappo: the arenas' cooldown steps (the critic's weapon state)", T.PARAMETER_INTEGER),
-    "arena_namespaces": ([""], "namespaces of the arenas to learn from ('' = root namespace)", T.PARAMETER_STRING_ARRAY),
+    "arena_namespaces": ([""], "absolute namespaces of the arenas to learn from: '' and '/' = the root namespace (never the learner's own), 'arena1' = '/arena1'", T.PARAMETER_STRING_ARRAY),
     "n_red": (3, "red (learned) team size", T.PARAMETER_INTEGER),
     "n_blue": (3, "blue team size", T.PARAMETER_INTEGER),
     "learner_prefix": (ros_topics.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics", T.PARAMETER_STRING),
@@ -253,8 +253,12 @@ class LearnerNode(Node):
         self._t_start = time.monotonic()
         self._updates_at_start = self.core.algo.updates
         # One subscription per distinct arena (a namespace listed twice would deliver every batch twice).
+        # The learner's entries are absolute: '' is the root (node_namespace="/"), whatever namespace the
+        # learner runs in; the recorder's and the viewer's '' is their own namespace instead.
         namespaces = list(
-            dict.fromkeys(ros_topics.arena_topic(ns, "") for ns in p["arena_namespaces"] or [""])
+            dict.fromkeys(
+                ros_topics.arena_topic(ns, "", node_namespace="/") for ns in p["arena_namespaces"] or [""]
+            )
         )
         # The feed of each arena (uav_duel_sim.auth.feed_label): checked when this keyring holds its key (the
         # swarm runner's does, for every arena of the run); a replayed message is refused by its tag.
