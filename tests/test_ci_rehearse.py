@@ -19,6 +19,7 @@ STUB = """#!/usr/bin/env bash
 n=$(( $(cat "$STUB_COUNT" 2>/dev/null || echo 0) + 1 ))
 echo "$n" > "$STUB_COUNT"
 echo "$PWD" >> "$STUB_COUNT.dirs"
+echo "venv=${UAV_DUEL_VENV-unset} domain=${ROS_DOMAIN_ID-unset}" >> "$STUB_COUNT.env"
 if [ "$n" = "${STUB_FAIL_AT:-0}" ]; then echo "1 failed, 2 passed in 0.02s"; exit 3; fi
 echo "3 passed in 0.01s"
 """
@@ -145,3 +146,16 @@ def test_a_closed_output_pipe_still_kills_the_busy_loop(repo: Path, tmp_path: Pa
     assert proc.wait(timeout=120) != 0
     (busy,) = re.findall(r"busy loop pid\(s\) (\d+)", first)
     assert not alive(int(busy))
+
+
+def test_the_clone_runs_without_this_projects_environment(tmp_path: Path, repo: Path) -> None:
+    # A newcomer has no UAV_DUEL_VENV (it would reuse this checkout's venv) and no ROS settings.
+    env_extra = {"UAV_DUEL_VENV": "/somewhere/.venv", "ROS_DOMAIN_ID": "7"}
+    os.environ.update(env_extra)
+    try:
+        out = rehearse(tmp_path, "--busy", "0", str(repo))
+    finally:
+        for k in env_extra:
+            os.environ.pop(k)
+    assert out.returncode == 0, out.stderr
+    assert (tmp_path / "count.env").read_text().splitlines() == ["venv=unset domain=unset"]
