@@ -148,14 +148,12 @@ def test_a_closed_output_pipe_still_kills_the_busy_loop(repo: Path, tmp_path: Pa
     assert not alive(int(busy))
 
 
-def test_the_clone_runs_without_this_projects_environment(tmp_path: Path, repo: Path) -> None:
+def test_the_clone_runs_without_this_projects_environment(
+    tmp_path: Path, repo: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     # A newcomer has no UAV_DUEL_VENV (it would reuse this checkout's venv) and no ROS settings.
-    env_extra = {"UAV_DUEL_VENV": "/somewhere/.venv", "ROS_DOMAIN_ID": "7"}
-    os.environ.update(env_extra)
-    try:
-        out = rehearse(tmp_path, "--busy", "0", str(repo))
-    finally:
-        for k in env_extra:
-            os.environ.pop(k)
+    monkeypatch.setenv("UAV_DUEL_VENV", "/somewhere/.venv")
+    monkeypatch.setenv("ROS_DOMAIN_ID", "7")
+    out = rehearse(tmp_path, "--busy", "0", str(repo))
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "count.env").read_text().splitlines() == ["venv=unset domain=unset"]
