@@ -128,7 +128,7 @@ PARAMETERS: dict[str, Param] = {
     "t_max": arena_param("t_max", "mappo: the arenas' steps per episode, the critic's clock"),
     # >= 1 here (the arena allows 0): the critic's weapon state is scaled by t_cool
     "t_cool": dataclasses.replace(arena_param("t_cool", "mappo: the critic's weapon state; >= 1 here"), lo=1),
-    "arena_namespaces": Param([""], "namespaces of the arenas to learn from ('' = root namespace)"),
+    "arena_namespaces": Param([""], "absolute namespaces of the arenas to learn from: '' and '/' = the root namespace (never the learner's own), 'arena1' = '/arena1'"),
     "n_red": arena_param("n_red", "the red team is the learned one"),
     "n_blue": arena_param("n_blue"),
     "learner_prefix": Param(ros_topics.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics"),
@@ -219,8 +219,12 @@ class LearnerNode(Node):
         self._t_start = time.monotonic()
         self._updates_at_start = self.core.algo.updates
         # One subscription per distinct arena (a namespace listed twice would deliver every batch twice).
+        # The learner's entries are absolute: '' is the root (node_namespace="/"), whatever namespace the
+        # learner runs in; the recorder's and the viewer's '' is their own namespace instead.
         namespaces = list(
-            dict.fromkeys(ros_topics.arena_topic(ns, "") for ns in p["arena_namespaces"] or [""])
+            dict.fromkeys(
+                ros_topics.arena_topic(ns, "", node_namespace="/") for ns in p["arena_namespaces"] or [""]
+            )
         )
         # The feed of each arena (uav_duel_sim.auth.feed_label): checked when this keyring holds its key (the
         # swarm runner's does, for every arena of the run); a replayed message is refused by its tag.

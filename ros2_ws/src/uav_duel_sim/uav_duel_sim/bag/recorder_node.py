@@ -70,7 +70,11 @@ PARAMETERS: dict[str, Param] = {
         "record exactly these topics (relative names resolve in the node's namespace; types from ros_topics "
         "or discovered); [''] = the default set below",
     ),
-    "arena_namespaces": Param([""], "arenas to record ('' = the node's own namespace, '/' = the root namespace)"),
+    "arena_namespaces": Param(
+        [""],
+        "arenas to record: '' = the recorder's own namespace (a recorder started in an arena's namespace "
+        "records that arena), '/' = the root namespace, any other entry absolute ('arena1' = '/arena1')",
+    ),
     "n_red": arena_param("n_red", "names the per-UAV topics"),
     "n_blue": arena_param("n_blue", "names the per-UAV topics"),
     "learner_prefix": Param(ros_topics.DEFAULT_LEARNER_PREFIX, "absolute prefix of the learner's topics"),
@@ -220,10 +224,10 @@ class RecorderNode(Node):
         if explicit:
             known: dict[str, ros_topics.TopicSpec] = {}
             for ns in self._namespaces:
-                known.update({ros_topics.arena_topic(ns, s.name, node_ns): s for s in arena})
+                known.update({ros_topics.arena_topic(ns, s.name, node_namespace=node_ns): s for s in arena})
             known.update({s.name: s for s in learner})
             for t in explicit:
-                full = ros_topics.arena_topic("", t, node_ns)
+                full = ros_topics.arena_topic("", t, node_namespace=node_ns)
                 spec = known.get(full)
                 if spec is not None:
                     self.topics[full] = _Topic(full, spec.type_name, spec.qos)
@@ -247,7 +251,7 @@ class RecorderNode(Node):
         for ns in self._namespaces:
             for s in arena:
                 if s.group in groups and (g("record_uav_states") or s.name not in uav_state):
-                    full = ros_topics.arena_topic(ns, s.name, node_ns)
+                    full = ros_topics.arena_topic(ns, s.name, node_namespace=node_ns)
                     self.topics[full] = _Topic(full, s.type_name, s.qos)
         for s in learner:
             if s.group in groups:
