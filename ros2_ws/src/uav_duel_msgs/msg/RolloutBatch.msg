@@ -1,7 +1,7 @@
 # Consecutive steps of N arenas (an arena node with n_envs = N > 1), for the central learner: on-policy
 # learners (the behaviour log-probabilities) and off-policy ones (the replay buffer) alike. Packed states
 # instead of observations: every UAV's 14-D local observation is a gather of `states`
-# (uav_duel_sim.ros_io.RolloutArrays.observations), 3.5x smaller than sending them.
+# (uav_duel_sim.convert.RolloutArrays.observations), 3.5x smaller than sending them.
 # Sizes: S = n_steps, N = n_envs, A = n_agents, R = n_red. Arrays are row-major (C order), arena axis after
 # the step axis. About 24 bytes per UAV, arena and step: 3.7 MB for S = 100, N = 256 (docs/arena-node.md).
 # The N arenas step in lockstep and start and end their episodes together, so the per-step flags and the
