@@ -145,7 +145,7 @@ def test_replay_refuses_a_negative_rate(tmp_path: Path, monkeypatch: pytest.Monk
         domain_id=next_domain_id(),
     )
     try:
-        with pytest.raises(ValueError, match="rate must be >= 0"):
+        with pytest.raises(ValueError, match=r"parameter .rate.: -1.0 is outside \[0, inf\]"):
             replay_node.ReplayNode()
     finally:
         rclpy.shutdown()
