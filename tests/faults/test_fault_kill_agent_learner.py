@@ -209,6 +209,17 @@ def test_kill9_agent_then_learner_the_swarm_flies_on_and_loses_nothing(
             lambda: all(version(u) >= resumed for u in RED), 30, "agents on the resumed weights", everyone
         )
         phase("agents fly the resumed learner's weights")
+        # The restarted learner takes the arena's batches before the arena is stopped: it publishes its
+        # weights at once, so the agents can switch before its reader has matched the arena's writer (seen
+        # here: the arena stopped 4 ms after the learner's start line, and it received nothing).
+        n_status = len(learner_statuses)
+        w.spin_until(
+            lambda: any(
+                counters_of(m).get("batches_received", 0) > restored["batches_received"]
+                for _, m in learner_statuses[n_status:]
+            ),
+            60, "the restarted learner's first batch", everyone,
+        )  # fmt: skip
 
         # --- stop the data: the arena's final batch and status, then the learner's counts settle
         arena.stop()
