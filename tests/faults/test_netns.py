@@ -182,13 +182,15 @@ def test_arena_agents_and_learner_in_separate_network_namespaces(
 
     arena = start(
         "ar", "uav_duel_sim", "arena",
+        # (the learner's and the recorder's transition readers matched first: a rehearsal's learner missed
+        # the first 3 of 20 episodes, its count starting at the first batch it saw)
         *ros_args(episodes=EPISODES, t_max=T_MAX, action_timeout_s=3.0, start_min_subscribers=7,
-                  start_wait_s=90.0, markers_rate_hz=0.0),
+                  start_min_transition_subscribers=2, start_wait_s=90.0, markers_rate_hz=0.0),
         name="arena",
     )  # fmt: skip
     assert arena.popen.wait(240) == 0, arena.output()
     out = arena.output()
-    assert "starting: 6 action publishers and 7 state subscribers" in out, out  # all discovered over the net
+    assert "starting: 6 action publishers and 7 state subscribers and 2 transitions" in out, out
     assert f"played {EPISODES} episodes: {EPISODES * T_MAX} steps" in out, out
     single_bytes = {role: net.port_bytes(role) - before[role] for role in Net.ROLES}
 
