@@ -92,9 +92,10 @@ def test_forged_actions_are_refused_and_the_run_is_unchanged(ros: RosProcesses, 
     rogue.popen.wait(30)
     assert "rogue done" in rogue.output(), rogue.output()
     out = ros.logs()
-    # every forgery refused and counted, by reason; no real action lost
-    # (how many forgeries reach the arena while a step is open depends on the load: a rehearsal at load ~3
-    # counted 16 untagged of 50 steps; the run's transitions below are the exact claim)
+    # every forgery refused and counted, by reason; no real action lost. The rogue's forgeries for step 0
+    # are in the arena's reader before its start gate opens (rogue_actions.py); how many of those it sends
+    # on reading states arrive before the final counters depends on the load (CI once counted none of
+    # them: the run took 0.25 s); the run's transitions below are the exact claim
     assert counters["rejected_untagged"] >= 1 and counters["rejected_bad_tag"] >= 1, counters
     assert counters["actions_defaulted"] == 0 and counters["actions_accepted"] == 6 * EPISODES * T_MAX
     # (the arena logs one refusal a second, whatever its reason: the counters are exact)

@@ -221,6 +221,8 @@ def test_killed_agent_is_defaulted_in_every_arena_and_the_rollouts_mark_it(ros: 
 
         def fly_adv1() -> bool:
             """Answer every new state for adv1 (HOLD); kill agt3 before answering step 3 of round 0."""
+            if lis.actions.get_subscription_count() < 1:  # an answer before the match is lost
+                return arena.popen.poll() is not None
             for s in lis.states:
                 key = (s.episode, s.step)
                 if s.step >= t_max or key in answered:

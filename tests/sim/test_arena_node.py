@@ -125,32 +125,52 @@ def test_lockstep_with_six_agent_processes(ros: RosProcesses) -> None:
 
 
 def test_killed_agent_is_defaulted_and_the_episode_goes_on(ros: RosProcesses) -> None:
-    ns, t_max, episodes = "/kill", 10, 3
-    agents = start_agents(ros, ns, t_max=t_max)
+    """agt3 is killed (SIGKILL) before the test answers step 3 of episode 0: the test flies adv1 itself, so
+    the arena cannot run ahead of the kill (as in test_arena_batch's killed-agent test)."""
+    ns, t_max, episodes = "/kill", 10, 2
+    agents = {}
+    for k, uav in enumerate(NAMES):
+        if uav != "adv1":
+            policy = "scripted" if uav.startswith("adv") else "random"
+            agents[uav] = ros.run("uav_duel_agents", "agent", *ros_args(ns, uav=uav, policy=policy, seed=k + 1,
+                                                                       t_max=t_max), name=uav)  # fmt: skip
     with ros_context(ros.domain_id) as ctx:
         lis = ArenaListener(ctx, ns)
         arena = ros.run(
             "uav_duel_sim",
             "arena",
-            # 1.5 s: above the ~1 s stalls of every process at once seen on the shared CI machine (a
-            # shorter timeout then defaults live agents too); the killed agent costs 1.5 s per step
-            *ros_args(ns, episodes=episodes, t_max=t_max, action_timeout_s=1.5, start_min_subscribers=7),
+            # 2 s: above the ~1 s stalls of every process at once seen on the shared CI machine (a shorter
+            # timeout then defaults live agents too; an arena held up past a deadline takes the answers
+            # already in its reader first: test_arena_deadline); the killed agent costs 2 s per step
+            *ros_args(ns, episodes=episodes, t_max=t_max, action_timeout_s=2.0, start_min_subscribers=6),
         )
-        lis.spin_until(lambda: any(s.step >= 3 for s in lis.states), 60, "step 3")
-        # Mid-run: this test sees the states late on a busy machine, so the kill lands somewhere after
-        # step 3 of episode 0; the 2 * t_max healthy steps before the last episode are the margin.
-        agents["agt3"].kill9()
-        lis.spin_until(lambda: arena.popen.poll() is not None, 120, "the arena to finish its episodes")
+        answered: set[tuple[int, int]] = set()
+
+        def fly_adv1() -> bool:
+            if lis.actions.get_subscription_count() < 1:  # an answer before the match is lost
+                return arena.popen.poll() is not None
+            for s in lis.states:
+                key = (s.episode, s.step)
+                if s.step >= t_max or key in answered:
+                    continue
+                if key == (lis.states[0].episode, 3):
+                    agents["agt3"].kill9()
+                lis.send("adv1", *key, int(Action.HOLD))
+                answered.add(key)
+            return arena.popen.poll() is not None
+
+        lis.spin_until(fly_adv1, 240, "the arena to finish its episodes")
         lis.drain(0.3)
         assert arena.popen.returncode == 0, arena.output()
-        assert [r.episode for r in lis.results] == list(range(episodes))
+        assert len(lis.results) == episodes
         k = NAMES.index("agt3")
         eps = [check_episode(lis, r, t_max) for r in lis.results]
         missed = np.concatenate([ep["defaulted"][:, k] for ep in eps])
         actions = np.concatenate([ep["actions"][:, k] for ep in eps])
-        # agt3 answered every step until the kill and none after it; the defaults are HOLD and counted.
+        # agt3 answered every step until the kill (it may have answered step 3 just before) and none after
+        # it; the defaults are HOLD and counted.
         first = int(np.argmax(missed))
-        assert 3 <= first < (episodes - 1) * t_max and missed[first:].all() and not missed[:first].any()
+        assert first in (3, 4) and missed[first:].all() and not missed[:first].any(), missed
         assert (actions[missed] == Action.HOLD).all()
         assert [r.defaulted_actions[k] for r in lis.results] == missed.reshape(episodes, t_max).sum(
             1

@@ -580,8 +580,11 @@ class ArenaNode(Node):
         if not (self._lockstep and self._open):
             return
         if self._timeout > 0 and now - self._step_opened >= self._timeout:
-            self._default_missing()
-            self._advance()
+            key = (self.episode, self.t)
+            self._take_waiting_actions()
+            if self._open and (self.episode, self.t) == key:  # (the answers taken may have stepped)
+                self._default_missing()
+                self._advance()
         elif self._resend > 0 and now - self._last_send >= self._resend:
             self._last_send = now
             self.counters["states_resent"] += 1
@@ -660,8 +663,20 @@ class ArenaNode(Node):
 
     def _on_realtime_step(self) -> None:
         if self._open and not self.finished:
+            self._take_waiting_actions()
             self._default_missing()
             self._advance()
+
+    def _take_waiting_actions(self) -> None:
+        """Take every action already in the reader before a deadline defaults the missing ones.
+
+        The executor runs this timer before the action callbacks that are ready beside it, and takes one
+        message per callback: an arena that was held up (starved of CPU, or blocked in a publish to a
+        killed agent's shared-memory port) would otherwise default answers that came in time."""
+        sub = self._action_sub
+        with sub.handle:
+            while (got := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+                self._on_action(got[0])
 
     def _on_action(self, data: bytes) -> None:
         """Validate one action message (raw bytes: UavAction, or ActionBatch with n_envs > 1, see cdr's
