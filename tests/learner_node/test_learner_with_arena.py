@@ -88,21 +88,33 @@ def test_arena_back_pressure_keeps_the_learner_on_its_update_ratio(ros: RosProce
     """`max_learner_backlog`: an arena holds its next episode while the learner's update_backlog is above
     it, so that a slow learner keeps its update ratio instead of writing updates off.
 
-    A deliberately slow learner (batch 256, 256-wide critics, one update per transition) against arenas
-    flown by their own pilots (hundreds of steps/s): without back-pressure (/arena1) the backlog passes
-    the learner's max_update_backlog and updates are written off (updates_skipped): the control that shows
-    this test can fail. With it (/arena2) nothing more is written off, and the arena reports its holds.
+    A deliberately slow learner (batch 256, 256-wide critics, three updates per transition) against arenas
+    flown by their own pilots (hundreds of steps/s). Without back-pressure (/arena1, 60 episodes: about
+    2,800 update credits against the learner's max_update_backlog of 300) updates are written off
+    (updates_skipped): the control that shows this test can fail. It would pass only if the learner kept
+    up 2.8 updates per transition while the arena ran free; a loaded rehearsal measured about one (at one
+    update per transition this control once failed). Then the test waits for the learner to work its
+    backlog off, and /arena2 (20 episodes, max_learner_backlog 1) holds each episode until the learner has
+    caught up: at most EPISODES_PER_STATUS (2) episodes begin on one status, 60 credits each, so even two
+    statuses read before their episodes' batches arrived leave 1 + 4 * 60 < 300. Nothing more is written
+    off, and the arena reports its holds.
     """
-    cfg = write_config(tmp_path / "learner.yaml", batch_size=256, warmup_steps=256, critic_hidden=[256, 256])
+    cfg = write_config(
+        tmp_path / "learner.yaml",
+        batch_size=256,
+        warmup_steps=256,
+        critic_hidden=[256, 256],
+        updates_per_step=3.0,
+    )
     learner = ros.run(
         "uav_duel_learner", "learner", "--ros-args", "-p", f"config_file:={cfg}",
         "-p", "arena_namespaces:=['/arena1', '/arena2']", "-p", "status_period:=0.1",
         "-p", "max_update_backlog:=300",
     )  # fmt: skip
 
-    def arena(ns: str, backlog: int) -> Proc:
+    def arena(ns: str, backlog: int, episodes: int) -> Proc:
         return ros.run(
-            "uav_duel_sim", "arena", "--ros-args", "-r", f"__ns:={ns}", "-p", "t_max:=20", "-p", "episodes:=60",
+            "uav_duel_sim", "arena", "--ros-args", "-r", f"__ns:={ns}", "-p", "t_max:=20", "-p", f"episodes:={episodes}",
             "-p", "red_pilot:=scripted", "-p", "blue_pilot:=random", "-p", "markers_rate_hz:=0.0",
             "-p", "publish_uav_topics:=false", "-p", "start_min_transition_subscribers:=2",
             "-p", "start_wait_s:=120.0", "-p", f"max_learner_backlog:={backlog}", name=f"arena{ns[-1]}",
@@ -128,24 +140,33 @@ def test_arena_back_pressure_keeps_the_learner_on_its_update_ratio(ros: RosProce
             )  # fmt: skip
         try:
 
-            def play(ns: str, backlog: int, transitions: int) -> None:
-                """One arena's 60 episodes to its exit, then the learner holding all its transitions."""
-                proc = arena(ns, backlog)
-                probe.spin_until(lambda: proc.popen.poll() is not None, 180, f"{ns}'s 60 episodes", learner)
+            def play(ns: str, backlog: int, episodes: int, transitions: int) -> None:
+                """One arena's episodes to its exit, then the learner holding all its transitions."""
+                proc = arena(ns, backlog, episodes)
+                probe.spin_until(
+                    lambda: proc.popen.poll() is not None, 180, f"{ns}'s {episodes} episodes", learner
+                )
                 assert proc.popen.returncode == 0, proc.output()
                 probe.spin_until(
                     lambda: probe.counters.get("transitions_received", 0) >= transitions, 30, f"{transitions} transitions"
                 )  # fmt: skip
 
-            play("/arena1", 0, 1200)
+            play("/arena1", 0, 60, 1200)
             skipped = probe.counters["updates_skipped"]
             assert skipped > 0, (
                 f"the control: a free-running arena outran the slow learner ({probe.counters})"
             )
-            play("/arena2", 50, 2400)
-            # Each arena's last status (sent as it closes, before it exits) counts its 60 episodes.
+            # the control's backlog (up to 300) worked off before the held phase
             probe.spin_until(
-                lambda: all(arena_status.get(ns, {}).get("episodes", 0) >= 60 for ns in ("/arena1", "/arena2")),
+                lambda: bool(probe.training) and probe.training[-1].env_steps >= 1200
+                and probe.training[-1].update_backlog <= 1,
+                120, "the learner to work off the control's backlog", learner,
+            )  # fmt: skip
+            play("/arena2", 1, 20, 1600)
+            # Each arena's last status (sent as it closes, before it exits) counts its episodes.
+            played = {"/arena1": 60, "/arena2": 20}
+            probe.spin_until(
+                lambda: all(arena_status.get(ns, {}).get("episodes", 0) >= n for ns, n in played.items()),
                 30, "the arenas' last status",
             )  # fmt: skip
             c = probe.counters
