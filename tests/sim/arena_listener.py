@@ -55,6 +55,35 @@ class Listening:
             if now >= end and (held() == before or now >= end + 30.0):
                 return
 
+    def fly_until_exit(
+        self,
+        arena: Any,
+        name: str,
+        action: Any,
+        t_max: int,
+        timeout: float,
+        before: tuple[int, Callable] | None,
+    ) -> None:
+        """Fly UAV `name` from this test (`action` at every new step) until `arena` exits; `before = (step,
+        call)`: call() before answering that step of the first episode (say, kill an agent: the arena cannot
+        run ahead of it, since it waits for this answer)."""
+        answered: set[tuple[int, int]] = set()
+
+        def fly() -> bool:
+            if self.actions.get_subscription_count() < 1:  # an answer before the match is lost
+                return arena.popen.poll() is not None
+            for s in self.states:
+                key = (s.episode, s.step)
+                if s.step >= t_max or key in answered:
+                    continue
+                if before is not None and key == (self.states[0].episode, before[0]):
+                    before[1]()
+                self.send(name, *key, action)
+                answered.add(key)
+            return arena.popen.poll() is not None
+
+        self.spin_until(fly, timeout, "the arena to finish its episodes")
+
     def counters(self) -> dict[str, int]:
         """The newest NodeStatus as a dict ({} before the first)."""
         if not self.status:

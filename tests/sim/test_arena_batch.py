@@ -217,23 +217,7 @@ def test_killed_agent_is_defaulted_in_every_arena_and_the_rollouts_mark_it(ros: 
             *ros_args(ns, n_envs=n, episodes=n * rounds, t_max=t_max, action_timeout_s=1.5,
                       start_min_subscribers=6, transition_batch_steps=4),
         )  # fmt: skip
-        answered: set[tuple[int, int]] = set()
-
-        def fly_adv1() -> bool:
-            """Answer every new state for adv1 (HOLD); kill agt3 before answering step 3 of round 0."""
-            if lis.actions.get_subscription_count() < 1:  # an answer before the match is lost
-                return arena.popen.poll() is not None
-            for s in lis.states:
-                key = (s.episode, s.step)
-                if s.step >= t_max or key in answered:
-                    continue
-                if key == (0, 3):
-                    agents["agt3"].kill9()
-                lis.send("adv1", *key, np.zeros(n, int))
-                answered.add(key)
-            return arena.popen.poll() is not None
-
-        lis.spin_until(fly_adv1, 240, "the arena to finish its rounds")
+        lis.fly_until_exit(arena, "adv1", np.zeros(n, int), t_max, 240, (3, agents["agt3"].kill9))
         lis.drain(0.3)
         assert arena.popen.returncode == 0, arena.output()
     k = NAMES.index("agt3")

@@ -144,22 +144,7 @@ def test_killed_agent_is_defaulted_and_the_episode_goes_on(ros: RosProcesses) ->
             # already in its reader first: test_arena_deadline); the killed agent costs 2 s per step
             *ros_args(ns, episodes=episodes, t_max=t_max, action_timeout_s=2.0, start_min_subscribers=6),
         )
-        answered: set[tuple[int, int]] = set()
-
-        def fly_adv1() -> bool:
-            if lis.actions.get_subscription_count() < 1:  # an answer before the match is lost
-                return arena.popen.poll() is not None
-            for s in lis.states:
-                key = (s.episode, s.step)
-                if s.step >= t_max or key in answered:
-                    continue
-                if key == (lis.states[0].episode, 3):
-                    agents["agt3"].kill9()
-                lis.send("adv1", *key, int(Action.HOLD))
-                answered.add(key)
-            return arena.popen.poll() is not None
-
-        lis.spin_until(fly_adv1, 240, "the arena to finish its episodes")
+        lis.fly_until_exit(arena, "adv1", int(Action.HOLD), t_max, 240, (3, agents["agt3"].kill9))
         lis.drain(0.3)
         assert arena.popen.returncode == 0, arena.output()
         assert len(lis.results) == episodes
