@@ -124,7 +124,8 @@ def test_a_checkpoint_that_does_not_hold_a_policy_is_refused(tmp_path: Path) -> 
         "no policy version": ({"kind": "x", "algo": algo, "learner_config": {}, "node": {}}, tensors),
         "no actor tensors": ({"kind": "x", "algo": algo, "learner_config": {}, "node": {"version": 0}}, {}),
     }
-    for reason, (state, t) in cases.items():
-        path = save_checkpoint(tmp_path / reason.replace(" ", "_"), t, state)
-        with pytest.raises(CheckpointError, match=reason.split()[-1]):
+    for k, (reason, (state, t)) in enumerate(cases.items()):
+        # (a directory named after its case would put the reason's words into every message's path)
+        path = save_checkpoint(tmp_path / f"case{k}", t, state)
+        with pytest.raises(CheckpointError, match=f": {reason}"):
             read_checkpoint_policy(path)

@@ -9,28 +9,19 @@ live agent that way in the killed-agent test (tests/sim/test_arena_node.py).
 
 from __future__ import annotations
 
-import time
-
 import pytest
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from support.ros_procs import RosProcesses, ros_context
+from support.ros_procs import RosProcesses, ros_context, wait_for
 from uav_duel_msgs.msg import UavAction
 from uav_duel_sim import ros_topics
 from uav_duel_sim.arena_node import ArenaNode
 from uav_duel_sim.core.params import Action
 
 pytestmark = pytest.mark.ros
-
-
-def _spin_until(ex: SingleThreadedExecutor, cond: object, timeout: float, what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while not cond():  # type: ignore[operator]
-        assert time.monotonic() < deadline, f"timed out waiting for {what}"
-        ex.spin_once(timeout_sec=0.05)
 
 
 @pytest.mark.parametrize("mode", ["lockstep", "realtime"])
@@ -57,7 +48,12 @@ def test_a_deadline_takes_the_answers_waiting_in_the_reader_before_it_defaults(
         ex.add_node(arena)
         ex.add_node(pilot)
         try:
-            _spin_until(ex, lambda: arena._open and pub.get_subscription_count() >= 1, 60, "step 0")
+
+            def step0_open() -> bool:
+                ex.spin_once(timeout_sec=0.05)
+                return arena._open and pub.get_subscription_count() >= 1
+
+            wait_for(step0_open, 60, "step 0 and the test's writer matched", interval=0.0)
             red = [nm for nm, internal in zip(arena.names, arena._internal, strict=True) if not internal]
             assert len(red) == 3
             # (realtime: its own timer may have stepped while the test spun; nothing runs from here on)
