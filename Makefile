@@ -5,8 +5,9 @@ ENV := source setup/env.sh
 PYTEST_ARGS ?=
 DEMO_ARGS ?=
 SWARM_ARGS ?=
+PLAY_ARGS ?=
 
-.PHONY: setup demo test swarm lint bench clean
+.PHONY: setup demo test swarm play lint bench clean
 
 setup:
 	@bash setup/setup.sh
@@ -19,6 +20,9 @@ test: setup  ## the whole test suite
 
 swarm: setup  ## fly the shipped red team (MAPPO) against scripted blue, record, print win rate and hits
 	@$(ENV) && python -m uav_duel_agents.fly ros2_ws/src/uav_duel_agents/config/fly_shipped.yaml $(SWARM_ARGS)
+
+play: setup  ## fly adv1 yourself (keyboard or Foxglove) beside the shipped team against scripted blue, at half speed
+	@$(ENV) && python -m uav_duel_agents.play $(PLAY_ARGS)
 
 lint: setup
 	@$(ENV) && ruff check . && ruff format --check .

@@ -14,6 +14,7 @@ updates written off, and batch loss. Compare with the in-process update cost of 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -47,6 +48,7 @@ def main() -> int:
     cfg.write_text(yaml.safe_dump({"algo": args.algo, "learner": {
         "batch_size": args.batch, "warmup_steps": args.warmup, "updates_per_step": args.ratio}}))  # fmt: skip
     ros = RosProcesses(tmp)
+    os.environ["UAV_DUEL_INSECURE"] = "1"  # no keys here: the nodes' require_auth defaults to false
     try:
         ros.run("uav_duel_learner", "learner", "--ros-args", "-p", f"config_file:={cfg}",
                 "-p", "arena_namespaces:=['/arena1']", "-p", f"torch_threads:={args.torch_threads}",

@@ -75,6 +75,7 @@ def python_child(pid: int) -> int:
     return python_child(int(kids[0])) if kids else pid
 
 
+SAMPLE_S = 0.02  # seconds between CPU snapshots (7 /proc reads, ~0.1 ms)
 # Processes to run beside the arena and the agents (e.g. a viewer): (env, arena namespace) -> name -> Popen.
 SideProcs = Callable[[dict[str, str], str], dict[str, "subprocess.Popen[bytes]"]]
 
@@ -98,6 +99,7 @@ def run_variant(
     p = ArenaParams()
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    env["UAV_DUEL_INSECURE"] = "0" if keyed else "1"  # without keys the nodes must be told (require_auth)
     # Per run: another benchmark on the same domain (the machine is shared) must not answer this arena.
     ns = f"/bench{domain}_{os.getpid()}"
     logdir = Path(f"/tmp/bench_lockstep_{os.getpid()}")
@@ -168,13 +170,20 @@ def run_variant(
     first: tuple[tuple[int, float], dict[str, float]] | None = None  # (clock tick, CPU) at the window start
     last = first
     next_sample = 0.0
+    samples = 0
     deadline = time.monotonic() + args.timeout
     try:
         while procs["arena"].poll() is None and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
             now = time.monotonic()
             if arrivals and arrivals[-1][0] >= per_ep and now >= next_sample:  # past the warm-up episode
-                next_sample = now + 0.2
+                # Every SAMPLE_S: on an idle machine N = 256 arenas play the measured episodes of
+                # `--episodes 3` in about half a second, and the window runs from the first snapshot after
+                # the warm-up to the last one taken while the arena still ran; at one snapshot per 0.2 s a
+                # late first snapshot (a busy monitor, or a clock subscription matched late: the arena
+                # publishes the clock only once it has a subscriber) left one snapshot and no window
+                next_sample = now + SAMPLE_S
+                samples += 1
                 cpu_pids = cpu_pids or {n: python_child(pr.pid) for n, pr in procs.items()}
                 tick = arrivals[-1]
                 snap = {n: cpu_seconds(pid) for n, pid in cpu_pids.items()}
@@ -197,8 +206,14 @@ def run_variant(
         ctx.try_shutdown()
         for fh in logs.values():
             fh.close()
-    if rc != 0 or first is None or last is None or last[0][0] <= first[0][0]:
-        sys.exit(f"{label}: the arena exited {rc} or ran too briefly; see {logdir}/*.log")
+    if rc != 0:
+        sys.exit(f"{label}: the arena exited {rc}; see {logdir}/*.log")
+    if first is None or last is None or last[0][0] <= first[0][0]:
+        seen = (
+            f"clock ticks {arrivals[0][0]}..{arrivals[-1][0]} received" if arrivals else "no clock received"
+        )
+        sys.exit(f"{label}: no measurement window ({seen}, {samples} CPU snapshots after the warm-up episode "
+                 f"of {per_ep} ticks); see {logdir}/*.log")  # fmt: skip
 
     ticks = dict(arrivals)
     (t_first, cpu0), (t_last, cpu1) = first, last
@@ -277,7 +292,7 @@ def state_auth_costs(n_envs: int, reps: int = 2000) -> dict[str, float]:
 
     def arena() -> bytes:
         d = auth.state_digest(state, cool)
-        return auth.state_tags(keys, run, labels, batched, 3, 7, 100, 0, d)
+        return auth.state_tags(keys, run, labels, batched, 1 << 40, 5, 3, 7, 100, 0, d)
 
     tags = arena()
 
@@ -287,7 +302,9 @@ def state_auth_costs(n_envs: int, reps: int = 2000) -> dict[str, float]:
 
     signer = Ed25519PrivateKey.generate()
     verifier = signer.public_key()
-    payload = auth.state_payload(run, "state:/b", batched, 3, 7, 100, 0, auth.state_digest(state, cool))
+    payload = auth.state_payload(
+        run, "state:/b", batched, 1 << 40, 5, 3, 7, 100, 0, auth.state_digest(state, cool)
+    )
     sig = signer.sign(payload)
     if batched:
         feed = RolloutBatch(n_steps=100, n_envs=n_envs, n_agents=6, n_red=3)
@@ -305,7 +322,8 @@ def state_auth_costs(n_envs: int, reps: int = 2000) -> dict[str, float]:
         # (Ed25519 would need the same digest first: these two exclude it)
         "ed25519 sign (arena)": timed(lambda: signer.sign(payload), reps // 4),
         "ed25519 verify (agent)": timed(lambda: verifier.verify(sig, payload), reps // 4),
-        "feed tag per step": timed(lambda: auth.feed_tag(feed_key, run, feed_label, feed), 20) / 100,
+        "feed tag per step": timed(lambda: auth.feed_tag(feed_key, run, feed_label, feed, 1 << 40, 5), 20)
+        / 100,
     }
 
 

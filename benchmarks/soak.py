@@ -109,7 +109,7 @@ def main() -> int:
     rings = {} if args.insecure else run_keys(spaces, tmp / "keys")
 
     def key_env(name: str) -> dict[str, str]:
-        return {} if args.insecure else {"UAV_DUEL_KEYRING": str(rings[name])}
+        return {"UAV_DUEL_INSECURE": "1"} if args.insecure else {"UAV_DUEL_KEYRING": str(rings[name])}
 
     try:
         procs["learner"] = ros.run(

@@ -18,6 +18,11 @@ WORKDIR /uav_duel
 COPY . /uav_duel
 RUN bash -c "source /opt/ros/jazzy/setup.bash && bash setup/setup.sh"
 
+# The keyrings' mount points (compose.yaml: one volume per service), owned by the unprivileged user every
+# service runs as (uid 1000, the base image's `ubuntu`): a fresh named volume takes this ownership and mode.
+RUN install -d -o 1000 -g 1000 -m 700 /keys \
+    && for s in arena learner adv1 adv2 adv3 agt1 agt2 agt3; do install -d -o 1000 -g 1000 -m 700 /keys/$s; done
+
 COPY docker/entrypoint.sh /entrypoint.sh
 ENTRYPOINT ["/entrypoint.sh"]
 CMD ["ros2", "run", "uav_duel_sim", "arena"]

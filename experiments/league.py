@@ -3,14 +3,17 @@
     python experiments/league.py [--results experiments/results] [--protocols budget,dense,...,selfplay_g3]
         [--episodes 300] [--seed 4242] [--doc docs/RESULTS.md] [--figure docs/results/league_elo.png]
 
-Players: the pilots `random`, `idle`, `scripted` and every finished 3v3 run (done.json and policy file)
+Players: every pilot of the core (`core.pilots.PILOTS`: random, scripted, idle and the styles of issue 24) and
+every finished 3v3 run (done.json and policy file)
 of the given protocols, named `<protocol>/<algo>/seed<k>`. Every ordered pair (A, B), A != B, plays
 `--episodes` games with A flying red and B flying blue, so each pair meets on both sides; a policy trained
 as red flies blue on the mirrored observation (`file_policy(mirrored=True)`, docs/arena-spec.md §4), a pilot
 flies blue natively. Every pairing uses the same evaluation seed (the same spawns and the same random
 pilots' draws: common random numbers), greedy actions. The ratings are the maximum-likelihood
 Bradley-Terry fit of all games (`paperlib.elo_ratings`, a draw is half a win, one virtual draw per pairing
-so a perfect record stays finite), anchored at random = 1000.
+so a perfect record stays finite), anchored at random = 1000, and beside it the Nash average (Balduzzi et al. 2018, `ratings.nash_average`):
+each player's expected margin against the Nash mixture of the league, which adding many players of one style
+cannot inflate (0 for the players no mixture beats).
 
 Writes `<results>/league/league.json` (players, the score matrix, ratings), the block `league:table` of the
 doc and a bar chart of the ratings.
@@ -34,11 +37,13 @@ from report import COLORS, ROOT, compact_png, git_commit, headless_pyplot, repla
 
 from uav_duel_learner.evaluation import evaluate
 from uav_duel_learner.opponents import TeamPolicy, file_policy, pilot_policy
+from uav_duel_learner.ratings import nash_average
 from uav_duel_sim.core.params import ArenaParams
+from uav_duel_sim.core.pilots import PILOTS as CORE_PILOTS
 
 log = logging.getLogger("league")
 HERE = Path(__file__).resolve().parent
-PILOTS = ("random", "idle", "scripted")
+PILOTS = tuple(CORE_PILOTS)
 
 
 def find_players(results: Path, protocols: list[str]) -> dict[str, Path | None]:
@@ -85,7 +90,7 @@ def group_of(name: str) -> str:
     return name if name.startswith("pilot:") else name.rsplit("/", 1)[0]
 
 
-def table(names: list[str], elo: np.ndarray, score: np.ndarray, games: np.ndarray) -> str:
+def table(names: list[str], elo: np.ndarray, score: np.ndarray, games: np.ndarray, nash: np.ndarray) -> str:
     idx = {n: i for i, n in enumerate(names)}
     pilots = [f"pilot:{p}" for p in PILOTS]
 
@@ -93,10 +98,10 @@ def table(names: list[str], elo: np.ndarray, score: np.ndarray, games: np.ndarra
     for i, n in enumerate(names):
         groups.setdefault(group_of(n), []).append(i)
     head = (
-        "| player | players | Elo: mean ± 95% interval over seeds (min-max) | mean score vs all | "
+        "| player | players | Elo: mean ± 95% interval over seeds (min-max) | Nash average (min) | mean score vs all | "
         + " | ".join(f"score vs {p.removeprefix('pilot:')}" for p in pilots)
     )
-    lines = [head + " |", "|---" * (4 + len(pilots)) + "|"]
+    lines = [head + " |", "|---" * (5 + len(pilots)) + "|"]
     for g, members in sorted(groups.items(), key=lambda kv: -np.mean(elo[kv[1]])):
         e = elo[members]
         rng = f" ({e.min():.0f}-{e.max():.0f})" if len(members) > 1 else ""
@@ -109,7 +114,8 @@ def table(names: list[str], elo: np.ndarray, score: np.ndarray, games: np.ndarra
             vals = [score[i, idx[p]] / games[i, idx[p]] for i in members if i != idx[p]]
             cells.append(f"{np.mean(vals):.2f}" if vals else "-")
         lines.append(
-            f"| {g} | {len(members)} | {mean}{rng} | {np.mean(others):.2f} | " + " | ".join(cells) + " |"
+            f"| {g} | {len(members)} | {mean}{rng} | {np.mean(nash[members]):+.3f} ({nash[members].min():+.3f}) | "
+            f"{np.mean(others):.2f} | " + " | ".join(cells) + " |"
         )
     return "\n".join(lines)
 
@@ -143,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--results", default=str(HERE / "results"))
     ap.add_argument(
         "--protocols",
-        default="budget,dense,faithful,vs_scripted,selfplay_g1,selfplay_g2,selfplay_g3",
+        default="budget,dense,faithful,vs_scripted,selfplay_g1,selfplay_g2,selfplay_g3,paper_3m,mappo_fight,hunt",
         help="comma-separated protocol names (experiments/protocols/NAME.yaml) or .yaml paths",
     )
     ap.add_argument("--episodes", type=int, default=300, help="games per ordered pairing")
@@ -161,24 +167,31 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.time()
     score, games = play(players, args.episodes, args.seed)
     elo = pl.elo_ratings(score, games, anchor=names.index("pilot:random"))
+    nash, mix, gap = nash_average(score, games)
     wall = time.time() - t0
     out = {"players": names, "episodes_per_pairing": args.episodes, "seed": args.seed,
            "score": score.tolist(), "games": games.tolist(), "elo": elo.round(1).tolist(),
-           "wall_s": round(wall, 1)}  # fmt: skip
+           "nash_average": nash.round(4).tolist(), "nash_mixture": mix.round(4).tolist(),
+           "nash_exploitability": round(gap, 5), "wall_s": round(wall, 1)}  # fmt: skip
     out_path = results / "league" / "league.json"
     out_path.parent.mkdir(parents=True, exist_ok=True)
     out_path.write_text(json.dumps(out, indent=1) + "\n")
     fig = figure(names, elo, Path(args.figure))
-    body = table(names, elo, score, games) + (
-        f"\n\n_Generated by `python experiments/league.py --protocols {args.protocols} --episodes "
-        f"{args.episodes}` at commit {git_commit()}: {len(names)} players, {len(names) * (len(names) - 1)} "
-        f"ordered pairings x {args.episodes} games, {wall / 60:.1f} min; figure {fig.name}._"
+    support = ", ".join(f"{names[i]} {mix[i]:.2f}" for i in np.argsort(-mix) if mix[i] >= 0.01)
+    body = (
+        table(names, elo, score, games, nash)
+        + (f"\n\nNash mixture of the league (mass >= 0.01; exploitability {gap:.4f}): {support}.")
+        + (
+            f"\n\n_Generated by `python experiments/league.py --protocols {args.protocols} --episodes "
+            f"{args.episodes}` at commit {git_commit()}: {len(names)} players, {len(names) * (len(names) - 1)} "
+            f"ordered pairings x {args.episodes} games, {wall / 60:.1f} min; figure {fig.name}._"
+        )
     )
     doc_path = Path(args.doc)
     doc = doc_path.read_text() if doc_path.exists() else "# Results\n"
     doc_path.write_text(replace_block(doc, "league:table", body))
     for i in np.argsort(-elo):
-        log.info("%7.0f  %s", elo[i], names[i])
+        log.info("%7.0f  %+.3f  %s", elo[i], nash[i], names[i])
     log.info("wrote %s, %s and the league block of %s in %.0f s", out_path, fig, doc_path, wall)
     return 0
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -11,6 +12,12 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from support.ros_procs import RosProcesses
+from uav_duel_sim.auth import INSECURE_ENV
+
+# The protocol nodes fail closed (require_auth: no start without this run's keys). Most tests start nodes by
+# hand without keys, so the suite runs them as --insecure would; the swarm runner sets this per run (unset
+# with its keys), and the fail-closed tests (tests/faults/test_fault_auth.py) clear it for the nodes they start.
+os.environ.setdefault(INSECURE_ENV, "1")
 
 
 @pytest.fixture

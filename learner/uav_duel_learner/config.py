@@ -20,6 +20,8 @@ from typing import Any
 
 import yaml
 
+from uav_duel_sim.core.features import FEATURE_SETS, RAW
+from uav_duel_sim.core.pilots import PILOTS
 from uav_duel_sim.core.schedule import Phase, parse_schedule, schedule_to_data
 
 #: algorithm name -> (critic, meta). The only definition of the four names.
@@ -251,6 +253,10 @@ class PPOConfig:
         True  # one actor for the team with a one-hot agent id input (folded into fc0 at export)
     )
     relative_inputs: bool = True  # other UAVs' positions relative to the observer (a linear map, folded too)
+    # The actor's feature function (uav_duel_sim.core.features; the policy file names it, format version 2):
+    # "raw" = the observation (through the linear map above), "ego-v1" = heading as cos/sin, body-frame
+    # offset, range and bearing of every other UAV, own cooldown (issue 24). relative_inputs is unused then.
+    actor_features: str = RAW
     team_reward: bool = False  # every red UAV learns the team's summed reward instead of its own
     # Beyond the paper's rewards: at an episode's end every red UAV gets +win_bonus if red won the episode
     # (the arena's win rule), -win_bonus if blue won, 0 for a draw. The win rule compares summed returns, so
@@ -273,6 +279,9 @@ class PPOConfig:
     # behaviour_weight_cap. On on-policy data (the headless trainer) pi_prox = mu: the same objective.
     decoupled_clip: bool = False
     behaviour_weight_cap: float = 2.0
+    # Rollouts that carry a teacher's action per sample (`Rollout.teacher`): the actor loss gains
+    # teacher_coef x the cross-entropy -log pi(teacher | o) over the valid samples. 0: no such term.
+    teacher_coef: float = 0.0
 
     def __post_init__(self) -> None:
         _validate_ppo(self)
@@ -302,6 +311,7 @@ def _validate_ppo(c: PPOConfig) -> None:
              "must be a non-empty list of positive integers")  # fmt: skip
     for name in ("share_actor", "relative_inputs", "team_reward", "normalize_advantages", "decoupled_clip"):
         need(isinstance(getattr(c, name), bool), name, "must be true or false")
+    need(c.actor_features in FEATURE_SETS, "actor_features", f"must be one of {list(FEATURE_SETS)}")
     need(0.0 <= c.gamma <= 1.0, "gamma", "must be in [0, 1]")
     need(0.0 <= c.gae_lambda <= 1.0, "gae_lambda", "must be in [0, 1]")
     need(0.0 < c.clip < 1.0, "clip", "must be in (0, 1)")
@@ -317,9 +327,11 @@ def _validate_ppo(c: PPOConfig) -> None:
     need(c.max_grad_norm > 0.0, "max_grad_norm", "must be > 0")
     need(c.win_bonus >= 0.0, "win_bonus", "must be >= 0")
     need(c.behaviour_weight_cap >= 1.0, "behaviour_weight_cap", "must be >= 1")
+    need(c.teacher_coef >= 0.0, "teacher_coef", "must be >= 0")
 
 
-OPPONENTS = ("random", "scripted", "idle")
+# The core's pilots: random, scripted, idle and the panel's styles (docs/arena-spec.md §10).
+OPPONENTS = tuple(PILOTS)
 # A frozen policy file as the opponent: flown on blue's observation as is, or in the mirror-image game
 # (`opponents.file_policy`, docs/arena-spec.md §4 "Mirror": what a red-trained file needs to fly blue as red).
 POLICY_PREFIX = "policy:"
@@ -370,10 +382,14 @@ class TrainConfig:
     episodes: int = 1000
     seed: int = 0
     n_envs: int = 16  # parallel arenas stepped in one BatchArena call
-    opponent: str = "random"  # random | scripted | idle | policy:FILE | policy-mirrored:FILE
+    opponent: str = "random"  # a pilot (OPPONENTS) | policy:FILE | policy-mirrored:FILE
     curriculum: tuple[Phase, ...] | None = None  # opponents by phase (overrides `opponent`), see Phase
     pool_every: int = 20  # blocks (rollouts) between snapshots into the self-play pool (curriculum only)
     pool_size: int = 8  # past selves kept in the pool
+    # Fixed members of the self-play pool (issue 24's league): opponent specs (pilots, policy-mirrored:FILE)
+    # that PFSP draws beside the past selves and that never leave the pool.
+    pool_fixed: tuple[str, ...] = ()
+    pool_draws: int = 1  # pool members drawn (PFSP) per block; the self-play arenas are split among them
     rollout_steps: int = 100  # on-policy: arena steps per rollout (divides t_max or a multiple of it)
     eval_every: int = 0  # episodes between evaluations against scripted blue, greedy and sampled (0: off)
     eval_episodes: int = 200
@@ -382,7 +398,27 @@ class TrainConfig:
     checkpoint_every: int = 500  # episodes between checkpoints (0: only at the end)
     keep_buffer_in_checkpoint: bool = False  # the replay buffer is optional in checkpoints (large)
     torch_threads: int = 1  # intra-op threads; 1 was fastest for batch-1024 updates on 2 shared cores
+    device: str = "cpu"  # MAPPO's torch device: cpu, cuda or cuda:N (torch_state.resolve_device)
     tensorboard: bool = True
+    # MAPPO only. A warm start (issue 24): DAgger (Ross et al. 2011) from a pilot of the core before the first
+    # PPO update: round 0 the pilot flies red and the actor clones its actions; each later round the actor
+    # flies (sampled) against the first phase's opponents and the pilot labels the states it visits; each
+    # round trains on everything gathered so far. "" = off. Its arena-steps are counted apart (provenance).
+    warm_start_pilot: str = ""
+    warm_start_rounds: int = 4
+    warm_start_episodes: int = 512  # per round (whole blocks of n_envs)
+    warm_start_epochs: int = 4
+    # MAPPO only: start the actor from a policy file's actors (same feature function and sizes; a team-shared
+    # actor takes the file's per-UAV first-layer biases as its agent-id weights). "" = fresh weights.
+    init_policy: str = ""
+    # MAPPO only. Hunting starts (learner/uav_duel_learner/starts.py): this share of each block's training
+    # arenas starts from a merge, an enemy behind or an enemy at a wall instead of the paper's spawn.
+    hunt_starts: float = 0.0
+    # MAPPO only. Potential-based posture shaping (learner/uav_duel_learner/shaping.py) on the training
+    # reward: weight x (gamma Phi(s') - Phi(s)), the weight annealed linearly to 0 over
+    # shaping_anneal_episodes (0: constant). The arena's returns and winner are unchanged.
+    shaping_weight: float = 0.0
+    shaping_anneal_episodes: int = 0
     learner: LearnerConfig | PPOConfig = field(default_factory=LearnerConfig)
     arena: dict[str, Any] = field(default_factory=dict)
 
@@ -392,7 +428,7 @@ class TrainConfig:
         if self.learner.algorithm != self.algo:
             raise ValueError(f"learner: switches give {self.learner.algorithm!r}, but algo is {self.algo!r}")
         for name in ("episodes", "n_envs", "torch_threads", "pool_every", "pool_size", "rollout_steps",
-                     "eval_episodes"):  # fmt: skip
+                     "eval_episodes", "pool_draws"):  # fmt: skip
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name}: {v!r} must be a positive integer")
@@ -414,6 +450,29 @@ class TrainConfig:
             raise ValueError(f"flight: {self.flight!r} must be one of {FLIGHT_CHOICES}")
         if not isinstance(self.arena, dict):
             raise ValueError("arena: must be a mapping of ArenaParams fields")
+        if isinstance(self.pool_fixed, list | tuple):
+            object.__setattr__(self, "pool_fixed", tuple(self.pool_fixed))
+        if not isinstance(self.pool_fixed, tuple) or not all(is_opponent_spec(s) for s in self.pool_fixed):
+            raise ValueError(f"pool_fixed: {self.pool_fixed!r} must be a list of opponent specs")
+        if self.warm_start_pilot and self.warm_start_pilot not in OPPONENTS:
+            raise ValueError(f"warm_start_pilot: {self.warm_start_pilot!r} must be '' or one of {OPPONENTS}")
+        for name in ("warm_start_rounds", "warm_start_episodes", "warm_start_epochs"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name}: {v!r} must be a positive integer")
+        if not (isinstance(self.hunt_starts, int | float) and 0.0 <= self.hunt_starts <= 1.0):
+            raise ValueError(f"hunt_starts: {self.hunt_starts!r} must be a share in [0, 1]")
+        if not (isinstance(self.shaping_weight, int | float) and math.isfinite(self.shaping_weight)
+                and self.shaping_weight >= 0):  # fmt: skip
+            raise ValueError(f"shaping_weight: {self.shaping_weight!r} must be a finite number >= 0")
+        v = self.shaping_anneal_episodes
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise ValueError(f"shaping_anneal_episodes: {v!r} must be an integer >= 0")
+        beyond_paper = ("warm_start_pilot", "init_policy", "hunt_starts", "shaping_weight")
+        if any(getattr(self, k) for k in beyond_paper) and not self.on_policy:
+            raise ValueError(f"{', '.join(beyond_paper)}: MAPPO only")
+        if self.device != "cpu" and self.algo != "mappo":
+            raise ValueError(f"device: {self.device!r}: only MAPPO runs off the CPU")
 
     @property
     def on_policy(self) -> bool:
@@ -465,4 +524,5 @@ class TrainConfig:
         out["learner"] = self.learner.to_dict()
         out["arena"] = dict(self.arena)
         out["curriculum"] = curriculum_to_data(self.curriculum)
+        out["pool_fixed"] = list(self.pool_fixed)
         return out

@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import datetime as _dt
 import subprocess
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from uav_duel_sim.core.features import RAW, FeatureSpec
 from uav_duel_sim.core.observation import ACTION_MAP, OBS_LAYOUT
 
 
@@ -63,14 +64,18 @@ def policy_metadata(
 
 
 def export_policy(
-    path: str | Path, actors: dict[str, dict[str, np.ndarray]], metadata: dict[str, Any]
+    path: str | Path,
+    actors: dict[str, dict[str, np.ndarray]],
+    metadata: dict[str, Any],
+    features: FeatureSpec | None = None,
 ) -> Path:
-    """Write the actors (UAV name -> contract tensors) and `policy_metadata` as a policy file."""
+    """Write the actors (UAV name -> contract tensors), their feature function (None: raw) and
+    `policy_metadata` as a policy file."""
     from uav_duel_agents.policy_file import save_policy
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    save_policy(path, actors, metadata)
+    save_policy(path, actors, metadata, features)
     return path
 
 
@@ -127,12 +132,34 @@ def actors_from_checkpoint(
     if algo_state.get("algorithm") == "mappo":
         cfg = PPOConfig.from_dict(algo_state.get("config") or {})
         ws, bs = _stacked(tensors, "actor.")
-        m = input_map(n_red, n_blue, cfg.relative_inputs)
+        spec = mappo_features(cfg, n_red, n_blue, algo_state)
+        m = (
+            np.eye(spec.dim, dtype=np.float32)
+            if spec.name != RAW
+            else input_map(n_red, n_blue, cfg.relative_inputs)
+        )
         shared = ws[0].shape[0] == 1
         return [fold_actor(ws, bs, 0 if shared else i, m, i if shared else None) for i in range(n_red)]
     ws, bs = _stacked(tensors, "actors.mlp.")
     eye = np.eye(ws[0].shape[1], dtype=np.float32)
     return [fold_actor(ws, bs, i, eye, None) for i in range(n_red)]
+
+
+def mappo_features(cfg: Any, n_red: int, n_blue: int, algo_state: dict[str, Any]) -> FeatureSpec:
+    """The feature function of a MAPPO checkpoint's actors (its config's actor_features; t_cool from the
+    algorithm state, which MAPPO writes since the features need it)."""
+    t_cool = algo_state.get("t_cool", 5)
+    return FeatureSpec(cfg.actor_features, n_red, n_blue, int(t_cool))
+
+
+def checkpoint_features(algo_state: dict[str, Any]) -> FeatureSpec:
+    """The feature function of a checkpoint's actors: raw for the MADDPG family."""
+    from .config import PPOConfig
+
+    if algo_state.get("algorithm") != "mappo":
+        return FeatureSpec(RAW)
+    cfg = PPOConfig.from_dict(algo_state.get("config") or {})
+    return mappo_features(cfg, int(algo_state["n_red"]), int(algo_state["n_blue"]), algo_state)
 
 
 @dataclass(frozen=True)
@@ -144,6 +171,7 @@ class CheckpointPolicy:
     policy_version: int  # the learner node's last published version; a trainer's: its update count
     learner_config: dict[str, Any]
     counters: dict[str, Any]  # updates, episodes, env_steps, checkpoint (its directory name): for provenance
+    features: FeatureSpec = field(default_factory=lambda: FeatureSpec(RAW))  # the actors' feature function
 
 
 def read_checkpoint_policy(path: str | Path) -> CheckpointPolicy:
@@ -171,6 +199,7 @@ def read_checkpoint_policy(path: str | Path) -> CheckpointPolicy:
         raise ckpt.CheckpointError(f"{path}: no policy version (kind={kind!r})")
     try:
         actors = actors_from_checkpoint(ck.tensors, algo)
+        features = checkpoint_features(algo)
     except (KeyError, TypeError, ValueError) as e:
         raise ckpt.CheckpointError(f"{path}: {e}") from None
     counters = {
@@ -179,4 +208,41 @@ def read_checkpoint_policy(path: str | Path) -> CheckpointPolicy:
         "env_steps": env_steps,
         "checkpoint": path.name,
     }
-    return CheckpointPolicy(actors, algo["algorithm"], version, learner_config, counters)
+    return CheckpointPolicy(actors, algo["algorithm"], version, learner_config, counters, features)
+
+
+def unfold_actors(
+    actors: list[dict[str, np.ndarray]], in_map: np.ndarray, shared: bool
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The inverse of `fold_actor` for a whole team: stacked BatchedMLP weights (M, in, out) and biases
+    (M, 1, out) whose fold gives back each UAV's exported actor (up to float32 rounding).
+
+    `shared` (one team-shared actor with a one-hot id, M = 1): every layer but fc0's bias must be the same
+    for all UAVs (else ValueError); fc0's bias is their mean and the id columns carry the rest. Otherwise
+    M = len(actors). fc0's observation columns are W_folded M^-1 (M, the actor's fixed input map, is
+    invertible)."""
+    inv = np.linalg.inv(np.asarray(in_map, np.float64))
+    n_layers = len(actors[0]) // 2
+    ws: list[np.ndarray] = []
+    bs: list[np.ndarray] = []
+    for layer in range(n_layers):
+        w = [np.asarray(a[f"fc{layer}.weight"], np.float64) for a in actors]  # (out, in) each
+        b = [np.asarray(a[f"fc{layer}.bias"], np.float64) for a in actors]
+        if layer == 0:
+            w = [wi @ inv for wi in w]
+        if not shared:
+            ws.append(np.stack([wi.T for wi in w]).astype(np.float32))
+            bs.append(np.stack([bi[None, :] for bi in b]).astype(np.float32))
+            continue
+        if any(not np.allclose(wi, w[0], atol=1e-5) for wi in w) or (
+            layer > 0 and any(not np.allclose(bi, b[0], atol=1e-6) for bi in b)
+        ):
+            raise ValueError(f"fc{layer}: the UAVs' actors differ: not one team-shared actor")
+        wt = w[0].T  # (in, out)
+        b0 = np.mean(b, axis=0)
+        if layer == 0:
+            ids = np.stack([bi - b0 for bi in b])  # (n, out): W0_id[:, i] = b_i - b0
+            wt = np.concatenate([wt, ids], axis=0)
+        ws.append(wt[None].astype(np.float32))
+        bs.append(b0[None, None, :].astype(np.float32))
+    return ws, bs

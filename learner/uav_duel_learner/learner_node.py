@@ -137,6 +137,12 @@ PARAMETERS: dict[str, Param] = {
     "max_update_backlog": Param(1000, "update credit kept when updates fall behind the data (0: unbounded)", 0),
     "key_file": Param("", "HMAC key file for weights/exploration (else UAV_DUEL_HMAC_KEY[_FILE] env; none: untagged)"),
     "keyring": Param("", "this run's keyring file (else $UAV_DUEL_KEYRING): weights/exploration signed with its Ed25519 key (none: unsigned)"),
+    "require_auth": Param(
+        True,
+        "fail closed: refuse to start without this run's keyring or with one lacking the signing key or an "
+        "arena's feed key (uav_duel_sim.auth.learner_key_needs); false only on purpose (${auth.INSECURE_ENV}=1, "
+        "which the runner's --insecure sets, turns it off too)",
+    ),
     "checkpoint_dir": Param("", "checkpoints are written here and resumed from at start ('' = no checkpoints)"),
     "checkpoint_every_updates": Param(5000, "checkpoint every N updates (0: off)", 0),
     "checkpoint_every_s": Param(300.0, "checkpoint every S seconds of wall time (0: off)", 0.0),
@@ -181,6 +187,18 @@ class LearnerNode(Node):
         )
         self.key = wmod.load_key(p["key_file"] or None)
         self.ring = auth.load_keyring(p["keyring"] or None)
+        # One subscription per distinct arena (a namespace listed twice would deliver every batch twice).
+        # The learner's entries are absolute: '' is the root (node_namespace="/"), whatever namespace the
+        # learner runs in; the recorder's and the viewer's '' is their own namespace instead.
+        namespaces = list(
+            dict.fromkeys(
+                ros_topics.arena_topic(ns, "", node_namespace="/") for ns in p["arena_namespaces"] or [""]
+            )
+        )
+        required = p["require_auth"] and not auth.insecure_by_env()
+        if required:  # fail closed, before anything is published
+            need = auth.learner_key_needs(namespaces)
+            auth.require_keys(self.ring, need, self.get_fully_qualified_name())
         if self.ring is not None and self.ring.signing_key is None:
             raise auth.KeyringError(f"keyring {self.ring.source}: no signing key (it is not the learner's)")
         self.ckpt_dir = Path(p["checkpoint_dir"]) if p["checkpoint_dir"] else None
@@ -205,6 +223,9 @@ class LearnerNode(Node):
         )
 
         self.resumed_from = self._resume()
+        with self.core.lock:  # (after the resume: the mode is this process's, not the checkpoint's)
+            self.core.counters["auth_required"] = int(required)  # 1 fail closed, 0 --insecure
+            self.core.counters["auth_keyring"] = int(self.ring is not None)
         self._publish_lock = threading.Lock()
         self._status_lock = threading.Lock()
         self._publish_weights()  # at once: version 1 on a fresh start, last + 1 after a resume
@@ -218,22 +239,15 @@ class LearnerNode(Node):
         self._last_ckpt_updates = self.core.algo.updates
         self._t_start = time.monotonic()
         self._updates_at_start = self.core.algo.updates
-        # One subscription per distinct arena (a namespace listed twice would deliver every batch twice).
-        # The learner's entries are absolute: '' is the root (node_namespace="/"), whatever namespace the
-        # learner runs in; the recorder's and the viewer's '' is their own namespace instead.
-        namespaces = list(
-            dict.fromkeys(
-                ros_topics.arena_topic(ns, "", node_namespace="/") for ns in p["arena_namespaces"] or [""]
-            )
-        )
         # The feed of each arena (uav_duel_sim.auth.feed_label): checked when this keyring holds its key (the
-        # swarm runner's does, for every arena of the run); a replayed message is refused by its tag.
-        self._feed: dict[str, tuple[str, bytes, auth.SeenTags]] = {}
+        # swarm runner's does, for every arena of the run); a replayed message is refused by its freshness
+        # (core.check_feed_fresh: the floors come back from the checkpoint).
+        self._feed: dict[str, tuple[str, bytes]] = {}
         if self.ring is not None:
             for ns in namespaces:
                 label = auth.feed_label(ns)
                 if key := self.ring.hmac_keys.get(label, b""):
-                    self._feed[ns] = (label, key, auth.SeenTags())
+                    self._feed[ns] = (label, key)
         self._status_label = auth.training_status_label(prefix)
         self._status_seq = time.time_ns() // 1000  # TrainingStatus.sequence: rises across restarts
         # Results before transitions: a participant announces its readers in creation order, so an arena
@@ -274,6 +288,7 @@ class LearnerNode(Node):
             f"feeds checked {len(self._feed)}/{len(namespaces)}, "
             + (f"resumed from {self.resumed_from}" if self.resumed_from else "fresh start")
         )
+        node_params.refuse_changes(self)  # no change through the (unauthenticated) parameter services
 
     # --- resume / checkpoint ------------------------------------------------------------------------
     def _resume(self) -> str:
@@ -429,17 +444,21 @@ class LearnerNode(Node):
         self._wake.set()
 
     def _authentic(self, msg: Any, ns: str, kind: str) -> bool:
-        """Whether a feed message carries its arena's tag of this run and was not taken before (always, for an
-        arena whose key this keyring lacks); a refused one is counted as ``<kind>_rejected_<reason>``."""
+        """Whether a feed message carries its arena's tag of this run, is newer than the last one taken of its
+        type from that arena (auth.Freshness) and names an arena node of the namespace it came on (always, for
+        an arena whose key this keyring lacks); a refused one is counted as ``<kind>_rejected_<reason>``."""
         feed = self._feed.get(ns)
         if feed is None:
             return True
-        label, key, seen = feed
+        label, key = feed
         try:
-            # seq 0 reads as an arena restart however old: its tag is remembered for the whole run
-            seen.check(
-                auth.check_feed_tag(key, self.ring.run_id, label, msg), keep=getattr(msg, "seq", 1) == 0
-            )
+            auth.check_feed_size(msg)  # lengths only, before the hash of all of it
+            fresh = auth.check_feed_tag(key, self.ring.run_id, label, msg)
+            # msg.arena keys the sequence tracking and the results' de-duplication: bound to the namespace,
+            # so that an arena's key cannot mark another arena's batches duplicate
+            if msg.arena and msg.arena.rpartition("/")[0] + "/" != ns:
+                raise auth.AuthError("wrong_arena", f"arena {msg.arena!r} is not a node of {ns!r}")
+            self.core.check_feed_fresh(f"{ns} {type(msg).__name__}", *fresh)
         except auth.AuthError as e:
             text = f"{type(msg).__name__} on {ros_topics.arena_topic(ns, '')} ({e.reason}): {e.detail}"
             self.core.reject(f"{kind}_rejected_{e.reason}", text)

@@ -31,6 +31,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from uav_duel_sim.core.features import RAW, FeatureSpec
+
 from . import torch_state
 from .config import LearnerConfig
 from .meta import AdaptiveSchedule, entropy_weight_rule, reptile_step
@@ -56,6 +58,8 @@ def straight_through_gumbel(logits: Tensor, temperature: float, noise: Tensor) -
 
 class MADDPG:
     """All red learners of one team: actors, critics, targets, optimisers, schedule and counters."""
+
+    features = FeatureSpec(RAW)  # the actors read the observation itself (policy file "features": raw)
 
     def __init__(
         self,

@@ -33,21 +33,25 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from uav_duel_sim.core.features import RAW, FeatureSpec, ego_features
 from uav_duel_sim.core.params import WIN_BLUE, WIN_RED
 
 from . import torch_state
 from .config import PPOConfig
 from .export import fold_actor
-from .networks import BatchedMLP
+from .flat_adam import FlatAdam
+from .networks import BatchedMLP, mlp_backward, mlp_forward_train
 
 __all__ = [
     "MAPPO",
     "Rollout",
     "concat_rollouts",
+    "cooldown_fractions",
     "gae",
     "global_state",
     "global_state_dim",
     "input_map",
+    "ppo_loss_grad",
     "ppo_losses",
     "rollout_from_joint",
     "win_sign",
@@ -92,6 +96,13 @@ def global_state(
     return np.concatenate([out.reshape(e, a * STATE_COLS), tt[:, None]], axis=1)
 
 
+def cooldown_fractions(state: np.ndarray, n_red: int) -> np.ndarray:
+    """Red UAVs' cooldown / t_cool (..., R) from `global_state` rows (..., S): the column the critic reads,
+    which is what the actor's feature function reads too (`FeatureSpec.apply` scales by t_cool the same way)."""
+    per = np.asarray(state)[..., : STATE_COLS * n_red]
+    return per.reshape(*per.shape[:-1], n_red, STATE_COLS)[..., 5]
+
+
 def input_map(n_team: int, n_opp: int, relative: bool) -> np.ndarray:
     """The fixed linear map M (O, O) the actor applies to its observation first: f = M o.
 
@@ -120,6 +131,8 @@ class Rollout:
     done (T, E) bool           the episode ended with this step (t + 1 == t_max, or terminated)
     last_state (E, S) float32  `global_state` after the last step (bootstrap of a cut episode)
     valid (T, E, R) bool       the action was chosen by the policy (False: defaulted), or None = all valid
+    teacher (T, E, R) int64    a teacher's action for each sample (the actor loss gains
+                               `PPOConfig.teacher_coef` x its cross-entropy), or None = no teacher
     """
 
     obs: np.ndarray
@@ -130,6 +143,7 @@ class Rollout:
     done: np.ndarray
     last_state: np.ndarray
     valid: np.ndarray | None = None
+    teacher: np.ndarray | None = None
 
     def validate(self, n_red: int, obs_dim: int, state_dim: int, n_actions: int) -> None:
         """Shapes, dtypes ranges and finiteness; ValueError naming the array."""
@@ -145,8 +159,9 @@ class Rollout:
             "done": (t, e),
             "last_state": (e, state_dim),
         }
-        if self.valid is not None:
-            want["valid"] = (t, e, n_red)
+        for name in ("valid", "teacher"):
+            if getattr(self, name) is not None:
+                want[name] = (t, e, n_red)
         for name, shape in want.items():
             arr = getattr(self, name)
             if not isinstance(arr, np.ndarray) or arr.shape != shape:
@@ -157,6 +172,9 @@ class Rollout:
             raise ValueError(f"rollout: empty ({t} steps x {e} arenas)")
         if self.actions.min() < 0 or self.actions.max() >= n_actions:
             raise ValueError(f"rollout actions: outside [0, {n_actions})")
+        tch = self.teacher
+        if tch is not None and (tch.dtype.kind not in "iu" or tch.min() < 0 or tch.max() >= n_actions):
+            raise ValueError(f"rollout teacher: must be integers in [0, {n_actions})")
         if (self.logp > 0).any():
             raise ValueError("rollout logp: log-probabilities must be <= 0")
 
@@ -217,8 +235,11 @@ def concat_rollouts(parts: list[Rollout]) -> Rollout:
         valid = np.concatenate(
             [p.valid if p.valid is not None else np.ones(p.actions.shape, bool) for p in parts], axis=1
         )
+    with_teacher = [p.teacher is not None for p in parts]
+    if any(with_teacher) and not all(with_teacher):
+        raise ValueError("rollout teacher: some rollouts carry teacher actions and some do not")
     return Rollout(cat("obs"), cat("state"), cat("actions"), cat("logp"), cat("rewards"), cat("done"),
-                   cat("last_state", 0), valid)  # fmt: skip
+                   cat("last_state", 0), valid, cat("teacher") if all(with_teacher) else None)  # fmt: skip
 
 
 def gae(
@@ -254,12 +275,17 @@ def ppo_losses(
     valid: Tensor,
     clip: float,
     weight: Tensor | None = None,
+    teacher: Tensor | None = None,
+    teacher_coef: float = 0.0,
 ) -> tuple[Tensor, Tensor, dict[str, Tensor]]:
-    """The clipped surrogate (to minimise) and the mean entropy over the valid samples.
+    """The actor's loss (to minimise) and the mean entropy over the valid samples.
 
     logits (..., nA), actions/old_logp/adv/valid (...). adv is used as given (normalise before). old_logp is
     the log-probability the ratio is clipped around: the behaviour policy's (standard PPO) or, decoupled, the
-    update's starting weights', with `weight` = pi_prox / mu per sample (no gradient).
+    update's starting weights', with `weight` = pi_prox / mu per sample (no gradient). The loss is the clipped
+    surrogate, plus, with teacher actions (...), teacher_coef x their cross-entropy -log pi(teacher | o) over
+    the valid samples (also returned as diag["teacher_ce"]). This is the reference the fast update
+    (`ppo_loss_grad`) is tested against.
     """
     logp_all = torch.log_softmax(logits, -1)
     logp = logp_all.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
@@ -275,7 +301,63 @@ def ppo_losses(
     with torch.no_grad():
         approx_kl = (((ratio - 1.0) - log_ratio) * w).sum() / n
         clip_frac = (((ratio - 1.0).abs() > clip).to(logits.dtype) * w).sum() / n
-    return policy_loss, entropy, {"approx_kl": approx_kl, "clip_frac": clip_frac}
+    diag = {"approx_kl": approx_kl, "clip_frac": clip_frac}
+    if teacher is not None:
+        ce = -(logp_all.gather(-1, teacher.unsqueeze(-1)).squeeze(-1) * w).sum() / n
+        policy_loss = policy_loss + teacher_coef * ce
+        diag["teacher_ce"] = ce.detach()
+    return policy_loss, entropy, diag
+
+
+def ppo_loss_grad(
+    logits: Tensor,
+    actions: Tensor,
+    old_logp: Tensor,
+    adv: Tensor,
+    wn: Tensor,
+    clip: float,
+    entropy_coef: float,
+    weight: Tensor | None = None,
+    teacher: Tensor | None = None,
+    teacher_coef: float = 0.0,
+) -> tuple[Tensor, dict[str, Tensor]]:
+    """`ppo_losses` and the gradient of `policy_loss - entropy_coef * entropy` with respect to the logits,
+    in closed form (no autograd): the fast update's loss. Returns (dL/dlogits, stats of `ppo_losses`:
+    policy_loss, entropy, approx_kl, clip_frac and teacher_ce with a teacher), all without gradient.
+
+    logits (N, nA), the rest (N,); wn = valid / max(1, number valid), each sample's share of the mean.
+    With p = softmax(z), g_a = dL/dlogp(a) = -wn * weight * rho * A * [surr takes the unclipped branch]
+    (torch.minimum / clamp's own subgradients: rho A <= clip(rho) A), the gradient is
+        g_a (e_a - p) + c_H wn p (log p + H) + c_T wn (p - e_teacher).
+    """
+    logp_all = torch.log_softmax(logits, -1)
+    p = logp_all.exp()
+    logp = logp_all.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
+    log_ratio = logp - old_logp
+    ratio = log_ratio.exp()
+    s1 = ratio * adv
+    s2 = ratio.clamp(1.0 - clip, 1.0 + clip) * adv
+    surr = torch.minimum(s1, s2)
+    ww = wn if weight is None else wn * weight
+    g_a = -(ww * ratio * adv) * (s1 <= s2)
+    h = -(p * logp_all).sum(-1)
+    stats = {
+        "policy_loss": -(surr * ww).sum(),
+        "entropy": (h * wn).sum(),
+        "approx_kl": (((ratio - 1.0) - log_ratio) * wn).sum(),
+        "clip_frac": (((ratio - 1.0).abs() > clip).to(logits.dtype) * wn).sum(),
+    }
+    ce_w = wn * teacher_coef if teacher is not None else None
+    coef = (logp_all + h.unsqueeze(-1)).mul_((wn * entropy_coef).unsqueeze(-1))
+    coef.sub_((g_a if ce_w is None else g_a - ce_w).unsqueeze(-1))
+    dz = coef.mul_(p)
+    dz.scatter_add_(-1, actions.unsqueeze(-1), g_a.unsqueeze(-1))
+    if teacher is not None:
+        ce = -(logp_all.gather(-1, teacher.unsqueeze(-1)).squeeze(-1) * wn).sum()
+        stats["policy_loss"] = stats["policy_loss"] + teacher_coef * ce
+        stats["teacher_ce"] = ce
+        dz.scatter_add_(-1, teacher.unsqueeze(-1), -ce_w.unsqueeze(-1))
+    return dz, stats
 
 
 class ValueNorm:
@@ -345,8 +427,20 @@ class MAPPO:
     family = "on-policy"
 
     def __init__(
-        self, cfg: PPOConfig, n_red: int, n_blue: int, obs_dim: int, n_actions: int, seed: int = 0
+        self,
+        cfg: PPOConfig,
+        n_red: int,
+        n_blue: int,
+        obs_dim: int,
+        n_actions: int,
+        seed: int = 0,
+        t_cool: int = 5,
+        device: str = "cpu",
     ) -> None:
+        """`device` ("cpu", "cuda", "cuda:N"): where the networks live and learn. The weights are initialised
+        and the generators draw on the CPU, so a seed gives the same start on every device; arrays in and out
+        stay numpy on the CPU."""
+        self.device = torch_state.resolve_device(device)
         self.cfg = cfg
         self.n_red, self.n_blue, self.n_agents = n_red, n_blue, n_red + n_blue
         self.obs_dim, self.n_actions = obs_dim, n_actions
@@ -358,12 +452,25 @@ class MAPPO:
         self.act_gen = torch.Generator().manual_seed(int(s_act))  # behaviour sampling
         self.n_actor_models = 1 if cfg.share_actor else n_red
         self.id_dim = n_red if cfg.share_actor else 0
-        self.actor = BatchedMLP(self.n_actor_models, (obs_dim + self.id_dim, *cfg.actor_hidden, n_actions))
+        # The actor's feature function: raw (the observation through the linear map M) or ego-v1 (numpy,
+        # core.features: computed before the networks, in acting and in learning alike).
+        self.features = FeatureSpec(cfg.actor_features, n_red, n_blue, int(t_cool))
+        self._ego = self.features.name != RAW
+        self.in_dim = self.features.dim if self._ego else obs_dim
+        self.actor = BatchedMLP(
+            self.n_actor_models, (self.in_dim + self.id_dim, *cfg.actor_hidden, n_actions)
+        )
         self.critic = BatchedMLP(1, (self.state_dim, *cfg.critic_hidden, n_red))
         _orthogonal_(self.actor, 0.01, init_gen)
         _orthogonal_(self.critic, 1.0, init_gen)
-        self.in_map = torch.from_numpy(input_map(n_red, n_blue, cfg.relative_inputs))
-        self.ids = torch.eye(n_red)
+        self.actor.to(self.device)
+        self.critic.to(self.device)
+        self.in_map = torch.from_numpy(
+            np.eye(self.in_dim, dtype=np.float32)
+            if self._ego
+            else input_map(n_red, n_blue, cfg.relative_inputs)
+        ).to(self.device)
+        self.ids = torch.eye(n_red, device=self.device)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, eps=1e-5, foreach=True)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, eps=1e-5, foreach=True)
         self.value_norm = ValueNorm()
@@ -390,15 +497,22 @@ class MAPPO:
         return {"tau_exp": 1.0, "win_rate": self.win_rate}
 
     # --- the networks -----------------------------------------------------------------------------------
+    def actor_inputs(self, obs_red: np.ndarray, cool_frac: np.ndarray | None) -> np.ndarray:
+        """What `logits` takes, from red observations (..., R, O) and cooldown / t_cool (..., R) (None: ready):
+        the observations themselves (raw features) or the ego-v1 features (..., R, F), float32."""
+        if not self._ego:
+            return np.asarray(obs_red, np.float32)
+        return ego_features(obs_red, 0.0 if cool_frac is None else cool_frac, self.n_red, self.n_blue)
+
     def _features(self, obs: Tensor) -> Tensor:
-        """obs (..., R, O) -> actor input (..., R, O + id): the fixed map M, then the one-hot agent id."""
-        f = obs @ self.in_map.T
+        """actor inputs (..., R, I) -> (..., R, I + id): the fixed map M (raw features), then the one-hot id."""
+        f = obs if self._ego else obs @ self.in_map.T
         if self.id_dim:
             f = torch.cat([f, self.ids.expand(*obs.shape[:-1], self.n_red)], -1)
         return f
 
     def logits(self, obs: Tensor) -> Tensor:
-        """Red logits (B, R, nA) for red observations (B, R, O)."""
+        """Red logits (B, R, nA) for red actor inputs (B, R, I) (`actor_inputs`: the observations when raw)."""
         x = self._features(obs)  # (B, R, in)
         if self.n_actor_models == 1:
             b = x.shape[0]
@@ -411,20 +525,27 @@ class MAPPO:
 
     # --- acting -----------------------------------------------------------------------------------------
     @torch.no_grad()
-    def act(self, obs_red: np.ndarray, greedy: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """Actions (E, R) int64 and their log-probabilities (E, R) float32 for red observations (E, R, O):
-        a sample of pi (or its argmax: greedy)."""
+    def act(
+        self, obs_red: np.ndarray, greedy: bool = False, cooldown: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Actions (E, R) int64 and their log-probabilities (E, R) float32 for red observations (E, R, O) and
+        the red cooldowns (E, R) in steps (read by ego features; None: ready): a sample of pi (or greedy)."""
         obs = np.asarray(obs_red, dtype=np.float32)
         if obs.ndim != 3 or obs.shape[1:] != (self.n_red, self.obs_dim):
             raise ValueError(f"obs_red: shape {obs.shape}, expected (E, {self.n_red}, {self.obs_dim})")
-        logp_all = torch.log_softmax(self.logits(torch.from_numpy(obs)), -1)
+        frac = None if cooldown is None else np.asarray(cooldown, np.float32) / max(self.features.t_cool, 1)
+        logp_all = torch.log_softmax(self.logits(self._dev(self.actor_inputs(obs, frac))), -1)
         if greedy:
             a = logp_all.argmax(-1)
         else:
-            u = torch.rand(logp_all.shape, generator=self.act_gen).clamp_(min=1e-12)
+            u = torch.rand(logp_all.shape, generator=self.act_gen).clamp_(min=1e-12).to(self.device)
             a = (logp_all - torch.log(-torch.log(u))).argmax(-1)  # Gumbel-max: a sample of pi
         logp = logp_all.gather(-1, a.unsqueeze(-1)).squeeze(-1)
-        return a.numpy().astype(np.int64), logp.numpy().astype(np.float32)
+        return a.cpu().numpy().astype(np.int64), logp.cpu().numpy().astype(np.float32)
+
+    def _dev(self, arr: np.ndarray) -> Tensor:
+        """A numpy array as a tensor on the learner's device (no copy on the CPU)."""
+        return torch.from_numpy(np.ascontiguousarray(arr)).to(self.device)
 
     # --- learning ---------------------------------------------------------------------------------------
     def advantages(self, ro: Rollout) -> tuple[np.ndarray, np.ndarray]:
@@ -432,8 +553,8 @@ class MAPPO:
         c = self.cfg
         mean, std = self.value_norm.stats
         with torch.no_grad():
-            v = self.values(torch.from_numpy(ro.state.reshape(-1, self.state_dim))).numpy()
-            v_last = self.values(torch.from_numpy(ro.last_state)).numpy()
+            v = self.values(self._dev(ro.state.reshape(-1, self.state_dim))).cpu().numpy()
+            v_last = self.values(self._dev(ro.last_state)).cpu().numpy()
         t, e = ro.done.shape
         v = v.reshape(t, e, self.n_red) * std + mean
         v_last = v_last * std + mean
@@ -441,36 +562,138 @@ class MAPPO:
         adv = gae(rew.astype(np.float32), v, ro.done, v_last, c.gamma, c.gae_lambda)
         return adv, adv + v
 
-    def learn(self, ro: Rollout) -> dict[str, float]:
-        """One PPO update (epochs x minibatches) on a rollout; returns mean losses and diagnostics."""
+    def _prepare(self, ro: Rollout) -> tuple[dict[str, Tensor | None], float, float]:
+        """One update's data as flat tensors over the n = T * E samples, the value normaliser updated with
+        this rollout's returns; and its (mean, std). Shared by the fast and the reference update."""
         c = self.cfg
         ro.validate(self.n_red, self.obs_dim, self.state_dim, self.n_actions)
         adv, ret = self.advantages(ro)
         self.value_norm.update(ret)
         mean, std = self.value_norm.stats
-        n = ro.steps
-        obs = torch.from_numpy(np.ascontiguousarray(ro.obs.reshape(n, self.n_red, self.obs_dim)))
-        state = torch.from_numpy(np.ascontiguousarray(ro.state.reshape(n, self.state_dim)))
-        act = torch.from_numpy(ro.actions.reshape(n, self.n_red).astype(np.int64))
-        old_logp = torch.from_numpy(ro.logp.reshape(n, self.n_red).astype(np.float32))
+        n, r = ro.steps, self.n_red
+        x = self.actor_inputs(ro.obs, cooldown_fractions(ro.state, r) if self._ego else None)
+        obs = self._dev(x.reshape(n, r, -1))
+        act = self._dev(ro.actions.reshape(n, r).astype(np.int64))
+        old_logp = self._dev(ro.logp.reshape(n, r).astype(np.float32))
         weight = None
         if c.decoupled_clip:  # clip around the weights as they are now; weight by pi_prox / mu
             with torch.no_grad():
                 prox = torch.log_softmax(self.logits(obs), -1).gather(-1, act.unsqueeze(-1)).squeeze(-1)
             weight = (prox - old_logp).exp().clamp(max=c.behaviour_weight_cap)
             old_logp = prox
-        adv_t = torch.from_numpy(adv.reshape(n, self.n_red))
-        ret_n = torch.from_numpy(((ret - mean) / std).reshape(n, self.n_red).astype(np.float32))
-        valid = (
-            torch.ones(n, self.n_red, dtype=torch.bool)
+        data: dict[str, Tensor | None] = {
+            "obs": obs,
+            "state": self._dev(ro.state.reshape(n, self.state_dim)),
+            "act": act,
+            "old_logp": old_logp,
+            "weight": weight,
+            "adv": self._dev(adv.reshape(n, r)),
+            "ret_n": self._dev(((ret - mean) / std).reshape(n, r).astype(np.float32)),
+            "valid": torch.ones(n, r, dtype=torch.bool, device=self.device)
             if ro.valid is None
-            else torch.from_numpy(ro.valid.reshape(n, self.n_red))
-        )
+            else self._dev(ro.valid.reshape(n, r)),
+            "teacher": None if ro.teacher is None else self._dev(ro.teacher.reshape(n, r).astype(np.int64)),
+        }
+        return data, mean, std
+
+    def _finish(self, n: int, sums: dict[str, float], n_mb: int, mean: float, std: float) -> dict[str, float]:
+        self.updates += 1
+        self.env_steps += n
+        out = {k: v / max(n_mb, 1) for k, v in sums.items()}
+        out.update(value_mean=float(mean), value_std=float(std), minibatches=float(n_mb))
+        return out
+
+    def learn(self, ro: Rollout) -> dict[str, float]:
+        """One PPO update (epochs x minibatches) on a rollout; returns mean losses and diagnostics.
+
+        The fast form of `learn_reference` (the same minibatches, losses and steps; equal to float
+        tolerance, tests/learner/test_learner_mappo_fast.py): the actor's input features computed once per
+        update, each epoch's permutation gathered once into contiguous buffers, the losses' gradient in
+        closed form (`ppo_loss_grad`, the value loss's by hand), the MLPs' backward hand-written
+        (`mlp_backward`), gradient clipping and Adam over one flat buffer per network (`FlatAdam`).
+        """
+        c = self.cfg
+        d, mean, std = self._prepare(ro)
+        n, r = ro.steps, self.n_red
+        shared = self.n_actor_models == 1
+        mb = max(1, min(c.minibatch_size, n))
+        n_mb_epoch = n // mb
+        used = n_mb_epoch * mb  # the ragged tail is dropped: equal-sized minibatches
+        feats = self._features(d["obs"]).contiguous()  # (n, R, in): no parameter in it
+        a_opt = FlatAdam(self.actor_opt, list(self.actor.parameters()))
+        c_opt = FlatAdam(self.critic_opt, list(self.critic.parameters()))
+        n_a = len(self.actor.weights)
+        n_c = len(self.critic.weights)
+        aw, ab, agw, agb = a_opt.p[:n_a], a_opt.p[n_a:], a_opt.g[:n_a], a_opt.g[n_a:]
+        cw, cb, cgw, cgb = c_opt.p[:n_c], c_opt.p[n_c:], c_opt.g[:n_c], c_opt.g[n_c:]
+        names = ["policy_loss", "entropy", "value_loss", "actor_grad_norm", "approx_kl", "clip_frac"]
+        if d["teacher"] is not None:
+            names.append("teacher_ce")
+        stats = torch.zeros(c.epochs * n_mb_epoch, len(names), device=self.device)
+        keys = [k for k in ("feats", "state", "act", "old_logp", "weight", "adv", "ret_n", "valid", "teacher")
+                if k == "feats" or d[k] is not None]  # fmt: skip
+        src = {k: feats if k == "feats" else d[k] for k in keys}
+        buf = {k: torch.empty((used, *v.shape[1:]), dtype=v.dtype) for k, v in src.items()}
+        all_valid = bool(d["valid"].all())
+        row = 0
+        with torch.no_grad():
+            for _ in range(c.epochs):
+                perm = torch.randperm(n, generator=self.update_gen)[:used].to(self.device)
+                for k, v in src.items():
+                    torch.index_select(v, 0, perm, out=buf[k])
+                for start in range(0, used, mb):
+                    m = {k: v[start : start + mb] for k, v in buf.items()}
+                    a_mb, v_mb = m["adv"], m["valid"]
+                    if c.normalize_advantages:
+                        sel = a_mb if all_valid else a_mb[v_mb]
+                        if sel.numel() > 1:
+                            a_mb = (a_mb - sel.mean()) / (sel.std() + 1e-8)
+                    # actor: (mb, R, in) -> the models' layout -> logits (mb * R, nA)
+                    x = m["feats"].view(1, mb * r, -1) if shared else m["feats"].transpose(0, 1)
+                    acts = mlp_forward_train(aw, ab, x)
+                    z = (
+                        acts[-1].reshape(mb * r, -1)
+                        if shared
+                        else acts[-1].transpose(0, 1).reshape(mb * r, -1)
+                    )
+                    wv = v_mb.to(z.dtype).reshape(-1)
+                    wn = wv / wv.sum().clamp(min=1.0)
+                    dz, st = ppo_loss_grad(
+                        z, m["act"].reshape(-1), m["old_logp"].reshape(-1), a_mb.reshape(-1), wn, c.clip,
+                        c.entropy_coef, None if "weight" not in m else m["weight"].reshape(-1),
+                        None if "teacher" not in m else m["teacher"].reshape(-1), c.teacher_coef,
+                    )  # fmt: skip
+                    dz = dz.view(1, mb * r, -1) if shared else dz.view(mb, r, -1).transpose(0, 1)
+                    mlp_backward(aw, acts, dz, agw, agb)
+                    a_norm = a_opt.clip_and_step(c.max_grad_norm)
+                    # critic: V (1, mb, R) regressing the normalised returns, L = mean (V - G)^2
+                    vacts = mlp_forward_train(cw, cb, m["state"].unsqueeze(0))
+                    diff = vacts[-1][0] - m["ret_n"]
+                    vl = diff.pow(2).mean()
+                    mlp_backward(cw, vacts, diff.mul_(2.0 / diff.numel()).unsqueeze(0), cgw, cgb)
+                    c_opt.clip_and_step(c.max_grad_norm)
+                    st.update(value_loss=vl, actor_grad_norm=a_norm)
+                    stats[row] = torch.stack([st[k] for k in names])
+                    row += 1
+        a_opt.write_back()
+        c_opt.write_back()
+        means = stats.sum(0).tolist()
+        return self._finish(n, dict(zip(names, means, strict=True)), row, mean, std)
+
+    def learn_reference(self, ro: Rollout) -> dict[str, float]:
+        """The plain form of `learn` (autograd through `ppo_losses`, torch's Adam and clip_grad_norm_): the
+        oracle the fast update is tested against. Same inputs, same minibatches, same result to float
+        tolerance."""
+        c = self.cfg
+        d, mean, std = self._prepare(ro)
+        obs, state, act, old_logp = d["obs"], d["state"], d["act"], d["old_logp"]
+        weight, adv_t, ret_n, valid, teacher = d["weight"], d["adv"], d["ret_n"], d["valid"], d["teacher"]
+        n = ro.steps
         mb = max(1, min(c.minibatch_size, n))
         sums: dict[str, float] = {}
         n_mb = 0
         for _ in range(c.epochs):
-            perm = torch.randperm(n, generator=self.update_gen)
+            perm = torch.randperm(n, generator=self.update_gen).to(self.device)
             for start in range(0, n - mb + 1, mb):  # drop the ragged tail: equal-sized minibatches
                 idx = perm[start : start + mb]
                 a_mb = adv_t[idx]
@@ -480,7 +703,8 @@ class MAPPO:
                     if sel.numel() > 1:
                         a_mb = (a_mb - sel.mean()) / (sel.std() + 1e-8)
                 pl, ent, diag = ppo_losses(self.logits(obs[idx]), act[idx], old_logp[idx], a_mb, v_mb, c.clip,
-                                           None if weight is None else weight[idx])  # fmt: skip
+                                           None if weight is None else weight[idx],
+                                           None if teacher is None else teacher[idx], c.teacher_coef)  # fmt: skip
                 self.actor_opt.zero_grad(set_to_none=True)
                 (pl - c.entropy_coef * ent).backward()
                 a_norm = nn.utils.clip_grad_norm_(self.actor.parameters(), c.max_grad_norm)
@@ -494,11 +718,7 @@ class MAPPO:
                              *diag.items()):  # fmt: skip
                     sums[k] = sums.get(k, 0.0) + float(v.detach())
                 n_mb += 1
-        self.updates += 1
-        self.env_steps += n
-        out = {k: v / max(n_mb, 1) for k, v in sums.items()}
-        out.update(value_mean=float(mean), value_std=float(std), minibatches=float(n_mb))
-        return out
+        return self._finish(n, sums, n_mb, mean, std)
 
     # --- export: the agents' policy file ----------------------------------------------------------------
     def export_actor_tensors(self, agent_index: int) -> dict[str, np.ndarray]:
@@ -512,15 +732,77 @@ class MAPPO:
             raise ValueError(f"agent_index: {agent_index!r} not in [0, {self.n_red})")
         i = int(agent_index)
         with torch.no_grad():
-            ws = [w.numpy() for w in self.actor.weights]
-            bs = [b.numpy() for b in self.actor.biases]
+            ws = [w.cpu().numpy() for w in self.actor.weights]
+            bs = [b.cpu().numpy() for b in self.actor.biases]
         shared = self.n_actor_models == 1
-        return fold_actor(ws, bs, 0 if shared else i, self.in_map.numpy(), i if shared else None)
+        return fold_actor(ws, bs, 0 if shared else i, self.in_map.cpu().numpy(), i if shared else None)
 
     @property
     def actor_sizes(self) -> list[int]:
-        """Layer sizes of the exported (folded) actor."""
-        return [self.obs_dim, *self.cfg.actor_hidden, self.n_actions]
+        """Layer sizes of the exported (folded) actor (its input: the observation, or the features)."""
+        return [self.in_dim, *self.cfg.actor_hidden, self.n_actions]
+
+    def init_actor(self, tensors: list[dict[str, np.ndarray]], features: FeatureSpec) -> None:
+        """Set the actor from exported per-UAV actors (`export_actor_tensors`' form, e.g. a policy file's):
+        `export.unfold_actors`, the inverse of the fold, so the logits equal the file's. ValueError, with
+        nothing changed, if the feature function or the sizes differ, or a team-shared actor would need
+        per-UAV weights beyond fc0's bias."""
+        from .export import unfold_actors
+
+        if features.name != self.features.name or features.dim != self.features.dim:
+            raise ValueError(
+                f"init actor: features {features.to_dict()} differ from {self.features.to_dict()}"
+            )
+        if len(tensors) != self.n_red:
+            raise ValueError(f"init actor: {len(tensors)} actors for {self.n_red} red UAVs")
+        try:
+            ws, bs = unfold_actors(tensors, self.in_map.cpu().numpy(), self.n_actor_models == 1)
+        except (KeyError, ValueError) as e:
+            raise ValueError(f"init actor: {e}") from None
+        want = [tuple(w.shape) for w in self.actor.weights] + [tuple(b.shape) for b in self.actor.biases]
+        got = [w.shape for w in ws] + [b.shape for b in bs]
+        if got != want:
+            raise ValueError(f"init actor: the actors' layers {got} do not fit this actor's {want}")
+        with torch.no_grad():
+            for w, nw in zip(self.actor.weights, ws, strict=True):
+                w.copy_(torch.from_numpy(nw))
+            for b, nb in zip(self.actor.biases, bs, strict=True):
+                b.copy_(torch.from_numpy(nb))
+
+    # --- warm start: behaviour cloning of a pilot ---------------------------------------------------------
+    def imitate(
+        self, inputs: np.ndarray, teacher: np.ndarray, epochs: int, minibatch: int, lr: float | None = None
+    ) -> dict[str, float]:
+        """Supervised steps of the actor toward a teacher's actions (behaviour cloning, one DAgger round):
+        minimise the cross-entropy -log pi(teacher | o) over `inputs` (N, R, I) (`actor_inputs`) and
+        `teacher` (N, R) int64. Its own Adam (the PPO optimiser's moments stay untouched); the critic is not
+        trained here. Returns the final epoch's mean loss and the actor's greedy agreement with the teacher."""
+        x = self._dev(np.ascontiguousarray(inputs, np.float32))
+        y = self._dev(np.ascontiguousarray(teacher, np.int64))
+        if x.ndim != 3 or x.shape[1:] != (self.n_red, self.in_dim) or y.shape != x.shape[:2]:
+            raise ValueError(f"imitate: inputs {tuple(x.shape)}, teacher {tuple(y.shape)}; want (N, {self.n_red}, "
+                             f"{self.in_dim}) and (N, {self.n_red})")  # fmt: skip
+        opt = torch.optim.Adam(self.actor.parameters(), lr=lr or self.cfg.actor_lr, eps=1e-5, foreach=True)
+        n = x.shape[0]
+        mb = max(1, min(minibatch, n))
+        loss_sum, count = 0.0, 0
+        for _ in range(epochs):
+            perm = torch.randperm(n, generator=self.update_gen).to(self.device)
+            loss_sum, count = 0.0, 0
+            for start in range(0, n, mb):
+                idx = perm[start : start + mb]
+                loss = torch.nn.functional.cross_entropy(
+                    self.logits(x[idx]).reshape(-1, self.n_actions), y[idx].reshape(-1)
+                )
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                nn.utils.clip_grad_norm_(self.actor.parameters(), self.cfg.max_grad_norm)
+                opt.step()
+                loss_sum += float(loss.detach()) * len(idx)
+                count += len(idx)
+        with torch.no_grad():
+            agree = float((self.logits(x).argmax(-1) == y).float().mean())
+        return {"bc_loss": loss_sum / max(count, 1), "bc_agreement": agree}
 
     # --- checkpoint state -------------------------------------------------------------------------------
     def _torch_parts(self) -> tuple[dict, dict, dict]:
@@ -530,8 +812,8 @@ class MAPPO:
         return mods, opts, {"update_gen": self.update_gen, "act_gen": self.act_gen}
 
     def state_tensors(self) -> dict[str, Tensor]:
-        """Networks, Adam states and generators: everything to continue bit-for-bit."""
-        return torch_state.state_tensors(*self._torch_parts())
+        """Networks, Adam states and generators: everything to continue bit-for-bit (CPU tensors)."""
+        return {k: v.cpu() for k, v in torch_state.state_tensors(*self._torch_parts()).items()}
 
     def state_json(self) -> dict[str, Any]:
         """JSON-able counters, config, shapes and the value normaliser."""
@@ -542,6 +824,7 @@ class MAPPO:
             "n_blue": self.n_blue,
             "obs_dim": self.obs_dim,
             "n_actions": self.n_actions,
+            "t_cool": self.features.t_cool,  # the ego features scale the cooldown by it (export reads it)
             "seed": self.seed,
             "updates": self.updates,
             "episodes": self.episodes,

@@ -78,6 +78,58 @@ class BatchedMLP(nn.Module):
         return [*self.weights, *self.biases]
 
 
+# Below this many outputs a layer's matmuls run transposed (C^T = B^T A^T): this BLAS is several times slower
+# on a (2400 x 128) @ (128 x 6) product than on its transpose (6 x 128) @ (128 x 2400), and ~10x on the
+# weight gradient (128 x 2400) @ (2400 x 6) (`benchmarks/bench_learn_flops.py --shapes` prints both
+# orientations of every matmul of the update); the same arithmetic, so equal to float tolerance.
+NARROW = 16
+
+
+def mlp_forward_train(ws: list[Tensor], bs: list[Tensor], x: Tensor) -> list[Tensor]:
+    """`BatchedMLP.forward` without autograd, keeping what `mlp_backward` needs: [x, h_1, ..., out].
+
+    ws[l] (M, in, out), bs[l] (M, 1, out) (plain tensors, e.g. views of a flat buffer), x (M, B, in). The
+    same baddbmm and in-place ReLU as `forward`, a narrow last layer computed transposed (`NARROW`); the
+    output may be a transposed view.
+    """
+    acts = [x]
+    n = len(ws)
+    for layer, (w, b) in enumerate(zip(ws, bs, strict=True)):
+        if w.shape[2] < NARROW:
+            x = torch.baddbmm(b.transpose(1, 2), w.transpose(1, 2), x.transpose(1, 2)).transpose(1, 2)
+        else:
+            x = torch.baddbmm(b, x, w)
+        if layer < n - 1:
+            x = x.relu_()
+        acts.append(x)
+    return acts
+
+
+def mlp_backward(
+    ws: list[Tensor], acts: list[Tensor], dout: Tensor, gws: list[Tensor], gbs: list[Tensor]
+) -> None:
+    """The hand-written backward of `mlp_forward_train`: dL/dW and dL/db written into gws / gbs (same
+    shapes as ws / bs) from dout = dL/d out (M, B, out). No gradient for the input.
+
+    Per layer (row-vector convention, h = relu(x W + b)): dW = x^T g, db = sum_B g, and g_x = (g W^T) * [x > 0]
+    for the layer below (x is the ReLU output of the layer below: zero where it was inactive). These are the
+    matmuls autograd issues for baddbmm/relu, without the graph's per-op bookkeeping, and dW of a narrow
+    layer transposed (`NARROW`).
+    """
+    g = dout
+    for layer in range(len(ws) - 1, -1, -1):
+        x = acts[layer]
+        if ws[layer].shape[2] < NARROW:
+            gws[layer].copy_(torch.bmm(g.transpose(1, 2), x).transpose(1, 2))
+        else:
+            torch.bmm(x.transpose(1, 2), g, out=gws[layer])
+        torch.sum(g, dim=1, keepdim=True, out=gbs[layer])
+        if layer:
+            # ReLU's backward as autograd computes it (g where x > 0, else 0); g.masked_fill_(x <= 0, 0)
+            # measured ~50x slower on (2400 x 128) here (its boolean mask is a separate, slow pass)
+            g = torch.ops.aten.threshold_backward(torch.bmm(g, ws[layer].transpose(1, 2)), x, 0.0)
+
+
 class ActorBank(nn.Module):
     """The decentralised actors of all red agents: local observation -> action logits, one MLP per agent."""
 

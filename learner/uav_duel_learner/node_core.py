@@ -43,6 +43,9 @@ from typing import Any
 
 import numpy as np
 
+from uav_duel_sim import auth
+from uav_duel_sim.core.features import RAW
+
 from . import checkpoint as ckpt
 from .buffer import ReplayBuffer
 from .checkpoint import STATE_FILE
@@ -87,9 +90,13 @@ COUNTERS = (
     "batches_rejected_untagged",
     "batches_rejected_bad_tag",
     "batches_rejected_replayed",
+    "batches_rejected_wrong_arena",  # tagged, but its `arena` is not a node of the namespace it came on
+    "batches_rejected_oversized",  # arrays too large to be hashed for the tag check (auth.check_feed_size)
     "episode_results_rejected_untagged",
     "episode_results_rejected_bad_tag",
     "episode_results_rejected_replayed",
+    "episode_results_rejected_wrong_arena",
+    "episode_results_rejected_oversized",
     "episodes",
     "updates",
     "updates_skipped",
@@ -210,8 +217,17 @@ class LearnerCore:
         self._seen_results: deque[tuple[str, int]] = deque(maxlen=4096)
         self._seen_results_set: set[tuple[str, int]] = set()
         self.last_tau_published: float | None = None
+        # The feed's freshness floors (uav_duel_sim.auth.Freshness), one per arena namespace and message type:
+        # in every checkpoint, so that a restarted learner refuses the feed it took before (a recording of it).
+        self._feed_fresh: dict[str, auth.Freshness] = {}
 
     # --- ingest (ROS callback thread) ---------------------------------------------------------------
+    def check_feed_fresh(self, link: str, incarnation: int, counter: int) -> None:
+        """Raise auth.AuthError("replayed") unless a feed message is newer than the last one taken on ``link``
+        (an arena namespace and a message type); else take it."""
+        with self.lock:
+            self._feed_fresh.setdefault(link, auth.Freshness()).check(incarnation, counter)
+
     def reject(self, counter: str, reason: str) -> None:
         with self.lock:
             self.counters[counter] += 1
@@ -370,6 +386,7 @@ class LearnerCore:
                 "rng": self.rng.bit_generator.state,
                 "n_red": self.n_red,
                 "n_blue": self.n_blue,
+                "feed_freshness": {k: f.to_json() for k, f in self._feed_fresh.items()},
             }
 
     def _recent_steps(self) -> list[int]:
@@ -401,6 +418,16 @@ class LearnerCore:
         steps = st.get("recent_episode_steps", [])
         if not isinstance(steps, list) or not all(isinstance(x, int) and x >= 0 for x in steps):
             raise ValueError("node.recent_episode_steps: must be a list of non-negative integers")
+        fresh_json = st.get("feed_freshness", {})
+        if not isinstance(fresh_json, dict):
+            raise ValueError("node.feed_freshness: must be a mapping of link -> [incarnation, counter]")
+        feed_fresh: dict[str, auth.Freshness] = {}
+        for link, floor in fresh_json.items():
+            feed_fresh[str(link)] = f = auth.Freshness()
+            try:
+                f.load_json(floor)
+            except ValueError as e:
+                raise ValueError(f"node.feed_freshness[{link!r}]: {e}") from None
         rng = np.random.default_rng()
         try:
             rng.bit_generator.state = st["rng"]
@@ -422,6 +449,7 @@ class LearnerCore:
             self.counters["policy_version"] = version
             self.counters["exploration_sequence"] = exp_seq
             self._restore_recent_steps(steps)
+            self._feed_fresh = feed_fresh
             self.rng = rng
 
     def _restore_recent_steps(self, steps: list[int]) -> None:
@@ -603,6 +631,9 @@ class OnPolicyLearner(LearnerCore):
     ) -> None:
         super().__init__(n_red, n_blue, obs_dim, n_actions, settings, seed)
         self.cfg = cfg
+        if cfg.actor_features != RAW:  # ActorWeights carry an MLP on the observation, no feature function
+            raise ValueError(f"actor_features: {cfg.actor_features!r}: the learner node's weights reach the "
+                             f"agents as ActorWeights, which fly {RAW!r} actors only (train it headless)")  # fmt: skip
         self.algo = MAPPO(cfg, n_red, n_blue, obs_dim, n_actions, seed=seed)
         self.pending: list[Rollout] = []
         self.pending_steps = 0

@@ -3,7 +3,8 @@
 A `TeamPolicy` is obs (E, K, O) -> actions (E, K) for one team of K UAVs in E arenas. Every opponent the
 trainers, the evaluation and the experiments use is one:
 
-- `pilot_policy(name)`: a fixed pilot of the core (random | scripted | idle; docs/arena-spec.md §10);
+- `pilot_policy(name)`: a fixed pilot of the core (`core.pilots.PILOTS`: random, scripted, idle, flee, circle,
+  turret, evader; docs/arena-spec.md §10);
 - `file_policy(path)` / `actors_policy(actors)`: trained actors, flown raw or in the mirror-image game
   (`mirrored=True`, what a red-trained team needs to fly blue; docs/arena-spec.md §4), greedy or sampled;
 - `OpponentMix`: the E arenas of one rollout split between several opponents by weight;
@@ -25,9 +26,10 @@ from typing import Any
 import numpy as np
 
 from uav_duel_agents.policy_file import flight_of
+from uav_duel_sim.core.features import RAW, FeatureSpec
 from uav_duel_sim.core.observation import mirror_observations
 from uav_duel_sim.core.params import ArenaParams
-from uav_duel_sim.core.schedule import Phase, ScheduleState, assignments
+from uav_duel_sim.core.schedule import Phase, ScheduleState, assignments, split_counts
 
 from .config import MIRRORED_PREFIX, POLICY_PREFIX, SELF_PLAY
 
@@ -39,7 +41,7 @@ TeamPolicy = Callable[[np.ndarray, np.random.Generator, "np.ndarray | None"], np
 
 
 def pilot_policy(name: str, params: ArenaParams | None = None) -> TeamPolicy:
-    """A fixed pilot of the core (random | scripted | idle) as a TeamPolicy."""
+    """A fixed pilot of the core (a name of `core.pilots.PILOTS`) as a TeamPolicy."""
     from uav_duel_sim.core.pilots import PILOTS
 
     if name not in PILOTS:
@@ -76,7 +78,8 @@ def actors_policy(
         out = np.empty(obs.shape[:2], np.int64)
         for k in range(k_all):
             actor = actors[k_all - 1 - k] if mirrored else actors[k % len(actors)]
-            out[:, k] = actor.greedy(obs[:, k]) if greedy else actor.sample(obs[:, k], tau, rng)
+            cool = None if cooldown is None else cooldown[:, k]  # the UAV's own: read by feature functions
+            out[:, k] = actor.greedy(obs[:, k], cool) if greedy else actor.sample(obs[:, k], tau, rng, cool)
         return out
 
     return act
@@ -96,6 +99,14 @@ def file_policy(
         return actors_policy(list(pf.actors.values()), g, mirrored, params, tau)
     except ValueError as e:
         raise ValueError(f"{path}: {e}") from None
+
+
+def opponent_name(spec: str) -> str:
+    """A short name for an opponent spec (a pilot's name; a file's stem after its prefix), for logs and pools."""
+    for pre in (MIRRORED_PREFIX, POLICY_PREFIX):
+        if spec.startswith(pre):
+            return pre + Path(spec[len(pre) :]).stem
+    return spec
 
 
 def make_opponent(spec: str, params: ArenaParams | None = None) -> TeamPolicy:
@@ -146,12 +157,17 @@ class Curriculum:
     (`until_red_hits`) is met; the state (phase, the episode count it began at) is checkpointed."""
 
     def __init__(
-        self, phases: Sequence[Phase], params: ArenaParams, pool: SelfPlayPool | None = None
+        self,
+        phases: Sequence[Phase],
+        params: ArenaParams,
+        pool: SelfPlayPool | None = None,
+        pool_draws: int = 1,
     ) -> None:
         self.place = ScheduleState(phases)
         self.phases = self.place.phases
         self.params = params
         self.pool = pool
+        self.pool_draws = pool_draws
         self._fixed: dict[str, TeamPolicy] = {}
 
     @property
@@ -173,15 +189,18 @@ class Curriculum:
         return bool(why)
 
     def mix(self, n_envs: int, rng: np.random.Generator) -> OpponentMix:
-        """The current phase's opponents over n_envs arenas. A self-play share goes to one pool member per
-        block (PFSP draw); with an empty pool it is flown by the scripted pilot."""
+        """The current phase's opponents over n_envs arenas. A self-play share is split evenly among
+        `pool_draws` pool members per block (PFSP draws, with replacement); with an empty pool it is flown by
+        the scripted pilot."""
         parts: list[tuple[str, TeamPolicy, int]] = []
         for spec, sl in assignments(self.phases, 0, n_envs, phase=self.phase):
             count = sl.stop - sl.start
             if spec == SELF_PLAY:
                 if self.pool is not None and len(self.pool):
-                    name, pol = self.pool.draw(rng)
-                    parts.append((f"{SELF_PLAY}:{name}", pol, count))
+                    k = max(1, min(self.pool_draws, count))
+                    for share in split_counts(count, [1.0] * k):
+                        name, pol = self.pool.draw(rng)
+                        parts.append((f"{SELF_PLAY}:{name}", pol, share))
                     continue
                 spec = "scripted"
             if spec not in self._fixed:
@@ -200,30 +219,56 @@ class Curriculum:
 
 
 class SelfPlayPool:
-    """Frozen snapshots of the learner's actors, flown blue in the mirror-image game.
+    """Frozen snapshots of the learner's actors, flown blue in the mirror-image game, beside fixed members.
 
     PFSP (Vinyals et al. 2019): member j is drawn with weight (1 - w_j)^p + floor, w_j the learner's
     recent win rate against it (an exponential average; 0.5 before any game). Ratings: the Bradley-Terry
     fit of the league (`ratings.elo_ratings`) over the learner-vs-member records, the learner as one player.
+    `fixed` members (name, TeamPolicy): opponents that PFSP draws like the snapshots but that never leave the
+    pool (the core's pilots, frozen teams of other runs: TrainConfig.pool_fixed), the league of issue 24.
     """
 
-    def __init__(self, params: ArenaParams, max_size: int = 8, power: float = 2.0, ema: float = 0.1) -> None:
+    def __init__(
+        self,
+        params: ArenaParams,
+        max_size: int = 8,
+        power: float = 2.0,
+        ema: float = 0.1,
+        fixed: Sequence[tuple[str, TeamPolicy]] = (),
+    ) -> None:
         self.params = params
         self.max_size, self.power, self.ema = max_size, power, ema
-        self.members: list[dict[str, Any]] = []  # {"name", "tensors": [per-UAV contract tensors], "win"}
+        # {"name", "tensors": [per-UAV contract tensors] (None: fixed), "actors" | "policy", "win", ...}
+        self.members: list[dict[str, Any]] = [
+            {
+                "name": name,
+                "tensors": None,
+                "policy": pol,
+                "win": 0.5,
+                "games": 0,
+                "score": 0.0,
+                "fixed": True,
+            }
+            for name, pol in fixed
+        ]
 
     def __len__(self) -> int:
         return len(self.members)
 
-    def add(self, name: str, tensors: list[dict[str, np.ndarray]]) -> None:
-        """Freeze a snapshot (per red UAV contract tensors); the oldest goes beyond max_size."""
+    def add(
+        self, name: str, tensors: list[dict[str, np.ndarray]], features: FeatureSpec | None = None
+    ) -> None:
+        """Freeze a snapshot (per red UAV contract tensors, read through `features`: None = raw); the oldest
+        goes beyond max_size."""
         from uav_duel_agents.policy_file import NumpyActor
 
-        actors = [NumpyActor({k: np.array(v, np.float32) for k, v in t.items()}) for t in tensors]
+        spec = features or FeatureSpec(RAW)
+        actors = [NumpyActor({k: np.array(v, np.float32) for k, v in t.items()}, spec) for t in tensors]
         self.members.append({"name": name, "tensors": tensors, "actors": actors, "win": 0.5, "games": 0,
-                             "score": 0.0})  # fmt: skip
-        if len(self.members) > self.max_size:
-            self.members.pop(0)
+                             "score": 0.0, "features": spec, "fixed": False})  # fmt: skip
+        snapshots = [j for j, m in enumerate(self.members) if not m["fixed"]]
+        if len(snapshots) > self.max_size:
+            self.members.pop(snapshots[0])
 
     def weights(self) -> np.ndarray:
         w = np.array([(1.0 - m["win"]) ** self.power for m in self.members]) + 0.05
@@ -232,6 +277,8 @@ class SelfPlayPool:
     def draw(self, rng: np.random.Generator) -> tuple[str, TeamPolicy]:
         j = int(rng.choice(len(self.members), p=self.weights()))
         m = self.members[j]
+        if m["fixed"]:
+            return m["name"], m["policy"]
         return m["name"], actors_policy(m["actors"], greedy=False, mirrored=True, params=self.params)
 
     def record(self, name: str, red_won: np.ndarray) -> None:
@@ -260,11 +307,13 @@ class SelfPlayPool:
 
     # --- checkpoint state (tensors go to the checkpoint's safetensors, the rest to JSON) ----------------
     def state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-        meta = [{k: m[k] for k in ("name", "win", "games", "score")} | {"n_actors": len(m["tensors"])}
+        meta = [{k: m[k] for k in ("name", "win", "games", "score")}
+                | ({"fixed": True} if m["fixed"] else {"n_actors": len(m["tensors"]), "features": m["features"].to_dict()})
                 for m in self.members]  # fmt: skip
         arrays = {
             f"pool.{j}.{i}.{key}": np.asarray(v, np.float32)
             for j, m in enumerate(self.members)
+            if not m["fixed"]
             for i, t in enumerate(m["tensors"])
             for key, v in t.items()
         }
@@ -274,10 +323,20 @@ class SelfPlayPool:
         members = meta.get("members")
         if not isinstance(members, list):
             raise ValueError("pool.members: must be a list")
+        fixed = {m["name"]: m for m in self.members if m["fixed"]}
+        saved_fixed = {m.get("name") for m in members if isinstance(m, dict) and m.get("fixed")}
+        if saved_fixed != set(fixed):
+            raise ValueError(
+                f"pool: fixed members {sorted(map(str, saved_fixed))} were saved, this run has {sorted(fixed)}"
+            )
         self.members = []
         for j, m in enumerate(members):
             if not isinstance(m, dict) or not isinstance(m.get("name"), str):
                 raise ValueError(f"pool.members[{j}]: malformed")
+            if m.get("fixed"):
+                self.members.append(fixed[m["name"]])
+                self._restore_stats(j, m)
+                continue
             n = m.get("n_actors")
             if isinstance(n, bool) or not isinstance(n, int) or n < 1:
                 raise ValueError(f"pool.members[{j}].n_actors: {n!r}")
@@ -285,14 +344,17 @@ class SelfPlayPool:
             for i in range(n):
                 pre = f"pool.{j}.{i}."
                 tensors.append({k[len(pre) :]: v for k, v in arrays.items() if k.startswith(pre)})
-            self.add(m["name"], tensors)
-            last = self.members[-1]
-            for key in ("win", "score"):
-                v = m.get(key)
-                if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                    raise ValueError(f"pool.members[{j}].{key}: {v!r}")
-                last[key] = float(v)
-            g = m.get("games")
-            if isinstance(g, bool) or not isinstance(g, int) or g < 0:
-                raise ValueError(f"pool.members[{j}].games: {g!r}")
-            last["games"] = g
+            self.add(m["name"], tensors, FeatureSpec.from_dict(m.get("features") or {"name": RAW}))
+            self._restore_stats(j, m)
+
+    def _restore_stats(self, j: int, m: dict[str, Any]) -> None:
+        last = self.members[-1]
+        for key in ("win", "score"):
+            v = m.get(key)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ValueError(f"pool.members[{j}].{key}: {v!r}")
+            last[key] = float(v)
+        g = m.get("games")
+        if isinstance(g, bool) or not isinstance(g, int) or g < 0:
+            raise ValueError(f"pool.members[{j}].games: {g!r}")
+        last["games"] = g

@@ -47,3 +47,41 @@ def elo_ratings(
         if np.abs(step).max() < 1e-10:
             break
     return anchor_elo + ELO_SCALE * (beta - beta[anchor])
+
+
+def nash_average(
+    score: np.ndarray, games: np.ndarray, iterations: int = 20000
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Nash averaging (Balduzzi et al. 2018, "Re-evaluating evaluation") of a round robin.
+
+    The antisymmetric payoff A[i, j] = (score[i, j] - score[j, i]) / games[i, j] (0 for pairs that never met)
+    is a symmetric zero-sum game; its Nash mixture p* says which players matter, and player i's Nash-averaged
+    skill is (A p*)_i: its expected margin against the equilibrium mixture (<= 0 for everyone; 0 for the
+    players that no mixture of others beats). Unlike a mean over opponents it cannot be inflated by adding
+    opponents that a player happens to beat (copies of one style, say). p* comes from self-play optimistic
+    multiplicative weights (Rakhlin and Sridharan 2013; Daskalakis and Panageas 2019: its last iterate
+    converges in zero-sum games) over `iterations` rounds from the uniform mixture: the last iterate or the
+    running average, whichever is closer to a Nash equilibrium. Where the game has several equilibria this
+    is one of them, not necessarily the maximum-entropy one that Balduzzi et al. prescribe (the skills of the
+    players in every equilibrium's support agree). Returns (skill, p*, exploitability max_i (A p*)_i: 0 at a
+    Nash equilibrium, the residual here).
+    """
+    s = np.asarray(score, np.float64)
+    n = np.asarray(games, np.float64)
+    met = n > 0
+    a = np.zeros_like(s)
+    a[met] = (s - s.T)[met] / n[met]
+    k = a.shape[0]
+    eta = 0.1  # payoffs lie in [-1, 1]
+    w, g_prev, total = np.zeros(k), np.zeros(k), np.zeros(k)
+    p = np.full(k, 1.0 / k)
+    for _ in range(iterations):
+        p = np.exp(w - w.max())
+        p /= p.sum()
+        g = a @ p
+        w += eta * (2.0 * g - g_prev)  # optimistic: the last payoff counted twice, the one before taken back
+        g_prev = g
+        total += p
+    p_star = min((p, total / iterations), key=lambda q: float((a @ q).max()))
+    skill = a @ p_star
+    return skill, p_star, float(skill.max())

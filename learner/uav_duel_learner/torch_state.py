@@ -8,6 +8,7 @@ shape, dtype and finite value before it changes anything, so a bad checkpoint is
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import torch
@@ -76,6 +77,19 @@ def check_and_load(
         opt.load_state_dict({"state": state, "param_groups": opt.state_dict()["param_groups"]})
     for name, gen in generators.items():
         gen.set_state(tensors[f"rng.{name}"].clone())
+
+
+def resolve_device(name: str) -> torch.device:
+    """A learner's torch device from its config string: "cpu", "cuda" or "cuda:N" (CPU is the default and what
+    CI tests); ValueError naming the field for anything else, or for cuda where torch sees no such GPU."""
+    if not isinstance(name, str) or not re.fullmatch(r"cpu|cuda(:\d+)?", name):
+        raise ValueError(f"device: {name!r} must be 'cpu', 'cuda' or 'cuda:N'")
+    dev = torch.device(name)
+    if dev.type == "cuda":
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if (dev.index or 0) >= count:
+            raise ValueError(f"device: {name!r} asked for, but torch sees {count} CUDA device(s)")
+    return dev
 
 
 def check_shapes(meta: dict[str, Any], obj: Any, what: str = "learner") -> None:

@@ -30,7 +30,13 @@ policy.safetensors (the red actors in the agents' policy-file format, with prove
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # one numpy BLAS thread, before numpy loads (as the nodes and the panel): the
+    from uav_duel_sim.threads import pin_blas_threads  # evaluations' and the pool's numpy actors spin
+
+    pin_blas_threads()  # OpenBLAS threads otherwise; torch's own threads stay `torch_threads`
+
 import argparse
+import contextlib
 import csv
 import logging
 import math
@@ -61,8 +67,11 @@ from .opponents import (
     TeamPolicy,
     actors_policy,
     make_opponent,
+    opponent_name,
     pilot_policy,
 )
+from .shaping import posture_potential, shaping_reward
+from .starts import hunting_starts
 
 log = logging.getLogger(__name__)
 
@@ -94,8 +103,17 @@ class _Runner:
     algo: Any
 
     def __init__(
-        self, cfg: TrainConfig, out_dir: str | Path | None = None, command: str | None = None
+        self,
+        cfg: TrainConfig,
+        out_dir: str | Path | None = None,
+        command: str | None = None,
+        check_held_out: bool = True,
     ) -> None:
+        if check_held_out:  # the panel's held-out teams stay out of every training run (an exploiter may not)
+            from .panel import refuse_held_out
+
+            phases = cfg.curriculum or ()
+            refuse_held_out([cfg.opponent, *cfg.pool_fixed, *(sp for ph in phases for sp, _ in ph.opponents)])
         self.cfg = cfg
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.command = command if command is not None else shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]])
@@ -111,8 +129,8 @@ class _Runner:
         self.curriculum: Curriculum | None = None
         if cfg.curriculum is not None:
             if any(spec == SELF_PLAY for ph in cfg.curriculum for spec, _ in ph.opponents):
-                self.pool = SelfPlayPool(p, max_size=cfg.pool_size)
-            self.curriculum = Curriculum(cfg.curriculum, p, self.pool)
+                self.pool = self._new_pool()
+            self.curriculum = Curriculum(cfg.curriculum, p, self.pool, cfg.pool_draws)
             self.opponent: TeamPolicy | None = None
         else:
             self.opponent = make_opponent(cfg.opponent, p)
@@ -120,12 +138,17 @@ class _Runner:
         self.block = 0  # blocks of n_envs episodes done
         self.wall_s = 0.0  # wall time of finished blocks (kept across resumes)
         self.last_eval_episode = 0
+        self.warm_start_info: dict[str, Any] | None = None  # the PPO trainer's warm start (checkpointed)
         self.history: list[dict[str, Any]] = []
         self._writer: Any = None
         self._csv_path = self.out_dir / "episodes.csv" if self.out_dir else None
         self._eval_path = self.out_dir / "evals.csv" if self.out_dir else None
 
     # -- opponents ------------------------------------------------------------------------------------
+    def _new_pool(self) -> SelfPlayPool:
+        fixed = [(opponent_name(s), make_opponent(s, self.params)) for s in self.cfg.pool_fixed]
+        return SelfPlayPool(self.params, max_size=self.cfg.pool_size, fixed=fixed)
+
     def opponent_mix(self) -> OpponentMix:
         """Blue for the next block of episodes: the fixed opponent, or the curriculum's mix."""
         if self.curriculum is None:
@@ -135,14 +158,16 @@ class _Runner:
     def _maybe_snapshot(self) -> None:
         if self.pool is not None and self.block % self.cfg.pool_every == 0:
             tensors = [self.algo.export_actor_tensors(i) for i in range(self.n_red)]
-            self.pool.add(f"ep{self.algo.episodes}", tensors)
+            self.pool.add(f"ep{self.algo.episodes}", tensors, self.algo.features)
 
     # -- the team as the agents fly it ----------------------------------------------------------------
     def team_policy(self, greedy: bool, tau: float = 1.0) -> TeamPolicy:
         """The red actors exported and flown the way agents fly them (NumpyActor)."""
         from uav_duel_agents.policy_file import NumpyActor
 
-        actors = [NumpyActor(self.algo.export_actor_tensors(i)) for i in range(self.n_red)]
+        actors = [
+            NumpyActor(self.algo.export_actor_tensors(i), self.algo.features) for i in range(self.n_red)
+        ]
         return actors_policy(actors, greedy=greedy, tau=tau)
 
     def sample_tau(self) -> float:
@@ -279,6 +304,7 @@ class _Runner:
             "last_eval_episode": self.last_eval_episode,
             "opponent_rng": rng_state(self.opponent_rng),
             "curriculum_rng": rng_state(self.curriculum_rng),
+            "warm_start": self.warm_start_info,
         }
         if self.pool is not None:
             st["pool"], _ = self.pool.state()
@@ -301,7 +327,7 @@ class _Runner:
             tr.get("curriculum_rng", rng_state(self.curriculum_rng)), "trainer.curriculum_rng"
         )
         if self.pool is not None:
-            pool = SelfPlayPool(self.params, max_size=self.cfg.pool_size)
+            pool = self._new_pool()
             arrays = {k: v.numpy() for k, v in tensors.items() if k.startswith("pool.")}
             pool.load_state(tr.get("pool") or {"members": []}, arrays)
             self.pool.members = pool.members
@@ -310,11 +336,19 @@ class _Runner:
         self.block = block
         self.wall_s = float(tr.get("wall_s", 0.0))
         self.last_eval_episode = int(tr.get("last_eval_episode", 0))
+        ws = tr.get("warm_start")
+        self.warm_start_info = ws if isinstance(ws, dict) else None
         self.opponent_rng, self.curriculum_rng = opponent_rng, curriculum_rng
 
     def _check_config(self, path: str | Path, saved: dict[str, Any]) -> None:
         mine = self.cfg.to_dict()
-        for key in ("algo", "seed", "n_envs", "opponent", "curriculum", "rollout_steps", "learner", "arena"):
+        saved = dict(saved)
+        if isinstance(saved.get("learner"), dict):  # fields added since the checkpoint take their defaults
+            with contextlib.suppress(ValueError):  # else compared as written: it differs
+                saved["learner"] = type(self.cfg.learner).from_dict(saved["learner"]).to_dict()
+        for key in ("algo", "seed", "n_envs", "opponent", "curriculum", "rollout_steps", "learner", "arena",
+                    "pool_fixed", "pool_draws", "pool_every", "pool_size", "hunt_starts", "shaping_weight",
+                    "shaping_anneal_episodes", "warm_start_pilot", "init_policy"):  # fmt: skip
             if saved.get(key, mine.get(key)) != mine.get(key):
                 raise CheckpointError(
                     f"{path}: {key} differs: checkpoint {saved.get(key)!r}, run {mine.get(key)!r}"
@@ -354,9 +388,16 @@ class _Runner:
             }
         if self.cfg.curriculum is not None:
             prov["curriculum"] = self.cfg.to_dict()["curriculum"]
+        info = self.warm_start_info
+        if info:
+            last = info["rounds"][-1]
+            prov["warm_start"] = {"pilot": info["pilot"], "arena_steps": info["arena_steps"],
+                                  "rounds": len(info["rounds"]), "agreement": last["bc_agreement"]}  # fmt: skip
+        if self.cfg.init_policy:
+            prov["init_policy"] = self.cfg.init_policy
         meta = policy_metadata(self.cfg.algo, self.algo.updates, prov, self.cfg.learner.to_dict(),
                                self.params.to_dict(), flight)  # fmt: skip
-        return export_policy(path, actors, meta)
+        return export_policy(path, actors, meta, self.algo.features)
 
     # -- the whole run ----------------------------------------------------------------------------------
     def run_block(self) -> list[dict[str, Any]]:
@@ -429,6 +470,7 @@ class _Runner:
 
             bar = tqdm(total=target, initial=min(self.algo.episodes, target), unit="ep", dynamic_ncols=True)
         last_ckpt = self.algo.episodes
+        self._before_training()
         try:
             while self.algo.episodes < target:
                 u0, t0 = self.algo.updates, time.perf_counter()
@@ -471,6 +513,9 @@ class _Runner:
     def at_boundary(self) -> bool:
         """Whether the arenas are between episodes (checkpoints are only written there)."""
         return True
+
+    def _before_training(self) -> None:
+        """Hook before the first block of `run` (the PPO trainer's warm start)."""
 
     def close(self) -> None:
         if self._writer is not None:
@@ -590,27 +635,98 @@ class PPOTrainer(_Runner):
     """MAPPO: rollouts of the E arenas, one PPO update per rollout; see the module docstring."""
 
     def __init__(
-        self, cfg: TrainConfig, out_dir: str | Path | None = None, command: str | None = None
+        self,
+        cfg: TrainConfig,
+        out_dir: str | Path | None = None,
+        command: str | None = None,
+        check_held_out: bool = True,
     ) -> None:
         if not cfg.on_policy:
             raise ValueError(f"PPOTrainer runs on-policy learners; {cfg.algo} is the MADDPG family (Trainer)")
-        super().__init__(cfg, out_dir, command)
+        super().__init__(cfg, out_dir, command, check_held_out)
         p = self.params
         t, tmax = cfg.rollout_steps, p.t_max
         if tmax % t and t % tmax:
             raise ValueError(f"rollout_steps: {t} must divide t_max={tmax} or be a multiple of it")
-        self.algo = MAPPO(cfg.learner, p.n_red, p.n_blue, p.obs_dim, N_ACTIONS, seed=cfg.seed)
+        self.algo = MAPPO(
+            cfg.learner,
+            p.n_red,
+            p.n_blue,
+            p.obs_dim,
+            N_ACTIONS,
+            seed=cfg.seed,
+            t_cool=p.t_cool,
+            device=cfg.device,
+        )
         self.t_now = 0  # step of the running episodes (0: between episodes)
         self._obs: np.ndarray | None = None
         self._mix: OpponentMix | None = None
+        self.shaping_sum = 0.0  # the shaping added to red's training rewards so far (logged per update)
+        if cfg.init_policy:
+            init_actor_from_policy(self.algo, cfg.init_policy, self.names[: self.n_red])
+
+    def warm_start(self) -> dict[str, Any]:
+        """DAgger from `warm_start_pilot` (TrainConfig): clone the pilot, then label the actor's own states."""
+        cfg, p, r = self.cfg, self.params, self.n_red
+        teacher = pilot_policy(cfg.warm_start_pilot, p)
+        rng = np.random.default_rng([cfg.seed, 9])
+        blocks = max(1, -(-cfg.warm_start_episodes // cfg.n_envs))
+        inputs: list[np.ndarray] = []
+        labels: list[np.ndarray] = []
+        rounds: list[dict[str, float]] = []
+        steps = 0
+        for rnd in range(cfg.warm_start_rounds):
+            wins = 0
+            for b in range(blocks):
+                seed = int(np.random.SeedSequence([cfg.seed, 8, rnd, b]).generate_state(1)[0])
+                obs, mix = self.arena.reset(seed=seed), self.opponent_mix()
+                for _ in range(p.t_max):
+                    cool = self.arena.cooldown
+                    label = teacher(obs[:, :r], rng, cool[:, :r])
+                    inputs.append(self.algo.actor_inputs(obs[:, :r], cool[:, :r] / max(p.t_cool, 1)))
+                    labels.append(label)
+                    a_red = label if rnd == 0 else self.algo.act(obs[:, :r], cooldown=cool[:, :r])[0]
+                    act = np.concatenate([a_red, mix(obs[:, r:], self.opponent_rng, cool[:, r:])], axis=1)
+                    obs = self.arena.step(act).obs
+                steps += cfg.n_envs * p.t_max
+                wins += int((self.arena.winner() == WIN_RED).sum())
+            x = np.concatenate(inputs)
+            m = self.algo.imitate(
+                x, np.concatenate(labels), cfg.warm_start_epochs, cfg.learner.minibatch_size
+            )
+            m.update(round=rnd, samples=len(x), flown_by="pilot" if rnd == 0 else "actor",
+                     win_rate=wins / (blocks * cfg.n_envs))  # fmt: skip
+            rounds.append(m)
+            log.info("warm start round %d (%s flew, win %.2f): %d samples, loss %.3f, agreement %.3f", rnd,
+                     m["flown_by"], m["win_rate"], len(x), m["bc_loss"], m["bc_agreement"])  # fmt: skip
+        self.warm_start_info = {"pilot": cfg.warm_start_pilot, "arena_steps": steps, "rounds": rounds}
+        return self.warm_start_info
 
     @property
     def at_boundary(self) -> bool:
         return self.t_now == 0
 
+    @property
+    def shaping_weight(self) -> float:
+        """The shaping's weight now: shaping_weight, annealed linearly to 0 over shaping_anneal_episodes."""
+        w, span = self.cfg.shaping_weight, self.cfg.shaping_anneal_episodes
+        return w if not span else w * max(0.0, 1.0 - self.algo.episodes / span)
+
+    def _before_training(self) -> None:
+        if self.cfg.warm_start_pilot and self.algo.updates == 0 and self.warm_start_info is None:
+            self.warm_start()
+
     def _start_block(self) -> None:
         seed = int(np.random.SeedSequence([self.cfg.seed, 3, self.block]).generate_state(1)[0])
         self._obs = self.arena.reset(seed=seed)
+        if self.cfg.hunt_starts > 0:  # a share of the arenas from a hunting start (starts.py)
+            rng = np.random.default_rng([self.cfg.seed, 5, self.block])
+            pick = rng.random(self.cfg.n_envs) < self.cfg.hunt_starts
+            if pick.any():
+                st = self.arena.state
+                pos, yaw, _ = hunting_starts(rng, int(pick.sum()), self.params)
+                st.pos[pick], st.yaw[pick] = pos, yaw
+                self._obs = self.arena.set_state(pos=st.pos, yaw=st.yaw)
         self._mix = self.opponent_mix()
         self.fire.reset()
 
@@ -626,13 +742,15 @@ class PPOTrainer(_Runner):
         rew_b = np.empty((t_len, e, r), np.float32)
         done_b = np.zeros((t_len, e), bool)
         rows: list[dict[str, Any]] = []
+        shape_w = self.shaping_weight
         t0 = time.perf_counter()
         for k in range(t_len):
             if self.t_now == 0:
                 self._start_block()
             obs, mix = self._obs, self._mix
             cool = self.arena.cooldown
-            a_red, logp = self.algo.act(obs[:, :r])
+            a_red, logp = self.algo.act(obs[:, :r], cooldown=cool[:, :r])
+            phi = posture_potential(obs, r) if shape_w else None
             a_blue = mix(obs[:, r:], self.opponent_rng, cool[:, r:])
             self.fire.add(obs[:, :r], cool[:, :r], a_red, p)
             obs_b[k] = obs[:, :r]
@@ -642,7 +760,14 @@ class PPOTrainer(_Runner):
             rew_b[k] = res.rewards[:, :r]
             self.t_now += 1
             self._obs = res.obs
-            if self.t_now == p.t_max or res.terminated.any():
+            ended = self.t_now == p.t_max or bool(res.terminated.any())
+            if phi is not None:  # training reward only: the arena's returns and winner stay Table 1
+                f = shape_w * shaping_reward(
+                    phi, posture_potential(res.obs, r), np.full(e, ended), cfg.learner.gamma
+                )
+                rew_b[k] += f
+                self.shaping_sum += float(f.sum())
+            if ended:
                 done_b[k] = True
                 if cfg.learner.win_bonus:
                     rew_b[k] += cfg.learner.win_bonus * win_sign(self.arena.winner())[:, None]
@@ -663,6 +788,9 @@ class PPOTrainer(_Runner):
         ro, rows = self.collect()
         t1 = time.perf_counter()
         m = self.algo.learn(ro)
+        if self.cfg.shaping_weight:
+            m.update(shaping_weight=self.shaping_weight, shaping_per_step=self.shaping_sum / ro.steps)
+            self.shaping_sum = 0.0
         dt_learn = time.perf_counter() - t1
         self.wall_s += dt_learn
         m.update(rollout_s=t1 - t0, learn_s=dt_learn)
@@ -682,6 +810,19 @@ class PPOTrainer(_Runner):
             self.t_now = 0
 
         return commit
+
+
+def init_actor_from_policy(algo: MAPPO, path: str | Path, red_names: list[str]) -> None:
+    """Start a MAPPO actor from a policy file's red actors (TrainConfig.init_policy); ValueError naming the file."""
+    from uav_duel_agents.policy_file import load_policy
+
+    pf = load_policy(path)
+    names = [n for n in red_names if n in pf.actors] or list(pf.actors)[: len(red_names)]
+    actors = [pf.actors[n] for n in names]
+    try:
+        algo.init_actor([a.tensors() for a in actors], actors[0].features)
+    except (KeyError, ValueError) as e:
+        raise ValueError(f"init_policy {path}: {e}") from None
 
 
 def make_trainer(cfg: TrainConfig, out_dir: str | Path | None = None, command: str | None = None) -> _Runner:

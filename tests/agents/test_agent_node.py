@@ -228,6 +228,31 @@ def test_agent_flies_a_policy_file_and_takes_only_newer_live_weights(
 
 
 @pytest.mark.ros
+def test_agent_flies_a_file_sampled_at_the_files_tau(ros: RosProcesses, tmp_path: Path) -> None:
+    """A file whose flight says "sample at tau 2" is flown so by an agent (flight:=file, the default): the
+    distribution of its actions, not the parsed metadata. Logits favour TURN_LEFT by 2: greedy would give it
+    always, tau 1 with P = e^2 / (e^2 + 5) = 0.596, tau 2 with P = e / (e + 5) = 0.352."""
+    from uav_duel_agents.policy_file import save_policy
+
+    tensors = biased_tensors(Action.TURN_LEFT)
+    tensors["fc1.bias"][int(Action.TURN_LEFT)] = 2.0
+    path = tmp_path / "sampled.safetensors"
+    save_policy(path, {"adv1": tensors}, {"flight": {"mode": "sample", "tau": 2.0}})
+    agent = start_agent(
+        ros, "adv1", "policy:=actor", f"policy_file:={path}", "live_weights:=false", "seed:=3"
+    )
+    n = 240
+    with ros_context(ros.domain_id) as ctx:
+        probe = Probe(ctx, ["adv1"])
+        acts = [probe.step("adv1", 1 + k // 100, k % 100).action for k in range(n)]
+        probe.close()
+    left = sum(a == Action.TURN_LEFT for a in acts) / n
+    assert abs(left - np.exp(1.0) / (np.exp(1.0) + 5.0)) < 0.11, left  # 3.5 sd; tau 1 is 7 sd away
+    assert len(set(acts)) >= 4, acts
+    assert agent.alive(), agent.output()
+
+
+@pytest.mark.ros
 def test_bad_parameters_stop_the_agent_with_a_clear_error(ros: RosProcesses, tmp_path: Path) -> None:
     bad = [
         ("uav:=adv9",),

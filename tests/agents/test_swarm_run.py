@@ -151,6 +151,47 @@ def test_on_failure_continue_keeps_flying_and_exits_nonzero_at_the_end(
 
 
 @pytest.mark.ros
+def test_on_failure_restart_brings_a_killed_agent_back_and_stops_after_the_limit(
+    ros: RosProcesses, tmp_path: Path
+) -> None:
+    """As ROS 2 launch's respawn: kill -9 of an agent, it comes back (same command line and keyring) and the
+    swarm ends 0 with its arena; an agent that keeps dying stops the swarm after restart_limit restarts."""
+    arena_done, agt1_dies = tmp_path / "arena.exit", tmp_path / "agt1.exit"
+    fakes = {
+        "a1/arena": {"exit_when": str(arena_done)},
+        "a1/agt1": {"exit_when": str(agt1_dies), "exit_code": 3},
+    }
+    top = {"on_failure": "restart", "restart_limit": 2, "restart_delay_s": 0.1}
+    run = SwarmRun(ros, tmp_path, swarm_file(**top), fakes)
+    pids = run.wait_started(3)
+    wait_for(lambda: "fake agt1" in run.output() and "fake arena" in run.output(), 30, "the fakes up")
+    os.kill(pids["a1/agt1"], signal.SIGKILL)
+    back = re.compile(r"restarted a1/agt1 \(pid (\d+), restart 1\)")
+    wait_for(lambda: back.search(run.output()) is not None, 30, f"agt1 restarted\n{run.output()}")
+    again = int(back.search(run.output()).group(1))  # type: ignore[union-attr]
+    wait_for(lambda: run.output().count("fake agt1 pid") == 2, 30, "the restarted agt1 up")
+    assert again != pids["a1/agt1"] and pid_alive(again) and run.proc.alive()
+    assert re.search(r"a1/agt1 \(pid \d+\) died unexpectedly with exit code -9", run.output())
+    agt1_dies.touch()  # from now on agt1 dies at every start: restart 2, then the limit
+    rc = run.wait_exit()
+    out = run.output()
+    assert rc == 1, out
+    assert "restart 2 of 2" in out and "a1/agt1: restarted 2 times, died again" in out, out
+    assert "on_failure: restart -> stopping the swarm" in out, out
+    assert not [p for p in (*pids.values(), again) if pid_alive(p)], out
+    # the same with the agent killed once and the arena then done: the swarm ends 0
+    arena_done.unlink(missing_ok=True)
+    agt1_dies.unlink()
+    run = SwarmRun(ros, tmp_path, swarm_file(**top), fakes)
+    pids = run.wait_started(3)
+    wait_for(lambda: "fake agt1" in run.output(), 30, "the fake agt1 up")
+    os.kill(pids["a1/agt1"], signal.SIGKILL)
+    wait_for(lambda: run.output().count("fake agt1 pid") == 2, 30, f"agt1 back\n{run.output()}")
+    arena_done.touch()
+    assert run.wait_exit() == 0, run.output()
+
+
+@pytest.mark.ros
 def test_a_swarm_killed_with_sigkill_takes_its_children_along(ros: RosProcesses, tmp_path: Path) -> None:
     run = SwarmRun(ros, tmp_path, swarm_file(), {"a1/arena": {}, "a1/agt1": {}})
     pids = run.wait_started(3)

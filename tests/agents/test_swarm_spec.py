@@ -236,10 +236,12 @@ def test_launch_file_builds_the_same_nodes_as_the_runner(
     # each node gets its own keyring of this launch (as from the swarm runner), the recorder none
     for n, p in zip(nodes, load_swarm_file(DEFAULT).processes, strict=True):
         env = n.kwargs["additional_env"]
-        assert env == {"UAV_DUEL_KEYRING": str(keys / auth.keyring_file_name(p.name))}, p.name
+        ring = {"UAV_DUEL_KEYRING": str(keys / auth.keyring_file_name(p.name))}
+        assert env == {**ring, auth.INSECURE_ENV: "0"}, p.name  # fail closed (require_auth), not inherited
         assert auth.load_keyring(env["UAV_DUEL_KEYRING"]) is not None
     insecure = opaque.kwargs["function"]({"swarm_file": str(DEFAULT), "keys_dir": "", "insecure": "true"})
-    assert all(a.kwargs.get("additional_env") is None for a in insecure if type(a).__name__ == "Node")
+    envs = [a.kwargs.get("additional_env") for a in insecure if type(a).__name__ == "Node"]
+    assert envs and all(e == {auth.INSECURE_ENV: "1"} for e in envs)  # no keys, require_auth off
     expected = load_swarm_file(DEFAULT).processes
     got = [
         (
@@ -290,26 +292,37 @@ def test_each_process_is_given_only_the_keys_it_needs(tmp_path: Path) -> None:
     assert sorted(p.name for p in (tmp_path / "k").iterdir()) == sorted(p.name for p in again.values())
 
 
-def test_compose_gives_every_node_the_keyring_of_its_role() -> None:
+def test_compose_gives_every_node_only_its_own_keyring_unprivileged_and_read_only() -> None:
     """docker/compose.yaml (not runnable here: no Docker) is valid YAML whose `keys` service makes the keys of
-    docker/swarm.yaml, and every node container reads exactly the keyring key_needs gives its role."""
+    docker/swarm.yaml and moves each process's keyring (key_needs) into a volume of its service's own; every
+    node container mounts only that volume, read-only, the recorder none; all run as uid 1000 on a read-only
+    root file system (issue 22, item 3)."""
+    import re
+
     import yaml
 
     repo = Path(__file__).resolve().parents[2]
     compose = yaml.safe_load((repo / "docker" / "compose.yaml").read_text())
     services = compose["services"]
     keys = services.pop("keys")
-    assert "--make-keys" in keys["command"] and "/uav_duel/docker/swarm.yaml" in keys["command"]
+    script = keys["command"][-1]
+    assert "--make-keys /tmp/keys" in script and "/uav_duel/docker/swarm.yaml" in script
     needs = key_needs(parse_swarm(yaml.safe_load((repo / "docker" / "swarm.yaml").read_text())))
-    rings = {}
+    moved = dict(re.findall(r"^mv /tmp/keys/(\S+) /keys/(\w+)/keyring\.json$", script, re.MULTILINE))
+    # every process's keyring goes to the service of its name, into that service's volume only
+    assert moved == {auth.keyring_file_name(p): p.split("/")[-1] for p in needs}
+    assert sorted(keys["volumes"]) == sorted(f"keys_{s}:/keys/{s}" for s in moved.values())
+    assert keys["network_mode"] == "none"
+    for name, svc in {**services, "keys": keys}.items():
+        assert svc["user"] == "1000:1000" and svc["read_only"] is True and "/tmp" in svc["tmpfs"], name
     for name, svc in services.items():
         assert svc["depends_on"]["keys"]["condition"] == "service_completed_successfully", name
-        assert "keys:/keys" in svc["volumes"] and svc["environment"]["ROS_DOMAIN_ID"] == "42", name
-        ring = svc["environment"].get("UAV_DUEL_KEYRING")
-        if ring is not None:
-            rings[ring] = name
-    expected = {f"/keys/{auth.keyring_file_name(p)}": p for p in needs}
-    assert sorted(rings) == sorted(expected)  # the recorder checks nothing: no keyring
-    for path, service in rings.items():
-        assert expected[path].split("/")[-1] == service, (path, service)
-    assert "recorder" in services and "UAV_DUEL_KEYRING" not in services["recorder"]["environment"]
+        assert svc["environment"]["ROS_DOMAIN_ID"] == "42", name
+        key_mounts = [v for v in svc["volumes"] if v.startswith("keys")]
+        if name in moved.values():
+            assert key_mounts == [f"keys_{name}:/keys:ro"], name  # its own volume only, read-only
+            assert svc["environment"]["UAV_DUEL_KEYRING"] == "/keys/keyring.json", name
+        else:  # the recorder checks nothing: no key at all
+            assert key_mounts == [] and "UAV_DUEL_KEYRING" not in svc["environment"], name
+    assert "recorder" in services and set(moved.values()) == set(services) - {"recorder"}
+    assert sorted(compose["volumes"]) == sorted(f"keys_{s}" for s in moved.values())

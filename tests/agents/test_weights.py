@@ -195,6 +195,7 @@ def test_exploration_round_trip_and_rejections() -> None:
 def test_key_from_file_or_environment(tmp_path: Path) -> None:
     f = tmp_path / "hmac.key"
     f.write_bytes(KEY + b"\n")
+    f.chmod(0o600)  # a key file must be owner-only (auth.read_private_file)
     assert load_key(f, env={}) == KEY
     assert load_key(None, env={"UAV_DUEL_HMAC_KEY_FILE": str(f)}) == KEY
     assert load_key(None, env={"UAV_DUEL_HMAC_KEY": "s" * 20}) == b"s" * 20
@@ -264,3 +265,27 @@ def test_signed_exploration(tmp_path: Path) -> None:
 
 def check_signed(msg, ring: auth.Keyring):
     return weights_from_msg(msg, "adv1", OBS, ACT, ring=ring)
+
+
+def test_a_forged_oversized_message_is_refused_before_its_payload_is_built(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Sizes first (issue 22, item 9): with the keyring, a forged ActorWeights whose shapes or data are too large
+    or inconsistent is refused by its structure before the canonical payload (all of its data) is made."""
+    from uav_duel_agents import weights as wmod
+
+    _, agent, _ = _rings(tmp_path)
+    big = weights_to_msg("adv1", 4, "x", tensors())
+    big.tensors[0].shape = [wmod.MAX_FLOATS, 2]  # claims more values than any actor
+    lying = weights_to_msg("adv1", 4, "x", tensors())
+    lying.data = array.array("f", [0.0] * (len(lying.data) + 1000))
+    named = weights_to_msg("adv1", 4, "x" * (wmod.MAX_STRING + 1), tensors())
+
+    def never(_msg: object) -> bytes:
+        raise AssertionError("the payload was built before the size checks")
+
+    monkeypatch.setattr(wmod, "weights_payload", never)
+    for msg in (big, lying, named):
+        with pytest.raises(WeightsRejected) as err:
+            wmod.weights_from_msg(msg, "adv1", OBS, ACT, ring=agent)
+        assert err.value.reason == "size"

@@ -152,6 +152,8 @@ def test_metadata_yaml_is_version_9_as_jazzy_writes_it(tmp_path: Path) -> None:
     assert info["version"] == 9 and info["storage_identifier"] == "mcap" and info["ros_distro"] == "jazzy"
     assert info["message_count"] == len(sent)
     assert info["relative_file_paths"] == ["meta_0.mcap"]
+    # owner-only: the bag holds every tagged message of the run (a replay source, docs/faults.md)
+    assert (bag / "meta_0.mcap").stat().st_mode & 0o777 == 0o600 and bag.stat().st_mode & 0o777 == 0o700
     assert info["compression_format"] == "" and info["compression_mode"] == ""
     assert info["custom_data"] == {"note": "x"}
     assert info["files"][0]["path"] == "meta_0.mcap" and info["files"][0]["message_count"] == len(sent)

@@ -101,17 +101,18 @@ def test_scripted_beats_random() -> None:
     assert np.mean(arena.winner() == WIN_BLUE) > 0.8
 
 
-def test_unequal_teams_need_team() -> None:
+@pytest.mark.parametrize("name", ["scripted", "flee", "circle", "turret", "evader"])
+def test_unequal_teams_need_team(name: str) -> None:
     p = ArenaParams(n_red=2, n_blue=3)
     arena = BatchArena(p, n_envs=3, seed=0)
     obs = arena.reset()
     with pytest.raises(ValueError, match="team"):
-        PILOTS["scripted"](obs, None, p)
-    act = PILOTS["scripted"](obs, None, p, team=np.asarray(p.teams))
+        PILOTS[name](obs, None, p)
+    act = PILOTS[name](obs, None, p, team=np.asarray(p.teams))
     assert act.shape == (3, 5)
     # Row by row with a scalar team gives the same answer.
     for i, t in enumerate(p.teams):
-        np.testing.assert_array_equal(PILOTS["scripted"](obs[:, i], None, p, team=t), act[:, i])
+        np.testing.assert_array_equal(PILOTS[name](obs[:, i], None, p, team=t), act[:, i])
 
 
 def test_bad_obs_shape() -> None:
@@ -132,3 +133,71 @@ def test_pilots_take_a_single_observation() -> None:
         assert all(np.ndim(a) == 0 for a in single), name
         assert [int(a) for a in single] == batched.tolist(), name
     assert len(set(PILOTS["random"](np.repeat(obs[:1], 60, 0), np.random.default_rng(1)).tolist())) == 6
+
+
+# --- the panel's pilots of other styles (flee, circle, turret, evader) on hand-made states -------------------
+# adv1 at the centre heading +x; its nearest enemy agt1 is placed by each test; the others are far away.
+def centre_obs(enemy, yaw=0.0, speed=0.5, me=(0.0, 0.0)):  # type: ignore[no-untyped-def]
+    pos = [list(me), [-0.8, -0.8], [-0.8, 0.8], list(enemy), [0.8, 0.8], [0.8, -0.8]]
+    return obs_of(pos, [yaw, 0.0, 0.0, math.pi, math.pi, math.pi], speed)[0]
+
+
+def test_flee_turns_away_then_runs_at_full_speed() -> None:
+    flee = PILOTS["flee"]
+    assert flee(centre_obs([0.3, 0.2]), None) == R  # enemy ahead-left: turn right, away from it
+    assert flee(centre_obs([0.3, -0.2]), None) == L  # ahead-right: turn left
+    assert flee(centre_obs([-0.3, 0.0], speed=0.5), None) == ACC  # dead behind: accelerate ...
+    assert flee(centre_obs([-0.3, 0.0], speed=1.0), None) == H  # ... up to v_max, then hold
+    # On the course away from an enemy up-left (bearing -33.7 deg): at the centre it runs straight on ...
+    course = math.atan2(-0.3, 0.45)
+    assert flee(centre_obs([-0.45, 0.3], yaw=course), None) == ACC
+    # ... near the east wall the same geometry would run into the wall: it turns back inward (to the right).
+    assert flee(centre_obs([0.5, 0.3], me=(0.95, 0.0), yaw=course), None) == R
+    # A shot that counts is taken: the enemy 0.1 ahead.
+    assert flee(centre_obs([0.1, 0.0]), None) == FIRE
+    assert flee(centre_obs([0.1, 0.0]), None, cooldown=2) != FIRE
+
+
+def test_circle_keeps_its_turn_at_half_speed() -> None:
+    circle = PILOTS["circle"]
+    for enemy in ([0.5, 0.5], [-0.5, 0.0], [0.0, -0.5]):
+        for yaw in (0.0, 2.0, -2.5):
+            assert circle(centre_obs(enemy, yaw=yaw, speed=0.5), None) == L
+    assert circle(centre_obs([0.5, 0.5], speed=0.8), None) == DEC
+    assert circle(centre_obs([0.5, 0.5], speed=0.2), None) == ACC
+    assert circle(centre_obs([0.5, 0.5], speed=0.59), None) == L  # within half a speed step a_max of 0.5
+    assert circle(centre_obs([0.1, 0.0]), None) == FIRE
+    # Flown in the arena it stays on one circle: every UAV turns left at every step after the speed is set.
+    arena = BatchArena(ArenaParams(spawn_speed=0.5), n_envs=2, seed=1)
+    obs = arena.reset()
+    for _ in range(30):
+        act = circle(obs, None, cooldown=np.full(obs.shape[:2], 5))  # never ready: no FIRE
+        assert (act == L).all()
+        obs = arena.step(act).obs
+
+
+def test_turret_flies_to_its_corner_then_faces_the_enemy() -> None:
+    turret = PILOTS["turret"]
+    # At (0.3, 0.2) heading +x the nearest corner (1, 1) is up-left: turn left, whatever the enemy does.
+    assert turret(centre_obs([0.6, -0.1], me=(0.3, 0.2)), None) == L
+    # Heading -y from (0.3, -0.2) the nearest corner (1, -1) is to the left (bearing -45 deg vs -90 deg).
+    assert turret(centre_obs([0.6, 0.5], me=(0.3, -0.2), yaw=-math.pi / 2), None) == L
+    # Heading straight at its corner: hold.
+    assert turret(centre_obs([0.0, -0.5], me=(0.5, 0.5), yaw=math.pi / 4), None) == H
+    # In the corner (|x|, |y| >= 0.9) it turns toward the nearest enemy instead: enemy to its right.
+    assert turret(centre_obs([0.6, 0.95], me=(0.98, 0.98), yaw=math.pi / 2), None) == L
+    assert turret(centre_obs([0.95, 0.6], me=(0.98, 0.98), yaw=math.pi), None) == L
+    assert turret(centre_obs([0.95, 0.6], me=(0.98, 0.98), yaw=0.0), None) == R
+    assert turret(centre_obs([0.9, 0.95], me=(0.98, 0.98), yaw=math.pi), None) == FIRE
+
+
+def test_evader_hunts_ahead_and_breaks_away_from_behind() -> None:
+    evader, scripted = PILOTS["evader"], PILOTS["scripted"]
+    ahead = centre_obs([0.3, 0.2])
+    assert evader(ahead, None) == scripted(ahead, None) == L  # ahead-left: pursue (turn toward)
+    close_behind = centre_obs([-0.2, 0.1])  # within 3 r_hit, behind-left: break away to the right
+    assert evader(close_behind, None) == R and scripted(close_behind, None) == L
+    far_behind = centre_obs([-0.7, 0.1])  # behind but far: turn to hunt it
+    assert evader(far_behind, None) == scripted(far_behind, None) == L
+    assert evader(centre_obs([-0.2, 0.0], speed=0.5), None) == ACC  # dead behind and close: run
+    assert evader(centre_obs([0.1, 0.0]), None) == FIRE

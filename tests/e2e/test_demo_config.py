@@ -97,7 +97,7 @@ def test_fly_file_flies_the_shipped_policy(tmp_path: Path) -> None:
     (tmp_path / "swarm.yaml").write_text(yaml.safe_dump(d))
     cfg = load_swarm_file(tmp_path / "swarm.yaml")
     red = [p.params for p in cfg.processes if p.role == "agent" and p.params["uav"].startswith("adv")]
-    shipped = (FLY.parent.parent / "policies" / "mappo_red.safetensors").resolve()
+    shipped = (FLY.parent.parent / "policies" / "hunter_red.safetensors").resolve()
     assert {Path(r["policy_file"]) for r in red} == {shipped}
     assert all(r["live_weights"] is False for r in red)
     assert [p.params["output"] for p in cfg.processes if p.role == "recorder"] == [str(tmp_path / "bag")]

@@ -102,15 +102,21 @@ def test_league_tiny(tmp_path: Path) -> None:
         (rdir / "done.json").write_text(json.dumps({"episodes": 1}))
     doc = tmp_path / "RESULTS.md"
     doc.write_text("# R\n\nprose stays\n")
-    args = ["--protocols", str(proto), "--results", str(tmp_path / "results"), "--episodes", "20",
+    args = ["--protocols", str(proto), "--results", str(tmp_path / "results"), "--episodes", "10",
             "--doc", str(doc), "--figure", str(tmp_path / "elo.png")]  # fmt: skip
     assert league.main(args) == 0
     out = json.loads((tmp_path / "results" / "league" / "league.json").read_text())
-    assert out["players"] == ["pilot:random", "pilot:idle", "pilot:scripted", "syn/cm-maddpg/seed0",
-                              "syn/cm-maddpg/seed1"]  # fmt: skip
+    pilots = [f"pilot:{p}" for p in league.PILOTS]
+    assert pilots[:3] == ["pilot:random", "pilot:scripted", "pilot:idle"] and len(pilots) >= 7  # the core's
+    assert out["players"] == [*pilots, "syn/cm-maddpg/seed0", "syn/cm-maddpg/seed1"]
+    k = len(out["players"])
     score, games = np.array(out["score"]), np.array(out["games"])
-    np.testing.assert_allclose(games, 40 * (1 - np.eye(5)))  # 20 games on each side of every pairing
+    np.testing.assert_allclose(games, 20 * (1 - np.eye(k)))  # 10 games on each side of every pairing
     np.testing.assert_allclose(score + score.T, games)
-    assert out["elo"][0] == 1000.0 and out["elo"][2] == max(out["elo"])  # the scripted pilot is on top
+    elo = dict(zip(out["players"], out["elo"], strict=True))
+    assert elo["pilot:random"] == 1000.0 and elo["pilot:scripted"] > elo["syn/cm-maddpg/seed0"]
+    nash = np.array(out["nash_average"])
+    assert nash.shape == (k,) and nash.max() <= out["nash_exploitability"] + 1e-9 < 0.05
+    assert abs(sum(out["nash_mixture"]) - 1.0) < 1e-3
     text = doc.read_text()
     assert "prose stays" in text and "| syn/cm-maddpg | 2 |" in text and (tmp_path / "elo.png").is_file()

@@ -110,3 +110,49 @@ def test_elo_ratings_refuse_inconsistent_tables() -> None:
         pl.elo_ratings(np.array([[0, 8], [3, 0]], dtype=float), games)  # 8 + 3 != 10
     with pytest.raises(ValueError, match="square"):
         pl.elo_ratings(np.zeros((2, 3)), np.zeros((2, 3)))
+
+
+def _round_robin(win: np.ndarray, n: int = 100) -> tuple[np.ndarray, np.ndarray]:
+    """(score, games) of n games a pair, i taking win[i, j] of the points against j."""
+    games = np.full(win.shape, float(n))
+    np.fill_diagonal(games, 0.0)
+    return win * games, games
+
+
+def test_nash_averaging_of_rock_paper_scissors_is_uniform_and_a_clone_changes_nothing() -> None:
+    from uav_duel_learner.ratings import nash_average
+
+    rps = np.array([[0.5, 1.0, 0.0], [0.0, 0.5, 1.0], [1.0, 0.0, 0.5]])
+    skill, p, gap = nash_average(*_round_robin(rps))
+    np.testing.assert_allclose(p, 1 / 3, atol=1e-3)
+    np.testing.assert_allclose(skill, 0.0, atol=1e-3)
+    assert gap < 1e-3
+    # Add many copies of player 2 (2 beats 0, loses to 1): a plain mean over opponents now favours player 1,
+    # who beats all the clones; the Nash average is unchanged.
+    k = 6
+    big = np.full((3 + k, 3 + k), 0.5)
+    big[:3, :3] = rps
+    for c in range(3, 3 + k):
+        big[c, :3] = rps[2]
+        big[:3, c] = rps[:, 2]
+    skill, p, gap = nash_average(*_round_robin(big))
+    mean = (big.sum(1) - 0.5) / (len(big) - 1)
+    assert mean[1] > mean[0] + 0.3
+    np.testing.assert_allclose(skill, 0.0, atol=2e-3)
+    assert gap < 2e-3
+
+
+def test_nash_averaging_puts_no_mass_on_a_dominated_player_and_ranks_a_dominant_one_first() -> None:
+    from uav_duel_learner.ratings import nash_average
+
+    # 0 beats everyone; 1 and 2 play rock-paper-scissors with 3; 4 loses to everyone.
+    w = np.full((5, 5), 0.5)
+    w[0, 1:] = 0.9
+    w[1:, 0] = 0.1
+    w[1, 2], w[2, 3], w[3, 1] = 0.8, 0.8, 0.8
+    w[2, 1], w[3, 2], w[1, 3] = 0.2, 0.2, 0.2
+    w[4, 1:4], w[1:4, 4] = 0.2, 0.8
+    skill, p, gap = nash_average(*_round_robin(w))
+    assert p[0] > 0.99 and gap < 1e-3
+    assert int(np.argmax(skill)) == 0 and skill[0] == pytest.approx(0.0, abs=1e-3)
+    np.testing.assert_allclose(skill[1:], -0.8, atol=1e-2)  # everyone else loses 0.1-0.9 to the Nash player

@@ -1,16 +1,18 @@
 """A rogue node on a keyed swarm's domain: forges and replays states, the arena's feed and the learner's status.
 
-    python rogue_feed.py NAMESPACE KEYRING N_ENVS LEARNER_PREFIX [--ros-args ...]
+    python rogue_feed.py NAMESPACE KEYRING N_ENVS LEARNER_PREFIX ARENA_KEYRING [--ros-args ...]
 
 KEYRING is an agent's keyring (a compromised agent: its own action and state keys, the learner's public key,
-the run id); N_ENVS picks the messages (1: ArenaState, TransitionBatch, EpisodeResult; > 1: the batched ones).
+the run id), ARENA_KEYRING the arena's (a compromised arena: its feed key); N_ENVS picks the messages (1: ArenaState, TransitionBatch, EpisodeResult; > 1: the batched ones).
 The moment a real message appears it publishes, on the same topic:
 - states (to every agent): ``untagged`` (a moved UAV, no tags), ``moved`` (a moved UAV under the real tags),
   ``mine`` (a moved UAV, the first UAV's slot tagged with this agent's own state key over that UAV's
-  payload: an agent forging a team mate's states), ``replay`` (the real state of two steps before);
+  payload: an agent forging a team mate's states), ``replay`` (the real state of one step before: the same
+  episode, counter - 1), ``replay_first`` (the first state the rogue saw, at every state of a later episode);
 - the feed (to the learner): ``untagged`` (a copy, seq + 1000, no tag), ``changed`` (rewards or the winner
   changed under the real tag), ``mine`` (a copy tagged with this agent's state key), ``replay`` (the real
-  message again, unchanged);
+  message again, unchanged), ``wrong_arena`` (a copy that names an arena of another namespace, tagged with
+  the arena's own feed key: a compromised arena marking another arena's batches duplicate);
 - the learner's status (to the arena): ``unsigned`` (a huge backlog, no signature), ``bad_signature`` (the
   real one with a raised sequence), ``replay`` (the real one again).
 It prints what it sent and "rogue done" on SIGINT (the test is done with it) or when the arena has been
@@ -66,8 +68,9 @@ def _move(m) -> None:
 
 def main() -> int:
     ns, keyring, n_envs, prefix = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4]
-    ring = auth.load_keyring(keyring)
-    assert ring is not None
+    ring, arena_ring = auth.load_keyring(keyring), auth.load_keyring(sys.argv[5])
+    assert ring is not None and arena_ring is not None
+    feed_key = arena_ring.hmac_key(auth.feed_label(ns))
     (my_state_label,) = (lb for lb in ring.hmac_keys if lb.startswith("state:"))
     my_key = ring.hmac_keys[my_state_label]
     batched = n_envs > 1
@@ -142,15 +145,20 @@ def main() -> int:
                 send("state_moved", moved)
                 forged = _copy(moved)
                 label0 = auth.state_label(ns, m.names[0] if batched else m.uavs[0].name)
+                inc, counter = auth.read_fresh_head(bytes(m.auth), "state")
                 own = auth.tag(my_key, auth.state_payload(
-                    ring.run_id, label0, batched, m.episode, m.step, m.t_max,
+                    ring.run_id, label0, batched, inc, counter, m.episode, m.step, m.t_max,
                     m.opponent_phase if batched else 0, _state_digest(forged),
                 ))  # fmt: skip
-                forged.auth = array.array("B", own + bytes(forged.auth)[auth.TAG_SIZE :])
+                head, rest = bytes(forged.auth)[: auth.FRESH_SIZE], bytes(forged.auth)[auth.FRESH_SIZE :]
+                forged.auth = array.array("B", head + own + rest[auth.TAG_SIZE :])
                 send("state_mine", forged)
-                old = states.get((m.episode, m.step - 2))
+                old = states.get((m.episode, m.step - 1))
                 if old is not None:
                     send("state_replay", old)
+                first = next(iter(states.values()))
+                if first.episode != m.episode:
+                    send("state_replay_first", first)
             elif mtype is TrainingStatus:
                 u = _copy(m)
                 u.update_backlog, u.signature = 2**40, array.array("B")
@@ -177,8 +185,17 @@ def main() -> int:
                     changed.winner = 1 - changed.winner if changed.winner < 2 else 0
                 send("feed_changed", changed)
                 own = _copy(m)
-                own.auth = array.array("B", auth.feed_tag(my_key, ring.run_id, auth.feed_label(ns), own))
+                inc, counter = auth.read_fresh_head(bytes(m.auth), mtype.__name__)
+                own.auth = array.array(
+                    "B", auth.feed_tag(my_key, ring.run_id, auth.feed_label(ns), own, inc, counter + 1)
+                )
                 send("feed_mine", own)
+                wrong = _copy(m)
+                wrong.arena = "/arena2/arena"
+                wrong.auth = array.array(
+                    "B", auth.feed_tag(feed_key, ring.run_id, auth.feed_label(ns), wrong, inc, counter + 1)
+                )
+                send("feed_wrong_arena", wrong)
                 send("feed_replay", m)
     print(f"rogue: sent {dict(sorted(sent.items()))}", flush=True)
     print("rogue done", flush=True)

@@ -178,3 +178,52 @@ def test_weights_forged_with_an_agents_keys_are_refused(ros: RosProcesses, tmp_p
     assert agent.alive()
     log = agent.output()
     assert "(unsigned)" in log and "(bad_signature)" in log and "still flying version 1" in log
+
+
+@pytest.mark.ros
+def test_protocol_nodes_fail_closed_without_the_keys_their_links_need(
+    ros: RosProcesses, tmp_path: Path
+) -> None:
+    """require_auth (the default; the suite's UAV_DUEL_INSECURE=1 cleared here): an arena without a keyring,
+    an agent whose keyring lacks its state key and a learner whose keyring lacks an arena's feed key each
+    refuse to start (exit 2) naming what is missing; the same agent with the switch off starts (issue 22)."""
+    ns = "/closed"
+    rings = auth.make_run_keys(
+        tmp_path / "keys",
+        {
+            "adv1": auth.KeyNeeds([auth.action_label(ns, "adv1")], verify=True),  # no state key
+            "learner": auth.KeyNeeds(sign=True),  # no feed key of /closed
+        },
+    )
+    closed = {auth.INSECURE_ENV: "0"}
+    quick = {"episodes": 1, "t_max": 3, "red_pilot": "idle", "blue_pilot": "idle"}
+    arena = ros.run("uav_duel_sim", "arena", *ros_args(ns, **quick), name="arena", env=closed)
+    agent_args = ros_args(ns, uav="adv1", policy="random")
+    agent = ros.run(
+        "uav_duel_agents", "agent", *agent_args, name="agent",
+        env={**closed, auth.KEYRING_ENV: str(rings["adv1"])},
+    )  # fmt: skip
+    learner = ros.run(
+        "uav_duel_learner", "learner", "--ros-args", "-p", f"arena_namespaces:=['{ns}']", name="learner",
+        env={**closed, auth.KEYRING_ENV: str(rings["learner"])},
+    )  # fmt: skip
+    for proc, missing in (
+        (arena, "there is no keyring"),
+        (agent, f"lacks what this node's links need: {auth.state_label(ns, 'adv1')}"),
+        (learner, f"lacks what this node's links need: {auth.feed_label(ns)}"),
+    ):
+        assert proc.popen.wait(START_TIMEOUT) == 2, proc.output()[-2000:]
+        assert "require_auth is on" in proc.output() and missing in proc.output(), proc.output()[-2000:]
+    opened = ros.run(
+        "uav_duel_agents", "agent", *agent_args, "-p", "require_auth:=false", name="open",
+        env={**closed, auth.KEYRING_ENV: str(rings["adv1"])},
+    )  # fmt: skip
+    with ros_context(ros.domain_id) as ctx:
+        w = Watch(ctx)
+        st = agent_status_topic(ns, "adv1")
+        w.watch_status(st)
+        w.spin_until(
+            lambda: "auth_required" in w.counters(st), START_TIMEOUT, "the open agent's status", [opened]
+        )
+        assert w.counters(st)["auth_required"] == 0 and w.counters(st)["auth_keyring"] == 1
+        w.close()

@@ -100,8 +100,9 @@ def test_forged_and_replayed_states_feed_and_status_are_refused(
         swarm_proc = ros.run("uav_duel_agents", "swarm", str(f), "--keys-dir", str(keys), name="swarm")
         wait_for(learner_ring_path.exists, START_TIMEOUT, "the run's keyrings")
         rogue = ros.python(
-            str(HERE / "rogue_feed.py"), NS, str(rogue_ring), str(n_envs), "/learner", name="rogue"
-        )
+            str(HERE / "rogue_feed.py"), NS, str(rogue_ring), str(n_envs), "/learner",
+            str(keys / auth.keyring_file_name("arena1/arena")), name="rogue",
+        )  # fmt: skip
         learner_ring = auth.load_keyring(learner_ring_path)
         assert learner_ring is not None
         label = auth.feed_label(NS)
@@ -112,10 +113,12 @@ def test_forged_and_replayed_states_feed_and_status_are_refused(
             out = []
             for _, m in got:
                 try:
-                    seen_now = auth.check_feed_tag(key, learner_ring.run_id, label, m)
+                    auth.check_feed_tag(key, learner_ring.run_id, label, m)
                 except auth.AuthError:
                     continue
-                if seen_now not in {bytes(x.auth) for x in out}:
+                if m.arena == "/arena2/arena":  # the compromised arena's: the learner refuses the name
+                    continue
+                if bytes(m.auth) not in {bytes(x.auth) for x in out}:
                     out.append(m)
             return out
 
@@ -123,8 +126,8 @@ def test_forged_and_replayed_states_feed_and_status_are_refused(
             a, g, lr = w.counters(arena_st), w.counters(adv1_st), w.counters(learner_status)
             need = [
                 *(g.get(f"states_rejected_{r}", 0) for r in auth.RECEIVE_REASONS),
-                *(lr.get(f"batches_rejected_{r}", 0) for r in auth.RECEIVE_REASONS),
-                *(lr.get(f"episode_results_rejected_{r}", 0) for r in auth.RECEIVE_REASONS),
+                *(lr.get(f"batches_rejected_{r}", 0) for r in (*auth.RECEIVE_REASONS, "wrong_arena")),
+                *(lr.get(f"episode_results_rejected_{r}", 0) for r in (*auth.RECEIVE_REASONS, "wrong_arena")),
                 *(a.get(f"training_status_rejected_{r}", 0) for r in auth.SIGNATURE_REASONS),
             ]
             # (each node reports on its own period: wait until each has reported the rounds compared)
@@ -140,6 +143,7 @@ def test_forged_and_replayed_states_feed_and_status_are_refused(
         accepted, accepted_results = verified(feed), verified(results)
         w.close()
     assert "rogue done" in rogue.output(), rogue.output()[-3000:]
+    assert not list(keys.glob("*.keyring.json"))  # the run's keys end with it (the private key included)
     arena, adv1, learner = got[arena_st], got[adv1_st], got[learner_status]
     # nothing forged got through: no malformed or duplicate batch reached the learner's checks, every real
     # one was taken, and the arena took the learner's statuses (it starts no episode without one)
@@ -147,6 +151,8 @@ def test_forged_and_replayed_states_feed_and_status_are_refused(
     assert learner["batches_lost"] == 0 and learner["episode_results_duplicate"] == 0, learner
     assert arena["training_status_accepted"] >= 1 and arena["actions_rejected"] == 0, arena
     assert adv1["actions_sent"] >= ROUNDS * T_MAX, adv1
+    # the runner's keys: every protocol node fails closed (require_auth), whatever the suite's environment
+    assert arena["auth_required"] == adv1["auth_required"] == learner["auth_required"] == 1
     out = ros.logs()
     assert "rejected ArenaState" in out and "refused " in out and "learner status refused" in out
     # the same arena and seed, flown by its own pilots, no learner, no rogue: the same feed

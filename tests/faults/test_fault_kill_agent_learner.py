@@ -70,6 +70,7 @@ def test_kill9_agent_then_learner_the_swarm_flies_on_and_loses_nothing(
 
     key_file = tmp_path / "hmac.key"
     key_file.write_text(KEY_TEXT + "\n")
+    key_file.chmod(0o600)  # owner-only, or the nodes refuse it
     cfg = write_config(tmp_path / "learner.yaml", updates_per_step=0.25)
     ckpt, bag = tmp_path / "ckpt", tmp_path / "bag"
     learner_params = {
@@ -322,3 +323,58 @@ def test_kill9_agent_then_learner_the_swarm_flies_on_and_loses_nothing(
     assert resim_main([str(bag)]) == 0, "an episode of the bag does not re-simulate bit for bit"
     phase("every finished episode re-simulates bit for bit")
     assert np.unique([st.episode for _, st in bag_states]).size == len(bag_results) + 1  # + the stopped one
+
+
+def test_kill9_of_an_agent_under_the_runner_restarts_it_and_the_run_completes(
+    ros: RosProcesses, tmp_path: Path
+) -> None:
+    """`on_failure: restart` (issue 22): kill -9 of an agent of a keyed swarm mid-episode; the runner starts it
+    again with its own keyring (fail closed: without it the agent would refuse to start), the arena defaults
+    the dead steps (counted), the new agent process takes the live states (a fresh freshness floor) and
+    rejoins, and the swarm plays every episode and exits 0."""
+    import re
+
+    import yaml
+
+    episodes, ns = 30, "/arena1"  # ~600 steps: the kill lands after the first episode, long before the end
+    swarm = {
+        "episodes": episodes,
+        "on_failure": "restart",
+        "restart_delay_s": 1.5,  # longer than the deadline: the arena defaults at least one dead step
+        "arenas": [
+            {
+                "namespace": "arena1",
+                # six agents and this test's state reader before step 0: the test's result reader (same
+                # participant) has matched by then and misses no result (a loaded run missed the first ones
+                # and waited for 30 results that could no longer come)
+                "params": {"t_max": T_MAX, "action_timeout_s": 1.0, "start_min_subscribers": 7},
+                "red": {"policy": "scripted"},
+                "blue": {"policy": "scripted"},
+            }
+        ],
+    }
+    f = tmp_path / "swarm.yaml"
+    f.write_text(yaml.safe_dump(swarm))
+    with ros_context(ros.domain_id) as ctx:
+        w = Watch(ctx)
+        results = w.collect(EpisodeResult, f"{ns}/{ros_topics.EPISODE_RESULT_TOPIC}", ros_topics.RESULT_QOS)
+        w.collect(ArenaState, f"{ns}/{ros_topics.ARENA_STATE_TOPIC}")  # counts toward the arena's start gate
+        arena_st, victim_st = arena_status_topic(ns), agent_status_topic(ns, VICTIM)
+        w.watch_status(arena_st, victim_st)
+        run = ros.run("uav_duel_agents", "swarm", str(f), "--keys-dir", str(tmp_path / "keys"), name="swarm")
+        w.spin_until(lambda: len(results) >= 1, START_TIMEOUT, "the first episode", [run])
+        pid = int(re.search(rf"started arena1/{VICTIM} \(pid (\d+)\)", run.output()).group(1))  # type: ignore[union-attr]
+        import os
+
+        os.kill(pid, signal.SIGKILL)
+        # Every result while the swarm runs (the test's reader is drained all along), then the swarm's exit.
+        w.spin_until(lambda: len(results) >= episodes, 240, "every episode's result")
+        w.spin_until(lambda: not run.alive(), 60, "the swarm to exit after its last episode")
+        w.close()
+    out = run.output()
+    assert run.popen.returncode == 0, out[-4000:]
+    assert re.search(rf"restarted arena1/{VICTIM} \(pid \d+, restart 1\)", out), out[-4000:]
+    dead = [m.defaulted_actions[K] for _, m in sorted(results, key=lambda r: r[1].episode)]
+    assert len(dead) == episodes and sum(dead) >= 1, dead  # the dead steps defaulted and counted ...
+    assert dead[-1] == 0, dead  # ... and the restarted agent flew the last episode whole
+    assert sum(m.defaulted_actions[j] for _, m in results for j in range(len(NAMES)) if j != K) == 0

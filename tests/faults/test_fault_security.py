@@ -31,6 +31,7 @@ def test_a_rogue_publisher_cannot_make_an_agent_fly_its_weights(ros: RosProcesse
 
     key_file = tmp_path / "hmac.key"
     key_file.write_text(KEY_TEXT)
+    key_file.chmod(0o600)  # owner-only, or the nodes refuse it
     key_file.chmod(0o600)
     learner = start_learner(ros, write_config(tmp_path / "learner.yaml"), key_file=key_file)
     agent = ros.run(

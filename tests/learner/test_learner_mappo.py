@@ -272,3 +272,161 @@ def test_trainer_exports_a_policy_file_that_flies_like_the_learner(tmp_path: Pat
             np.testing.assert_array_equal(v, pf.actors[f"adv{i + 1}"].tensors()[k])
     rows = (tmp_path / "run" / "episodes.csv").read_text().splitlines()
     assert len(rows) == 13 and "fire_opportunities" in rows[0] and ",self-play:ep" in rows[-1]
+
+
+def _ego_cooldowns(n: int) -> np.ndarray:
+    return (np.arange(n * R).reshape(n, R) % 6).astype(np.float32)
+
+
+def test_ego_features_export_with_their_feature_function_and_fly_like_the_learner(tmp_path: Path) -> None:
+    algo = _algo(actor_features="ego-v1")
+    for p in algo.actor.parameters():
+        torch.nn.init.normal_(p, std=0.5)
+    assert algo.actor_sizes[0] == 31 and algo.features.t_cool == 5
+    obs = np.random.default_rng(2).standard_normal((7, R, OBS)).astype(np.float32)
+    cool = _ego_cooldowns(7)
+    with torch.no_grad():
+        want = algo.logits(torch.from_numpy(algo.actor_inputs(obs, cool / 5))).numpy()
+    a, _ = algo.act(obs, greedy=True, cooldown=cool)
+    np.testing.assert_array_equal(a, want.argmax(-1))
+    for i in range(R):
+        got = NumpyActor(algo.export_actor_tensors(i), algo.features).logits(obs[:, i], cool[:, i])
+        np.testing.assert_allclose(got, want[:, i], rtol=1e-4, atol=1e-4)
+    # The cooldown matters (it is an input), so a caller that forgot it would fly another policy.
+    no_cool = NumpyActor(algo.export_actor_tensors(0), algo.features).logits(obs[:, 0])
+    assert not np.allclose(no_cool, want[:, 0], atol=1e-3)
+
+
+@pytest.mark.parametrize("features", ["raw", "ego-v1"])
+def test_init_actor_inverts_the_export(features: str) -> None:
+    src = _algo(actor_features=features)
+    for p in src.actor.parameters():
+        torch.nn.init.normal_(p, std=0.5)
+    dst = MAPPO(PPOConfig.from_dict({"actor_hidden": [16, 16], "critic_hidden": [16], "actor_features": features}),
+                R, B, OBS, NA, seed=9)  # fmt: skip
+    dst.init_actor([src.export_actor_tensors(i) for i in range(R)], src.features)
+    obs = np.random.default_rng(3).standard_normal((6, R, OBS)).astype(np.float32)
+    x = src.actor_inputs(obs, _ego_cooldowns(6) / 5)
+    with torch.no_grad():
+        np.testing.assert_allclose(dst.logits(torch.from_numpy(x)).numpy(), src.logits(torch.from_numpy(x)).numpy(),
+                                   rtol=1e-4, atol=1e-4)  # fmt: skip
+    other = "raw" if features == "ego-v1" else "ego-v1"
+    with pytest.raises(ValueError, match="features"):
+        _algo(actor_features=other).init_actor([src.export_actor_tensors(i) for i in range(R)], src.features)
+    per_uav = _algo(actor_features=features, share_actor=False)
+    for p in per_uav.actor.parameters():
+        torch.nn.init.normal_(p, std=0.5)
+    with pytest.raises(ValueError, match="team-shared actor"):
+        dst.init_actor([per_uav.export_actor_tensors(i) for i in range(R)], per_uav.features)
+
+
+def test_imitate_clones_a_teacher_and_leaves_the_ppo_optimiser_alone() -> None:
+    algo = _algo(actor_features="ego-v1", actor_lr=3e-3)
+    rng = np.random.default_rng(4)
+    obs = rng.uniform(-1, 1, (600, R, OBS)).astype(np.float32)
+    x = algo.actor_inputs(obs, np.zeros((600, R), np.float32))
+    teacher = np.where(x[..., 3] > 0, 1, 2).astype(np.int64)  # turn left when heading has sin > 0, else right
+    adam_before = {k: v.clone() for k, v in algo.state_tensors().items() if "actor_opt" in k}
+    first = algo.imitate(x, teacher, epochs=1, minibatch=100)
+    last = algo.imitate(x, teacher, epochs=30, minibatch=100)
+    assert last["bc_loss"] < first["bc_loss"] and last["bc_agreement"] > 0.95
+    for k, v in algo.state_tensors().items():
+        if "actor_opt" in k:
+            assert torch.equal(v, adam_before[k])
+    with pytest.raises(ValueError, match="imitate"):
+        algo.imitate(obs, teacher, 1, 10)  # raw observations, not the actor's inputs
+
+
+def test_warm_start_clones_the_pilot_before_ppo_and_the_file_says_so(tmp_path: Path) -> None:
+    cfg = _ppo_cfg(warm_start_pilot="scripted", warm_start_rounds=2, warm_start_episodes=4, warm_start_epochs=2,
+                   learner={"actor_hidden": [16], "critic_hidden": [16], "minibatch_size": 8,
+                            "actor_features": "ego-v1"}, episodes=4)  # fmt: skip
+    tr = PPOTrainer(cfg, tmp_path / "run", command="pytest")
+    res = tr.run(progress=False)
+    info = tr.warm_start_info
+    assert [r["flown_by"] for r in info["rounds"]] == ["pilot", "actor"]
+    assert (
+        info["rounds"][1]["samples"] == 2 * info["rounds"][0]["samples"] == 2 * 4 * 20 * 1
+    )  # DAgger aggregates
+    assert info["arena_steps"] == 2 * 4 * 20
+    pf = load_policy(res.policy_path)
+    assert pf.metadata["provenance"]["warm_start"]["pilot"] == "scripted"
+    resumed = PPOTrainer(cfg, tmp_path / "resumed", command="pytest")  # the warm start survives a resume
+    resumed.restore(sorted((tmp_path / "run" / "checkpoints").iterdir())[-1])
+    assert resumed.warm_start_info == info
+    assert pf.metadata["features"]["name"] == "ego-v1"
+    # A second trainer starts from that file: the same actor.
+    again = PPOTrainer(
+        _ppo_cfg(init_policy=str(res.policy_path), learner=cfg.learner.to_dict()), None, "pytest"
+    )
+    obs = np.random.default_rng(5).standard_normal((3, R, OBS)).astype(np.float32)
+    x = tr.algo.actor_inputs(obs, None)
+    with torch.no_grad():
+        np.testing.assert_allclose(again.algo.logits(torch.from_numpy(x)).numpy(),
+                                   tr.algo.logits(torch.from_numpy(x)).numpy(), rtol=1e-4, atol=1e-4)  # fmt: skip
+    with pytest.raises(ValueError, match="warm_start_pilot"):
+        _ppo_cfg(warm_start_pilot="ace")
+
+
+def test_the_pool_holds_fixed_members_beside_snapshots_and_checkpoints_them(tmp_path: Path) -> None:
+    from uav_duel_learner.opponents import SelfPlayPool, pilot_policy
+
+    p = ArenaParams()
+    fixed = [("scripted", pilot_policy("scripted", p)), ("idle", pilot_policy("idle", p))]
+    pool = SelfPlayPool(p, max_size=2, fixed=fixed)
+    snap = [_algo().export_actor_tensors(i) for i in range(R)]
+    for k in range(3):
+        pool.add(f"ep{k}", snap)
+    assert [m["name"] for m in pool.members] == [
+        "scripted",
+        "idle",
+        "ep1",
+        "ep2",
+    ]  # ep0 left, the pilots stay
+    pool.record("scripted", np.array([True] * 10))  # beaten: drawn less
+    w = pool.weights()  # PFSP: (1 - win)^2 + 0.05, normalised; the beaten pilot's win is 0.1 * 1 + 0.9 * 0.5
+    raw = np.array([(1 - 0.55) ** 2, 0.25, 0.25, 0.25]) + 0.05
+    np.testing.assert_allclose(w, raw / raw.sum())
+    drawn = {pool.draw(np.random.default_rng(s))[0] for s in range(40)}
+    assert drawn == {"scripted", "idle", "ep1", "ep2"}
+    meta, arrays = pool.state()
+    assert not any(k.startswith(("pool.0.", "pool.1.")) for k in arrays)
+    again = SelfPlayPool(p, max_size=2, fixed=fixed)
+    again.load_state(meta, arrays)
+    assert [m["name"] for m in again.members] == ["scripted", "idle", "ep1", "ep2"]
+    assert again.members[0]["games"] == 10 and np.allclose(again.weights(), w)
+    with pytest.raises(ValueError, match="fixed members"):
+        SelfPlayPool(p, max_size=2).load_state(meta, arrays)
+
+
+def test_pool_draws_split_the_self_play_arenas() -> None:
+    from uav_duel_learner.opponents import SelfPlayPool, pilot_policy
+
+    p = ArenaParams()
+    pool = SelfPlayPool(p, fixed=[(n, pilot_policy(n, p)) for n in ("scripted", "random", "idle")])
+    cur = Curriculum(
+        parse_curriculum([{"opponents": {"self-play": 3, "scripted": 1}}]), p, pool, pool_draws=3
+    )
+    mix = cur.mix(16, np.random.default_rng(1))
+    sizes = [s.stop - s.start for s in mix.slices]
+    assert sum(sizes) == 16 and sorted(sizes) == [4, 4, 4, 4]
+    assert sum(n.startswith("self-play:") for n in mix.names) == 3
+
+
+def test_a_checkpoint_from_before_a_new_learner_field_still_resumes(tmp_path: Path) -> None:
+    import json
+
+    tr = PPOTrainer(_ppo_cfg(), tmp_path / "run", command="pytest")
+    tr.run(episodes=4, progress=False)
+    ck = tr.checkpoint(tmp_path / "ck")
+    doc = json.loads((ck / "state.json").read_text())
+    del doc["state"]["train_config"]["learner"]["teacher_coef"]  # as written before the field existed
+    del doc["state"]["algo"]["config"]["teacher_coef"]
+    (ck / "state.json").write_text(json.dumps(doc))
+    again = PPOTrainer(_ppo_cfg(), tmp_path / "again", command="pytest")
+    again.restore(ck)
+    assert again.algo.episodes == 4
+    changed = PPOTrainer(_ppo_cfg(learner={"actor_hidden": [8], "critic_hidden": [16], "minibatch_size": 8}),
+                         tmp_path / "changed", command="pytest")  # fmt: skip
+    with pytest.raises(Exception, match="learner differs"):
+        changed.restore(ck)

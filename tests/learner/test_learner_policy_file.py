@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from uav_duel_agents.policy_file import NumpyActor, PolicyFileError, load_policy, save_policy
+from uav_duel_sim.core.features import EGO, FeatureSpec
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "policy-file.md"
 
@@ -45,7 +46,8 @@ def test_round_trip_and_forward(tmp_path: Path) -> None:
     actors = _save(tmp_path / "p.safetensors")
     pf = load_policy(tmp_path / "p.safetensors")
     assert list(pf.actors) == ["adv1", "adv2", "adv3"]
-    assert pf.metadata["format"] == "uav-duel-policy" and pf.metadata["format_version"] == 1
+    assert pf.metadata["format"] == "uav-duel-policy" and pf.metadata["format_version"] == 2
+    assert pf.metadata["features"] == {"name": "raw"}
     assert pf.metadata["provenance"] == {"seed": 7, "command": "test"}
     assert pf.metadata["architecture"]["adv3"] == {"type": "mlp-relu", "sizes": [14, 32, 6]}
     obs = np.random.default_rng(0).standard_normal((20, 14)).astype(np.float32)
@@ -114,7 +116,16 @@ def _rewrite_header(path: Path, edit) -> None:
     ("edit", "match"),
     [
         (lambda h: h["__metadata__"].update(format='"other"'), "format"),
-        (lambda h: h["__metadata__"].update(format_version="2"), "format_version"),
+        (lambda h: h["__metadata__"].update(format_version="3"), "format_version"),
+        (lambda h: h["__metadata__"].update(format_version="true"), "format_version"),
+        (lambda h: h["__metadata__"].pop("features"), "features"),
+        (lambda h: h["__metadata__"].update(features='{"name": "polar"}'), "features"),
+        (
+            lambda h: h["__metadata__"].update(
+                features='{"name": "ego-v1", "n_team": 3, "n_opp": 3, "t_cool": 5}'
+            ),
+            "features ego-v1 give 31",
+        ),
         (lambda h: h["__metadata__"].update(actors='["adv1"]'), "belongs to no listed actor"),
         (lambda h: h["__metadata__"].update(actors="not json"), "JSON"),
         (lambda h: h.pop("__metadata__"), "__metadata__"),
@@ -173,3 +184,42 @@ def test_bad_actor_tensors_are_refused() -> None:
     a = NumpyActor(good)
     with pytest.raises(ValueError, match="obs"):
         a.logits(np.zeros(13, np.float32))
+
+
+SHIPPED_V1 = (
+    Path(__file__).resolve().parents[2] / "ros2_ws/src/uav_duel_agents/policies/cm_maddpg_red.safetensors"
+)
+
+
+def test_a_version_1_file_still_loads_and_reads_the_raw_observation(tmp_path: Path) -> None:
+    pf = load_policy(SHIPPED_V1)
+    assert pf.metadata["format_version"] == 1 and "features" not in pf.metadata
+    a = pf.actors["adv1"]
+    assert a.features.name == "raw" and a.obs_dim == a.in_dim == 14
+    # Written again, it is a version 2 file naming the raw features, with the same logits.
+    save_policy(tmp_path / "v2.safetensors", {n: x.tensors() for n, x in pf.actors.items()}, {})
+    v2 = load_policy(tmp_path / "v2.safetensors").actors["adv1"]
+    obs = np.random.default_rng(5).standard_normal((7, 14)).astype(np.float32)
+    np.testing.assert_array_equal(v2.logits(obs), a.logits(obs))
+
+
+def test_a_version_2_file_carries_its_feature_function(tmp_path: Path) -> None:
+    spec = FeatureSpec(EGO, 3, 3, t_cool=5)
+    actors = {"adv1": _actor(8, (31, 16, 6)), "adv2": _actor(9, (31, 16, 6))}
+    save_policy(tmp_path / "ego.safetensors", actors, {"algorithm": "mappo"}, spec)
+    pf = load_policy(tmp_path / "ego.safetensors")
+    assert pf.metadata["features"] == spec.to_dict()
+    a = pf.actors["adv2"]
+    assert (a.obs_dim, a.in_dim, a.features) == (14, 31, spec)
+    obs = np.random.default_rng(6).standard_normal((9, 14)).astype(np.float32)
+    cool = np.arange(9) % 6
+    want = _reference_logits(actors["adv2"], spec.apply(obs, cool))
+    np.testing.assert_allclose(a.logits(obs, cool), want, rtol=1e-4, atol=1e-5)
+    np.testing.assert_array_equal(a.greedy(obs, cool), want.argmax(-1))
+    assert a.greedy(obs[2], cool[2]) == int(want[2].argmax())
+    with pytest.raises(ValueError, match="obs"):
+        a.logits(np.zeros((2, 31), np.float32))  # features are computed here, not passed in
+    with pytest.raises(PolicyFileError, match="features"):
+        save_policy(tmp_path / "bad.safetensors", {"adv1": _actor(1)}, {}, spec)  # fc0 reads 14, not 31
+    with pytest.raises(PolicyFileError, match="written by save_policy"):
+        save_policy(tmp_path / "bad.safetensors", actors, {"features": {"name": "raw"}})

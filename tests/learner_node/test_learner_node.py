@@ -56,6 +56,7 @@ def test_learns_from_batches_rejects_bad_ones_and_a_real_agent_flies_the_weights
 ) -> None:
     key_file = tmp_path / "hmac.key"
     key_file.write_text("0123456789abcdef-learner-test-key\n")
+    key_file.chmod(0o600)  # owner-only, or the nodes refuse it
     key = wmod.load_key(key_file)
     cfg = write_config(tmp_path / "learner.yaml")
     learner = ros.run(

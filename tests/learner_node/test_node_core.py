@@ -185,6 +185,30 @@ def test_checkpoint_resume_restores_networks_counters_and_versions(tmp_path: Pat
     assert differ == []
 
 
+def test_a_restarted_learner_refuses_the_feed_it_took_before_its_checkpoint(tmp_path: Path) -> None:
+    """The feed's freshness floors are in the checkpoint: a recording of the feed replayed at a learner resumed
+    from it is refused, what the arena sends next is taken (issue 22, item 2)."""
+    from uav_duel_sim import auth
+
+    core, inc = learner(), auth.new_incarnation()
+    link = "/arena1/ TransitionBatch"
+    for counter in (1, 3, 7):
+        core.check_feed_fresh(link, inc, counter)
+    core.check_feed_fresh("/arena1/ EpisodeResult", inc, 5)  # another type: its own floor
+    path = save_checkpoint(tmp_path, core)
+    again = learner()
+    load_checkpoint(path, again)
+    for counter in (1, 3, 7):  # the whole recorded feed, replayed
+        with pytest.raises(auth.AuthError, match="replayed"):
+            again.check_feed_fresh(link, inc, counter)
+    with pytest.raises(auth.AuthError, match="replayed"):
+        again.check_feed_fresh(link, inc - 1, 100)  # an earlier arena incarnation's
+    again.check_feed_fresh(link, inc, 8)  # the live feed goes on
+    again.check_feed_fresh("/arena1/ EpisodeResult", inc, 6)
+    fresh = learner()  # without the checkpoint the replay would be taken: the floors are what refuses it
+    fresh.check_feed_fresh(link, inc, 1)
+
+
 def test_checkpoint_of_another_config_is_refused_naming_the_fields(tmp_path: Path) -> None:
     path = save_checkpoint(tmp_path, learner())
     other = learner(small_cfg(gamma=0.9))

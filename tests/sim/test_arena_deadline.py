@@ -54,6 +54,10 @@ def test_a_deadline_takes_the_answers_waiting_in_the_reader_before_it_defaults(
                 return arena._open and pub.get_subscription_count() >= 1
 
             wait_for(step0_open, 60, "step 0 and the test's writer matched", interval=0.0)
+            # no parameter changes (node_params.refuse_changes): use_sim_time would stop the timers for good
+            res = arena.set_parameters([Parameter("use_sim_time", value=True)])
+            assert not res[0].successful and "fixed at start" in res[0].reason
+            assert not arena.get_parameter("use_sim_time").value
             red = [nm for nm, internal in zip(arena.names, arena._internal, strict=True) if not internal]
             assert len(red) == 3
             # (realtime: its own timer may have stepped while the test spun; nothing runs from here on)

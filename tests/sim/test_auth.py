@@ -133,6 +133,9 @@ def _state_rings(d: Path) -> dict[str, auth.Keyring]:
     return {name: auth.load_keyring(path) for name, path in paths.items()}  # type: ignore[misc]
 
 
+INC, CTR = auth.new_incarnation(), 41  # a state's freshness as the arena would tag it
+
+
 def test_state_tags_one_per_uav_each_checked_with_its_own_key(tmp_path: Path) -> None:
     np = pytest.importorskip("numpy")
     rings = _state_rings(tmp_path / "k")
@@ -140,14 +143,16 @@ def test_state_tags_one_per_uav_each_checked_with_its_own_key(tmp_path: Path) ->
     labels = [auth.state_label("/arena1", u) for u in UAVS]
     keys = [arena.hmac_key(lb) for lb in labels]
     keys[2] = b""  # agt1 flown by the arena's pilot: no tag (zeros)
-    state, cool = np.arange(len(UAVS) * 4, dtype=np.float64).reshape(len(UAVS), 4), np.array([0, 3, 1])
+    state = np.arange(len(UAVS) * 4, dtype=np.float64).reshape(len(UAVS), 4) + 0.5
+    cool = np.array([0, 3, 1])
     digest = auth.state_digest(state, cool)
-    tags = auth.state_tags(keys, arena.run_id, labels, False, 7, 11, 100, 0, digest)
-    assert len(tags) == len(UAVS) * auth.TAG_SIZE and tags[2 * auth.TAG_SIZE :] == bytes(auth.TAG_SIZE)
+    tags = auth.state_tags(keys, arena.run_id, labels, False, INC, CTR, 7, 11, 100, 0, digest)
+    assert len(tags) == auth.FRESH_SIZE + len(UAVS) * auth.TAG_SIZE
+    assert tags[auth.FRESH_SIZE + 2 * auth.TAG_SIZE :] == bytes(auth.TAG_SIZE)
     for i, u in enumerate(UAVS[:2]):
         ring = rings[u]
         args = (ring.run_id, labels[i], i, tags, False, 7, 11, 100, 0, digest)
-        auth.check_state_tag(ring.hmac_key(labels[i]), *args)  # its own tag verifies
+        assert auth.check_state_tag(ring.hmac_key(labels[i]), *args) == (INC, CTR)  # its own tag verifies
     adv1 = rings["adv1"]
     key1 = adv1.hmac_key(labels[0])
 
@@ -158,16 +163,26 @@ def test_state_tags_one_per_uav_each_checked_with_its_own_key(tmp_path: Path) ->
         return e.value.reason
 
     assert refused(b"") == "untagged"
+    assert refused(tags[: auth.FRESH_SIZE + 8]) == "bad_tag"  # too short for a tag
     assert refused(tags, step=12) == "bad_tag"  # a captured state replayed into another step
     assert refused(tags, episode=8) == "bad_tag"
+    assert refused(tags, t_max=101) == "bad_tag"
+    assert refused(tags, phase=1) == "bad_tag"  # another opponent phase
     assert refused(tags, batched=True) == "bad_tag"  # not an ArenaStateBatch's tag
-    moved = state.copy()
-    moved[1, 0] += 1e-9
-    assert refused(tags, digest=auth.state_digest(moved, cool)) == "bad_tag"  # another UAV moved
+    # the freshness head is inside the tag: a recorded state with a raised counter or incarnation
+    for head in (auth.fresh_head(INC, CTR + 1), auth.fresh_head(INC + 1, CTR)):
+        assert refused(head + tags[auth.FRESH_SIZE :]) == "bad_tag"
+    # each field of the state alone (x, y, yaw, speed of another UAV, a cooldown)
+    for col in range(4):
+        moved = state.copy()
+        moved[1, col] += 1e-9
+        assert refused(tags, digest=auth.state_digest(moved, cool)) == "bad_tag", col
     assert refused(tags, digest=auth.state_digest(state, cool + 1)) == "bad_tag"
+    assert refused(tags, digest=auth.state_digest(state[None], cool[None], [1])) == "bad_tag"  # env_ids
     # adv1 (holding only its own state key) forges a state for adv2: adv2's slot does not verify
-    forged = tags[: auth.TAG_SIZE] + auth.tag(key1, auth.state_payload(
-        adv1.run_id, labels[1], False, 7, 11, 100, 0, digest)) + tags[2 * auth.TAG_SIZE :]  # fmt: skip
+    at = auth.FRESH_SIZE + auth.TAG_SIZE
+    forged = tags[:at] + auth.tag(key1, auth.state_payload(
+        adv1.run_id, labels[1], False, INC, CTR, 7, 11, 100, 0, digest)) + tags[at + auth.TAG_SIZE :]  # fmt: skip
     with pytest.raises(auth.AuthError, match="bad_tag"):
         ring2 = rings["adv2"]
         auth.check_state_tag(
@@ -181,22 +196,48 @@ def test_state_tags_one_per_uav_each_checked_with_its_own_key(tmp_path: Path) ->
         )
 
 
-def test_state_order_refuses_an_older_step_of_the_episode() -> None:
-    order = auth.StateOrder()
-    order.check(5, 3)
-    order.check(5, 3)  # a re-sent state: fine
-    order.check(5, 4)
+def _refused(fresh: auth.Freshness, inc: int, counter: int) -> str:
     with pytest.raises(auth.AuthError) as e:
-        order.check(5, 2)
-    assert e.value.reason == "replayed"
-    order.check(9, 0)  # a new episode
-    with pytest.raises(auth.AuthError, match="replayed"):
-        order.check(5, 4)  # a state of the episode left: a capture (it arrived after the next one began)
-    order.check(9, 1)
-    order.check(2, 0)  # an id never seen: a new run of an arena may start anywhere
+        fresh.check(inc, counter)
+    return e.value.reason
 
 
-def test_feed_tags_bind_type_run_arena_and_every_field(tmp_path: Path) -> None:
+def test_state_freshness_refuses_anything_not_newer_than_taken() -> None:
+    order = auth.Freshness(repeat_ok=True)  # an agent's: the arena re-sends the state it waits on
+    order.check(INC, 300)
+    order.check(INC, 300)  # a re-sent state: fine
+    order.check(INC, 301)
+    assert _refused(order, INC, 300) == "replayed"  # one step back
+    assert _refused(order, INC, 299) == "replayed"
+    order.check(INC, 301 + 64 * 101)  # 64 episodes of 100 steps later ...
+    assert _refused(order, INC, 300) == "replayed"  # ... the first one, > 64 episodes back
+    assert _refused(order, INC - 1, 10**9) == "replayed"  # an earlier arena incarnation, however high
+    restarted = auth.new_incarnation()  # the arena restarted: a later incarnation, counting from 1
+    assert restarted > INC
+    order.check(restarted, 1)
+    assert _refused(order, INC, 301 + 64 * 101 + 1) == "replayed"  # the earlier incarnation is left for good
+    order.check(restarted, 2)
+    feed = auth.Freshness()  # the learner's: a feed message is never legitimately sent twice
+    feed.check(INC, 5)
+    assert _refused(feed, INC, 5) == "replayed"
+    feed.check(INC, 9)  # a gap (lost messages) is fine
+    # the floor survives a JSON round trip (a learner checkpoint), and a malformed one is refused
+    back = auth.Freshness()
+    back.load_json(json.loads(json.dumps(feed.to_json())))
+    assert back.floor == (INC, 9) and _refused(back, INC, 9) == "replayed"
+    for bad in ([1], [1, -1], ["1", 2], [True, 2], {"a": 1}, [0, 1 << 64]):
+        with pytest.raises(ValueError, match="incarnation, counter"):
+            back.load_json(bad)
+
+
+def test_incarnations_rise_and_differ() -> None:
+    ids = [auth.new_incarnation() for _ in range(20)]
+    ms = [i >> 22 for i in ids]  # the wall clock part: a later start's is never smaller
+    assert ms == sorted(ms) and ms[0] > 1_767_225_600_000  # (after 2026-01-01)
+    assert len(set(ids)) > 1 and all(0 < i < 1 << 64 for i in ids)  # random below the clock
+
+
+def test_feed_tags_bind_type_run_arena_freshness_and_every_field(tmp_path: Path) -> None:
     from uav_duel_msgs.msg import EpisodeResult, TransitionBatch
 
     rings = _state_rings(tmp_path / "k")
@@ -204,35 +245,30 @@ def test_feed_tags_bind_type_run_arena_and_every_field(tmp_path: Path) -> None:
     label = auth.feed_label("/arena1")
     msg = TransitionBatch(arena="/arena1/arena", seq=3, episode=2, first_step=0, n_steps=1, n_agents=1)
     msg.obs, msg.rewards, msg.terminated = [0.1, 0.2], [0.30000001], [False]
-    msg.auth = auth.feed_tag(arena.hmac_key(label), arena.run_id, label, msg)
+    msg.auth = auth.feed_tag(arena.hmac_key(label), arena.run_id, label, msg, INC, CTR)
     key = learner.hmac_key(label)
-    assert auth.check_feed_tag(key, learner.run_id, label, msg) == bytes(msg.auth)
-    seen = auth.SeenTags(limit=2)
-    seen.check(bytes(msg.auth))
-    with pytest.raises(auth.AuthError, match="replayed"):
-        seen.check(bytes(msg.auth))  # the same message again: captured and re-sent
-    for k in range(3):  # the window is `limit` tags ...
-        seen.check(bytes([k]) * 32)
-    seen.check(bytes(msg.auth))  # (forgotten: the sequence tracking drops an old batch as a duplicate)
-    seen.check(b"\xff" * 32, keep=True)  # ... but a kept one (a seq-0 batch) is never forgotten
-    for k in range(3, 6):
-        seen.check(bytes([k]) * 32)
-    with pytest.raises(auth.AuthError, match="replayed"):
-        seen.check(b"\xff" * 32)
+    assert auth.check_feed_tag(key, learner.run_id, label, msg) == (INC, CTR)
 
     def reason(m: object, lab: str = label) -> str:
         with pytest.raises(auth.AuthError) as e:
             auth.check_feed_tag(key, learner.run_id, lab, m)
         return e.value.reason
 
-    for field, value in (("seq", 4), ("episode", 3), ("first_step", 1), ("terminated", [True])):
-        changed = TransitionBatch(**{f: getattr(msg, f) for f in msg.get_fields_and_field_types()})
+    fields = msg.get_fields_and_field_types()
+    for field, value in (("arena", "/arena2/arena"), ("seq", 4), ("episode", 3), ("first_step", 1),
+                         ("terminated", [True]), ("obs", [0.1, 0.25])):  # fmt: skip
+        changed = TransitionBatch(**{f: getattr(msg, f) for f in fields})
         setattr(changed, field, value)
         assert reason(changed) == "bad_tag", field
-    changed.terminated, changed.rewards = [False], [0.3]  # float32 on the wire: 0.3 is 0.30000001 there
+    changed = TransitionBatch(**{f: getattr(msg, f) for f in fields})
+    changed.rewards = [0.3]  # float32 on the wire: 0.3 is 0.30000001 there
     assert auth.check_feed_tag(key, learner.run_id, label, changed)  # what the receiver decodes verifies
     changed.rewards = [0.3001]
     assert reason(changed) == "bad_tag"
+    for head in (auth.fresh_head(INC, CTR + 1), auth.fresh_head(INC + 1, CTR)):  # freshness inside the tag
+        changed = TransitionBatch(**{f: getattr(msg, f) for f in fields})
+        changed.auth = head + bytes(msg.auth)[auth.FRESH_SIZE :]
+        assert reason(changed) == "bad_tag"
     assert reason(msg, auth.feed_label("/arena2")) == "bad_tag"  # another arena's link
     assert reason(TransitionBatch()) == "untagged"
     assert reason(EpisodeResult(episode=2, auth=msg.auth)) == "bad_tag"  # a tag of another type
@@ -252,3 +288,56 @@ def test_training_status_payload_binds_sequence_and_run(tmp_path: Path) -> None:
     msg.sequence = 5
     other = auth.training_status_label("learner2")
     assert not arena.signature_valid(auth.training_status_payload(arena.run_id, other, msg), sig)
+
+
+def test_fail_closed_names_what_a_node_lacks(tmp_path: Path) -> None:
+    rings = _state_rings(tmp_path / "k")
+    arena_need = auth.arena_key_needs("/arena1", UAVS)
+    assert auth.missing_keys(rings["arena"], arena_need) == [auth.action_label("/arena1", u) for u in UAVS]
+    assert auth.missing_keys(None, auth.learner_key_needs(["/arena1"])) == ["feed:/arena1/", "signing key"]
+    assert auth.missing_keys(rings["learner"], auth.learner_key_needs(["/arena1"])) == []
+    assert auth.missing_keys(rings["adv1"], auth.agent_key_needs("/arena1", "adv1")) == [
+        auth.action_label("/arena1", "adv1"),
+        "verify key",
+    ]
+    with pytest.raises(auth.KeyringError, match="no keyring"):
+        auth.require_keys(None, arena_need, "/arena1/arena")
+    with pytest.raises(auth.KeyringError, match="lacks what this node's links need: action:/arena1/adv1"):
+        auth.require_keys(rings["arena"], arena_need, "/arena1/arena")
+    auth.require_keys(rings["learner"], auth.learner_key_needs(["/arena1/"]), "/learner")  # "/arena1/" alike
+    assert auth.insecure_by_env({auth.INSECURE_ENV: "1"})
+    assert not auth.insecure_by_env({}) and not auth.insecure_by_env({auth.INSECURE_ENV: "0"})
+
+
+def test_secret_files_are_read_from_what_was_opened_owner_only_no_link(tmp_path: Path) -> None:
+    rings = _run_keys(tmp_path / "k")
+    path = tmp_path / "k" / auth.keyring_file_name("arena1/adv1")
+    link = tmp_path / "link.json"
+    link.symlink_to(path)
+    with pytest.raises(auth.KeyringError, match="symbolic link"):
+        auth.load_keyring(link)  # a link planted in place of the keyring is not followed
+    with pytest.raises(auth.KeyringError, match="not a regular file"):
+        auth.read_private_file(tmp_path / "k", "keyring", 100)
+    big = tmp_path / "big.json"
+    big.write_bytes(b" " * 200)
+    big.chmod(0o600)
+    with pytest.raises(auth.KeyringError, match="200 bytes, more than 100"):
+        auth.read_private_file(big, "keyring", 100)
+    if os.geteuid() == 0:  # (as root the test can hand the file to another user)
+        os.chown(path, 12345, -1)
+        with pytest.raises(auth.KeyringError, match="owned by uid 12345"):
+            auth.load_keyring(path)
+        os.chown(path, 0, -1)
+    assert auth.load_keyring(path) == rings["arena1/adv1"]
+
+
+def test_a_feed_message_too_large_is_refused_before_it_is_hashed(monkeypatch: pytest.MonkeyPatch) -> None:
+    from uav_duel_msgs.msg import TransitionBatch
+
+    msg = TransitionBatch(n_steps=1, n_agents=1)
+    msg.obs = [0.0] * 300  # float32: 1,200 bytes
+    auth.check_feed_size(msg, limit=1200)
+    monkeypatch.setattr(auth, "message_digest", lambda *_: pytest.fail("hashed before the size check"))
+    with pytest.raises(auth.AuthError) as e:
+        auth.check_feed_size(msg, limit=1199)
+    assert e.value.reason == auth.OVERSIZED

@@ -22,6 +22,7 @@ from uav_duel_sim.node_params import (
     check,
     declare,
     descriptor,
+    refuse_changes,
 )
 
 TABLE = {
@@ -172,3 +173,17 @@ def test_a_replay_with_a_misspelt_parameter_exits_2_with_one_error(ros: RosProce
     out = proc.output()
     errors = [line for line in out.splitlines() if line.startswith(("[ERROR]", "[FATAL]"))]
     assert len(errors) == 1 and "rat" in errors[0] and "Traceback" not in out, out
+
+
+def test_refuse_changes_refuses_every_parameter_use_sim_time_included(ctx: object) -> None:
+    node = node_with(ctx)
+    try:
+        declare(node, TABLE)
+        assert node.set_parameters([Parameter("live", value=6)])[0].successful  # settable until ...
+        refuse_changes(node)  # ... the protocol node is built
+        for param in (Parameter("live", value=7), Parameter("use_sim_time", value=True)):
+            res = node.set_parameters([param])[0]
+            assert not res.successful and "fixed at start" in res.reason, param.name
+        assert node.get_parameter("live").value == 6 and not node.get_parameter("use_sim_time").value
+    finally:
+        node.destroy_node()

@@ -422,6 +422,7 @@ def test_bad_parameters_exit_2(ros: RosProcesses) -> None:
         (["-p", "port:=70000"], "port"),
         (["-p", "learner_prefix:=learner"], "must be absolute"),
         (["-p", "scene_rat_hz:=5.0"], "unknown parameter"),
+        (["-p", "command_uavs:=['adv9']"], "parameter 'command_uavs': 'adv9' is not one of"),
     ):
         proc = ros.run("uav_duel_sim", "viewer", "--ros-args", *args)
         proc.popen.wait(WAIT)

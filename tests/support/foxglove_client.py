@@ -5,7 +5,7 @@ The server (the Foxglove SDK) sends JSON text frames (``serverInfo``, ``advertis
 little endian), then the payload. The client subscribes with ``{"op": "subscribe", "subscriptions":
 [{"id", "channelId"}]}``. Decoders build from what a channel advertises, as the app does: ``ros2msg``
 schema text + ``cdr`` with mcap's ROS 2 decoder, ``protobuf`` (base64 FileDescriptorSet) with protobuf,
-``jsonschema`` + ``json`` with json.
+``jsonschema`` + ``json`` with json. Client publishing: ``advertise`` a channel, ``publish`` on it.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from websockets.sync.client import ClientConnection, connect
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 _MESSAGE_DATA = 0x01
 _HEADER = struct.Struct("<BIQ")
+_CLIENT_MESSAGE = struct.Struct("<BI")  # a client's message: opcode 0x01, uint32 client channel id
 
 
 class FoxgloveClient:
@@ -89,6 +90,15 @@ class FoxgloveClient:
             subs.append({"id": self._next_sub, "channelId": self.channels[t]["id"]})
             self._next_sub += 1
         self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+
+    def advertise(self, channel_id: int, topic: str, schema_name: str, encoding: str = "json") -> None:
+        """Advertise a client channel (client publishing, as the app's Teleop / Publish panels do)."""
+        ch = {"id": channel_id, "topic": topic, "encoding": encoding, "schemaName": schema_name}
+        self.ws.send(json.dumps({"op": "advertise", "channels": [ch]}))
+
+    def publish(self, channel_id: int, payload: bytes) -> None:
+        """One message on an advertised client channel: opcode 0x01, uint32 channel id, the payload."""
+        self.ws.send(_CLIENT_MESSAGE.pack(_MESSAGE_DATA, channel_id) + payload)
 
     def unsubscribe_all(self) -> None:
         self.ws.send(json.dumps({"op": "unsubscribe", "subscriptionIds": list(self._subs)}))

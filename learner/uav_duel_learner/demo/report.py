@@ -26,6 +26,11 @@ from .spec import DemoOptions, red_names
 COMPARE_WINDOW = 50  # episodes at the start and at the end whose win rates are compared (from the bag)
 EVAL_EPISODES = 400  # games per cell of the final evaluation, in the core
 EVAL_SEED_OFFSET = 1  # evaluation spawns: the run's seed + 1 (not a training seed)
+# Games a cell of the panel the final team plays (python -m uav_duel_learner.panel: 60 cells; 500 games there).
+# Measured at load 13-14 on 2 cores (2026-12-22, the shipped MAPPO team): the panel at 100 games a cell 37 s;
+# judge + baselines 154 s as they ran before (OpenBLAS threads spinning in this unpinned process), 22 s on one
+# BLAS thread: the three together now take less than the two did. A cell's Wilson half-width is <= 0.10.
+PANEL_GAMES = 100
 
 
 def win_rates(wins: list[int], window: int = COMPARE_WINDOW) -> tuple[int, float, float]:
@@ -47,7 +52,7 @@ def export_from_checkpoint(
     cp = read_checkpoint_policy(path)
     from uav_duel_agents.policy_file import NumpyActor
 
-    actors = [NumpyActor(t) for t in cp.actors]
+    actors = [NumpyActor(t, cp.features) for t in cp.actors]
     tau = 1.0  # MAPPO's policy itself; the MADDPG family's sampled flight: softmax(logits) as well
     flight, chosen_by = choose_flight(
         lambda greedy, t: actors_policy(actors, greedy=greedy, tau=t),
@@ -63,7 +68,7 @@ def export_from_checkpoint(
     meta = policy_metadata(cp.algorithm, cp.policy_version, prov, cp.learner_config, params.to_dict(), flight)
     names = red_names()
     return export_policy(
-        run_dir / "policy.safetensors", dict(zip(names, cp.actors, strict=True)), meta
+        run_dir / "policy.safetensors", dict(zip(names, cp.actors, strict=True)), meta, cp.features
     ), chosen_by
 
 
@@ -112,7 +117,7 @@ def finish(opts: DemoOptions, run_dir: Path, figures: dict[str, Any]) -> dict[st
     params = opts.params
     names = uav_names(params.n_red, params.n_blue)
     policy, flight_eval = export_from_checkpoint(run_dir, opts, params)
-    from uav_duel_agents.policy_file import flight_of, load_policy
+    from uav_duel_agents.policy_file import flight_of, load_policy, set_metadata
 
     pf = load_policy(policy)
     figures.update(
@@ -129,8 +134,16 @@ def finish(opts: DemoOptions, run_dir: Path, figures: dict[str, Any]) -> dict[st
         flight_evaluation=flight_eval,
     )
     if opts.baselines:
-        figures["final_team"] = judge(policy, params, opts.seed)
-        figures["core_baselines"] = baselines(opts.blue or "random", opts.seed, params)
+        from uav_duel_sim.threads import one_blas_thread
+
+        from ..panel import metadata_entry, run_panel
+
+        with one_blas_thread():  # this process is not pinned; its games' small matmuls are (panel.py)
+            figures["final_team"] = judge(policy, params, opts.seed)
+            figures["core_baselines"] = baselines(opts.blue or "random", opts.seed, params)
+        if params == ArenaParams():  # the panel's teams are 3v3 in the paper's arena
+            figures["panel"] = metadata_entry(run_panel(policy, PANEL_GAMES, opts.seed + EVAL_SEED_OFFSET))
+            set_metadata(policy, "panel", figures["panel"])  # `make swarm` prints it
     (run_dir / "demo.json").write_text(json.dumps(figures, indent=1, default=str))
     print_figures(opts, run_dir, figures, bag, report, policy)
     figures["_paths"] = {"bag": bag, "report": report, "policy": policy}
@@ -164,6 +177,10 @@ def print_figures(
         print(
             "    (win rate, then its hits - the opponent's per episode; greedy and sampled, both sides: demo.json)"
         )
+    if f.get("panel"):
+        from uav_duel_agents.policy_file import panel_of
+
+        print(f"  the final team's {panel_of({'panel': f['panel']})}")
     print(f"  recorded arenas ({n} episodes in the bag): red win rate first {k} episodes {f['win_rate_start']:.2f}"
           f"  ->  last {k} {f['win_rate_end']:.2f}; all arenas, last {f['training_recent_episodes']} episodes: win "
           f"{f['training_win_rate_recent']:.2f}, {f['training_red_hits_recent']:.1f} red hits per episode"

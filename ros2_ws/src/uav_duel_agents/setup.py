@@ -27,6 +27,8 @@ setup(
             "agent = uav_duel_agents:agent_main",
             "swarm = uav_duel_agents.swarm:main",
             "fly = uav_duel_agents.fly:main",
+            "play = uav_duel_agents.play:main",
+            "keyboard = uav_duel_agents.keyboard:main",
         ],
     },
 )

@@ -3,7 +3,10 @@
 #   ros2 run uav_duel_agents swarm my_swarm.yaml   (yours; relative paths are taken from its folder)
 #   ros2 launch uav_duel_agents swarm.launch.py swarm_file:=my_swarm.yaml   (full ROS installs)
 episodes: 10            # episodes each arena plays; the swarm exits when every arena has finished
-on_failure: stop        # a node that dies unexpectedly: stop (stop the swarm) | continue; both exit 1
+on_failure: restart     # a node that dies unexpectedly: stop (stop the swarm) | continue (both exit 1) |
+                        # restart (an agent: started again, restart_delay_s doubling, restart_limit times; else stop)
+restart_limit: 3
+restart_delay_s: 1.0
 grace_s: 5.0            # Ctrl-C / SIGTERM: SIGINT to every node, SIGKILL after this many seconds
 learner_prefix: /learner
 # key_file: secrets/hmac.key   # HMAC key for live weights (a path: never put the key itself here)

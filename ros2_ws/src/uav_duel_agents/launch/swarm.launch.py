@@ -18,6 +18,8 @@ from typing import Any
 
 
 def generate_launch_description() -> Any:
+    import atexit
+    import shutil
     import tempfile
 
     from launch import LaunchDescription
@@ -28,26 +30,36 @@ def generate_launch_description() -> Any:
     from launch_ros.actions import Node
 
     from uav_duel_agents.swarm import default_swarm_file, load_swarm_file, make_keys
-    from uav_duel_sim.auth import KEYRING_ENV
+    from uav_duel_sim.auth import INSECURE_ENV, KEYRING_ENV
 
     def setup(context: Any) -> list[Any]:
         config = load_swarm_file(LaunchConfiguration("swarm_file").perform(context))
         actions: list[Any] = []
         rings: dict[str, Any] = {}
-        if LaunchConfiguration("insecure").perform(context).lower() in ("true", "1", "yes"):
+        insecure = LaunchConfiguration("insecure").perform(context).lower() in ("true", "1", "yes")
+        if insecure:
             actions.append(
                 LogInfo(msg="[swarm] INSECURE: no keys, nothing is authenticated (docs/faults.md)")
             )
         else:
-            keys_dir = LaunchConfiguration("keys_dir").perform(context) or tempfile.mkdtemp(
-                prefix="uav_duel_keys-"
-            )
+            keys_dir = LaunchConfiguration("keys_dir").perform(context)
+            if not keys_dir:  # a temporary one (owner-only), removed when the launch exits, as the runner's
+                keys_dir = tempfile.mkdtemp(prefix="uav_duel_keys-")
+                atexit.register(shutil.rmtree, keys_dir, True)
             rings = make_keys(config, keys_dir)
             actions.append(LogInfo(msg=f"[swarm] keys of this run: {keys_dir}"))
         arenas: list[Any] = []
         finished: set[int] = set()
         for spec in config.processes:
+            respawn = config.on_failure == "restart" and spec.role == "agent"  # as the runner's restart
+            extra = (
+                {"respawn": True, "respawn_delay": config.restart_delay_s,
+                 "respawn_max_retries": config.restart_limit}
+                if respawn
+                else {}
+            )  # fmt: skip
             node = Node(
+                **extra,
                 package=spec.package,
                 executable=spec.executable,
                 name=spec.node_name,
@@ -55,12 +67,15 @@ def generate_launch_description() -> Any:
                 parameters=[dict(spec.params)],
                 output="screen",
                 emulate_tty=False,
-                additional_env={KEYRING_ENV: str(rings[spec.name])} if spec.name in rings else None,
+                # require_auth (fail closed) is off only where this launch was told insecure:=true
+                additional_env={KEYRING_ENV: str(rings[spec.name]), INSECURE_ENV: "0"}
+                if spec.name in rings
+                else {INSECURE_ENV: "1" if insecure else "0"},
             )
             actions.append(node)
             if spec.role == "arena":
                 arenas.append(node)
-            elif config.on_failure == "stop":
+            elif config.on_failure in ("stop", "restart") and not respawn:
                 actions.append(
                     RegisterEventHandler(
                         OnProcessExit(
@@ -75,7 +90,7 @@ def generate_launch_description() -> Any:
 
         def arena_done(event: Any, _context: Any) -> list[Any]:
             finished.add(id(event.action))
-            if event.returncode != 0 and config.on_failure == "stop":
+            if event.returncode != 0 and config.on_failure != "continue":
                 return [EmitEvent(event=Shutdown(reason=f"an arena exited with code {event.returncode}"))]
             if len(finished) == len(arenas):
                 return [EmitEvent(event=Shutdown(reason="every arena has finished"))]

@@ -7,7 +7,9 @@ weights that chose it. Everything happens in the subscription callback, on preal
 steps in lockstep and waits for all agents, so the agent's per-step work bounds the whole swarm's rate.
 
 Policies: ``actor`` (a numpy MLP from a policy file and/or live weights from the learner; torch is never
-imported), ``random``, ``scripted``, ``idle`` (the core's pilots, on this agent's observation).
+imported), ``random``, ``scripted``, ``idle`` (the core's pilots, on this agent's observation), ``human``
+(a person's Twist and fire commands on uav/<uav>/cmd_vel and uav/<uav>/fire, uav_duel_agents.human,
+docs/play.md).
 
 Batched arenas (an arena node with n_envs = N > 1): the agent also answers every ArenaStateBatch with one
 ActionBatch of N actions, from one forward pass (or one pilot call) over the N observations of its UAV,
@@ -22,8 +24,8 @@ Authentication (uav_duel_sim.auth, docs/faults.md): with this run's keyring (par
 ``UAV_DUEL_KEYRING``; the swarm runner hands each agent its own) every action carries the HMAC tag of its
 run, UAV, episode, step and content under this UAV's own key, and weights and exploration must carry the
 learner's Ed25519 signature. With this UAV's state key too, every state must carry this UAV's tag (one per
-UAV in the state, uav_duel_sim.auth.check_state_tag) and be no older than one taken (auth.StateOrder); a
-refused state is counted by reason and never observed or answered. Without a keyring the agent says so at
+UAV in the state, uav_duel_sim.auth.check_state_tag) and be newer than the last one taken by its arena
+incarnation and counter (auth.Freshness; the same state re-sent is taken again); a refused state is counted by reason and never observed or answered. Without a keyring the agent says so at
 start and sends untagged actions, which an arena that holds the run's keys refuses.
 """
 
@@ -40,6 +42,7 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
 from uav_duel_agents import weights as wmod
+from uav_duel_agents.human import DEFAULT_TIMEOUT_S, HumanPilot
 from uav_duel_agents.policy_file import NumpyActor, flight_of, load_policy
 from uav_duel_msgs.msg import (
     ActionBatch,
@@ -59,7 +62,7 @@ from uav_duel_sim.node_params import ConfigError, Param, arena_param_table
 from uav_duel_sim.node_runner import EXECUTORS, Refusal, run_node
 from uav_duel_sim.threads import blas_threads
 
-POLICIES = ("actor", "random", "scripted", "idle", "schedule")
+POLICIES = ("actor", *PILOTS, "schedule", "human")
 FLIGHTS = ("file", "greedy", "sample")
 # An actor on live weights that has none yet (no policy file) does not answer states for up to this long
 # after the first state it receives: a restarted agent's latched weights are on their way (discovery of the
@@ -91,6 +94,12 @@ COUNTERS = (
     "act_ns_max",
     "n_envs",  # arenas of the last state (1: ArenaState; N: ArenaStateBatch)
     "blas_threads",  # numpy's BLAS threads in this process (uav_duel_sim.threads: 1 unless the user set it)
+    # policy human (uav_duel_agents.human): commands heard, refused (non-finite), shots fired, presses lapsed
+    "human_twists",
+    "human_fires",
+    "human_refused",
+    "human_fired",
+    "human_lapsed",
 )
 
 
@@ -131,9 +140,9 @@ def choose_actions(
     if actor is not None:
         if explore:
             if log_probs:
-                return actor.sample_with_log_prob(obs, tau, rng)
-            return np.asarray(actor.sample(obs, tau, rng)), None
-        return np.asarray(actor.greedy(obs)), (np.zeros(n, np.float32) if log_probs else None)
+                return actor.sample_with_log_prob(obs, tau, rng, cooldown)
+            return np.asarray(actor.sample(obs, tau, rng, cooldown)), None
+        return np.asarray(actor.greedy(obs, cooldown)), (np.zeros(n, np.float32) if log_probs else None)
     if pilot is None:
         return np.full(n, int(Action.HOLD), np.int64), None
     return pilot(obs, rng, params, team=team, cooldown=cooldown), None
@@ -158,7 +167,7 @@ def observe_raw(
 
 PARAMS: dict[str, Param] = {
     "uav": Param("", "this agent's UAV (adv1..advN red, agt1..agtM blue)"),
-    "policy": Param("scripted", "actor | random | scripted | idle | schedule", choices=POLICIES),
+    "policy": Param("scripted", "actor | a pilot of core.pilots.PILOTS | schedule | human", choices=POLICIES),
     "policy_file": Param("", "actor: policy file to fly until newer live weights arrive"),
     "actor_name": Param("", "actor: which actor of the policy file to fly (default: uav)"),
     "live_weights": Param(True, "actor: take live weights from the learner"),
@@ -175,11 +184,29 @@ PARAMS: dict[str, Param] = {
         "policy schedule: pilots by episode, YAML [{episodes: N|null, opponents: PILOT|{PILOT: weight}}]"
         " (uav_duel_sim.core.schedule: a round's arenas split between a phase's pilots by weight)",
     ),
+    "command_timeout_s": Param(
+        DEFAULT_TIMEOUT_S,
+        "human: a Twist steers this long after it arrived, then HOLD; a fire press lapses after it (> 0)",
+        0.0,
+    ),
+    "answer_delay_s": Param(
+        0.0,
+        "human: answer each state this long after it came, with the newest command (a realtime arena: a "
+        "little under one step, so a command counts at the next step; 0 = at once)",
+        0.0,
+        10.0,
+    ),
     "tau_default": Param(1.0, "actor+explore: tau_exp until the learner publishes one (> 0)", 0.0),
     "seed": Param(-1, "RNG seed for sampling and random pilots (-1: from the OS)", -1, 2**63 - 1),
     "key_file": Param("", "HMAC key file for weights (else UAV_DUEL_HMAC_KEY[_FILE] env)"),
     "keyring": Param(
         "", f"this run's keyring file (else ${auth.KEYRING_ENV}; none: actions untagged, weights unsigned)"
+    ),
+    "require_auth": Param(
+        True,
+        f"fail closed: refuse to start without this run's keyring or with one lacking a key of this agent's "
+        f"links (uav_duel_sim.auth.agent_key_needs); false only on purpose (${auth.INSECURE_ENV}=1, which the runner's "
+        f"--insecure sets, turns it off too)",
     ),
     "executor": Param(
         "events", "events (EventsExecutor, fast) | single (SingleThreadedExecutor)", choices=EXECUTORS
@@ -249,12 +276,24 @@ class AgentNode(Node):
         self._last_key: tuple[int, int] | None = None
         self._last_action = int(Action.HOLD)
         self._last_version = 0  # the version that chose _last_action (a re-sent state gets both again)
-        self._pilot = None if self.policy in ("actor", "schedule") else PILOTS[self.policy]
+        self._pilot = None if self.policy in ("actor", "schedule", "human") else PILOTS[self.policy]
+        self._human = self._setup_human(cfg["command_timeout_s"]) if self.policy == "human" else None
+        self._deferred: tuple[tuple[int, int], int] | None = None  # human: the state waiting for its answer
+        self._defer_timer: Any = None
+        if self._human is not None and cfg["answer_delay_s"] > 0:
+            self._defer_timer = self.create_timer(cfg["answer_delay_s"], self._answer_deferred)
+            self._defer_timer.cancel()
         self._team = TEAM_RED if self.index < n_red else TEAM_BLUE
         self._cooldown = 0  # own weapon cooldown from the state (the pilots' `cooldown`, not in the obs)
         self._key: bytes | None = None
         # This run's keyring: the action tags (this UAV's own key) and the learner's public key.
         self._ring = auth.load_keyring(cfg["keyring"] or None)
+        required = cfg["require_auth"] and not auth.insecure_by_env()
+        if required:
+            need = auth.agent_key_needs(self.get_namespace(), self.uav)
+            auth.require_keys(self._ring, need, self.get_fully_qualified_name())
+        self.counters["auth_required"] = int(required)  # the mode: 1 fail closed, 0 --insecure
+        self.counters["auth_keyring"] = int(self._ring is not None)
         self._action_key = b""
         self._action_label = auth.action_label(self.get_namespace(), self.uav)
         if self._ring is not None:
@@ -262,7 +301,7 @@ class AgentNode(Node):
         # The states' tag for this UAV (checked when this keyring holds its state key, as the swarm runner's do)
         self._state_label = auth.state_label(self.get_namespace(), self.uav)
         self._state_key = b"" if self._ring is None else self._ring.hmac_keys.get(self._state_label, b"")
-        self._state_order = auth.StateOrder()
+        self._state_order = auth.Freshness(repeat_ok=True)  # the arena re-sends the state it waits on
         self._weights_sub: Any = None
         self._wait_weights_until: float | None = None  # set by the first state (WEIGHTS_WAIT_S)
         self._log_gate: dict[tuple[str, str], tuple[float, int]] = {}
@@ -344,8 +383,33 @@ class AgentNode(Node):
             + f", auth {'on (run ' + self._ring.run_id.hex()[:8] + ')' if self._ring else 'OFF'}"
             + (", states checked" if self._state_key else "")
         )
+        node_params.refuse_changes(self)  # no change through the (unauthenticated) parameter services
 
     # --- policy ---------------------------------------------------------------------------------------
+    def _setup_human(self, timeout_s: float) -> HumanPilot:
+        """Policy human: the person's commands on this UAV's cmd_vel / fire topics (docs/play.md)."""
+        from geometry_msgs.msg import Twist
+        from std_msgs.msg import Bool
+
+        if timeout_s <= 0:
+            raise ConfigError(f"parameter 'command_timeout_s': {timeout_s} must be > 0")
+        human = HumanPilot(timeout_s)
+
+        def on_twist(m: Twist) -> None:
+            if not human.on_twist(m.linear.x, m.angular.z, m.linear.z, time.monotonic()):
+                self.get_logger().warning(f"refused a non-finite Twist: {m}", throttle_duration_sec=1.0)
+
+        self.create_subscription(
+            Twist, ros_topics.uav_cmd_vel_topic(self.uav), on_twist, ros_topics.CMD_VEL_QOS
+        )
+        self.create_subscription(
+            Bool,
+            ros_topics.uav_fire_topic(self.uav),
+            lambda m: human.on_fire(m.data, time.monotonic()),
+            ros_topics.FIRE_QOS,
+        )
+        return human
+
     def _setup_actor(self, policy_file: str, actor_name: str) -> tuple[str, float]:
         """Load the policy file (if any); returns the (mode, tau) its flight metadata asks for."""
         if not policy_file:
@@ -391,6 +455,10 @@ class AgentNode(Node):
                     obs[sl], self.rng, self.arena_params, team=self._team, cooldown=cool[sl]
                 )
             return acts, None
+        if self._human is not None:  # every arena of a batch gets the one person's action
+            act = int(self._human.action(time.monotonic(), int(np.asarray(cooldown).flat[0])))
+            self.counters.update({f"human_{k}": v for k, v in self._human.counts.items()})
+            return np.full(obs.shape[0], act, np.int64), None
         if self.actor is None and self._pilot is None:  # actor without weights yet
             self.counters["actions_without_policy"] += obs.shape[0]
         return choose_actions(
@@ -503,11 +571,11 @@ class AgentNode(Node):
         assert self._ring is not None
         try:
             digest = auth.state_digest(state, cooldown, env_ids)
-            auth.check_state_tag(
+            fresh = auth.check_state_tag(
                 self._state_key, self._ring.run_id, self._state_label, self.index, tags, batched, episode,
                 step, t_max, phase, digest,
             )  # fmt: skip
-            self._state_order.check(episode, step)
+            self._state_order.check(*fresh)
         except auth.AuthError as e:
             self.counters[f"states_rejected_{e.reason}"] += 1
             self._reject_state(e)
@@ -521,7 +589,11 @@ class AgentNode(Node):
         return now < self._wait_weights_until
 
     def _answer(
-        self, key: tuple[int, int], t0: int, batch: tuple[np.ndarray, np.ndarray, int] | None = None
+        self,
+        key: tuple[int, int],
+        t0: int,
+        batch: tuple[np.ndarray, np.ndarray, int] | None = None,
+        deferred: bool = False,
     ) -> None:
         """Choose (unless this state was answered already) and publish the action for state ``key``.
 
@@ -534,6 +606,10 @@ class AgentNode(Node):
             self._reject_state(
                 convert.MessageError("a pilot_schedule with gates needs a batched arena (n_envs > 1)")
             )
+            return
+        if self._defer_timer is not None and batch is None and key != self._last_key and not deferred:
+            self._deferred = (key, t0)  # answered by _answer_deferred, with the newest command then
+            self._defer_timer.reset()
             return
         if key == self._last_key:
             # The same state again (the arena re-sent it): send the same action, do not re-sample.
@@ -569,6 +645,13 @@ class AgentNode(Node):
         c["act_ns_total"] += dt
         if dt > c["act_ns_max"]:
             c["act_ns_max"] = dt
+
+    def _answer_deferred(self) -> None:
+        """Policy human with answer_delay_s: the waiting state's answer, from the newest command."""
+        self._defer_timer.cancel()
+        if self._deferred is not None:
+            key, self._deferred = self._deferred[0], None
+            self._answer(key, time.perf_counter_ns(), deferred=True)  # act time: without the wait
 
     def _tag(self, a: Any, batched: bool) -> Any:
         """The action message's auth tag (uav_duel_sim.auth): run, this UAV, episode, step, content."""

@@ -1,10 +1,10 @@
 """Fly a swarm file with a recorder, then print the win rate and the hits from the bag (`make swarm`).
 
-    python -m uav_duel_agents.fly [SWARM_FILE] [--policy FILE] [--blue random|scripted|idle]
+    python -m uav_duel_agents.fly [SWARM_FILE] [--policy FILE] [--blue PILOT]
         [--episodes N] [--out runs/fly-<timestamp>]
 
-Default SWARM_FILE: the installed config/fly_shipped.yaml, which flies the shipped MAPPO red team
-(policies/mappo_red.safetensors, flown as its file says, no learner) against the scripted pursuit pilot. The options change
+Default SWARM_FILE: the installed config/fly_shipped.yaml, which flies the shipped hunting red team
+(policies/hunter_red.safetensors, flown as its file says, no learner) against the scripted pursuit pilot. The options change
 the file's settings without editing it: `--policy` gives every red UAV that policy file (the actor of
 the same name), `--blue` the blue team's pilot, `--episodes` the number of episodes. Every arena gets a
 recorder writing to OUT/bag (OUT/bag_<arena> with several arenas); the effective swarm file is written to
@@ -25,8 +25,9 @@ import json
 import logging
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import yaml
 
@@ -80,7 +81,9 @@ def apply_overrides(
                 del agents[uav]
         if blue is not None:
             if blue not in POLICIES or blue == "actor":
-                raise SwarmFileError(f"--blue {blue!r}: one of random, scripted, idle")
+                raise SwarmFileError(
+                    f"--blue {blue!r}: a pilot, one of {sorted(set(POLICIES) - {'actor', 'schedule'})}"
+                )
             arena["blue"] = {"policy": blue}
         ns = str(arena.get("namespace", f"arena{i + 1}")).strip("/")
         bag = out / ("bag" if len(arenas) == 1 else f"bag_{ns.replace('/', '_')}")
@@ -105,6 +108,22 @@ def bags_of(data: dict[str, Any]) -> list[Path]:
     return [Path(a["recorder"]["params"]["output"]) for a in data["arenas"]]
 
 
+def panel_lines(policy_files: set[str]) -> list[str]:
+    """For each red policy file with a recorded panel result ("panel" metadata, written by
+    `python -m uav_duel_learner.panel --write-metadata`), the line saying how it fared there."""
+    from .policy_file import load_policy, panel_of
+
+    out = []
+    for f in sorted(policy_files):
+        try:
+            line = panel_of(load_policy(f).metadata)
+        except (OSError, ValueError):
+            continue  # the swarm itself reports a file it cannot fly
+        if line is not None:
+            out.append(f"{f}: {line}")
+    return out
+
+
 def team_summary(rows: list[dict[str, Any]], names: list[str], n_red: int) -> dict[str, Any]:
     """Red win/draw/loss rates and the hits of each team and UAV, from analyze's episode rows."""
     n = len(rows)
@@ -121,11 +140,58 @@ def team_summary(rows: list[dict[str, Any]], names: list[str], n_red: int) -> di
     return out
 
 
+def prepare_run(
+    src: Path,
+    data: dict[str, Any],
+    out: Path,
+    policy: str | None = None,
+    blue: str | None = None,
+    episodes: int | None = None,
+) -> tuple[dict[str, Any], Any]:
+    """`data` (the swarm file `src`) with the options and the recorders, written to OUT/swarm.yaml and
+    loaded from there: (the effective swarm file, its SwarmConfig). Refuses a bag that exists already."""
+    d = apply_overrides(data, out, src.resolve().parent, policy, blue, episodes)
+    for bag in bags_of(d):
+        if bag.exists():
+            raise SwarmFileError(f"{bag} exists already: choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "swarm.yaml").write_text(
+        f"# {src} with the options applied\n" + yaml.safe_dump(d, sort_keys=False)
+    )
+    return d, load_swarm_file(out / "swarm.yaml")
+
+
+def report_bags(arenas: list[Any], bags: list[Path], out: Path) -> list[dict[str, Any]] | None:
+    """Analyze each arena's bag into OUT/report[_<bag>]/ and print its win rate and hits (None: failed)."""
+    from uav_duel_sim.bag import analyze
+    from uav_duel_sim.core.params import uav_names
+
+    summaries = []
+    for spec, bag in zip(arenas, bags, strict=True):
+        report = out / "report" if len(arenas) == 1 else out / f"report_{bag.name}"
+        report.mkdir(parents=True, exist_ok=True)
+        with (report / "table.txt").open("w") as f, contextlib.redirect_stdout(f):
+            arc = analyze.main([str(bag), "--out", str(report), "--table-limit", "0"])
+        if arc != 0:
+            log.error("analyze %s failed (exit code %d)", bag, arc)
+            return None
+        rows = json.loads((report / "episodes.json").read_text())["episodes"]
+        n_red, n_blue = int(spec.params["n_red"]), int(spec.params["n_blue"])
+        s = team_summary(rows, uav_names(n_red, n_blue), n_red)
+        summaries.append(s)
+        hits = ", ".join(f"{u} {h}" for u, h in s["hits"].items())
+        print(f"{spec.namespace}: {s['episodes']} episodes: red win rate {s['red_win_rate']:.2f} "
+              f"(draws {s['draw_rate']:.2f}, blue wins {s['blue_win_rate']:.2f}); hits red {s['red_hits']} / "
+              f"blue {s['blue_hits']} ({hits})")  # fmt: skip
+        print(f"  bag {bag}, report {report}/")
+    return summaries
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m uav_duel_agents.fly", description=__doc__.split("\n\n")[0])
     ap.add_argument("swarm_file", nargs="?", help="default: the installed config/fly_shipped.yaml")
     ap.add_argument("--policy", help="policy file for every red UAV (greedy, no learner)")
-    ap.add_argument("--blue", choices=("random", "scripted", "idle"), help="blue team's pilot")
+    ap.add_argument("--blue", choices=sorted(set(POLICIES) - {"actor", "schedule"}), help="blue team's pilot")
     ap.add_argument("--episodes", type=int, help="episodes per arena")
     ap.add_argument("--out", type=Path, help="run directory (default runs/fly-<timestamp>)")
     ap.add_argument("--insecure", action="store_true", help="make no keys: nothing is authenticated")
@@ -137,15 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     out = (args.out or Path("runs") / f"fly-{_dt.datetime.now().strftime('%Y%m%d-%H%M%S')}").resolve()
     try:
         data = yaml.safe_load(src.read_text())
-        d = apply_overrides(data, out, src.resolve().parent, args.policy, args.blue, args.episodes)
-        for bag in bags_of(d):
-            if bag.exists():
-                raise SwarmFileError(f"{bag} exists already: choose another --out")
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "swarm.yaml").write_text(
-            f"# {src} with the fly options applied\n" + yaml.safe_dump(d, sort_keys=False)
-        )
-        config = load_swarm_file(out / "swarm.yaml")
+        d, config = prepare_run(src, data, out, args.policy, args.blue, args.episodes)
     except OSError as e:
         log.error("%s: %s", src, e)
         return 2
@@ -162,34 +220,31 @@ def main(argv: list[str] | None = None) -> int:
     }
     log.info("flying red %s vs blue %s, %d episodes per arena -> %s", ", ".join(sorted(red)),
              ", ".join(sorted(blue)), arenas[0].params["episodes"], out)  # fmt: skip
+    for line in panel_lines({f for f in red if f.endswith(".safetensors")}):
+        print(line)
+    return run_and_report(config, d, out, args.insecure)
+
+
+def run_and_report(
+    config: Any,
+    d: dict[str, Any],
+    out: Path,
+    insecure: bool = False,
+    stream: Callable[[IO[str]], Any] = lambda f: f,
+    result: str = "fly.json",
+) -> int:
+    """Run the swarm (every node's output into OUT/swarm.log, through `stream`), then report its bags
+    (`report_bags`) into OUT/`result`; the exit code (the swarm's, or 1 if a report failed)."""
+    arenas = [p for p in config.processes if p.role == "arena"]
     with (out / "swarm.log").open("w") as f:
-        rc = Swarm(config, out=f, keys_dir=out / "keys", insecure=args.insecure).run()
+        rc = Swarm(config, out=stream(f), keys_dir=out / "keys", insecure=insecure).run()
     if rc != 0:
         log.error("the swarm exited with code %d: see %s", rc, out / "swarm.log")
         return rc
-
-    from uav_duel_sim.bag import analyze
-    from uav_duel_sim.core.params import uav_names
-
-    summaries = []
-    for spec, bag in zip(arenas, bags_of(d), strict=True):
-        report = out / "report" if len(arenas) == 1 else out / f"report_{bag.name}"
-        report.mkdir(parents=True, exist_ok=True)
-        with (report / "table.txt").open("w") as f, contextlib.redirect_stdout(f):
-            arc = analyze.main([str(bag), "--out", str(report), "--table-limit", "0"])
-        if arc != 0:
-            log.error("analyze %s failed (exit code %d)", bag, arc)
-            return 1
-        rows = json.loads((report / "episodes.json").read_text())["episodes"]
-        n_red, n_blue = int(spec.params["n_red"]), int(spec.params["n_blue"])
-        s = team_summary(rows, uav_names(n_red, n_blue), n_red)
-        summaries.append(s)
-        hits = ", ".join(f"{u} {h}" for u, h in s["hits"].items())
-        print(f"{spec.namespace}: {s['episodes']} episodes: red win rate {s['red_win_rate']:.2f} "
-              f"(draws {s['draw_rate']:.2f}, blue wins {s['blue_win_rate']:.2f}); hits red {s['red_hits']} / "
-              f"blue {s['blue_hits']} ({hits})")  # fmt: skip
-        print(f"  bag {bag}, report {report}/")
-    (out / "fly.json").write_text(json.dumps(summaries, indent=1))
+    summaries = report_bags(arenas, bags_of(d), out)
+    if summaries is None:
+        return 1
+    (out / result).write_text(json.dumps(summaries, indent=1))
     return 0
 
 

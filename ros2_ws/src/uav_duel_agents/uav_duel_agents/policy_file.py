@@ -8,8 +8,11 @@ documented for users in docs/policy-file.md (with a numpy-only loader); in short
 - tensor keys "<actor>/fc<l>.weight" (out, in) and "<actor>/fc<l>.bias" (out,), float32, for l = 0..L-1:
   a ReLU MLP from the local observation to action logits ("mlp-relu", the naming contract shared with the
   learner's `export_actor_tensors` and the ActorWeights messages);
-- `__metadata__`: every value a JSON string. Required: "format" ("uav-duel-policy"), "format_version" (1),
-  "actors" (the actor names in order), "architecture"; written by the learner's exporter: "algorithm",
+- `__metadata__`: every value a JSON string. Required: "format" ("uav-duel-policy"), "format_version" (2;
+  version 1 files still load), "actors" (the actor names in order), "architecture", and since version 2
+  "features": the actor's feature function, applied to the local observation and the UAV's own cooldown
+  before fc0 (`uav_duel_sim.core.features`: {"name": "raw"} = the observation itself, all a version 1 file
+  can hold, or {"name": "ego-v1", "n_team", "n_opp", "t_cool"}); written by the learner's exporter: "algorithm",
   "obs_layout", "action_map", "provenance" (command, seed, episodes, git commit, date) and any other
   JSON-able entries.
 
@@ -28,8 +31,11 @@ from typing import Any
 
 import numpy as np
 
+from uav_duel_sim.core.features import RAW, FeatureSpec
+
 FORMAT_NAME = "uav-duel-policy"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)  # version 1: no "features" entry, the actors read the raw observation
 ARCHITECTURE = "mlp-relu"
 MAX_FILE_BYTES = 256 * 1024 * 1024  # far above any actor; refuses to read an absurd file into memory
 MAX_LAYERS = 16
@@ -64,14 +70,15 @@ class PolicyFileError(ValueError):
 
 
 class NumpyActor:
-    """A ReLU MLP actor: local observation -> action logits, forward pass in numpy.
+    """A ReLU MLP actor: local observation -> (features ->) action logits, forward pass in numpy.
 
-    `tensors` maps "fc0.weight" (h0, obs_dim), "fc0.bias" (h0,), ..., "fc{L-1}.weight" (n_actions, h_{L-2}),
+    `tensors` maps "fc0.weight" (h0, in_dim), "fc0.bias" (h0,), ..., "fc{L-1}.weight" (n_actions, h_{L-2}),
     "fc{L-1}.bias" (n_actions,). Validated on construction (names, chained shapes, finite float values);
-    copies are kept transposed and C-contiguous so one forward pass is L small matmuls.
+    copies are kept transposed and C-contiguous so one forward pass is L small matmuls. `features` (None or
+    "raw": in_dim is the observation's length) is applied to the observation and the UAV's cooldown first.
     """
 
-    def __init__(self, tensors: dict[str, np.ndarray]) -> None:
+    def __init__(self, tensors: dict[str, np.ndarray], features: FeatureSpec | None = None) -> None:
         if not isinstance(tensors, dict) or not tensors:
             raise PolicyFileError("actor tensors: expected a non-empty dict of name -> array")
         for name in tensors:
@@ -105,7 +112,14 @@ class NumpyActor:
             self._b.append(b.copy())
         self._hidden = list(zip(self._wt[:-1], self._b[:-1], strict=True))
         self._out_wt, self._out_b = self._wt[-1], self._b[-1]
-        self.obs_dim = int(self._wt[0].shape[0])
+        self.in_dim = int(self._wt[0].shape[0])
+        self.features = features if features is not None else FeatureSpec(RAW)
+        self._feat = None if self.features.name == RAW else self.features
+        if self._feat is not None and self._feat.dim != self.in_dim:
+            raise PolicyFileError(
+                f"fc0.weight: input size {self.in_dim}, but features {self._feat.name} give {self._feat.dim}"
+            )
+        self.obs_dim = self.in_dim if self._feat is None else self._feat.obs_dim
         self._obs_shape = (self.obs_dim,)
         self.n_actions = int(self._wt[-1].shape[1])
         self.sizes = (self.obs_dim, *(int(w.shape[1]) for w in self._wt))
@@ -118,11 +132,14 @@ class NumpyActor:
             out[f"fc{layer}.bias"] = b.copy()
         return out
 
-    def logits(self, obs: np.ndarray) -> np.ndarray:
-        """Logits for one observation (obs_dim,) -> (n_actions,) or a batch (N, obs_dim) -> (N, n_actions)."""
+    def logits(self, obs: np.ndarray, cooldown: Any = None) -> np.ndarray:
+        """Logits for one observation (obs_dim,) -> (n_actions,) or a batch (N, obs_dim) -> (N, n_actions);
+        `cooldown`: the UAV's own cooldown in steps (scalar or (N,); None: ready), read by the features."""
         h = np.asarray(obs, dtype=np.float32)
         if h.shape != self._obs_shape and (h.ndim != 2 or h.shape[1] != self.obs_dim):
             raise ValueError(f"obs: shape {h.shape}, expected ({self.obs_dim},) or (N, {self.obs_dim})")
+        if self._feat is not None:
+            h = self._feat.apply(h, cooldown)
         dot, add, maximum = np.dot, np.add, np.maximum  # locals: this loop is the agent's hot path
         for wt, b in self._hidden:
             h = dot(h, wt)
@@ -132,33 +149,35 @@ class NumpyActor:
         add(h, self._out_b, out=h)
         return h
 
-    def greedy(self, obs: np.ndarray) -> int | np.ndarray:
+    def greedy(self, obs: np.ndarray, cooldown: Any = None) -> int | np.ndarray:
         """argmax of the logits: an int for one observation, an int64 array for a batch."""
-        lg = self.logits(obs)
+        lg = self.logits(obs, cooldown)
         return int(lg.argmax()) if lg.ndim == 1 else lg.argmax(-1)
 
-    def sample(self, obs: np.ndarray, tau: float, rng: np.random.Generator) -> int | np.ndarray:
+    def sample(
+        self, obs: np.ndarray, tau: float, rng: np.random.Generator, cooldown: Any = None
+    ) -> int | np.ndarray:
         """A sample of softmax(logits / tau) (Gumbel-max): an int for one observation, an array for a batch."""
-        a, _ = self._draw(obs, tau, rng, with_log_prob=False)
+        a, _ = self._draw(obs, tau, rng, with_log_prob=False, cooldown=cooldown)
         return int(a) if a.ndim == 0 else a
 
     def sample_with_log_prob(
-        self, obs: np.ndarray, tau: float, rng: np.random.Generator
+        self, obs: np.ndarray, tau: float, rng: np.random.Generator, cooldown: Any = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """`sample` for a batch (N, obs_dim), with each action's log softmax(logits / tau) (N,) float32.
 
         The same draws as `sample` (the same actions for the same generator state); the log-probability
         is the behaviour policy's, for on-policy learners (<= 0: computed as z_a - logsumexp(z)).
         """
-        a, log_prob = self._draw(obs, tau, rng, with_log_prob=True)
+        a, log_prob = self._draw(obs, tau, rng, with_log_prob=True, cooldown=cooldown)
         return a, log_prob  # type: ignore[return-value]
 
     def _draw(
-        self, obs: np.ndarray, tau: float, rng: np.random.Generator, with_log_prob: bool
+        self, obs: np.ndarray, tau: float, rng: np.random.Generator, with_log_prob: bool, cooldown: Any = None
     ) -> tuple[np.ndarray, np.ndarray | None]:
         if not (isinstance(tau, int | float) and math.isfinite(tau) and tau > 0):
             raise ValueError(f"tau: {tau!r} must be a finite number > 0")
-        z = self.logits(obs) / np.float32(tau)
+        z = self.logits(obs, cooldown) / np.float32(tau)
         g = -np.log(-np.log(rng.random(z.shape, dtype=np.float32).clip(1e-12, None)))  # Gumbel noise
         # Actions first: numpy reduces a short last axis slowly, the leading axis in long elementwise loops
         # (the sampling of 512 observations took ~2x less). The noise is drawn in (..., actions) order.
@@ -189,18 +208,24 @@ class PolicyFile:
     metadata: dict[str, Any] = field(default_factory=dict)
 
 
-def save_policy(path: str | Path, actors: dict[str, dict[str, np.ndarray]], metadata: dict[str, Any]) -> None:
+def save_policy(
+    path: str | Path,
+    actors: dict[str, dict[str, np.ndarray]],
+    metadata: dict[str, Any],
+    features: FeatureSpec | None = None,
+) -> None:
     """Write actors (name -> contract tensors) and metadata (JSON-able values) as a policy file.
 
-    "format", "format_version", "actors" and "architecture" are filled in here (a caller's value for them
-    is refused rather than silently replaced). Written to a temporary name and renamed, so a crash never
+    "format", "format_version", "actors", "architecture" and "features" (the actors' feature function;
+    None: raw) are filled in here (a caller's value for them is refused rather than silently replaced). Written to a temporary name and renamed, so a crash never
     leaves a half-written policy under the final name.
     """
     from safetensors.numpy import save_file
 
     if not isinstance(actors, dict) or not actors:
         raise PolicyFileError("actors: expected a non-empty dict of name -> tensors")
-    reserved = {"format", "format_version", "actors", "architecture"}
+    reserved = {"format", "format_version", "actors", "architecture", "features"}
+    spec = features if features is not None else FeatureSpec(RAW)
     clash = sorted(reserved & set(metadata))
     if clash:
         raise PolicyFileError(f"metadata: {clash} are written by save_policy itself")
@@ -209,7 +234,7 @@ def save_policy(path: str | Path, actors: dict[str, dict[str, np.ndarray]], meta
     for name, tensors in actors.items():
         if not isinstance(name, str) or not _ACTOR_NAME.match(name):
             raise PolicyFileError(f"actor name {name!r}: letters, digits, '_' or '-', starting with a letter")
-        actor = NumpyActor(tensors)  # validates
+        actor = NumpyActor(tensors, spec)  # validates (and the features against fc0)
         arch[name] = {"type": ARCHITECTURE, "sizes": list(actor.sizes)}
         for k, v in actor.tensors().items():
             flat[f"{name}/{k}"] = v
@@ -218,6 +243,7 @@ def save_policy(path: str | Path, actors: dict[str, dict[str, np.ndarray]], meta
         "format_version": FORMAT_VERSION,
         "actors": list(actors),
         "architecture": arch,
+        "features": {"name": RAW} if spec.name == RAW else spec.to_dict(),
         **metadata,
     }
     try:
@@ -270,10 +296,18 @@ def parse_policy(data: bytes, where: str = "policy") -> PolicyFile:
             raise PolicyFileError(f"{where}: metadata {k!r} is not a JSON string") from None
     if meta.get("format") != FORMAT_NAME:
         raise PolicyFileError(f"{where}: format {meta.get('format')!r}, expected {FORMAT_NAME!r}")
-    if meta.get("format_version") != FORMAT_VERSION:
+    version = meta.get("format_version")
+    if isinstance(version, bool) or version not in READABLE_VERSIONS:
         raise PolicyFileError(
-            f"{where}: format_version {meta.get('format_version')!r}, this reader knows {FORMAT_VERSION}"
+            f"{where}: format_version {version!r}, this reader knows {list(READABLE_VERSIONS)}"
         )
+    spec = FeatureSpec(RAW)
+    if version >= 2:
+        feat = meta.get("features")
+        try:
+            spec = FeatureSpec(RAW) if feat == {"name": RAW} else FeatureSpec.from_dict(feat)
+        except (TypeError, ValueError) as e:
+            raise PolicyFileError(f"{where}: metadata 'features': {e}") from None
     names = meta.get("actors")
     if (
         not isinstance(names, list)
@@ -304,7 +338,7 @@ def parse_policy(data: bytes, where: str = "policy") -> PolicyFile:
         raise PolicyFileError(f"{where}: metadata 'architecture' must be an object per actor")
     for name in names:
         try:
-            actor = NumpyActor(grouped[name])
+            actor = NumpyActor(grouped[name], spec)
         except PolicyFileError as e:
             raise PolicyFileError(f"{where}: actor {name!r}: {e}") from None
         info = arch.get(name)
@@ -318,3 +352,43 @@ def parse_policy(data: bytes, where: str = "policy") -> PolicyFile:
             )
         actors[name] = actor
     return PolicyFile(actors=actors, metadata=meta)
+
+
+def set_metadata(path: str | Path, key: str, value: Any) -> None:
+    """Record one JSON-able metadata entry in an existing policy file (e.g. the panel's "panel" result).
+
+    Every tensor and every other entry is kept byte for byte (whatever the format version); the file is
+    validated before and after (`load_policy`) and replaced atomically (temporary name, then rename)."""
+    from safetensors.numpy import load, save_file
+
+    if key in ("format", "format_version", "actors", "architecture", "features"):
+        raise PolicyFileError(f"metadata: {key!r} is the file's own")
+    path = Path(path)
+    load_policy(path)  # refuse to rewrite a file that is not a valid policy
+    data = path.read_bytes()
+    n = int.from_bytes(data[:8], "little")
+    header = dict(json.loads(data[8 : 8 + n])["__metadata__"])
+    try:
+        header[key] = json.dumps(value, sort_keys=True, allow_nan=False)
+    except (TypeError, ValueError) as e:
+        raise PolicyFileError(f"metadata {key!r}: not JSON-able: {e}") from None
+    tmp = path.with_name(path.name + ".tmp")
+    save_file(load(data), str(tmp), metadata=header)
+    load_policy(tmp)
+    tmp.replace(path)
+
+
+def panel_of(metadata: dict[str, Any]) -> str | None:
+    """One line for the panel result a policy file records (its "panel" metadata, written by
+    `python -m uav_duel_learner.panel --write-metadata`; docs/policy-file.md), None if it has none."""
+    pan = metadata.get("panel") if isinstance(metadata, dict) else None
+    if not isinstance(pan, dict):
+        return None
+    try:
+        lo, hi = pan["worst_wilson"]
+        return (f"panel ({pan['games']} games a cell, {pan['date']}, commit {str(pan['commit'])[:10]}): worst case "
+                f"{pan['worst']:.2f} [{lo:.2f}, {hi:.2f}] ({pan['worst_cell']}), held-out worst "
+                f"{pan['held_out_worst']:.2f}, per side red {pan['side_worst']['red']:.2f} / blue "
+                f"{pan['side_worst']['blue']:.2f}")  # fmt: skip
+    except (KeyError, TypeError, ValueError):
+        return "panel: malformed metadata entry"

@@ -43,14 +43,13 @@ import math
 import os
 import struct
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from uav_duel_agents.policy_file import ARCHITECTURE as ARCHITECTURE_MLP_RELU
 from uav_duel_agents.policy_file import NumpyActor
-from uav_duel_sim.auth import Keyring
+from uav_duel_sim.auth import Keyring, read_private_file
 
 # The architectures an agent can fly; "mlp-relu" is policy_file.NumpyActor: fc0..fc{L-1}, ReLU between.
 SUPPORTED_ARCHITECTURES = frozenset({ARCHITECTURE_MLP_RELU})
@@ -101,15 +100,17 @@ def load_key(
 
     Order: ``key_file`` if given (non-empty), else the file named by ``UAV_DUEL_HMAC_KEY_FILE``, else the
     value of ``UAV_DUEL_HMAC_KEY``. A key file's surrounding whitespace (a trailing newline) is stripped.
-    A configured key shorter than 16 bytes is an error, not a silent downgrade to no authentication.
+    A configured key shorter than 16 bytes is an error, not a silent downgrade to no authentication; a key
+    file must be the user's own and owner-only, no symbolic link (``uav_duel_sim.auth.read_private_file``).
     """
     env = os.environ if env is None else env
     source: str
     if key_file:
-        key, source = Path(key_file).read_bytes().strip(), f"key file {key_file}"
+        key, source = read_private_file(key_file, "key file", 1 << 16).strip(), f"key file {key_file}"
     elif env.get(KEY_FILE_ENV):
         path = env[KEY_FILE_ENV]
-        key, source = Path(path).read_bytes().strip(), f"key file {path} (from {KEY_FILE_ENV})"
+        key = read_private_file(path, "key file", 1 << 16).strip()
+        source = f"key file {path} (from {KEY_FILE_ENV})"
     elif env.get(KEY_ENV):
         key, source = env[KEY_ENV].strip().encode(), KEY_ENV
     else:
@@ -263,26 +264,11 @@ def weights_from_msg(
         raise WeightsRejected(
             "wrong_agent", f"weights are for {msg.agent!r}, this agent is {expected_agent!r}"
         )
-    _check_signature(ring, weights_payload, msg)
-    _check_tag(key, weights_payload, msg)
-    version = int(msg.version)
-    if version <= current_version:
-        raise WeightsRejected(
-            "stale_version", f"version {version} is not newer than the flown {current_version}"
-        )
-    if msg.architecture not in SUPPORTED_ARCHITECTURES:
-        raise WeightsRejected(
-            "architecture",
-            f"architecture {msg.architecture!r} is not one of {sorted(SUPPORTED_ARCHITECTURES)}",
-        )
-    if len(msg.algorithm) > MAX_STRING:
-        raise WeightsRejected("architecture", f"algorithm name is {len(msg.algorithm)} characters long")
-    if int(msg.obs_dim) != expected_obs_dim or int(msg.n_actions) != expected_n_actions:
-        raise WeightsRejected(
-            "architecture",
-            f"obs_dim={msg.obs_dim}, n_actions={msg.n_actions}; "
-            f"this agent needs obs_dim={expected_obs_dim}, n_actions={expected_n_actions}",
-        )
+    # Structure and sizes first (issue 22): a forged message is refused before its canonical payload (all of
+    # its data) is built for the signature check.
+    for what in (msg.algorithm, msg.architecture, *(t.name for t in msg.tensors[: MAX_TENSORS + 1])):
+        if len(what) > MAX_STRING:
+            raise WeightsRejected("size", f"a name of {len(what)} characters (at most {MAX_STRING})")
     infos: Sequence[Any] = msg.tensors
     if not 0 < len(infos) <= MAX_TENSORS:
         raise WeightsRejected("shape", f"{len(infos)} tensors (1..{MAX_TENSORS} allowed)")
@@ -302,6 +288,24 @@ def weights_from_msg(
     n_data = len(msg.data)
     if n_data != total:
         raise WeightsRejected("size", f"data has {n_data} values, the tensor shapes need {total}")
+    _check_signature(ring, weights_payload, msg)
+    _check_tag(key, weights_payload, msg)
+    version = int(msg.version)
+    if version <= current_version:
+        raise WeightsRejected(
+            "stale_version", f"version {version} is not newer than the flown {current_version}"
+        )
+    if msg.architecture not in SUPPORTED_ARCHITECTURES:
+        raise WeightsRejected(
+            "architecture",
+            f"architecture {msg.architecture!r} is not one of {sorted(SUPPORTED_ARCHITECTURES)}",
+        )
+    if int(msg.obs_dim) != expected_obs_dim or int(msg.n_actions) != expected_n_actions:
+        raise WeightsRejected(
+            "architecture",
+            f"obs_dim={msg.obs_dim}, n_actions={msg.n_actions}; "
+            f"this agent needs obs_dim={expected_obs_dim}, n_actions={expected_n_actions}",
+        )
     if isinstance(msg.data, array.array) and msg.data.typecode == "f":
         flat = np.frombuffer(msg.data, dtype=np.float32).copy()
     else:

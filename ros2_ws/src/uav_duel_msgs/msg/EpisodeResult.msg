@@ -17,5 +17,6 @@ uint16[] defaulted_actions    # actions replaced by the default after the lockst
 float32 red_return            # team returns: sums of the UAV returns
 float32 blue_return
 uint8 winner                  # WINNER_RED if red_return > blue_return, WINNER_BLUE if lower, else DRAW
-uint8[] auth                  # HMAC-SHA256 (32 bytes) of uav_duel_sim.auth.result_payload under the
-                              # arena's per-run feed key (arena -> learner); empty without keys
+uint8[] auth                  # 16 bytes of freshness (the arena's incarnation and counter), then the
+                              # HMAC-SHA256 (32 bytes) of uav_duel_sim.auth.feed_payload under the arena's
+                              # per-run feed key (arena -> learner); empty without keys

@@ -17,5 +17,6 @@ uint16[] defaulted_actions    # [N, A] actions replaced by the default after the
 float32[] red_return          # [N] team returns: sums of the UAV returns
 float32[] blue_return         # [N]
 uint8[] winner                # [N] EpisodeResult.WINNER_RED / WINNER_BLUE / DRAW (the core's win rule)
-uint8[] auth                  # HMAC-SHA256 (32 bytes) of uav_duel_sim.auth.result_batch_payload under the
-                              # arena's per-run feed key (arena -> learner); empty without keys
+uint8[] auth                  # 16 bytes of freshness (the arena's incarnation and counter), then the
+                              # HMAC-SHA256 (32 bytes) of uav_duel_sim.auth.feed_payload under the arena's
+                              # per-run feed key (arena -> learner); empty without keys

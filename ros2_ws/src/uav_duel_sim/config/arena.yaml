@@ -9,6 +9,7 @@
     opponent_schedule: ""  # n_envs > 1: YAML list of {episodes|until_red_hits, opponents} phases ("" = none)
     first_episode: 0  # id of the first episode (-1 = wall clock in ms: a restarted arena gets new ids)
     mode: "lockstep"  # lockstep: step when all actions are in; realtime: one step per dt
+    realtime_speed: 1.0  # realtime: sim seconds per wall second (one step per dt / realtime_speed; 0.5 = half speed)
     action_timeout_s: 0.5  # lockstep: a missing action is replaced by HOLD after this (0 = wait forever)
     state_resend_s: 0.1  # lockstep: re-send the state while actions are missing, this often (0 = never)
     start_wait_s: 30.0  # wait up to this long for every agent to be matched before the first step (0 = no wait)
@@ -16,6 +17,7 @@
     start_min_transition_subscribers: 0  # before the first step, also wait for this many transitions subscribers (e.g. 1: the learner)
     max_learner_backlog: 0  # back-pressure: hold the next episode while the learner's update_backlog is above this (0 = off)
     keyring: ""  # this run's keyring file (else $UAV_DUEL_KEYRING; none: actions are not authenticated)
+    require_auth: true  # fail closed: no start without this run's keys ($UAV_DUEL_INSECURE=1, the runner's --insecure: off)
     wait_for_weights: false  # on-policy back-pressure: each episode waits for weights newer than the last one's
     learner_prefix: /learner  # the learner's topic prefix (its training_status)
     learner_status_timeout_s: 5.0  # back-pressure: a learner silent this long is not waited for

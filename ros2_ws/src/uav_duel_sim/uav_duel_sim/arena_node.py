@@ -12,7 +12,8 @@ protocol (docs/arena-node.md):
   flagged ``defaulted`` in the transitions) and the episode goes on. While actions are missing the state
   is re-sent every ``state_resend_s`` (agents answer a re-sent state with the same action), which covers
   an agent whose subscription matched a moment after the state went out.
-* **Realtime** (``mode: realtime``): one step per ``dt`` of wall time with whatever actions are in.
+* **Realtime** (``mode: realtime``): one step per ``dt / realtime_speed`` of wall time with whatever actions
+  are in (``realtime_speed`` 0.5: half speed, for a person playing, docs/play.md).
 * UAVs can be flown by the arena itself with a core pilot (``red_pilot``, ``blue_pilot``, ``pilot.<uav>``).
 * Transitions of all UAVs go out in ``TransitionBatch`` messages (every ``transition_batch_steps`` steps and
   at episode end), an ``EpisodeResult`` at each episode end, counters in ``NodeStatus`` on ``arena/status``.
@@ -162,6 +163,12 @@ NODE_PARAMS: dict[str, _Opt] = {
     "mode": _Opt(
         "lockstep", "lockstep: step when all actions are in; realtime: one step per dt", choices=MODES
     ),
+    "realtime_speed": _Opt(
+        1.0,
+        "realtime: sim seconds per wall second (one step per dt / realtime_speed; 0.5 = half speed)",
+        0.01,
+        100.0,
+    ),
     "action_timeout_s": _Opt(
         0.5, "lockstep: a missing action is replaced by HOLD after this (0 = wait forever)", 0.0, 3600.0
     ),
@@ -197,6 +204,12 @@ NODE_PARAMS: dict[str, _Opt] = {
     "keyring": _Opt(
         "",
         f"this run's keyring file (else ${auth.KEYRING_ENV}; none: actions are not authenticated)",
+    ),
+    "require_auth": _Opt(
+        True,
+        f"fail closed: refuse to start without this run's keyring or with one lacking a key of this arena's "
+        f"links (uav_duel_sim.auth.arena_key_needs); false only on purpose (${auth.INSECURE_ENV}=1, which the runner's "
+        f"--insecure sets, turns it off too)",
     ),
     "wait_for_weights": _Opt(
         False,
@@ -328,7 +341,8 @@ class ArenaNode(Node):
             self._schedule = ScheduleState(phases)
         self._arena = BatchArena(p, n_envs=n_envs, seed=cfg["seed"])
         self._lockstep = cfg["mode"] == "lockstep"
-        self._setup_auth(cfg["keyring"])
+        self._auth_required = cfg["require_auth"] and not auth.insecure_by_env()
+        self._setup_auth(cfg["keyring"], self._auth_required)
         self._timeout = cfg["action_timeout_s"]
         self._resend = cfg["state_resend_s"]
 
@@ -411,6 +425,8 @@ class ArenaNode(Node):
         self.counters = dict.fromkeys(COUNTERS, 0)
         self.counters["n_envs"] = n_envs
         self.counters["blas_threads"] = blas_threads()
+        self.counters["auth_required"] = int(self._auth_required)  # the mode: 1 fail closed, 0 --insecure
+        self.counters["auth_keyring"] = int(self._keys is not None)
         self._last_rejection = ""
         first = cfg["first_episode"]
         self.first_episode = wall_clock_episode_id() if first < 0 else first
@@ -447,7 +463,7 @@ class ArenaNode(Node):
         self.create_timer(max(tick, 0.002), self._on_tick)
         self.create_timer(cfg["status_period_s"], self.publish_status)
         if not self._lockstep:
-            self.create_timer(p.dt, self._on_realtime_step)
+            self.create_timer(p.dt / cfg["realtime_speed"], self._on_realtime_step)
         pilots = ", ".join(f"{nm}={self._pilot_of[nm]}" for nm in self.names if self._pilot_of[nm] != AGENT)
         self.get_logger().info(
             f"arena {self.arena_id}: {p.n_red}v{p.n_blue}, t_max={p.t_max}, mode={cfg['mode']}, "
@@ -469,11 +485,16 @@ class ArenaNode(Node):
                 f"no keyring (parameter keyring / ${auth.KEYRING_ENV}): actions are NOT authenticated; "
                 "anything that reaches this DDS domain can fly this arena's UAVs (docs/faults.md)"
             )
+        node_params.refuse_changes(self)  # use_sim_time included: it would stop the timers for good
 
-    def _setup_auth(self, keyring: str) -> None:
-        """This run's action keys, one per agent-flown UAV (uav_duel_sim.auth), or None without a keyring."""
+    def _setup_auth(self, keyring: str, required: bool) -> None:
+        """This run's action keys, one per agent-flown UAV (uav_duel_sim.auth), or None without a keyring;
+        ``required`` (require_auth): ConfigError unless the keyring holds every key of this arena's links."""
         try:
             ring = auth.load_keyring(keyring or None)
+            if required:
+                need = auth.arena_key_needs(self.get_namespace(), self.names)
+                auth.require_keys(ring, need, self.get_fully_qualified_name())
         except auth.KeyringError as exc:
             raise ConfigError(str(exc)) from None
         self._run_id = b""
@@ -490,6 +511,10 @@ class ArenaNode(Node):
         self._feed_key = b""
         self._status_ring: auth.Keyring | None = None
         self._status_seq = 0  # the last TrainingStatus.sequence taken (replay guard)
+        # Freshness of every state and feed message (uav_duel_sim.auth.Freshness): this start's incarnation
+        # and a counter that rises by one per tagged message, both inside the tags.
+        self._incarnation = auth.new_incarnation()
+        self._fresh_counter = 0
         if ring is None:
             return
         self._run_id = ring.run_id
@@ -937,17 +962,25 @@ class ArenaNode(Node):
                     pub.publish(uav)
         return _Pose(packed[..., STATE_X : STATE_Y + 1], packed[..., STATE_YAW])
 
+    def _next_fresh(self) -> int:
+        """The next freshness counter of this incarnation (one per tagged state or feed message)."""
+        self._fresh_counter += 1
+        return self._fresh_counter
+
     def _tag_state(self, msg: Any, batched: bool, phase: int, digest: bytes) -> None:
-        """One tag per UAV under its state key (uav_duel_sim.auth.state_tags): each agent checks its own."""
+        """One tag per UAV under its state key (uav_duel_sim.auth.state_tags): each agent checks its own. A
+        re-sent state keeps its tags (and counter): agents take the same counter again for a re-send."""
         msg.auth = array.array("B", auth.state_tags(
-            self._state_keys, self._run_id, self._state_labels, batched, self.episode, self.t,
-            self.params.t_max, phase, digest,
+            self._state_keys, self._run_id, self._state_labels, batched, self._incarnation,
+            self._next_fresh(), self.episode, self.t, self.params.t_max, phase, digest,
         ))  # fmt: skip
 
     def _feed(self, msg: Any) -> Any:
         """Tag an arena -> learner message (uav_duel_sim.auth.feed_tag) when this run has the feed key."""
         if self._feed_key:
-            msg.auth = array.array("B", auth.feed_tag(self._feed_key, self._run_id, self._feed_label, msg))
+            msg.auth = array.array("B", auth.feed_tag(
+                self._feed_key, self._run_id, self._feed_label, msg, self._incarnation, self._next_fresh()
+            ))  # fmt: skip
         return msg
 
     def _publish_batch(self) -> None:

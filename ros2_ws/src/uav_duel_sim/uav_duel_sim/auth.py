@@ -30,22 +30,31 @@ threat model):
 - **the feed** (``feed_tag`` / ``check_feed_tag``): transitions, rollouts and episode results under the
   arena's feed key (``feed:<ns>/``), over a digest of every field (``message_digest``, duck-typed on the
   generated message class, no rclpy import).
-- **replays**: ``StateOrder`` (an agent: no older step of the episode, no episode left), ``SeenTags`` (the
-  learner: a feed tag taken before), the TrainingStatus ``sequence`` (an arena: rising).
+- **freshness** (``Freshness``): a state's and a feed message's ``auth`` field starts with the arena's
+  incarnation (``new_incarnation``: fresh at every arena start, its wall clock in the high bits so that a
+  later start's id is larger) and a counter (rising by one per state or feed message the arena tags), both
+  inside the tag; a receiver refuses anything not newer than what it took on that link: a state or batch of
+  an earlier incarnation, and any older counter (a state one step back, or one recorded 65 episodes ago).
+  The learner keeps its floors in its checkpoint, so a restarted learner does not take the old feed again;
+  a restarted agent takes its first valid state as its floor (a recording can then be answered once, for a
+  step the arena has left, which it refuses as stale; it cannot lock out the live states, which are newer).
+  The TrainingStatus ``sequence`` (an arena: rising) is the learner -> arena link's.
 
 Pure: no rclpy; ``cryptography`` is imported only where an Ed25519 key is made or used.
 """
 
 from __future__ import annotations
 
-import collections
+import errno
 import functools
 import hashlib
 import hmac
 import json
 import os
 import secrets
+import stat
 import struct
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,11 +62,14 @@ from typing import Any
 
 FORMAT = "uav_duel-keyring/1"
 KEYRING_ENV = "UAV_DUEL_KEYRING"
+INSECURE_ENV = "UAV_DUEL_INSECURE"  # "1": require_auth is off (the runner's --insecure)
 TAG_SIZE = 32  # HMAC-SHA256
 SIGNATURE_SIZE = 64  # Ed25519
 RUN_ID_SIZE = 16
 KEY_SIZE = 32
 MAX_KEYRING_BYTES = 1 << 20
+FRESH_SIZE = 16  # the head of a state's or feed message's auth field: incarnation, counter (uint64 LE each)
+_FRESH = struct.Struct("<QQ")
 
 REASONS = ("untagged", "bad_tag")  # the receivers' refusal reasons for a tagged link
 REPLAYED = "replayed"  # a valid tag on a message already taken (or older than one already taken)
@@ -226,21 +238,41 @@ def load_keyring(
     chosen = str(path) if path else env.get(KEYRING_ENV, "")
     if not chosen:
         return None
-    p = Path(chosen)
+    raw = read_private_file(chosen, "keyring", MAX_KEYRING_BYTES)
     try:
-        st = p.stat()
-        if st.st_mode & 0o077:
-            raise KeyringError(
-                f"keyring {chosen}: permissions {st.st_mode & 0o777:o}, it must be owner-only (chmod 600)"
-            )
-        if st.st_size > MAX_KEYRING_BYTES:
-            raise KeyringError(f"keyring {chosen}: {st.st_size} bytes, not a keyring")
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except OSError as e:
-        raise KeyringError(f"keyring {chosen}: {e.strerror or e}") from None
+        data = json.loads(raw.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
         raise KeyringError(f"keyring {chosen}: not JSON ({e})") from None
     return keyring_from_json(data, chosen)
+
+
+def read_private_file(path: str | os.PathLike[str], what: str, max_bytes: int) -> bytes:
+    """The bytes of a secret file (a keyring, an HMAC key file), checked on the file actually opened: no
+    symbolic link as its last component (O_NOFOLLOW), a regular file, owned by this process's user, no
+    group/other permission bit, at most ``max_bytes``. KeyringError naming the rule otherwise.
+
+    One open, then fstat: a stat then a re-open by name could read another file swapped in between.
+    """
+    name = os.fspath(path)
+    try:
+        fd = os.open(name, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except OSError as e:
+        why = "a symbolic link (refused)" if e.errno == errno.ELOOP else (e.strerror or str(e))
+        raise KeyringError(f"{what} {name}: {why}") from None
+    st = os.fstat(fd)
+    if not stat.S_ISREG(st.st_mode):
+        os.close(fd)
+        raise KeyringError(f"{what} {name}: not a regular file")
+    with os.fdopen(fd, "rb") as f:
+        if st.st_uid != os.geteuid():
+            raise KeyringError(f"{what} {name}: owned by uid {st.st_uid}, not by this user ({os.geteuid()})")
+        if st.st_mode & 0o077:
+            raise KeyringError(
+                f"{what} {name}: permissions {st.st_mode & 0o777:o}, it must be owner-only (chmod 600)"
+            )
+        if st.st_size > max_bytes:
+            raise KeyringError(f"{what} {name}: {st.st_size} bytes, more than {max_bytes}: not a {what}")
+        return f.read(max_bytes + 1)[:max_bytes]
 
 
 def _write_private(path: Path, text: str) -> None:
@@ -256,6 +288,58 @@ class KeyNeeds:
     hmac_labels: Sequence[str] = ()
     sign: bool = False
     verify: bool = False
+
+
+def arena_key_needs(namespace: str, names: Sequence[str]) -> KeyNeeds:
+    """An arena's keys: the action and state keys of its UAVs (it checks their actions, tags each one's
+    states), its feed key (it tags transitions/rollouts and episode results) and the learner's public key
+    (it checks the learner's status)."""
+    labels = [action_label(namespace, u) for u in names] + [state_label(namespace, u) for u in names]
+    return KeyNeeds([*labels, feed_label(namespace)], verify=True)
+
+
+def agent_key_needs(namespace: str, uav: str) -> KeyNeeds:
+    """An agent's keys: its own action and state keys (it tags its actions, checks its tag in the states) and
+    the learner's public key (weights and exploration)."""
+    return KeyNeeds([action_label(namespace, uav), state_label(namespace, uav)], verify=True)
+
+
+def learner_key_needs(namespaces: Sequence[str]) -> KeyNeeds:
+    """The learner's keys: the signing key and the feed key of every arena it learns from."""
+    return KeyNeeds([feed_label(ns) for ns in namespaces], sign=True)
+
+
+def missing_keys(ring: Keyring | None, need: KeyNeeds) -> list[str]:
+    """What ``ring`` lacks of ``need``: link labels, "signing key", "verify key" (all of it without a ring)."""
+    held = {} if ring is None else ring.hmac_keys
+    out = [label for label in need.hmac_labels if label not in held]
+    if need.sign and (ring is None or ring.signing_key is None):
+        out.append("signing key")
+    if need.verify and (ring is None or ring.verify_key is None):
+        out.append("verify key")
+    return out
+
+
+def require_keys(ring: Keyring | None, need: KeyNeeds, node: str) -> None:
+    """A protocol node's start-up check with ``require_auth`` (fail closed): KeyringError naming what is
+    missing, unless ``ring`` holds all of ``need``."""
+    if ring is None:
+        raise KeyringError(
+            f"{node}: require_auth is on and there is no keyring (parameter keyring / ${KEYRING_ENV}): the "
+            f"swarm runner makes one per process; to run unauthenticated on purpose use the runner's --insecure "
+            f"(or require_auth:=false, ${INSECURE_ENV}=1)"
+        )
+    if lacking := missing_keys(ring, need):
+        raise KeyringError(
+            f"{node}: require_auth is on and keyring {ring.source or ring.process!r} lacks what this node's "
+            f"links need: {', '.join(lacking)}"
+        )
+
+
+def insecure_by_env(env: Mapping[str, str] | None = None) -> bool:
+    """Whether ``UAV_DUEL_INSECURE=1``: what the swarm runner's --insecure sets for its children (and the test
+    suite for the nodes it starts without keys); it turns a protocol node's ``require_auth`` off."""
+    return (os.environ if env is None else env).get(INSECURE_ENV, "") == "1"
 
 
 def keyring_file_name(process: str) -> str:
@@ -368,26 +452,52 @@ def state_digest(state: Any, cooldown: Any, env_ids: Any = b"") -> bytes:
     return h.digest()
 
 
+def new_incarnation() -> int:
+    """The id of one arena start: its wall clock in milliseconds in the high bits (a later start's id is larger:
+    receivers refuse an earlier incarnation's messages), 22 random bits below (two starts in one millisecond
+    differ). Fits uint64 until the year 2248."""
+    return ((time.time_ns() // 1_000_000) << 22) | secrets.randbits(22)
+
+
+def fresh_head(incarnation: int, counter: int) -> bytes:
+    """The first ``FRESH_SIZE`` bytes of a state's or feed message's auth field."""
+    return _FRESH.pack(incarnation, counter)
+
+
+def read_fresh_head(got: bytes, what: str) -> tuple[int, int]:
+    """(incarnation, counter) of an auth field; AuthError("untagged") when it is empty, ("bad_tag") when it is
+    too short to hold them."""
+    if not got:
+        raise AuthError("untagged", f"the {what} carries no auth tag (a sender without this run's keys?)")
+    if len(got) < FRESH_SIZE + TAG_SIZE:
+        raise AuthError("bad_tag", f"the {what}'s auth field has {len(got)} bytes, too few for its tag")
+    inc, counter = _FRESH.unpack_from(got)
+    return inc, counter
+
+
 def state_payload(
-    run_id: bytes, label: str, batched: bool, episode: int, step: int, t_max: int, phase: int, digest: bytes
-) -> bytes:
+    run_id: bytes, label: str, batched: bool, incarnation: int, counter: int, episode: int, step: int,
+    t_max: int, phase: int, digest: bytes,
+) -> bytes:  # fmt: skip
     """The canonical bytes of UAV ``label``'s tag in an ArenaState (``batched``: ArenaStateBatch)."""
     domain = _STATE_BATCH_DOMAIN if batched else _STATE_DOMAIN
-    return b"".join(
-        (domain, run_id, _label(label), struct.pack("<IIII", episode, step, t_max, phase), digest)
-    )
+    head = struct.pack("<QQIIII", incarnation, counter, episode, step, t_max, phase)
+    return b"".join((domain, run_id, _label(label), head, digest))
 
 
 def state_tags(
-    keys: Sequence[bytes], run_id: bytes, labels: Sequence[str], batched: bool, episode: int, step: int,
-    t_max: int, phase: int, digest: bytes,
+    keys: Sequence[bytes], run_id: bytes, labels: Sequence[str], batched: bool, incarnation: int,
+    counter: int, episode: int, step: int, t_max: int, phase: int, digest: bytes,
 ) -> bytes:  # fmt: skip
-    """The ``auth`` field of a state: one 32-byte tag per UAV in arena order (zeros where ``keys`` has b"":
-    a UAV flown by the arena's own pilot has no agent to check it)."""
-    out = []
+    """The ``auth`` field of a state: the freshness head (incarnation, counter), then one 32-byte tag per UAV
+    in arena order (zeros where ``keys`` has b"": a UAV flown by the arena's own pilot has no agent to check
+    it)."""
+    out = [fresh_head(incarnation, counter)]
     for key, label in zip(keys, labels, strict=True):
         if key:
-            out.append(tag(key, state_payload(run_id, label, batched, episode, step, t_max, phase, digest)))
+            payload = state_payload(run_id, label, batched, incarnation, counter, episode, step, t_max, phase,
+                                    digest)  # fmt: skip
+            out.append(tag(key, payload))
         else:
             out.append(bytes(TAG_SIZE))
     return b"".join(out)
@@ -396,49 +506,64 @@ def state_tags(
 def check_state_tag(
     key: bytes, run_id: bytes, label: str, index: int, got: bytes, batched: bool, episode: int, step: int,
     t_max: int, phase: int, digest: bytes,
-) -> None:  # fmt: skip
-    """Raise AuthError unless UAV ``index``'s tag in a state's ``auth`` field ``got`` is this run's."""
-    if not got:
-        raise AuthError("untagged", "the state carries no auth tags (an arena without this run's keys?)")
-    mine = got[index * TAG_SIZE : (index + 1) * TAG_SIZE]
-    payload = state_payload(run_id, label, batched, episode, step, t_max, phase, digest)
+) -> tuple[int, int]:  # fmt: skip
+    """Raise AuthError unless UAV ``index``'s tag in a state's ``auth`` field ``got`` is this run's; returns
+    the state's (incarnation, counter) for the receiver's ``Freshness``."""
+    inc, counter = read_fresh_head(got, "state")
+    at = FRESH_SIZE + index * TAG_SIZE
+    mine = got[at : at + TAG_SIZE]
+    payload = state_payload(run_id, label, batched, inc, counter, episode, step, t_max, phase, digest)
     if len(mine) != TAG_SIZE or not hmac.compare_digest(mine, hmac.digest(key, payload, "sha256")):
         raise AuthError(
             "bad_tag", "this UAV's tag in the state is not this run's tag of it (forged or replayed?)"
         )
+    return inc, counter
 
 
-class StateOrder:
-    """An agent's replay guard on states: a state older than the newest one taken of its episode, or of an
-    episode left since (one of the last ``remember`` left), is refused; the same step again is not (the arena
-    re-sends a state while it waits for actions).
+class Freshness:
+    """One link's replay guard at its receiver: the (incarnation, counter) of the newest message taken. A
+    message of an earlier incarnation, or of this one with an older counter, is refused; the same counter
+    again only where ``repeat_ok`` (states: the arena re-sends the state it waits on; the tag binds the
+    counter to that one state). A later incarnation (the arena restarted) starts over from its counter.
 
-    Why not "any lower episode id": ids rise within an arena run, but a new run may start anywhere. A restarted
-    arena that keeps its keys must not reuse the ids of its earlier run (``first_episode: -1``, the wall
-    clock: the learner's de-duplication of episode results needs that too).
+    This replaces "no older step of the episode, no episode of the last 64 left": one state recorded 65
+    episodes back passed that rule as a new episode and then shut out every real state of the episode.
     """
 
-    def __init__(self, remember: int = 64) -> None:
-        self.episode: int | None = None
-        self.step = 0
-        self._left: collections.deque[int] = collections.deque(maxlen=remember)
+    def __init__(self, repeat_ok: bool = False) -> None:
+        self.repeat_ok = repeat_ok
+        self.floor: tuple[int, int] | None = None
 
-    def check(self, episode: int, step: int) -> None:
-        """Raise AuthError("replayed") for an older step of the current episode or a state of an episode
-        left; else note this one."""
-        if episode == self.episode:
-            if step < self.step:
+    def check(self, incarnation: int, counter: int) -> None:
+        """Raise AuthError("replayed") unless (incarnation, counter) is newer than the floor; else take it."""
+        if self.floor is not None:
+            inc, last = self.floor
+            if incarnation < inc:
                 raise AuthError(
                     REPLAYED,
-                    f"step {step} of episode {episode} after step {self.step}: a captured state re-sent",
+                    f"a message of arena incarnation {incarnation:x}, after {inc:x}: an earlier start's, re-sent",
                 )
-        elif episode in self._left:
-            raise AuthError(
-                REPLAYED, f"a state of episode {episode}, left for {self.episode}: a captured state"
-            )
-        elif self.episode is not None:
-            self._left.append(self.episode)
-        self.episode, self.step = episode, step
+            if incarnation == inc and (counter < last or (counter == last and not self.repeat_ok)):
+                raise AuthError(
+                    REPLAYED, f"counter {counter} after {last} (one taken): a captured message re-sent"
+                )
+        self.floor = (incarnation, counter)
+
+    def to_json(self) -> list[int] | None:
+        return None if self.floor is None else list(self.floor)
+
+    def load_json(self, value: Any) -> None:
+        """Restore ``to_json()`` (a checkpoint's); ValueError for anything else."""
+        if value is None:
+            self.floor = None
+            return
+        if not (
+            isinstance(value, list)
+            and len(value) == 2
+            and all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 1 << 64 for v in value)
+        ):
+            raise ValueError(f"freshness floor {value!r}: expected [incarnation, counter] (uint64 each)")
+        self.floor = (value[0], value[1])
 
 
 # --- whole messages (arena -> learner feed, TrainingStatus) ------------------------------------------------
@@ -486,49 +611,50 @@ def message_digest(msg: Any, skip: Sequence[str] = ("header", "auth", "signature
     return h.digest()
 
 
-def feed_payload(run_id: bytes, label: str, msg_type: str, digest: bytes) -> bytes:
+MAX_FEED_BYTES = 256 << 20  # a feed message's arrays, in all: ~50x a RolloutBatch of 512 arenas x 100 steps
+OVERSIZED = "oversized"  # a feed message too large to be hashed for its tag (refused before the hash)
+
+
+def check_feed_size(msg: Any, limit: int = MAX_FEED_BYTES) -> None:
+    """Raise AuthError("oversized") when the arrays of a feed message hold more than ``limit`` bytes: the size
+    is checked (lengths only) before ``message_digest`` hashes all of it."""
+    total = 0
+    for name, kind in msg.get_fields_and_field_types().items():
+        if kind.startswith("sequence<"):
+            value = getattr(msg, name)
+            total += len(value) * getattr(value, "itemsize", 8)
+    if total > limit:
+        raise AuthError(OVERSIZED, f"{total} bytes of arrays, more than {limit}: not hashed, not taken")
+
+
+def feed_payload(
+    run_id: bytes, label: str, msg_type: str, incarnation: int, counter: int, digest: bytes
+) -> bytes:
     """The canonical bytes of an arena -> learner message (``FEED_TYPES``): its type, the run, the arena's
-    link, then the digest of every field (seq, episode and first step included: the ids that place it)."""
+    link, its freshness (incarnation, counter), then the digest of every field (seq, episode and first step
+    included: the ids that place it)."""
     if msg_type not in FEED_TYPES:
         raise ValueError(f"feed_payload: {msg_type!r} is not one of {FEED_TYPES}")
-    return b"".join((b"uav_duel/" + msg_type.encode() + b"/v1\x00", run_id, _label(label), digest))
+    domain = b"uav_duel/" + msg_type.encode() + b"/v2\x00"
+    return b"".join((domain, run_id, _label(label), fresh_head(incarnation, counter), digest))
 
 
-def feed_tag(key: bytes, run_id: bytes, label: str, msg: Any) -> bytes:
-    """The ``auth`` tag of a feed message (its type's name is the message class's)."""
-    return tag(key, feed_payload(run_id, label, type(msg).__name__, message_digest(msg)))
+def feed_tag(key: bytes, run_id: bytes, label: str, msg: Any, incarnation: int, counter: int) -> bytes:
+    """The ``auth`` field of a feed message (its type's name is the message class's): the freshness head,
+    then the tag."""
+    digest = message_digest(msg)
+    payload = feed_payload(run_id, label, type(msg).__name__, incarnation, counter, digest)
+    return fresh_head(incarnation, counter) + tag(key, payload)
 
 
-def check_feed_tag(key: bytes, run_id: bytes, label: str, msg: Any) -> bytes:
-    """Raise AuthError unless ``msg.auth`` is this run's tag of ``msg`` for the arena of ``label``; returns the
-    tag (a receiver's replay guard keys on it)."""
+def check_feed_tag(key: bytes, run_id: bytes, label: str, msg: Any) -> tuple[int, int]:
+    """Raise AuthError unless ``msg.auth`` is this run's tag of ``msg`` for the arena of ``label``; returns its
+    (incarnation, counter) for the receiver's ``Freshness``."""
     got = bytes(msg.auth)
-    check_tag(key, feed_payload(run_id, label, type(msg).__name__, message_digest(msg)), got)
-    return got
-
-
-class SeenTags:
-    """A receiver's replay guard on messages that are never legitimately sent twice (a feed's batches and
-    results): the tags of the last ``limit`` messages taken; one seen again is a captured message re-sent."""
-
-    def __init__(self, limit: int = 1 << 16) -> None:
-        self._limit = limit
-        self._order: collections.deque[bytes] = collections.deque()
-        self._seen: set[bytes] = set()
-        self._kept: set[bytes] = set()  # never forgotten (at most `limit` of them)
-
-    def check(self, got: bytes, keep: bool = False) -> None:
-        """Raise AuthError("replayed") for a tag taken before; else remember it (``keep``: for the whole run,
-        e.g. a batch with sequence number 0, which the learner would take as an arena's restart however old)."""
-        if got in self._seen or got in self._kept:
-            raise AuthError(REPLAYED, "a message already taken, sent again (captured and re-published?)")
-        if keep and len(self._kept) < self._limit:
-            self._kept.add(got)
-            return
-        self._seen.add(got)
-        self._order.append(got)
-        if len(self._order) > self._limit:
-            self._seen.discard(self._order.popleft())
+    inc, counter = read_fresh_head(got, type(msg).__name__)
+    payload = feed_payload(run_id, label, type(msg).__name__, inc, counter, message_digest(msg))
+    check_tag(key, payload, got[FRESH_SIZE:])
+    return inc, counter
 
 
 def training_status_payload(run_id: bytes, label: str, msg: Any) -> bytes:

@@ -192,6 +192,26 @@ def declare(node: Node, table: Mapping[str, Param], *, refuse_unknown: bool = Tr
     return values
 
 
+def refuse_changes(node: Node) -> None:
+    """Refuse every parameter change on `node` from now on, rclpy's own ``use_sim_time`` included.
+
+    For the protocol nodes (arena, agent, learner): the parameter services take no authentication, so anything
+    on the DDS domain can call them, and flipping ``use_sim_time`` on stops a node's timers for good (an
+    arena's deadline, re-send and start gate wait on a /clock nobody publishes). Reads still work. Call it at
+    the end of the node's constructor (rclpy runs these callbacks for declarations too).
+    """
+    from rcl_interfaces.msg import SetParametersResult
+
+    def refuse(params: list[Any]) -> Any:
+        names = ", ".join(p.name for p in params)
+        return SetParametersResult(
+            successful=False,
+            reason=f"{names}: the parameters of a protocol node are fixed at start (docs/faults.md, Security)",
+        )
+
+    node.add_on_set_parameters_callback(refuse)
+
+
 # --- the ArenaParams fields as node parameters ---------------------------------------------------------
 def arena_param(name: str, note: str = "") -> Param:
     """The node parameter of ArenaParams field `name`: the core's default, description, range, choices.

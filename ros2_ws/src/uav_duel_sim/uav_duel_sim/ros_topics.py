@@ -24,6 +24,7 @@ MARKERS_TOPIC = "arena/markers"  # visualization_msgs/MarkerArray for RViz / Fox
 CLOCK_TOPIC = "clock"  # rosgraph_msgs/Clock: "/clock" in the root namespace
 # Channels of the viewer's Foxglove WebSocket server (not DDS topics; docs/viewer.md):
 SCENE_TOPIC = "arena/scene"  # foxglove.SceneUpdate drawing one arena, beside the arena's own topics
+SCORE_TOPIC = "arena/score"  # JSON: the last episode's score and hits (from EpisodeResult), for a person
 # An arena node with n_envs > 1 (N arenas) speaks these instead of the four above (docs/arena-node.md).
 ARENA_STATE_BATCH_TOPIC = "arena/state_batch"  # ArenaStateBatch: all UAVs of N arenas, one message per step
 ACTION_BATCH_TOPIC = "action_batch"  # ActionBatch: one agent's N actions, one message per agent per step
@@ -35,6 +36,21 @@ DEFAULT_LEARNER_PREFIX = "/learner"
 def uav_state_topic(name: str, env: int = 0) -> str:
     """Per-UAV state topic (UavState), e.g. ``uav/adv1/state``; arena k > 0 of a batched node: ``env<k>/...``."""
     return f"uav/{name}/state" if env == 0 else f"env{env}/uav/{name}/state"
+
+
+def uav_cmd_vel_topic(name: str) -> str:
+    """A person's steering of one UAV (geometry_msgs/Twist), e.g. ``uav/adv1/cmd_vel`` (docs/play.md)."""
+    return f"uav/{name}/cmd_vel"
+
+
+def uav_fire_topic(name: str) -> str:
+    """A person's fire presses for one UAV (std_msgs/Bool, true = fire once), e.g. ``uav/adv1/fire``."""
+    return f"uav/{name}/fire"
+
+
+# The human pilot's command types (docs/play.md): what the viewer accepts from a Foxglove client.
+TWIST_TYPE = "geometry_msgs/msg/Twist"
+BOOL_TYPE = "std_msgs/msg/Bool"
 
 
 def weights_topic(name: str, learner_prefix: str = DEFAULT_LEARNER_PREFIX) -> str:
@@ -106,6 +122,16 @@ STATE_BATCH_WRITER_QOS = QoSProfile(
     depth=200, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
 )
 ROLLOUT_QOS = QoSProfile(depth=32, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+# A person's commands (docs/play.md). Steering is a level that the next Twist replaces, so its reader keeps
+# only the newest and is best effort: it matches any Twist publisher (teleop_twist_keyboard's reliable one
+# too), and a lost sample is replaced by the stream's next. A fire press is an event: reliable, kept until
+# taken. The command writers (the viewer, the keyboard) are reliable, as ROS tools' defaults are, which
+# matches both readers.
+CMD_VEL_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+FIRE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+COMMAND_WRITER_QOS = QoSProfile(
+    depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
+)
 MARKERS_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
 

@@ -13,12 +13,13 @@ wrappers (each package's ``__init__``), and the swarm runner gives its children 
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import importlib
 import logging
 import os
 import sys
-from collections.abc import Callable, MutableMapping
+from collections.abc import Callable, Iterator, MutableMapping
 
 log = logging.getLogger(__name__)
 
@@ -48,24 +49,50 @@ def pin_blas_threads() -> None:
 
 def blas_threads() -> int:
     """Threads numpy's OpenBLAS uses in this process (its own get_num_threads), or -1 if it cannot tell."""
+    fn = _openblas_call("get_num_threads")
+    if fn is None:
+        return -1
+    fn.restype = ctypes.c_int
+    return int(fn())
+
+
+def _openblas_call(prefix: str) -> Callable[..., int] | None:
+    """numpy's OpenBLAS function `<prefix>` of the loaded library (scipy-openblas or a plain build)."""
     import numpy  # noqa: F401  (loads OpenBLAS if it is not loaded yet)
 
     try:
         with open("/proc/self/maps", encoding="utf-8") as fh:
             libs = {line.split()[-1] for line in fh if "openblas" in line.lower() and "/" in line}
     except OSError:
-        return -1
+        return None
     for path in sorted(libs):
         try:
-            lib = ctypes.CDLL(path)  # already mapped: dlopen returns the loaded library
+            lib = ctypes.CDLL(path)
         except OSError:
             continue
-        for symbol in _GET_THREADS:
+        for symbol in (f"scipy_openblas_{prefix}64_", f"openblas_{prefix}64_", f"openblas_{prefix}"):
             fn = getattr(lib, symbol, None)
             if fn is not None:
-                fn.restype = ctypes.c_int
-                return int(fn())
-    return -1
+                return fn
+    return None
+
+
+@contextlib.contextmanager
+def one_blas_thread() -> Iterator[None]:
+    """Run a block with numpy's OpenBLAS on one thread (restored after), for a process that was not pinned
+    at start: many small matmuls of a few hundred rows (evaluation games) ran ~10x slower with its threads
+    spinning on 2 busy cores (uav_duel_learner.panel). A no-op when the library cannot be reached."""
+    get, put = _openblas_call("get_num_threads"), _openblas_call("set_num_threads")
+    if get is None or put is None:
+        yield
+        return
+    get.restype = ctypes.c_int
+    before = int(get())
+    put(ctypes.c_int(1))
+    try:
+        yield
+    finally:
+        put(ctypes.c_int(before))
 
 
 def pinned_main(module: str, func: str = "main") -> Callable[[], int]:

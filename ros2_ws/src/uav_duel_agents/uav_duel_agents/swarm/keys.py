@@ -19,24 +19,21 @@ def key_needs(config: SwarmConfig) -> dict[str, auth.KeyNeeds]:
     feed key (it tags transitions/rollouts and episode results) and the learner's public key (it checks the
     learner's status); an agent: its own action and state keys (it tags its actions, checks its tag in the
     states) and the learner's public key (weights and exploration); the learner: the signing key and every
-    arena's feed key. One definition for the swarm runner and the launch file.
+    arena's feed key (uav_duel_sim.auth.arena_key_needs, agent_key_needs, learner_key_needs: what each node
+    itself requires at start with require_auth). One definition for the swarm runner and the launch file.
     """
     needs: dict[str, auth.KeyNeeds] = {}
-    feeds: list[str] = []
+    arenas: list[str] = []
     for spec in config.processes:
         if spec.role == "arena":
             names = uav_names(int(spec.params["n_red"]), int(spec.params["n_blue"]))  # type: ignore[arg-type]
-            labels = [auth.action_label(spec.namespace, u) for u in names]
-            labels += [auth.state_label(spec.namespace, u) for u in names]
-            feeds.append(auth.feed_label(spec.namespace))
-            needs[spec.name] = auth.KeyNeeds([*labels, feeds[-1]], verify=True)
+            arenas.append(spec.namespace)
+            needs[spec.name] = auth.arena_key_needs(spec.namespace, names)
         elif spec.role == "agent":
-            uav = str(spec.params["uav"])
-            labels = [auth.action_label(spec.namespace, uav), auth.state_label(spec.namespace, uav)]
-            needs[spec.name] = auth.KeyNeeds(labels, verify=True)
+            needs[spec.name] = auth.agent_key_needs(spec.namespace, str(spec.params["uav"]))
     for spec in config.processes:
         if spec.role == "learner":
-            needs[spec.name] = auth.KeyNeeds(feeds, sign=True)
+            needs[spec.name] = auth.learner_key_needs(arenas)
     return needs
 
 

@@ -11,14 +11,22 @@ Process handling, and why:
   them (``uav_duel_sim.threads``): one BLAS thread per node, or their spinning threads starve each other;
 - Ctrl-C / SIGTERM: SIGINT to every child's process group, SIGKILL after ``grace_s``, every child reaped;
 - a child that dies unexpectedly is reported with its exit code; ``on_failure: stop`` stops the swarm,
-  ``continue`` keeps the rest flying; either way the swarm then exits 1;
+  ``continue`` keeps the rest flying; either way the swarm then exits 1. ``restart`` (as ROS 2 launch's
+  ``respawn``): a dead agent is started again with the same command line and its own keyring after
+  ``restart_delay_s``, doubling with each restart of it; an agent dead again after ``restart_limit`` restarts
+  stops the swarm (exit 1), and any other child's death stops it as with ``stop``. An agent restarted is a
+  new incarnation for the freshness rules (uav_duel_sim.auth.Freshness); the arena defaults its missing
+  steps (counted). A swarm whose restarts all came back exits 0;
 - the swarm exits (0) when every arena has finished its episodes (exit code 0);
 - keys (uav_duel_sim.auth, docs/faults.md): before the first child starts, the swarm makes a fresh key set
   for the run (a new run id, the per-UAV and per-arena keys, the learner's Ed25519 key pair) in an
   owner-only key directory (``keys_dir``: the demo's and ``make swarm``'s run directory; else a temporary
-  one, removed at the end) and hands each child the path of its own keyring in ``UAV_DUEL_KEYRING``: each
+  one) and hands each child the path of its own keyring in ``UAV_DUEL_KEYRING``: each
   node gets only the keys ``keys.key_needs`` names for it (the learner its private key, the recorder
-  nothing). ``--insecure`` turns this off (with a warning on every start).
+  nothing). When the run ends its keyrings are deleted (a temporary directory with them): no key of a run
+  outlives it. Every protocol node refuses to start without its keys (``require_auth``, fail closed);
+  ``--insecure`` makes no keys and sets ``UAV_DUEL_INSECURE=1`` for the children, which turns that default
+  off (with a warning on every start): the one way out.
 """
 
 from __future__ import annotations
@@ -84,9 +92,11 @@ def _pdeathsig() -> Callable[[], None] | None:
 
 
 class _Child:
-    def __init__(self, spec: ProcessSpec, argv: list[str], env: Mapping[str, str]) -> None:
+    def __init__(self, spec: ProcessSpec, argv: list[str], env: Mapping[str, str], restarts: int = 0) -> None:
         self.spec = spec
         self.argv = argv
+        self.env = dict(env)
+        self.restarts = restarts  # how many times this process was restarted before this one
         self.popen = subprocess.Popen(
             argv,
             env=dict(env),
@@ -124,6 +134,7 @@ class Swarm:
         self.keys_dir = None if keys_dir is None else Path(keys_dir)
         self.insecure = insecure
         self._temp_keys: Path | None = None
+        self._rings: dict[str, Path] = {}  # this run's keyring files, removed when the run ends
         self.resolve = resolve  # (package, executable) -> path; executable_path = what `ros2 run` runs
         self.out = out or sys.stdout
         self.env = dict(os.environ if env is None else env)
@@ -135,6 +146,8 @@ class Swarm:
         self._lock = threading.Lock()
         self._stop_signal: int | None = None
         self.failed: list[str] = []
+        self.restarted: dict[str, int] = {}  # process name -> restarts (on_failure: restart)
+        self._due: list[tuple[float, _Child]] = []  # dead children to start again: (monotonic time, the dead)
 
     def _write(self, text: str) -> None:
         with self._lock:
@@ -152,11 +165,15 @@ class Swarm:
     def start(self) -> None:
         """Resolve every executable first (nothing starts if one is missing), then start all children."""
         argvs = [spec.argv(self.resolve(spec.package, spec.executable)) for spec in self.config.processes]
-        rings = self._make_keys()
+        rings = self._rings = self._make_keys()
         try:
             for spec, argv in zip(self.config.processes, argvs, strict=True):
                 env = dict(self.env)
                 env.pop(auth.KEYRING_ENV, None)  # only the keyring of this run and child
+                # fail closed (require_auth) unless --insecure: the one way out, said by this run, not inherited
+                env.pop(auth.INSECURE_ENV, None)
+                if self.insecure:
+                    env[auth.INSECURE_ENV] = "1"
                 if spec.name in rings:
                     env[auth.KEYRING_ENV] = str(rings[spec.name])
                 child = _Child(spec, argv, env)
@@ -197,6 +214,10 @@ class Swarm:
             self.stop()
             for s, handler in old.items():
                 signal.signal(s, handler)
+            # The run's keys are of no use after it (the next run makes new ones): none is left on disk, the
+            # learner's private key included (the key directory itself stays, empty).
+            for path in self._rings.values():
+                path.unlink(missing_ok=True)
             if self._temp_keys is not None:
                 shutil.rmtree(self._temp_keys, ignore_errors=True)
 
@@ -215,11 +236,22 @@ class Swarm:
                     # an arena done with its episodes, a learner at max_updates: finished, not failed
                     log.info("%s finished (exit code 0)", child.spec.name)
                     continue
-                self.failed.append(child.spec.name)
                 log.error("%s (pid %d) died unexpectedly with exit code %d", child.spec.name, child.pid, rc)
-                if self.config.on_failure == "stop":
-                    log.error("on_failure: stop -> stopping the swarm")
+                if self.config.on_failure == "restart" and child.spec.role == "agent":
+                    if child.restarts < self.config.restart_limit:
+                        delay = self.config.restart_delay_s * 2**child.restarts
+                        log.warning(
+                            "on_failure: restart -> %s again in %.1f s (restart %d of %d)",
+                            child.spec.name, delay, child.restarts + 1, self.config.restart_limit,
+                        )  # fmt: skip
+                        self._due.append((time.monotonic() + delay, child))
+                        continue
+                    log.error("%s: restarted %d times, died again", child.spec.name, child.restarts)
+                self.failed.append(child.spec.name)
+                if self.config.on_failure != "continue":
+                    log.error("on_failure: %s -> stopping the swarm", self.config.on_failure)
                     return 1
+            self._restart_due()
             if arenas and all(c.popen.poll() is not None for c in arenas):
                 log.info("every arena has finished: stopping the swarm")
                 return 1 if self.failed else 0
@@ -227,6 +259,24 @@ class Swarm:
                 log.info("every child has exited")
                 return 1 if self.failed else 0
             time.sleep(0.1)
+
+    def _restart_due(self) -> None:
+        """Start the dead children whose restart delay has passed, in place of the dead ones."""
+        now, due = time.monotonic(), []
+        for at, dead in self._due:
+            if at > now:
+                due.append((at, dead))
+                continue
+            child = _Child(dead.spec, dead.argv, dead.env, dead.restarts + 1)
+            dead.popen.wait()
+            if dead.reader is not None:
+                dead.reader.join(timeout=2.0)
+            self.children[self.children.index(dead)] = child
+            child.reader = threading.Thread(target=self._pump, args=(child,), daemon=True)
+            child.reader.start()
+            self.restarted[child.spec.name] = child.restarts
+            log.info("restarted %s (pid %d, restart %d)", child.spec.name, child.pid, child.restarts)
+        self._due = due
 
     def stop(self) -> None:
         """SIGINT to every live child's process group, SIGKILL after the grace period; reap them all."""

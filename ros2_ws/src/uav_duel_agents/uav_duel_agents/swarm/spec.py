@@ -19,19 +19,29 @@ from typing import Any
 import yaml
 
 from uav_duel_sim.core.params import ArenaParams, uav_names
+from uav_duel_sim.core.pilots import PILOTS
 from uav_duel_sim.core.schedule import parse_pilot_schedule
 
-POLICIES = ("actor", "random", "scripted", "idle", "schedule")
+POLICIES = (
+    "actor",
+    *PILOTS,
+    "schedule",
+    "human",
+)  # an agent flies a learnt actor, any pilot of the core, a schedule, or a person's commands
 FLIGHTS = ("file", "greedy", "sample")
-ON_FAILURE = ("stop", "continue")
+ON_FAILURE = ("stop", "continue", "restart")  # restart: agents (as ROS 2 launch's respawn), else stop
 
 # Executables of the swarm's node kinds: (package, executable), as `ros2 run` names them.
 ARENA_EXE = ("uav_duel_sim", "arena")
 AGENT_EXE = ("uav_duel_agents", "agent")
 LEARNER_EXE = ("uav_duel_learner", "learner")
 RECORDER_EXE = ("uav_duel_sim", "recorder")
+VIEWER_EXE = ("uav_duel_sim", "viewer")
 
-_TOP_KEYS = {"episodes", "on_failure", "grace_s", "learner_prefix", "key_file", "arenas", "learner"}
+_TOP_KEYS = {
+    "episodes", "on_failure", "restart_limit", "restart_delay_s", "grace_s", "learner_prefix", "key_file",
+    "arenas", "learner", "viewer",
+}  # fmt: skip
 _ARENA_KEYS = {
     "namespace",
     "seed",
@@ -53,6 +63,8 @@ _AGENT_KEYS = {
     "tau_default",
     "flight",
     "seed",
+    "command_timeout_s",
+    "answer_delay_s",
 }
 _NODE_KEYS = {"params"}
 
@@ -99,6 +111,10 @@ class SwarmConfig:
     on_failure: str = "stop"
     grace_s: float = 5.0
     source: str = ""
+    # on_failure: restart: a dead agent is started again (its own keyring) after restart_delay_s, doubling
+    # with each restart of that agent; after restart_limit restarts of one agent its next death stops the swarm
+    restart_limit: int = 3
+    restart_delay_s: float = 1.0
 
 
 def param_literal(value: ParamValue) -> str:
@@ -223,6 +239,8 @@ def parse_swarm(data: Any, base_dir: str | os.PathLike[str] = ".", source: str =
     episodes = _int(top.get("episodes", 1), "episodes", 1)
     on_failure = _choice(top.get("on_failure", "stop"), "on_failure", ON_FAILURE)
     grace_s = _float(top.get("grace_s", 5.0), "grace_s")
+    restart_limit = _int(top.get("restart_limit", 3), "restart_limit", 1)
+    restart_delay_s = _float(top.get("restart_delay_s", 1.0), "restart_delay_s")
     learner_prefix = "/" + _str(top.get("learner_prefix", "/learner"), "learner_prefix").strip("/")
     key_file = top.get("key_file")
     if key_file is not None:
@@ -371,7 +389,34 @@ def parse_swarm(data: Any, base_dir: str | os.PathLike[str] = ".", source: str =
                 )
         l_params.update(extra)
         procs.append(ProcessSpec("learner", "learner", *LEARNER_EXE, "", "learner", l_params))
-    return SwarmConfig(procs, on_failure, grace_s, source)
+    if top.get("viewer") is not None:
+        # The Foxglove viewer of every arena (docs/viewer.md); it takes the commands of the human-flown UAVs
+        # from its clients (docs/play.md).
+        viewer = _mapping(top["viewer"], "viewer", _NODE_KEYS)
+        arenas_of = [p for p in procs if p.role == "arena"]
+        sizes = {(p.params["n_red"], p.params["n_blue"]) for p in arenas_of}
+        if len(sizes) != 1:
+            raise SwarmFileError(
+                f"viewer: one viewer needs arenas of one team size, these have {sorted(sizes)}"
+            )
+        ((n_red, n_blue),) = sizes
+        humans = sorted(
+            {str(p.params["uav"]) for p in procs if p.role == "agent" and p.params["policy"] == "human"}
+        )
+        v_params: dict[str, ParamValue] = {
+            "arena_namespaces": [p.namespace for p in arenas_of],
+            "n_red": n_red,
+            "n_blue": n_blue,
+            "learner_prefix": learner_prefix,
+            "command_uavs": humans or [""],
+        }
+        extra = _params(viewer.get("params"), "viewer.params")
+        for key in extra:
+            if key in v_params:
+                raise SwarmFileError(f"viewer.params.{key}: the swarm sets it (from the arenas and agents)")
+        v_params.update(extra)
+        procs.append(ProcessSpec("viewer", "viewer", *VIEWER_EXE, "", "viewer", v_params))
+    return SwarmConfig(procs, on_failure, grace_s, source, restart_limit, restart_delay_s)
 
 
 def _agent(value: Any, where: str, base: Path, team_level: bool) -> dict[str, Any]:
@@ -393,6 +438,9 @@ def _agent(value: Any, where: str, base: Path, team_level: bool) -> dict[str, An
         out["tau_default"] = _float(a["tau_default"], f"{where}.tau_default")
     if "flight" in a:
         out["flight"] = _choice(a["flight"], f"{where}.flight", FLIGHTS)
+    for key in ("command_timeout_s", "answer_delay_s"):  # policy human (docs/play.md)
+        if key in a:
+            out[key] = _float(a[key], f"{where}.{key}", positive=key == "command_timeout_s")
     if "seed" in a:
         if team_level:
             raise SwarmFileError(f"{where}.seed: seeds are per UAV (under agents:), a team seed would repeat")
@@ -401,6 +449,9 @@ def _agent(value: Any, where: str, base: Path, team_level: bool) -> dict[str, An
 
 
 def _check_agent(settings: dict[str, Any], where: str) -> None:
+    for key in ("command_timeout_s", "answer_delay_s"):
+        if settings["policy"] != "human" and key in settings:
+            raise SwarmFileError(f"{where}.{key}: only for policy: human")
     if settings["policy"] != "actor":
         for key in ("policy_file", "actor_name", "live_weights", "explore", "tau_default", "flight"):
             if key in settings:

@@ -90,7 +90,8 @@ class _Unbuffered(io.RawIOBase):
     """The file as mcap's Writer sees it: every write goes straight to the OS (one syscall per chunk)."""
 
     def __init__(self, path: Path) -> None:
-        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        # owner-only: a bag holds every tagged message of the run (a replay source; docs/faults.md, Security)
+        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
         self._pos = 0
 
     def writable(self) -> bool:
@@ -151,7 +152,7 @@ class BagWriter:
         self.bag_dir = Path(bag_dir)
         if self.bag_dir.exists() and (not self.bag_dir.is_dir() or any(self.bag_dir.iterdir())):
             raise BagError(f"bag directory {self.bag_dir} already exists and is not empty (not overwritten)")
-        self.bag_dir.mkdir(parents=True, exist_ok=True)
+        self.bag_dir.mkdir(parents=True, exist_ok=True, mode=0o700)
         if compression not in COMPRESSIONS:
             raise BagError(f"compression must be zstd, lz4 or none, got {compression!r}")
         self._compression = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}.get(

@@ -7,7 +7,16 @@ The Foxglove SDK runs the WebSocket server in this process (docs/viewer.md). Wha
 * per arena namespace a ``foxglove.SceneUpdate`` channel ``<ns>/arena/scene`` that draws the arena
   (``viewer.scene``), from its state topics (``viewer.frames.STATE_DECODERS``: ArenaState, or arena
   ``arena_index`` of a batched arena's ArenaStateBatch);
-* ``<learner_prefix>/progress``: TrainingStatus as flat JSON with updates/s, for the Plot panel.
+* ``<learner_prefix>/progress``: TrainingStatus as flat JSON with updates/s, for the Plot panel;
+* per arena namespace ``<ns>/arena/score``: each EpisodeResult as a score record (``viewer.score``), and with
+  ``log_scores`` the score line in the log at every episode's end (``make play``).
+
+Client publishing (docs/play.md): with ``command_uavs`` the server advertises the SDK's client-publish
+capability, and a client may send geometry_msgs/Twist and std_msgs/Bool on exactly those UAVs'
+``uav/<name>/cmd_vel`` and ``uav/<name>/fire`` topics, which the viewer publishes into ROS for the UAV's
+human pilot (``viewer.commands`` decides; every other advertisement or message is refused, counted and
+its reason sent to the clients as a status message). Without ``command_uavs`` nothing a client sends
+reaches the ROS graph.
 
 Cost: a DDS subscription exists only while a client is subscribed to a channel that needs it (checked
 every RECONCILE_S), so with no client the viewer adds no reader to any topic. Per-step topics are read on
@@ -30,21 +39,24 @@ from typing import Any
 import foxglove
 import rclpy
 from foxglove.channels import SceneUpdateChannel
+from foxglove.websocket import Capability, StatusLevel
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import HistoryPolicy, QoSProfile
 
-from uav_duel_msgs.msg import TrainingStatus
+from uav_duel_msgs.msg import EpisodeResult, TrainingStatus
 from uav_duel_sim import cdr, convert, node_params, ros_topics
 from uav_duel_sim.bag.schema import full_definition_text, message_class
 from uav_duel_sim.core.params import ArenaParams
 from uav_duel_sim.node_params import ConfigError, Param, arena_param
 from uav_duel_sim.node_runner import EXIT_FAILURE, Refusal, run_node
+from uav_duel_sim.viewer.commands import ENCODINGS, Bool, ClientCommands, CommandRefused, command_topics
 from uav_duel_sim.viewer.frames import STATE_DECODERS
 from uav_duel_sim.viewer.progress import PROGRESS_SCHEMA, WindowRate, progress_record
 from uav_duel_sim.viewer.scene import SceneTrack
+from uav_duel_sim.viewer.score import SCORE_SCHEMA, Tally, score_line
 
 RECONCILE_S = 0.1  # how often subscriptions are matched to the clients' subscriptions
 MAX_POLL_S = 0.05  # per-step topics are read at least this often (topic_rate_hz 0 = all that came)
@@ -103,6 +115,13 @@ PARAMS: dict[str, Param] = {
     "ask_arena_params": Param(
         True, "ask each arena node for its ArenaParams (team sizes, r_hit, c_min, t_cool, half_size)"
     ),
+    "command_uavs": Param(
+        [""],
+        "UAVs a Foxglove client may fly: their uav/<name>/cmd_vel (Twist) and uav/<name>/fire (Bool) in "
+        "every served arena are accepted from clients and published into ROS (docs/play.md); [''] = none, "
+        "no client publishing",
+    ),
+    "log_scores": Param(False, "log each episode's score line (hits, winner, games so far) at its end"),
 }
 
 
@@ -175,6 +194,24 @@ class _ArenaView:
         self.frames = self.decode_errors = self.scenes = 0
         self.params_known = False
         self._missing_warned = False
+        self.score = foxglove.Channel(
+            node.resolve(namespace, ros_topics.SCORE_TOPIC), schema=SCORE_SCHEMA, context=node.fox
+        )
+        self.tally = Tally()
+
+    def score_wanted(self) -> bool:
+        return self.node.cfg["log_scores"] or self.score.has_sinks()
+
+    def on_result(self, data: bytes) -> None:
+        """An EpisodeResult: the score record on the score channel, the score line in the log."""
+        msg = cdr.deserialize_or_none(data, EpisodeResult)
+        if msg is None:
+            self.node.get_logger().warning("an EpisodeResult that is not valid CDR: skipped")
+            return
+        rec = self.tally.record(msg, self.params.n_red)
+        self.score.log(rec, log_time=time.time_ns())
+        if self.node.cfg["log_scores"]:
+            self.node.get_logger().info(score_line(rec, self.namespace.strip("/")))
 
     @property
     def params(self) -> ArenaParams:
@@ -241,10 +278,20 @@ class _ArenaView:
 
 
 class _Listener:
-    """The SDK's callbacks (its own thread): log who watches what; the node's timer does the rest."""
+    """The SDK's callbacks (its own thread): log who watches what, hand client publishing to the node."""
 
-    def __init__(self, logger: Any) -> None:
+    def __init__(self, logger: Any, node: ViewerNode) -> None:
         self.log = logger
+        self.node = node
+
+    def on_client_advertise(self, client: Any, channel: Any) -> None:
+        self.node.on_client_advertise(client.id, channel)
+
+    def on_client_unadvertise(self, client: Any, client_channel_id: int) -> None:
+        self.node.commands.unadvertise(client.id, client_channel_id)
+
+    def on_message_data(self, client: Any, client_channel_id: int, data: bytes) -> None:
+        self.node.on_client_message(client.id, client_channel_id, data)
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
         self.log.info(f"client {client.id} subscribed to {channel.topic}")
@@ -288,12 +335,15 @@ class ViewerNode(Node):
         params = ArenaParams(n_red=cfg["n_red"], n_blue=cfg["n_blue"])
         self._plan(params)
         self.updates_rate = WindowRate()
+        self._setup_commands(params)
         self.server = foxglove.start_server(
             name=f"uav_duel viewer {self.get_fully_qualified_name()}",
             host=cfg["host"],
             port=cfg["port"],
             context=self.fox,
-            server_listener=_Listener(self.get_logger()),
+            server_listener=_Listener(self.get_logger(), self),
+            capabilities=[Capability.ClientPublish] if self._command_pubs else None,
+            supported_encodings=list(ENCODINGS) if self._command_pubs else None,
         )
         self.create_timer(RECONCILE_S, self._reconcile)
         rates = [r for r in (cfg["scene_rate_hz"], cfg["topic_rate_hz"]) if r > 0]
@@ -306,7 +356,58 @@ class ViewerNode(Node):
             f"serving on {where}: {len(self.sources)} topics, scene of "
             f"{', '.join(v.namespace or '/' for v in self.views) or 'no arena'}"
             + ("" if cfg["host"] in ("127.0.0.1", "localhost", "::1") else "; OPEN TO THE NETWORK (no auth)")
+            + (f"; client commands on {', '.join(self._command_pubs)}" if self._command_pubs else "")
         )
+
+    # ------------------------------------------------------------------ client publishing (docs/play.md)
+    def _setup_commands(self, params: ArenaParams) -> None:
+        """A ROS publisher for each command topic of `command_uavs` in each arena namespace."""
+        from geometry_msgs.msg import Twist
+        from std_msgs.msg import Bool as RosBool
+
+        uavs = [u for u in self.cfg["command_uavs"] if u]
+        for u in uavs:
+            if u not in params.names:
+                raise ConfigError(f"parameter 'command_uavs': {u!r} is not one of {params.names}")
+        namespaces = dict.fromkeys(self.cfg["arena_namespaces"] or [""])
+        topics = command_topics(namespaces, uavs, self.get_namespace())
+        self.commands = ClientCommands(topics)
+        types = {ros_topics.TWIST_TYPE: Twist, ros_topics.BOOL_TYPE: RosBool}
+        self._command_pubs = {
+            t: self.create_publisher(types[tn], t, ros_topics.COMMAND_WRITER_QOS) for t, tn in topics.items()
+        }
+        self._twist_type, self._bool_type = Twist, RosBool
+
+    def _refused(self, err: CommandRefused) -> None:
+        """A refused client publish: logged (throttled) and told to the clients as a status message."""
+        text = f"refused client publish ({err.reason}): {err}"[:500]
+        self.get_logger().warning(text, throttle_duration_sec=1.0)
+        server = getattr(self, "server", None)
+        if server is not None:
+            server.publish_status(text, StatusLevel.Warning, id=f"refused-{err.reason}")
+
+    def on_client_advertise(self, client: int, channel: Any) -> None:
+        try:
+            self.commands.advertise(client, channel.id, channel.topic, channel.encoding, channel.schema_name)
+        except CommandRefused as err:
+            self._refused(err)
+            return
+        self.get_logger().info(f"client {client} publishes {channel.topic} ({channel.encoding})")
+
+    def on_client_message(self, client: int, channel: int, data: bytes) -> None:
+        """A client's message (the SDK's thread): published into ROS if its channel was accepted."""
+        try:
+            topic, cmd = self.commands.message(client, channel, data)
+        except CommandRefused as err:
+            self._refused(err)
+            return
+        if isinstance(cmd, Bool):
+            msg = self._bool_type(data=cmd.data)
+        else:
+            msg = self._twist_type()
+            msg.linear.x, msg.linear.y, msg.linear.z = cmd.linear
+            msg.angular.x, msg.angular.y, msg.angular.z = cmd.angular
+        self._command_pubs[topic].publish(msg)
 
     # ------------------------------------------------------------------ what to serve
     def resolve(self, namespace: str, topic: str) -> str:
@@ -358,6 +459,14 @@ class ViewerNode(Node):
                     if first and self.cfg["ask_arena_params"]:
                         arena = f"{src.name.rsplit('/' + spec.name, 1)[0]}/{ARENA_NODE_NAME}"
                         self._param_asks.append([view, AsyncParameterClient(self, arena), 0.0])
+            if view is not None:  # the score of each episode (viewer.score): wanted by a client or log_scores
+                res = self._source(
+                    self.resolve(ns, ros_topics.EPISODE_RESULT_TOPIC),
+                    "uav_duel_msgs/msg/EpisodeResult",
+                    ros_topics.RESULT_QOS,
+                    False,
+                )
+                res.consumers.append((view.score_wanted, view.on_result))
         prefix = self.cfg["learner_prefix"]
         for spec in ros_topics.learner_topic_specs(names, prefix):
             if spec.group in groups:
@@ -480,7 +589,17 @@ class ViewerNode(Node):
             f"{v.namespace or '/'}: {v.scenes} scenes from {v.frames} states ({v.decode_errors} undrawable)"
             for v in self.views
         )
-        return f"received {got} messages, forwarded {sent}; {scenes or 'no scene'}"
+        text = f"received {got} messages, forwarded {sent}; {scenes or 'no scene'}"
+        if self._command_pubs:
+            c = self.commands.counts
+            why = ", ".join(
+                f"{k[len('refused_') :]} {v}" for k, v in c.items() if k.startswith("refused_") and v
+            )
+            text += (
+                f"; client commands: {c['advertised']} channels accepted, {c['forwarded']} messages forwarded, "
+                f"{self.commands.refused()} refused" + (f" ({why})" if why else "")
+            )
+        return text
 
     def close(self) -> None:
         """Stop serving; both nodes (this one and its reader) are destroyed."""
