@@ -10,9 +10,11 @@ a random phase of the step, and times each from the moment it was sent to the ar
 in which adv1 turned the new way: the step that applied it (the state goes out right after the step).
 Client -> viewer is a local WebSocket, so the send time is the viewer's receipt to within a millisecond.
 
-Variants: ``play`` (the human pilot answers each state `answer_delay(step)` after it came, as `make play`
-flies it) and ``immediate`` (answer_delay_s 0: it answers at once, so a command counts only at the step after
-the next). Printed per variant: median and p99 latency in ms and in steps, the share of commands applied at
+Variants: ``play`` (``make play``'s: the human pilot answers each state at once and sends the step's answer
+again whenever a command changes it, ``reanswer``; the realtime arena takes the newest before its tick,
+``realtime_newest_wins``), ``delay`` (it answers each state `answer_delay(step)` after it came, with the
+newest command, and the arena keeps the first answer) and ``immediate`` (it answers at once and only once,
+so a command counts only at the step after the next). Printed per variant: median and p99 latency in ms and in steps, the share of commands applied at
 the first step that came after them (latency under one step), and adv1's defaulted steps (EpisodeResult).
 """
 
@@ -40,7 +42,9 @@ from support.ros_procs import RosProcesses, ros_context, wait_for  # noqa: E402
 NS = "/bench_play"
 
 
-def run_variant(name: str, answer_delay_s: float, speed: float, episodes: int, seed: int) -> dict[str, float]:
+def run_variant(
+    name: str, answer_delay_s: float, reanswer: bool, speed: float, episodes: int, seed: int
+) -> dict[str, float]:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -70,11 +74,13 @@ def run_variant(name: str, answer_delay_s: float, speed: float, episodes: int, s
                 "uav_duel_sim", "arena", "--ros-args", "-r", f"__ns:={NS}", "-p", "mode:=realtime",
                 "-p", f"realtime_speed:={speed}", "-p", "red_pilot:=scripted", "-p", "blue_pilot:=scripted",
                 "-p", "pilot.adv1:=agent", "-p", f"episodes:={episodes}", "-p", "start_min_subscribers:=2",
+                "-p", f"realtime_newest_wins:={str(reanswer).lower()}",
                 "-p", f"seed:={seed}", name="arena", env={auth.KEYRING_ENV: str(rings["arena"])},
             )  # fmt: skip
             ros.run(
                 "uav_duel_agents", "agent", "--ros-args", "-r", f"__ns:={NS}", "-p", "uav:=adv1",
                 "-p", "policy:=human", "-p", f"answer_delay_s:={answer_delay_s}",
+                "-p", f"reanswer:={str(reanswer).lower()}",
                 name="human", env={auth.KEYRING_ENV: str(rings["adv1"])},
             )  # fmt: skip
             viewer = ros.run(
@@ -161,17 +167,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--speed", type=float, default=0.5, help="realtime_speed (make play's default 0.5)")
     ap.add_argument("--episodes", type=int, default=2, help="episodes per variant (100 steps each)")
-    ap.add_argument("--variants", default="play,immediate")
+    ap.add_argument("--variants", default="play,delay,immediate")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     from uav_duel_agents.play import answer_delay
     from uav_duel_sim.core.params import ArenaParams
 
     step_s = ArenaParams().dt / args.speed
-    delays = {"play": answer_delay(step_s), "immediate": 0.0}
+    variants = {"play": (0.0, True), "delay": (answer_delay(step_s), False), "immediate": (0.0, False)}
     print(f"load average at start: {os.getloadavg()[0]:.1f}", flush=True)
     for v in args.variants.split(","):
-        r = run_variant(v, delays[v], args.speed, args.episodes, args.seed)
+        r = run_variant(v, *variants[v], args.speed, args.episodes, args.seed)
         print(
             f"{v:>9} (answer_delay_s {r['answer_delay_s']:.3f}, step {r['step_ms']:.0f} ms): "
             f"{r['timed']}/{r['commands']} commands timed: median {r['median_ms']:.0f} ms "

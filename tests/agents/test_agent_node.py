@@ -258,6 +258,8 @@ def test_bad_parameters_stop_the_agent_with_a_clear_error(ros: RosProcesses, tmp
         ("uav:=adv9",),
         ("uav:=adv1", "policy:=kamikaze"),
         ("uav:=adv1", "policy:=actor", f"policy_file:={tmp_path / 'missing.safetensors'}"),
+        ("uav:=adv1", "policy:=actor", "mirror:=true", "live_weights:=false"),
+        ("uav:=agt1", "policy:=actor", "mirror:=true"),
     ]
     procs = []
     for params in bad:
@@ -265,6 +267,44 @@ def test_bad_parameters_stop_the_agent_with_a_clear_error(ros: RosProcesses, tmp
         for p in params:
             args += ["-p", p]
         procs.append(ros.run("uav_duel_agents", "agent", *args, name="bad_agent"))
-    for proc, want in zip(procs, ("adv9", "kamikaze", "missing.safetensors"), strict=True):
+    wants = (
+        "adv9",
+        "kamikaze",
+        "missing.safetensors",
+        "'mirror': is for a blue UAV",
+        "'mirror': needs live_weights",
+    )
+    for proc, want in zip(procs, wants, strict=True):
         rc = proc.popen.wait(60)
         assert rc == 2 and want in proc.output(), proc.output()
+
+
+@pytest.mark.ros
+def test_a_blue_agent_flies_the_red_team_in_the_mirror(ros: RosProcesses) -> None:
+    """mirror:=true (`make play --blue team`): blue UAV agt1 flies the shipped red team's actor of adv3 on its
+    observation turned by 180 degrees, as the panel plays a red-trained team as blue (evaluation's mirrored
+    file policy): the same greedy actions, step for step."""
+    from uav_duel_agents.policy_file import load_policy
+    from uav_duel_sim import convert
+    from uav_duel_sim.core.observation import mirror_observations
+
+    path = Path(__file__).resolve().parents[2] / "ros2_ws/src/uav_duel_agents/policies/hunter_red.safetensors"
+    actor = load_policy(path).actors["adv3"]  # blue UAV k flies red UAV n-1-k's actor
+    agent = start_agent(
+        ros, "agt1", "policy:=actor", f"policy_file:={path}", "mirror:=true", "live_weights:=false",
+        "flight:=greedy",
+    )  # fmt: skip
+    steps = range(12)
+    with ros_context(ros.domain_id) as ctx:
+        probe = Probe(ctx, ["agt1"])
+        got = [probe.step("agt1", 1, k).action for k in steps]
+        probe.close()
+    want, plain = [], []
+    for k in steps:
+        st = convert.state_from_msg(state_msg(1, k), NAMES)
+        obs = local_observations(st.pos, st.yaw, st.speed, 3)[3:4]  # agt1's own observation
+        want.append(int(actor.greedy(mirror_observations(obs, 3, 3), np.zeros(1, np.int64))[0]))
+        plain.append(int(actor.greedy(obs, np.zeros(1, np.int64))[0]))
+    assert got == want
+    assert plain != want  # the mirror changes what the actor does: the test tells them apart
+    assert agent.alive(), agent.output()

@@ -15,6 +15,7 @@ import yaml
 
 from uav_duel_agents.human import HumanPilot, twist_action
 from uav_duel_agents.keyboard import KeyCommand, KeyDecoder, read_keys
+from uav_duel_agents.swarm import SwarmFileError
 from uav_duel_sim import ros_topics
 from uav_duel_sim.core.params import Action
 from uav_duel_sim.viewer.commands import Bool, ClientCommands, CommandRefused, Twist, command_topics, decode
@@ -64,12 +65,33 @@ def test_fire_is_one_shot_waits_for_the_weapon_and_lapses() -> None:
     p.on_twist(0.0, 0.0, 1.0, now=1.0)  # linear.z up: teleop_twist_keyboard's "t" fires too
     assert p.action(1.1, cooldown=2) == Action.HOLD  # cooling: the press waits
     assert p.action(1.3, cooldown=0) == Action.FIRE
+    assert p.action(1.5, cooldown=3) == Action.HOLD  # the cooling state confirms the shot
     p.on_fire(True, now=2.0)
     assert p.action(2.4, cooldown=1) == Action.HOLD
     assert p.action(2.6, cooldown=0) == Action.HOLD  # the press lapsed (0.6 s > 0.5 s)
     assert p.counts == {"twists": 2, "fires": 3, "refused": 0, "fired": 2, "lapsed": 1}
     with pytest.raises(ValueError, match="timeout_s"):
         HumanPilot(timeout_s=0.0)
+
+
+def test_a_fire_answer_that_did_not_take_effect_is_answered_again() -> None:
+    """The press is spent only when a state shows the weapon cooling after a FIRE answer: a FIRE the arena
+    refused as late or defaulted is answered again at the next ready step; a press while one is pending
+    does not make a second shot."""
+    p = HumanPilot(timeout_s=0.5)
+    p.on_fire(True, now=0.0)
+    assert p.action(0.1, cooldown=0) == Action.FIRE
+    assert p.action(0.1, cooldown=0) == Action.FIRE  # asked again for the same step (a newer command)
+    assert p.fire_pending
+    assert p.action(0.2, cooldown=0) == Action.FIRE  # not cooling: the shot did not happen, fire again
+    p.on_fire(True, now=0.25)  # pressed again before the shot showed: the same press
+    assert p.action(0.3, cooldown=4) == Action.HOLD and not p.fire_pending
+    assert p.action(0.6, cooldown=0) == Action.HOLD  # one shot for the presses
+    assert p.counts["fired"] == 1 and p.counts["fires"] == 2 and p.counts["lapsed"] == 0
+    p.on_fire(True, now=1.0)
+    assert p.action(1.1, cooldown=0) == Action.FIRE
+    assert p.action(1.6, cooldown=0) == Action.HOLD  # never taken, and now stale: lapsed
+    assert p.counts["lapsed"] == 1 and p.counts["fired"] == 1
 
 
 def test_keyboard_on_a_fake_terminal() -> None:
@@ -175,6 +197,17 @@ def test_play_file_makes_a_human_swarm_with_a_viewer(tmp_path: Path) -> None:
     alone = play_overrides(yaml.safe_load(src.read_text()), alone=True)
     _, config = prepare_run(src, alone, tmp_path / "alone")
     assert [p.name for p in config.processes if p.role == "agent"][:2] == ["arena1/adv1", "arena1/agt1"]
+    # --blue team: blue flies the teammates' policy file in the mirror
+    mirrored = play_overrides(yaml.safe_load(src.read_text()), blue_team=True)
+    _, config = prepare_run(src, mirrored, tmp_path / "mirrored")
+    procs = {p.name: p for p in config.processes}
+    for uav in ("agt1", "agt2", "agt3"):
+        bp = procs[f"arena1/{uav}"].params
+        assert (bp["policy"], bp["mirror"], bp["live_weights"]) == ("actor", True, False)
+        assert bp["policy_file"] == procs["arena1/adv2"].params["policy_file"]
+    assert "mirror" not in procs["arena1/adv2"].params
+    with pytest.raises(SwarmFileError, match="as many red UAVs"):
+        play_overrides(yaml.safe_load(src.read_text()), alone=True, blue_team=True)
 
 
 def test_shipped_play_layout_is_the_generated_one() -> None:

@@ -22,7 +22,7 @@ import pytest
 
 from support.foxglove_client import FoxgloveClient
 from support.ros_procs import RosProcesses, ros_context
-from uav_duel_msgs.msg import ArenaState, NodeStatus
+from uav_duel_msgs.msg import ArenaState, EpisodeResult, NodeStatus
 from uav_duel_sim import auth, ros_topics
 from uav_duel_sim.core.params import ArenaParams, uav_names
 
@@ -36,8 +36,14 @@ NS = "/play"
 NAMES = uav_names(3, 3)
 WAIT = 90.0
 K = 6  # steps of "turn left" the test wants to see
+# Every episode starts at point blank: the teams stand still (speed 0; idle pilots hold) 0.1 apart, facing
+# each other (no jitter), inside r_hit (0.15) and the cone. adv1 turns in place; a shot lands when it faces
+# blue again, i.e. in each new episode until it turns.
+POINT_BLANK = {
+    "spawn_speed": 0.0, "spawn_x_near": 0.05, "spawn_x_far": 0.05, "spawn_y_span": 0.0, "spawn_y_jitter": 0.0,
+    "spawn_yaw_jitter": 0.0,
+}  # fmt: skip
 TURN = ArenaParams().turn_step
-T_COOL = ArenaParams().t_cool
 
 
 def left_runs(steps: list[tuple[int, int, float]]) -> list[int]:
@@ -70,7 +76,7 @@ def test_a_foxglove_client_flies_the_human_uav(ros: RosProcesses, tmp_path: Path
     ros.run(
         "uav_duel_sim", "arena",
         *ros_args(NS, red_pilot="idle", blue_pilot="idle", **{"pilot.adv1": "agent"}, start_min_subscribers=2,
-                  action_timeout_s=30.0, publish_uav_topics=False),
+                  action_timeout_s=30.0, publish_uav_topics=False, **POINT_BLANK),
         name="arena", env={auth.KEYRING_ENV: str(rings["arena"])},
     )  # fmt: skip
     agent = ros.run(
@@ -104,6 +110,14 @@ def test_a_foxglove_client_flies_the_human_uav(ros: RosProcesses, tmp_path: Path
         node.create_subscription(
             NodeStatus, f"{NS}/{ros_topics.agent_status_topic('adv1')}", status.append, ros_topics.STATUS_QOS
         )
+        results: list[EpisodeResult] = []
+        node.create_subscription(EpisodeResult, f"{NS}/episode_result", results.append, LISTEN_QOS)
+
+        def counters() -> dict[str, int]:
+            return (
+                dict(zip(status[-1].counter_names, status[-1].counter_values, strict=True)) if status else {}
+            )
+
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
         pilot = FoxgloveClient(f"ws://127.0.0.1:{port}")
@@ -147,16 +161,19 @@ def test_a_foxglove_client_flies_the_human_uav(ros: RosProcesses, tmp_path: Path
         assert not bad, bad
         assert max(left_runs(steps)) >= K
 
-        # The fire button's channel (std_msgs/Bool, the layout's Publish panel) is accepted and its press
-        # forwarded (the summary below). That a press then makes a shot through ROS is NOT asserted here: a
-        # fresh-clone rehearsal at load ~2 saw no shot in 90 s of presses (issue 23's note; the press -> FIRE
-        # mapping is tested in test_human.py). Until that is understood this test claims only what it shows.
+        # The fire button (std_msgs/Bool, the layout's Publish panel): its channel is accepted, and a press
+        # lands a hit through ROS (the arena's EpisodeResults count adv1's hits; the agent counts the shot once
+        # a state shows the weapon cooling). The press is repeated, as a person presses again: one sent before
+        # the agent's reader matched the viewer's new writer would be lost.
         pilot.advertise(2, f"{NS}/uav/adv1/fire", "std_msgs/msg/Bool")
         until(
             lambda: f"publishes {NS}/uav/adv1/fire" in viewer.output(),
             "the viewer to accept the fire channel",
         )
-        pilot.publish(2, json.dumps({"data": True}).encode())
+        hits_before = sum(r.hits[0] for r in results)
+        press = json.dumps({"data": True}).encode()
+        until(lambda: sum(r.hits[0] for r in results) > hits_before and counters().get("human_fired", 0) >= 1,
+              "a hit of adv1 after the fire press", send=lambda: pilot.publish(2, press))  # fmt: skip
 
         # A client publishing on another UAV's topic is refused, told why, and counted.
         rogue = FoxgloveClient(f"ws://127.0.0.1:{port}")
@@ -167,11 +184,6 @@ def test_a_foxglove_client_flies_the_human_uav(ros: RosProcesses, tmp_path: Path
             WAIT,
             "the refusal's status message",
         )
-
-        def counters() -> dict[str, int]:
-            return (
-                dict(zip(status[-1].counter_names, status[-1].counter_values, strict=True)) if status else {}
-            )
 
         until(lambda: counters().get("human_twists", 0) > K, "the agent's counters")
         c = counters()
@@ -184,7 +196,7 @@ def test_a_foxglove_client_flies_the_human_uav(ros: RosProcesses, tmp_path: Path
             r"client commands: (\d+) channels accepted, (\d+) messages forwarded, (\d+) refused \((.*)\)", out
         )
         assert summary, out[-2000:]
-        assert summary.group(1) == "2" and int(summary.group(2)) >= K + 2  # the turn, the hold, the press
+        assert summary.group(1) == "2" and int(summary.group(2)) >= K + 2  # the turn, the hold, the presses
         assert "topic 1" in summary.group(4) and "channel 1" in summary.group(4) and summary.group(3) == "2"
         assert agent.alive()
         executor.shutdown()

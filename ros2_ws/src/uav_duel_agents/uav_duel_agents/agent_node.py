@@ -54,7 +54,13 @@ from uav_duel_msgs.msg import (
     UavAction,
 )
 from uav_duel_sim import auth, cdr, convert, node_params, ros_topics
-from uav_duel_sim.core.observation import STATE_YAW, gather_observations, observation_index, wrap_angle
+from uav_duel_sim.core.observation import (
+    STATE_YAW,
+    gather_observations,
+    mirror_observations,
+    observation_index,
+    wrap_angle,
+)
 from uav_duel_sim.core.params import N_ACTIONS, TEAM_BLUE, TEAM_RED, Action, ArenaParams, uav_names
 from uav_duel_sim.core.pilots import PILOTS, Pilot
 from uav_duel_sim.core.schedule import assignments
@@ -100,6 +106,7 @@ COUNTERS = (
     "human_refused",
     "human_fired",
     "human_lapsed",
+    "human_reanswers",  # reanswer: answers sent again for the current step because a command changed them
 )
 
 
@@ -171,6 +178,12 @@ PARAMS: dict[str, Param] = {
     "policy_file": Param("", "actor: policy file to fly until newer live weights arrive"),
     "actor_name": Param("", "actor: which actor of the policy file to fly (default: uav)"),
     "live_weights": Param(True, "actor: take live weights from the learner"),
+    "mirror": Param(
+        False,
+        "actor on a blue UAV: fly a red-trained actor in the mirror-image game (its observation turned by 180 "
+        "degrees, core.observation.mirror_observations; actor_name defaults to red UAV n-1-k's for blue UAV "
+        "k); needs n_red = n_blue and live_weights false",
+    ),
     "learner_prefix": Param(ros_topics.DEFAULT_LEARNER_PREFIX, "the learner's topic prefix"),
     "explore": Param(False, "actor: sample softmax(logits/tau_exp), tau_exp from the learner (training)"),
     "flight": Param(
@@ -195,6 +208,11 @@ PARAMS: dict[str, Param] = {
         "little under one step, so a command counts at the next step; 0 = at once)",
         0.0,
         10.0,
+    ),
+    "reanswer": Param(
+        False,
+        "human: a command that changes the current step's answer sends that answer again at once (a realtime "
+        "arena with realtime_newest_wins takes the newest before its tick, so a command counts at the next step)",
     ),
     "tau_default": Param(1.0, "actor+explore: tau_exp until the learner publishes one (> 0)", 0.0),
     "seed": Param(-1, "RNG seed for sampling and random pilots (-1: from the OS)", -1, 2**63 - 1),
@@ -277,6 +295,8 @@ class AgentNode(Node):
         self._last_action = int(Action.HOLD)
         self._last_version = 0  # the version that chose _last_action (a re-sent state gets both again)
         self._pilot = None if self.policy in ("actor", "schedule", "human") else PILOTS[self.policy]
+        self._reanswer_on = cfg["reanswer"]
+        self._last_n = 0  # arenas of the state last answered (reanswer: single arenas only)
         self._human = self._setup_human(cfg["command_timeout_s"]) if self.policy == "human" else None
         self._deferred: tuple[tuple[int, int], int] | None = None  # human: the state waiting for its answer
         self._defer_timer: Any = None
@@ -317,8 +337,10 @@ class AgentNode(Node):
             NodeStatus, ros_topics.agent_status_topic(self.uav), ros_topics.STATUS_QOS
         )
 
+        self._mirror = self._mirror_check(cfg)
         if self.policy == "actor":
-            file_flight = self._setup_actor(cfg["policy_file"], cfg["actor_name"] or self.uav)
+            default_actor = self.names[n_red - 1 - (self.index - n_red)] if self._mirror else self.uav
+            file_flight = self._setup_actor(cfg["policy_file"], cfg["actor_name"] or default_actor)
             self._follow_learner_tau = self.explore  # training: the learner's exploration temperature
             if not self.explore and (
                 self.flight == "sample" or (self.flight == "file" and file_flight[0] == "sample")
@@ -386,6 +408,23 @@ class AgentNode(Node):
         node_params.refuse_changes(self)  # no change through the (unauthenticated) parameter services
 
     # --- policy ---------------------------------------------------------------------------------------
+    def _mirror_check(self, cfg: dict[str, Any]) -> bool:
+        """Whether this UAV flies through the mirror (parameter mirror); ConfigError where it cannot."""
+        if not cfg["mirror"]:
+            return False
+        p = self.arena_params
+        why = (
+            "needs policy actor" if self.policy != "actor"
+            else "is for a blue UAV (a red-trained actor flies red as it is)" if self._team != TEAM_BLUE
+            else f"needs n_red = n_blue (here {p.n_red} and {p.n_blue})" if p.n_red != p.n_blue
+            else "needs live_weights false (the learner's live weights are for the UAVs it trains)"
+            if cfg["live_weights"]
+            else ""
+        )  # fmt: skip
+        if why:
+            raise ConfigError(f"parameter 'mirror': {why}")
+        return True
+
     def _setup_human(self, timeout_s: float) -> HumanPilot:
         """Policy human: the person's commands on this UAV's cmd_vel / fire topics (docs/play.md)."""
         from geometry_msgs.msg import Twist
@@ -398,17 +437,32 @@ class AgentNode(Node):
         def on_twist(m: Twist) -> None:
             if not human.on_twist(m.linear.x, m.angular.z, m.linear.z, time.monotonic()):
                 self.get_logger().warning(f"refused a non-finite Twist: {m}", throttle_duration_sec=1.0)
+            elif self._reanswer_on:
+                self._reanswer()
+
+        def on_fire(m: Bool) -> None:
+            human.on_fire(m.data, time.monotonic())
+            if self._reanswer_on:
+                self._reanswer()
 
         self.create_subscription(
             Twist, ros_topics.uav_cmd_vel_topic(self.uav), on_twist, ros_topics.CMD_VEL_QOS
         )
-        self.create_subscription(
-            Bool,
-            ros_topics.uav_fire_topic(self.uav),
-            lambda m: human.on_fire(m.data, time.monotonic()),
-            ros_topics.FIRE_QOS,
-        )
+        self.create_subscription(Bool, ros_topics.uav_fire_topic(self.uav), on_fire, ros_topics.FIRE_QOS)
         return human
+
+    def _reanswer(self) -> None:
+        """Policy human with reanswer: the answer of the step last answered (single arena), again, if the
+        newest command changes it. The arena takes it if that step is still open (realtime_newest_wins) and
+        counts it late otherwise; a FIRE that came too late is answered again (uav_duel_agents.human)."""
+        if self._human is None or self._last_key is None or self._deferred is not None or self._last_n != 1:
+            return
+        act = int(self._human.action(time.monotonic(), int(self._cooldown)))
+        self.counters.update({f"human_{k}": v for k, v in self._human.counts.items()})
+        if act != self._last_action:
+            self._last_action = act
+            self.counters["human_reanswers"] += 1
+            self._answer(self._last_key, time.perf_counter_ns(), reanswer=True)
 
     def _setup_actor(self, policy_file: str, actor_name: str) -> tuple[str, float]:
         """Load the policy file (if any); returns the (mode, tau) its flight metadata asks for."""
@@ -461,6 +515,9 @@ class AgentNode(Node):
             return np.full(obs.shape[0], act, np.int64), None
         if self.actor is None and self._pilot is None:  # actor without weights yet
             self.counters["actions_without_policy"] += obs.shape[0]
+        if self._mirror:  # the red-trained actor sees the game turned by 180 degrees (parameter mirror)
+            n = self.arena_params.n_red
+            obs = mirror_observations(obs, n, n)
         return choose_actions(
             obs, self.actor, self._pilot, self.rng, explore=self.explore, tau=self.tau,
             params=self.arena_params, team=self._team, cooldown=cooldown, log_probs=log_probs,
@@ -594,6 +651,7 @@ class AgentNode(Node):
         t0: int,
         batch: tuple[np.ndarray, np.ndarray, int] | None = None,
         deferred: bool = False,
+        reanswer: bool = False,
     ) -> None:
         """Choose (unless this state was answered already) and publish the action for state ``key``.
 
@@ -611,7 +669,9 @@ class AgentNode(Node):
             self._deferred = (key, t0)  # answered by _answer_deferred, with the newest command then
             self._defer_timer.reset()
             return
-        if key == self._last_key:
+        if reanswer:
+            pass  # _reanswer set the new action for this step
+        elif key == self._last_key:
             # The same state again (the arena re-sent it): send the same action, do not re-sample.
             c["states_repeated"] += 1
         elif self.actor is None and self._weights_sub is not None and self._waiting_for_weights():
@@ -626,6 +686,7 @@ class AgentNode(Node):
                 acts, logp = self._choose(obs, batch[1], True, key[0], batch[2])
                 convert.fill_action_batch(self._batch_action, *key, self._last_version, acts, logp)
             self._last_key = key
+        self._last_n = 1 if batch is None else batch[0].shape[0]
         if batch is None:
             c["n_envs"] = 1
             a = self._action

@@ -31,6 +31,10 @@ Timing rules (`HumanPilot`):
 * **Fire is an event**, not a level: a press (Bool true, or a Twist with linear.z up) fires once, at the
   first step at which the weapon is ready (cooldown 0), if that comes within ``timeout_s`` of the press;
   else the press lapses. FIRE takes that step instead of the Twist's action. A Bool false is no press.
+* **A shot is confirmed by the arena**, not assumed: the press stays until a state shows the weapon cooling
+  after a FIRE answer (cooldown starts on every shot). A FIRE answer that never took effect (refused as
+  late, defaulted, or replaced by a newer answer) is answered again at the next ready step while the press
+  is fresh, so a press is lost only by lapsing.
 * A command with a non-finite value is refused (counted), and changes nothing.
 """
 
@@ -67,6 +71,7 @@ class HumanPilot:
     _steer: Action = Action.HOLD
     _steer_at: float = -math.inf
     _fire_at: float = -math.inf
+    _fire_sent: bool = False  # FIRE was answered for the pending press; a cooling state confirms the shot
     counts: dict[str, int] = field(
         default_factory=lambda: dict.fromkeys(("twists", "fires", "refused", "fired", "lapsed"), 0)
     )
@@ -95,17 +100,28 @@ class HumanPilot:
 
     def _press(self, now: float) -> None:
         self.counts["fires"] += 1
+        if self._fire_at == -math.inf:  # a press while one is pending renews it (no second shot)
+            self._fire_sent = False
         self._fire_at = now
 
+    @property
+    def fire_pending(self) -> bool:
+        """A press that has not fired (nor lapsed) yet."""
+        return self._fire_at > -math.inf
+
     def action(self, now: float, cooldown: int = 0) -> Action:
-        """The action for the step being answered at `now`, with the UAV's weapon `cooldown` (steps)."""
+        """The action for the step being answered at `now`, with the UAV's weapon `cooldown` (steps).
+
+        Called again for the same step (a newer command before the arena's tick), it answers anew."""
         if self._fire_at > -math.inf:
-            if now - self._fire_at > self.timeout_s:
-                self.counts["lapsed"] += 1
-                self._fire_at = -math.inf
-            elif cooldown <= 0:
+            if self._fire_sent and cooldown > 0:  # the arena took the shot: the press is spent
                 self.counts["fired"] += 1
-                self._fire_at = -math.inf
+                self._fire_at, self._fire_sent = -math.inf, False
+            elif now - self._fire_at > self.timeout_s:
+                self.counts["lapsed"] += 1
+                self._fire_at, self._fire_sent = -math.inf, False
+            elif cooldown <= 0:
+                self._fire_sent = True
                 return Action.FIRE
         if now - self._steer_at <= self.timeout_s:
             return self._steer

@@ -1,13 +1,13 @@
 """Fly against the team yourself (`make play`, docs/play.md): a person flies adv1, live, on the wall clock.
 
-    python -m uav_duel_agents.play [--speed 0.5] [--blue scripted|random|idle] [--alone] [--episodes 5]
+    python -m uav_duel_agents.play [--speed 0.5] [--blue scripted|random|idle|team] [--alone] [--episodes 5]
         [--policy FILE] [--port 8765] [--no-keyboard] [--out runs/play-<timestamp>] [--insecure]
 
 It runs config/play.yaml through fly's machinery (`fly.prepare_run`: the options, a recorder into OUT/bag,
 OUT/swarm.yaml; the swarm runner `Swarm`, every node its own process): a realtime arena at `--speed` of
 real time, adv1 flown by the agent node's `human` policy (its commands on /arena1/uav/adv1/cmd_vel and
 .../fire), adv2 and adv3 by the shipped team (`--alone`: the person is the only red UAV), blue by a core
-pilot, and the Foxglove viewer on 127.0.0.1:PORT, which takes the person's commands from the Foxglove app
+pilot (`--blue team`: the red team's policy file mirrored, the agents' `mirror`), and the Foxglove viewer on 127.0.0.1:PORT, which takes the person's commands from the Foxglove app
 (the layout OUT/foxglove_play_layout.json: 3D view, Teleop, fire button, score). With a terminal, the
 keyboard controller (`uav_duel_agents.keyboard`) runs beside it in this terminal: arrows and space.
 
@@ -61,9 +61,12 @@ def play_overrides(
     alone: bool = False,
     port: int | None = None,
     policy: str | None = None,
+    blue_team: bool = False,
 ) -> dict[str, Any]:
     """`data` (config/play.yaml) with play's own options: the arena's speed, the team (the teammates' policy
-    file, or none), the viewer's port. (fly's `--policy` would replace the person's UAV too.)
+    file, or none), the viewer's port, and `blue_team`: blue flies the red team's policy file in the mirror
+    (so the person's teammates and the opponents are the same team). (fly's `--policy` would replace the
+    person's UAV too.)
 
     The human pilot's answer delay follows the step period (`answer_delay`)."""
     if not isinstance(data, dict) or not isinstance(data.get("arenas"), list) or len(data["arenas"]) != 1:
@@ -81,6 +84,13 @@ def play_overrides(
         arena["n_red"] = 1
     if policy is not None:
         arena["red"] = {"policy": "actor", "policy_file": str(Path(policy).resolve()), "live_weights": False}
+    if blue_team:
+        red = arena.get("red")
+        if alone:
+            raise SwarmFileError("--blue team with --alone: a mirrored team needs as many red UAVs as blue")
+        if not isinstance(red, dict) or red.get("policy") != "actor" or "policy_file" not in red:
+            raise SwarmFileError("--blue team: arenas[0].red must fly a policy file (policy: actor)")
+        arena["blue"] = {**red, "live_weights": False, "mirror": True}
     agents = arena.setdefault("agents", {}) or {}
     arena["agents"] = agents
     human = agents.get(HUMAN)
@@ -127,7 +137,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m uav_duel_agents.play", description=__doc__.split("\n\n")[0])
     ap.add_argument("play_file", nargs="?", help="default: the installed config/play.yaml")
     ap.add_argument("--speed", type=float, help="sim seconds per wall second (default 0.5: half speed)")
-    ap.add_argument("--blue", choices=("random", "scripted", "idle"), help="blue team's pilot")
+    ap.add_argument(
+        "--blue",
+        choices=("random", "scripted", "idle", "team"),
+        help="blue team's pilot, or team: the red team's policy file flown mirrored",
+    )
     ap.add_argument("--alone", action="store_true", help="fly alone against three (no red teammates)")
     ap.add_argument("--episodes", type=int, help="episodes (default 5)")
     ap.add_argument(
@@ -147,8 +161,9 @@ def main(argv: list[str] | None = None) -> int:
     out = (args.out or Path("runs") / f"play-{_dt.datetime.now().strftime('%Y%m%d-%H%M%S')}").resolve()
     try:
         data = yaml.safe_load(src.read_text())
-        data = play_overrides(data, args.speed, args.alone, args.port, args.policy)
-        d, config = prepare_run(src, data, out, blue=args.blue, episodes=args.episodes)
+        data = play_overrides(data, args.speed, args.alone, args.port, args.policy, args.blue == "team")
+        blue = None if args.blue == "team" else args.blue
+        d, config = prepare_run(src, data, out, blue=blue, episodes=args.episodes)
     except OSError as e:
         log.error("%s: %s", src, e)
         return 2

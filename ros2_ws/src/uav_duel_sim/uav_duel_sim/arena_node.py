@@ -13,7 +13,9 @@ protocol (docs/arena-node.md):
   is re-sent every ``state_resend_s`` (agents answer a re-sent state with the same action), which covers
   an agent whose subscription matched a moment after the state went out.
 * **Realtime** (``mode: realtime``): one step per ``dt / realtime_speed`` of wall time with whatever actions
-  are in (``realtime_speed`` 0.5: half speed, for a person playing, docs/play.md).
+  are in (``realtime_speed`` 0.5: half speed, for a person playing, docs/play.md). Until the tick a UAV's
+  newer valid action for the step replaces its earlier one (``realtime_newest_wins``), so a person's command
+  that comes late in a step still counts at that step.
 * UAVs can be flown by the arena itself with a core pilot (``red_pilot``, ``blue_pilot``, ``pilot.<uav>``).
 * Transitions of all UAVs go out in ``TransitionBatch`` messages (every ``transition_batch_steps`` steps and
   at episode end), an ``EpisodeResult`` at each episode end, counters in ``NodeStatus`` on ``arena/status``.
@@ -111,6 +113,8 @@ COUNTERS = (
     "episodes",
     "actions_accepted",
     "actions_repeated",  # the same action again for the same step (the answer to a re-sent state)
+    "actions_replaced",  # realtime_newest_wins: a newer, different action for the step replaced the earlier
+    "actions_late",  # realtime_newest_wins: a newer, different action for the step that had just gone
     "actions_defaulted",
     "actions_rejected",
     *(f"rejected_{r}" for r in REJECT_REASONS),
@@ -168,6 +172,11 @@ NODE_PARAMS: dict[str, _Opt] = {
         "realtime: sim seconds per wall second (one step per dt / realtime_speed; 0.5 = half speed)",
         0.01,
         100.0,
+    ),
+    "realtime_newest_wins": _Opt(
+        True,
+        "realtime: a UAV's newer valid action for the current step replaces its earlier one until the tick "
+        "(false: the first wins, as in lockstep, where the step goes as soon as every action is in)",
     ),
     "action_timeout_s": _Opt(
         0.5, "lockstep: a missing action is replaced by HOLD after this (0 = wait forever)", 0.0, 3600.0
@@ -341,6 +350,7 @@ class ArenaNode(Node):
             self._schedule = ScheduleState(phases)
         self._arena = BatchArena(p, n_envs=n_envs, seed=cfg["seed"])
         self._lockstep = cfg["mode"] == "lockstep"
+        self._newest_wins = not self._lockstep and cfg["realtime_newest_wins"]
         self._auth_required = cfg["require_auth"] and not auth.insecure_by_env()
         self._setup_auth(cfg["keyring"], self._auth_required)
         self._timeout = cfg["action_timeout_s"]
@@ -743,6 +753,9 @@ class ArenaNode(Node):
             if (episode, step) == self._prev_key and self._prev_answer[i] == answer:
                 self.counters["actions_repeated"] += 1  # a late answer to a re-sent state
                 return None
+            if (episode, step) == self._prev_key and self._newest_wins:
+                self.counters["actions_late"] += 1  # a newer answer for the step that just went: not an error
+                return None
             if episode != self.episode:
                 return self._reject("wrong_episode", f"{name}: episode {episode}, current {self.episode}")
             return self._reject("wrong_step", f"{name}: step {step}, current {self.t} (ep {self.episode})")
@@ -750,17 +763,22 @@ class ArenaNode(Node):
             return self._reject(
                 "internal_uav", f"{name} is flown by the arena's {self._pilot_of[name]} pilot"
             )
-        if self._have[i]:
+        replaced = bool(self._have[i])
+        if replaced:
             if self._answer[i] == answer:
                 self.counters["actions_repeated"] += 1
                 return None
-            return self._reject("duplicate", f"{name}: a different second action for step {self.t}")
+            if not self._newest_wins:
+                return self._reject("duplicate", f"{name}: a different second action for step {self.t}")
         self._act[:, i] = a
-        if self._batched and m.log_probs.size:
-            self._logp[:, i] = m.log_probs
+        if self._batched:
+            self._logp[:, i] = m.log_probs if m.log_probs.size else 0.0
         self._ver[i] = version
         self._have[i] = True
         self._answer[i] = answer
+        if replaced:
+            self.counters["actions_replaced"] += 1
+            return None
         self.counters["actions_accepted"] += 1
         self._missing -= 1
         if self._missing == 0 and self._lockstep:

@@ -59,12 +59,14 @@ _AGENT_KEYS = {
     "policy_file",
     "actor_name",
     "live_weights",
+    "mirror",
     "explore",
     "tau_default",
     "flight",
     "seed",
     "command_timeout_s",
     "answer_delay_s",
+    "reanswer",
 }
 _NODE_KEYS = {"params"}
 
@@ -431,7 +433,7 @@ def _agent(value: Any, where: str, base: Path, team_level: bool) -> dict[str, An
         out["policy_file"] = _resolve_path(_str(a["policy_file"], f"{where}.policy_file"), base)
     if "actor_name" in a:
         out["actor_name"] = _str(a["actor_name"], f"{where}.actor_name")
-    for key in ("live_weights", "explore"):
+    for key in ("live_weights", "explore", "mirror"):
         if key in a:
             out[key] = _bool(a[key], f"{where}.{key}")
     if "tau_default" in a:
@@ -441,6 +443,8 @@ def _agent(value: Any, where: str, base: Path, team_level: bool) -> dict[str, An
     for key in ("command_timeout_s", "answer_delay_s"):  # policy human (docs/play.md)
         if key in a:
             out[key] = _float(a[key], f"{where}.{key}", positive=key == "command_timeout_s")
+    if "reanswer" in a:
+        out["reanswer"] = _bool(a["reanswer"], f"{where}.reanswer")
     if "seed" in a:
         if team_level:
             raise SwarmFileError(f"{where}.seed: seeds are per UAV (under agents:), a team seed would repeat")
@@ -449,11 +453,19 @@ def _agent(value: Any, where: str, base: Path, team_level: bool) -> dict[str, An
 
 
 def _check_agent(settings: dict[str, Any], where: str) -> None:
-    for key in ("command_timeout_s", "answer_delay_s"):
+    for key in ("command_timeout_s", "answer_delay_s", "reanswer"):
         if settings["policy"] != "human" and key in settings:
             raise SwarmFileError(f"{where}.{key}: only for policy: human")
     if settings["policy"] != "actor":
-        for key in ("policy_file", "actor_name", "live_weights", "explore", "tau_default", "flight"):
+        for key in (
+            "policy_file",
+            "actor_name",
+            "live_weights",
+            "explore",
+            "tau_default",
+            "flight",
+            "mirror",
+        ):
             if key in settings:
                 raise SwarmFileError(
                     f"{where}.{key}: only for policy: actor (this UAV flies {settings['policy']})"
