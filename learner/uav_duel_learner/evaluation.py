@@ -57,17 +57,6 @@ class FireStats:
         self.fires += fire.sum(1)
 
 
-def fire_summary(stats: FireStats, take: int | None = None) -> dict[str, float]:
-    """Means per episode over the first `take` arenas, and P(FIRE | opportunity) over all their steps."""
-    sl = slice(0, take)
-    opp = stats.opportunities[sl]
-    return {
-        "fire_opportunities": float(opp.mean()),
-        "p_fire_opportunity": float(stats.taken[sl].sum() / opp.sum()) if opp.sum() else float("nan"),
-        "fires": float(stats.fires[sl].mean()),
-    }
-
-
 def evaluate(
     red: TeamPolicy,
     blue: TeamPolicy,

@@ -156,15 +156,6 @@ def observe(
     return finish_observation(packed, index, out)
 
 
-def observe_raw(
-    data: bytes, decoder: cdr.ArenaStateDecoder, packed: np.ndarray, index: np.ndarray, out: np.ndarray
-) -> tuple[int, int, int]:
-    """The same from a serialized ArenaState (the raw subscription); returns (episode, step, t_max)."""
-    ids = decoder.decode(data, packed)
-    finish_observation(packed, index, out)
-    return ids
-
-
 PARAMS: dict[str, Param] = {
     "uav": Param("", "this agent's UAV (adv1..advN red, agt1..agtM blue)"),
     "policy": Param("scripted", "actor | a pilot of core.pilots.PILOTS | schedule | human", choices=POLICIES),
