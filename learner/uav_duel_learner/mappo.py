@@ -38,8 +38,8 @@ from uav_duel_sim.core.params import WIN_BLUE, WIN_RED
 
 from . import torch_state
 from .config import PPOConfig
-from .export import fold_actor
 from .flat_adam import FlatAdam
+from .fold import fold_actor, input_map, unfold_actors
 from .networks import BatchedMLP, mlp_backward, mlp_forward_train
 
 __all__ = [
@@ -50,7 +50,6 @@ __all__ = [
     "gae",
     "global_state",
     "global_state_dim",
-    "input_map",
     "ppo_loss_grad",
     "ppo_losses",
     "rollout_from_joint",
@@ -101,22 +100,6 @@ def cooldown_fractions(state: np.ndarray, n_red: int) -> np.ndarray:
     which is what the actor's feature function reads too (`FeatureSpec.apply` scales by t_cool the same way)."""
     per = np.asarray(state)[..., : STATE_COLS * n_red]
     return per.reshape(*per.shape[:-1], n_red, STATE_COLS)[..., 5]
-
-
-def input_map(n_team: int, n_opp: int, relative: bool) -> np.ndarray:
-    """The fixed linear map M (O, O) the actor applies to its observation first: f = M o.
-
-    relative=True replaces every other UAV's (x, y) by its position relative to the observer (x_k - x_self,
-    y_k - y_self) and keeps the rest; the actor no longer has to learn the subtraction. Being linear, M folds
-    into the exported fc0 (W0 M), so the agents' forward pass is unchanged.
-    """
-    o = 2 * (n_team + n_opp) + 2
-    m = np.eye(o, dtype=np.float32)
-    if relative:
-        for k in range(1, n_team + n_opp):
-            m[2 * k, 0] = -1.0
-            m[2 * k + 1, 1] = -1.0
-    return m
 
 
 @dataclass
@@ -744,11 +727,9 @@ class MAPPO:
 
     def init_actor(self, tensors: list[dict[str, np.ndarray]], features: FeatureSpec) -> None:
         """Set the actor from exported per-UAV actors (`export_actor_tensors`' form, e.g. a policy file's):
-        `export.unfold_actors`, the inverse of the fold, so the logits equal the file's. ValueError, with
+        `fold.unfold_actors`, the inverse of the fold, so the logits equal the file's. ValueError, with
         nothing changed, if the feature function or the sizes differ, or a team-shared actor would need
         per-UAV weights beyond fc0's bias."""
-        from .export import unfold_actors
-
         if features.name != self.features.name or features.dim != self.features.dim:
             raise ValueError(
                 f"init actor: features {features.to_dict()} differ from {self.features.to_dict()}"
