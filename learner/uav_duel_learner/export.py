@@ -3,9 +3,10 @@
 `policy_metadata` builds the metadata of a policy file (algorithm, observation layout, action map, version,
 flight mode, provenance, configs) for the headless trainer, the learner node and the demo alike; the layout
 and the action map are the core's (uav_duel_sim.core.observation), never restated here. `export_policy`
-writes actors + metadata. `read_checkpoint_policy` reads a checkpoint (the learner node's or the headless
-trainer's) and `actors_from_checkpoint` turns its actor tensors (either family) into the agents' per-UAV
-tensors, without building a learner (no critic, no buffer, no optimiser).
+writes a `PolicyFile` (actors, metadata, feature function): each runner builds its own, this writes them all.
+`read_checkpoint_policy` reads a checkpoint (the learner node's or the headless trainer's) and
+`actors_from_checkpoint` turns its actor tensors (either family) into the agents' per-UAV tensors, without
+building a learner (no critic, no buffer, no optimiser).
 """
 
 from __future__ import annotations
@@ -65,19 +66,24 @@ def policy_metadata(
     return meta
 
 
-def export_policy(
-    path: str | Path,
-    actors: dict[str, dict[str, np.ndarray]],
-    metadata: dict[str, Any],
-    features: FeatureSpec | None = None,
-) -> Path:
-    """Write the actors (UAV name -> contract tensors), their feature function (None: raw) and
-    `policy_metadata` as a policy file."""
+@dataclass(frozen=True)
+class PolicyFile:
+    """What a policy file holds: the actors (UAV name -> contract tensors), their `policy_metadata` and
+    their feature function (None: raw). Each runner builds one its own way; `export_policy` writes it."""
+
+    actors: dict[str, dict[str, np.ndarray]]
+    metadata: dict[str, Any]
+    features: FeatureSpec | None = None
+
+
+def export_policy(path: str | Path, policy: PolicyFile) -> Path:
+    """Write `policy` as a policy file at `path` (its directory made if missing); the one writer that the
+    headless trainer, the learner node and the demo share."""
     from uav_duel_agents.policy_file import save_policy
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    save_policy(path, actors, metadata, features)
+    save_policy(path, policy.actors, policy.metadata, policy.features)
     return path
 
 

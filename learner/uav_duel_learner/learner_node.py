@@ -51,15 +51,16 @@ from uav_duel_sim.node_params import ConfigError, Param, arena_param
 from uav_duel_sim.node_runner import EXIT_FAILURE, EXIT_OK, Refusal, run_node
 
 from .config import ALL_ALGORITHMS, ON_POLICY_ALGORITHMS, LearnerConfig, PPOConfig
+from .export import export_policy
 from .mappo import WIN_WINDOW
 from .node_core import (
     DistributedLearner,
     LearnerCore,
     NodeSettings,
     OnPolicyLearner,
-    export_policy,
     latest_checkpoint,
     load_checkpoint,
+    policy_file,
     read_versions_file,
     save_checkpoint,
     write_versions_file,
@@ -526,7 +527,7 @@ class LearnerNode(Node):
         self._publish_weights()
         self.checkpoint("final")
         if self.p["export_path"]:
-            path = export_policy(Path(self.p["export_path"]), self.core, self.red_names)
+            path = export_policy(Path(self.p["export_path"]), policy_file(self.core, self.red_names))
             self.get_logger().info(f"exported the red actors (version {self.core.version}) to {path}")
         self.publish_status()
         self.done.set()

@@ -50,6 +50,7 @@ from . import checkpoint as ckpt
 from .buffer import ReplayBuffer
 from .checkpoint import STATE_FILE
 from .config import LearnerConfig, PPOConfig
+from .export import PolicyFile, policy_metadata
 from .maddpg import MADDPG
 from .mappo import MAPPO, Rollout, concat_rollouts, rollout_from_joint
 
@@ -818,12 +819,9 @@ def load_checkpoint(path: Path, core: LearnerCore) -> None:
         raise ckpt.CheckpointError(f"{path}: inconsistent checkpoint: {e}") from None
 
 
-def export_policy(path: Path, core: LearnerCore, red_names: list[str], command: str = "") -> Path:
-    """The red actors in the agents' policy file format (`export.policy_metadata`, as the headless trainer),
-    tagged with the last published version so that an agent flying the file agrees with the live weights."""
-    from .export import export_policy as write_policy
-    from .export import policy_metadata
-
+def policy_file(core: LearnerCore, red_names: list[str], command: str = "") -> PolicyFile:
+    """The red actors for `export.export_policy` (`policy_metadata`, as the headless trainer's), tagged
+    with the last published version so that an agent flying the file agrees with the live weights."""
     actors = dict(zip(red_names, core.actor_tensors(), strict=True))
     prov = {
         "source": "uav_duel_learner learner node",
@@ -836,4 +834,4 @@ def export_policy(path: Path, core: LearnerCore, red_names: list[str], command: 
     # MAPPO's team is its stochastic policy (as it flew in training); the MADDPG family's is greedy.
     flight = {"mode": "sample", "tau": 1.0} if isinstance(core, OnPolicyLearner) else {"mode": "greedy"}
     meta = policy_metadata(core.cfg.algorithm, int(core.version), prov, core.cfg.to_dict(), flight=flight)
-    return write_policy(path, actors, meta)
+    return PolicyFile(actors, meta, core.algo.features)

@@ -57,7 +57,7 @@ from .buffer import NStepAccumulator, ReplayBuffer
 from .checkpoint import CheckpointError, load_checkpoint, restore_rng, rng_state, save_checkpoint
 from .config import ALL_ALGORITHMS, SELF_PLAY, TrainConfig
 from .evaluation import FireStats, choose_flight, evaluate
-from .export import export_policy, policy_metadata
+from .export import PolicyFile, export_policy, policy_metadata
 from .maddpg import MADDPG
 from .mappo import MAPPO, Rollout, global_state, win_sign
 from .opponents import (
@@ -366,8 +366,8 @@ class _Runner:
         n = self.cfg.eval_episodes
         return choose_flight(self.team_policy, scripted, n, EVAL_SEED, self.params, tau)
 
-    def export_policy(self, path: str | Path) -> Path:
-        """The red actors in the agents' policy-file format, with provenance and the flight mode."""
+    def policy_file(self) -> PolicyFile:
+        """The red actors with provenance, the arena's parameters and the flight mode (`export_policy`)."""
         actors = {self.names[i]: self.algo.export_actor_tensors(i) for i in range(self.n_red)}
         flight, chosen_by = self.choose_flight()
         prov: dict[str, Any] = {
@@ -397,7 +397,7 @@ class _Runner:
             prov["init_policy"] = self.cfg.init_policy
         meta = policy_metadata(self.cfg.algo, self.algo.updates, prov, self.cfg.learner.to_dict(),
                                self.params.to_dict(), flight)  # fmt: skip
-        return export_policy(path, actors, meta, self.algo.features)
+        return PolicyFile(actors, meta, self.algo.features)
 
     # -- the whole run ----------------------------------------------------------------------------------
     def run_block(self) -> list[dict[str, Any]]:
@@ -496,7 +496,7 @@ class _Runner:
         policy_path = None
         if self.out_dir is not None:
             self.checkpoint(self.out_dir / "checkpoints" / f"ckpt-{self.algo.episodes:07d}")
-            policy_path = self.export_policy(self.out_dir / "policy.safetensors")
+            policy_path = export_policy(self.out_dir / "policy.safetensors", self.policy_file())
             if self._writer is not None:
                 self._writer.flush()
         return TrainResult(

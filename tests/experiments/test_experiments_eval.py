@@ -14,6 +14,7 @@ from support.mirror_game import heading_policy, linear_policy, mirror_game_blue_
 from uav_duel_agents.policy_file import load_policy
 from uav_duel_learner.config import TrainConfig
 from uav_duel_learner.evaluation import evaluate
+from uav_duel_learner.export import export_policy
 from uav_duel_learner.opponents import file_policy, make_opponent
 from uav_duel_learner.train import Trainer
 from uav_duel_sim.core.arena import BatchArena
@@ -26,7 +27,7 @@ def _policy_file(path: Path) -> Path:
                                  "learner": {"actor_hidden": [8], "buffer_size": 2048}})  # fmt: skip
     trainer = Trainer(cfg, None)
     trainer.run_block()  # 2 episodes, no update (warm-up): an untrained policy is enough here
-    return trainer.export_policy(path)
+    return export_policy(path, trainer.policy_file())
 
 
 def test_mirrored_blue_observation_looks_like_a_red_spawn() -> None:

@@ -15,7 +15,7 @@ from uav_duel_learner.checkpoint import CheckpointError, save_checkpoint
 from uav_duel_learner.config import TrainConfig
 from uav_duel_learner.demo.report import export_from_checkpoint
 from uav_duel_learner.demo.spec import DemoOptions
-from uav_duel_learner.export import read_checkpoint_policy
+from uav_duel_learner.export import export_policy, read_checkpoint_policy
 from uav_duel_learner.maddpg import MADDPG
 from uav_duel_learner.mappo import MAPPO
 from uav_duel_learner.train import make_trainer
@@ -61,11 +61,13 @@ def test_trainer_node_and_checkpoint_exports_write_the_same_metadata(
     red = uav_names(params.n_red, params.n_blue)[: params.n_red]
 
     trainer = make_trainer(cfg, None, command="pytest trainer")
-    from_trainer = load_policy(trainer.export_policy(tmp_path / "trainer.safetensors")).metadata
+    from_trainer = load_policy(
+        export_policy(tmp_path / "trainer.safetensors", trainer.policy_file())
+    ).metadata
 
     core = _node_core(cfg, params)
     from_node = load_policy(
-        node_core.export_policy(tmp_path / "node.safetensors", core, red, "pytest")
+        export_policy(tmp_path / "node.safetensors", node_core.policy_file(core, red, "pytest"))
     ).metadata
 
     run_dir = tmp_path / "demo"

@@ -14,6 +14,7 @@ from learner_helpers import make_algo
 from uav_duel_learner.buffer import ReplayBuffer
 from uav_duel_learner.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from uav_duel_learner.config import TrainConfig
+from uav_duel_learner.export import export_policy
 from uav_duel_learner.train import Trainer
 
 
@@ -152,5 +153,5 @@ def test_export_before_any_episode_has_no_win_rate(tmp_path: Path) -> None:
     from uav_duel_agents.policy_file import load_policy
 
     t = Trainer(_small_train_cfg(), None, command="test")
-    meta = load_policy(t.export_policy(tmp_path / "p.safetensors")).metadata
+    meta = load_policy(export_policy(tmp_path / "p.safetensors", t.policy_file())).metadata
     assert meta["provenance"]["final_win_rate_200"] is None

@@ -17,7 +17,7 @@ from typing import Any
 from uav_duel_sim.core.params import ArenaParams, uav_names
 
 from ..evaluation import choose_flight, evaluate, play_side
-from ..export import export_policy, policy_metadata, read_checkpoint_policy
+from ..export import PolicyFile, export_policy, policy_metadata, read_checkpoint_policy
 from ..node_core import latest_checkpoint
 from ..opponents import actors_policy, file_policy, pilot_policy
 from .run import DemoError
@@ -67,9 +67,8 @@ def export_from_checkpoint(
     }
     meta = policy_metadata(cp.algorithm, cp.policy_version, prov, cp.learner_config, params.to_dict(), flight)
     names = red_names()
-    return export_policy(
-        run_dir / "policy.safetensors", dict(zip(names, cp.actors, strict=True)), meta, cp.features
-    ), chosen_by
+    policy = PolicyFile(dict(zip(names, cp.actors, strict=True)), meta, cp.features)
+    return export_policy(run_dir / "policy.safetensors", policy), chosen_by
 
 
 def judge(policy: Path, params: ArenaParams, seed: int) -> dict[str, dict[str, float]]:
