@@ -32,6 +32,8 @@ from typing import Any
 import torch
 import yaml
 from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
 
 from uav_duel_agents import weights as wmod
 from uav_duel_msgs.msg import (
@@ -46,7 +48,7 @@ from uav_duel_msgs.msg import (
 )
 from uav_duel_sim import auth, convert, node_params, ros_topics
 from uav_duel_sim.core.observation import observation_index
-from uav_duel_sim.core.params import N_ACTIONS, uav_names
+from uav_duel_sim.core.params import N_ACTIONS, ArenaParams, uav_names
 from uav_duel_sim.node_params import ConfigError, Param, arena_param
 from uav_duel_sim.node_runner import EXIT_FAILURE, EXIT_OK, Refusal, run_node
 
@@ -65,6 +67,10 @@ from .node_core import (
     save_checkpoint,
     write_versions_file,
 )
+
+ARENA_NODE_NAME = "arena"  # the arena node's name in its namespace: where its ArenaParams are asked
+ARENA_PARAMS_WAIT_S = 5.0  # per try, for the service and for the answer
+ARENA_PARAMS_TRIES = 3  # a service's first answer can be lost before it matched the client's reader
 
 
 # --- configuration ------------------------------------------------------------------------------------
@@ -195,6 +201,13 @@ class LearnerNode(Node):
             dict.fromkeys(
                 ros_topics.arena_topic(ns, "", node_namespace="/") for ns in p["arena_namespaces"] or [""]
             )
+        )
+        # The exported file's arena_params come from the arenas' parameter services; the clients are made
+        # now, since a service client made mid-run costs a moment of DDS discovery work.
+        self._arena_clients = (
+            [AsyncParameterClient(self, f"{ns.rstrip('/')}/{ARENA_NODE_NAME}") for ns in namespaces]
+            if p["export_path"]
+            else []
         )
         required = p["require_auth"] and not auth.insecure_by_env()
         if required:  # fail closed, before anything is published
@@ -527,10 +540,48 @@ class LearnerNode(Node):
         self._publish_weights()
         self.checkpoint("final")
         if self.p["export_path"]:
-            path = export_policy(Path(self.p["export_path"]), policy_file(self.core, self.red_names))
+            arena = self._arena_params()
+            path = export_policy(
+                Path(self.p["export_path"]), policy_file(self.core, self.red_names, arena_params=arena)
+            )
             self.get_logger().info(f"exported the red actors (version {self.core.version}) to {path}")
         self.publish_status()
         self.done.set()
+
+    def _arena_params(self) -> dict[str, Any] | None:
+        """The arenas' ArenaParams for the exported file (every field is an arena node parameter), asked of
+        their parameter services from the worker thread while the executor spins; None (logged) unless
+        every arena answers, all with the same."""
+        fields = [f.name for f in dataclasses.fields(ArenaParams)]
+        answers: set[ArenaParams] = set()
+        for client in self._arena_clients:
+            params = None
+            for _ in range(ARENA_PARAMS_TRIES):
+                if not client.wait_for_services(timeout_sec=ARENA_PARAMS_WAIT_S):
+                    break
+                answered = threading.Event()
+                future = client.get_parameters(fields, lambda _f, done=answered: done.set())
+                if not answered.wait(ARENA_PARAMS_WAIT_S):
+                    continue
+                try:
+                    values = [parameter_value_to_python(v) for v in future.result().values]
+                    params = ArenaParams.from_dict(
+                        {k: v for k, v in zip(fields, values, strict=True) if v is not None}
+                    )
+                except Exception as e:  # not an arena of this project, or a failed request
+                    self.get_logger().warning(
+                        f"no arena_params: {client.remote_node_name}'s are unusable ({e})"
+                    )
+                    return None
+                break
+            if params is None:
+                self.get_logger().warning(f"no arena_params: {client.remote_node_name} did not answer")
+                return None
+            answers.add(params)
+        if len(answers) != 1:
+            self.get_logger().warning(f"no arena_params: the arenas answered {len(answers)} different sets")
+            return None
+        return answers.pop().to_dict()
 
     def summary(self) -> str:
         c, _ = self.core.snapshot()

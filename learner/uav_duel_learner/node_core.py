@@ -819,9 +819,12 @@ def load_checkpoint(path: Path, core: LearnerCore) -> None:
         raise ckpt.CheckpointError(f"{path}: inconsistent checkpoint: {e}") from None
 
 
-def policy_file(core: LearnerCore, red_names: list[str], command: str = "") -> PolicyFile:
+def policy_file(
+    core: LearnerCore, red_names: list[str], command: str = "", arena_params: dict[str, Any] | None = None
+) -> PolicyFile:
     """The red actors for `export.export_policy` (`policy_metadata`, as the headless trainer's), tagged
-    with the last published version so that an agent flying the file agrees with the live weights."""
+    with the last published version so that an agent flying the file agrees with the live weights.
+    `arena_params`: the arenas' ArenaParams as a dict (the node asks its arenas for them; None: unknown)."""
     actors = dict(zip(red_names, core.actor_tensors(), strict=True))
     prov = {
         "source": "uav_duel_learner learner node",
@@ -833,5 +836,7 @@ def policy_file(core: LearnerCore, red_names: list[str], command: str = "") -> P
     }
     # MAPPO's team is its stochastic policy (as it flew in training); the MADDPG family's is greedy.
     flight = {"mode": "sample", "tau": 1.0} if isinstance(core, OnPolicyLearner) else {"mode": "greedy"}
-    meta = policy_metadata(core.cfg.algorithm, int(core.version), prov, core.cfg.to_dict(), flight=flight)
+    meta = policy_metadata(
+        core.cfg.algorithm, int(core.version), prov, core.cfg.to_dict(), arena_params, flight
+    )
     return PolicyFile(actors, meta, core.algo.features)

@@ -26,8 +26,6 @@ T_MAX = 20
 # Run-specific, so not compared: how the file came to be (command, date, counters) and the flight mode each
 # runner chooses its own way (the node: by family; the trainer: its `flight`; the demo: by evaluation).
 RUN_SPECIFIC = {"provenance", "flight"}
-# The learner node is told n_red/n_blue only, not the arena's parameters: its file has no arena_params.
-NODE_LACKS = {"arena_params"}
 
 LEARNERS: dict[str, dict[str, Any]] = {
     "cm-maddpg": {"batch_size": 16, "warmup_steps": 40, "buffer_size": 1000, "actor_hidden": [16],
@@ -67,7 +65,10 @@ def test_trainer_node_and_checkpoint_exports_write_the_same_metadata(
 
     core = _node_core(cfg, params)
     from_node = load_policy(
-        export_policy(tmp_path / "node.safetensors", node_core.policy_file(core, red, "pytest"))
+        export_policy(
+            tmp_path / "node.safetensors",
+            node_core.policy_file(core, red, "pytest", params.to_dict()),
+        )
     ).metadata
 
     run_dir = tmp_path / "demo"
@@ -85,10 +86,7 @@ def test_trainer_node_and_checkpoint_exports_write_the_same_metadata(
     # the three agree key for key and value for value, bar the named run-specific entries
     shared = {k: v for k, v in from_trainer.items() if k not in RUN_SPECIFIC}
     assert {k: v for k, v in from_checkpoint.items() if k not in RUN_SPECIFIC} == shared
-    assert {k: v for k, v in from_node.items() if k not in RUN_SPECIFIC} == {
-        k: v for k, v in shared.items() if k not in NODE_LACKS
-    }
-    assert NODE_LACKS.isdisjoint(from_node) and set(from_trainer) >= NODE_LACKS
+    assert {k: v for k, v in from_node.items() if k not in RUN_SPECIFIC} == shared
     # what they agree on is the core's own definition, not a copy of it (JSON turns int keys into strings)
     assert shared["obs_layout"] == OBS_LAYOUT
     assert shared["action_map"] == {str(k): v for k, v in ACTION_MAP.items()}

@@ -18,9 +18,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from learner_probe import LearnerProbe, write_config
 
-from support.ros_procs import Proc, RosProcesses, ros_context
+from support.ros_procs import Proc, RosProcesses, ros_context, wait_for
+from uav_duel_agents.policy_file import load_policy
 from uav_duel_msgs.msg import NodeStatus, TransitionBatch
 from uav_duel_sim import convert, ros_topics
+from uav_duel_sim.core.params import ArenaParams
 
 pytestmark = pytest.mark.ros
 
@@ -179,3 +181,23 @@ def test_arena_back_pressure_keeps_the_learner_on_its_update_ratio(ros: RosProce
         finally:
             probe.close()
     assert learner.stop() == 0, learner.output()
+
+
+def test_the_exported_policy_file_carries_the_arenas_parameters(ros: RosProcesses, tmp_path: Path) -> None:
+    """The learner node's policy file names the ArenaParams its arena played with (asked of the arena's
+    parameter service at export), as the headless trainer's does; a non-default r_hit shows they are the
+    arena's and not the defaults."""
+    policy = tmp_path / "policy.safetensors"
+    learner = ros.run(
+        "uav_duel_learner", "learner", "--ros-args", "-p", f"config_file:={write_config(tmp_path / 'l.yaml')}",
+        "-p", "arena_namespaces:=['/arena1']", "-p", "max_episodes:=2", "-p", f"export_path:={policy}",
+    )  # fmt: skip
+    arena = ros.run(
+        "uav_duel_sim", "arena", "--ros-args", "-r", "__ns:=/arena1", "-p", "t_max:=20", "-p", "r_hit:=0.2",
+        "-p", "red_pilot:=scripted", "-p", "blue_pilot:=random", "-p", "markers_rate_hz:=0.0",
+        "-p", "publish_uav_topics:=false",
+    )  # fmt: skip
+    wait_for(lambda: not learner.alive(), 120, "the learner to reach max_episodes, export and exit")
+    assert learner.stop() == 0, learner.output()
+    assert arena.alive(), arena.output()
+    assert load_policy(policy).metadata["arena_params"] == ArenaParams(t_max=20, r_hit=0.2).to_dict()
