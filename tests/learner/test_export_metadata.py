@@ -15,7 +15,7 @@ from uav_duel_learner.checkpoint import CheckpointError, save_checkpoint
 from uav_duel_learner.config import TrainConfig
 from uav_duel_learner.demo.report import export_from_checkpoint
 from uav_duel_learner.demo.spec import DemoOptions
-from uav_duel_learner.export import read_checkpoint_policy
+from uav_duel_learner.export import export_policy, read_checkpoint_policy
 from uav_duel_learner.maddpg import MADDPG
 from uav_duel_learner.mappo import MAPPO
 from uav_duel_learner.train import make_trainer
@@ -26,8 +26,6 @@ T_MAX = 20
 # Run-specific, so not compared: how the file came to be (command, date, counters) and the flight mode each
 # runner chooses its own way (the node: by family; the trainer: its `flight`; the demo: by evaluation).
 RUN_SPECIFIC = {"provenance", "flight"}
-# The learner node is told n_red/n_blue only, not the arena's parameters: its file has no arena_params.
-NODE_LACKS = {"arena_params"}
 
 LEARNERS: dict[str, dict[str, Any]] = {
     "cm-maddpg": {"batch_size": 16, "warmup_steps": 40, "buffer_size": 1000, "actor_hidden": [16],
@@ -61,11 +59,16 @@ def test_trainer_node_and_checkpoint_exports_write_the_same_metadata(
     red = uav_names(params.n_red, params.n_blue)[: params.n_red]
 
     trainer = make_trainer(cfg, None, command="pytest trainer")
-    from_trainer = load_policy(trainer.export_policy(tmp_path / "trainer.safetensors")).metadata
+    from_trainer = load_policy(
+        export_policy(tmp_path / "trainer.safetensors", trainer.policy_file())
+    ).metadata
 
     core = _node_core(cfg, params)
     from_node = load_policy(
-        node_core.export_policy(tmp_path / "node.safetensors", core, red, "pytest")
+        export_policy(
+            tmp_path / "node.safetensors",
+            node_core.policy_file(core, red, "pytest", params.to_dict()),
+        )
     ).metadata
 
     run_dir = tmp_path / "demo"
@@ -83,10 +86,7 @@ def test_trainer_node_and_checkpoint_exports_write_the_same_metadata(
     # the three agree key for key and value for value, bar the named run-specific entries
     shared = {k: v for k, v in from_trainer.items() if k not in RUN_SPECIFIC}
     assert {k: v for k, v in from_checkpoint.items() if k not in RUN_SPECIFIC} == shared
-    assert {k: v for k, v in from_node.items() if k not in RUN_SPECIFIC} == {
-        k: v for k, v in shared.items() if k not in NODE_LACKS
-    }
-    assert NODE_LACKS.isdisjoint(from_node) and set(from_trainer) >= NODE_LACKS
+    assert {k: v for k, v in from_node.items() if k not in RUN_SPECIFIC} == shared
     # what they agree on is the core's own definition, not a copy of it (JSON turns int keys into strings)
     assert shared["obs_layout"] == OBS_LAYOUT
     assert shared["action_map"] == {str(k): v for k, v in ACTION_MAP.items()}
