@@ -14,7 +14,6 @@
     # What goes out.
     learner_prefix: /learner
     publish_every_updates: 50       # every red actor's weights, latched, with a rising version
-    key_file: ""                    # HMAC key file (else UAV_DUEL_HMAC_KEY[_FILE]); none: untagged weights
     status_period: 1.0
     # Data rules.
     max_policy_lag: 0               # 0: keep every valid transition (MADDPG is off-policy)

@@ -135,7 +135,6 @@ PARAMETERS: dict[str, Param] = {
     "publish_every_updates": Param(50, "publish every red actor's weights every K updates", 1),
     "max_policy_lag": Param(0, "drop transitions (mappo: whole rollouts) whose red weights are > L versions old (0: keep all)", 0),
     "max_update_backlog": Param(1000, "update credit kept when updates fall behind the data (0: unbounded)", 0),
-    "key_file": Param("", "HMAC key file for weights/exploration (else UAV_DUEL_HMAC_KEY[_FILE] env; none: untagged)"),
     "keyring": Param("", "this run's keyring file (else $UAV_DUEL_KEYRING): weights/exploration signed with its Ed25519 key (none: unsigned)"),
     "require_auth": Param(
         True,
@@ -185,7 +184,6 @@ class LearnerNode(Node):
         self.core: LearnerCore = family(
             self.cfg, n_red, n_blue, self.obs_dim, N_ACTIONS, settings, int(p["seed"])
         )
-        self.key = wmod.load_key(p["key_file"] or None)
         self.ring = auth.load_keyring(p["keyring"] or None)
         # One subscription per distinct arena (a namespace listed twice would deliver every batch twice).
         # The learner's entries are absolute: '' is the root (node_namespace="/"), whatever namespace the
@@ -283,7 +281,6 @@ class LearnerNode(Node):
         self.get_logger().info(
             f"{c.algorithm} for {self.red_names} from arenas {[ros_topics.arena_topic(ns, '') for ns in namespaces]}: "
             f"{schedule}, weights every {settings.publish_every_updates} updates (version {self.core.version}), "
-            f"hmac {'on' if self.key else 'off'}, "
             f"signed {'on (run ' + self.ring.run_id.hex()[:8] + ')' if self.ring else 'OFF'}, "
             f"feeds checked {len(self._feed)}/{len(namespaces)}, "
             + (f"resumed from {self.resumed_from}" if self.resumed_from else "fresh start")
@@ -323,9 +320,7 @@ class LearnerNode(Node):
             version = self.core.next_version()
             stamp = self.get_clock().now().to_msg()
             msgs = [
-                wmod.weights_to_msg(
-                    name, version, self.cfg.algorithm, tensors, key=self.key, stamp=stamp, ring=self.ring
-                )
+                wmod.weights_to_msg(name, version, self.cfg.algorithm, tensors, stamp=stamp, ring=self.ring)
                 for name, tensors in zip(self.red_names, self.core.actor_tensors(), strict=True)
             ]
             if self.ckpt_dir is not None:  # before the messages leave: a crash can never reuse this version
@@ -337,9 +332,7 @@ class LearnerNode(Node):
     def _publish_exploration(self) -> None:
         with self._publish_lock:
             seq, tau = self.core.next_exploration()
-            msg = wmod.exploration_to_msg(
-                seq, tau, key=self.key, stamp=self.get_clock().now().to_msg(), ring=self.ring
-            )
+            msg = wmod.exploration_to_msg(seq, tau, stamp=self.get_clock().now().to_msg(), ring=self.ring)
             if self.ckpt_dir is not None:
                 write_versions_file(self.ckpt_dir, self.core.version, seq)
             self._exploration_pub.publish(msg)

@@ -18,10 +18,9 @@ from agent_harness import NAMES, Probe, biased_tensors, state_msg
 from support.ros_procs import Proc, RosProcesses, ros_context
 from uav_duel_agents import weights as wmod
 from uav_duel_agents.agent_node import observe
+from uav_duel_sim import auth
 from uav_duel_sim.core.observation import local_observations, observation_index
 from uav_duel_sim.core.params import Action
-
-KEY = b"test-key-0123456789abcdef"
 
 
 def start_agent(ros: RosProcesses, uav: str, *params: str, env: dict[str, str] | None = None) -> Proc:
@@ -154,26 +153,31 @@ def test_restarted_agent_receives_the_latest_weights_at_once(ros: RosProcesses) 
 
 
 @pytest.mark.ros
-def test_rejected_updates_are_counted_and_the_agent_keeps_flying(ros: RosProcesses) -> None:
-    agent = start_agent(ros, "adv3", "policy:=actor", env={"UAV_DUEL_HMAC_KEY": KEY.decode()})
-    good = wmod.weights_to_msg("adv3", 5, "cm-maddpg", biased_tensors(Action.TURN_RIGHT), key=KEY)
+def test_rejected_updates_are_counted_and_the_agent_keeps_flying(ros: RosProcesses, tmp_path: Path) -> None:
+    needs = {
+        "learner": auth.KeyNeeds(sign=True),
+        "adv3": auth.KeyNeeds([auth.action_label("", "adv3")], verify=True),
+    }
+    paths = auth.make_run_keys(tmp_path / "run", needs)
+    signer = auth.load_keyring(paths["learner"])
+    stranger = auth.load_keyring(auth.make_run_keys(tmp_path / "other", needs)["learner"])  # another run's
+    agent = start_agent(ros, "adv3", "policy:=actor", env={auth.KEYRING_ENV: str(paths["adv3"])})
+    good = wmod.weights_to_msg("adv3", 5, "cm-maddpg", biased_tensors(Action.TURN_RIGHT), ring=signer)
 
-    def retag(m):
-        m.auth_tag = list(wmod.tag(KEY, wmod.weights_payload(m)))
+    def resign(m):  # a doctored message signed anew: the checks behind the signature run
+        m.signature = list(signer.sign(wmod.signed_payload(signer.run_id, wmod.weights_payload(m))))
         return m
 
-    nan = wmod.weights_to_msg("adv3", 9, "cm-maddpg", biased_tensors(Action.HOLD), key=KEY)
+    nan = wmod.weights_to_msg("adv3", 9, "cm-maddpg", biased_tensors(Action.HOLD), ring=signer)
     nan.data[0] = float("nan")
-    shape = wmod.weights_to_msg("adv3", 9, "cm-maddpg", biased_tensors(Action.HOLD), key=KEY)
+    shape = wmod.weights_to_msg("adv3", 9, "cm-maddpg", biased_tensors(Action.HOLD), ring=signer)
     shape.tensors[0].shape = [14, 8]
-    older = wmod.weights_to_msg("adv3", 4, "cm-maddpg", biased_tensors(Action.HOLD), key=KEY)
-    forged = wmod.weights_to_msg(
-        "adv3", 9, "cm-maddpg", biased_tensors(Action.HOLD), key=b"stranger-key-0123456789"
-    )
-    untagged = wmod.weights_to_msg("adv3", 9, "cm-maddpg", biased_tensors(Action.HOLD))
-    wrong = wmod.weights_to_msg("adv1", 9, "cm-maddpg", biased_tensors(Action.HOLD), key=KEY)
-    bad = [("nan", retag(nan)), ("shape", retag(shape)), ("stale_version", older), ("bad_tag", forged),
-           ("untagged", untagged), ("wrong_agent", wrong)]  # fmt: skip
+    older = wmod.weights_to_msg("adv3", 4, "cm-maddpg", biased_tensors(Action.HOLD), ring=signer)
+    forged = wmod.weights_to_msg("adv3", 9, "cm-maddpg", biased_tensors(Action.HOLD), ring=stranger)
+    unsigned = wmod.weights_to_msg("adv3", 9, "cm-maddpg", biased_tensors(Action.HOLD))
+    wrong = wmod.weights_to_msg("adv1", 9, "cm-maddpg", biased_tensors(Action.HOLD), ring=signer)
+    bad = [("nan", resign(nan)), ("shape", resign(shape)), ("stale_version", older), ("bad_signature", forged),
+           ("unsigned", unsigned), ("wrong_agent", wrong)]  # fmt: skip
     with ros_context(ros.domain_id) as ctx:
         probe = Probe(ctx, ["adv3"])
         probe.weights_pubs["adv3"].publish(good)

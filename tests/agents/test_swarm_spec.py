@@ -50,7 +50,6 @@ def test_default_swarm_file_is_one_arena_with_six_agents() -> None:
 def test_several_arenas_get_their_own_namespaces_and_one_learner(tmp_path: Path) -> None:
     data = {
         "episodes": 3,
-        "key_file": "key.txt",
         "arenas": [
             {"namespace": "arena1", "red": {"policy": "actor", "explore": True}},
             {"namespace": "arena2", "recorder": {"params": {"path": "x.mcap"}}},
@@ -66,9 +65,8 @@ def test_several_arenas_get_their_own_namespaces_and_one_learner(tmp_path: Path)
     ]  # fmt: skip
     by = {p.name: p for p in cfg.processes}
     assert by["arena1/adv1"].params["explore"] is True
-    assert by["arena1/adv1"].params["key_file"] == str(tmp_path / "key.txt")
     assert by["arena1/adv1"].params["learner_prefix"] == "/learner"
-    assert "key_file" not in by["arena1/agt1"].params  # random pilots take no weights
+    assert "learner_prefix" not in by["arena1/agt1"].params  # random pilots take no weights
     assert by["arena2/recorder"].namespace == "/arena2" and by["arena2/recorder"].params["path"] == "x.mcap"
     assert (
         by["arena2/recorder"].params["n_red"] == 3
@@ -77,7 +75,25 @@ def test_several_arenas_get_their_own_namespaces_and_one_learner(tmp_path: Path)
     assert by["learner"].namespace == "" and by["learner"].params["algorithm"] == "cm-maddpg"
     assert by["learner"].params["arena_namespaces"] == ["/arena1", "/arena2"]
     assert by["learner"].params["learner_prefix"] == "/learner"
-    assert by["learner"].params["key_file"] == str(tmp_path / "key.txt")
+
+
+@pytest.mark.parametrize(
+    ("data", "field"),
+    [
+        ({"key_file": "secrets/hmac.key", "arenas": [{}]}, "swarm file.key_file"),
+        ({"arenas": [{"red": {"policy": "actor", "key_file": "k"}}]}, r"arenas\[0\]\.red\.key_file"),
+        ({"arenas": [{"params": {"key_file": "k"}}]}, r"arenas\[0\]\.params\.key_file"),
+        ({"arenas": [{}], "learner": {"params": {"key_file": "k"}}}, r"learner\.params\.key_file"),
+    ],
+)
+def test_the_retired_shared_key_is_refused_with_what_replaces_it(data: dict[str, Any], field: str) -> None:
+    """The shared HMAC key was retired (issue 22): a swarm file that still names it is refused, saying so and
+    pointing at the run's keyring, rather than started without the protection its author believes is on."""
+    with pytest.raises(
+        SwarmFileError, match=rf"^{field}: the shared HMAC key .* was retired .*keyring"
+    ) as err:
+        parse_swarm(data)
+    assert "docs/faults.md" in str(err.value)
 
 
 def test_arena_constants_reach_the_agents_and_are_validated() -> None:

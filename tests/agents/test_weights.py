@@ -1,4 +1,4 @@
-"""Validation and HMAC of live weights / exploration updates (uav_duel_agents.weights, pure)."""
+"""Validation and signatures of live weights / exploration updates (uav_duel_agents.weights, pure)."""
 
 from __future__ import annotations
 
@@ -17,14 +17,12 @@ from uav_duel_agents.weights import (
     exploration_from_msg,
     exploration_payload,
     exploration_to_msg,
-    load_key,
     weights_from_msg,
     weights_payload,
     weights_to_msg,
 )
 from uav_duel_sim import auth
 
-KEY = b"k" * 32
 OBS, ACT = 14, 6
 
 
@@ -38,8 +36,8 @@ def tensors(seed: int = 0, hidden: int = 16) -> dict[str, np.ndarray]:
     }
 
 
-def check(msg, current: int = 0, key: bytes | None = None, agent: str = "adv1"):
-    return weights_from_msg(msg, agent, OBS, ACT, current_version=current, key=key)
+def check(msg, current: int = 0, ring: auth.Keyring | None = None, agent: str = "adv1"):
+    return weights_from_msg(msg, agent, OBS, ACT, current_version=current, ring=ring)
 
 
 def rejected(msg, **kw) -> str:
@@ -49,12 +47,13 @@ def rejected(msg, **kw) -> str:
     return err.value.reason
 
 
-def test_round_trip_gives_back_the_same_tensors_untagged_and_tagged() -> None:
+def test_round_trip_gives_back_the_same_tensors_unsigned_and_signed(tmp_path: Path) -> None:
+    learner, agent, _ = _rings(tmp_path)
     t = tensors()
-    for key in (None, KEY):
-        msg = weights_to_msg("adv1", 3, "cm-maddpg", t, key=key)
+    for sender, receiver in ((None, None), (learner, agent)):
+        msg = weights_to_msg("adv1", 3, "cm-maddpg", t, ring=sender)
         assert (msg.obs_dim, msg.n_actions, len(msg.data)) == (OBS, ACT, sum(a.size for a in t.values()))
-        version, got = check(msg, key=key)
+        version, got = check(msg, ring=receiver)
         assert version == 3 and list(got) == list(t)
         for name in t:
             np.testing.assert_array_equal(got[name], t[name])
@@ -125,9 +124,8 @@ def test_unknown_architecture_is_rejected() -> None:
     assert rejected(msg) == "architecture"
 
 
-def test_bad_tag_is_rejected_and_any_change_to_the_payload_breaks_the_tag() -> None:
-    good = weights_to_msg("adv1", 2, "maddpg", tensors(), key=KEY)
-    assert rejected(good, key=b"x" * 32) == "bad_tag"  # a stranger's key
+def test_any_change_to_the_payload_breaks_the_signature(tmp_path: Path) -> None:
+    learner, agent, _ = _rings(tmp_path)
     for mutate in (
         lambda m: setattr(m, "version", 3),
         lambda m: setattr(m, "algorithm", "other"),
@@ -135,21 +133,39 @@ def test_bad_tag_is_rejected_and_any_change_to_the_payload_breaks_the_tag() -> N
         lambda m: m.data.__setitem__(0, m.data[0] + 1.0),
         lambda m: setattr(m.tensors[0], "name", "fc9.weight"),
     ):
-        msg = weights_to_msg("adv1", 2, "maddpg", tensors(), key=KEY)
+        msg = weights_to_msg("adv1", 2, "maddpg", tensors(), ring=learner)
         mutate(msg)
-        reason = rejected(msg, key=KEY, agent=msg.agent)
-        assert reason == "bad_tag", reason
+        reason = rejected(msg, ring=agent, agent=msg.agent)
+        assert reason == "bad_signature", reason
     # shapes are covered too: a reshape with the same total size changes the payload
-    msg = weights_to_msg("adv1", 2, "maddpg", tensors(), key=KEY)
+    msg = weights_to_msg("adv1", 2, "maddpg", tensors(), ring=learner)
     p0 = weights_payload(msg)
     msg.tensors[0].shape = [OBS, 16]
     assert weights_payload(msg) != p0
 
 
-def test_untagged_update_is_rejected_when_a_key_is_set() -> None:
+def test_unsigned_update_is_rejected_when_the_keyring_is_held(tmp_path: Path) -> None:
+    _, agent, _ = _rings(tmp_path)
     msg = weights_to_msg("adv1", 1, "maddpg", tensors())
-    assert rejected(msg, key=KEY) == "untagged"
-    assert check(msg)[0] == 1  # no key configured: accepted
+    assert rejected(msg, ring=agent) == "unsigned"
+    assert check(msg)[0] == 1  # no keyring: accepted (a node without one refuses to start unless insecure)
+
+
+def test_an_earlier_runs_weights_are_refused_and_lock_nothing_out(tmp_path: Path) -> None:
+    """Issue 22, item 4: a recording of an earlier run's weights (a high version, validly signed in that run)
+    replayed into a later run is refused, and the later run's own weights, of low versions, are then flown."""
+    earlier = auth.make_run_keys(tmp_path / "earlier", {"learner": auth.KeyNeeds(sign=True)})
+    earlier_learner = auth.load_keyring(earlier["learner"])
+    learner, agent, _ = _rings(tmp_path)
+    old = weights_to_msg("adv1", 5000, "cm-maddpg", tensors(7), ring=earlier_learner)
+    assert rejected(old, ring=agent) == "bad_signature"
+    flown = 0  # the agent's version stays what it was: the refused message set nothing
+    for version in (1, 2):
+        flown, _ = check(
+            weights_to_msg("adv1", version, "cm-maddpg", tensors(version), ring=learner), flown, agent
+        )
+        assert flown == version
+    assert rejected(old, current=flown, ring=agent) == "bad_signature"  # again, later: still refused
 
 
 def test_payload_is_deterministic() -> None:
@@ -168,18 +184,17 @@ def test_sender_refuses_to_build_what_receivers_reject() -> None:
         weights_to_msg("adv1", 0, "maddpg", tensors())
 
 
-def test_exploration_round_trip_and_rejections() -> None:
-    msg = exploration_to_msg(4, 0.3, key=KEY)
-    seq, tau = exploration_from_msg(msg, 3, key=KEY)
+def test_exploration_round_trip_and_rejections(tmp_path: Path) -> None:
+    learner, agent, _ = _rings(tmp_path)
+    msg = exploration_to_msg(4, 0.3, ring=learner)
+    seq, tau = exploration_from_msg(msg, 3, ring=agent)
     assert seq == 4 and tau == pytest.approx(0.3)
     with pytest.raises(WeightsRejected, match="stale_version"):
-        exploration_from_msg(msg, 4, key=KEY)
-    with pytest.raises(WeightsRejected, match="untagged"):
-        exploration_from_msg(exploration_to_msg(5, 0.3), 0, key=KEY)
-    forged = exploration_to_msg(5, 0.3, key=KEY)
+        exploration_from_msg(msg, 4, ring=agent)
+    forged = exploration_to_msg(5, 0.3, ring=learner)
     forged.tau_exp = 50.0
-    with pytest.raises(WeightsRejected, match="bad_tag"):
-        exploration_from_msg(forged, 0, key=KEY)
+    with pytest.raises(WeightsRejected, match="bad_signature"):
+        exploration_from_msg(forged, 0, ring=agent)
     for tau_bad in (0.0, -1.0, math.nan, math.inf):
         m = exploration_to_msg(6, 1.0)
         m.tau_exp = tau_bad
@@ -190,18 +205,6 @@ def test_exploration_round_trip_and_rejections() -> None:
         exploration_to_msg(1, 0.0)
     # the two payload kinds never collide (domain separation)
     assert exploration_payload(msg)[:10] != weights_payload(weights_to_msg("adv1", 4, "m", tensors()))[:10]
-
-
-def test_key_from_file_or_environment(tmp_path: Path) -> None:
-    f = tmp_path / "hmac.key"
-    f.write_bytes(KEY + b"\n")
-    f.chmod(0o600)  # a key file must be owner-only (auth.read_private_file)
-    assert load_key(f, env={}) == KEY
-    assert load_key(None, env={"UAV_DUEL_HMAC_KEY_FILE": str(f)}) == KEY
-    assert load_key(None, env={"UAV_DUEL_HMAC_KEY": "s" * 20}) == b"s" * 20
-    assert load_key(None, env={}) is None
-    with pytest.raises(ValueError, match="at least 16"):
-        load_key(None, env={"UAV_DUEL_HMAC_KEY": "short"})
 
 
 def test_weights_module_imports_no_ros() -> None:
@@ -227,7 +230,12 @@ def test_signed_weights_verify_with_the_public_key_only(tmp_path: Path) -> None:
     assert len(msg.signature) == auth.SIGNATURE_SIZE and not len(msg.auth_tag)
     assert check_signed(msg, agent)[0] == 3
     unsigned = weights_to_msg("adv1", 4, "x", tensors(1))
-    agent_tagged = weights_to_msg("adv1", 4, "x", tensors(1), key=agent.hmac_key("action:/adv1"))
+    agent_tagged = weights_to_msg(
+        "adv1", 4, "x", tensors(1)
+    )  # an HMAC under the agent's own key is no signature
+    agent_tagged.auth_tag = array.array(
+        "B", auth.tag(agent.hmac_key("action:/adv1"), weights_payload(agent_tagged))
+    )
     other_run = weights_to_msg("adv1", 4, "x", tensors(1), ring=rogue)
     own_pair_this_run = weights_to_msg("adv1", 4, "x", tensors(1), ring=replace(rogue, run_id=agent.run_id))
     raised = weights_to_msg("adv1", 3, "cm-maddpg", tensors(), ring=learner)

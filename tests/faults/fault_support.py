@@ -30,7 +30,6 @@ from uav_duel_sim.core.params import uav_names  # noqa: E402
 
 NAMES = uav_names(3, 3)
 RED = NAMES[:3]
-KEY_TEXT = "fault-tests-hmac-key-0123456789abcdef"
 LEARNER_PARAMS = INSTALL / "uav_duel_learner" / "share" / "uav_duel_learner" / "config" / "learner.yaml"
 # Deep queues on the watching side: a busy test process must not lose what it was sent.
 LISTEN_QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
@@ -50,13 +49,14 @@ def ros_args(ns: str = "", **params: object) -> list[str]:
 
 
 def start_agent(
-    ros: RosProcesses, ns: str, uav: str, key_file: Path | None = None, name: str | None = None, **params: Any
+    ros: RosProcesses, ns: str, uav: str, keyring: Path | None = None, name: str | None = None, **params: Any
 ) -> Proc:
-    """The real agent node: red flies live weights from the learner (greedy), blue the random pilot."""
+    """The real agent node: red flies live weights from the learner (greedy), blue the random pilot; with
+    `keyring` (this agent's own of the run) its actions are tagged and the learner's signatures checked."""
+    if keyring is not None:
+        params = {"keyring": keyring, **params}
     if uav in RED:
         params = {"policy": "actor", "live_weights": True, **params}
-        if key_file is not None:
-            params["key_file"] = key_file
     else:
         params = {"policy": "random", "seed": NAMES.index(uav) + 1, **params}
     return ros.run(

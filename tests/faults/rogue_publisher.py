@@ -2,25 +2,28 @@
 
     python rogue_publisher.py UAV SECONDS [KEYRING] [--ros-args ...]
 
-It captures the learner's real (tagged, latched) ActorWeights of UAV, then publishes on the same topics,
-over and over for SECONDS, everything an attacker without the key can make:
-- untagged weights and exploration of a much higher version / sequence,
-- weights and exploration tagged with a key of its own,
-- the captured real message with a higher version (its tag no longer matches),
+It captures the learner's real (signed, latched) ActorWeights of UAV, then publishes on the same topics,
+over and over for SECONDS, everything an attacker without the run's keys can make:
+- unsigned weights and exploration of a much higher version / sequence,
+- weights and exploration with an HMAC of a key of its own in the (retired, unread) auth_tag, unsigned,
+- the captured real message with a higher version (its signature no longer matches),
 - the captured real message unchanged (a replay: not newer than what the agent flies).
 With KEYRING (an agent's keyring of the run: a compromised agent), also what that agent's keys can make:
-- weights and exploration tagged (auth_tag) with the agent's own action key, unsigned,
+- weights and exploration with an HMAC of the agent's own action key in auth_tag, unsigned,
 - weights and exploration with this run's id, signed by an Ed25519 key of its own.
 Prints one line per kind sent, then, once its readers have acknowledged everything, "rogue done".
 """
 
 from __future__ import annotations
 
+import array
 import copy
 import dataclasses
 import sys
 import tempfile
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import rclpy
@@ -46,6 +49,12 @@ def tensors(hidden: int = 8) -> dict[str, np.ndarray]:
     }
 
 
+def hmac_tagged(msg: Any, key: bytes, payload: Callable[[Any], bytes]) -> Any:
+    """`msg` with an HMAC of `key` in auth_tag: what the retired shared-key path took; now no signature."""
+    msg.auth_tag = array.array("B", auth.tag(key, payload(msg)))
+    return msg
+
+
 def main() -> int:
     uav, seconds = sys.argv[1], float(sys.argv[2])
     keyring = sys.argv[3] if len(sys.argv) > 3 and not sys.argv[3].startswith("-") else ""
@@ -68,16 +77,20 @@ def main() -> int:
     real = captured[-1]
     print(f"rogue: captured version {real.version}", flush=True)
     raised = copy.deepcopy(real)
-    raised.version = real.version + 100  # keeps the real tag: it no longer matches
+    raised.version = real.version + 100  # keeps the real signature: it no longer matches
+    wp, ep = wmod.weights_payload, wmod.exploration_payload
     forged = [
-        ("untagged", wmod.weights_to_msg(uav, real.version + 1000, "x", tensors())),
-        ("own_key", wmod.weights_to_msg(uav, real.version + 1001, "x", tensors(), key=ROGUE_KEY)),
+        ("unsigned", wmod.weights_to_msg(uav, real.version + 1000, "x", tensors())),
+        (
+            "own_key",
+            hmac_tagged(wmod.weights_to_msg(uav, real.version + 1001, "x", tensors()), ROGUE_KEY, wp),
+        ),
         ("raised_copy", raised),
         ("replay", real),
     ]
     explore = [
-        ("untagged", wmod.exploration_to_msg(1000, 50.0)),
-        ("own_key", wmod.exploration_to_msg(1001, 50.0, key=ROGUE_KEY)),
+        ("unsigned", wmod.exploration_to_msg(1000, 50.0)),
+        ("own_key", hmac_tagged(wmod.exploration_to_msg(1001, 50.0), ROGUE_KEY, ep)),
     ]
     if keyring:
         agent = auth.load_keyring(keyring)
@@ -88,11 +101,14 @@ def main() -> int:
         assert own is not None
         own = dataclasses.replace(own, run_id=agent.run_id)
         forged += [
-            ("agent_key", wmod.weights_to_msg(uav, real.version + 1002, "x", tensors(), key=agent_key)),
+            (
+                "agent_key",
+                hmac_tagged(wmod.weights_to_msg(uav, real.version + 1002, "x", tensors()), agent_key, wp),
+            ),
             ("own_signature", wmod.weights_to_msg(uav, real.version + 1003, "x", tensors(), ring=own)),
         ]
         explore += [
-            ("agent_key", wmod.exploration_to_msg(1002, 50.0, key=agent_key)),
+            ("agent_key", hmac_tagged(wmod.exploration_to_msg(1002, 50.0), agent_key, ep)),
             ("own_signature", wmod.exploration_to_msg(1003, 50.0, ring=own)),
         ]
     # Matched by the agent before the first forgery (its own subscription is the weights' other reader):

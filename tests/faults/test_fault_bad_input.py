@@ -23,7 +23,6 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from fault_support import (
-    KEY_TEXT,
     RED,
     START_TIMEOUT,
     Watch,
@@ -47,7 +46,7 @@ from uav_duel_msgs.msg import (
     TransitionBatch,
     UavAction,
 )
-from uav_duel_sim import cdr, convert, ros_topics
+from uav_duel_sim import auth, cdr, convert, ros_topics
 from uav_duel_sim.bag.mcap_bag import iter_raw_messages
 from uav_duel_sim.core.params import Action
 
@@ -170,40 +169,54 @@ def biased(action: int, obs_dim: int = 14, hidden: int = 8) -> dict[str, np.ndar
     }
 
 
-def retag(msg: ActorWeights | Exploration, key: bytes) -> ActorWeights | Exploration:
-    """Tag a (doctored) message with the right key: a compromised sender, so the checks behind the tag run."""
+def resign(msg: ActorWeights | Exploration, ring: auth.Keyring) -> ActorWeights | Exploration:
+    """Sign a (doctored) message with the learner's key: a compromised sender, so the checks behind the
+    signature run."""
     payload = wmod.weights_payload if isinstance(msg, ActorWeights) else wmod.exploration_payload
-    msg.auth_tag = list(wmod.tag(key, payload(msg)))
+    msg.signature = list(ring.sign(wmod.signed_payload(ring.run_id, payload(msg))))
     return msg
 
 
-def tagged_tau_bytes(sequence: int, tau: float, key: bytes) -> bytes:
-    """A serialized Exploration with any float32 tau (rclpy's setter refuses inf) and the right tag."""
+def signed_tau_bytes(sequence: int, tau: float, ring: auth.Keyring) -> bytes:
+    """A serialized Exploration with any float32 tau (rclpy's setter refuses inf) and the right signature."""
     import types
 
-    tag = wmod.tag(key, wmod.exploration_payload(types.SimpleNamespace(sequence=sequence, tau_exp=tau)))
-    data = serialize_message(Exploration(sequence=sequence, tau_exp=0.5, auth_tag=list(tag)))
+    payload = wmod.exploration_payload(types.SimpleNamespace(sequence=sequence, tau_exp=tau))
+    signature = ring.sign(wmod.signed_payload(ring.run_id, payload))
+    data = serialize_message(Exploration(sequence=sequence, tau_exp=0.5, signature=list(signature)))
     mark = struct.pack("<If", sequence, 0.5)
     assert data.count(mark) == 1
     return data.replace(mark, struct.pack("<If", sequence, tau))
 
 
-def big_weights(version: int, n: int, key: bytes | None) -> ActorWeights:
+def big_weights(version: int, n: int, ring: auth.Keyring | None) -> ActorWeights:
     """An ActorWeights of `n` float32 (n * 4 bytes) whose one tensor claims exactly that shape."""
     m = ActorWeights(
         agent="adv1", version=version, algorithm="x", architecture="mlp-relu", obs_dim=14, n_actions=6
     )
     m.tensors = [TensorInfo(name="fc0.weight", shape=[n // 14, 14])]
     m.data = np.zeros(n // 14 * 14, np.float32)
-    return retag(m, key) if key else m
+    return resign(m, ring) if ring else m
 
 
-def test_agent_refuses_fuzzed_states_weights_and_exploration_and_keeps_flying(ros: RosProcesses) -> None:
-    ns, key = "/z2", KEY_TEXT.encode()
+def test_agent_refuses_fuzzed_states_weights_and_exploration_and_keeps_flying(
+    ros: RosProcesses, tmp_path: Path
+) -> None:
+    ns = "/z2"
+    needs = {
+        "learner": auth.KeyNeeds(sign=True),
+        "adv1": auth.KeyNeeds([auth.action_label(ns, "adv1")], verify=True),
+    }
+    paths = auth.make_run_keys(tmp_path / "keys", needs)
+    signer, other = (
+        auth.load_keyring(paths["learner"]),
+        auth.load_keyring(auth.make_run_keys(tmp_path / "other", needs)["learner"]),
+    )
+    assert signer is not None and other is not None  # this run's learner, and another run's
     agent = ros.run(
         "uav_duel_agents", "agent",
         *ros_args(ns, uav="adv1", policy="actor", explore=True, tau_default=1.0, status_period=0.2, seed=1),
-        env={wmod.KEY_ENV: KEY_TEXT},
+        env={auth.KEYRING_ENV: str(paths["adv1"])},
     )  # fmt: skip
     from agent_harness import state_msg
 
@@ -222,8 +235,8 @@ def test_agent_refuses_fuzzed_states_weights_and_exploration_and_keeps_flying(ro
         def counters() -> dict[str, int]:
             return w.counters(st_topic)
 
-        weights.publish(wmod.weights_to_msg("adv1", 5, "cm-maddpg", biased(Action.TURN_RIGHT), key=key))
-        exploration.publish(wmod.exploration_to_msg(1, 0.5, key=key))
+        weights.publish(wmod.weights_to_msg("adv1", 5, "cm-maddpg", biased(Action.TURN_RIGHT), ring=signer))
+        exploration.publish(wmod.exploration_to_msg(1, 0.5, ring=signer))
         w.spin_until(
             lambda: counters().get("policy_version") == 5 and counters().get("exploration_sequence") == 1,
             20, "the good weights and temperature", [agent],
@@ -266,25 +279,22 @@ def test_agent_refuses_fuzzed_states_weights_and_exploration_and_keeps_flying(ro
         assert counters()["states_rejected"] == len(bad_states) and not any(a.step == 50 for _, a in actions)
         still_flies_the_good_policy()
 
-        # --- ActorWeights: untagged and tagged 50 MB, sizes that lie, NaN, wrong network, stale, forged
-        nan = wmod.weights_to_msg("adv1", 9, "x", biased(Action.HOLD), key=key)
+        # --- ActorWeights: unsigned and signed 50 MB, sizes that lie, NaN, wrong network, stale, forged
+        nan = wmod.weights_to_msg("adv1", 9, "x", biased(Action.HOLD), ring=signer)
         nan.data[3] = float("nan")
-        lying = big_weights(9, 14, key)
+        lying = big_weights(9, 14, signer)
         lying.tensors[0].shape = [2**31 - 1, 2**31 - 1]  # claims 4.6e18 values, carries 14
-        retag(lying, key)
-        wrong_obs = wmod.weights_to_msg("adv1", 9, "x", biased(Action.HOLD, obs_dim=13), key=key)
+        resign(lying, signer)
+        wrong_obs = wmod.weights_to_msg("adv1", 9, "x", biased(Action.HOLD, obs_dim=13), ring=signer)
         bad_weights = [
-            ("untagged", big_weights(9, 12_500_000, None)),  # 50 MB, no tag
-            ("shape", big_weights(9, 12_500_000, key)),  # 50 MB, tagged: no actor of that width
+            ("unsigned", big_weights(9, 12_500_000, None)),  # 50 MB, no signature
+            ("shape", big_weights(9, 12_500_000, signer)),  # 50 MB, signed: no actor of that width
             ("size", lying),
-            ("nan", retag(nan, key)),
+            ("nan", resign(nan, signer)),
             ("architecture", wrong_obs),
-            ("stale_version", wmod.weights_to_msg("adv1", 4, "x", biased(Action.HOLD), key=key)),
-            (
-                "bad_tag",
-                wmod.weights_to_msg("adv1", 9, "x", biased(Action.HOLD), key=b"not-the-key-0123456789"),
-            ),
-            ("wrong_agent", wmod.weights_to_msg("adv2", 9, "x", biased(Action.HOLD), key=key)),
+            ("stale_version", wmod.weights_to_msg("adv1", 4, "x", biased(Action.HOLD), ring=signer)),
+            ("bad_signature", wmod.weights_to_msg("adv1", 9, "x", biased(Action.HOLD), ring=other)),
+            ("wrong_agent", wmod.weights_to_msg("adv2", 9, "x", biased(Action.HOLD), ring=signer)),
         ]
         for k, (reason, msg) in enumerate(bad_weights, start=1):
             weights.publish(msg)
@@ -296,14 +306,14 @@ def test_agent_refuses_fuzzed_states_weights_and_exploration_and_keeps_flying(ro
             weights.publish(data)
         still_flies_the_good_policy()
 
-        # --- Exploration: NaN, inf, zero, negative (tagged: the checks behind the tag), unsigned, forged
+        # --- Exploration: NaN, inf, zero, negative (signed: the checks behind the signature), unsigned, forged
         bad_tau: list[Exploration | bytes] = [
-            tagged_tau_bytes(7, tau, key) for tau in (float("nan"), float("inf"), 0.0, -1.0)
+            signed_tau_bytes(7, tau, signer) for tau in (float("nan"), float("inf"), 0.0, -1.0)
         ]
         bad_tau += [
-            Exploration(sequence=7, tau_exp=100.0),  # untagged: would flatten the policy
-            wmod.exploration_to_msg(7, 100.0, key=b"not-the-key-0123456789"),
-            wmod.exploration_to_msg(1, 100.0, key=key),  # an old sequence
+            Exploration(sequence=7, tau_exp=100.0),  # unsigned: would flatten the policy
+            wmod.exploration_to_msg(7, 100.0, ring=other),
+            wmod.exploration_to_msg(1, 100.0, ring=signer),  # an old sequence
         ]
         for k, msg in enumerate(bad_tau, start=1):
             exploration.publish(msg)

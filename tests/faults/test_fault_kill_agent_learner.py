@@ -1,7 +1,7 @@
 """kill -9 of an agent and of the learner in a running swarm: the arena, the agents and the data go on.
 
 One swarm (arena, six agent processes with red flying the learner's live weights, the learner with
-checkpoints and an HMAC key, the recorder), two faults in a row, so that the processes start once:
+checkpoints and this run's keyrings, the recorder), two faults in a row, so that the processes start once:
 
 1. an agent is killed mid-episode: the arena defaults it (HOLD, counted, logged) and keeps stepping; the
    restarted agent flies the newest weights (latched topic) and rejoins; the bag holds every step, the
@@ -25,7 +25,6 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from fault_support import (
-    KEY_TEXT,
     NAMES,
     RED,
     START_TIMEOUT,
@@ -44,7 +43,7 @@ from rclpy.serialization import deserialize_message
 from support.ros_procs import RosProcesses, ros_context
 from uav_duel_learner.node_core import latest_checkpoint
 from uav_duel_msgs.msg import ActorWeights, ArenaState, EpisodeResult, NodeStatus, TransitionBatch, UavAction
-from uav_duel_sim import convert, ros_topics
+from uav_duel_sim import auth, convert, ros_topics
 from uav_duel_sim.bag.mcap_bag import iter_raw_messages
 from uav_duel_sim.core.params import Action
 
@@ -68,14 +67,14 @@ def test_kill9_agent_then_learner_the_swarm_flies_on_and_loses_nothing(
     def phase(what: str) -> None:  # progress in the captured output: where the time went
         print(f"[{time.monotonic() - t0:6.1f} s] {what}")
 
-    key_file = tmp_path / "hmac.key"
-    key_file.write_text(KEY_TEXT + "\n")
-    key_file.chmod(0o600)  # owner-only, or the nodes refuse it
+    # The learner signs its weights, the red agents check them (the arena and the feed stay untagged here).
+    needs = {u: auth.KeyNeeds([auth.action_label(NS, u)], verify=True) for u in RED}
+    rings = auth.make_run_keys(tmp_path / "keys", {"learner": auth.KeyNeeds(sign=True), **needs})
     cfg = write_config(tmp_path / "learner.yaml", updates_per_step=0.25)
     ckpt, bag = tmp_path / "ckpt", tmp_path / "bag"
     learner_params = {
         "arena_namespaces": f"['{NS}']",
-        "key_file": key_file,
+        "keyring": rings["learner"],
         "publish_every_updates": 5,
         "checkpoint_dir": ckpt,
         "checkpoint_every_updates": 10,
@@ -85,7 +84,7 @@ def test_kill9_agent_then_learner_the_swarm_flies_on_and_loses_nothing(
         "uav_duel_sim", "recorder",
         *ros_args(NS, output=bag, flush_period=0.5, status_period=0.5, arena_namespaces=f"['{NS}']"),
     )  # fmt: skip
-    agents = {u: start_agent(ros, NS, u, key_file) for u in NAMES}
+    agents = {u: start_agent(ros, NS, u, rings.get(u)) for u in NAMES}
     with ros_context(ros.domain_id) as ctx:
         w = Watch(ctx)
         actions = w.collect(UavAction, f"{NS}/actions", ros_topics.ACTION_QOS)
@@ -135,7 +134,7 @@ def test_kill9_agent_then_learner_the_swarm_flies_on_and_loses_nothing(
         def from_restarted(m: UavAction) -> bool:
             return m.name == VICTIM and sent_ns(m) > restart_ns
 
-        agents[VICTIM] = start_agent(ros, NS, VICTIM, key_file, name=f"{VICTIM}_restarted")
+        agents[VICTIM] = start_agent(ros, NS, VICTIM, rings[VICTIM], name=f"{VICTIM}_restarted")
         everyone.append(agents[VICTIM])
         w.spin_until(
             lambda: any(from_restarted(m) for _, m in actions[n_actions_before:]),

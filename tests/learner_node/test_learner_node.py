@@ -35,7 +35,7 @@ from uav_duel_agents.policy_file import load_policy
 from uav_duel_learner.checkpoint import BUFFER_FILE, STATE_FILE
 from uav_duel_learner.node_core import latest_checkpoint
 from uav_duel_msgs.msg import EpisodeResult, TransitionBatch
-from uav_duel_sim import convert, ros_topics
+from uav_duel_sim import auth, convert, ros_topics
 
 pytestmark = pytest.mark.ros
 
@@ -54,19 +54,23 @@ def learner_args(config: Path, *extra: str, namespaces: str = "['/arena1']") -> 
 def test_learns_from_batches_rejects_bad_ones_and_a_real_agent_flies_the_weights(
     ros: RosProcesses, tmp_path: Path
 ) -> None:
-    key_file = tmp_path / "hmac.key"
-    key_file.write_text("0123456789abcdef-learner-test-key\n")
-    key_file.chmod(0o600)  # owner-only, or the nodes refuse it
-    key = wmod.load_key(key_file)
+    rings = auth.make_run_keys(
+        tmp_path / "keys",
+        {
+            "learner": auth.KeyNeeds(sign=True),
+            "adv1": auth.KeyNeeds([auth.action_label("/arena1", "adv1")], verify=True),
+        },
+    )
+    agent_ring = auth.load_keyring(rings["adv1"])  # the test checks the signatures as an agent would
     cfg = write_config(tmp_path / "learner.yaml")
     learner = ros.run(
         "uav_duel_learner", "learner",
-        *learner_args(cfg, "-p", "publish_every_updates:=20", "-p", f"key_file:={key_file}",
+        *learner_args(cfg, "-p", "publish_every_updates:=20", "-p", f"keyring:={rings['learner']}",
                       namespaces="['/arena1', 'arena2', '/arena1/']"),  # two arenas, one listed twice
     )  # fmt: skip
     agent = ros.run(
         "uav_duel_agents", "agent", "--ros-args", "-r", "__ns:=/arena1", "-p", "uav:=adv1",
-        "-p", "policy:=actor", "-p", "live_weights:=true", "-p", f"key_file:={key_file}", name="agent_adv1",
+        "-p", "policy:=actor", "-p", "live_weights:=true", "-p", f"keyring:={rings['adv1']}", name="agent_adv1",
     )  # fmt: skip
     with ros_context(ros.domain_id) as ctx:
         probe = LearnerProbe(ctx)
@@ -87,9 +91,12 @@ def test_learns_from_batches_rejects_bad_ones_and_a_real_agent_flies_the_weights
             )
             assert probe.versions() == [1]
             for u in NAMES[:N_RED]:
-                version, tensors = wmod.weights_from_msg(probe.weights[u][-1], u, OBS_DIM, 6, key=key)
+                version, tensors = wmod.weights_from_msg(probe.weights[u][-1], u, OBS_DIM, 6, ring=agent_ring)
                 assert version == 1 and tensors["fc0.weight"].shape == (32, OBS_DIM)
-            assert probe.exploration[-1].tau_exp > 0 and len(probe.exploration[-1].auth_tag) == 32
+            assert (
+                probe.exploration[-1].tau_exp > 0
+                and wmod.exploration_from_msg(probe.exploration[-1], ring=agent_ring)[0] >= 1
+            )
 
             # The agent flies version 1: its actions say so.
             step = 0
@@ -147,8 +154,8 @@ def test_learns_from_batches_rejects_bad_ones_and_a_real_agent_flies_the_weights
             versions = probe.versions()
             assert versions == sorted(set(versions)) and versions[-1] == 1 + expected // 20
             assert all(probe.versions(u)[-1] == versions[-1] for u in NAMES[:N_RED])
-            first = wmod.weights_from_msg(probe.weights["adv1"][0], "adv1", OBS_DIM, 6, key=key)[1]
-            last = wmod.weights_from_msg(probe.weights["adv1"][-1], "adv1", OBS_DIM, 6, key=key)[1]
+            first = wmod.weights_from_msg(probe.weights["adv1"][0], "adv1", OBS_DIM, 6, ring=agent_ring)[1]
+            last = wmod.weights_from_msg(probe.weights["adv1"][-1], "adv1", OBS_DIM, 6, ring=agent_ring)[1]
             assert not np.array_equal(first["fc0.weight"], last["fc0.weight"]), "the actor learned nothing"
             probe.spin_until(
                 lambda: agent_flies(versions[-1]), 20, f"the agent flying version {versions[-1]}", agent

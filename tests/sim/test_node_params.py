@@ -14,6 +14,7 @@ from rclpy.parameter import Parameter
 from support.ros_procs import RosProcesses, next_domain_id, ros_context
 from uav_duel_sim.core.params import ArenaParams
 from uav_duel_sim.node_params import (
+    RETIRED_ENV,
     ConfigError,
     Param,
     arena_param,
@@ -23,6 +24,7 @@ from uav_duel_sim.node_params import (
     declare,
     descriptor,
     refuse_changes,
+    retired_settings,
 )
 
 TABLE = {
@@ -104,6 +106,33 @@ def test_an_unknown_name_is_refused_and_named(ctx: object) -> None:
             declare(node, TABLE)
     finally:
         node.destroy_node()
+
+
+def test_a_retired_setting_is_refused_saying_what_replaces_it(
+    ctx: object, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The shared HMAC key was retired (issue 22): its parameter or environment variable is not taken as a
+    typo nor ignored, but refused with the reason and the run keyring that replaces it."""
+    for k in RETIRED_ENV:
+        monkeypatch.delenv(k, raising=False)
+    node = node_with(ctx, key_file="secrets/hmac.key")
+    try:
+        with pytest.raises(
+            ConfigError, match=r"^parameter 'key_file': the shared HMAC key .* retired .*keyring"
+        ):
+            declare(node, TABLE)
+    finally:
+        node.destroy_node()
+    for name in ("UAV_DUEL_HMAC_KEY", "UAV_DUEL_HMAC_KEY_FILE"):
+        with monkeypatch.context() as m:
+            m.setenv(name, "x" * 32)
+            node = node_with(ctx)
+            try:
+                with pytest.raises(ConfigError, match=rf"^environment variable {name}: .*docs/faults.md"):
+                    declare(node, TABLE)
+            finally:
+                node.destroy_node()
+    assert retired_settings(["rate"], {"UAV_DUEL_HMAC_KEY": ""}) is None  # set but empty: not configured
 
 
 def test_unknown_names_can_wait_for_a_later_table(ctx: object) -> None:

@@ -9,7 +9,6 @@ restart_limit: 3
 restart_delay_s: 1.0
 grace_s: 5.0            # Ctrl-C / SIGTERM: SIGINT to every node, SIGKILL after this many seconds
 learner_prefix: /learner
-# key_file: secrets/hmac.key   # HMAC key for live weights (a path: never put the key itself here)
 
 arenas:
   - namespace: arena1

@@ -198,7 +198,6 @@ PARAMS: dict[str, Param] = {
     ),
     "tau_default": Param(1.0, "actor+explore: tau_exp until the learner publishes one (> 0)", 0.0),
     "seed": Param(-1, "RNG seed for sampling and random pilots (-1: from the OS)", -1, 2**63 - 1),
-    "key_file": Param("", "HMAC key file for weights (else UAV_DUEL_HMAC_KEY[_FILE] env)"),
     "keyring": Param(
         "", f"this run's keyring file (else ${auth.KEYRING_ENV}; none: actions untagged, weights unsigned)"
     ),
@@ -285,7 +284,6 @@ class AgentNode(Node):
             self._defer_timer.cancel()
         self._team = TEAM_RED if self.index < n_red else TEAM_BLUE
         self._cooldown = 0  # own weapon cooldown from the state (the pilots' `cooldown`, not in the obs)
-        self._key: bytes | None = None
         # This run's keyring: the action tags (this UAV's own key) and the learner's public key.
         self._ring = auth.load_keyring(cfg["keyring"] or None)
         required = cfg["require_auth"] and not auth.insecure_by_env()
@@ -329,8 +327,6 @@ class AgentNode(Node):
             prefix = cfg["learner_prefix"]
             if err := ros_topics.learner_prefix_error(prefix):
                 raise ValueError(err)
-            key_file = cfg["key_file"]
-            self._key = wmod.load_key(key_file or None)
             if cfg["live_weights"] and self._ring is not None and self._ring.verify_key is None:
                 raise auth.KeyringError(f"{self._ring.source}: no learner public key for live weights")
             if cfg["live_weights"]:
@@ -375,11 +371,7 @@ class AgentNode(Node):
             )
         self.get_logger().info(
             f"{self.uav}: policy {self.policy}"
-            + (
-                f" (version {self.version}, explore={self.explore}, hmac={'on' if self._key else 'off'})"
-                if self.policy == "actor"
-                else ""
-            )
+            + (f" (version {self.version}, explore={self.explore})" if self.policy == "actor" else "")
             + f", auth {'on (run ' + self._ring.run_id.hex()[:8] + ')' if self._ring else 'OFF'}"
             + (", states checked" if self._state_key else "")
         )
@@ -702,7 +694,6 @@ class AgentNode(Node):
                 self.obs_dim,
                 N_ACTIONS,
                 current_version=self.version,
-                key=self._key,
                 ring=self._ring,
             )
             actor = NumpyActor(tensors)
@@ -718,9 +709,7 @@ class AgentNode(Node):
 
     def _on_exploration(self, msg: Exploration) -> None:
         try:
-            seq, tau = wmod.exploration_from_msg(
-                msg, self.exploration_sequence, key=self._key, ring=self._ring
-            )
+            seq, tau = wmod.exploration_from_msg(msg, self.exploration_sequence, ring=self._ring)
         except wmod.WeightsRejected as e:
             self._reject("exploration", e.reason, e)
             return

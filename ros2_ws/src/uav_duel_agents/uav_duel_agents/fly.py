@@ -59,8 +59,6 @@ def apply_overrides(
     d = copy.deepcopy(data)
     if episodes is not None:
         d["episodes"] = episodes
-    if isinstance(d.get("key_file"), str):
-        d["key_file"] = str((base_dir / os.path.expanduser(d["key_file"])).resolve())
     arenas = d["arenas"]
     for i, arena in enumerate(arenas):
         if not isinstance(arena, dict):

@@ -1,4 +1,4 @@
-"""Validation and HMAC authentication of the learner's live updates (ActorWeights and Exploration).
+"""Validation and signature check of the learner's live updates (ActorWeights and Exploration).
 
 An agent flies whatever weights arrive on its weights topic, and the Fast DDS of the pip wheels has no DDS
 security: anyone who can reach the DDS domain could publish to that topic. So every update is checked
@@ -9,9 +9,6 @@ before it is flown, and nothing of a rejected update is applied (the agent keeps
   and the message carries no signature, or one that is not the learner's signature of the run id and the
   canonical payload (``signed_payload``): only the learner holds the private key, so neither an agent nor
   an arena nor anyone else can make weights or a temperature that an agent flies;
-- ``untagged`` / ``bad_tag``: a shared HMAC key is configured (the fallback for nodes started without a
-  keyring) and the message has no tag, or a tag that is not the HMAC-SHA256 of the canonical payload under
-  that key (compared with ``hmac.compare_digest``);
 - ``stale_version``: the version is not newer than the one flown (also stops replays of old updates);
 - ``architecture``: an unknown architecture, or obs_dim / n_actions other than the agent's;
 - ``size``: the data length is not the sum of the tensor shapes' sizes (or exceeds the limits below);
@@ -21,14 +18,12 @@ before it is flown, and nothing of a rejected update is applied (the agent keeps
 
 The canonical payload is a deterministic byte string over every field that decides what is flown (see
 ``weights_payload`` / ``exploration_payload``): length-prefixed UTF-8 strings, little-endian integers and the
-little-endian float32 data, after a domain tag, so that one message type's tag can never verify another's.
-The header (stamp) is not covered: it decides nothing.
+little-endian float32 data, after a domain tag, so that one message type's signature can never verify
+another's. The header (stamp) is not covered: it decides nothing.
 
-The key comes from a file (``key_file`` parameter, or the path in ``UAV_DUEL_HMAC_KEY_FILE``) or from the
-``UAV_DUEL_HMAC_KEY`` environment variable, never from a command-line value (command lines are visible to
-every user of the machine through ``ps``). See docs/agents.md. The keyring (``uav_duel_sim.auth``) comes from
-the ``keyring`` parameter or ``UAV_DUEL_KEYRING``; the swarm runner makes one per process and run. Both
-checks apply when both are configured.
+The keyring (``uav_duel_sim.auth``) comes from the ``keyring`` parameter or ``UAV_DUEL_KEYRING``; the swarm
+runner, the launch file and the make targets make one per process and run. The messages' ``auth_tag`` is
+left empty and not read: it held the HMAC of a shared key, retired because that key bound no run id.
 
 Pure: imports no rclpy; messages are duck-typed (anything with the fields works), and ``uav_duel_msgs`` is
 imported only where a message is built.
@@ -37,10 +32,7 @@ imported only where a message is built.
 from __future__ import annotations
 
 import array
-import hashlib
-import hmac
 import math
-import os
 import struct
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -49,20 +41,15 @@ import numpy as np
 
 from uav_duel_agents.policy_file import ARCHITECTURE as ARCHITECTURE_MLP_RELU
 from uav_duel_agents.policy_file import NumpyActor
-from uav_duel_sim.auth import Keyring, read_private_file
+from uav_duel_sim.auth import Keyring
 
 # The architectures an agent can fly; "mlp-relu" is policy_file.NumpyActor: fc0..fc{L-1}, ReLU between.
 SUPPORTED_ARCHITECTURES = frozenset({ARCHITECTURE_MLP_RELU})
 
-TAG_SIZE = 32  # bytes of an HMAC-SHA256 tag (the messages' auth_tag is uint8[<=32])
-MIN_KEY_BYTES = 16
 MAX_TENSORS = 64
 MAX_NDIM = 4
 MAX_FLOATS = 16 * 1024 * 1024  # 64 MiB of float32: far above any actor, far below what hurts a drone
 MAX_STRING = 256
-
-KEY_ENV = "UAV_DUEL_HMAC_KEY"
-KEY_FILE_ENV = "UAV_DUEL_HMAC_KEY_FILE"
 
 _WEIGHTS_DOMAIN = b"uav_duel/ActorWeights/v1\x00"
 _EXPLORATION_DOMAIN = b"uav_duel/Exploration/v1\x00"
@@ -72,8 +59,6 @@ REASONS = (
     "wrong_agent",
     "unsigned",
     "bad_signature",
-    "untagged",
-    "bad_tag",
     "stale_version",
     "architecture",
     "size",
@@ -92,53 +77,7 @@ class WeightsRejected(ValueError):
         self.detail = detail
 
 
-# --- keys ---------------------------------------------------------------------------------------------
-def load_key(
-    key_file: str | os.PathLike[str] | None = None, env: Mapping[str, str] | None = None
-) -> bytes | None:
-    """The HMAC key, or None when none is configured.
-
-    Order: ``key_file`` if given (non-empty), else the file named by ``UAV_DUEL_HMAC_KEY_FILE``, else the
-    value of ``UAV_DUEL_HMAC_KEY``. A key file's surrounding whitespace (a trailing newline) is stripped.
-    A configured key shorter than 16 bytes is an error, not a silent downgrade to no authentication; a key
-    file must be the user's own and owner-only, no symbolic link (``uav_duel_sim.auth.read_private_file``).
-    """
-    env = os.environ if env is None else env
-    source: str
-    if key_file:
-        key, source = read_private_file(key_file, "key file", 1 << 16).strip(), f"key file {key_file}"
-    elif env.get(KEY_FILE_ENV):
-        path = env[KEY_FILE_ENV]
-        key = read_private_file(path, "key file", 1 << 16).strip()
-        source = f"key file {path} (from {KEY_FILE_ENV})"
-    elif env.get(KEY_ENV):
-        key, source = env[KEY_ENV].strip().encode(), KEY_ENV
-    else:
-        return None
-    if len(key) < MIN_KEY_BYTES:
-        raise ValueError(
-            f"HMAC key from {source} has {len(key)} bytes, at least {MIN_KEY_BYTES} are required"
-        )
-    return key
-
-
-def tag(key: bytes, payload: bytes) -> bytes:
-    """HMAC-SHA256 of a canonical payload."""
-    return hmac.new(key, payload, hashlib.sha256).digest()
-
-
-def _check_tag(key: bytes | None, payload_fn: Any, msg: Any) -> None:
-    if key is None:
-        return  # no key configured: tags are neither required nor checked (docs/agents.md)
-    got = bytes(msg.auth_tag)
-    if not got:
-        raise WeightsRejected("untagged", "a key is configured but the message has no auth_tag")
-    if not hmac.compare_digest(got, tag(key, payload_fn(msg))):
-        raise WeightsRejected(
-            "bad_tag", "auth_tag is not the HMAC-SHA256 of the payload under the configured key"
-        )
-
-
+# --- signatures ---------------------------------------------------------------------------------------
 def signed_payload(run_id: bytes, payload: bytes) -> bytes:
     """What the learner's Ed25519 signature covers: a domain string, the run id and a canonical payload
     (``weights_payload`` / ``exploration_payload``, each with its own domain)."""
@@ -178,7 +117,7 @@ def _data_bytes(data: Any) -> bytes:
 
 
 def weights_payload(msg: Any) -> bytes:
-    """The canonical byte string of an ActorWeights message (what its auth_tag authenticates)."""
+    """The canonical byte string of an ActorWeights message (what the learner's signature covers)."""
     parts = [
         _WEIGHTS_DOMAIN,
         _str(msg.agent),
@@ -209,7 +148,6 @@ def weights_to_msg(
     version: int,
     algorithm: str,
     tensors: Mapping[str, np.ndarray],
-    key: bytes | None = None,
     architecture: str = ARCHITECTURE_MLP_RELU,
     stamp: Any = None,
     ring: Keyring | None = None,
@@ -217,8 +155,8 @@ def weights_to_msg(
     """An ActorWeights message for one actor (tensors in network order: fc0.weight, fc0.bias, ...).
 
     obs_dim and n_actions are read off the network itself, and the tensors are validated like a receiver
-    would, so that a learner cannot publish what every agent would reject. Tagged when ``key`` is given,
-    signed when ``ring`` holds the learner's signing key.
+    would, so that a learner cannot publish what every agent would reject. Signed when ``ring`` holds the
+    learner's signing key.
     """
     from uav_duel_msgs.msg import ActorWeights, TensorInfo
 
@@ -240,8 +178,6 @@ def weights_to_msg(
     for a in arrays.values():
         data.frombytes(a.astype("<f4", copy=False).tobytes())
     msg.data = data
-    if key is not None:
-        msg.auth_tag = array.array("B", tag(key, weights_payload(msg)))
     _sign(ring, weights_payload, msg)
     return msg
 
@@ -252,7 +188,6 @@ def weights_from_msg(
     expected_obs_dim: int,
     expected_n_actions: int,
     current_version: int = 0,
-    key: bytes | None = None,
     ring: Keyring | None = None,
 ) -> tuple[int, dict[str, np.ndarray]]:
     """Validate an ActorWeights message; returns (version, tensors) or raises WeightsRejected.
@@ -289,7 +224,6 @@ def weights_from_msg(
     if n_data != total:
         raise WeightsRejected("size", f"data has {n_data} values, the tensor shapes need {total}")
     _check_signature(ring, weights_payload, msg)
-    _check_tag(key, weights_payload, msg)
     version = int(msg.version)
     if version <= current_version:
         raise WeightsRejected(
@@ -335,11 +269,10 @@ def weights_from_msg(
 def exploration_to_msg(
     sequence: int,
     tau_exp: float,
-    key: bytes | None = None,
     stamp: Any = None,
     ring: Keyring | None = None,
 ) -> Any:
-    """An Exploration message, tagged when ``key`` is given, signed when ``ring`` holds the signing key."""
+    """An Exploration message, signed when ``ring`` holds the learner's signing key."""
     from uav_duel_msgs.msg import Exploration
 
     if not (math.isfinite(tau_exp) and tau_exp > 0):
@@ -351,18 +284,15 @@ def exploration_to_msg(
         msg.header.stamp = stamp
     msg.sequence = int(sequence)
     msg.tau_exp = float(tau_exp)
-    if key is not None:
-        msg.auth_tag = array.array("B", tag(key, exploration_payload(msg)))
     _sign(ring, exploration_payload, msg)
     return msg
 
 
 def exploration_from_msg(
-    msg: Any, current_sequence: int = 0, key: bytes | None = None, ring: Keyring | None = None
+    msg: Any, current_sequence: int = 0, ring: Keyring | None = None
 ) -> tuple[int, float]:
     """Validate an Exploration message; returns (sequence, tau_exp) or raises WeightsRejected."""
     _check_signature(ring, exploration_payload, msg)
-    _check_tag(key, exploration_payload, msg)
     sequence = int(msg.sequence)
     if sequence <= current_sequence:
         raise WeightsRejected(
@@ -372,5 +302,5 @@ def exploration_from_msg(
     tau = float(msg.tau_exp)
     if not (math.isfinite(tau) and tau > 0):
         raise WeightsRejected("tau", f"tau_exp={tau} must be finite and > 0")
-    # The float32 that the tag covers, not a float64 that differs in the last bits.
+    # The float32 that the signature covers, not a float64 that differs in the last bits.
     return sequence, float(np.float32(tau))

@@ -1,7 +1,7 @@
 # The parameters of one decentralised actor, pushed by the learner on a reliable, transient-local topic.
 # data is the concatenation of every tensor in `tensors` order, each flattened in row-major order.
-# auth_tag: HMAC-SHA256 over the canonical payload (see uav_duel_agents.weights), empty when no key is set
-# (the shared-key fallback); signature: the per-run Ed25519 signature (docs/faults.md, Security).
+# signature: the per-run Ed25519 signature (docs/faults.md, Security). auth_tag is retired: left empty and
+# not read (kept so that the wire type, and bags recorded with it, stay as they were).
 
 std_msgs/Header header
 string agent                  # UAV these weights are for (adv1..)

@@ -2,5 +2,5 @@
 std_msgs/Header header
 uint32 sequence               # rises with every publication
 float32 tau_exp               # > 0
-uint8[<=32] auth_tag          # HMAC-SHA256 over the canonical payload, empty when no key is set
+uint8[<=32] auth_tag          # retired: left empty and not read (kept: the wire type stays as it was)
 uint8[<=64] signature         # Ed25519 signature by the learner's per-run private key, empty without a keyring

@@ -3,7 +3,8 @@
 Each node lists its parameters as ``{name: Param(default, description, lo, hi, choices=..., read_only=...)}``
 and calls ``declare(node, table)``: every entry is declared with a ParameterDescriptor (type, description,
 range or choices, read-only), every value is checked (``ConfigError`` naming the parameter, the value and
-what is allowed) and a parameter the node was given but does not declare (a typo) is refused. The values
+what is allowed) and a parameter the node was given but does not declare (a typo) is refused, a retired one
+(``RETIRED_PARAMETERS``, and the ``RETIRED_ENV`` variables) with what replaces it. The values
 come back typed: an int for an integer, a float for a double (``-p rate:=1`` is accepted for a double), a
 list for an array.
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -27,6 +29,8 @@ if TYPE_CHECKING:
     from rclpy.node import Node
 
 __all__ = [
+    "RETIRED_ENV",
+    "RETIRED_PARAMETERS",
     "ConfigError",
     "Param",
     "arena_param",
@@ -36,10 +40,21 @@ __all__ = [
     "declare",
     "descriptor",
     "pilot_schedule",
+    "retired_settings",
     "unknown_parameters",
 ]
 
 INT64_MAX = 2**63 - 1
+
+# Settings that were retired, with what replaces them. A node given one refuses to start with this text
+# rather than ignore it: ignored, it would leave the user believing the protection it named was on.
+_SHARED_KEY_RETIRED = (
+    "the shared HMAC key for weights and exploration was retired (it bound no run id, so an earlier run's "
+    "weights were accepted in a later run); the run's keyring authenticates them: parameter keyring or "
+    "$UAV_DUEL_KEYRING, made by the swarm runner, the launch file and the make targets (docs/faults.md, Security)"
+)
+RETIRED_PARAMETERS = {"key_file": _SHARED_KEY_RETIRED}
+RETIRED_ENV = {"UAV_DUEL_HMAC_KEY": _SHARED_KEY_RETIRED, "UAV_DUEL_HMAC_KEY_FILE": _SHARED_KEY_RETIRED}
 
 
 class ConfigError(ValueError):
@@ -167,12 +182,22 @@ def unknown_parameters(node: Node) -> list[str]:
     return sorted(k for k in overrides if not node.has_parameter(k) and not k.startswith("qos_overrides."))
 
 
+def retired_settings(given: Iterable[str], env: Mapping[str, str]) -> str | None:
+    """What to tell a node given a retired parameter (among `given`) or environment variable, else None."""
+    if params := sorted(set(given) & RETIRED_PARAMETERS.keys()):
+        return f"parameter '{params[0]}': {RETIRED_PARAMETERS[params[0]]}"
+    if names := sorted(k for k in RETIRED_ENV if env.get(k)):
+        return f"environment variable {names[0]}: {RETIRED_ENV[names[0]]}"
+    return None
+
+
 def declare(node: Node, table: Mapping[str, Param], *, refuse_unknown: bool = True) -> dict[str, Any]:
     """Declare every parameter of `table` on `node`; return their checked values, by name.
 
     ConfigError for a bad value, and (``refuse_unknown``, the default) for a parameter the node was given
-    but declares nowhere: a node that declares more parameters later (names that depend on other values)
-    passes False to all but its last call.
+    but declares nowhere, or a retired parameter or environment variable (``retired_settings``): a node
+    that declares more parameters later (names that depend on other values) passes False to all but its
+    last call.
     """
     from rclpy.exceptions import ParameterException
 
@@ -187,8 +212,12 @@ def declare(node: Node, table: Mapping[str, Param], *, refuse_unknown: bool = Tr
                 check(name, given.value, opt)
             raise ConfigError(f"parameter '{name}': {exc}") from None
         values[name] = check(name, value, opt)
-    if refuse_unknown and (unknown := unknown_parameters(node)):
-        raise ConfigError(f"unknown parameter(s): {', '.join(unknown)} (a typo?)")
+    if refuse_unknown:
+        unknown = unknown_parameters(node)
+        if retired := retired_settings(unknown, os.environ):
+            raise ConfigError(retired)
+        if unknown:
+            raise ConfigError(f"unknown parameter(s): {', '.join(unknown)} (a typo?)")
     return values
 
 

@@ -21,6 +21,7 @@ import yaml
 from uav_duel_sim.core.params import ArenaParams, uav_names
 from uav_duel_sim.core.pilots import PILOTS
 from uav_duel_sim.core.schedule import parse_pilot_schedule
+from uav_duel_sim.node_params import RETIRED_PARAMETERS
 
 POLICIES = (
     "actor",
@@ -39,8 +40,8 @@ RECORDER_EXE = ("uav_duel_sim", "recorder")
 VIEWER_EXE = ("uav_duel_sim", "viewer")
 
 _TOP_KEYS = {
-    "episodes", "on_failure", "restart_limit", "restart_delay_s", "grace_s", "learner_prefix", "key_file",
-    "arenas", "learner", "viewer",
+    "episodes", "on_failure", "restart_limit", "restart_delay_s", "grace_s", "learner_prefix", "arenas",
+    "learner", "viewer",
 }  # fmt: skip
 _ARENA_KEYS = {
     "namespace",
@@ -151,6 +152,8 @@ def _mapping(value: Any, where: str, allowed: set[str]) -> dict[str, Any]:
     for key in value:
         if not isinstance(key, str):
             raise SwarmFileError(f"{where}: key {key!r} is not a string")
+        if key in RETIRED_PARAMETERS:  # said why, not "unknown key": the user believes it still protects
+            raise SwarmFileError(f"{where}.{key}: {RETIRED_PARAMETERS[key]}")
         if key not in allowed:
             raise SwarmFileError(f"{where}.{key}: unknown key (allowed: {', '.join(sorted(allowed))})")
     return value
@@ -199,6 +202,8 @@ def _params(value: Any, where: str) -> dict[str, ParamValue]:
         if not isinstance(key, str) or not key:
             raise SwarmFileError(f"{where}: parameter name {key!r} is not a string")
         here = f"{where}.{key}"
+        if key in RETIRED_PARAMETERS:
+            raise SwarmFileError(f"{here}: {RETIRED_PARAMETERS[key]}")
         if isinstance(v, float) and not math.isfinite(v):
             raise SwarmFileError(f"{here}: {v!r} is not a finite number")
         if isinstance(v, list):
@@ -229,7 +234,7 @@ def _resolve_path(path: str, base_dir: Path) -> str:
 def parse_swarm(data: Any, base_dir: str | os.PathLike[str] = ".", source: str = "") -> SwarmConfig:
     """Validate a loaded swarm file and return the processes it starts (see docs/agents.md).
 
-    Relative paths (policy files, key file) are taken relative to ``base_dir``, the swarm file's folder.
+    Relative paths (policy files) are taken relative to ``base_dir``, the swarm file's folder.
     Raises SwarmFileError naming the first invalid field.
     """
     base = Path(base_dir)
@@ -242,9 +247,6 @@ def parse_swarm(data: Any, base_dir: str | os.PathLike[str] = ".", source: str =
     restart_limit = _int(top.get("restart_limit", 3), "restart_limit", 1)
     restart_delay_s = _float(top.get("restart_delay_s", 1.0), "restart_delay_s")
     learner_prefix = "/" + _str(top.get("learner_prefix", "/learner"), "learner_prefix").strip("/")
-    key_file = top.get("key_file")
-    if key_file is not None:
-        key_file = _resolve_path(_str(key_file, "key_file"), base)
     arenas = top.get("arenas")
     if not isinstance(arenas, list) or not arenas:
         raise SwarmFileError("arenas: expected a non-empty list of arenas")
@@ -341,8 +343,6 @@ def parse_swarm(data: Any, base_dir: str | os.PathLike[str] = ".", source: str =
             params.update(settings)
             if settings["policy"] == "actor":
                 params["learner_prefix"] = learner_prefix
-                if key_file is not None:
-                    params["key_file"] = key_file
             procs.append(ProcessSpec(f"{label}/{uav}", "agent", *AGENT_EXE, ns, f"agent_{uav}", params))
 
         if arena.get("recorder") is not None:
@@ -379,8 +379,6 @@ def parse_swarm(data: Any, base_dir: str | os.PathLike[str] = ".", source: str =
             "n_red": n_red,
             "n_blue": n_blue,
         }
-        if key_file is not None:
-            l_params["key_file"] = key_file
         extra = _params(learner.get("params"), "learner.params")
         for key in extra:
             if key in l_params:
