@@ -12,9 +12,8 @@ Client -> viewer is a local WebSocket, so the send time is the viewer's receipt 
 
 Variants: ``play`` (``make play``'s: the human pilot answers each state at once and sends the step's answer
 again whenever a command changes it, ``reanswer``; the realtime arena takes the newest before its tick,
-``realtime_newest_wins``), ``delay`` (it answers each state `answer_delay(step)` after it came, with the
-newest command, and the arena keeps the first answer) and ``immediate`` (it answers at once and only once,
-so a command counts only at the step after the next). Printed per variant: median and p99 latency in ms and in steps, the share of commands applied at
+``realtime_newest_wins``) and ``immediate`` (it answers at once and only once, and the arena keeps the first
+answer, so a command counts only at the step after the next). Printed per variant: median and p99 latency in ms and in steps, the share of commands applied at
 the first step that came after them (latency under one step), and adv1's defaulted steps (EpisodeResult).
 """
 
@@ -42,9 +41,7 @@ from support.ros_procs import RosProcesses, ros_context, wait_for  # noqa: E402
 NS = "/bench_play"
 
 
-def run_variant(
-    name: str, answer_delay_s: float, reanswer: bool, speed: float, episodes: int, seed: int
-) -> dict[str, float]:
+def run_variant(name: str, reanswer: bool, speed: float, episodes: int, seed: int) -> dict[str, float]:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -79,7 +76,7 @@ def run_variant(
             )  # fmt: skip
             ros.run(
                 "uav_duel_agents", "agent", "--ros-args", "-r", f"__ns:={NS}", "-p", "uav:=adv1",
-                "-p", "policy:=human", "-p", f"answer_delay_s:={answer_delay_s}",
+                "-p", "policy:=human",
                 "-p", f"reanswer:={str(reanswer).lower()}",
                 name="human", env={auth.KEYRING_ENV: str(rings["adv1"])},
             )  # fmt: skip
@@ -150,7 +147,6 @@ def run_variant(
     defaulted = sum(int(r.defaulted_actions[0]) for r in results)
     return {
         "variant": name,
-        "answer_delay_s": answer_delay_s,
         "step_ms": step_s * 1e3,
         "commands": len(sent),
         "timed": len(lat),
@@ -167,19 +163,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--speed", type=float, default=0.5, help="realtime_speed (make play's default 0.5)")
     ap.add_argument("--episodes", type=int, default=2, help="episodes per variant (100 steps each)")
-    ap.add_argument("--variants", default="play,delay,immediate")
+    ap.add_argument("--variants", default="play,immediate")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    from uav_duel_agents.play import answer_delay
-    from uav_duel_sim.core.params import ArenaParams
-
-    step_s = ArenaParams().dt / args.speed
-    variants = {"play": (0.0, True), "delay": (answer_delay(step_s), False), "immediate": (0.0, False)}
+    variants = {"play": True, "immediate": False}  # reanswer (and the arena's realtime_newest_wins)
     print(f"load average at start: {os.getloadavg()[0]:.1f}", flush=True)
     for v in args.variants.split(","):
-        r = run_variant(v, *variants[v], args.speed, args.episodes, args.seed)
+        r = run_variant(v, variants[v], args.speed, args.episodes, args.seed)
         print(
-            f"{v:>9} (answer_delay_s {r['answer_delay_s']:.3f}, step {r['step_ms']:.0f} ms): "
+            f"{v:>9} (reanswer {variants[v]}, step {r['step_ms']:.0f} ms): "
             f"{r['timed']}/{r['commands']} commands timed: median {r['median_ms']:.0f} ms "
             f"({r['median_ms'] / r['step_ms']:.2f} steps), p99 {r['p99_ms']:.0f} ms "
             f"({r['p99_ms'] / r['step_ms']:.2f} steps), max {r['max_ms']:.0f} ms; applied at the next step: "

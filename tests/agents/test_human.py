@@ -179,7 +179,7 @@ def test_cdr_twist_decodes_as_rclpy_serializes_it() -> None:
 
 def test_play_file_makes_a_human_swarm_with_a_viewer(tmp_path: Path) -> None:
     from uav_duel_agents.fly import prepare_run
-    from uav_duel_agents.play import answer_delay, default_play_file, play_overrides
+    from uav_duel_agents.play import default_play_file, play_overrides
 
     src = default_play_file()
     data = play_overrides(yaml.safe_load(src.read_text()), speed=0.25, port=0)
@@ -188,12 +188,11 @@ def test_play_file_makes_a_human_swarm_with_a_viewer(tmp_path: Path) -> None:
     arena, human, viewer = procs["arena1/arena"], procs["arena1/adv1"], procs["viewer"]
     assert arena.params["mode"] == "realtime" and arena.params["realtime_speed"] == 0.25
     assert arena.params["episodes"] == 2 and procs["arena1/agt1"].params["policy"] == "random"
-    assert human.params["policy"] == "human" and human.params["answer_delay_s"] == pytest.approx(0.32)
+    assert human.params["policy"] == "human" and human.params["reanswer"] is True
     assert procs["arena1/adv2"].params["policy"] == "actor"
     assert viewer.params["command_uavs"] == ["adv1"] and viewer.params["arena_namespaces"] == ["/arena1"]
     assert viewer.params["log_scores"] is True and viewer.params["port"] == 0
     assert "arena1/recorder" in procs
-    assert answer_delay(0.1) == pytest.approx(0.05) and answer_delay(0.04) == 0.0
     alone = play_overrides(yaml.safe_load(src.read_text()), alone=True)
     _, config = prepare_run(src, alone, tmp_path / "alone")
     assert [p.name for p in config.processes if p.role == "agent"][:2] == ["arena1/adv1", "arena1/agt1"]

@@ -18,7 +18,9 @@ arenas:
       realtime_speed: 0.5
     red: {policy: actor, policy_file: ../policies/hunter_red.safetensors, live_weights: false}
     agents:
-      adv1: {policy: human}
+      # reanswer: a command that changes the open step's answer is sent again at once; the realtime arena takes
+      # the newest answer before its tick (realtime_newest_wins), so a command counts at the next step.
+      adv1: {policy: human, reanswer: true}
     blue: {policy: scripted}
 
 # The Foxglove viewer (ws://127.0.0.1:8765): the scene, the score, and the person's commands from its clients.

@@ -193,13 +193,6 @@ PARAMS: dict[str, Param] = {
         "human: a Twist steers this long after it arrived, then HOLD; a fire press lapses after it (> 0)",
         0.0,
     ),
-    "answer_delay_s": Param(
-        0.0,
-        "human: answer each state this long after it came, with the newest command (a realtime arena: a "
-        "little under one step, so a command counts at the next step; 0 = at once)",
-        0.0,
-        10.0,
-    ),
     "reanswer": Param(
         False,
         "human: a command that changes the current step's answer sends that answer again at once (a realtime "
@@ -288,11 +281,6 @@ class AgentNode(Node):
         self._reanswer_on = cfg["reanswer"]
         self._last_n = 0  # arenas of the state last answered (reanswer: single arenas only)
         self._human = self._setup_human(cfg["command_timeout_s"]) if self.policy == "human" else None
-        self._deferred: tuple[tuple[int, int], int] | None = None  # human: the state waiting for its answer
-        self._defer_timer: Any = None
-        if self._human is not None and cfg["answer_delay_s"] > 0:
-            self._defer_timer = self.create_timer(cfg["answer_delay_s"], self._answer_deferred)
-            self._defer_timer.cancel()
         self._team = TEAM_RED if self.index < n_red else TEAM_BLUE
         self._cooldown = 0  # own weapon cooldown from the state (the pilots' `cooldown`, not in the obs)
         # This run's keyring: the action tags (this UAV's own key) and the learner's public key.
@@ -438,7 +426,7 @@ class AgentNode(Node):
         """Policy human with reanswer: the answer of the step last answered (single arena), again, if the
         newest command changes it. The arena takes it if that step is still open (realtime_newest_wins) and
         counts it late otherwise; a FIRE that came too late is answered again (uav_duel_agents.human)."""
-        if self._human is None or self._last_key is None or self._deferred is not None or self._last_n != 1:
+        if self._human is None or self._last_key is None or self._last_n != 1:
             return
         act = int(self._human.action(time.monotonic(), int(self._cooldown)))
         self.counters.update({f"human_{k}": v for k, v in self._human.counts.items()})
@@ -633,7 +621,6 @@ class AgentNode(Node):
         key: tuple[int, int],
         t0: int,
         batch: tuple[np.ndarray, np.ndarray, int] | None = None,
-        deferred: bool = False,
         reanswer: bool = False,
     ) -> None:
         """Choose (unless this state was answered already) and publish the action for state ``key``.
@@ -647,10 +634,6 @@ class AgentNode(Node):
             self._reject_state(
                 convert.MessageError("a pilot_schedule with gates needs a batched arena (n_envs > 1)")
             )
-            return
-        if self._defer_timer is not None and batch is None and key != self._last_key and not deferred:
-            self._deferred = (key, t0)  # answered by _answer_deferred, with the newest command then
-            self._defer_timer.reset()
             return
         if reanswer:
             pass  # _reanswer set the new action for this step
@@ -689,13 +672,6 @@ class AgentNode(Node):
         c["act_ns_total"] += dt
         if dt > c["act_ns_max"]:
             c["act_ns_max"] = dt
-
-    def _answer_deferred(self) -> None:
-        """Policy human with answer_delay_s: the waiting state's answer, from the newest command."""
-        self._defer_timer.cancel()
-        if self._deferred is not None:
-            key, self._deferred = self._deferred[0], None
-            self._answer(key, time.perf_counter_ns(), deferred=True)  # act time: without the wait
 
     def _tag(self, a: Any, batched: bool) -> Any:
         """The action message's auth tag (uav_duel_sim.auth): run, this UAV, episode, step, content."""

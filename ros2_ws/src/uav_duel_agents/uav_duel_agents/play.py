@@ -36,17 +36,6 @@ from .swarm import SwarmFileError, shipped_swarm_file
 log = logging.getLogger("uav_duel_agents.play")
 
 HUMAN = "adv1"
-# The human pilot answers each state a little under one step after it came, with the newest command: a
-# command that comes before then counts at the next step (docs/play.md, benchmarks/bench_play.py). The rest
-# of the step is the margin for the answer to reach the arena before its next tick: a fifth of the step, at
-# least ANSWER_MARGIN_S (timers of a loaded machine run late by tens of ms).
-ANSWER_MARGIN_S = 0.05
-
-
-def answer_delay(step_s: float) -> float:
-    """The human pilot's answer_delay_s for a realtime step of `step_s` wall seconds."""
-    return round(max(0.0, step_s - max(0.2 * step_s, ANSWER_MARGIN_S)), 4)
-
 
 SCORE_MARK = ": episode "  # the viewer's score lines (uav_duel_sim.viewer.score.score_line)
 
@@ -68,7 +57,8 @@ def play_overrides(
     (so the person's teammates and the opponents are the same team). (fly's `--policy` would replace the
     person's UAV too.)
 
-    The human pilot's answer delay follows the step period (`answer_delay`)."""
+    (The play file's human UAV sets `reanswer: true`: it re-answers the open step when a command changes it
+    and the realtime arena takes the newest answer before its tick, so a command counts at the next step.)"""
     if not isinstance(data, dict) or not isinstance(data.get("arenas"), list) or len(data["arenas"]) != 1:
         raise SwarmFileError("play file: needs exactly one arena under arenas:")
     arena = data["arenas"][0]
@@ -96,8 +86,6 @@ def play_overrides(
     human = agents.get(HUMAN)
     if not isinstance(human, dict) or human.get("policy") != "human":
         raise SwarmFileError(f"arenas[0].agents.{HUMAN}: play needs {{policy: human}}")
-    dt = float(params.get("dt", 0.1))
-    human.setdefault("answer_delay_s", answer_delay(dt / float(params.get("realtime_speed", 1.0))))
     viewer = data.setdefault("viewer", {}) or {}
     data["viewer"] = viewer
     vparams = viewer.setdefault("params", {}) or {}

@@ -66,7 +66,6 @@ _AGENT_KEYS = {
     "flight",
     "seed",
     "command_timeout_s",
-    "answer_delay_s",
     "reanswer",
 }
 _NODE_KEYS = {"params"}
@@ -438,9 +437,8 @@ def _agent(value: Any, where: str, base: Path, team_level: bool) -> dict[str, An
         out["tau_default"] = _float(a["tau_default"], f"{where}.tau_default")
     if "flight" in a:
         out["flight"] = _choice(a["flight"], f"{where}.flight", FLIGHTS)
-    for key in ("command_timeout_s", "answer_delay_s"):  # policy human (docs/play.md)
-        if key in a:
-            out[key] = _float(a[key], f"{where}.{key}", positive=key == "command_timeout_s")
+    if "command_timeout_s" in a:  # policy human (docs/play.md)
+        out["command_timeout_s"] = _float(a["command_timeout_s"], f"{where}.command_timeout_s", positive=True)
     if "reanswer" in a:
         out["reanswer"] = _bool(a["reanswer"], f"{where}.reanswer")
     if "seed" in a:
@@ -451,7 +449,7 @@ def _agent(value: Any, where: str, base: Path, team_level: bool) -> dict[str, An
 
 
 def _check_agent(settings: dict[str, Any], where: str) -> None:
-    for key in ("command_timeout_s", "answer_delay_s", "reanswer"):
+    for key in ("command_timeout_s", "reanswer"):
         if settings["policy"] != "human" and key in settings:
             raise SwarmFileError(f"{where}.{key}: only for policy: human")
     if settings["policy"] != "actor":
