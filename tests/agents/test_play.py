@@ -14,6 +14,7 @@ import json
 import math
 import re
 import sys
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -120,84 +121,110 @@ def test_a_foxglove_client_flies_the_human_uav(ros: RosProcesses, tmp_path: Path
 
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
-        pilot = FoxgloveClient(f"ws://127.0.0.1:{port}")
-        pilot.pump_until(lambda: pilot.server_info is not None, WAIT, "the server's info")
-        assert "clientPublish" in pilot.server_info["capabilities"]
-        assert "json" in pilot.server_info.get("supportedEncodings", [])
+        # The states are taken on their own thread, as fast as they come: a loop that took one callback per turn
+        # beside its Foxglove socket fell behind the ~1,000 states/s of the lockstep arena on a loaded machine and
+        # judged long-gone steps (the hold phase timed out).
+        stop = threading.Event()
 
-        def until(pred: Callable[[], bool], what: str, send: Callable[[], None] | None = None) -> None:
-            deadline = time.monotonic() + WAIT
-            next_send = 0.0
-            while not pred():
-                now = time.monotonic()
-                if now > deadline:
-                    raise TimeoutError(f"timed out waiting for {what}\n{ros.logs()}")
-                if send is not None and now >= next_send:
-                    # A person's controller repeats its command at its rate (the layout's Teleop panel: 10 Hz);
-                    # faster, a loaded viewer falls behind and later commands queue behind earlier ones.
-                    send()
-                    next_send = now + 0.1
-                executor.spin_once(timeout_sec=0.02)
-                pilot.pump(0.01)
+        def spin() -> None:
+            while not stop.is_set():
+                executor.spin_once(timeout_sec=0.05)
 
-        # No command yet: the human pilot holds, and the arena steps (lockstep on adv1's answers).
-        until(lambda: seen["n"] >= 20, "20 states before any command")
-        assert all(abs(d) < 1e-9 for _, _, d in steps), "adv1 turned with no command"
+        spinner = threading.Thread(target=spin, daemon=True)
+        spinner.start()
+        try:
+            pilot = FoxgloveClient(f"ws://127.0.0.1:{port}")
+            pilot.pump_until(lambda: pilot.server_info is not None, WAIT, "the server's info")
+            assert "clientPublish" in pilot.server_info["capabilities"]
+            assert "json" in pilot.server_info.get("supportedEncodings", [])
+            sent = {"n": 0}  # client messages the pilot sent (the viewer's summary counts the forwarded ones)
 
-        pilot.advertise(1, cmd_topic, "geometry_msgs/msg/Twist")
-        left = json.dumps({"linear": {"x": 0.0}, "angular": {"z": 1.0}}).encode()
-        until(lambda: any(n >= K for n in left_runs(steps[-4 * K :])), f"{K} steps of left turn",
-              send=lambda: pilot.publish(1, left))  # fmt: skip
-        hold = json.dumps({"linear": {"x": 0.0}, "angular": {"z": 0.0}}).encode()
+            def publish(channel: int, data: bytes) -> None:
+                pilot.publish(channel, data)
+                sent["n"] += 1
 
-        # The latest command wins: the hold stops the turn (a Twist is fresh for 60 s here, so nothing else
-        # could); the test waits until it sees 10 steps of holding after the turn.
-        def holds_again() -> bool:
-            return len(steps) > 10 and all(abs(d) < 1e-9 for _, _, d in steps[-10:])
+            def until(pred: Callable[[], bool], what: str, send: Callable[[], None] | None = None) -> None:
+                deadline = time.monotonic() + WAIT
+                next_send = 0.0
+                while not pred():
+                    now = time.monotonic()
+                    if now > deadline:
+                        raise TimeoutError(f"timed out waiting for {what}\n{ros.logs()}")
+                    if send is not None and now >= next_send:
+                        # A person's controller repeats its command at its rate (the layout's Teleop panel: 10 Hz);
+                        # faster, a loaded viewer falls behind and later commands queue behind earlier ones.
+                        send()
+                        next_send = now + 0.1
+                    pilot.pump(0.02)
 
-        until(holds_again, "adv1 to hold after the turn", send=lambda: pilot.publish(1, hold))
-        # adv1 only ever held or turned left by exactly one turn step, and turned left K steps in a row
-        bad = [s for s in steps if abs(s[2]) >= 1e-9 and abs(s[2] - TURN) >= 1e-6]
-        assert not bad, bad
-        assert max(left_runs(steps)) >= K
+            # No command yet: the human pilot holds, and the arena steps (lockstep on adv1's answers).
+            until(lambda: seen["n"] >= 20, "20 states before any command")
+            assert all(abs(d) < 1e-9 for _, _, d in steps), "adv1 turned with no command"
 
-        # The fire button (std_msgs/Bool, the layout's Publish panel): its channel is accepted, and a press
-        # lands a hit through ROS (the arena's EpisodeResults count adv1's hits; the agent counts the shot once
-        # a state shows the weapon cooling). The press is repeated, as a person presses again: one sent before
-        # the agent's reader matched the viewer's new writer would be lost.
-        pilot.advertise(2, f"{NS}/uav/adv1/fire", "std_msgs/msg/Bool")
-        until(
-            lambda: f"publishes {NS}/uav/adv1/fire" in viewer.output(),
-            "the viewer to accept the fire channel",
-        )
-        hits_before = sum(r.hits[0] for r in results)
-        press = json.dumps({"data": True}).encode()
-        until(lambda: sum(r.hits[0] for r in results) > hits_before and counters().get("human_fired", 0) >= 1,
-              "a hit of adv1 after the fire press", send=lambda: pilot.publish(2, press))  # fmt: skip
+            pilot.advertise(1, cmd_topic, "geometry_msgs/msg/Twist")
+            left = json.dumps({"linear": {"x": 0.0}, "angular": {"z": 1.0}}).encode()
+            until(lambda: any(n >= K for n in left_runs(steps[-4 * K :])), f"{K} steps of left turn",
+                  send=lambda: publish(1, left))  # fmt: skip
+            hold = json.dumps({"linear": {"x": 0.0}, "angular": {"z": 0.0}}).encode()
 
-        # A client publishing on another UAV's topic is refused, told why, and counted.
-        rogue = FoxgloveClient(f"ws://127.0.0.1:{port}")
-        rogue.advertise(7, f"{NS}/uav/adv2/cmd_vel", "geometry_msgs/msg/Twist")
-        rogue.publish(7, left)
-        rogue.pump_until(
-            lambda: any("refused client publish (topic)" in s.get("message", "") for s in rogue.status),
-            WAIT,
-            "the refusal's status message",
-        )
+            # The latest command wins: the hold stops the turn (a Twist is fresh for 60 s here, so nothing else
+            # could); the test waits until it sees 10 steps of holding after the turn.
+            def holds_again() -> bool:
+                return len(steps) > 10 and all(abs(d) < 1e-9 for _, _, d in steps[-10:])
 
-        until(lambda: counters().get("human_twists", 0) > K, "the agent's counters")
-        c = counters()
-        assert c["human_refused"] == 0 and c["states_rejected"] == 0
-        for cl in (pilot, rogue):
-            cl.close()
-        assert viewer.stop() == 0
-        out = viewer.output()
-        summary = re.search(
-            r"client commands: (\d+) channels accepted, (\d+) messages forwarded, (\d+) refused \((.*)\)", out
-        )
-        assert summary, out[-2000:]
-        assert summary.group(1) == "2" and int(summary.group(2)) >= K + 2  # the turn, the hold, the presses
-        assert "topic 1" in summary.group(4) and "channel 1" in summary.group(4) and summary.group(3) == "2"
-        assert agent.alive()
-        executor.shutdown()
+            until(holds_again, "adv1 to hold after the turn", send=lambda: publish(1, hold))
+            # adv1 only ever held or turned left by exactly one turn step, and turned left K steps in a row
+            bad = [s for s in steps if abs(s[2]) >= 1e-9 and abs(s[2] - TURN) >= 1e-6]
+            assert not bad, bad
+            assert max(left_runs(steps)) >= K
+
+            # The fire button (std_msgs/Bool, the layout's Publish panel): its channel is accepted, and a press
+            # lands a hit through ROS (the arena's EpisodeResults count adv1's hits; the agent counts the shot once
+            # a state shows the weapon cooling). The press is repeated, as a person presses again: one sent before
+            # the agent's reader matched the viewer's new writer would be lost.
+            pilot.advertise(2, f"{NS}/uav/adv1/fire", "std_msgs/msg/Bool")
+            until(
+                lambda: f"publishes {NS}/uav/adv1/fire" in viewer.output(),
+                "the viewer to accept the fire channel",
+            )
+            hits_before = sum(r.hits[0] for r in results)
+            press = json.dumps({"data": True}).encode()
+            until(lambda: sum(r.hits[0] for r in results) > hits_before and counters().get("human_fired", 0) >= 1,
+                  "a hit of adv1 after the fire press", send=lambda: publish(2, press))  # fmt: skip
+
+            # A client publishing on another UAV's topic is refused, told why, and counted.
+            rogue = FoxgloveClient(f"ws://127.0.0.1:{port}")
+            rogue.advertise(7, f"{NS}/uav/adv2/cmd_vel", "geometry_msgs/msg/Twist")
+            rogue.publish(7, left)
+            rogue.pump_until(
+                lambda: any("refused client publish (topic)" in s.get("message", "") for s in rogue.status),
+                WAIT,
+                "the refusal's status message",
+            )
+
+            # the agent heard the turn and the hold, and the presses (Twists are best effort: some may be dropped)
+            until(lambda: counters().get("human_twists", 0) >= 2 and counters().get("human_fires", 0) >= 1,
+                  "the agent's counters")  # fmt: skip
+            c = counters()
+            assert c["human_refused"] == 0 and c["states_rejected"] == 0
+            for cl in (pilot, rogue):
+                cl.close()
+            assert viewer.stop() == 0
+            out = viewer.output()
+            summary = re.search(
+                r"client commands: (\d+) channels accepted, (\d+) messages forwarded, (\d+) refused \((.*)\)",
+                out,
+            )
+            assert summary, out[-2000:]
+            assert (
+                summary.group(1) == "2" and 3 <= int(summary.group(2)) <= sent["n"]
+            )  # the turn, the hold, a press
+            assert (
+                "topic 1" in summary.group(4) and "channel 1" in summary.group(4) and summary.group(3) == "2"
+            )
+            assert agent.alive()
+        finally:
+            stop.set()  # the thread ends its spin_once before the executor goes
+            spinner.join(10)
+            executor.shutdown()
         node.destroy_node()
