@@ -11,14 +11,11 @@ from __future__ import annotations
 
 import pytest
 from rclpy.duration import Duration
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from support.ros_procs import RosProcesses, ros_context, wait_for
+from support.arena_in_process import arena_with_writer
+from support.ros_procs import RosProcesses, ros_context
 from uav_duel_msgs.msg import UavAction
-from uav_duel_sim import ros_topics
-from uav_duel_sim.arena_node import ArenaNode
 from uav_duel_sim.core.params import Action
 
 pytestmark = pytest.mark.ros
@@ -37,23 +34,7 @@ def test_a_deadline_takes_the_answers_waiting_in_the_reader_before_it_defaults(
             "action_timeout_s": 1.0,
             "start_wait_s": 0.0,
         }
-        arena = ArenaNode(
-            context=ctx,
-            namespace="/deadline",
-            parameter_overrides=[Parameter(k, value=v) for k, v in params.items()],
-        )
-        pilot = Node("deadline_pilot", context=ctx, namespace="/deadline")
-        pub = pilot.create_publisher(UavAction, ros_topics.ACTIONS_TOPIC, ros_topics.ACTION_QOS)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(arena)
-        ex.add_node(pilot)
-        try:
-
-            def step0_open() -> bool:
-                ex.spin_once(timeout_sec=0.05)
-                return arena._open and pub.get_subscription_count() >= 1
-
-            wait_for(step0_open, 60, "step 0 and the test's writer matched", interval=0.0)
+        with arena_with_writer(ctx, "/deadline", params) as (arena, pub):
             # no parameter changes (node_params.refuse_changes): use_sim_time would stop the timers for good
             res = arena.set_parameters([Parameter("use_sim_time", value=True)])
             assert not res[0].successful and "fixed at start" in res[0].reason
@@ -70,7 +51,3 @@ def test_a_deadline_takes_the_answers_waiting_in_the_reader_before_it_defaults(
             c = arena.counters
             got = (arena.t, c["actions_accepted"], c["actions_defaulted"])
             assert got == (t + 1, before["actions_accepted"] + 3, before["actions_defaulted"]), c
-        finally:
-            ex.shutdown()
-            pilot.destroy_node()
-            arena.destroy_node()

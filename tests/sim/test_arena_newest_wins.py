@@ -11,14 +11,10 @@ from __future__ import annotations
 
 import pytest
 from rclpy.duration import Duration
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.parameter import Parameter
 
-from support.ros_procs import RosProcesses, ros_context, wait_for
+from support.arena_in_process import arena_with_writer
+from support.ros_procs import RosProcesses, ros_context
 from uav_duel_msgs.msg import UavAction
-from uav_duel_sim import ros_topics
-from uav_duel_sim.arena_node import ArenaNode
 from uav_duel_sim.core.params import Action
 
 pytestmark = pytest.mark.ros
@@ -40,23 +36,7 @@ def test_a_realtime_arena_takes_the_newest_answer_before_its_tick(
             "pilot.adv1": "agent",
             "start_wait_s": 0.0,
         }
-        arena = ArenaNode(
-            context=ctx,
-            namespace="/newest",
-            parameter_overrides=[Parameter(k, value=v) for k, v in params.items()],
-        )
-        pilot = Node("newest_pilot", context=ctx, namespace="/newest")
-        pub = pilot.create_publisher(UavAction, ros_topics.ACTIONS_TOPIC, ros_topics.ACTION_QOS)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(arena)
-        ex.add_node(pilot)
-        try:
-
-            def step_open() -> bool:
-                ex.spin_once(timeout_sec=0.05)
-                return arena._open and pub.get_subscription_count() >= 1
-
-            wait_for(step_open, 60, "step 0 and the test's writer matched", interval=0.0)
+        with arena_with_writer(ctx, "/newest", params) as (arena, pub):
             ep, t, before = arena.episode, arena.t, dict(arena.counters)
             first, newest = int(Action.TURN_RIGHT), int(Action.TURN_LEFT)
             for a in (first, newest):  # the first answer, then the person changed their mind
@@ -83,7 +63,3 @@ def test_a_realtime_arena_takes_the_newest_answer_before_its_tick(
             arena._take_waiting_actions()
             assert (c["actions_late"], c["rejected_wrong_step"]) == ((1, 0) if newest_wins else (0, 1))
             assert int(arena._batch.actions[t - arena._batch.first_step, 0]) == applied  # the step stands
-        finally:
-            ex.shutdown()
-            pilot.destroy_node()
-            arena.destroy_node()
