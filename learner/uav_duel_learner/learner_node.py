@@ -49,7 +49,7 @@ from uav_duel_msgs.msg import (
 from uav_duel_sim import auth, convert, node_params, ros_topics
 from uav_duel_sim.core.observation import observation_index
 from uav_duel_sim.core.params import N_ACTIONS, ArenaParams, uav_names
-from uav_duel_sim.node_params import ConfigError, Param, arena_param
+from uav_duel_sim.node_params import Param, arena_param
 from uav_duel_sim.node_runner import EXIT_FAILURE, EXIT_OK, Refusal, run_node
 
 from .config import ALL_ALGORITHMS, ON_POLICY_ALGORITHMS, LearnerConfig, PPOConfig
@@ -158,7 +158,9 @@ PARAMETERS: dict[str, Param] = {
     "export_path": Param("", "policy file written when max_updates/max_episodes is reached ('' = none)"),
     "torch_threads": Param(1, "torch intra-op threads for the updates", 1),
     "seed": Param(0, "seed of the networks' init, Gumbel noise and batch sampling", 0),
-    "status_period": Param(1.0, "seconds between TrainingStatus/NodeStatus publications (> 0)", 0.0),
+    "status_period": Param(
+        1.0, "seconds between TrainingStatus/NodeStatus publications (> 0)", 0.0, lo_open=True
+    ),
 }  # fmt: skip
 
 
@@ -168,8 +170,6 @@ class LearnerNode(Node):
     def __init__(self, node_name: str = "learner", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         p = node_params.declare(self, PARAMETERS)
-        if p["status_period"] <= 0:  # an exclusive bound: the table's ranges are inclusive
-            raise ConfigError(f"parameter 'status_period': {p['status_period']} must be > 0")
         self.p = p
         torch.set_num_threads(int(p["torch_threads"]))
         self.cfg = load_learner_config(p["config_file"], p["algorithm"], float(p["updates_per_step"]))

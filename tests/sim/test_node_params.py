@@ -36,6 +36,7 @@ TABLE = {
     "names": Param([""], "names"),
     "live": Param(5, "settable while running", 0, 9, read_only=False),
     "threads": Param(1, "at least one", 1),
+    "period": Param(0.5, "a period", 0.0, lo_open=True),
 }
 
 
@@ -82,6 +83,7 @@ def test_an_integer_is_a_double_and_values_are_checked(ctx: object) -> None:
         ("rate", 11.0, ["'rate'", "11.0", "outside [0, 10]"]),  # out of range
         ("count", 0, ["'count'", "0", "outside [1, 100]"]),
         ("threads", 0, ["'threads'", "outside [1, inf]"]),  # a one-sided range
+        ("period", 0.0, ["'period'", "0.0", "outside (0, inf]"]),  # an exclusive bound
         ("mode", "c", ["'mode'", "'c'", "'a', 'b'"]),  # not one of the choices
         ("envs", [0, 9], ["'envs'", "9", "[0, 7]"]),  # an array's range applies to each entry
         ("names", [1, 2], ["'names'", "a list of strings"]),

@@ -192,13 +192,16 @@ PARAMS: dict[str, Param] = {
         DEFAULT_TIMEOUT_S,
         "human: a Twist steers this long after it arrived, then HOLD; a fire press lapses after it (> 0)",
         0.0,
+        lo_open=True,
     ),
     "reanswer": Param(
         False,
         "human: a command that changes the current step's answer sends that answer again at once (a realtime "
         "arena with realtime_newest_wins takes the newest before its tick, so a command counts at the next step)",
     ),
-    "tau_default": Param(1.0, "actor+explore: tau_exp until the learner publishes one (> 0)", 0.0),
+    "tau_default": Param(
+        1.0, "actor+explore: tau_exp until the learner publishes one (> 0)", 0.0, lo_open=True
+    ),
     "seed": Param(-1, "RNG seed for sampling and random pilots (-1: from the OS)", -1, 2**63 - 1),
     "keyring": Param(
         "", f"this run's keyring file (else ${auth.KEYRING_ENV}; none: actions untagged, weights unsigned)"
@@ -215,7 +218,7 @@ PARAMS: dict[str, Param] = {
     "raw_state": Param(
         True, "read ArenaState from its serialized bytes (cdr.ArenaStateDecoder), not rclpy's objects"
     ),
-    "status_period": Param(1.0, "seconds between NodeStatus publications (> 0)", 0.0),
+    "status_period": Param(1.0, "seconds between NodeStatus publications (> 0)", 0.0, lo_open=True),
     # Every ArenaParams field too, with the arena node's names: n_red / n_blue fix the observation layout,
     # r_hit, c_min and the turn step steer the pilots (the swarm passes the arena's values to its agents).
     **arena_param_table(note="must match the arena's"),
@@ -241,10 +244,6 @@ class AgentNode(Node):
         self.names = uav_names(n_red, n_blue)
         if self.uav not in self.names:
             raise ConfigError(f"parameter 'uav': {self.uav!r} is not one of {self.names}")
-        if self.tau <= 0:  # exclusive bounds: the table's ranges are inclusive
-            raise ConfigError(f"parameter 'tau_default': {self.tau} must be > 0")
-        if status_period <= 0:
-            raise ConfigError(f"parameter 'status_period': {status_period} must be > 0")
         self._schedule = None
         if self.policy == "schedule":
             # gates allowed: a batched arena announces the phase it decided (ArenaStateBatch.opponent_phase)
@@ -401,8 +400,6 @@ class AgentNode(Node):
         from geometry_msgs.msg import Twist
         from std_msgs.msg import Bool
 
-        if timeout_s <= 0:
-            raise ConfigError(f"parameter 'command_timeout_s': {timeout_s} must be > 0")
         human = HumanPilot(timeout_s)
 
         def on_twist(m: Twist) -> None:

@@ -65,8 +65,9 @@ class ConfigError(ValueError):
 class Param:
     """One node parameter: default (its type is the parameter's), description, range or choices.
 
-    ``lo``/``hi``: an inclusive range of a number (None: unbounded on that side); an array's range and
-    choices apply to each entry. ``read_only``: set once at start (the default), else settable while the
+    ``lo``/``hi``: an inclusive range of a number (None: unbounded on that side), ``lo_open``: ``lo`` itself
+    is excluded (a period or a temperature > 0; the ROS descriptor's range stays inclusive, ``check`` excludes
+    it); an array's range and choices apply to each entry. ``read_only``: set once at start (the default), else settable while the
     node runs (the node's own on-set callback decides, see ``check``).
     """
 
@@ -76,6 +77,7 @@ class Param:
     hi: float | None = None
     choices: tuple[Any, ...] = ()
     read_only: bool = True
+    lo_open: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.default, (bool, int, float, str, list)):
@@ -103,7 +105,7 @@ _KIND_WORDS = {
 def _bounds(opt: Param) -> str:
     lo = "-inf" if opt.lo is None else f"{opt.lo:g}"
     hi = "inf" if opt.hi is None else f"{opt.hi:g}"
-    return f"[{lo}, {hi}]"
+    return f"{'(' if opt.lo_open else '['}{lo}, {hi}]"
 
 
 def descriptor(name: str, opt: Param) -> Any:
@@ -167,7 +169,8 @@ def check(name: str, value: Any, opt: Param) -> Any:
     for v in value if isinstance(value, list) else [value]:
         if opt.choices and v not in opt.choices:
             raise ConfigError(f"parameter '{name}': {v!r} is not one of {', '.join(map(repr, opt.choices))}")
-        if (opt.lo is not None and v < opt.lo) or (opt.hi is not None and v > opt.hi):
+        low = opt.lo is not None and (v <= opt.lo if opt.lo_open else v < opt.lo)
+        if low or (opt.hi is not None and v > opt.hi):
             raise ConfigError(f"parameter '{name}': {v!r} is outside {_bounds(opt)}")
     return value
 

@@ -93,11 +93,11 @@ PARAMETERS: dict[str, Param] = {
     "chunk_size": Param(1 << 20, "MCAP chunk size in bytes (before compression)", 0),
     "compression": Param("zstd", "chunk compression: zstd | lz4 | none", choices=COMPRESSIONS),
     "reorder_window": Param(2.0, "s a message may wait for slower topics so the file is in receive-time order", 0.0),
-    "flush_period": Param(2.0, "s: a received message reaches the file within this time (and at each episode end; > 0)", 0.0),
+    "flush_period": Param(2.0, "s: a received message reaches the file within this time (and at each episode end; > 0)", 0.0, lo_open=True),
     "history": Param("keep_all", "reader history: keep_all (nothing delivered is ever overwritten) | keep_last", choices=("keep_all", "keep_last")),
-    "depth": Param(1000, "keep_last: reader history depth (at least the topic's own QoS depth)", 0),
-    "queue_limit": Param(1_000_000, "writer queue length at which the executor waits for the writer (no drop)", 0),
-    "status_period": Param(1.0, "s between NodeStatus publications (> 0)", 0.0),
+    "depth": Param(1000, "keep_last: reader history depth (at least the topic's own QoS depth)", 1),
+    "queue_limit": Param(1_000_000, "writer queue length at which the executor waits for the writer (no drop)", 1),
+    "status_period": Param(1.0, "s between NodeStatus publications (> 0)", 0.0, lo_open=True),
 }  # fmt: skip
 
 
@@ -151,12 +151,9 @@ class RecorderNode(Node):
     def __init__(self) -> None:
         super().__init__("recorder")
         g = node_params.declare(self, PARAMETERS).__getitem__
-        for n in ("flush_period", "status_period"):  # exclusive bounds: the table's ranges are inclusive
-            if g(n) <= 0:
-                raise ConfigError(f"parameter '{n}': {g(n)} must be > 0")
-        self.depth = max(1, int(g("depth")))
+        self.depth = int(g("depth"))
         self.keep_all = g("history") == "keep_all"
-        self.queue_limit = max(1, int(g("queue_limit")))
+        self.queue_limit = int(g("queue_limit"))
         self.split_episodes = int(g("split_episodes"))
         envs = [int(k) for k in g("record_envs")]
         if envs != [-1] and (not envs or min(envs) < 0):
