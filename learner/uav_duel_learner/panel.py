@@ -38,7 +38,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from uav_duel_agents.policy_file import flight_of, load_policy, set_metadata
+from uav_duel_agents.policy_file import FLIGHT_MODES, flight_of, load_policy, set_metadata
 from uav_duel_sim.core.params import ArenaParams
 from uav_duel_sim.threads import one_blas_thread
 
@@ -71,7 +71,7 @@ HELD_OUT_TEAMS: dict[str, str] = {
 }
 GROUPS = ("pilots", "shipped", "held-out", "self")
 SIDES = ("red", "blue")
-FLIGHTS = ("greedy", "sample")
+FLIGHTS = FLIGHT_MODES  # each cell is played greedy and sampled
 Z95 = 1.959963984540054  # the standard normal's 97.5% quantile
 
 

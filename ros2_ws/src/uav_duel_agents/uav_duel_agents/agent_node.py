@@ -43,7 +43,7 @@ from rclpy.serialization import deserialize_message
 
 from uav_duel_agents import weights as wmod
 from uav_duel_agents.human import DEFAULT_TIMEOUT_S, HumanPilot
-from uav_duel_agents.policy_file import NumpyActor, flight_of, load_policy
+from uav_duel_agents.policy_file import FLIGHTS, POLICIES, NumpyActor, flight_of, load_policy
 from uav_duel_msgs.msg import (
     ActionBatch,
     ActorWeights,
@@ -68,8 +68,6 @@ from uav_duel_sim.node_params import ConfigError, Param, arena_param_table
 from uav_duel_sim.node_runner import EXECUTORS, Refusal, run_node
 from uav_duel_sim.threads import blas_threads
 
-POLICIES = ("actor", *PILOTS, "schedule", "human")
-FLIGHTS = ("file", "greedy", "sample")
 # An actor on live weights that has none yet (no policy file) does not answer states for up to this long
 # after the first state it receives: a restarted agent's latched weights are on their way (discovery of the
 # learner can finish after the arena's, so its publisher count says nothing yet), the arena re-sends the

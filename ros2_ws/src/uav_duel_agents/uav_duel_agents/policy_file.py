@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from uav_duel_sim.core.features import RAW, FeatureSpec
+from uav_duel_sim.core.pilots import PILOTS
 
 FORMAT_NAME = "uav-duel-policy"
 FORMAT_VERSION = 2
@@ -46,6 +47,10 @@ _TENSOR_NAME = re.compile(r"^fc(0|[1-9][0-9]?)\.(weight|bias)$")
 
 
 FLIGHT_MODES = ("greedy", "sample")
+# An agent's `flight` (the agent node's parameter, the swarm file's key): as its file says, or forced.
+FLIGHTS = ("file", *FLIGHT_MODES)
+# What an agent flies (its `policy`): a learnt actor, any pilot of the core, a schedule, or a person's commands.
+POLICIES = ("actor", *PILOTS, "schedule", "human")
 
 
 def flight_of(metadata: dict[str, Any]) -> tuple[str, float]:

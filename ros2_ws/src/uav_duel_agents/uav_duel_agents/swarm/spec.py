@@ -18,18 +18,11 @@ from typing import Any
 
 import yaml
 
+from uav_duel_agents.policy_file import FLIGHTS, POLICIES
 from uav_duel_sim.core.params import ArenaParams, uav_names
-from uav_duel_sim.core.pilots import PILOTS
 from uav_duel_sim.core.schedule import parse_pilot_schedule
 from uav_duel_sim.node_params import RETIRED_PARAMETERS
 
-POLICIES = (
-    "actor",
-    *PILOTS,
-    "schedule",
-    "human",
-)  # an agent flies a learnt actor, any pilot of the core, a schedule, or a person's commands
-FLIGHTS = ("file", "greedy", "sample")
 ON_FAILURE = ("stop", "continue", "restart")  # restart: agents (as ROS 2 launch's respawn), else stop
 
 # Executables of the swarm's node kinds: (package, executable), as `ros2 run` names them.
