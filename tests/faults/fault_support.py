@@ -149,6 +149,11 @@ def agent_status_topic(ns: str, uav: str) -> str:
     return ros_topics.arena_topic(ns, ros_topics.agent_status_topic(uav))
 
 
+def sent_ns(m: Any) -> int:
+    """When an agent sent a UavAction (its wall clock, on this host)."""
+    return m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+
+
 def wait_exit(proc: Proc, timeout: float) -> int:
     """The exit code of a process that was asked to stop (it must stop by itself within `timeout`)."""
     return proc.popen.wait(timeout)

@@ -33,6 +33,7 @@ from fault_support import (
     arena_status_topic,
     counters_of,
     ros_args,
+    sent_ns,
     start_agent,
     start_learner,
     write_config,
@@ -52,11 +53,6 @@ pytestmark = pytest.mark.ros
 NS, T_MAX, VICTIM = "/f1", 20, "adv2"
 RELIABLE, TRANSIENT_LOCAL = ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL
 K = NAMES.index(VICTIM)
-
-
-def sent_ns(m: UavAction) -> int:
-    """When an agent sent the action (its wall clock, on this host)."""
-    return m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
 
 
 def test_kill9_agent_then_learner_the_swarm_flies_on_and_loses_nothing(

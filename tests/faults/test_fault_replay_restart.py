@@ -10,8 +10,7 @@
   the test records the states. A state of episode 0 replayed more than 64 episodes later is refused and
   the episode is flown whole (the rule this replaced took such a state as a new episode and refused every
   real state after it). The agent is killed -9 and started again: once it has taken a live state, states
-  recorded before its restart (the run's first, and the ten just before: one step back among them) are
-  refused. The arena is stopped and started again with the same keys: states of its earlier incarnation
+  recorded before its restart (the run's first, and the ten just before its first answer) are refused. The arena is stopped and started again with the same keys: states of its earlier incarnation
   (its first and its last ten) are refused too, and the agent flies the new one's. No real state is
   refused (every refusal counted is ``replayed``).
 """
@@ -33,6 +32,7 @@ from fault_support import (
     Watch,
     agent_status_topic,
     ros_args,
+    sent_ns,
     start_agent,
     start_learner,
     write_config,
@@ -51,11 +51,6 @@ LEARNT = (
     "transitions_accepted", "episode_results_received", "episode_results_duplicate",
     "episodes", "arena_restarts",
 )  # fmt: skip
-
-
-def sent_ns(m: UavAction) -> int:
-    """When an agent sent the action (its wall clock, on this host)."""
-    return m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
 
 
 def _arena(ros: RosProcesses, ns: str, ring: Path, name: str, **params: object):
@@ -204,17 +199,21 @@ def test_states_from_long_ago_before_an_agent_restart_and_of_an_earlier_arena_ar
             return w.counters(agent_st).get("states_rejected_replayed", 0)
 
         def replay(msgs: list[ArenaState], what: str) -> None:
-            """Each of `msgs` again, a few at a time (the agent's reader keeps 10 states), each one refused."""
-            base = replayed()
-            for i in range(0, len(msgs), 5):
-                for m in msgs[i : i + 5]:
-                    mine.add(bytes(m.auth))
+            """Each of `msgs` again, one at a time, until the agent has refused it: its reader keeps the 10
+            newest states, and the live states of a fast lockstep arena can push a replay out of it before
+            it is read (a copy that is read after all counts once more: the counts are lower bounds)."""
+            for m in msgs:
+                mine.add(bytes(m.auth))
+                base = replayed()
+                for _ in range(10):
                     state_pub.publish(m)
-                done = base + len(msgs[: i + 5])
-                try:
-                    w.spin_until(lambda done=done: replayed() == done, 30, f"{what} refused", alive)
-                except TimeoutError as e:
-                    raise AssertionError(f"{e}: {done} wanted; {w.counters(agent_st)}") from None
+                    try:
+                        w.spin_until(lambda base=base: replayed() > base, 3, what, alive)
+                        break
+                    except TimeoutError:
+                        continue
+                else:
+                    raise AssertionError(f"{what}: never refused; {w.counters(agent_st)}")
 
         def newest() -> int:
             return max(m.episode for m in real())
@@ -280,7 +279,7 @@ def test_states_from_long_ago_before_an_agent_restart_and_of_an_earlier_arena_ar
         w.close()
     assert len(inc1) == 1 and len(new) == 1 and new.pop() > inc1.pop()  # a later start's id is larger
     # nothing real refused: every refusal is a replay, and no replayed state was answered
-    assert got["states_rejected"] == got["states_rejected_replayed"] == len(before) + len(old), got
+    assert got["states_rejected"] == got["states_rejected_replayed"] >= len(before) + len(old), got
     assert got["states_rejected_bad_tag"] == got["states_rejected_untagged"] == 0, got
     arena2.signal(signal.SIGINT)
     assert arena2.popen.wait(30) == 0
