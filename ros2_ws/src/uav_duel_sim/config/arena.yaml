@@ -10,6 +10,7 @@
     first_episode: 0  # id of the first episode (-1 = wall clock in ms: a restarted arena gets new ids)
     mode: "lockstep"  # lockstep: step when all actions are in; realtime: one step per dt
     realtime_speed: 1.0  # realtime: sim seconds per wall second (one step per dt / realtime_speed; 0.5 = half speed)
+    realtime_newest_wins: true  # realtime: a UAV's newer valid action for the step replaces its earlier one until the tick
     action_timeout_s: 0.5  # lockstep: a missing action is replaced by HOLD after this (0 = wait forever)
     state_resend_s: 0.1  # lockstep: re-send the state while actions are missing, this often (0 = never)
     start_wait_s: 30.0  # wait up to this long for every agent to be matched before the first step (0 = no wait)
