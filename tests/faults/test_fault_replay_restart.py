@@ -274,8 +274,15 @@ def test_states_from_long_ago_before_an_agent_restart_and_of_an_earlier_arena_ar
         now = newest()
         replay(old, "the earlier arena's states")
         flown_whole(now, 3, "the episodes after the replay", alive)
+
+        def new_incarnations() -> set[int]:
+            return {auth.read_fresh_head(bytes(m.auth), "state")[0] for m in real()} - inc1
+
+        # (this reader keeps the 10 newest states and can lag a fast arena on a loaded machine: CI once held none
+        # of the new arena's states here although its episodes had been flown)
+        w.spin_until(lambda: bool(new_incarnations()), 120, "a state of the new arena", alive)
         got = w.counters(agent_st)
-        new = {auth.read_fresh_head(bytes(m.auth), "state")[0] for m in real()} - inc1
+        new = new_incarnations()
         w.close()
     assert len(inc1) == 1 and len(new) == 1 and new.pop() > inc1.pop()  # a later start's id is larger
     # nothing real refused: every refusal is a replay, and no replayed state was answered
