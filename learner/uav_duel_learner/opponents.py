@@ -27,7 +27,7 @@ import numpy as np
 
 from uav_duel_agents.policy_file import flight_of
 from uav_duel_sim.core.features import RAW, FeatureSpec
-from uav_duel_sim.core.observation import mirror_observations
+from uav_duel_sim.core.observation import mirror_observations, mirror_slot
 from uav_duel_sim.core.params import ArenaParams
 from uav_duel_sim.core.schedule import Phase, ScheduleState, assignments, split_counts
 
@@ -77,7 +77,7 @@ def actors_policy(
             obs = mirror_observations(obs, n_team, n_opp)
         out = np.empty(obs.shape[:2], np.int64)
         for k in range(k_all):
-            actor = actors[k_all - 1 - k] if mirrored else actors[k % len(actors)]
+            actor = actors[mirror_slot(k, k_all)] if mirrored else actors[k % len(actors)]
             cool = None if cooldown is None else cooldown[:, k]  # the UAV's own: read by feature functions
             out[:, k] = actor.greedy(obs[:, k], cool) if greedy else actor.sample(obs[:, k], tau, rng, cool)
         return out

@@ -58,6 +58,7 @@ from uav_duel_sim.core.observation import (
     STATE_YAW,
     gather_observations,
     mirror_observations,
+    mirror_slot,
     observation_index,
     wrap_angle,
 )
@@ -313,7 +314,7 @@ class AgentNode(Node):
 
         self._mirror = self._mirror_check(cfg)
         if self.policy == "actor":
-            default_actor = self.names[n_red - 1 - (self.index - n_red)] if self._mirror else self.uav
+            default_actor = self.names[mirror_slot(self.index - n_red, n_blue)] if self._mirror else self.uav
             file_flight = self._setup_actor(cfg["policy_file"], cfg["actor_name"] or default_actor)
             self._follow_learner_tau = self.explore  # training: the learner's exploration temperature
             if not self.explore and (
@@ -421,14 +422,20 @@ class AgentNode(Node):
         """Policy human with reanswer: the answer of the step last answered (single arena), again, if the
         newest command changes it. The arena takes it if that step is still open (realtime_newest_wins) and
         counts it late otherwise; a FIRE that came too late is answered again (uav_duel_agents.human)."""
-        if self._human is None or self._last_key is None or self._last_n != 1:
+        if self._last_key is None or self._last_n != 1:
             return
-        act = int(self._human.action(time.monotonic(), int(self._cooldown)))
-        self.counters.update({f"human_{k}": v for k, v in self._human.counts.items()})
+        act = self._human_action(int(self._cooldown))
         if act != self._last_action:
             self._last_action = act
             self.counters["human_reanswers"] += 1
             self._answer(self._last_key, time.perf_counter_ns(), reanswer=True)
+
+    def _human_action(self, cooldown: int) -> int:
+        """Policy human: the person's action now (HumanPilot.action), its counters into NodeStatus's."""
+        assert self._human is not None
+        act = int(self._human.action(time.monotonic(), cooldown))
+        self.counters.update({f"human_{k}": v for k, v in self._human.counts.items()})
+        return act
 
     def _setup_actor(self, policy_file: str, actor_name: str) -> tuple[str, float]:
         """Load the policy file (if any); returns the (mode, tau) its flight metadata asks for."""
@@ -476,8 +483,7 @@ class AgentNode(Node):
                 )
             return acts, None
         if self._human is not None:  # every arena of a batch gets the one person's action
-            act = int(self._human.action(time.monotonic(), int(np.asarray(cooldown).flat[0])))
-            self.counters.update({f"human_{k}": v for k, v in self._human.counts.items()})
+            act = self._human_action(int(np.asarray(cooldown).flat[0]))
             return np.full(obs.shape[0], act, np.int64), None
         if self.actor is None and self._pilot is None:  # actor without weights yet
             self.counters["actions_without_policy"] += obs.shape[0]

@@ -33,6 +33,7 @@ __all__ = [
     "gather_observations",
     "local_observations",
     "mirror_observations",
+    "mirror_slot",
     "obs_dim",
     "observation_index",
     "wrap_angle",
@@ -125,6 +126,12 @@ def gather_observations(
         return gathered.astype(np.float32)
     np.copyto(out, gathered, casting="same_kind")
     return out
+
+
+def mirror_slot(k: int, n_team: int) -> int:
+    """The slot of UAV k of a team of n_team in the mirror-image game (spawn slot k lands on n_team-1-k): the
+    red-trained actor that flies blue UAV k there (`mirror_observations`)."""
+    return n_team - 1 - k
 
 
 def mirror_observations(obs: ArrayLike, n_team: int, n_opp: int) -> NDArray[np.float32]:
