@@ -121,28 +121,6 @@ def run_variant(
             }
         )
         rings = auth.make_run_keys(logdir / f"keys_{label.replace(' ', '_')}_{time.monotonic_ns()}", needs)
-    for k, uav in enumerate(p.names):
-        policy = args.red_policy if k < p.n_red else args.blue_policy
-        if args.agent == "real":
-            argv = [exe("uav_duel_agents", "agent"), "--ros-args", "-r", f"__ns:={ns}"]
-            argv += ["-p", f"uav:={uav}", "-p", f"policy:={policy}", "-p", f"seed:={k + 1}"]
-            if policy == "actor":
-                argv += ["-p", f"policy_file:={args.policy_file}", "-p", "live_weights:=false"]
-                argv += [
-                    "-p",
-                    f"actor_name:={p.names[k % p.n_red]}",
-                    "-p",
-                    f"explore:={str(args.explore).lower()}",
-                ]
-        else:
-            argv = [sys.executable, str(SUPPORT_AGENT), uav, "--pilot", policy, "--seed", str(k + 1)]
-            argv += ["--ros-args", "-r", f"__ns:={ns}"]
-        logs[uav] = open(logdir / f"{uav}.log", "wb")  # noqa: SIM115
-        agent_env = dict(env, UAV_DUEL_KEYRING=str(rings[uav])) if keyed else env
-        procs[uav] = subprocess.Popen(argv, env=agent_env, stdout=logs[uav], stderr=subprocess.STDOUT)
-
-    if side is not None:
-        procs.update(side(env, ns))
     arrivals: list[tuple[int, float]] = []
     dt_ns = round(p.dt * 1e9)
     ctx = Context()
@@ -165,6 +143,36 @@ def run_variant(
     arena_env = dict(env, UAV_DUEL_KEYRING=str(rings["arena"])) if keyed else env
     procs["arena"] = subprocess.Popen(argv, env=arena_env, stdout=logs["arena"], stderr=subprocess.STDOUT)
 
+    # The agents only once this process sees the arena's clock: the arena starts stepping as soon as the
+    # agents are matched, and a fast arena (N = 1 plays an episode in ~0.3 s) finished before a clock reader
+    # that matched late saw the warm-up end ("no measurement window" in two of four short runs).
+    clock_topic, seen_by = f"{ns}/{ros_topics.CLOCK_TOPIC}", time.monotonic() + args.timeout
+    while node.count_publishers(clock_topic) == 0 and time.monotonic() < seen_by:
+        if procs["arena"].poll() is not None:
+            break  # its exit code is reported below
+        executor.spin_once(timeout_sec=0.05)
+    for k, uav in enumerate(p.names):
+        policy = args.red_policy if k < p.n_red else args.blue_policy
+        if args.agent == "real":
+            argv = [exe("uav_duel_agents", "agent"), "--ros-args", "-r", f"__ns:={ns}"]
+            argv += ["-p", f"uav:={uav}", "-p", f"policy:={policy}", "-p", f"seed:={k + 1}"]
+            if policy == "actor":
+                argv += ["-p", f"policy_file:={args.policy_file}", "-p", "live_weights:=false"]
+                argv += [
+                    "-p",
+                    f"actor_name:={p.names[k % p.n_red]}",
+                    "-p",
+                    f"explore:={str(args.explore).lower()}",
+                ]
+        else:
+            argv = [sys.executable, str(SUPPORT_AGENT), uav, "--pilot", policy, "--seed", str(k + 1)]
+            argv += ["--ros-args", "-r", f"__ns:={ns}"]
+        logs[uav] = open(logdir / f"{uav}.log", "wb")  # noqa: SIM115
+        agent_env = dict(env, UAV_DUEL_KEYRING=str(rings[uav])) if keyed else env
+        procs[uav] = subprocess.Popen(argv, env=agent_env, stdout=logs[uav], stderr=subprocess.STDOUT)
+
+    if side is not None:
+        procs.update(side(env, ns))
     per_ep = p.t_max + 1  # clock ticks per episode: steps 0..t_max
     cpu_pids: dict[str, int] = {}
     first: tuple[tuple[int, float], dict[str, float]] | None = None  # (clock tick, CPU) at the window start
