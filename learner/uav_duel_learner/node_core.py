@@ -14,9 +14,9 @@ node adds, because a distributed run has problems a headless one does not (docs/
   `max_policy_lag = L > 0`, a transition one of whose red actions came from weights more than L versions
   older than the newest published ones is counted as stale and dropped. Version 0 (a scripted or random
   pilot, or an actor without weights yet) is not a learned policy and is never stale.
-- **Update ratio**: every stored transition earns `updates_per_step` update credits once the buffer holds
-  max(`warmup_steps`, `batch_size`) transitions, as in the headless trainer (no credit during warm-up, so
-  there is no burst when it ends); one gradient update spends one credit. The node therefore never updates ahead of the data. When the data comes
+- **Update ratio**: the headless trainer's rule, one definition (credit.py): every stored transition earns
+  `updates_per_step` update credits once the buffer holds max(`warmup_steps`, `batch_size`) transitions; one
+  gradient update spends one credit, so the node never updates ahead of the data. When the data comes
   faster than the CPU can update, the unspent credit (the backlog) grows; beyond `max_update_backlog`
   (0: unbounded) the excess is written off and counted as `updates_skipped`, so the policy the agents fly
   does not fall ever further behind the data. Both are reported in the node's status.
@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import os
 import shutil
 import threading
@@ -50,6 +49,7 @@ from . import checkpoint as ckpt
 from .buffer import ReplayBuffer
 from .checkpoint import STATE_FILE
 from .config import LearnerConfig, PPOConfig
+from .credit import UpdateCredit
 from .export import PolicyFile, policy_metadata
 from .maddpg import MADDPG
 from .mappo import MAPPO, Rollout, concat_rollouts, rollout_from_joint
@@ -210,7 +210,8 @@ class LearnerCore:
         self.version = 0  # last published weights version
         self.exploration_sequence = 0
         self.max_seen_version = 0
-        self.credit = 0.0  # update credit not yet spent (off-policy; see module docstring)
+        # update credit not yet spent (credit.py; the off-policy learner's, the on-policy one earns none)
+        self.credit = UpdateCredit(0.0, 0)
         self.env_steps = (
             0  # transitions stored / arena-steps learnt from, over the whole run (restored on resume)
         )
@@ -380,7 +381,7 @@ class LearnerCore:
             return {
                 "version": self.version,
                 "exploration_sequence": self.exploration_sequence,
-                "credit": self.credit,
+                "credit": self.credit.value,
                 "env_steps": self.env_steps,
                 "counters": dict(self.counters),
                 "recent_episode_steps": self._recent_steps(),
@@ -405,9 +406,7 @@ class LearnerCore:
         version = nonneg_int("version")
         exp_seq = nonneg_int("exploration_sequence")
         env_steps = nonneg_int("env_steps")
-        credit = st.get("credit")
-        if not isinstance(credit, int | float) or not math.isfinite(credit) or credit < 0:
-            raise ValueError(f"node.credit: {credit!r} is not a finite number >= 0")
+        credit = UpdateCredit.checked(st.get("credit"), "node.credit")
         for key in ("n_red", "n_blue"):
             if st.get(key) != getattr(self, key):
                 raise ValueError(
@@ -438,7 +437,7 @@ class LearnerCore:
             self.version = version
             self.exploration_sequence = exp_seq
             self.env_steps = env_steps
-            self.credit = float(credit)
+            self.credit.value = credit
             for k, v in counters.items():
                 if k.startswith(("update_ns_", "update_cpu_ns_")):
                     continue  # timings are this process's, not the run's
@@ -498,12 +497,12 @@ class DistributedLearner(LearnerCore):
         self.algo = MADDPG(cfg, n_red, n_blue, obs_dim, n_actions, seed=seed)
         self.buffer = ReplayBuffer(cfg.buffer_size, n_red + n_blue, obs_dim)
         self.recent_episode_steps: deque[int] = deque(maxlen=cfg.meta_recent_episodes)
+        self.credit = UpdateCredit.of(cfg)
 
     @property
     def learning_starts(self) -> int:
-        """Buffer rows before stored transitions earn update credit: the warm-up, and at least one batch
-        (the same rule as the headless trainer's loop)."""
-        return max(self.cfg.warmup_steps, self.cfg.batch_size)
+        """Buffer rows before stored transitions earn update credit (credit.learning_starts)."""
+        return self.credit.starts
 
     def ingest(self, t: Any) -> IngestResult:
         """Store one validated batch (`convert.TransitionArrays`); sequence and staleness rules applied."""
@@ -543,20 +542,12 @@ class DistributedLearner(LearnerCore):
         return IngestResult("ok", accepted=n, stale=n_stale)
 
     def _earn_credit(self, n: int) -> None:
-        """n transitions were stored (lock held): they earn update credit once warm-up is over.
-
-        The headless trainer's rule (train.Trainer.run_block): after storing, if the buffer holds
-        learning_starts rows, the new rows count.
-        """
+        """n transitions were stored (lock held): they earn update credit once warm-up is over (credit.py,
+        the headless trainer's rule), beyond `max_update_backlog` written off."""
         self.env_steps += n
-        if len(self.buffer) >= self.learning_starts:
-            self.credit += self.cfg.updates_per_step * n
-        cap = self.settings.max_update_backlog
-        if cap > 0 and self.credit > cap:
-            skipped = math.floor(self.credit - cap)
-            self.credit -= skipped
-            self.counters["updates_skipped"] += skipped
-        self.counters["update_backlog"] = math.floor(self.credit)
+        self.credit.earn(n, len(self.buffer))
+        self.counters["updates_skipped"] += self.credit.write_off(self.settings.max_update_backlog)
+        self.counters["update_backlog"] = self.credit.backlog
 
     def _episode_steps(self, steps: int) -> None:
         self.recent_episode_steps.append(max(int(steps), 1))
@@ -575,7 +566,7 @@ class DistributedLearner(LearnerCore):
     def update_ready(self) -> bool:
         """Whether one gradient update may run now (credit left, warm-up done)."""
         with self.lock:
-            return self.credit >= 1.0 and len(self.buffer) >= self.learning_starts
+            return self.credit.ready(len(self.buffer))
 
     def sample(self, recent: int | None = None) -> dict[str, Any]:
         with self.lock:
@@ -586,8 +577,8 @@ class DistributedLearner(LearnerCore):
         batch = self.sample()
         stats = self._timed(lambda: self.algo.update(batch))
         with self.lock:
-            self.credit -= 1.0
-            self.counters["update_backlog"] = max(math.floor(self.credit), 0)
+            self.credit.spend()
+            self.counters["update_backlog"] = self.credit.backlog
         return stats
 
     def publish_due(self) -> bool:

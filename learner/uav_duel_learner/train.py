@@ -10,9 +10,9 @@ E episodes of a block start and end together), one per algorithm family, side by
 checkpoints, the policy export):
 
 - `Trainer`, the MADDPG family (off-policy): red acts through `MADDPG.act` at the schedule's tau_exp, every
-  joint transition goes into the replay buffer, and updates follow the update ratio exactly as in the learner
-  node: once the buffer holds `warmup_steps` transitions, each new transition earns `updates_per_step` update
-  credits and each update spends one. After a block: `end_episode(win)` per episode (W200 -> Eq. 25), then
+  joint transition goes into the replay buffer, and updates follow the update ratio of the learner node (one
+  rule, credit.py): once the buffer holds max(`warmup_steps`, `batch_size`) transitions, each new transition
+  earns `updates_per_step` update credits and each update spends one. After a block: `end_episode(win)` per episode (W200 -> Eq. 25), then
   `maybe_meta_update` (Reptile).
 - `PPOTrainer`, MAPPO (on-policy): rollouts of `rollout_steps` steps of the E arenas, each action with its
   behaviour log-probability; one `MAPPO.learn` per rollout.
@@ -39,7 +39,6 @@ import argparse
 import contextlib
 import csv
 import logging
-import math
 import shlex
 import sys
 import time
@@ -56,6 +55,7 @@ from uav_duel_sim.core.params import N_ACTIONS, WIN_RED, ArenaParams, uav_names
 from .buffer import NStepAccumulator, ReplayBuffer
 from .checkpoint import CheckpointError, load_checkpoint, restore_rng, rng_state, save_checkpoint
 from .config import ALL_ALGORITHMS, SELF_PLAY, TrainConfig
+from .credit import UpdateCredit
 from .evaluation import FireStats, choose_flight, evaluate
 from .export import PolicyFile, export_policy, policy_metadata
 from .maddpg import MADDPG
@@ -536,7 +536,7 @@ class Trainer(_Runner):
         self.algo = MADDPG(lc, p.n_red, p.n_blue, p.obs_dim, N_ACTIONS, seed=cfg.seed)
         self.buffer = ReplayBuffer(lc.buffer_size, p.n_agents, p.obs_dim)
         self.sample_rng = np.random.default_rng([cfg.seed, 1])
-        self.credit = 0.0  # unspent update credit
+        self.credit = UpdateCredit.of(lc)  # the update ratio (credit.py; the learner node's rule too)
         self.collected = 0  # transitions collected
         # n-step rows (beyond the paper): a block always ends with its episodes, so nothing is held
         # across blocks (or checkpoints)
@@ -555,7 +555,7 @@ class Trainer(_Runner):
     # -- one block of n_envs episodes -----------------------------------------------------------------
     def run_block(self) -> list[dict[str, Any]]:
         """Play n_envs episodes in lockstep, learning as the update ratio allows; returns their CSV rows."""
-        cfg, lc, p = self.cfg, self.cfg.learner, self.params
+        cfg, p = self.cfg, self.params
         t0 = time.perf_counter()
         seed = int(np.random.SeedSequence([cfg.seed, 3, self.block]).generate_state(1)[0])
         obs = self.arena.reset(seed=seed)
@@ -581,14 +581,13 @@ class Trainer(_Runner):
                                           versions.copy()):  # fmt: skip
                     self.buffer.add(**tr)
             self.collected += e
-            if len(self.buffer) >= max(lc.warmup_steps, lc.batch_size):
-                self.credit += e * lc.updates_per_step
-                while self.credit >= 1.0:
-                    m = self.algo.update(self._sample())
-                    self.credit -= 1.0
-                    n_up += 1
-                    for k, v in m.items():
-                        metrics_acc[k] = metrics_acc.get(k, 0.0) + v
+            self.credit.earn(e, len(self.buffer))
+            while self.credit.ready(len(self.buffer)):
+                m = self.algo.update(self._sample())
+                self.credit.spend()
+                n_up += 1
+                for k, v in m.items():
+                    metrics_acc[k] = metrics_acc.get(k, 0.0) + v
             obs = res.obs
         dt = time.perf_counter() - t0
         self.wall_s += dt
@@ -602,7 +601,11 @@ class Trainer(_Runner):
 
     # -- checkpoint hooks -------------------------------------------------------------------------------
     def _family_state(self) -> dict[str, Any]:
-        return {"credit": self.credit, "collected": self.collected, "sample_rng": rng_state(self.sample_rng)}
+        return {
+            "credit": self.credit.value,
+            "collected": self.collected,
+            "sample_rng": rng_state(self.sample_rng),
+        }
 
     def _family_buffer(self, include: bool) -> tuple[dict[str, Any] | None, dict[str, np.ndarray] | None]:
         return (self.buffer.state_meta(), self.buffer.state_arrays()) if include else (None, None)
@@ -610,11 +613,9 @@ class Trainer(_Runner):
     def _restore_family(
         self, tr: dict[str, Any], st: dict[str, Any], buffer: dict[str, np.ndarray] | None
     ) -> Any:
-        credit, collected = tr["credit"], tr["collected"]
+        credit, collected = UpdateCredit.checked(tr["credit"], "trainer.credit"), tr["collected"]
         if not (isinstance(collected, int) and collected >= 0):
             raise ValueError("trainer.collected must be a non-negative integer")
-        if not (isinstance(credit, int | float) and math.isfinite(credit)):
-            raise ValueError("trainer.credit must be a finite number")
         sample_rng = restore_rng(tr["sample_rng"], "trainer.sample_rng")
         if buffer is not None:
             if not isinstance(st.get("buffer"), dict):
@@ -622,7 +623,7 @@ class Trainer(_Runner):
             self.buffer.load_state(st["buffer"], buffer)
 
         def commit() -> None:
-            self.credit, self.collected, self.sample_rng = float(credit), collected, sample_rng
+            self.credit.value, self.collected, self.sample_rng = credit, collected, sample_rng
             if buffer is None:
                 log.warning(
                     "the checkpoint has no replay buffer: training resumes with an empty buffer (new warm-up)"

@@ -86,9 +86,9 @@ def test_update_credit_follows_the_ratio_after_warmup_and_never_runs_ahead() -> 
     core = learner(small_cfg(updates_per_step=0.5, warmup_steps=40))
     for seq in range(3):  # 30 transitions: still warming up, no credit
         core.ingest(batch(seq))
-    assert not core.update_ready() and core.credit == 0
+    assert not core.update_ready() and core.credit.value == 0
     core.ingest(batch(3))  # 40 stored: warm-up over, these 10 earn 5 updates
-    assert core.credit == pytest.approx(5.0)
+    assert core.credit.value == pytest.approx(5.0)
     done = 0
     while core.update_ready():
         core.update_once()
@@ -97,14 +97,14 @@ def test_update_credit_follows_the_ratio_after_warmup_and_never_runs_ahead() -> 
     core.ingest(batch(4, steps=3))  # 1.5 credits: one update now, half a credit kept
     assert core.update_ready()
     core.update_once()
-    assert not core.update_ready() and core.credit == pytest.approx(0.5)
+    assert not core.update_ready() and core.credit.value == pytest.approx(0.5)
 
 
 def test_backlog_beyond_the_limit_is_written_off_and_counted() -> None:
     core = learner(small_cfg(updates_per_step=1.0, warmup_steps=0, batch_size=10), max_update_backlog=25)
     for seq in range(4):
         core.ingest(batch(seq))  # 40 credits earned, never spent
-    assert core.credit == pytest.approx(25.0)
+    assert core.credit.value == pytest.approx(25.0)
     assert core.counters["updates_skipped"] == 15 and core.counters["update_backlog"] == 25
 
 
@@ -167,7 +167,7 @@ def test_checkpoint_resume_restores_networks_counters_and_versions(tmp_path: Pat
     load_checkpoint(path, again)
     assert again.algo.updates == 7 and again.version == 9 and again.next_version() == 10
     assert again.exploration_sequence == 4 and again.env_steps == 30
-    assert again.credit == pytest.approx(core.credit)
+    assert again.credit.value == pytest.approx(core.credit.value)
     for a, b in zip(core.actor_tensors(), again.actor_tensors(), strict=True):
         for k in a:
             np.testing.assert_array_equal(a[k], b[k])
@@ -268,4 +268,4 @@ def test_the_node_follows_the_headless_trainers_update_schedule() -> None:
             core.update_once()
     assert trainer.algo.updates > 0
     assert core.algo.updates == trainer.algo.updates
-    assert core.credit == pytest.approx(trainer.credit)
+    assert core.credit.value == pytest.approx(trainer.credit.value)
