@@ -6,7 +6,7 @@ headless trainer's algorithm code (MADDPG over LearnerConfig: the same config fi
 schedule), and publishes every red actor's weights every `publish_every_updates` updates with a rising
 version on a latched topic, plus the exploration temperature (whenever it changes), training status and
 its counters. The rules a distributed run needs (sequence gaps, stale data, the update ratio, versions
-across restarts) live in `node_core` (`DistributedLearner` for the MADDPG family, `OnPolicyLearner` for
+across restarts) live in `node_core` (`OffPolicyLearner` for the MADDPG family, `OnPolicyLearner` for
 MAPPO: RolloutBatches of an arena node with n_envs > 1, one PPO update per `min_rollout_steps` arena-steps,
 weights after every `publish_every_updates` updates); this module is the ROS adapter.
 
@@ -56,9 +56,9 @@ from .config import ALL_ALGORITHMS, ON_POLICY_ALGORITHMS, LearnerConfig, PPOConf
 from .export import export_policy
 from .mappo import WIN_WINDOW
 from .node_core import (
-    DistributedLearner,
     LearnerCore,
     NodeSettings,
+    OffPolicyLearner,
     OnPolicyLearner,
     latest_checkpoint,
     load_checkpoint,
@@ -187,7 +187,7 @@ class LearnerNode(Node):
             t_max=int(p["t_max"]),
             t_cool=int(p["t_cool"]),
         )
-        family = OnPolicyLearner if isinstance(self.cfg, PPOConfig) else DistributedLearner
+        family = OnPolicyLearner if isinstance(self.cfg, PPOConfig) else OffPolicyLearner
         self.core: LearnerCore = family(
             self.cfg, n_red, n_blue, self.obs_dim, N_ACTIONS, settings, int(p["seed"])
         )

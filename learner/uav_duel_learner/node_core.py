@@ -1,6 +1,6 @@
 """The learner node's logic without ROS: ingest transition batches, rate-limit updates, version the weights.
 
-`learner_node.py` is a thin adapter around `DistributedLearner`: it turns messages into arrays (with
+`learner_node.py` is a thin adapter around `OffPolicyLearner`: it turns messages into arrays (with
 `uav_duel_sim.convert`, which validates them) and publishes what this class decides. Keeping the logic here
 makes every rule below testable without DDS and keeps torch work out of the ROS callbacks.
 
@@ -475,7 +475,7 @@ class LearnerCore:
         return out
 
 
-class DistributedLearner(LearnerCore):
+class OffPolicyLearner(LearnerCore):
     """The MADDPG family: replay buffer + MADDPG + the update-ratio credit (module docstring)."""
 
     def __init__(
@@ -774,7 +774,7 @@ def save_checkpoint(directory: Path, core: LearnerCore, include_buffer: bool = F
         "buffer": None,
     }
     buf = None
-    if include_buffer and isinstance(core, DistributedLearner):
+    if include_buffer and isinstance(core, OffPolicyLearner):
         with core.lock:
             buf = core.buffer.state_arrays()
             state["buffer"] = core.buffer.state_meta()
@@ -800,7 +800,7 @@ def load_checkpoint(path: Path, core: LearnerCore) -> None:
     try:
         core.algo.load_state(ck.tensors, st["algo"])
         core.load_node_state(st["node"])
-        if ck.buffer is not None and isinstance(core, DistributedLearner):
+        if ck.buffer is not None and isinstance(core, OffPolicyLearner):
             if not isinstance(st.get("buffer"), dict):
                 raise ValueError("buffer metadata missing")
             with core.lock:

@@ -19,8 +19,8 @@ from uav_duel_learner.config import LearnerConfig
 from uav_duel_learner.node_core import (
     MAX_ARENA_NAME,
     MAX_SEQ_JUMP,
-    DistributedLearner,
     NodeSettings,
+    OffPolicyLearner,
     SeqTracker,
 )
 from uav_duel_msgs.msg import ArenaState, EpisodeResult
@@ -88,12 +88,12 @@ def test_a_restart_is_seen_from_new_episode_ids_when_its_first_batches_were_miss
     assert t.check("a", 3, 5) == ("duplicate", 0)
 
 
-def small_learner() -> DistributedLearner:
+def small_learner() -> OffPolicyLearner:
     cfg = LearnerConfig.for_algorithm(
         "maddpg",
         {"batch_size": 8, "buffer_size": 100, "warmup_steps": 50, "actor_hidden": [8], "critic_hidden": [8]},
     )
-    return DistributedLearner(cfg, 3, 3, OBS, 6, NodeSettings(), seed=0)
+    return OffPolicyLearner(cfg, 3, 3, OBS, 6, NodeSettings(), seed=0)
 
 
 def batch(arena: str, seq: int, episode: int, steps: int = 5) -> convert.TransitionArrays:

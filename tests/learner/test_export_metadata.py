@@ -43,7 +43,7 @@ def _train_cfg(algo: str) -> TrainConfig:
 
 
 def _node_core(cfg: TrainConfig, params: ArenaParams) -> node_core.LearnerCore:
-    family = node_core.OnPolicyLearner if cfg.on_policy else node_core.DistributedLearner
+    family = node_core.OnPolicyLearner if cfg.on_policy else node_core.OffPolicyLearner
     settings = node_core.NodeSettings(min_rollout_steps=T_MAX, t_max=T_MAX, t_cool=params.t_cool)
     return family(
         cfg.learner, params.n_red, params.n_blue, params.obs_dim, N_ACTIONS, settings, seed=cfg.seed

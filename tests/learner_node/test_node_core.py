@@ -10,8 +10,8 @@ import torch
 
 from uav_duel_learner.config import LearnerConfig
 from uav_duel_learner.node_core import (
-    DistributedLearner,
     NodeSettings,
+    OffPolicyLearner,
     SeqTracker,
     latest_checkpoint,
     load_checkpoint,
@@ -47,8 +47,8 @@ def batch(
     )  # fmt: skip
 
 
-def learner(cfg: LearnerConfig | None = None, **settings: int) -> DistributedLearner:
-    return DistributedLearner(cfg or small_cfg(), N_RED, N_BLUE, OBS, 6, NodeSettings(**settings), seed=1)
+def learner(cfg: LearnerConfig | None = None, **settings: int) -> OffPolicyLearner:
+    return OffPolicyLearner(cfg or small_cfg(), N_RED, N_BLUE, OBS, 6, NodeSettings(**settings), seed=1)
 
 
 def test_seq_tracker_counts_gaps_drops_duplicates_and_sees_restarts() -> None:
