@@ -22,7 +22,7 @@ from __future__ import annotations
 from .report import win_rates
 from .spec import DEMO_LEARNER, DemoOptions, build_swarm, learner_config_dict, write_run_files
 
-__all__ = ["DEMO_LEARNER", "DemoOptions", "build_swarm", "learner_config_dict", "main", "run_demo", "win_rates",
+__all__ = ["DEMO_LEARNER", "DemoOptions", "build_swarm", "learner_config_dict", "run_demo", "win_rates",
            "write_run_files"]  # fmt: skip
 
 
@@ -33,9 +33,3 @@ def run_demo(opts: DemoOptions) -> dict:
 
     run_dir, figures = run_swarm(opts)
     return finish(opts, run_dir, figures)
-
-
-def main(argv: list[str] | None = None) -> int:
-    from .cli import main as cli_main
-
-    return cli_main(argv)

@@ -13,16 +13,15 @@ from typing import Any
 import yaml
 
 from ..config import ALL_ALGORITHMS
+from . import __doc__ as doc
+from . import run_demo
+from .run import DemoError
 from .spec import DEFAULT_ALGO, DEFAULT_MINUTES, DemoOptions
 
 log = logging.getLogger("uav_duel_learner.demo")
 
 
 def main(argv: list[str] | None = None) -> int:
-    from . import __doc__ as doc
-    from . import run_demo
-    from .run import DemoError
-
     ap = argparse.ArgumentParser(
         prog="python -m uav_duel_learner.demo", description=(doc or "").split("\n\n")[0]
     )
