@@ -32,7 +32,6 @@ from typing import Any
 import torch
 import yaml
 from rclpy.node import Node
-from rclpy.parameter import parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
 from uav_duel_agents import weights as wmod
@@ -545,7 +544,6 @@ class LearnerNode(Node):
         """The arenas' ArenaParams for the exported file (every field is an arena node parameter), asked of
         their parameter services from the worker thread while the executor spins; None (logged) unless
         every arena answers, all with the same."""
-        fields = [f.name for f in dataclasses.fields(ArenaParams)]
         answers: set[ArenaParams] = set()
         for client in self._arena_clients:
             params = None
@@ -553,17 +551,21 @@ class LearnerNode(Node):
                 if not client.wait_for_services(timeout_sec=ARENA_PARAMS_WAIT_S):
                     break
                 answered = threading.Event()
-                future = client.get_parameters(fields, lambda _f, done=answered: done.set())
+                got: list[tuple[ArenaParams | None, str]] = []
+
+                def done(
+                    prm: ArenaParams | None, _values: Any, why: str, box: list = got, ev: Any = answered
+                ) -> None:
+                    box.append((prm, why))
+                    ev.set()
+
+                node_params.ask_arena_params(client, done)
                 if not answered.wait(ARENA_PARAMS_WAIT_S):
                     continue
-                try:
-                    values = [parameter_value_to_python(v) for v in future.result().values]
-                    params = ArenaParams.from_dict(
-                        {k: v for k, v in zip(fields, values, strict=True) if v is not None}
-                    )
-                except Exception as e:  # not an arena of this project, or a failed request
+                params, problem = got[0]
+                if params is None:  # not an arena of this project, or a failed request
                     self.get_logger().warning(
-                        f"no arena_params: {client.remote_node_name}'s are unusable ({e})"
+                        f"no arena_params: {client.remote_node_name}'s are unusable ({problem})"
                     )
                     return None
                 break

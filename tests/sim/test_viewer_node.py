@@ -416,6 +416,22 @@ def test_bad_clients_do_not_take_the_viewer_down(ros: RosProcesses) -> None:
         assert viewer.stop() == 0
 
 
+def test_the_viewer_draws_with_the_arenas_own_parameters(ros: RosProcesses) -> None:
+    """The viewer asks the arena node's parameter service for its ArenaParams (node_params.ask_arena_params,
+    the recorder's and the learner's way too) and draws with them, not with its defaults."""
+    ns = "/vparams"
+    ros.run(
+        "uav_duel_sim", "arena",
+        *ros_args(ns, mode="realtime", dt=0.05, red_pilot="scripted", blue_pilot="random", r_hit=0.3, t_cool=7,
+                  start_min_subscribers=1),
+    )  # fmt: skip
+    viewer, _ = start_viewer(ros, ns)
+    wait_for(
+        lambda: "drawing with the arena's ArenaParams" in viewer.output(), WAIT, "the arena's parameters"
+    )
+    assert "r_hit 0.3, c_min 0.75, t_cool 7" in viewer.output(), viewer.output()
+
+
 def test_bad_parameters_exit_2(ros: RosProcesses) -> None:
     for args, text in (
         (["-p", "topics:=['states','bogus']"], "parameter 'topics'"),

@@ -19,7 +19,7 @@ import dataclasses
 import math
 import os
 import re
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -36,6 +36,7 @@ __all__ = [
     "arena_param",
     "arena_param_table",
     "arena_params_from",
+    "ask_arena_params",
     "check",
     "declare",
     "descriptor",
@@ -281,6 +282,29 @@ def arena_params_from(values: Mapping[str, Any]) -> ArenaParams:
     except ValueError as exc:
         m = re.search(r"ArenaParams\.(\w+)", str(exc))
         raise ConfigError(f"parameter '{m.group(1) if m else '?'}': {exc}") from None
+
+
+def ask_arena_params(client: Any, done: Callable[[ArenaParams | None, dict[str, Any], str], None]) -> Any:
+    """Ask an arena node, through `client` (an rclpy AsyncParameterClient made for it), for its ArenaParams:
+    every field is an arena node parameter. `done(params, values, problem)` runs in the executor with the
+    ArenaParams and the values it was made of, or with None and why (not an arena of this project, a failed
+    request). Returns the request's future. The recorder, the viewer and the learner's export ask this way;
+    how often and how long each waits is its own."""
+    from rclpy.parameter import parameter_value_to_python
+
+    fields = [f.name for f in dataclasses.fields(ArenaParams)]
+
+    def answered(future: Any) -> None:
+        try:
+            values = [parameter_value_to_python(v) for v in future.result().values]
+            given = {k: v for k, v in zip(fields, values, strict=True) if v is not None}
+            params = ArenaParams.from_dict(given)
+        except Exception as exc:  # any failure of a remote answer: no usable params
+            done(None, {}, str(exc) or type(exc).__name__)
+            return
+        done(params, given, "")
+
+    return client.get_parameters(fields, answered)
 
 
 def pilot_schedule(name: str, text: str, gates: bool = False) -> Any:

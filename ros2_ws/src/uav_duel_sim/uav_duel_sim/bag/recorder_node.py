@@ -17,7 +17,6 @@ metadata.yaml. After a kill -9, `uav_duel_sim.bag.recover` gets back every flush
 from __future__ import annotations
 
 import collections
-import dataclasses
 import datetime
 import heapq
 import itertools
@@ -33,13 +32,12 @@ import rclpy
 import rclpy.executors
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from rclpy.parameter import parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from uav_duel_msgs.msg import NodeStatus
 from uav_duel_sim import cdr, convert, node_params, ros_topics
-from uav_duel_sim.core.params import ArenaParams, uav_names
+from uav_duel_sim.core.params import uav_names
 from uav_duel_sim.node_params import ConfigError, Param, arena_param
 from uav_duel_sim.node_runner import EXIT_FAILURE, EXIT_OK, Refusal, run_node
 
@@ -388,7 +386,6 @@ class RecorderNode(Node):
         self._param_timer = self.create_timer(PARAM_POLL_S, self._poll_arena_params)
 
     def _poll_arena_params(self) -> None:
-        fields = [f.name for f in dataclasses.fields(ArenaParams)]
         now = time.monotonic()
         for key, entry in self._param_clients.items():
             client, fq, tries, asked = entry
@@ -401,19 +398,15 @@ class RecorderNode(Node):
             if client.services_are_ready():
                 self.get_logger().debug(f"asking {fq} for its ArenaParams")
                 entry[3] = now
-                client.get_parameters(
-                    fields, lambda fut, k=key, n=fq: self._got_arena_params(k, n, fields, fut)
+                node_params.ask_arena_params(
+                    client, lambda prm, values, why, k=key, n=fq: self._got_arena_params(k, n, values, why)
                 )
             elif entry[2] == PARAM_TRIES:
                 self.get_logger().warning(f"{fq} offers no parameter service: no arena_params in the bag")
 
-    def _got_arena_params(self, key: str, node: str, fields: list[str], future: Any) -> None:
-        try:
-            values = [parameter_value_to_python(v) for v in future.result().values]
-            params = {k: v for k, v in zip(fields, values, strict=True) if v is not None}
-            ArenaParams.from_dict(params)  # only a valid set is worth storing
-        except Exception as e:
-            self.get_logger().warning(f"parameters of {node} are not an ArenaParams ({e}): not stored")
+    def _got_arena_params(self, key: str, node: str, params: dict[str, Any], problem: str) -> None:
+        if problem:  # only a valid set is worth storing
+            self.get_logger().warning(f"parameters of {node} are not an ArenaParams ({problem}): not stored")
             return
         if self._param_clients[key][3] < 0:
             return  # a repeated request answered too

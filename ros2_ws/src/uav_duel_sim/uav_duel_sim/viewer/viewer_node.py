@@ -42,7 +42,6 @@ from foxglove.channels import SceneUpdateChannel
 from foxglove.websocket import Capability, StatusLevel
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from rclpy.parameter import parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import HistoryPolicy, QoSProfile
 
@@ -521,7 +520,6 @@ class ViewerNode(Node):
     def _ask_arena_params(self) -> None:
         """Each arena's ArenaParams from its parameter service (every field is an arena parameter)."""
         now = time.monotonic()
-        fields = [f.name for f in dataclasses.fields(ArenaParams)]
         for entry in self._param_asks:
             view, client, asked = entry
             if (
@@ -531,19 +529,16 @@ class ViewerNode(Node):
             ):
                 continue
             entry[2] = now
-            client.get_parameters(fields, lambda fut, v=view: self._got_arena_params(v, fields, fut))
+            node_params.ask_arena_params(
+                client, lambda prm, _values, why, v=view: self._got_arena_params(v, prm, why)
+            )
 
-    def _got_arena_params(self, view: _ArenaView, fields: list[str], future: Any) -> None:
+    def _got_arena_params(self, view: _ArenaView, params: ArenaParams | None, problem: str) -> None:
         if view.params_known:
             return
-        try:
-            values = [parameter_value_to_python(v) for v in future.result().values]
-            params = ArenaParams.from_dict(
-                {k: v for k, v in zip(fields, values, strict=True) if v is not None}
-            )
-        except Exception as exc:  # not an arena of this project, or a failed request: keep the defaults
+        if params is None:  # not an arena of this project, or a failed request: keep the defaults
             self.get_logger().warning(
-                f"{view.namespace or '/'}: no usable ArenaParams from the arena ({exc})"
+                f"{view.namespace or '/'}: no usable ArenaParams from the arena ({problem})"
             )
             view.params_known = True
             return
