@@ -13,7 +13,7 @@ from rclpy.serialization import serialize_message
 from uav_duel_msgs.msg import ArenaState, EpisodeResult, UavState
 from uav_duel_sim import convert
 from uav_duel_sim.bag import analysis
-from uav_duel_sim.bag.analyze import episode_rows, shots_from_actions
+from uav_duel_sim.bag.analyze import episode_rows, shots_from_actions, write_report
 from uav_duel_sim.bag.analyze import main as analyze_main
 from uav_duel_sim.bag.mcap_bag import BagWriter, TopicInfo
 
@@ -94,6 +94,18 @@ def test_analyze_refuses_unknown_episodes_and_missing_bags(tmp_path: Path) -> No
     write_fake_bag(tmp_path / "b", episodes=1, seed=1)
     assert analyze_main([str(tmp_path / "b"), "--episodes", "7", "--no-plots"]) == 2
     assert analyze_main([str(tmp_path / "nope")]) == 2
+
+
+def test_write_report_is_the_library_form_the_demo_and_the_swarm_runner_call(tmp_path: Path) -> None:
+    write_fake_bag(tmp_path / "b", episodes=3, seed=6)
+    res = write_report(tmp_path / "b", tmp_path / "report", window=2)
+    assert [r["episode"] for r in res.rows] == [0, 1, 2] and res.summary["episodes"] == 3
+    table = (tmp_path / "report" / "table.txt").read_text().splitlines()
+    assert "winner" in table[0] and table[-1].startswith("episodes=3")
+    assert {p.name for p in res.written} >= {"episodes.csv", "episodes.json", "win_rate.png", "table.txt"}
+    assert all(p.exists() for p in res.written)
+    with pytest.raises(ValueError, match="nope"):  # a BagError, as the ValueError the callers catch
+        write_report(tmp_path / "nope", tmp_path / "r2")
 
 
 def _rows(n: int, seed: int = 0) -> list[dict]:

@@ -8,7 +8,6 @@ that wins more often against scripted blue (`evaluation.choose_flight`), and `ma
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 from pathlib import Path
@@ -103,14 +102,10 @@ def finish(opts: DemoOptions, run_dir: Path, figures: dict[str, Any]) -> dict[st
     from uav_duel_sim.bag import analyze
 
     bag, report = run_dir / "bag", run_dir / "report"
-    report.mkdir(parents=True, exist_ok=True)
-    with (report / "table.txt").open("w") as f, contextlib.redirect_stdout(f):
-        rc = analyze.main(
-            [str(bag), "--out", str(report), "--window", str(COMPARE_WINDOW), "--table-limit", "0"]
-        )
-    if rc != 0:
-        raise DemoError(f"analyze {bag} failed (exit code {rc}); see {report / 'table.txt'}")
-    rows = json.loads((report / "episodes.json").read_text())["episodes"]
+    try:
+        rows = analyze.write_report(bag, report, COMPARE_WINDOW).rows
+    except ValueError as e:
+        raise DemoError(f"analyze {bag} failed: {e}") from None
     wins = [int(r["red_win"]) for r in rows]
     k, start, end = win_rates(wins)
     params = opts.params

@@ -18,7 +18,6 @@ what the arena decided, not what the agents believe.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import copy
 import datetime as _dt
 import json
@@ -167,13 +166,11 @@ def report_bags(arenas: list[Any], bags: list[Path], out: Path) -> list[dict[str
     summaries = []
     for spec, bag in zip(arenas, bags, strict=True):
         report = out / "report" if len(arenas) == 1 else out / f"report_{bag.name}"
-        report.mkdir(parents=True, exist_ok=True)
-        with (report / "table.txt").open("w") as f, contextlib.redirect_stdout(f):
-            arc = analyze.main([str(bag), "--out", str(report), "--table-limit", "0"])
-        if arc != 0:
-            log.error("analyze %s failed (exit code %d)", bag, arc)
+        try:
+            rows = analyze.write_report(bag, report).rows
+        except ValueError as e:
+            log.error("analyze %s failed: %s", bag, e)
             return None
-        rows = json.loads((report / "episodes.json").read_text())["episodes"]
         n_red, n_blue = int(spec.params["n_red"]), int(spec.params["n_blue"])
         s = team_summary(rows, uav_names(n_red, n_blue), n_red)
         summaries.append(s)

@@ -24,6 +24,7 @@ import argparse
 import logging
 import sys
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -39,7 +40,15 @@ from .analysis import Shot, Trajectory
 from .mcap_bag import BagError, bag_topics, iter_raw_messages
 from .resim import bag_arena_params, load_rounds, round_actions, round_params
 
-__all__ = ["episode_rows", "main", "shots_from_actions", "trajectories"]
+__all__ = [
+    "Analysis",
+    "analyze_bag",
+    "episode_rows",
+    "main",
+    "shots_from_actions",
+    "trajectories",
+    "write_report",
+]
 
 log = logging.getLogger(__name__)
 
@@ -296,7 +305,80 @@ def _chosen(rows: list[dict[str, Any]], spec: str | None) -> list[tuple[str, int
     return chosen
 
 
+@dataclass
+class Analysis:
+    """What `analyze_bag` found and wrote."""
+
+    rows: list[dict[str, Any]]  # one per episode (analysis.format_table's rows)
+    summary: dict[str, Any]  # analysis.summary over the rows
+    written: list[Path]  # the files written, in order
+
+
+def analyze_bag(
+    bag: str | Path,
+    out: str | Path | None = None,
+    episodes: str | None = None,
+    window: int = 200,
+    plots: bool = True,
+    acmi: str | Path | None = None,
+    acmi_scale: float = 1000.0,
+    half_size: float = 1.0,
+) -> Analysis:
+    """The library form of the command (module docstring): the bag's episode rows, the CSV/JSON, the plots and
+    the ACMI written into `out` (default BAG/analysis). `episodes`: "1,5" (default: the first and the last).
+    BagError, ValueError or convert.MessageError when the bag cannot be read or holds no such episode."""
+    bag = Path(bag)
+    out = Path(out) if out else (bag if bag.is_dir() else bag.parent) / "analysis"
+    rows, times = episode_rows(bag)
+    chosen = _chosen(rows, episodes)
+    out.mkdir(parents=True, exist_ok=True)
+    analysis.write_csv(rows, out / "episodes.csv")
+    analysis.write_json(rows, out / "episodes.json")
+    windows: dict[tuple[str, int], tuple[int | None, int | None]] = {}
+    last: dict[str, int] = {}  # the arena's newest result time, and the one before it
+    before: dict[str, int | None] = {}
+    for r, t in zip(rows, times, strict=True):
+        a = r["arena"]
+        if last.get(a) != t:  # (the rows of one EpisodeResultBatch share its time)
+            before[a], last[a] = last.get(a), t
+        windows[(a, r["episode"])] = (before[a], t)
+    written = [out / "episodes.csv", out / "episodes.json"]
+    if rows and plots:
+        written.append(analysis.plot_win_rate(rows, out / "win_rate.png", window, label=bag.name))
+        written.append(analysis.plot_uav_rewards(rows, out / "uav_rewards.png", window))
+    trajs = trajectories(bag, chosen, windows, half_size) if (chosen and (plots or acmi)) else []
+    if plots:
+        for tr in trajs:
+            tag = tr.arena.strip("/").replace("/", "_") or "root"
+            written.append(analysis.plot_trajectory(tr, out / f"trajectory_{tag}_ep{tr.episode}.png"))
+    if acmi:
+        written.append(analysis.write_acmi(trajs, acmi, scale_m=acmi_scale))
+    return Analysis(rows, analysis.summary(rows, window), written)
+
+
+def summary_line(summ: dict[str, Any]) -> str:
+    return " ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in summ.items())
+
+
+def write_report(bag: str | Path, out: str | Path, window: int = 200) -> Analysis:
+    """`analyze_bag` into `out` plus out/table.txt (every row and the summary): the report of `make demo` and
+    of the swarm runner (fly). ValueError for a bag that cannot be read (a BagError's text) or holds no
+    finished episode."""
+    try:
+        res = analyze_bag(bag, out, window=window)
+    except BagError as e:
+        raise ValueError(str(e)) from None
+    if not res.rows:
+        raise ValueError(f"{bag}: the bag holds no finished episode")
+    table = Path(out) / "table.txt"
+    table.write_text(f"{analysis.format_table(res.rows, 0)}\n{summary_line(res.summary)}\n")
+    res.written.append(table)
+    return res
+
+
 def main(argv: list[str] | None = None) -> int:
+    """The command line over `analyze_bag`: the table and the summary printed; exit 2 for a bag without
+    episodes or one that cannot be read."""
     ap = argparse.ArgumentParser(prog="analyze", description=__doc__.split("\n\n")[0])
     ap.add_argument("bag", help="bag directory or .mcap file")
     ap.add_argument("--out", help="output directory (default BAG/analysis)")
@@ -309,45 +391,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--table-limit", type=int, default=60, help="rows printed (0 = all; the CSV has all)")
     args = ap.parse_args([a for a in (sys.argv[1:] if argv is None else argv) if a != "--ros-args"])
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    bag = Path(args.bag)
-    out = Path(args.out) if args.out else (bag if bag.is_dir() else bag.parent) / "analysis"
     try:
-        rows, times = episode_rows(bag)
-        chosen = _chosen(rows, args.episodes)
+        res = analyze_bag(args.bag, args.out, args.episodes, args.window, not args.no_plots, args.acmi,
+                          args.acmi_scale, args.half_size)  # fmt: skip
     except (BagError, ValueError, convert.MessageError) as e:
         log.error("analyze: %s", e)
         return 2
-    out.mkdir(parents=True, exist_ok=True)
-    print(analysis.format_table(rows, args.table_limit))
-    summ = analysis.summary(rows, args.window)
-    print(" ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in summ.items()))
-    analysis.write_csv(rows, out / "episodes.csv")
-    analysis.write_json(rows, out / "episodes.json")
-    windows: dict[tuple[str, int], tuple[int | None, int | None]] = {}
-    last: dict[str, int] = {}  # the arena's newest result time, and the one before it
-    before: dict[str, int | None] = {}
-    for r, t in zip(rows, times, strict=True):
-        a = r["arena"]
-        if last.get(a) != t:  # (the rows of one EpisodeResultBatch share its time)
-            before[a], last[a] = last.get(a), t
-        windows[(a, r["episode"])] = (before[a], t)
-    written = [out / "episodes.csv", out / "episodes.json"]
-    if rows and not args.no_plots:
-        written.append(analysis.plot_win_rate(rows, out / "win_rate.png", args.window, label=bag.name))
-        written.append(analysis.plot_uav_rewards(rows, out / "uav_rewards.png", args.window))
-    trajs = (
-        trajectories(bag, chosen, windows, args.half_size)
-        if (chosen and (not args.no_plots or args.acmi))
-        else []
-    )
-    if not args.no_plots:
-        for tr in trajs:
-            tag = tr.arena.strip("/").replace("/", "_") or "root"
-            written.append(analysis.plot_trajectory(tr, out / f"trajectory_{tag}_ep{tr.episode}.png"))
-    if args.acmi:
-        written.append(analysis.write_acmi(trajs, args.acmi, scale_m=args.acmi_scale))
-    log.info("analyze %s: %d episodes; wrote %s", bag, len(rows), ", ".join(str(p) for p in written))
-    return 0 if rows else 2
+    print(analysis.format_table(res.rows, args.table_limit))
+    print(summary_line(res.summary))
+    log.info("analyze %s: %d episodes; wrote %s", args.bag, len(res.rows), ", ".join(map(str, res.written)))
+    return 0 if res.rows else 2
 
 
 if __name__ == "__main__":
