@@ -60,6 +60,7 @@ from uav_duel_msgs.msg import (
     UavState,
 )
 from uav_duel_sim import auth, cdr, convert, markers, node_params, ros_topics
+from uav_duel_sim.arena_auth import ArenaAuth
 from uav_duel_sim.convert import EPISODE_IDS
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.observation import STATE_X, STATE_Y, STATE_YAW
@@ -339,7 +340,7 @@ class ArenaNode(Node):
         self._lockstep = cfg["mode"] == "lockstep"
         self._newest_wins = not self._lockstep and cfg["realtime_newest_wins"]
         self._auth_required = cfg["require_auth"] and not auth.insecure_by_env()
-        self._setup_auth(cfg["keyring"], self._auth_required)
+        self._auth = self._make_auth(cfg["keyring"], self._auth_required)
         self._timeout = cfg["action_timeout_s"]
         self._resend = cfg["state_resend_s"]
 
@@ -425,7 +426,7 @@ class ArenaNode(Node):
         self.counters["n_envs"] = n_envs
         self.counters["blas_threads"] = blas_threads()
         self.counters["auth_required"] = int(self._auth_required)  # the mode: 1 fail closed, 0 --insecure
-        self.counters["auth_keyring"] = int(self._keys is not None)
+        self.counters["auth_keyring"] = int(self._auth.on)
         self._last_rejection = ""
         first = cfg["first_episode"]
         self.first_episode = wall_clock_episode_id() if first < 0 else first
@@ -471,78 +472,28 @@ class ArenaNode(Node):
             f"{self.n_external} agent-flown UAVs"
             + (f", internal pilots: {pilots}" if pilots else "")
             + f", {self.counters['blas_threads']} BLAS thread(s), "
-            + (
-                f"actions authenticated (run {self._run_id.hex()[:8]}), states tagged for "
-                f"{sum(map(bool, self._state_keys))} UAVs, feed {'tagged' if self._feed_key else 'UNTAGGED'}, "
-                f"learner status {'signature-checked' if self._status_ring else 'NOT checked'}"
-                if self._keys
-                else "auth OFF"
-            )
+            + self._auth.describe()
         )
-        if self._keys is None:
+        if not self._auth.on:
             self.get_logger().warning(
                 f"no keyring (parameter keyring / ${auth.KEYRING_ENV}): actions are NOT authenticated; "
                 "anything that reaches this DDS domain can fly this arena's UAVs (docs/faults.md)"
             )
         node_params.refuse_changes(self)  # use_sim_time included: it would stop the timers for good
 
-    def _setup_auth(self, keyring: str, required: bool) -> None:
-        """This run's action keys, one per agent-flown UAV (uav_duel_sim.auth), or None without a keyring;
-        ``required`` (require_auth): ConfigError unless the keyring holds every key of this arena's links."""
+    def _make_auth(self, keyring: str, required: bool) -> ArenaAuth:
+        """This run's keys (arena_auth.ArenaAuth; auth off without a keyring); ``required`` (require_auth):
+        ConfigError unless the keyring holds every key of this arena's links."""
         try:
             ring = auth.load_keyring(keyring or None)
             if required:
                 need = auth.arena_key_needs(self.get_namespace(), self.names)
                 auth.require_keys(ring, need, self.get_fully_qualified_name())
+            return ArenaAuth(
+                ring, self.get_namespace(), self.names, self._internal, self._cfg["learner_prefix"]
+            )
         except auth.KeyringError as exc:
             raise ConfigError(str(exc)) from None
-        self._run_id = b""
-        self._keys: list[bytes] | None = None
-        ns = self.get_namespace()
-        self._labels = [auth.action_label(ns, nm) for nm in self.names]
-        # The links out (part of the same keyring; each is tagged when the keyring holds its key: the swarm
-        # runner's keyrings hold them all, uav_duel_agents.swarm.key_needs): one state tag per UAV, the feed
-        # to the learner (transitions/rollouts, episode results), the learner's public key for its status.
-        self._state_labels = [auth.state_label(ns, nm) for nm in self.names]
-        self._state_keys: list[bytes] = [b""] * len(self.names)
-        self._tag_states = False  # some UAV's state key is in the keyring
-        self._feed_label = auth.feed_label(ns)
-        self._feed_key = b""
-        self._status_ring: auth.Keyring | None = None
-        self._status_seq = 0  # the last TrainingStatus.sequence taken (replay guard)
-        # Freshness of every state and feed message (uav_duel_sim.auth.Freshness): this start's incarnation
-        # and a counter that rises by one per tagged message, both inside the tags.
-        self._incarnation = auth.new_incarnation()
-        self._fresh_counter = 0
-        if ring is None:
-            return
-        self._run_id = ring.run_id
-        self._state_keys = [ring.hmac_keys.get(label, b"") for label in self._state_labels]
-        self._tag_states = any(self._state_keys)
-        self._feed_key = ring.hmac_keys.get(self._feed_label, b"")
-        self._status_ring = ring if ring.verify_key is not None else None
-        self._keys = [ring.hmac_keys.get(label, b"") for label in self._labels]
-        missing = [
-            nm for nm, k, i in zip(self.names, self._keys, self._internal, strict=True) if not (k or i)
-        ]
-        if missing:
-            raise ConfigError(f"keyring {ring.source}: no action key for {', '.join(missing)}")
-
-    def _auth_problem(self, i: int, episode: int, step: int, a: Any, version: int, m: Any, got: bytes) -> str:
-        """The refusal reason (auth.REASONS) of an action that is not tagged for UAV i in this run, else ""."""
-        assert self._keys is not None
-        if self._batched:
-            payload = auth.action_batch_payload(
-                self._run_id, self._labels[i], episode, step, version,
-                m.env_ids.tobytes(), m.actions.tobytes(), m.log_probs.tobytes(),
-            )  # fmt: skip
-        else:
-            payload = auth.action_payload(self._run_id, self._labels[i], episode, step, a, version)
-        try:
-            auth.check_tag(self._keys[i], payload, got)
-        except auth.AuthError as exc:
-            return exc.reason
-        return ""
 
     # ------------------------------------------------------------------ parameters
     def _read_parameters(self) -> tuple[dict[str, Any], ArenaParams, dict[str, str]]:
@@ -615,7 +566,7 @@ class ArenaNode(Node):
             self._state_pub.publish(self._state_msg)
 
     def _on_training_status(self, msg: TrainingStatus) -> None:
-        if self._status_ring is not None and (why := self._status_problem(msg)):
+        if self._auth.status_ring is not None and (why := self._auth.status_problem(msg)):
             c = self.counters
             c[f"training_status_rejected_{why[0]}"] += 1
             self._last_rejection = f"training status {why[0]}: {why[1]}"[:300]
@@ -627,24 +578,6 @@ class ArenaNode(Node):
         self._backlog, self._backlog_at = int(msg.update_backlog), time.monotonic()
         self._episodes_on_status = 0
         self._learner_version = max(msg.policy_versions, default=0)
-
-    def _status_problem(self, msg: TrainingStatus) -> tuple[str, str] | None:
-        """(reason, text) when a TrainingStatus is not the learner's of this run, or older than one taken."""
-        assert self._status_ring is not None
-        sig = bytes(msg.signature)
-        if not sig:
-            return "unsigned", "no signature (a learner without this run's keyring?)"
-        label = auth.training_status_label(self._cfg["learner_prefix"])
-        payload = auth.training_status_payload(self._run_id, label, msg)
-        if not self._status_ring.signature_valid(payload, sig):
-            return "bad_signature", "not this run's learner's signature (forged or another run's)"
-        if msg.sequence <= self._status_seq:
-            return (
-                auth.REPLAYED,
-                f"sequence {msg.sequence}, already took {self._status_seq} (re-sent capture)",
-            )
-        self._status_seq = msg.sequence
-        return None
 
     @property
     def held(self) -> bool:
@@ -720,7 +653,9 @@ class ArenaNode(Node):
             return self._reject("unknown_uav", f"unknown UAV {name!r}")
         # Authentication first: a forged action must not count as the UAV's answer (nor make the real one a
         # duplicate); a refused one is counted and logged with its reason.
-        if self._keys is not None and (why := self._auth_problem(i, episode, step, a, version, m, tag)):
+        if self._auth.on and (
+            why := self._auth.action_problem(i, self._batched, episode, step, a, version, m, tag)
+        ):
             return self._reject(
                 why,
                 f"{name}: step {step} of episode {episode}: "
@@ -910,7 +845,7 @@ class ArenaNode(Node):
             else:  # one message object, refilled: a fraction of the cost of building it anew
                 msg = convert.fill_state_msgs(self._state_msg, self.episode, self.t, stamp, *args)
             self._state_msg = msg
-            if self._tag_states:
+            if self._auth.tags_states:
                 # what the agents read: x, y, yaw as sent (float64), the speed as sent (float32), cooldowns
                 speed = st.speed[0].astype(np.float32).astype(np.float64)
                 packed = np.column_stack((st.pos[0], st.yaw[0], speed))
@@ -938,7 +873,7 @@ class ArenaNode(Node):
             self._state_msg = convert.make_state_batch(self.names, p.n_red, p.t_max, self.n_envs)
         phase = self._schedule.phase if self._schedule is not None else 0
         msg = convert.fill_state_batch(self._state_msg, self.episode, self.t, stamp, packed, cool, phase)
-        if self._tag_states:
+        if self._auth.tags_states:
             self._tag_state(msg, True, phase, auth.state_digest(packed, cool))
         self._state_pub.publish(msg)
         b = self._batch
@@ -969,25 +904,15 @@ class ArenaNode(Node):
                     pub.publish(uav)
         return markers.Pose(packed[..., STATE_X : STATE_Y + 1], packed[..., STATE_YAW])
 
-    def _next_fresh(self) -> int:
-        """The next freshness counter of this incarnation (one per tagged state or feed message)."""
-        self._fresh_counter += 1
-        return self._fresh_counter
-
     def _tag_state(self, msg: Any, batched: bool, phase: int, digest: bytes) -> None:
-        """One tag per UAV under its state key (uav_duel_sim.auth.state_tags): each agent checks its own. A
-        re-sent state keeps its tags (and counter): agents take the same counter again for a re-send."""
-        msg.auth = array.array("B", auth.state_tags(
-            self._state_keys, self._run_id, self._state_labels, batched, self._incarnation,
-            self._next_fresh(), self.episode, self.t, self.params.t_max, phase, digest,
-        ))  # fmt: skip
+        msg.auth = array.array(
+            "B", self._auth.state_tags(batched, self.episode, self.t, self.params.t_max, phase, digest)
+        )
 
     def _feed(self, msg: Any) -> Any:
-        """Tag an arena -> learner message (uav_duel_sim.auth.feed_tag) when this run has the feed key."""
-        if self._feed_key:
-            msg.auth = array.array("B", auth.feed_tag(
-                self._feed_key, self._run_id, self._feed_label, msg, self._incarnation, self._next_fresh()
-            ))  # fmt: skip
+        """Tag an arena -> learner message when this run has the feed key."""
+        if (tag := self._auth.feed_tag(msg)) is not None:
+            msg.auth = array.array("B", tag)
         return msg
 
     def _publish_batch(self) -> None:
