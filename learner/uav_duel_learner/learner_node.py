@@ -142,6 +142,7 @@ PARAMETERS: dict[str, Param] = {
     "publish_every_updates": Param(50, "publish every red actor's weights every K updates", 1),
     "max_policy_lag": Param(0, "drop transitions (mappo: whole rollouts) whose red weights are > L versions old (0: keep all)", 0),
     "max_update_backlog": Param(1000, "update credit kept when updates fall behind the data (0: unbounded)", 0),
+    "max_feed_bytes": Param(auth.MAX_FEED_BYTES, "a feed message (transitions, rollouts, results) whose arrays hold more bytes is refused before any other check ('oversized'); with the feed readers' depths it bounds what the learner holds (docs/faults.md, Readers)", 1),
     "keyring": Param("", "this run's keyring file (else $UAV_DUEL_KEYRING): weights/exploration signed with its Ed25519 key (none: unsigned)"),
     "require_auth": Param(
         True,
@@ -260,11 +261,13 @@ class LearnerNode(Node):
                 label = auth.feed_label(ns)
                 if key := self.ring.hmac_keys.get(label, b""):
                     self._feed[ns] = (label, key)
+        self._max_feed_bytes = int(p["max_feed_bytes"])
         self._status_label = auth.training_status_label(prefix)
         self._status_seq = time.time_ns() // 1000  # TrainingStatus.sequence: rises across restarts
         # Results before transitions: a participant announces its readers in creation order, so an arena
         # that waits for a transitions reader (start_min_transition_subscribers) has matched the results
-        # reader too. An arena node with n_envs > 1 sends the batched kinds instead.
+        # reader too. An arena node with n_envs > 1 sends the batched kinds instead. Per arena the four readers
+        # hold at most the sum of their depths x max_feed_bytes (docs/faults.md, Readers).
         inputs = (
             (EpisodeResult, ros_topics.EPISODE_RESULT_TOPIC, self._on_episode_result, ros_topics.RESULT_QOS),
             (
@@ -273,7 +276,12 @@ class LearnerNode(Node):
                 self._on_episode_result,
                 ros_topics.RESULT_QOS,
             ),
-            (TransitionBatch, ros_topics.TRANSITIONS_TOPIC, self._on_transitions, ros_topics.TRANSITIONS_QOS),
+            (
+                TransitionBatch,
+                ros_topics.TRANSITIONS_TOPIC,
+                self._on_transitions,
+                ros_topics.TRANSITIONS_READER_QOS,
+            ),
             (RolloutBatch, ros_topics.ROLLOUT_TOPIC, self._on_transitions, ros_topics.ROLLOUT_QOS),
         )
         for ns in namespaces:
@@ -451,15 +459,17 @@ class LearnerNode(Node):
         self._wake.set()
 
     def _authentic(self, msg: Any, ns: str, kind: str) -> bool:
-        """Whether a feed message carries its arena's tag of this run, is newer than the last one taken of its
-        type from that arena (auth.Freshness) and names an arena node of the namespace it came on (always, for
-        an arena whose key this keyring lacks); a refused one is counted as ``<kind>_rejected_<reason>``."""
+        """Whether a feed message's arrays fit ``max_feed_bytes`` (in every mode) and it carries its arena's tag
+        of this run, is newer than the last one taken of its type from that arena (auth.Freshness) and names an
+        arena node of the namespace it came on (those three always, for an arena whose key this keyring lacks);
+        a refused one is counted as ``<kind>_rejected_<reason>``."""
         feed = self._feed.get(ns)
-        if feed is None:
-            return True
-        label, key = feed
         try:
-            auth.check_feed_size(msg)  # lengths only, before the hash of all of it
+            # lengths only, before the hash of all of it (and, without keys, before its conversion)
+            auth.check_feed_size(msg, self._max_feed_bytes)
+            if feed is None:
+                return True
+            label, key = feed
             fresh = auth.check_feed_tag(key, self.ring.run_id, label, msg)
             # msg.arena keys the sequence tracking and the results' de-duplication: bound to the namespace,
             # so that an arena's key cannot mark another arena's batches duplicate

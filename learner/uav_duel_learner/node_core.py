@@ -67,6 +67,10 @@ MAX_SEQ_JUMP = 100_000
 # An arena id is a fully qualified node name; a longer one is refused so that forged names cannot fill the
 # per-arena tables (up to MAX_TRACKED_ARENAS sequences, 4096 episode keys) with megabytes each.
 MAX_ARENA_NAME = 256
+# Episode results remembered for de-duplication, (arena, episode) each: in every checkpoint (at most
+# SEEN_RESULTS x MAX_ARENA_NAME characters), so that a result replayed at a restarted learner does not count
+# again even where no feed key checks its freshness (auth off).
+SEEN_RESULTS = 4096
 MAX_REASON = 500  # characters of a rejection reason kept for NodeStatus.last_rejection
 VERSIONS_FILE = "versions.json"
 
@@ -86,13 +90,14 @@ COUNTERS = (
     "episode_results_received",
     "episode_results_rejected",
     "episode_results_duplicate",
-    # with this run's feed keys (uav_duel_sim.auth): refused before validation, by reason; neither counts as
-    # received nor touches the arena's sequence tracking (a forged seq must not make real batches duplicates)
+    # with this run's feed keys (uav_duel_sim.auth; "oversized" in every mode): refused before validation, by
+    # reason; neither counts as received nor touches the arena's sequence tracking (a forged seq must not make
+    # real batches duplicates)
     "batches_rejected_untagged",
     "batches_rejected_bad_tag",
     "batches_rejected_replayed",
     "batches_rejected_wrong_arena",  # tagged, but its `arena` is not a node of the namespace it came on
-    "batches_rejected_oversized",  # arrays too large to be hashed for the tag check (auth.check_feed_size)
+    "batches_rejected_oversized",  # arrays over max_feed_bytes: not hashed, not converted (auth.check_feed_size)
     "episode_results_rejected_untagged",
     "episode_results_rejected_bad_tag",
     "episode_results_rejected_replayed",
@@ -215,7 +220,7 @@ class LearnerCore:
             0  # transitions stored / arena-steps learnt from, over the whole run (restored on resume)
         )
         self._pending_results: deque[bool] = deque()
-        self._seen_results: deque[tuple[str, int]] = deque(maxlen=4096)
+        self._seen_results: deque[tuple[str, int]] = deque(maxlen=SEEN_RESULTS)
         self._seen_results_set: set[tuple[str, int]] = set()
         self.last_tau_published: float | None = None
         # The feed's freshness floors (uav_duel_sim.auth.Freshness), one per arena namespace and message type:
@@ -388,6 +393,7 @@ class LearnerCore:
                 "n_red": self.n_red,
                 "n_blue": self.n_blue,
                 "feed_freshness": {k: f.to_json() for k, f in self._feed_fresh.items()},
+                "seen_results": [[arena, episode] for arena, episode in self._seen_results],
             }
 
     def _recent_steps(self) -> list[int]:
@@ -429,6 +435,24 @@ class LearnerCore:
                 f.load_json(floor)
             except ValueError as e:
                 raise ValueError(f"node.feed_freshness[{link!r}]: {e}") from None
+        seen = st.get("seen_results", [])  # (a checkpoint written before it was kept has none)
+        if not (
+            isinstance(seen, list)
+            and len(seen) <= SEEN_RESULTS
+            and all(
+                isinstance(x, list)
+                and len(x) == 2
+                and isinstance(x[0], str)
+                and len(x[0]) <= MAX_ARENA_NAME
+                and isinstance(x[1], int)
+                and not isinstance(x[1], bool)
+                and x[1] >= 0
+                for x in seen
+            )
+        ):
+            raise ValueError(
+                f"node.seen_results: must be a list of at most {SEEN_RESULTS} [arena, episode] pairs"
+            )
         rng = np.random.default_rng()
         try:
             rng.bit_generator.state = st["rng"]
@@ -451,6 +475,8 @@ class LearnerCore:
             self.counters["exploration_sequence"] = exp_seq
             self._restore_recent_steps(steps)
             self._feed_fresh = feed_fresh
+            self._seen_results = deque(((a, e) for a, e in seen), maxlen=SEEN_RESULTS)
+            self._seen_results_set = set(self._seen_results)
             self.rng = rng
 
     def _restore_recent_steps(self, steps: list[int]) -> None:

@@ -209,6 +209,33 @@ def test_a_restarted_learner_refuses_the_feed_it_took_before_its_checkpoint(tmp_
     fresh.check_feed_fresh(link, inc, 1)
 
 
+def test_a_result_replayed_at_a_restarted_learner_does_not_count_again(tmp_path: Path) -> None:
+    """The results' de-duplication is in the checkpoint, so it holds with auth off too (no feed key, no
+    freshness floor): a result taken before the checkpoint, replayed at the resumed learner, is a duplicate
+    (issue 22); a checkpoint written before it was kept still loads."""
+    core = learner()
+    for episode in (0, 1):
+        assert core.add_episode_result("/arena1/arena", episode, 100, True)
+    assert core.add_episode_result("/arena2/arena", 0, 100, False)
+    path = save_checkpoint(tmp_path, core)
+    again = learner()
+    load_checkpoint(path, again)
+    for arena, episode in (("/arena1/arena", 0), ("/arena1/arena", 1), ("/arena2/arena", 0)):
+        assert not again.add_episode_result(arena, episode, 100, True)  # the recorded results, replayed
+    assert again.counters["episode_results_duplicate"] == 3 and not list(again.pop_episode_results())
+    assert again.add_episode_result("/arena1/arena", 2, 100, True)  # the arena's next episode counts
+    assert learner().add_episode_result("/arena1/arena", 0, 100, True)  # without the checkpoint: taken
+
+    old = core.node_state()
+    del old["seen_results"]
+    before = learner()
+    before.load_node_state(old)
+    assert before.add_episode_result("/arena1/arena", 0, 100, True)
+    for bad in ([["/arena1/arena", -1]], [["x" * 257, 0]], [["/a", 0]] * 4097, {"/a": 0}):
+        with pytest.raises(ValueError, match="seen_results"):
+            learner().load_node_state({**old, "seen_results": bad})
+
+
 def test_checkpoint_of_another_config_is_refused_naming_the_fields(tmp_path: Path) -> None:
     path = save_checkpoint(tmp_path, learner())
     other = learner(small_cfg(gamma=0.9))

@@ -7,6 +7,7 @@ against N single-agent calls (one arena at a time, on the core's observation of 
 
 from __future__ import annotations
 
+import array
 import sys
 from pathlib import Path
 
@@ -20,8 +21,8 @@ from test_arena_node import ros_args
 
 from support.ros_procs import RosProcesses, ros_context
 from uav_duel_agents.policy_file import load_policy
-from uav_duel_msgs.msg import EpisodeResult, UavState
-from uav_duel_sim import cdr, convert
+from uav_duel_msgs.msg import ActionBatch, EpisodeResult, UavState
+from uav_duel_sim import auth, cdr, convert
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.observation import local_observations
 from uav_duel_sim.core.params import TEAM_BLUE, Action, ArenaParams, uav_names
@@ -302,4 +303,29 @@ def test_bad_batched_actions_are_rejected_counted_and_lose_nothing_else(ros: Ros
         assert lis.status[-1].last_rejection.startswith("duplicate: adv1")
         arena.stop()
         assert "action rejected (malformed)" in arena.output()
+        lis.close()
+
+
+def test_a_keyed_arena_refuses_a_wrong_sized_action_batch_before_its_tag(
+    ros: RosProcesses, tmp_path: Path
+) -> None:
+    """Sizes before the tag (issue 22): a forged ActionBatch of any length is refused as ``wrong_size`` before
+    its payload is hashed; one of the right size under a forged tag is ``bad_tag``."""
+    ns, n = "/bkey", 3
+    rings = auth.make_run_keys(tmp_path / "keys", {"arena": auth.arena_key_needs(ns, NAMES)})
+    with ros_context(ros.domain_id) as ctx:
+        lis = BatchListener(ctx, ns)
+        arena = ros.run(
+            "uav_duel_sim", "arena",
+            *ros_args(ns, keyring=rings["arena"], n_envs=n, episodes=n, t_max=4, blue_pilot="idle",
+                      start_wait_s=0.5, start_min_subscribers=1, action_timeout_s=0.0, status_period_s=0.1),
+        )  # fmt: skip
+        lis.spin_until(lambda: lis.states and lis.actions.get_subscription_count() > 0, 30, "step 0")
+        for actions in (np.ones(1000 * n, int), np.ones(n, int)):  # far too many; the right number
+            msg = convert.fill_action_batch(ActionBatch(name="adv1"), 0, 0, 0, actions)
+            msg.auth = array.array("B", bytes(32))
+            lis.actions.publish(msg)
+        want = {"rejected_wrong_size": 1, "rejected_bad_tag": 1, "actions_rejected": 2}
+        lis.spin_until(lambda: all(lis.counters().get(k) == v for k, v in want.items()), 20, f"{want}")
+        arena.stop()
         lis.close()

@@ -85,6 +85,12 @@ def test_state_batch_decoder_agrees_with_rclpy_and_refuses_what_does_not_fit() -
     msg.n_envs += 1
     with pytest.raises(convert.MessageError, match="state has"):
         convert.state_batch_from_msg(msg)
+    # more arenas than any arena node steps: refused on n_envs alone, before the arrays are looked at
+    msg.n_envs = convert.MAX_ENVS + 1
+    with pytest.raises(convert.MessageError, match="n_envs"):
+        convert.state_batch_from_msg(msg)
+    with pytest.raises(convert.MessageError, match="n_envs"):
+        dec.decode(serialize_message(msg))
 
 
 def test_action_batch_bytes_decode_like_rclpy_and_bad_bytes_are_refused() -> None:

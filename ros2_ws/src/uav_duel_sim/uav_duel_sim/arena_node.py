@@ -60,7 +60,7 @@ from uav_duel_msgs.msg import (
     UavState,
 )
 from uav_duel_sim import auth, cdr, convert, markers, node_params, ros_topics
-from uav_duel_sim.convert import EPISODE_IDS
+from uav_duel_sim.convert import EPISODE_IDS, MAX_ENVS
 from uav_duel_sim.core.arena import BatchArena
 from uav_duel_sim.core.observation import STATE_X, STATE_Y, STATE_YAW
 from uav_duel_sim.core.params import N_ACTIONS, Action, ArenaParams
@@ -72,7 +72,6 @@ from uav_duel_sim.node_runner import run_node
 from uav_duel_sim.threads import blas_threads
 
 DEFAULT_ACTION = int(Action.HOLD)  # applied for an action missing at the lockstep timeout
-MAX_ENVS = 16384  # n_envs at most: 0.5 MB of ArenaStateBatch per step for 3v3
 
 
 def wall_clock_episode_id() -> int:
@@ -378,7 +377,11 @@ class ArenaNode(Node):
                 EpisodeResultBatch, ros_topics.EPISODE_RESULT_BATCH_TOPIC, ros_topics.RESULT_QOS
             )
             self._action_sub = self.create_subscription(
-                ActionBatch, ros_topics.ACTION_BATCH_TOPIC, self._on_action, ros_topics.ACTION_QOS, raw=True
+                ActionBatch,
+                ros_topics.ACTION_BATCH_TOPIC,
+                self._on_action,
+                ros_topics.ACTION_READER_QOS,
+                raw=True,
             )
         else:
             self._state_pub = self.create_publisher(
@@ -391,7 +394,7 @@ class ArenaNode(Node):
                 EpisodeResult, ros_topics.EPISODE_RESULT_TOPIC, ros_topics.RESULT_QOS
             )
             self._action_sub = self.create_subscription(
-                UavAction, ros_topics.ACTIONS_TOPIC, self._on_action, ros_topics.ACTION_QOS, raw=True
+                UavAction, ros_topics.ACTIONS_TOPIC, self._on_action, ros_topics.ACTION_READER_QOS, raw=True
             )  # raw: the typed take builds a message object per action, several times the decode's cost
         self._status_pub = self.create_publisher(
             NodeStatus, ros_topics.ARENA_STATUS_TOPIC, ros_topics.STATUS_QOS
@@ -718,6 +721,9 @@ class ArenaNode(Node):
         i = self._index.get(name)
         if i is None:
             return self._reject("unknown_uav", f"unknown UAV {name!r}")
+        # A batch's sizes before its tag: one of any length is refused before its payload is hashed.
+        if self._batched and (problem := self._batch_size_problem(name, m)):
+            return self._reject(*problem)
         # Authentication first: a forged action must not count as the UAV's answer (nor make the real one a
         # duplicate); a refused one is counted and logged with its reason.
         if self._keys is not None and (why := self._auth_problem(i, episode, step, a, version, m, tag)):
@@ -774,8 +780,8 @@ class ArenaNode(Node):
             self._advance()
         return None
 
-    def _batch_problem(self, name: str, m: cdr.ActionBatchArrays) -> tuple[str, str] | None:
-        """(reason, text) when an ActionBatch does not fit the N arenas (sizes, ranges, log-probabilities)."""
+    def _batch_size_problem(self, name: str, m: cdr.ActionBatchArrays) -> tuple[str, str] | None:
+        """(reason, text) when an ActionBatch's sizes do not fit the N arenas."""
         n = self.n_envs
         if m.actions.size != n or m.log_probs.size not in (0, n) or m.env_ids.size:
             return (
@@ -783,6 +789,11 @@ class ArenaNode(Node):
                 f"{name}: {m.actions.size} actions, {m.log_probs.size} log_probs, {m.env_ids.size} env_ids "
                 f"(want {n}, 0 or {n}, and none: an agent answers every arena of the state)",
             )
+        return None
+
+    def _batch_problem(self, name: str, m: cdr.ActionBatchArrays) -> tuple[str, str] | None:
+        """(reason, text) when an ActionBatch of the right sizes has an action out of range or a bad
+        log-probability."""
         if int(m.actions.max()) >= N_ACTIONS:
             return "out_of_range", f"{name}: action {int(m.actions.max())} is not in [0, {N_ACTIONS})"
         if m.log_probs.size and not (np.isfinite(m.log_probs).all() and float(m.log_probs.max()) <= 0.0):

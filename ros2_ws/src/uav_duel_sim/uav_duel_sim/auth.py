@@ -615,14 +615,21 @@ MAX_FEED_BYTES = 256 << 20  # a feed message's arrays, in all: ~50x a RolloutBat
 OVERSIZED = "oversized"  # a feed message too large to be hashed for its tag (refused before the hash)
 
 
-def check_feed_size(msg: Any, limit: int = MAX_FEED_BYTES) -> None:
-    """Raise AuthError("oversized") when the arrays of a feed message hold more than ``limit`` bytes: the size
-    is checked (lengths only) before ``message_digest`` hashes all of it."""
+def feed_bytes(msg: Any) -> int:
+    """The bytes of a message's arrays, in all, from their lengths only (an array.array's item size; 8 for an
+    entry of a list: bool[] and string[])."""
     total = 0
     for name, kind in msg.get_fields_and_field_types().items():
         if kind.startswith("sequence<"):
             value = getattr(msg, name)
             total += len(value) * getattr(value, "itemsize", 8)
+    return total
+
+
+def check_feed_size(msg: Any, limit: int = MAX_FEED_BYTES) -> None:
+    """Raise AuthError("oversized") when the arrays of a feed message hold more than ``limit`` bytes
+    (``feed_bytes``): checked before ``message_digest`` hashes all of it (the learner's ``max_feed_bytes``)."""
+    total = feed_bytes(msg)
     if total > limit:
         raise AuthError(OVERSIZED, f"{total} bytes of arrays, more than {limit}: not hashed, not taken")
 

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from uav_duel_msgs.msg import ActionBatch
-from uav_duel_sim.convert import MessageError
+from uav_duel_sim.convert import MAX_ENVS, MessageError
 from uav_duel_sim.core.observation import STATE_SPEED, STATE_X, STATE_Y, STATE_YAW
 
 
@@ -326,6 +326,8 @@ class StateBatchDecoder:
             (n,) = u32(buf, 8)  # header: stamp, then frame_id (length with the NUL)
             pos = (12 + n + 3) & ~3
             episode, step, t_max, n_envs, phase = _U32X5.unpack_from(buf, pos)
+            if n_envs > MAX_ENVS:  # before any view, finite check or hash of its arrays
+                raise MessageError(f"ArenaStateBatch.n_envs is {n_envs}, more than {MAX_ENVS}")
             (k,) = u32(buf, pos + 20)  # env_ids
             if k not in (0, n_envs):
                 raise MessageError(f"ArenaStateBatch.env_ids has {k} values, expected {n_envs} (or none)")

@@ -34,6 +34,9 @@ from uav_duel_sim.core.observation import (
 )
 
 EPISODE_IDS = 2**32  # episode ids are uint32 in the messages: they wrap around there
+# An arena node's n_envs at most (0.5 MB of ArenaStateBatch per step for 3v3): a state batch of more arenas is
+# refused on its n_envs, before its arrays are read or hashed.
+MAX_ENVS = 16384
 
 
 class MessageError(ValueError):
@@ -472,6 +475,8 @@ def state_batch_from_msg(
     """Arrays from an ArenaStateBatch: names, team split, sizes and finite values checked (MessageError)."""
     w = "ArenaStateBatch"
     names, n, a = list(msg.names), int(msg.n_envs), len(msg.names)
+    if n > MAX_ENVS:
+        raise MessageError(f"{w}.n_envs is {n}, more than {MAX_ENVS}")
     if expected_names is not None and names != list(expected_names):
         raise MessageError(f"{w}.names {names} != expected {list(expected_names)}")
     if a < 2 or not 1 <= msg.n_red < a:

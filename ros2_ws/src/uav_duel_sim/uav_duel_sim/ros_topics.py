@@ -134,6 +134,23 @@ COMMAND_WRITER_QOS = QoSProfile(
 )
 MARKERS_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
+# Readers' own depths (depth is not part of QoS matching). A reader's history holds up to `depth` samples
+# before its node looks at any of them, so a reader of a message with unbounded sequences holds at most
+# depth x the largest message a sender puts there; each depth below is chosen with that product in mind
+# (docs/faults.md, "Readers": every reader of every node, with its bound). The writers above keep their
+# deep histories for the recorder; these readers need far less.
+# The arena's action reader: lockstep keeps at most one answer per UAV and step in flight (plus a re-sent
+# state's answers), so 256 holds every answer of 128 UAVs twice; x a real ActionBatch (9 bytes per arena,
+# at most 148 KB at MAX_ENVS) that is 38 MB.
+ACTION_READER_QOS = QoSProfile(
+    depth=256, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
+)
+# The learner's (and the viewer's) TransitionBatch reader: 100 batches are 100 episodes of a learner that
+# stopped reading (at the default one batch per episode); x the learner's max_feed_bytes.
+TRANSITIONS_READER_QOS = QoSProfile(
+    depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
+)
+
 
 # --- the system's topics with their types and QoS (recorder, replay, tools) ---------------------------
 RECORDER_STATUS_TOPIC = "recorder/status"  # NodeStatus: the recorder's per-topic received/written counts

@@ -63,6 +63,9 @@ MAX_POLL_S = 0.05  # per-step topics are read at least this often (topic_rate_hz
 PARAMS_RETRY_S = 2.0  # an arena's parameter request unanswered this long is sent again
 ARENA_NODE_NAME = "arena"  # the arena node's default name: where its ArenaParams are asked
 PER_STEP_GROUPS = ("states", "uav_states", "actions", "clock")  # throttled to topic_rate_hz
+# Readers of the other topics (results, transitions, rollouts, status, the learner's) keep at most this many:
+# x the largest message of each, what the viewer holds (docs/faults.md, Readers).
+EVENT_DEPTH = ros_topics.TRANSITIONS_READER_QOS.depth
 TOPIC_GROUPS = ("states", "uav_states", "actions", "results", "transitions", "status", "markers", "clock")
 TOPIC_GROUPS += ("learner", "weights")
 
@@ -417,13 +420,15 @@ class ViewerNode(Node):
         src = self.sources.get(name)
         if src is None:
             period = 1.0 / self.cfg["topic_rate_hz"] if per_step and self.cfg["topic_rate_hz"] > 0 else 0.0
-            if per_step:  # keep the newest state_depth samples between polls (see _Source)
-                qos = QoSProfile(
-                    history=HistoryPolicy.KEEP_LAST,
-                    depth=self.cfg["state_depth"],
-                    reliability=qos.reliability,
-                    durability=qos.durability,
-                )
+            # per step: keep the newest state_depth samples between polls (see _Source); an event topic's
+            # reader at most EVENT_DEPTH (its writer's depth is for the recorder: the viewer shows the newest)
+            depth = self.cfg["state_depth"] if per_step else min(qos.depth, EVENT_DEPTH)
+            qos = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST,
+                depth=depth,
+                reliability=qos.reliability,
+                durability=qos.durability,
+            )
             src = self.sources[name] = _Source(name, type_name, qos, period, polled=per_step)
         return src
 
