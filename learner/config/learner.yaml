@@ -18,7 +18,7 @@
     # Data rules.
     max_policy_lag: 0               # 0: keep every valid transition (MADDPG is off-policy)
     max_update_backlog: 1000        # update credit kept when the CPU cannot keep up (0: unbounded lag)
-    max_feed_bytes: 268435456       # 256 MiB: a feed message with more bytes of arrays is refused (oversized)
+    max_feed_bytes: 268435456       # 256 MiB: a feed message with more bytes of arrays and strings is refused
     # Checkpoints: resumed from at start, versions keep rising across restarts.
     checkpoint_dir: ""              # "" = no checkpoints
     checkpoint_every_updates: 5000

@@ -142,7 +142,7 @@ PARAMETERS: dict[str, Param] = {
     "publish_every_updates": Param(50, "publish every red actor's weights every K updates", 1),
     "max_policy_lag": Param(0, "drop transitions (mappo: whole rollouts) whose red weights are > L versions old (0: keep all)", 0),
     "max_update_backlog": Param(1000, "update credit kept when updates fall behind the data (0: unbounded)", 0),
-    "max_feed_bytes": Param(auth.MAX_FEED_BYTES, "a feed message (transitions, rollouts, results) whose arrays hold more bytes is refused before any other check ('oversized'); with the feed readers' depths it bounds what the learner holds (docs/faults.md, Readers)", 1),
+    "max_feed_bytes": Param(auth.MAX_FEED_BYTES, "a feed message (transitions, rollouts, results) whose arrays and strings hold more bytes is refused before any other check ('oversized'); with the feed readers' depths it bounds what the learner holds (docs/faults.md, Readers)", 1),
     "keyring": Param("", "this run's keyring file (else $UAV_DUEL_KEYRING): weights/exploration signed with its Ed25519 key (none: unsigned)"),
     "require_auth": Param(
         True,

@@ -97,7 +97,7 @@ COUNTERS = (
     "batches_rejected_bad_tag",
     "batches_rejected_replayed",
     "batches_rejected_wrong_arena",  # tagged, but its `arena` is not a node of the namespace it came on
-    "batches_rejected_oversized",  # arrays over max_feed_bytes: not hashed, not converted (auth.check_feed_size)
+    "batches_rejected_oversized",  # over max_feed_bytes: not hashed, not converted (auth.check_feed_size)
     "episode_results_rejected_untagged",
     "episode_results_rejected_bad_tag",
     "episode_results_rejected_replayed",

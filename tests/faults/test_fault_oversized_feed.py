@@ -68,8 +68,8 @@ def _real_feed(ring: auth.Keyring, inc: int) -> tuple[TransitionBatch, RolloutBa
 def _over(m: TransitionBatch | RolloutBatch, limit: int) -> TransitionBatch | RolloutBatch:
     """A forged copy of a real message, its arrays one byte over `limit` (the real tag, padded)."""
     forged = copy.deepcopy(m)
-    forged.auth = array.array("B", bytes(m.auth) + bytes(limit + 1 - auth.feed_bytes(m)))
-    assert auth.feed_bytes(forged) == limit + 1
+    forged.auth = array.array("B", bytes(m.auth) + bytes(limit + 1 - auth.message_bytes(m)))
+    assert auth.message_bytes(forged) == limit + 1
     return forged
 
 
@@ -83,7 +83,7 @@ def test_a_forged_feed_message_over_max_feed_bytes_is_refused_as_oversized(
     arena_ring = auth.load_keyring(rings["arena"])
     assert arena_ring is not None
     real = _real_feed(arena_ring, auth.new_incarnation())
-    limit = max(auth.feed_bytes(m) for m in real)  # each real one at or under the cap
+    limit = max(auth.message_bytes(m) for m in real)  # each real one at or under the cap
     st = ros_topics.learner_node_status_topic()
     with ros_context(ros.domain_id) as ctx:
         w = Watch(ctx)

@@ -306,26 +306,43 @@ def test_bad_batched_actions_are_rejected_counted_and_lose_nothing_else(ros: Ros
         lis.close()
 
 
-def test_a_keyed_arena_refuses_a_wrong_sized_action_batch_before_its_tag(
+def test_a_keyed_arena_refuses_a_wrong_sized_action_batch_and_an_oversized_status_unhashed(
     ros: RosProcesses, tmp_path: Path
 ) -> None:
-    """Sizes before the tag (issue 22): a forged ActionBatch of any length is refused as ``wrong_size`` before
-    its payload is hashed; one of the right size under a forged tag is ``bad_tag``."""
+    """Sizes before tags and signatures (issue 22): a forged ActionBatch of any length is refused as
+    ``wrong_size`` before its payload is hashed, a TrainingStatus over ``auth.MAX_STATUS_BYTES`` as
+    ``oversized`` before its signature is checked; ones of the right size under a forged tag or signature are
+    ``bad_tag`` and ``bad_signature``."""
+    from uav_duel_msgs.msg import TrainingStatus
+    from uav_duel_sim import ros_topics
+
     ns, n = "/bkey", 3
     rings = auth.make_run_keys(tmp_path / "keys", {"arena": auth.arena_key_needs(ns, NAMES)})
     with ros_context(ros.domain_id) as ctx:
         lis = BatchListener(ctx, ns)
+        status = lis.node.create_publisher(
+            TrainingStatus, ros_topics.training_status_topic(), ros_topics.STATUS_QOS
+        )
         arena = ros.run(
             "uav_duel_sim", "arena",
             *ros_args(ns, keyring=rings["arena"], n_envs=n, episodes=n, t_max=4, blue_pilot="idle",
-                      start_wait_s=0.5, start_min_subscribers=1, action_timeout_s=0.0, status_period_s=0.1),
+                      start_wait_s=0.5, start_min_subscribers=1, action_timeout_s=0.0, status_period_s=0.1,
+                      max_learner_backlog=1_000_000),
         )  # fmt: skip
-        lis.spin_until(lambda: lis.states and lis.actions.get_subscription_count() > 0, 30, "step 0")
+        lis.spin_until(
+            lambda: lis.status and lis.actions.get_subscription_count() and status.get_subscription_count(),
+            30, "the arena's readers",
+        )  # fmt: skip
         for actions in (np.ones(1000 * n, int), np.ones(n, int)):  # far too many; the right number
             msg = convert.fill_action_batch(ActionBatch(name="adv1"), 0, 0, 0, actions)
             msg.auth = array.array("B", bytes(32))
             lis.actions.publish(msg)
-        want = {"rejected_wrong_size": 1, "rejected_bad_tag": 1, "actions_rejected": 2}
+        for agents in (["adv1" * (auth.MAX_STATUS_BYTES // 4)], ["adv1"]):  # over the cap; a real size
+            status.publish(TrainingStatus(agents=agents, sequence=1, signature=array.array("B", bytes(64))))
+        want = {
+            "rejected_wrong_size": 1, "rejected_bad_tag": 1, "actions_rejected": 2,
+            "training_status_rejected_oversized": 1, "training_status_rejected_bad_signature": 1,
+        }  # fmt: skip
         lis.spin_until(lambda: all(lis.counters().get(k) == v for k, v in want.items()), 20, f"{want}")
         arena.stop()
         lis.close()

@@ -341,3 +341,17 @@ def test_a_feed_message_too_large_is_refused_before_it_is_hashed(monkeypatch: py
     with pytest.raises(auth.AuthError) as e:
         auth.check_feed_size(msg, limit=1199)
     assert e.value.reason == auth.OVERSIZED
+
+
+def test_the_size_check_counts_strings_by_their_characters() -> None:
+    """A string (a feed message's arena name) and each string[] entry are hashed whole: their characters count
+    (a megabyte-long name must not pass as 8 bytes)."""
+    from uav_duel_msgs.msg import EpisodeResult
+
+    msg = EpisodeResult(arena="a" * 1000)
+    assert auth.message_bytes(msg) == 1000
+    msg.names = ["b" * 500, "c"]
+    assert auth.message_bytes(msg) == 1000 + 2 * 8 + 501
+    auth.check_feed_size(msg, limit=1517)
+    with pytest.raises(auth.AuthError, match="oversized"):
+        auth.check_feed_size(msg, limit=1516)

@@ -122,6 +122,7 @@ COUNTERS = (
     "training_status_accepted",  # learner statuses taken (back-pressure / wait_for_weights)
     # with the learner's public key: statuses refused, by reason (uav_duel_sim.auth.SIGNATURE_REASONS)
     *(f"training_status_rejected_{r}" for r in auth.SIGNATURE_REASONS),
+    "training_status_rejected_oversized",  # arrays and strings over auth.MAX_STATUS_BYTES: not hashed
 )
 
 
@@ -634,6 +635,10 @@ class ArenaNode(Node):
     def _status_problem(self, msg: TrainingStatus) -> tuple[str, str] | None:
         """(reason, text) when a TrainingStatus is not the learner's of this run, or older than one taken."""
         assert self._status_ring is not None
+        try:  # lengths only, before the hash of all of it
+            auth.check_feed_size(msg, auth.MAX_STATUS_BYTES)
+        except auth.AuthError as e:
+            return e.reason, e.detail
         sig = bytes(msg.signature)
         if not sig:
             return "unsigned", "no signature (a learner without this run's keyring?)"

@@ -613,23 +613,31 @@ def message_digest(msg: Any, skip: Sequence[str] = ("header", "auth", "signature
 
 MAX_FEED_BYTES = 256 << 20  # a feed message's arrays, in all: ~50x a RolloutBatch of 512 arenas x 100 steps
 OVERSIZED = "oversized"  # a feed message too large to be hashed for its tag (refused before the hash)
+# A TrainingStatus's arrays and strings (message_bytes): 64 bytes of signature, then about 12 per learned UAV
+MAX_STATUS_BYTES = 1 << 16
 
 
-def feed_bytes(msg: Any) -> int:
-    """The bytes of a message's arrays, in all, from their lengths only (an array.array's item size; 8 for an
-    entry of a list: bool[] and string[])."""
+def message_bytes(msg: Any) -> int:
+    """The bytes of a message's arrays and strings, in all, from their lengths only: what ``message_digest``
+    would hash (an array.array's item size; 8 for an entry of a list, bool[] and string[], a string[] entry
+    plus its characters; the header is not counted, nor hashed)."""
     total = 0
     for name, kind in msg.get_fields_and_field_types().items():
-        if kind.startswith("sequence<"):
-            value = getattr(msg, name)
+        value = getattr(msg, name)
+        if kind == "string":
+            total += len(value)
+        elif kind == "sequence<string>":
+            total += 8 * len(value) + sum(map(len, value))
+        elif kind.startswith("sequence<"):
             total += len(value) * getattr(value, "itemsize", 8)
     return total
 
 
 def check_feed_size(msg: Any, limit: int = MAX_FEED_BYTES) -> None:
-    """Raise AuthError("oversized") when the arrays of a feed message hold more than ``limit`` bytes
-    (``feed_bytes``): checked before ``message_digest`` hashes all of it (the learner's ``max_feed_bytes``)."""
-    total = feed_bytes(msg)
+    """Raise AuthError("oversized") when the arrays and strings of a message hold more than ``limit`` bytes
+    (``message_bytes``): checked before ``message_digest`` hashes all of it (the learner's ``max_feed_bytes``,
+    the arena's ``MAX_STATUS_BYTES`` of a TrainingStatus)."""
+    total = message_bytes(msg)
     if total > limit:
         raise AuthError(OVERSIZED, f"{total} bytes of arrays, more than {limit}: not hashed, not taken")
 
