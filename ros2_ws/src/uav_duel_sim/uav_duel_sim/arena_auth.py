@@ -113,6 +113,10 @@ class ArenaAuth:
         """(reason, text) when a TrainingStatus is not the learner's of this run, or not newer than one taken;
         None when it is (and then it is taken). Only with the learner's public key (`status_ring`)."""
         assert self.status_ring is not None
+        try:  # lengths only, before the hash of all of it
+            auth.check_feed_size(msg, auth.MAX_STATUS_BYTES)
+        except auth.AuthError as e:
+            return e.reason, e.detail
         sig = bytes(msg.signature)
         if not sig:
             return "unsigned", "no signature (a learner without this run's keyring?)"
