@@ -11,6 +11,9 @@
     arena_namespaces: [""]
     n_red: 3
     n_blue: 3
+    t_max: 100                      # mappo: the arenas' steps per episode (the critic's clock)
+    t_cool: 5                       # mappo: the arenas' weapon cooldown (the critic's weapon state)
+    min_rollout_steps: 25600        # mappo: arena-steps of rollouts gathered for one PPO update
     # What goes out.
     learner_prefix: /learner
     publish_every_updates: 50       # every red actor's weights, latched, with a rising version
@@ -19,6 +22,9 @@
     max_policy_lag: 0               # 0: keep every valid transition (MADDPG is off-policy)
     max_update_backlog: 1000        # update credit kept when the CPU cannot keep up (0: unbounded lag)
     max_feed_bytes: 268435456       # 256 MiB: a feed message with more bytes of arrays and strings is refused
+    # Keys (docs/faults.md): this run's keyring ("" = $UAV_DUEL_KEYRING); fail closed without it.
+    keyring: ""
+    require_auth: true              # false only on purpose (--insecure / UAV_DUEL_INSECURE=1)
     # Checkpoints: resumed from at start, versions keep rising across restarts.
     checkpoint_dir: ""              # "" = no checkpoints
     checkpoint_every_updates: 5000
