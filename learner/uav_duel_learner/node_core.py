@@ -185,6 +185,28 @@ class SeqTracker:
         if episode is not None:
             self.last_episode[arena] = max(self.last_episode.get(arena, episode), episode)
 
+    def to_json(self) -> dict[str, dict[str, int]]:
+        return {"next_seq": dict(self.next_seq), "last_episode": dict(self.last_episode)}
+
+    def load_json(self, st: Any) -> None:
+        """Restore `to_json()` (checked: at most max_arenas names of at most MAX_ARENA_NAME characters, each
+        with a non-negative integer), so that a restarted learner takes an old batch as a duplicate, keys or
+        not (with keys the feed's freshness floors refuse it first)."""
+        parts = [st.get(k) if isinstance(st, dict) else None for k in ("next_seq", "last_episode")]
+        for part in parts:
+            if not (
+                isinstance(part, dict)
+                and len(part) <= self.max_arenas
+                and all(
+                    isinstance(k, str) and len(k) <= MAX_ARENA_NAME and type(v) is int and v >= 0
+                    for k, v in part.items()
+                )
+            ):
+                raise ValueError(
+                    f"must be {{next_seq, last_episode}}, each at most {self.max_arenas} arena -> integer >= 0"
+                )
+        self.next_seq, self.last_episode = dict(parts[0]), dict(parts[1])
+
 
 @dataclass
 class IngestResult:
@@ -395,6 +417,7 @@ class LearnerCore:
                 "n_blue": self.n_blue,
                 "feed_freshness": {k: f.to_json() for k, f in self._feed_fresh.items()},
                 "seen_results": [[arena, episode] for arena, episode in self._seen_results],
+                "sequences": self.seq.to_json(),
             }
 
     def _recent_steps(self) -> list[int]:
@@ -452,6 +475,12 @@ class LearnerCore:
             raise ValueError(
                 f"node.seen_results: must be a list of at most {SEEN_RESULTS} [arena, episode] pairs"
             )
+        seq = SeqTracker()
+        if "sequences" in st:  # (a checkpoint written before it was kept has none: tracking starts afresh)
+            try:
+                seq.load_json(st["sequences"])
+            except ValueError as e:
+                raise ValueError(f"node.sequences: {e}") from None
         rng = np.random.default_rng()
         try:
             rng.bit_generator.state = st["rng"]
@@ -476,6 +505,7 @@ class LearnerCore:
             self._feed_fresh = feed_fresh
             self._seen_results = deque(((a, e) for a, e in seen), maxlen=SEEN_RESULTS)
             self._seen_results_set = set(self._seen_results)
+            self.seq = seq
             self.rng = rng
 
     def _restore_recent_steps(self, steps: list[int]) -> None:

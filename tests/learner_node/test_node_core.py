@@ -236,6 +236,31 @@ def test_a_result_replayed_at_a_restarted_learner_does_not_count_again(tmp_path:
             learner().load_node_state({**old, "seen_results": bad})
 
 
+def test_a_batch_replayed_at_a_restarted_learner_is_a_duplicate(tmp_path: Path) -> None:
+    """The sequence tracking is in the checkpoint too: with auth off (no freshness floor) a batch taken before
+    the checkpoint, replayed at the resumed learner, is a duplicate; the arena's next batch is taken; a
+    checkpoint written before it was kept still loads (tracking starts afresh). (Sequence 0 again reads as an
+    arena restart, keys or not; with keys the freshness floors refuse a replayed one.)"""
+    core = learner()
+    for seq in (0, 1, 2, 3):
+        core.ingest(batch(seq))
+    path = save_checkpoint(tmp_path, core)
+    again = learner()
+    load_checkpoint(path, again)
+    for seq in (1, 2, 3):  # the recorded feed, replayed
+        assert again.ingest(batch(seq)).status == "duplicate"
+    assert again.ingest(batch(4)).status == "ok" and again.counters["batches_duplicate"] == 3
+    old = core.node_state()
+    del old["sequences"]
+    before = learner()
+    before.load_node_state(old)
+    assert before.ingest(batch(1)).status == "ok"  # (a new arena to it)
+    for bad in ({"next_seq": {"/a": -1}, "last_episode": {}}, {"next_seq": {"x" * 257: 0}, "last_episode": {}},
+                {"next_seq": {}}, [1]):  # fmt: skip
+        with pytest.raises(ValueError, match="sequences"):
+            learner().load_node_state({**old, "sequences": bad})
+
+
 def test_checkpoint_of_another_config_is_refused_naming_the_fields(tmp_path: Path) -> None:
     path = save_checkpoint(tmp_path, learner())
     other = learner(small_cfg(gamma=0.9))
