@@ -43,6 +43,7 @@ import bench_mappo
 import bench_update
 
 from uav_duel_learner.config import LearnerConfig, PPOConfig
+from uav_duel_learner.heap import retain_freed_memory
 from uav_duel_learner.maddpg import MADDPG
 from uav_duel_learner.mappo import MAPPO, Rollout, global_state_dim
 
@@ -136,8 +137,9 @@ def run(
     ppo = PPOConfig(minibatch_size=8) if tiny else PPOConfig()
     ro = recipe_rollout(t_len, n_envs)
     res: dict[str, dict[str, float]] = {}
+    heap = retain_freed_memory()  # as the trainer and the learner node do
     print(f"torch {torch.__version__}, {os.cpu_count()} CPUs; MAPPO rollout {t_len} x {n_envs}, "
-          f"CM-MADDPG batch {batch}")  # fmt: skip
+          f"CM-MADDPG batch {batch}; freed memory retained: {heap}")  # fmt: skip
     print(f"{'update':<28} {'thr':>3} {'MFLOP':>8} {'ms':>9} {'GFLOP/s':>8} {'GEMM':>8} {'ratio':>6}")
     for th in threads:
         torch.set_num_threads(th)

@@ -28,6 +28,7 @@ from torch import nn
 
 from uav_duel_agents.policy_file import NumpyActor
 from uav_duel_learner.config import ALGORITHMS, LearnerConfig
+from uav_duel_learner.heap import retain_freed_memory
 from uav_duel_learner.maddpg import MADDPG
 
 N_RED, N_BLUE, OBS, N_ACT = 3, 3, 14, 6
@@ -148,7 +149,9 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=40)
     ap.add_argument("--naive", action="store_true")
     args = ap.parse_args()
-    print(f"torch {torch.__version__}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at start")
+    heap = retain_freed_memory()  # as the trainer and the learner node do
+    print(f"torch {torch.__version__}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at start, "
+          f"freed memory retained: {heap}")  # fmt: skip
     for threads in args.threads:
         torch.set_num_threads(threads)
         rate = gemm_rate()

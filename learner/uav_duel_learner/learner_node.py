@@ -54,6 +54,7 @@ from uav_duel_sim.node_runner import EXIT_FAILURE, EXIT_OK, Refusal, run_node
 
 from .config import ALL_ALGORITHMS, ON_POLICY_ALGORITHMS, LearnerConfig, PPOConfig
 from .export import export_policy
+from .heap import retain_freed_memory
 from .mappo import WIN_WINDOW
 from .node_core import (
     DistributedLearner,
@@ -172,6 +173,7 @@ class LearnerNode(Node):
         p = node_params.declare(self, PARAMETERS)
         self.p = p
         torch.set_num_threads(int(p["torch_threads"]))
+        retain_freed_memory()  # warm pages for every update's tensors (heap.py)
         self.cfg = load_learner_config(p["config_file"], p["algorithm"], float(p["updates_per_step"]))
         n_red, n_blue = int(p["n_red"]), int(p["n_blue"])
         self.names = uav_names(n_red, n_blue)

@@ -4,7 +4,8 @@ The four algorithms of the paper (MADDPG, Critic-, Meta-, CM-MADDPG) are the fou
 `LearnerConfig.critic` and `LearnerConfig.meta` over this one code path. The learned team is red; blue is
 the opponent (a fixed pilot or a frozen policy), so only red agents have actors and critics.
 
-The update of every red agent i (all agents and both twins in the same batched ops, see networks.py):
+The update of every red agent i (all agents and both twins in the same batched ops, see networks.py; the
+MLPs and the attention step with hand-written backwards, `update_reference` the plain-autograd oracle):
 
     a'_j ~ softmax(target_actor_j(o'_j))                       (TARGET actors, one-hot sample)
     y_i  = r_i + gamma * (1 - terminated) * min_m Q^{m,target}_i(o', a')   (min over twins; 1 critic: itself)
@@ -36,7 +37,7 @@ from uav_duel_sim.core.features import RAW, FeatureSpec
 from . import torch_state
 from .config import LearnerConfig
 from .meta import AdaptiveSchedule, entropy_weight_rule, reptile_step
-from .networks import ActorBank, AttentionCritic, MLPCritic
+from .networks import ActorBank, AttentionCritic, MLPCritic, plain_autograd
 
 log = logging.getLogger(__name__)
 
@@ -230,6 +231,12 @@ class MADDPG:
             "td_var": td_var,
             "entropy_weight": float(st["lam"]),
         }
+
+    def update_reference(self, batch: Batch) -> dict[str, float]:
+        """`update` with autograd recording every op (no hand-written backward, networks.plain_autograd):
+        the oracle the fast update is tested against; same result to float tolerance."""
+        with plain_autograd(self.actors, self.critics, self.actor_targets, self.critic_targets):
+            return self.update(batch)
 
     @property
     def win_rate(self) -> float:

@@ -20,8 +20,11 @@ action is replaced by its policy action; `params` (detached weights) keeps the a
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
+from collections.abc import Iterator
+from typing import Any
 
 import torch
 from torch import Tensor, nn
@@ -49,6 +52,7 @@ class BatchedMLP(nn.Module):
         super().__init__()
         self.n_models = n_models
         self.sizes = tuple(sizes)
+        self.hand_backward = True  # False: plain autograd (`plain_autograd`, the oracle of the tests)
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
         for fin, fout in itertools.pairwise(sizes):
@@ -56,12 +60,18 @@ class BatchedMLP(nn.Module):
             self.biases.append(_uniform((n_models, 1, fout), fin, gen))
 
     def forward(self, x: Tensor, models: slice = slice(None), params: list[Tensor] | None = None) -> Tensor:
+        """x (M', B, in) or (B, in) shared by all models -> (M', B, out) for the models `models`.
+
+        With `hand_backward` (the default) the layers run as one autograd node whose backward is
+        `mlp_backward` (`_HandMLP`); without it, autograd records each baddbmm/ReLU (the plain oracle)."""
         ws, bs = self._params(params)
+        ws, bs = [w[models] for w in ws], [b[models] for b in bs]
+        if x.dim() == 2:  # shared input for all models: (B, in)
+            x = x.expand(ws[0].shape[0], *x.shape)
+        if self.hand_backward:
+            return _HandMLP.apply(x, *ws, *bs)
         n = len(ws)
         for layer, (w, b) in enumerate(zip(ws, bs, strict=True)):
-            w, b = w[models], b[models]
-            if x.dim() == 2:  # shared input for all models: (B, in)
-                x = x.expand(w.shape[0], *x.shape)
             x = torch.baddbmm(b, x, w)
             if layer < n - 1:
                 x = x.relu_()  # in place on the fresh matmul output: one less (M, B, h) buffer
@@ -106,10 +116,16 @@ def mlp_forward_train(ws: list[Tensor], bs: list[Tensor], x: Tensor) -> list[Ten
 
 
 def mlp_backward(
-    ws: list[Tensor], acts: list[Tensor], dout: Tensor, gws: list[Tensor], gbs: list[Tensor]
-) -> None:
+    ws: list[Tensor],
+    acts: list[Tensor],
+    dout: Tensor,
+    gws: list[Tensor] | None,
+    gbs: list[Tensor] | None,
+    input_grad: bool = False,
+) -> Tensor | None:
     """The hand-written backward of `mlp_forward_train`: dL/dW and dL/db written into gws / gbs (same
-    shapes as ws / bs) from dout = dL/d out (M, B, out). No gradient for the input.
+    shapes as ws / bs; None: not wanted) from dout = dL/d out (M, B, out). Returns dL/dx (M, B, in) if
+    `input_grad`, else None.
 
     Per layer (row-vector convention, h = relu(x W + b)): dW = x^T g, db = sum_B g, and g_x = (g W^T) * [x > 0]
     for the layer below (x is the ReLU output of the layer below: zero where it was inactive). These are the
@@ -119,15 +135,106 @@ def mlp_backward(
     g = dout
     for layer in range(len(ws) - 1, -1, -1):
         x = acts[layer]
-        if ws[layer].shape[2] < NARROW:
-            gws[layer].copy_(torch.bmm(g.transpose(1, 2), x).transpose(1, 2))
-        else:
-            torch.bmm(x.transpose(1, 2), g, out=gws[layer])
-        torch.sum(g, dim=1, keepdim=True, out=gbs[layer])
-        if layer:
+        if gws is not None and gbs is not None:
+            if ws[layer].shape[2] < NARROW:
+                gws[layer].copy_(torch.bmm(g.transpose(1, 2), x).transpose(1, 2))
+            else:
+                torch.bmm(x.transpose(1, 2), g, out=gws[layer])
+            torch.sum(g, dim=1, keepdim=True, out=gbs[layer])
+        if layer or input_grad:
+            gx = _input_grad(g, ws[layer])
+            if not layer:
+                return gx
             # ReLU's backward as autograd computes it (g where x > 0, else 0); g.masked_fill_(x <= 0, 0)
             # measured ~50x slower on (2400 x 128) here (its boolean mask is a separate, slow pass)
-            g = torch.ops.aten.threshold_backward(torch.bmm(g, ws[layer].transpose(1, 2)), x, 0.0)
+            g = torch.ops.aten.threshold_backward(gx, x, 0.0)
+    return None
+
+
+def _input_grad(g: Tensor, w: Tensor) -> Tensor:
+    """g W^T for g (M, B, out), w (M, in, out): contiguous (M, B, in). A narrow layer's (out < NARROW)
+    is a sum of out broadcast products: bmm with an inner dim of 1-6 measured ~10x slower here."""
+    if w.shape[2] >= NARROW:
+        return torch.bmm(g, w.transpose(1, 2))
+    # into a contiguous buffer: g may arrive with any strides (a mean's backward expands), and the product
+    # would inherit its layout, which the ReLU backward below then reads ~10x slower
+    gx = torch.mul(g[:, :, :1], w[:, :, 0].unsqueeze(1), out=g.new_empty(g.shape[0], g.shape[1], w.shape[1]))
+    for k in range(1, w.shape[2]):
+        gx.addcmul_(g[:, :, k : k + 1], w[:, :, k].unsqueeze(1))
+    return gx
+
+
+class _HandMLP(torch.autograd.Function):
+    """`BatchedMLP`'s layers as one autograd node: forward `mlp_forward_train`, backward `mlp_backward`.
+    apply(x, *ws, *bs) with sliced (M', ...) weights; weight gradients only where they are wanted (the
+    actor loss passes detached critic weights), the input's only if x requires it."""
+
+    @staticmethod
+    def forward(ctx: Any, x: Tensor, *params: Tensor) -> Tensor:
+        n = len(params) // 2
+        ws, bs = list(params[:n]), list(params[n:])
+        acts = mlp_forward_train(ws, bs, x)
+        ctx.ws, ctx.acts = ws, acts
+        # a narrow layer's output is a transposed view: what reads it (argmax, softmax over the last dim)
+        # runs several times slower on it than on this small copy
+        return acts[-1].contiguous()
+
+    @staticmethod
+    def backward(ctx: Any, dout: Tensor) -> tuple[Tensor | None, ...]:
+        ws, acts = ctx.ws, ctx.acts
+        n = len(ws)
+        want = any(ctx.needs_input_grad[1:])
+        gws = [torch.empty_like(w) for w in ws] if want else None
+        gbs = [torch.empty(w.shape[0], 1, w.shape[2], dtype=w.dtype) for w in ws] if want else None
+        gx = mlp_backward(ws, acts, dout, gws, gbs, input_grad=ctx.needs_input_grad[0])
+        ctx.ws = ctx.acts = None
+        return (gx, *(gws if want else [None] * n), *(gbs if want else [None] * n))
+
+
+def _softmax(s: Tensor) -> Tensor:
+    # explicit form: torch.softmax over a last dim of 6 was ~10x slower here than these four ops
+    e = torch.exp(s - s.detach().amax(-1, keepdim=True))
+    return e / e.sum(-1, keepdim=True)
+
+
+class _Attend(torch.autograd.Function):
+    """zeta = softmax(u z^T) z for u (N, R, d), z (N, A, d); returns (zeta, alpha), alpha not differentiable.
+
+    Autograd's backward of the two bmms has two products with an inner dimension of R = 3 (both parts of
+    dL/dz), which this BLAS runs ~5x slower than their FLOPs; here they are one bmm with inner dim 2R:
+    dz = [alpha; ds]^T [dzeta; u]."""
+
+    @staticmethod
+    def forward(ctx: Any, u: Tensor, z: Tensor) -> tuple[Tensor, Tensor]:
+        alpha = _softmax(torch.bmm(u, z.transpose(1, 2)))
+        ctx.save_for_backward(u, z, alpha)
+        ctx.mark_non_differentiable(alpha)
+        return torch.bmm(alpha, z), alpha
+
+    @staticmethod
+    def backward(ctx: Any, dzeta: Tensor, _dalpha: Tensor | None) -> tuple[Tensor | None, Tensor | None]:
+        u, z, alpha = ctx.saved_tensors
+        dalpha = torch.bmm(dzeta, z.transpose(1, 2))  # (N, R, A)
+        ds = alpha * (dalpha - (alpha * dalpha).sum(-1, keepdim=True))  # softmax's backward
+        du = torch.bmm(ds, z) if ctx.needs_input_grad[0] else None
+        dz = None
+        if ctx.needs_input_grad[1]:
+            dz = torch.bmm(torch.cat([alpha, ds], 1).transpose(1, 2), torch.cat([dzeta, u], 1))
+        return du, dz
+
+
+@contextlib.contextmanager
+def plain_autograd(*modules: nn.Module) -> Iterator[None]:
+    """Within: every `BatchedMLP` and `AttentionCritic` in `modules` records its ops for autograd (the
+    plain oracle of the hand-written backwards)."""
+    fast = [m for mod in modules for m in mod.modules() if isinstance(m, BatchedMLP | AttentionCritic)]
+    for m in fast:
+        m.hand_backward = False
+    try:
+        yield
+    finally:
+        for m in fast:
+            m.hand_backward = True
 
 
 class ActorBank(nn.Module):
@@ -281,6 +388,7 @@ class AttentionCritic(nn.Module):
         self.w_v = _uniform((n_twin, dim, dim), dim, gen)
         self.head = BatchedMLP(self.n_models, (2 * dim, *head_hidden, 1), gen)
         self.scale = 1.0 / math.sqrt(dim)
+        self.hand_backward = True  # the attention step as `_Attend` (False: plain autograd, the oracle)
 
     def ordered_params(self) -> list[Tensor]:
         return [
@@ -305,9 +413,7 @@ class AttentionCritic(nn.Module):
         return z_red, z
 
     def _softmax(self, s: Tensor) -> Tensor:
-        # explicit form: torch.softmax over a last dim of 6 was ~10x slower here than these four ops
-        e = torch.exp(s - s.detach().amax(-1, keepdim=True))
-        return e / e.sum(-1, keepdim=True)
+        return _softmax(s)
 
     def _heads(self, z_i: Tensor, c: Tensor, models: slice, head: list[Tensor] | None) -> Tensor:
         """[z_i; c_i] (T, B, R, d) each -> Q (T*R, B) through the per-(twin, agent) heads."""
@@ -335,9 +441,12 @@ class AttentionCritic(nn.Module):
             cache["z"] = z
         qk = torch.bmm(w_q, w_k.transpose(1, 2)) * self.scale  # (T, d, d)
         u = torch.bmm(z_red, qk).view(t * b, r, d)  # q_i W_k^T / sqrt(d)
-        alpha = self._softmax(torch.bmm(u, z.transpose(1, 2)))  # (T*B, R, A)
-        zeta = torch.bmm(alpha, z).view(t, b * r, d)  # sum_j alpha_ij z_j
-        c = torch.bmm(zeta, w_v).view(t, b, r, d)
+        if self.hand_backward:
+            zeta, alpha = _Attend.apply(u, z)
+        else:
+            alpha = self._softmax(torch.bmm(u, z.transpose(1, 2)))  # (T*B, R, A)
+            zeta = torch.bmm(alpha, z)  # sum_j alpha_ij z_j
+        c = torch.bmm(zeta.view(t, b * r, d), w_v).view(t, b, r, d)
         start = 0 if twins.start is None else twins.start * r
         stop = self.n_models if twins.stop is None else twins.stop * r
         q_val = self._heads(z_red.view(t, b, r, d), c, slice(start, stop), head)

@@ -58,6 +58,7 @@ from .checkpoint import CheckpointError, load_checkpoint, restore_rng, rng_state
 from .config import ALL_ALGORITHMS, SELF_PLAY, TrainConfig
 from .evaluation import FireStats, choose_flight, evaluate
 from .export import PolicyFile, export_policy, policy_metadata
+from .heap import retain_freed_memory
 from .maddpg import MADDPG
 from .mappo import MAPPO, Rollout, global_state, win_sign
 from .opponents import (
@@ -118,6 +119,7 @@ class _Runner:
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.command = command if command is not None else shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]])
         torch.set_num_threads(cfg.torch_threads)
+        retain_freed_memory()  # warm pages for every update's tensors (heap.py)
         self.params = ArenaParams.from_dict(cfg.arena)
         p = self.params
         self.names = uav_names(p.n_red, p.n_blue)
