@@ -415,11 +415,18 @@ class AttentionCritic(nn.Module):
     def _softmax(self, s: Tensor) -> Tensor:
         return _softmax(s)
 
-    def _heads(self, z_i: Tensor, c: Tensor, models: slice, head: list[Tensor] | None) -> Tensor:
-        """[z_i; c_i] (T, B, R, d) each -> Q (T*R, B) through the per-(twin, agent) heads."""
-        t, b, r, _ = z_i.shape
-        h = torch.cat([z_i, c], dim=3).transpose(1, 2).reshape(t * r, b, 2 * self.dim)
-        return self.head(h, models, head).squeeze(-1)
+    def _heads(
+        self, z_i: Tensor, zeta: Tensor, w_v: Tensor, models: slice, head: list[Tensor] | None
+    ) -> Tensor:
+        """Q (T*R, B) of the per-(twin, agent) heads f([z_i; c_i]), c_i = zeta_i W_v, from z_i and zeta
+        (T, B, R, d) and W_v (T, d, d). W_v is folded into the c rows of each head's first layer
+        ([z; zeta W_v] W1 = [z; zeta] [W1_z; W_v W1_c]): c is never formed, nor its gradient (what costs
+        here is each pass over a (T, B, R, d) tensor, not the tiny (d, d) x (d, h) product)."""
+        t, b, r, d = z_i.shape
+        h = torch.cat([z_i.transpose(1, 2), zeta.transpose(1, 2)], dim=3).view(t * r, b, 2 * d)
+        ws = [w[models] for w in (head if head is not None else self.head.ordered_params())]
+        ws[0] = torch.cat([ws[0][:, :d], torch.bmm(w_v.repeat_interleave(r, 0), ws[0][:, d:])], 1)
+        return self.head(h, slice(None), ws).squeeze(-1)
 
     def forward(
         self,
@@ -446,10 +453,9 @@ class AttentionCritic(nn.Module):
         else:
             alpha = self._softmax(torch.bmm(u, z.transpose(1, 2)))  # (T*B, R, A)
             zeta = torch.bmm(alpha, z)  # sum_j alpha_ij z_j
-        c = torch.bmm(zeta.view(t, b * r, d), w_v).view(t, b, r, d)
         start = 0 if twins.start is None else twins.start * r
         stop = self.n_models if twins.stop is None else twins.stop * r
-        q_val = self._heads(z_red.view(t, b, r, d), c, slice(start, stop), head)
+        q_val = self._heads(z_red.view(t, b, r, d), zeta.view(t, b, r, d), w_v, slice(start, stop), head)
         return (q_val, alpha.view(t, b, r, a)) if return_alpha else q_val
 
     def forward_policy(
@@ -483,5 +489,4 @@ class AttentionCritic(nn.Module):
         zeta = (
             torch.bmm(alpha * (1.0 - eye), z) + alpha[:, :, :r].diagonal(dim1=1, dim2=2).unsqueeze(-1) * z_pi
         )
-        c = (zeta.reshape(b * r, d) @ w_v[0]).view(1, b, r, d)
-        return self._heads(z_pi.unsqueeze(0), c, slice(0, r), head)
+        return self._heads(z_pi.unsqueeze(0), zeta.view(1, b, r, d), w_v, slice(0, r), head)
