@@ -16,6 +16,9 @@ Layouts (M = number of stacked models, B = batch):
 Both critics have the same interface: `forward(obs, act)` -> Q (n_twin*n_red, B) for the critic loss and
 `forward_policy(obs, act, act_pi, params)` -> Q^1 (n_red, B) for the actor loss, where agent i's buffer
 action is replaced by its policy action; `params` (detached weights) keeps the actor loss out of the critic.
+
+Backward: a `BatchedMLP` is one autograd node with the hand-written `mlp_backward` (`_HandMLP`), and the
+critic's attention step is `_Attend`; `plain_autograd(...)` records every op instead (the tests' oracle).
 """
 
 from __future__ import annotations
@@ -152,16 +155,14 @@ def mlp_backward(
 
 
 def _input_grad(g: Tensor, w: Tensor) -> Tensor:
-    """g W^T for g (M, B, out), w (M, in, out): contiguous (M, B, in). A narrow layer's (out < NARROW)
-    is a sum of out broadcast products: bmm with an inner dim of 1-6 measured ~10x slower here."""
-    if w.shape[2] >= NARROW:
+    """g W^T for g (M, B, out), w (M, in, out): contiguous (M, B, in). With out == 1 it is a broadcast
+    product (bmm with an inner dim of 1 measured ~8x slower here); from out = 6 on, bmm is ~15x faster
+    than summing the out products."""
+    if w.shape[2] != 1:
         return torch.bmm(g, w.transpose(1, 2))
     # into a contiguous buffer: g may arrive with any strides (a mean's backward expands), and the product
     # would inherit its layout, which the ReLU backward below then reads ~10x slower
-    gx = torch.mul(g[:, :, :1], w[:, :, 0].unsqueeze(1), out=g.new_empty(g.shape[0], g.shape[1], w.shape[1]))
-    for k in range(1, w.shape[2]):
-        gx.addcmul_(g[:, :, k : k + 1], w[:, :, k].unsqueeze(1))
-    return gx
+    return torch.mul(g, w.transpose(1, 2), out=g.new_empty(g.shape[0], g.shape[1], w.shape[1]))
 
 
 class _HandMLP(torch.autograd.Function):
