@@ -40,6 +40,12 @@ _ACT = {
 }
 
 
+def _rows(t: Tensor, s: slice) -> Tensor:
+    """t[s] along the model dim, or t itself where s takes every row: a full slice is still an autograd
+    node whose backward allocates and fills a parameter-sized gradient (~20 us each, ~24 per update)."""
+    return t if s.indices(t.shape[0]) == (0, t.shape[0], 1) else t[s]
+
+
 def _uniform(shape: tuple[int, ...], fan_in: int, gen: torch.Generator | None) -> nn.Parameter:
     """nn.Linear's default init (U(-1/sqrt(fan_in), 1/sqrt(fan_in))), drawn from an explicit generator."""
     t = torch.empty(shape)
@@ -68,7 +74,7 @@ class BatchedMLP(nn.Module):
         With `hand_backward` (the default) the layers run as one autograd node whose backward is
         `mlp_backward` (`_HandMLP`); without it, autograd records each baddbmm/ReLU (the plain oracle)."""
         ws, bs = self._params(params)
-        ws, bs = [w[models] for w in ws], [b[models] for b in bs]
+        ws, bs = [_rows(w, models) for w in ws], [_rows(b, models) for b in bs]
         if x.dim() == 2:  # shared input for all models: (B, in)
             x = x.expand(ws[0].shape[0], *x.shape)
         if self.hand_backward:
@@ -399,7 +405,7 @@ class AttentionCritic(nn.Module):
 
     def _unpack(self, params: list[Tensor] | None, twins: slice) -> tuple[list[Tensor], list[Tensor] | None]:
         ps = params if params is not None else self.ordered_params()
-        att = [p[twins] for p in ps[:7]]
+        att = [_rows(p, twins) for p in ps[:7]]
         return att, (ps[7:] if params is not None else None)
 
     def _embed(self, att: list[Tensor], obs: Tensor, act: Tensor) -> tuple[Tensor, Tensor]:
@@ -425,7 +431,7 @@ class AttentionCritic(nn.Module):
         here is each pass over a (T, B, R, d) tensor, not the tiny (d, d) x (d, h) product)."""
         t, b, r, d = z_i.shape
         h = torch.cat([z_i.transpose(1, 2), zeta.transpose(1, 2)], dim=3).view(t * r, b, 2 * d)
-        ws = [w[models] for w in (head if head is not None else self.head.ordered_params())]
+        ws = [_rows(w, models) for w in (head if head is not None else self.head.ordered_params())]
         ws[0] = torch.cat([ws[0][:, :d], torch.bmm(w_v.repeat_interleave(r, 0), ws[0][:, d:])], 1)
         return self.head(h, slice(None), ws).squeeze(-1)
 
