@@ -4,7 +4,8 @@ The four algorithms of the paper (MADDPG, Critic-, Meta-, CM-MADDPG) are the fou
 `LearnerConfig.critic` and `LearnerConfig.meta` over this one code path. The learned team is red; blue is
 the opponent (a fixed pilot or a frozen policy), so only red agents have actors and critics.
 
-The update of every red agent i (all agents and both twins in the same batched ops, see networks.py):
+The update of every red agent i (all agents and both twins in the same batched ops, see networks.py; the
+MLPs and the attention step with hand-written backwards, `update_reference` the plain-autograd oracle):
 
     a'_j ~ softmax(target_actor_j(o'_j))                       (TARGET actors, one-hot sample)
     y_i  = r_i + gamma * (1 - terminated) * min_m Q^{m,target}_i(o', a')   (min over twins; 1 critic: itself)
@@ -36,7 +37,7 @@ from uav_duel_sim.core.features import RAW, FeatureSpec
 from . import torch_state
 from .config import LearnerConfig
 from .meta import AdaptiveSchedule, entropy_weight_rule, reptile_step
-from .networks import ActorBank, AttentionCritic, MLPCritic
+from .networks import ActorBank, AttentionCritic, MLPCritic, plain_autograd
 
 log = logging.getLogger(__name__)
 
@@ -99,8 +100,9 @@ class MADDPG:
         self._critic_ordered = self.critics.ordered_params()
         self._target_params = [*self.actor_targets.parameters(), *self.critic_targets.parameters()]
         self._online_params = [*self._actor_params, *self._critic_params]
-        self.actor_opt = torch.optim.Adam(self._actor_params, lr=cfg.actor_lr, foreach=True)
-        self.critic_opt = torch.optim.Adam(self._critic_params, lr=cfg.critic_lr, foreach=True)
+        # fused: one C++ kernel per tensor, ~0.3 ms less per optimiser step than foreach here (same formulas)
+        self.actor_opt = torch.optim.Adam(self._actor_params, lr=cfg.actor_lr, fused=True)
+        self.critic_opt = torch.optim.Adam(self._critic_params, lr=cfg.critic_lr, fused=True)
 
         self.schedule = AdaptiveSchedule(cfg)
         self._loss_fn = self._loss_terms  # torch.compile of it was tried: no faster here, 60 s warm-up
@@ -231,6 +233,12 @@ class MADDPG:
             "entropy_weight": float(st["lam"]),
         }
 
+    def update_reference(self, batch: Batch) -> dict[str, float]:
+        """`update` with autograd recording every op (no hand-written backward, networks.plain_autograd):
+        the oracle the fast update is tested against; same result to float tolerance."""
+        with plain_autograd(self.actors, self.critics, self.actor_targets, self.critic_targets):
+            return self.update(batch)
+
     @property
     def win_rate(self) -> float:
         """The W200 of the training episodes (NaN before the first)."""
@@ -353,7 +361,7 @@ def _clip_per_model(params: list[Tensor], n_models: int, max_norm: float) -> Non
     grads = [p.grad for p in params if p.grad is not None]
     if not grads:
         return
-    sq = torch.stack([g.reshape(n_models, -1).pow(2).sum(1) for g in grads]).sum(0)
-    coef = (max_norm / (sq.sqrt() + 1e-6)).clamp_(max=1.0)
-    for g in grads:
-        g.view(n_models, -1).mul_(coef.view(n_models, 1))
+    # one (n_models, total) copy and two foreach calls instead of three ops per tensor (~0.15 ms less)
+    sq = torch.cat([g.reshape(n_models, -1) for g in grads], 1).pow(2).sum(1)
+    coef = (max_norm / (sq.sqrt() + 1e-6)).clamp_(max=1.0).view(n_models, 1)
+    torch._foreach_mul_([g.view(n_models, -1) for g in grads], [coef] * len(grads))
