@@ -150,8 +150,11 @@ def run(
             LearnerConfig.for_algorithm("cm-maddpg", {"batch_size": batch}), N_RED, N_BLUE, OBS, N_ACT
         )
         bt = bench_update.batch_of(batch)
-        res[f"cm@{th}"] = measure("CM-MADDPG update", lambda: cm.update(bt), max(reps, 10))  # noqa: B023
-        naive_ms = bench_update.naive_cm_step(batch, max(reps, 5))[0]
+        # both sides of the ratio over the same 20 repetitions at least (5 let one slow round move the naive
+        # loop's median by 3x: a ratio of 0.13 once, 0.32 around it)
+        cm_reps = max(reps, 20)
+        res[f"cm@{th}"] = measure("CM-MADDPG update", lambda: cm.update(bt), cm_reps)  # noqa: B023
+        naive_ms = bench_update.naive_cm_step(batch, cm_reps)[0]
         res[f"cm@{th}"]["naive_ms"] = naive_ms
         print(f"{'  naive per-agent loop':<28} {th:>3} {'':>8} {naive_ms:>9.1f}   CM-MADDPG / naive = "
               f"{res[f'cm@{th}']['ms'] / naive_ms:.2f}   load {os.getloadavg()[0]:.1f}")  # fmt: skip
