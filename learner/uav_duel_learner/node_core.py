@@ -150,6 +150,10 @@ class SeqTracker:
         self.next_seq: dict[str, int] = {}
         self.last_episode: dict[str, int] = {}  # newest episode id seen per arena
         self.max_arenas = max_arenas
+        # arenas restored from a checkpoint and not heard since: their next batch at or above the restored
+        # sequence starts the tracking again ("new": what was sent while this learner was down is not counted
+        # as lost, as for a learner started mid-run), one below it is a duplicate (a replay of what was taken)
+        self._resumed: set[str] = set()
 
     def check(self, arena: str, seq: int, episode: int | None = None) -> tuple[str, int]:
         """("new" | "ok" | "restart" | "duplicate" | "too_many_arenas" | "implausible", batches lost).
@@ -168,6 +172,11 @@ class SeqTracker:
             self.next_seq[arena] = seq + 1
             self._saw(arena, episode)
             return "new", 0  # a learner (re)started mid-run: what came before is not ours to count
+        if arena in self._resumed and seq >= expected:
+            self._resumed.discard(arena)
+            self.next_seq[arena] = seq + 1
+            self._saw(arena, episode)
+            return "new", 0
         if seq - expected > MAX_SEQ_JUMP:
             return "implausible", 0
         if seq >= expected:
@@ -206,6 +215,7 @@ class SeqTracker:
                     f"must be {{next_seq, last_episode}}, each at most {self.max_arenas} arena -> integer >= 0"
                 )
         self.next_seq, self.last_episode = dict(parts[0]), dict(parts[1])
+        self._resumed = set(self.next_seq)
 
 
 @dataclass

@@ -17,6 +17,7 @@
 
 from __future__ import annotations
 
+import re
 import signal
 import sys
 import time
@@ -159,7 +160,8 @@ def test_the_recorded_feed_replayed_at_a_restarted_learner_is_refused(
     assert got["episode_results_duplicate"] == got["episode_results_rejected"] == 0, got
     for reason in (*auth.REASONS, "wrong_arena", "oversized"):  # nothing real refused, no other reason
         assert got[f"batches_rejected_{reason}"] == got[f"episode_results_rejected_{reason}"] == 0, got
-    assert "refused TransitionBatch" in second.output()
+    # logged (throttled: the first refusal of a second, a batch or a result, whichever DDS delivered first)
+    assert re.search(r"refused (TransitionBatch|EpisodeResult) on \S+ \(replayed\)", second.output())
     assert second.stop() == 0
 
 

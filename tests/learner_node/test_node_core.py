@@ -249,7 +249,10 @@ def test_a_batch_replayed_at_a_restarted_learner_is_a_duplicate(tmp_path: Path) 
     load_checkpoint(path, again)
     for seq in (1, 2, 3):  # the recorded feed, replayed
         assert again.ingest(batch(seq)).status == "duplicate"
-    assert again.ingest(batch(4)).status == "ok" and again.counters["batches_duplicate"] == 3
+    # what the arena sends next is taken; batches sent while the learner was down are not counted as lost
+    assert again.ingest(batch(9)).status == "ok" and again.counters["batches_duplicate"] == 3
+    assert again.counters["batches_lost"] == 0
+    assert again.ingest(batch(11)).status == "ok" and again.counters["batches_lost"] == 1  # then gaps count
     old = core.node_state()
     del old["sequences"]
     before = learner()
