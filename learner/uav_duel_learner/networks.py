@@ -419,9 +419,6 @@ class AttentionCritic(nn.Module):
         z = torch.cat([z_red.view(t, b, r, d), z_blue.view(t, b, nb, d)], dim=2).view(t * b, r + nb, d)
         return z_red, z
 
-    def _softmax(self, s: Tensor) -> Tensor:
-        return _softmax(s)
-
     def _heads(
         self, z_i: Tensor, zeta: Tensor, w_v: Tensor, models: slice, head: list[Tensor] | None
     ) -> Tensor:
@@ -458,7 +455,7 @@ class AttentionCritic(nn.Module):
         if self.hand_backward:
             zeta, alpha = _Attend.apply(u, z)
         else:
-            alpha = self._softmax(torch.bmm(u, z.transpose(1, 2)))  # (T*B, R, A)
+            alpha = _softmax(torch.bmm(u, z.transpose(1, 2)))  # (T*B, R, A)
             zeta = torch.bmm(alpha, z)  # sum_j alpha_ij z_j
         start = 0 if twins.start is None else twins.start * r
         stop = self.n_models if twins.stop is None else twins.stop * r
@@ -492,7 +489,7 @@ class AttentionCritic(nn.Module):
         # agent i attends to the buffer tokens with its own slot j = i replaced by its policy token
         eye = torch.eye(r, a, dtype=z.dtype)
         s = torch.bmm(u, z.transpose(1, 2)) * (1.0 - eye) + ((u * z_pi).sum(-1, keepdim=True) * eye)
-        alpha = self._softmax(s)  # (B, R, A)
+        alpha = _softmax(s)  # (B, R, A)
         zeta = (
             torch.bmm(alpha * (1.0 - eye), z) + alpha[:, :, :r].diagonal(dim1=1, dim2=2).unsqueeze(-1) * z_pi
         )

@@ -26,7 +26,6 @@ class ArenaAuth:
     ) -> None:  # fmt: skip
         """`internal[i]`: UAV i is flown by the arena's own pilot (no agent, so no action key needed).
         KeyringError when the keyring lacks the action key of an agent-flown UAV."""
-        self.ring = ring
         self.run_id = ring.run_id if ring is not None else b""
         self.incarnation = auth.new_incarnation()
         self._counter = 0
