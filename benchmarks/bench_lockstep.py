@@ -274,9 +274,9 @@ def auth_costs(n_envs: int, reps: int = 20000) -> tuple[float, float]:
 
 
 def state_auth_costs(n_envs: int, reps: int = 2000) -> dict[str, float]:
-    """Microseconds per state (3v3) of the arena's digest + six per-UAV tags and of one agent's digest +
-    check (uav_duel_sim.auth.state_tags / check_state_tag), beside Ed25519 (the alternative: one signature
-    per state, every agent verifying it), and per step of the feed's tag (one TransitionBatch / RolloutBatch
+    """Microseconds per state (3v3) of the arena's six per-UAV GMAC tags and of one agent's check
+    (uav_duel_sim.auth.state_tags / check_state_tag), beside Ed25519 over the same bytes (the alternative: one
+    signature per state, every agent verifying it), and per step of the feed's tag (one TransitionBatch / RolloutBatch
     of 100 steps, per step of it): what arena_node._tag_state, agent_node._state_authentic and
     arena_node._feed do."""
     from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
@@ -298,21 +298,20 @@ def state_auth_costs(n_envs: int, reps: int = 2000) -> dict[str, float]:
         k = max(n // 10, 1)
         return min(timeit.repeat(fn, number=k, repeat=10)) / k * 1e6
 
+    macs = [auth.Gmac(k, run, lb) for k, lb in zip(keys, labels, strict=True)]
+
     def arena() -> bytes:
-        d = auth.state_digest(state, cool)
-        return auth.state_tags(keys, run, labels, batched, 1 << 40, 5, 3, 7, 100, 0, d)
+        return auth.state_tags(run, macs, batched, 1 << 40, 5, 3, 7, 100, 0, state, cool)
 
     tags = arena()
+    mine = auth.Gmac(keys[2], run, labels[2])
 
     def agent() -> None:
-        d = auth.state_digest(state, cool)
-        auth.check_state_tag(keys[2], run, labels[2], 2, tags, batched, 3, 7, 100, 0, d)
+        auth.check_state_tag(mine, 2, tags, batched, 3, 7, 100, 0, state, cool)
 
     signer = Ed25519PrivateKey.generate()
     verifier = signer.public_key()
-    payload = auth.state_payload(
-        run, "state:/b", batched, 1 << 40, 5, 3, 7, 100, 0, auth.state_digest(state, cool)
-    )
+    payload = auth.state_aad(run, batched, 1 << 40, 5, 3, 7, 100, 0, state, cool)
     sig = signer.sign(payload)
     if batched:
         feed = RolloutBatch(n_steps=100, n_envs=n_envs, n_agents=6, n_red=3)
@@ -323,15 +322,13 @@ def state_auth_costs(n_envs: int, reps: int = 2000) -> dict[str, float]:
         feed = TransitionBatch(n_steps=100, n_agents=6, obs_dim=14)
         feed.obs = feed.next_obs = rng.standard_normal(100 * 6 * 14).astype(np.float32).tolist()
         feed.rewards = rng.standard_normal(600).astype(np.float32).tolist()
-    feed_key, feed_label = bytes(32), auth.feed_label("/b")
+    feed_mac = auth.Gmac(bytes(32), run, auth.feed_label("/b"))
     return {
-        "arena: digest + 6 tags": timed(arena),
-        "agent: digest + check": timed(agent),
-        # (Ed25519 would need the same digest first: these two exclude it)
+        "arena: 6 tags": timed(arena),
+        "agent: check": timed(agent),
         "ed25519 sign (arena)": timed(lambda: signer.sign(payload), reps // 4),
         "ed25519 verify (agent)": timed(lambda: verifier.verify(sig, payload), reps // 4),
-        "feed tag per step": timed(lambda: auth.feed_tag(feed_key, run, feed_label, feed, 1 << 40, 5), 20)
-        / 100,
+        "feed tag per step": timed(lambda: auth.feed_tag(feed_mac, feed, 1 << 40, 5), 20) / 100,
     }
 
 

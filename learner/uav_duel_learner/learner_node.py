@@ -256,12 +256,12 @@ class LearnerNode(Node):
         # The feed of each arena (uav_duel_sim.auth.feed_label): checked when this keyring holds its key (the
         # swarm runner's does, for every arena of the run); a replayed message is refused by its freshness
         # (core.check_feed_fresh: the floors come back from the checkpoint).
-        self._feed: dict[str, tuple[str, bytes]] = {}
+        self._feed: dict[str, auth.Gmac] = {}
         if self.ring is not None:
             for ns in namespaces:
                 label = auth.feed_label(ns)
                 if key := self.ring.hmac_keys.get(label, b""):
-                    self._feed[ns] = (label, key)
+                    self._feed[ns] = auth.Gmac(key, self.ring.run_id, label)
         self._max_feed_bytes = int(p["max_feed_bytes"])
         self._status_label = auth.training_status_label(prefix)
         self._status_seq = time.time_ns() // 1000  # TrainingStatus.sequence: rises across restarts
@@ -470,8 +470,7 @@ class LearnerNode(Node):
             auth.check_feed_size(msg, self._max_feed_bytes)
             if feed is None:
                 return True
-            label, key = feed
-            fresh = auth.check_feed_tag(key, self.ring.run_id, label, msg)
+            fresh = auth.check_feed_tag(feed, msg)
             # msg.arena keys the sequence tracking and the results' de-duplication: bound to the namespace,
             # so that an arena's key cannot mark another arena's batches duplicate
             if msg.arena and msg.arena.rpartition("/")[0] + "/" != ns:

@@ -48,13 +48,14 @@ def _copy(m):
     return copy.deepcopy(m)
 
 
-def _state_digest(m) -> bytes:
+def _state_arrays(m) -> tuple:
+    """(state, cooldown, env_ids) of a state message, as the agents check them."""
     if isinstance(m, ArenaStateBatch):
         n, a = m.n_envs, len(m.names)
         st = np.frombuffer(m.state, np.float64).reshape(n, a, 4)
-        return auth.state_digest(st, np.frombuffer(m.cooldown, np.uint8).reshape(n, a), np.asarray(m.env_ids))
+        return st, np.frombuffer(m.cooldown, np.uint8).reshape(n, a), np.asarray(m.env_ids)
     st = np.array([(u.pose.x, u.pose.y, u.pose.theta, u.speed) for u in m.uavs], np.float64)
-    return auth.state_digest(st, [u.cooldown for u in m.uavs])
+    return st, [u.cooldown for u in m.uavs], b""
 
 
 def _move(m) -> None:
@@ -70,7 +71,7 @@ def main() -> int:
     ns, keyring, n_envs, prefix = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4]
     ring, arena_ring = auth.load_keyring(keyring), auth.load_keyring(sys.argv[5])
     assert ring is not None and arena_ring is not None
-    feed_key = arena_ring.hmac_key(auth.feed_label(ns))
+    feed_mac = auth.Gmac(arena_ring.hmac_key(auth.feed_label(ns)), ring.run_id, auth.feed_label(ns))
     (my_state_label,) = (lb for lb in ring.hmac_keys if lb.startswith("state:"))
     my_key = ring.hmac_keys[my_state_label]
     batched = n_envs > 1
@@ -145,13 +146,14 @@ def main() -> int:
                 send("state_moved", moved)
                 forged = _copy(moved)
                 label0 = auth.state_label(ns, m.names[0] if batched else m.uavs[0].name)
-                inc, counter = auth.read_fresh_head(bytes(m.auth), "state")
-                own = auth.tag(my_key, auth.state_payload(
-                    ring.run_id, label0, batched, inc, counter, m.episode, m.step, m.t_max,
-                    m.opponent_phase if batched else 0, _state_digest(forged),
-                ))  # fmt: skip
+                inc, counter = auth.read_fresh_head(bytes(m.auth), "state", auth.GMAC_SIZE)
+                aad = auth.state_aad(
+                    ring.run_id, batched, inc, counter, m.episode, m.step, m.t_max,
+                    m.opponent_phase if batched else 0, *_state_arrays(forged),
+                )  # fmt: skip
+                own = auth.Gmac(my_key, ring.run_id, label0).tag(inc, counter, aad)
                 head, rest = bytes(forged.auth)[: auth.FRESH_SIZE], bytes(forged.auth)[auth.FRESH_SIZE :]
-                forged.auth = array.array("B", head + own + rest[auth.TAG_SIZE :])
+                forged.auth = array.array("B", head + own + rest[auth.GMAC_SIZE :])
                 send("state_mine", forged)
                 old = states.get((m.episode, m.step - 1))
                 if old is not None:
@@ -185,16 +187,15 @@ def main() -> int:
                     changed.winner = 1 - changed.winner if changed.winner < 2 else 0
                 send("feed_changed", changed)
                 own = _copy(m)
-                inc, counter = auth.read_fresh_head(bytes(m.auth), mtype.__name__)
+                inc, counter = auth.read_fresh_head(bytes(m.auth), mtype.__name__, auth.GMAC_SIZE)
                 own.auth = array.array(
-                    "B", auth.feed_tag(my_key, ring.run_id, auth.feed_label(ns), own, inc, counter + 1)
+                    "B",
+                    auth.feed_tag(auth.Gmac(my_key, ring.run_id, auth.feed_label(ns)), own, inc, counter + 1),
                 )
                 send("feed_mine", own)
                 wrong = _copy(m)
                 wrong.arena = "/arena2/arena"
-                wrong.auth = array.array(
-                    "B", auth.feed_tag(feed_key, ring.run_id, auth.feed_label(ns), wrong, inc, counter + 1)
-                )
+                wrong.auth = array.array("B", auth.feed_tag(feed_mac, wrong, inc, counter + 1))
                 send("feed_wrong_arena", wrong)
                 send("feed_replay", m)
     print(f"rogue: sent {dict(sorted(sent.items()))}", flush=True)

@@ -106,14 +106,14 @@ def test_forged_and_replayed_states_feed_and_status_are_refused(
         learner_ring = auth.load_keyring(learner_ring_path)
         assert learner_ring is not None
         label = auth.feed_label(NS)
-        key = learner_ring.hmac_key(label)
+        mac = auth.Gmac(learner_ring.hmac_key(label), learner_ring.run_id, label)
 
         def verified(got: list) -> list:
             """The feed messages the learner's keys take (each once), in arrival order."""
             out = []
             for _, m in got:
                 try:
-                    auth.check_feed_tag(key, learner_ring.run_id, label, m)
+                    auth.check_feed_tag(mac, m)
                 except auth.AuthError:
                     continue
                 if m.arena == "/arena2/arena":  # the compromised arena's: the learner refuses the name

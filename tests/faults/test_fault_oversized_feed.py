@@ -59,9 +59,9 @@ def _real_feed(ring: auth.Keyring, inc: int) -> tuple[TransitionBatch, RolloutBa
             terminated=np.zeros(STEPS, bool), truncated=np.zeros(STEPS, bool),
         )
     )  # fmt: skip
-    key, label = ring.hmac_key(auth.feed_label(NS)), auth.feed_label(NS)
+    mac = auth.Gmac(ring.hmac_key(auth.feed_label(NS)), ring.run_id, auth.feed_label(NS))
     for counter, m in enumerate((t, r), start=1):
-        m.auth = array.array("B", auth.feed_tag(key, ring.run_id, label, m, inc, counter))
+        m.auth = array.array("B", auth.feed_tag(mac, m, inc, counter))
     return t, r
 
 

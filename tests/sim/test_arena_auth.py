@@ -64,20 +64,28 @@ def test_actions_are_checked_against_each_uavs_own_key(tmp_path: Path) -> None:
 def test_state_and_feed_tags_carry_one_incarnation_and_a_rising_counter(tmp_path: Path) -> None:
     rings = _rings(tmp_path / "k")
     a = ArenaAuth(rings["arena"], NS, UAVS, [False, False], "/learner")
-    digest = auth.state_digest(np.zeros((2, 4)), np.zeros(2, np.int64))
-    tags = a.state_tags(False, 3, 7, 100, 0, digest)
-    key = rings["agt1"].hmac_key(auth.state_label(NS, "agt1"))
-    got = auth.check_state_tag(
-        key, a.run_id, auth.state_label(NS, "agt1"), 1, tags, False, 3, 7, 100, 0, digest
-    )
+    state, cool = np.zeros((2, 4)), np.zeros(2, np.int64)
+    tags = a.state_tags(False, 3, 7, 100, 0, state, cool)
+    label = auth.state_label(NS, "agt1")
+    mac = auth.Gmac(rings["agt1"].hmac_key(label), a.run_id, label)
+    got = auth.check_state_tag(mac, 1, tags, False, 3, 7, 100, 0, state, cool)
     assert got == (a.incarnation, 1)  # agt1 checks its own tag with its own key
     msg = EpisodeResult(episode=3)
     msg.auth = a.feed_tag(msg)
     learner = rings["learner"]
     fresh = auth.check_feed_tag(
-        learner.hmac_key(auth.feed_label(NS)), learner.run_id, auth.feed_label(NS), msg
+        auth.Gmac(learner.hmac_key(auth.feed_label(NS)), learner.run_id, auth.feed_label(NS)), msg
     )
     assert fresh == (a.incarnation, 2)  # one counter over states and feed
+    # The counter is the GMAC nonce: states and feed interleaved as the arena sends them, each its own
+    heads, sent = {got, fresh}, 2
+    for step in range(8, 60):
+        heads.add(auth.read_fresh_head(a.state_tags(False, 3, step, 100, 0, state, cool), "state", 16))
+        sent += 1
+        if step % 10 == 0:
+            heads.add(auth.read_fresh_head(bytes(a.feed_tag(msg)), "feed", 16))
+            sent += 1
+    assert heads == {(a.incarnation, c) for c in range(1, sent + 1)}
     assert ArenaAuth(rings["arena"], NS, UAVS, [False, False], "/learner").incarnation != a.incarnation
 
 

@@ -141,25 +141,32 @@ def test_state_tags_one_per_uav_each_checked_with_its_own_key(tmp_path: Path) ->
     rings = _state_rings(tmp_path / "k")
     arena = rings["arena"]
     labels = [auth.state_label("/arena1", u) for u in UAVS]
-    keys = [arena.hmac_key(lb) for lb in labels]
-    keys[2] = b""  # agt1 flown by the arena's pilot: no tag (zeros)
+    macs: list[auth.Gmac | None] = [auth.Gmac(arena.hmac_key(lb), arena.run_id, lb) for lb in labels]
+    macs[2] = None  # agt1 flown by the arena's pilot: no tag (zeros)
     state = np.arange(len(UAVS) * 4, dtype=np.float64).reshape(len(UAVS), 4) + 0.5
     cool = np.array([0, 3, 1])
-    digest = auth.state_digest(state, cool)
-    tags = auth.state_tags(keys, arena.run_id, labels, False, INC, CTR, 7, 11, 100, 0, digest)
-    assert len(tags) == auth.FRESH_SIZE + len(UAVS) * auth.TAG_SIZE
-    assert tags[auth.FRESH_SIZE + 2 * auth.TAG_SIZE :] == bytes(auth.TAG_SIZE)
+    tags = auth.state_tags(arena.run_id, macs, False, INC, CTR, 7, 11, 100, 0, state, cool)
+    assert len(tags) == auth.FRESH_SIZE + len(UAVS) * auth.GMAC_SIZE
+    assert tags[auth.FRESH_SIZE + 2 * auth.GMAC_SIZE :] == bytes(auth.GMAC_SIZE)
+    # the same state tagged again under the same counter (what a re-send carries) is the same bytes
+    assert auth.state_tags(arena.run_id, macs, False, INC, CTR, 7, 11, 100, 0, state.copy(), cool) == tags
+    own = {u: auth.Gmac(rings[u].hmac_key(labels[i]), rings[u].run_id, labels[i]) for i, u in enumerate(UAVS)}
     for i, u in enumerate(UAVS[:2]):
-        ring = rings[u]
-        args = (ring.run_id, labels[i], i, tags, False, 7, 11, 100, 0, digest)
-        assert auth.check_state_tag(ring.hmac_key(labels[i]), *args) == (INC, CTR)  # its own tag verifies
-    adv1 = rings["adv1"]
-    key1 = adv1.hmac_key(labels[0])
+        args = (i, tags, False, 7, 11, 100, 0, state, cool)
+        assert auth.check_state_tag(own[u], *args) == (INC, CTR)  # its own tag verifies
 
-    def refused(tags_: bytes, **change: object) -> str:
-        a = {"batched": False, "episode": 7, "step": 11, "t_max": 100, "phase": 0, "digest": digest, **change}
+    def refused(tags_: bytes, mac: auth.Gmac = own["adv1"], index: int = 0, **change: object) -> str:
+        a = {
+            "batched": False,
+            "episode": 7,
+            "step": 11,
+            "t_max": 100,
+            "phase": 0,
+            "state": state,
+            "cooldown": cool,
+        }
         with pytest.raises(auth.AuthError) as e:
-            auth.check_state_tag(key1, adv1.run_id, labels[0], 0, tags_, **a)  # type: ignore[arg-type]
+            auth.check_state_tag(mac, index, tags_, **{**a, **change})  # type: ignore[arg-type]
         return e.value.reason
 
     assert refused(b"") == "untagged"
@@ -169,31 +176,45 @@ def test_state_tags_one_per_uav_each_checked_with_its_own_key(tmp_path: Path) ->
     assert refused(tags, t_max=101) == "bad_tag"
     assert refused(tags, phase=1) == "bad_tag"  # another opponent phase
     assert refused(tags, batched=True) == "bad_tag"  # not an ArenaStateBatch's tag
-    # the freshness head is inside the tag: a recorded state with a raised counter or incarnation
+    # the freshness head is inside the tag (the counter is the nonce, the incarnation picks the key): a
+    # recorded state with a raised counter or incarnation does not verify
     for head in (auth.fresh_head(INC, CTR + 1), auth.fresh_head(INC + 1, CTR)):
         assert refused(head + tags[auth.FRESH_SIZE :]) == "bad_tag"
     # each field of the state alone (x, y, yaw, speed of another UAV, a cooldown)
     for col in range(4):
         moved = state.copy()
         moved[1, col] += 1e-9
-        assert refused(tags, digest=auth.state_digest(moved, cool)) == "bad_tag", col
-    assert refused(tags, digest=auth.state_digest(state, cool + 1)) == "bad_tag"
-    assert refused(tags, digest=auth.state_digest(state[None], cool[None], [1])) == "bad_tag"  # env_ids
+        assert refused(tags, state=moved) == "bad_tag", col
+    assert refused(tags, cooldown=cool + 1) == "bad_tag"
+    assert refused(tags, state=state[None], cooldown=cool[None], env_ids=[1]) == "bad_tag"  # env_ids
     # adv1 (holding only its own state key) forges a state for adv2: adv2's slot does not verify
-    at = auth.FRESH_SIZE + auth.TAG_SIZE
-    forged = tags[:at] + auth.tag(key1, auth.state_payload(
-        adv1.run_id, labels[1], False, INC, CTR, 7, 11, 100, 0, digest)) + tags[at + auth.TAG_SIZE :]  # fmt: skip
-    with pytest.raises(auth.AuthError, match="bad_tag"):
-        ring2 = rings["adv2"]
-        auth.check_state_tag(
-            ring2.hmac_key(labels[1]), ring2.run_id, labels[1], 1, forged, False, 7, 11, 100, 0, digest
-        )
+    at = auth.FRESH_SIZE + auth.GMAC_SIZE
+    moved = state.copy()
+    moved[0, 0] += 100.0
+    aad = auth.state_aad(arena.run_id, False, INC, CTR, 7, 11, 100, 0, moved, cool)
+    forged = tags[:at] + own["adv1"].tag(INC, CTR, aad) + tags[at + auth.GMAC_SIZE :]
+    assert refused(forged, own["adv2"], 1, state=moved) == "bad_tag"
     # another run's keys: the same state does not verify
     other = _state_rings(tmp_path / "k2")["adv1"]
-    with pytest.raises(auth.AuthError, match="bad_tag"):
-        auth.check_state_tag(
-            other.hmac_key(labels[0]), other.run_id, labels[0], 0, tags, False, 7, 11, 100, 0, digest
-        )
+    assert refused(tags, auth.Gmac(other.hmac_key(labels[0]), other.run_id, labels[0])) == "bad_tag"
+
+
+def test_gmac_keys_are_per_link_run_uav_and_incarnation(tmp_path: Path) -> None:
+    """GCM's rule is one (key, nonce) for one message: the key is derived per (link key, run, UAV,
+    incarnation) and the nonce is the arena's counter (test_arena_auth: one counter, never reused)."""
+    ring = _state_rings(tmp_path / "k")["arena"]
+    label = auth.state_label("/arena1", "adv1")
+    key = ring.hmac_key(label)
+    derived = {
+        auth.gmac_key(key, ring.run_id, label, INC),
+        auth.gmac_key(key, ring.run_id, label, INC + 1),  # a restarted arena
+        auth.gmac_key(key, bytes(16), label, INC),
+        auth.gmac_key(key, ring.run_id, auth.state_label("/arena1", "adv2"), INC),
+        auth.gmac_key(bytes(32), ring.run_id, label, INC),
+    }
+    assert len(derived) == 5 and all(len(k) == 32 for k in derived)
+    with pytest.raises(auth.KeyringError, match="expected 32"):
+        auth.Gmac(b"short", ring.run_id, label)
 
 
 def _refused(fresh: auth.Freshness, inc: int, counter: int) -> str:
@@ -245,13 +266,13 @@ def test_feed_tags_bind_type_run_arena_freshness_and_every_field(tmp_path: Path)
     label = auth.feed_label("/arena1")
     msg = TransitionBatch(arena="/arena1/arena", seq=3, episode=2, first_step=0, n_steps=1, n_agents=1)
     msg.obs, msg.rewards, msg.terminated = [0.1, 0.2], [0.30000001], [False]
-    msg.auth = auth.feed_tag(arena.hmac_key(label), arena.run_id, label, msg, INC, CTR)
-    key = learner.hmac_key(label)
-    assert auth.check_feed_tag(key, learner.run_id, label, msg) == (INC, CTR)
+    msg.auth = auth.feed_tag(auth.Gmac(arena.hmac_key(label), arena.run_id, label), msg, INC, CTR)
+    mac = auth.Gmac(learner.hmac_key(label), learner.run_id, label)
+    assert auth.check_feed_tag(mac, msg) == (INC, CTR)
 
     def reason(m: object, lab: str = label) -> str:
         with pytest.raises(auth.AuthError) as e:
-            auth.check_feed_tag(key, learner.run_id, lab, m)
+            auth.check_feed_tag(auth.Gmac(mac.key, mac.run_id, lab), m)
         return e.value.reason
 
     fields = msg.get_fields_and_field_types()
@@ -262,7 +283,7 @@ def test_feed_tags_bind_type_run_arena_freshness_and_every_field(tmp_path: Path)
         assert reason(changed) == "bad_tag", field
     changed = TransitionBatch(**{f: getattr(msg, f) for f in fields})
     changed.rewards = [0.3]  # float32 on the wire: 0.3 is 0.30000001 there
-    assert auth.check_feed_tag(key, learner.run_id, label, changed)  # what the receiver decodes verifies
+    assert auth.check_feed_tag(mac, changed)  # what the receiver decodes verifies
     changed.rewards = [0.3001]
     assert reason(changed) == "bad_tag"
     for head in (auth.fresh_head(INC, CTR + 1), auth.fresh_head(INC + 1, CTR)):  # freshness inside the tag
@@ -337,7 +358,7 @@ def test_a_feed_message_too_large_is_refused_before_it_is_hashed(monkeypatch: py
     msg = TransitionBatch(n_steps=1, n_agents=1)
     msg.obs = [0.0] * 300  # float32: 1,200 bytes
     auth.check_feed_size(msg, limit=1200)
-    monkeypatch.setattr(auth, "message_digest", lambda *_: pytest.fail("hashed before the size check"))
+    monkeypatch.setattr(auth, "message_chunks", lambda *_: pytest.fail("hashed before the size check"))
     with pytest.raises(auth.AuthError) as e:
         auth.check_feed_size(msg, limit=1199)
     assert e.value.reason == auth.OVERSIZED

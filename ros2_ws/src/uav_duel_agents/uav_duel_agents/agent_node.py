@@ -294,8 +294,9 @@ class AgentNode(Node):
         if self._ring is not None:
             self._action_key = self._ring.hmac_key(self._action_label)
         # The states' tag for this UAV (checked when this keyring holds its state key, as the swarm runner's do)
-        self._state_label = auth.state_label(self.get_namespace(), self.uav)
-        self._state_key = b"" if self._ring is None else self._ring.hmac_keys.get(self._state_label, b"")
+        label = auth.state_label(self.get_namespace(), self.uav)
+        state_key = b"" if self._ring is None else self._ring.hmac_keys.get(label, b"")
+        self._state_mac = auth.Gmac(state_key, self._ring.run_id, label) if state_key else None
         self._state_order = auth.Freshness(repeat_ok=True)  # the arena re-sends the state it waits on
         self._weights_sub: Any = None
         self._wait_weights_until: float | None = None  # set by the first state (WEIGHTS_WAIT_S)
@@ -372,7 +373,7 @@ class AgentNode(Node):
             f"{self.uav}: policy {self.policy}"
             + (f" (version {self.version}, explore={self.explore})" if self.policy == "actor" else "")
             + f", auth {'on (run ' + self._ring.run_id.hex()[:8] + ')' if self._ring else 'OFF'}"
-            + (", states checked" if self._state_key else "")
+            + (", states checked" if self._state_mac else "")
         )
         node_params.refuse_changes(self)  # no change through the (unauthenticated) parameter services
 
@@ -506,7 +507,7 @@ class AgentNode(Node):
         except convert.MessageError as e:
             self._reject_state(e)
             return
-        if self._state_key and not self._state_authentic(
+        if self._state_mac and not self._state_authentic(
             bytes(msg.auth), False, episode, step, msg.t_max, 0, self._packed, [u.cooldown for u in msg.uavs]
         ):
             return
@@ -539,7 +540,7 @@ class AgentNode(Node):
             return
         self.counters["states_received"] += 1
         dec = self._decoder
-        if self._state_key and not self._state_authentic(
+        if self._state_mac and not self._state_authentic(
             dec.auth, False, episode, step, t_max, 0, self._packed, dec.cooldown
         ):
             return
@@ -572,7 +573,7 @@ class AgentNode(Node):
         else:
             tags, env_ids = self._batch_decoder.auth, self._batch_decoder.env_ids
         c["states_received"] += 1
-        if self._state_key and not self._state_authentic(
+        if self._state_mac and not self._state_authentic(
             tags, True, episode, step, t_max, phase, state, cooldown, env_ids
         ):
             return
@@ -597,12 +598,10 @@ class AgentNode(Node):
     ) -> bool:  # fmt: skip
         """Whether this UAV's tag in a state is this run's (uav_duel_sim.auth.check_state_tag) and the state
         is not older than one taken; a refused state is counted by reason and logged (throttled)."""
-        assert self._ring is not None
+        assert self._state_mac is not None
         try:
-            digest = auth.state_digest(state, cooldown, env_ids)
             fresh = auth.check_state_tag(
-                self._state_key, self._ring.run_id, self._state_label, self.index, tags, batched, episode,
-                step, t_max, phase, digest,
+                self._state_mac, self.index, tags, batched, episode, step, t_max, phase, state, cooldown, env_ids
             )  # fmt: skip
             self._state_order.check(*fresh)
         except auth.AuthError as e:

@@ -38,8 +38,12 @@ class ArenaAuth:
         self.action_keys: list[bytes] | None = (
             [keys.get(label, b"") for label in self._labels] if ring is not None else None
         )
-        self.state_keys = [keys.get(label, b"") for label in self._state_labels]
-        self.feed_key = keys.get(self._feed_label, b"")
+        self.state_macs = [
+            auth.Gmac(keys[label], self.run_id, label) if keys.get(label) else None
+            for label in self._state_labels
+        ]
+        feed_key = keys.get(self._feed_label, b"")
+        self.feed_mac = auth.Gmac(feed_key, self.run_id, self._feed_label) if feed_key else None
         self.status_ring = ring if ring is not None and ring.verify_key is not None else None
         if self.action_keys is not None:
             missing = [nm for nm, k, i in zip(names, self.action_keys, internal, strict=True) if not (k or i)]
@@ -53,7 +57,7 @@ class ArenaAuth:
 
     @property
     def tags_states(self) -> bool:
-        return any(self.state_keys)
+        return any(m is not None for m in self.state_macs)
 
     def describe(self) -> str:
         """The start-up log's words for the mode."""
@@ -61,7 +65,7 @@ class ArenaAuth:
             return "auth OFF"
         return (
             f"actions authenticated (run {self.run_id.hex()[:8]}), states tagged for "
-            f"{sum(map(bool, self.state_keys))} UAVs, feed {'tagged' if self.feed_key else 'UNTAGGED'}, "
+            f"{sum(m is not None for m in self.state_macs)} UAVs, feed {'tagged' if self.feed_mac else 'UNTAGGED'}, "
             f"learner status {'signature-checked' if self.status_ring else 'NOT checked'}"
         )
 
@@ -90,22 +94,21 @@ class ArenaAuth:
 
     # --- arena -> agents, arena -> learner ----------------------------------------------------------------
     def state_tags(
-        self, batched: bool, episode: int, step: int, t_max: int, phase: int, digest: bytes
+        self, batched: bool, episode: int, step: int, t_max: int, phase: int, state: Any, cooldown: Any
     ) -> bytes:
-        """One tag per UAV under its state key (auth.state_tags), with the next freshness counter: each agent
-        checks its own. A re-sent state keeps its tags: agents take the same counter again for a re-send."""
+        """One tag per UAV under its state key (auth.state_tags), with the next freshness counter (the GMAC
+        nonce): each agent checks its own. A re-sent state keeps its tags: agents take the same counter again
+        for a re-send, and nothing is tagged twice under one nonce."""
         return auth.state_tags(
-            self.state_keys, self.run_id, self._state_labels, batched, self.incarnation, self._next(),
-            episode, step, t_max, phase, digest,
+            self.run_id, self.state_macs, batched, self.incarnation, self._next(), episode, step, t_max, phase,
+            state, cooldown,
         )  # fmt: skip
 
     def feed_tag(self, msg: Any) -> bytes | None:
         """The tag of an arena -> learner message (auth.feed_tag), None without the feed key."""
-        if not self.feed_key:
+        if self.feed_mac is None:
             return None
-        return auth.feed_tag(
-            self.feed_key, self.run_id, self._feed_label, msg, self.incarnation, self._next()
-        )
+        return auth.feed_tag(self.feed_mac, msg, self.incarnation, self._next())
 
     # --- learner -> arena ----------------------------------------------------------------------------------
     def status_problem(self, msg: Any) -> tuple[str, str] | None:

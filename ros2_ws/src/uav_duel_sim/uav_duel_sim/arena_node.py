@@ -861,7 +861,7 @@ class ArenaNode(Node):
                 # what the agents read: x, y, yaw as sent (float64), the speed as sent (float32), cooldowns
                 speed = st.speed[0].astype(np.float32).astype(np.float64)
                 packed = np.column_stack((st.pos[0], st.yaw[0], speed))
-                self._tag_state(msg, False, 0, auth.state_digest(packed, st.cooldown[0]))
+                self._tag_state(msg, False, 0, packed, st.cooldown[0])
             self._state_pub.publish(msg)
             # Skipping topics nobody listens to saves most of their cost (a count is ~2 us, a publish ~15 us).
             for pub, uav in zip(self._uav_pubs.get(0, []), msg.uavs, strict=False):
@@ -886,7 +886,7 @@ class ArenaNode(Node):
         phase = self._schedule.phase if self._schedule is not None else 0
         msg = convert.fill_state_batch(self._state_msg, self.episode, self.t, stamp, packed, cool, phase)
         if self._auth.tags_states:
-            self._tag_state(msg, True, phase, auth.state_digest(packed, cool))
+            self._tag_state(msg, True, phase, packed, cool)
         self._state_pub.publish(msg)
         b = self._batch
         b.states[self.t - b.first_step] = packed
@@ -916,9 +916,10 @@ class ArenaNode(Node):
                     pub.publish(uav)
         return markers.Pose(packed[..., STATE_X : STATE_Y + 1], packed[..., STATE_YAW])
 
-    def _tag_state(self, msg: Any, batched: bool, phase: int, digest: bytes) -> None:
+    def _tag_state(self, msg: Any, batched: bool, phase: int, packed: Any, cooldown: Any) -> None:
         msg.auth = array.array(
-            "B", self._auth.state_tags(batched, self.episode, self.t, self.params.t_max, phase, digest)
+            "B",
+            self._auth.state_tags(batched, self.episode, self.t, self.params.t_max, phase, packed, cooldown),
         )
 
     def _feed(self, msg: Any) -> Any:

@@ -22,14 +22,15 @@ threat model):
 - **Ed25519** (``sign`` / ``signature_valid``, from ``cryptography``): what one sender broadcasts to many
   receivers that must not be able to forge it (the learner's weights, exploration and training status): the
   receivers hold only the public key.
-- **states** (``state_tags`` / ``check_state_tag``): the arena hashes what agents act on once per state
-  (``state_digest``) and puts one tag per UAV in the message, each under that UAV's state key
-  (``state:<ns>/<uav>``): an agent checks only its own and cannot forge the others'. An HMAC per receiver
-  costs a few microseconds; an Ed25519 signature per step would cost the arena ~50 us and every agent ~130
-  us to verify (docs/faults.md, Security).
-- **the feed** (``feed_tag`` / ``check_feed_tag``): transitions, rollouts and episode results under the
-  arena's feed key (``feed:<ns>/``), over a digest of every field (``message_digest``, duck-typed on the
-  generated message class, no rclpy import).
+- **states** (``state_tags`` / ``check_state_tag``): one GMAC tag (AES-256-GCM over the state as
+  associated data, ``Gmac``; why GMAC and why its nonces never repeat: the comment above ``Gmac``) per UAV in the message, each under that UAV's state key (``state:<ns>/<uav>``,
+  derived anew per arena incarnation), its nonce the freshness counter: an agent checks only its own and
+  cannot forge the others'. GMAC because every agent checks every state on the lockstep's critical path and
+  it costs a quarter of SHA-256 per byte here; an Ed25519 signature per step would cost the arena ~50 us and
+  every agent ~130 us to verify (docs/faults.md, Security).
+- **the feed** (``feed_tag`` / ``check_feed_tag``): transitions, rollouts and episode results, one GMAC tag
+  under the arena's feed key (``feed:<ns>/``) over every field (``message_chunks``, duck-typed on the
+  generated message class, no rclpy import), the freshness counter its nonce.
 - **freshness** (``Freshness``): a state's and a feed message's ``auth`` field starts with the arena's
   incarnation (``new_incarnation``: fresh at every arena start, its wall clock in the high bits so that a
   later start's id is larger) and a counter (rising by one per state or feed message the arena tags), both
@@ -55,7 +56,7 @@ import secrets
 import stat
 import struct
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -63,7 +64,7 @@ from typing import Any
 FORMAT = "uav_duel-keyring/1"
 KEYRING_ENV = "UAV_DUEL_KEYRING"
 INSECURE_ENV = "UAV_DUEL_INSECURE"  # "1": require_auth is off (the runner's --insecure)
-TAG_SIZE = 32  # HMAC-SHA256
+TAG_SIZE = 32  # HMAC-SHA256 (actions); a state's and a feed message's tags are GMAC_SIZE
 SIGNATURE_SIZE = 64  # Ed25519
 RUN_ID_SIZE = 16
 KEY_SIZE = 32
@@ -432,24 +433,94 @@ def action_batch_payload(
     return b"".join((_ACTION_BATCH_DOMAIN, run_id, _label(label), head, env_ids, actions, log_probs))
 
 
-# --- states (arena -> agents): one tag per receiving UAV ---------------------------------------------------
-def state_digest(state: Any, cooldown: Any, env_ids: Any = b"") -> bytes:
-    """SHA-256 of what an agent acts on in a state: the packed state (..., A, 4) as float64 (x, y, yaw, speed:
-    an ArenaState's float32 speed widened exactly), the cooldowns (..., A) as uint8, the env_ids as uint32.
+# --- GMAC: what the arena sends (states to agents, the feed to the learner) ---------------------------------
+# GMAC (AES-256-GCM with no plaintext: the message is the associated data) and not HMAC-SHA256: with the
+# CPU's AES and carry-less multiply instructions it costs a quarter of SHA-256 with its SHA instructions
+# per byte (49 KB, a state at N = 256: 7 vs 31 us; a 3.7 MB rollout: 0.5 vs 2.4 ms), and every agent checks
+# every state on the lockstep's critical path (docs/faults.md, Security: cost).
+#
+# GCM must never see one nonce twice under one key with different data. The rule that makes it so:
+# - the key of a tag is derived per (link key, run, link label, arena incarnation) (``gmac_key``): a
+#   restarted arena (a new incarnation) tags under new keys, and no two links (UAVs' states, the feed)
+#   share one;
+# - the nonce is the arena's freshness counter (``ArenaAuth._next``), which rises by one for every message
+#   the arena tags in one incarnation (states and feed alike) and never goes back (it lives in the process
+#   only; nothing restores it);
+# - a re-sent state is the same message object with the same auth bytes: nothing is tagged again.
+# So within one key every nonce tags one message. Two incarnations collide only when two arena processes
+# holding the same keyring start in the same millisecond and draw the same 22 random bits
+# (``new_incarnation``); the runner gives each arena its own keys.
+GMAC_SIZE = 16
+_GMAC_KEY_DOMAIN = b"uav_duel/link-gmac-key/v1\x00"
 
-    Hashed once per state; each UAV's tag then covers this digest (a small HMAC per agent instead of one
-    over the whole message per agent). Arrays of other dtypes are converted (the same bytes on both sides).
-    """
+
+def gmac_key(key: bytes, run_id: bytes, label: str, incarnation: int) -> bytes:
+    """The AES-256 key of link ``label``'s tags in one arena incarnation (HMAC-SHA256 of its link key)."""
+    msg = b"".join((_GMAC_KEY_DOMAIN, run_id, _label(label), struct.pack("<Q", incarnation)))
+    return hmac.digest(key, msg, "sha256")
+
+
+def _nonce(counter: int) -> bytes:
+    return struct.pack("<Q4x", counter)  # 96 bits: the counter, zero-padded
+
+
+class Gmac:
+    """One link the arena tags with GMAC (a UAV's states, an arena's feed): its key, run and label, and the
+    derived key of the newest incarnation seen (derived once per incarnation: an arena keeps one, a receiver
+    sees a new one only when the arena restarts)."""
+
+    def __init__(self, key: bytes, run_id: bytes, label: str) -> None:
+        if len(key) != KEY_SIZE:
+            raise KeyringError(f"key of link {label!r}: {len(key)} bytes, expected {KEY_SIZE}")
+        self.key, self.run_id, self.label = key, run_id, label
+        self._incarnation: int | None = None
+        self._derived = b""
+        self._gcm: Any = None
+
+    def _key_of(self, incarnation: int) -> bytes:
+        if incarnation != self._incarnation:
+            from cryptography.hazmat.primitives.ciphers.aead import AESGCM
+
+            self._derived = gmac_key(self.key, self.run_id, self.label, incarnation)
+            self._gcm, self._incarnation = AESGCM(self._derived), incarnation
+        return self._derived
+
+    def tag(self, incarnation: int, counter: int, aad: bytes) -> bytes:
+        """The tag (16 bytes) of ``aad`` under this incarnation's key, nonce ``counter``."""
+        self._key_of(incarnation)
+        return bytes(self._gcm.encrypt(_nonce(counter), b"", aad))
+
+    def tag_chunks(self, incarnation: int, counter: int, chunks: Iterable[Any]) -> bytes:
+        """``tag`` of the chunks' concatenation, fed one by one (a feed message's megabytes are not copied)."""
+        from cryptography.hazmat.primitives.ciphers import Cipher, algorithms, modes
+
+        enc = Cipher(algorithms.AES(self._key_of(incarnation)), modes.GCM(_nonce(counter))).encryptor()
+        for chunk in chunks:
+            enc.authenticate_additional_data(chunk)
+        enc.finalize()
+        return bytes(enc.tag)
+
+
+# --- states (arena -> agents): one GMAC tag per receiving UAV ----------------------------------------------
+def state_aad(
+    run_id: bytes, batched: bool, incarnation: int, counter: int, episode: int, step: int, t_max: int,
+    phase: int, state: Any, cooldown: Any, env_ids: Any = b"",
+) -> bytes:  # fmt: skip
+    """The bytes a state's tags cover: its type, the run, the freshness head, the ids that place it (episode,
+    step, t_max, opponent phase), then what agents act on: the packed state (..., A, 4) as float64 (x, y, yaw,
+    speed: an ArenaState's float32 speed widened exactly), the cooldowns (..., A) as uint8 and the env_ids as
+    uint32, each array after its size. Built once per state: the UAVs' tags differ in their keys only."""
     import numpy as np
 
     st = np.ascontiguousarray(state, dtype="<f8")
     cool = np.ascontiguousarray(cooldown, dtype=np.uint8)
     ids = np.ascontiguousarray(np.frombuffer(env_ids, np.uint32) if isinstance(env_ids, bytes) else env_ids,
                                dtype="<u4")  # fmt: skip
-    h = hashlib.sha256(struct.pack("<III", *(a.size for a in (st, cool, ids))))
-    for a in (st, cool, ids):
-        h.update(memoryview(a).cast("B"))
-    return h.digest()
+    head = struct.pack("<QQIIIIIII", incarnation, counter, episode, step, t_max, phase, st.size, cool.size,
+                       ids.size)  # fmt: skip
+    domain = _STATE_BATCH_DOMAIN if batched else _STATE_DOMAIN
+    return b"".join((domain, run_id, head, memoryview(st).cast("B"), memoryview(cool).cast("B"),
+                     memoryview(ids).cast("B")))  # fmt: skip
 
 
 def new_incarnation() -> int:
@@ -464,56 +535,43 @@ def fresh_head(incarnation: int, counter: int) -> bytes:
     return _FRESH.pack(incarnation, counter)
 
 
-def read_fresh_head(got: bytes, what: str) -> tuple[int, int]:
+def read_fresh_head(got: bytes, what: str, tag_size: int = TAG_SIZE) -> tuple[int, int]:
     """(incarnation, counter) of an auth field; AuthError("untagged") when it is empty, ("bad_tag") when it is
-    too short to hold them."""
+    too short to hold them and one tag."""
     if not got:
         raise AuthError("untagged", f"the {what} carries no auth tag (a sender without this run's keys?)")
-    if len(got) < FRESH_SIZE + TAG_SIZE:
+    if len(got) < FRESH_SIZE + tag_size:
         raise AuthError("bad_tag", f"the {what}'s auth field has {len(got)} bytes, too few for its tag")
     inc, counter = _FRESH.unpack_from(got)
     return inc, counter
 
 
-def state_payload(
-    run_id: bytes, label: str, batched: bool, incarnation: int, counter: int, episode: int, step: int,
-    t_max: int, phase: int, digest: bytes,
-) -> bytes:  # fmt: skip
-    """The canonical bytes of UAV ``label``'s tag in an ArenaState (``batched``: ArenaStateBatch)."""
-    domain = _STATE_BATCH_DOMAIN if batched else _STATE_DOMAIN
-    head = struct.pack("<QQIIII", incarnation, counter, episode, step, t_max, phase)
-    return b"".join((domain, run_id, _label(label), head, digest))
-
-
 def state_tags(
-    keys: Sequence[bytes], run_id: bytes, labels: Sequence[str], batched: bool, incarnation: int,
-    counter: int, episode: int, step: int, t_max: int, phase: int, digest: bytes,
+    run_id: bytes, macs: Sequence[Gmac | None], batched: bool, incarnation: int, counter: int,
+    episode: int, step: int, t_max: int, phase: int, state: Any, cooldown: Any, env_ids: Any = b"",
 ) -> bytes:  # fmt: skip
-    """The ``auth`` field of a state: the freshness head (incarnation, counter), then one 32-byte tag per UAV
-    in arena order (zeros where ``keys`` has b"": a UAV flown by the arena's own pilot has no agent to check
+    """The ``auth`` field of a state: the freshness head (incarnation, counter), then one 16-byte tag per UAV
+    in arena order (zeros where ``macs`` has None: a UAV flown by the arena's own pilot has no agent to check
     it)."""
+    aad = state_aad(
+        run_id, batched, incarnation, counter, episode, step, t_max, phase, state, cooldown, env_ids
+    )
     out = [fresh_head(incarnation, counter)]
-    for key, label in zip(keys, labels, strict=True):
-        if key:
-            payload = state_payload(run_id, label, batched, incarnation, counter, episode, step, t_max, phase,
-                                    digest)  # fmt: skip
-            out.append(tag(key, payload))
-        else:
-            out.append(bytes(TAG_SIZE))
+    out += [bytes(GMAC_SIZE) if m is None else m.tag(incarnation, counter, aad) for m in macs]
     return b"".join(out)
 
 
 def check_state_tag(
-    key: bytes, run_id: bytes, label: str, index: int, got: bytes, batched: bool, episode: int, step: int,
-    t_max: int, phase: int, digest: bytes,
+    mac: Gmac, index: int, got: bytes, batched: bool, episode: int, step: int, t_max: int, phase: int,
+    state: Any, cooldown: Any, env_ids: Any = b"",
 ) -> tuple[int, int]:  # fmt: skip
-    """Raise AuthError unless UAV ``index``'s tag in a state's ``auth`` field ``got`` is this run's; returns
-    the state's (incarnation, counter) for the receiver's ``Freshness``."""
-    inc, counter = read_fresh_head(got, "state")
-    at = FRESH_SIZE + index * TAG_SIZE
-    mine = got[at : at + TAG_SIZE]
-    payload = state_payload(run_id, label, batched, inc, counter, episode, step, t_max, phase, digest)
-    if len(mine) != TAG_SIZE or not hmac.compare_digest(mine, hmac.digest(key, payload, "sha256")):
+    """Raise AuthError unless UAV ``index``'s tag in a state's ``auth`` field ``got`` is this run's tag of the
+    state under ``mac``; returns the state's (incarnation, counter) for the receiver's ``Freshness``."""
+    inc, counter = read_fresh_head(got, "state", GMAC_SIZE)
+    at = FRESH_SIZE + index * GMAC_SIZE
+    mine = got[at : at + GMAC_SIZE]
+    aad = state_aad(mac.run_id, batched, inc, counter, episode, step, t_max, phase, state, cooldown, env_ids)
+    if len(mine) != GMAC_SIZE or not hmac.compare_digest(mine, mac.tag(inc, counter, aad)):
         raise AuthError(
             "bad_tag", "this UAV's tag in the state is not this run's tag of it (forged or replayed?)"
         )
@@ -575,39 +633,44 @@ _ARRAYS = {"float": "f", "double": "d", "uint8": "B", "octet": "B", "uint16": "H
            "int8": "b", "int16": "h", "int32": "i", "int64": "q"}  # fmt: skip
 
 
-def message_digest(msg: Any, skip: Sequence[str] = ("header", "auth", "signature")) -> bytes:
-    """SHA-256 of a generated ROS message's fields in declaration order (``skip`` left out), each field as
-    its name, then its value's little-endian bytes (strings UTF-8, sequences after their length), as the
+def message_chunks(msg: Any, skip: Sequence[str] = ("header", "auth", "signature")) -> Iterator[Any]:
+    """A generated ROS message's fields in declaration order (``skip`` left out) as bytes-like chunks: each
+    field's name, then its value's little-endian bytes (strings UTF-8, sequences after their length), as the
     message carries them (a float32 field as float32): what the sender set and what the receiver decoded
-    hash alike. Duck-typed on ``get_fields_and_field_types`` (no rclpy import); nested messages are refused.
-    """
+    give the same bytes. Duck-typed on ``get_fields_and_field_types`` (no rclpy import); nested messages are
+    refused."""
     import numpy as np
 
-    h = hashlib.sha256()
     for name, kind in msg.get_fields_and_field_types().items():
         if name in skip:
             continue
         value = getattr(msg, name)
-        h.update(_label(name))
+        yield _label(name)
         if kind in _SCALARS:
-            h.update(struct.pack(_SCALARS[kind], value))
+            yield struct.pack(_SCALARS[kind], value)
         elif kind == "string":
-            h.update(_label(value))
+            yield _label(value)
         elif kind.startswith("sequence<") and kind.endswith(">"):
             inner = kind[len("sequence<") : -1]
-            h.update(struct.pack("<Q", len(value)))
+            yield struct.pack("<Q", len(value))
             if inner == "string":
-                for s in value:
-                    h.update(_label(s))
+                yield from map(_label, value)
             elif inner == "boolean":
-                h.update(np.asarray(value, dtype=np.bool_).tobytes())
+                yield np.asarray(value, dtype=np.bool_).tobytes()
             elif inner in _ARRAYS:
                 a = np.asarray(value, dtype=np.dtype(_ARRAYS[inner]).newbyteorder("<"))
-                h.update(memoryview(np.ascontiguousarray(a)).cast("B"))
+                yield memoryview(np.ascontiguousarray(a)).cast("B")
             else:
-                raise TypeError(f"message_digest: field {name} of type {kind} is not supported")
+                raise TypeError(f"message_chunks: field {name} of type {kind} is not supported")
         else:
-            raise TypeError(f"message_digest: field {name} of type {kind} is not supported")
+            raise TypeError(f"message_chunks: field {name} of type {kind} is not supported")
+
+
+def message_digest(msg: Any, skip: Sequence[str] = ("header", "auth", "signature")) -> bytes:
+    """SHA-256 of ``message_chunks`` (what the learner signs of a TrainingStatus)."""
+    h = hashlib.sha256()
+    for chunk in message_chunks(msg, skip):
+        h.update(chunk)
     return h.digest()
 
 
@@ -642,33 +705,36 @@ def check_feed_size(msg: Any, limit: int = MAX_FEED_BYTES) -> None:
         raise AuthError(OVERSIZED, f"{total} bytes of arrays, more than {limit}: not hashed, not taken")
 
 
-def feed_payload(
-    run_id: bytes, label: str, msg_type: str, incarnation: int, counter: int, digest: bytes
-) -> bytes:
-    """The canonical bytes of an arena -> learner message (``FEED_TYPES``): its type, the run, the arena's
-    link, its freshness (incarnation, counter), then the digest of every field (seq, episode and first step
-    included: the ids that place it)."""
+def _feed_head(run_id: bytes, label: str, msg_type: str, incarnation: int, counter: int) -> bytes:
+    """What a feed tag covers before the message's fields: its type (``FEED_TYPES``), the run, the arena's
+    link, its freshness (incarnation, counter)."""
     if msg_type not in FEED_TYPES:
-        raise ValueError(f"feed_payload: {msg_type!r} is not one of {FEED_TYPES}")
-    domain = b"uav_duel/" + msg_type.encode() + b"/v2\x00"
-    return b"".join((domain, run_id, _label(label), fresh_head(incarnation, counter), digest))
+        raise ValueError(f"feed tag: {msg_type!r} is not one of {FEED_TYPES}")
+    domain = b"uav_duel/" + msg_type.encode() + b"/v3\x00"
+    return b"".join((domain, run_id, _label(label), fresh_head(incarnation, counter)))
 
 
-def feed_tag(key: bytes, run_id: bytes, label: str, msg: Any, incarnation: int, counter: int) -> bytes:
+def _feed_gmac(mac: Gmac, msg: Any, incarnation: int, counter: int) -> bytes:
+    head = _feed_head(mac.run_id, mac.label, type(msg).__name__, incarnation, counter)
+    return mac.tag_chunks(incarnation, counter, (head, *message_chunks(msg)))
+
+
+def feed_tag(mac: Gmac, msg: Any, incarnation: int, counter: int) -> bytes:
     """The ``auth`` field of a feed message (its type's name is the message class's): the freshness head,
-    then the tag."""
-    digest = message_digest(msg)
-    payload = feed_payload(run_id, label, type(msg).__name__, incarnation, counter, digest)
-    return fresh_head(incarnation, counter) + tag(key, payload)
+    then the GMAC tag of its type, run, link, freshness and every field (seq, episode and first step
+    included: the ids that place it) under the arena's feed key; the counter is the nonce (see ``Gmac``)."""
+    return fresh_head(incarnation, counter) + _feed_gmac(mac, msg, incarnation, counter)
 
 
-def check_feed_tag(key: bytes, run_id: bytes, label: str, msg: Any) -> tuple[int, int]:
-    """Raise AuthError unless ``msg.auth`` is this run's tag of ``msg`` for the arena of ``label``; returns its
-    (incarnation, counter) for the receiver's ``Freshness``."""
+def check_feed_tag(mac: Gmac, msg: Any) -> tuple[int, int]:
+    """Raise AuthError unless ``msg.auth`` is this run's tag of ``msg`` on the feed link of ``mac``; returns
+    its (incarnation, counter) for the receiver's ``Freshness``."""
     got = bytes(msg.auth)
-    inc, counter = read_fresh_head(got, type(msg).__name__)
-    payload = feed_payload(run_id, label, type(msg).__name__, inc, counter, message_digest(msg))
-    check_tag(key, payload, got[FRESH_SIZE:])
+    inc, counter = read_fresh_head(got, type(msg).__name__, GMAC_SIZE)
+    if len(got) != FRESH_SIZE + GMAC_SIZE or not hmac.compare_digest(
+        got[FRESH_SIZE:], _feed_gmac(mac, msg, inc, counter)
+    ):
+        raise AuthError("bad_tag", "not this run's tag for this message (forged, replayed or another run's)")
     return inc, counter
 
 
