@@ -311,7 +311,7 @@ def state_auth_costs(n_envs: int, reps: int = 2000) -> dict[str, float]:
 
     signer = Ed25519PrivateKey.generate()
     verifier = signer.public_key()
-    payload = auth.state_aad(run, batched, 1 << 40, 5, 3, 7, 100, 0, state, cool)
+    payload = b"".join(auth.state_parts(run, batched, 1 << 40, 5, 3, 7, 100, 0, state, cool))
     sig = signer.sign(payload)
     if batched:
         feed = RolloutBatch(n_steps=100, n_envs=n_envs, n_agents=6, n_red=3)

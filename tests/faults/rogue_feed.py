@@ -147,11 +147,11 @@ def main() -> int:
                 forged = _copy(moved)
                 label0 = auth.state_label(ns, m.names[0] if batched else m.uavs[0].name)
                 inc, counter = auth.read_fresh_head(bytes(m.auth), "state", auth.GMAC_SIZE)
-                aad = auth.state_aad(
+                plain, aad = auth.state_parts(
                     ring.run_id, batched, inc, counter, m.episode, m.step, m.t_max,
                     m.opponent_phase if batched else 0, *_state_arrays(forged),
                 )  # fmt: skip
-                own = auth.Gmac(my_key, ring.run_id, label0).tag(inc, counter, aad)
+                own = auth.Gmac(my_key, ring.run_id, label0).tag(inc, counter, aad, plain)
                 head, rest = bytes(forged.auth)[: auth.FRESH_SIZE], bytes(forged.auth)[auth.FRESH_SIZE :]
                 forged.auth = array.array("B", head + own + rest[auth.GMAC_SIZE :])
                 send("state_mine", forged)

@@ -191,8 +191,8 @@ def test_state_tags_one_per_uav_each_checked_with_its_own_key(tmp_path: Path) ->
     at = auth.FRESH_SIZE + auth.GMAC_SIZE
     moved = state.copy()
     moved[0, 0] += 100.0
-    aad = auth.state_aad(arena.run_id, False, INC, CTR, 7, 11, 100, 0, moved, cool)
-    forged = tags[:at] + own["adv1"].tag(INC, CTR, aad) + tags[at + auth.GMAC_SIZE :]
+    plain, aad = auth.state_parts(arena.run_id, False, INC, CTR, 7, 11, 100, 0, moved, cool)
+    forged = tags[:at] + own["adv1"].tag(INC, CTR, aad, plain) + tags[at + auth.GMAC_SIZE :]
     assert refused(forged, own["adv2"], 1, state=moved) == "bad_tag"
     # another run's keys: the same state does not verify
     other = _state_rings(tmp_path / "k2")["adv1"]

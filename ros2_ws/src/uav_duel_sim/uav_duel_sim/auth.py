@@ -485,10 +485,13 @@ class Gmac:
             self._gcm, self._incarnation = AESGCM(self._derived), incarnation
         return self._derived
 
-    def tag(self, incarnation: int, counter: int, aad: bytes) -> bytes:
-        """The tag (16 bytes) of ``aad`` under this incarnation's key, nonce ``counter``."""
+    def tag(self, incarnation: int, counter: int, aad: Any, plain: bytes = b"") -> bytes:
+        """The tag (16 bytes) of ``aad`` and ``plain`` under this incarnation's key, nonce ``counter``. GCM's
+        tag covers its associated data and its ciphertext, which a receiver makes again from the same
+        plaintext under the same key and nonce: ``plain`` carries the small fields, so that ``aad`` can be a
+        view of a message's large array as it is (one buffer: nothing copied). The ciphertext is dropped."""
         self._key_of(incarnation)
-        return bytes(self._gcm.encrypt(_nonce(counter), b"", aad))
+        return bytes(self._gcm.encrypt(_nonce(counter), plain, aad)[-GMAC_SIZE:])
 
     def tag_chunks(self, incarnation: int, counter: int, chunks: Iterable[Any]) -> bytes:
         """``tag`` of the chunks' concatenation, fed one by one (a feed message's megabytes are not copied)."""
@@ -502,14 +505,16 @@ class Gmac:
 
 
 # --- states (arena -> agents): one GMAC tag per receiving UAV ----------------------------------------------
-def state_aad(
+def state_parts(
     run_id: bytes, batched: bool, incarnation: int, counter: int, episode: int, step: int, t_max: int,
     phase: int, state: Any, cooldown: Any, env_ids: Any = b"",
-) -> bytes:  # fmt: skip
-    """The bytes a state's tags cover: its type, the run, the freshness head, the ids that place it (episode,
-    step, t_max, opponent phase), then what agents act on: the packed state (..., A, 4) as float64 (x, y, yaw,
-    speed: an ArenaState's float32 speed widened exactly), the cooldowns (..., A) as uint8 and the env_ids as
-    uint32, each array after its size. Built once per state: the UAVs' tags differ in their keys only."""
+) -> tuple[bytes, memoryview]:  # fmt: skip
+    """What a state's tags cover, as ``Gmac.tag``'s two inputs, made once per state (the UAVs' tags differ in
+    their keys only): the plaintext, with its type, the run, the freshness head, the ids that place it
+    (episode, step, t_max, opponent phase), the arrays' sizes, the cooldowns (..., A) as uint8 and the env_ids
+    as uint32; and the associated data, the packed state (..., A, 4) as float64 (x, y, yaw, speed: an
+    ArenaState's float32 speed widened exactly), a view of the array (not copied when it is float64 already,
+    as an ArenaStateBatch's is)."""
     import numpy as np
 
     st = np.ascontiguousarray(state, dtype="<f8")
@@ -519,8 +524,8 @@ def state_aad(
     head = struct.pack("<QQIIIIIII", incarnation, counter, episode, step, t_max, phase, st.size, cool.size,
                        ids.size)  # fmt: skip
     domain = _STATE_BATCH_DOMAIN if batched else _STATE_DOMAIN
-    return b"".join((domain, run_id, head, memoryview(st).cast("B"), memoryview(cool).cast("B"),
-                     memoryview(ids).cast("B")))  # fmt: skip
+    plain = b"".join((domain, run_id, head, memoryview(cool).cast("B"), memoryview(ids).cast("B")))
+    return plain, memoryview(st).cast("B")
 
 
 def new_incarnation() -> int:
@@ -553,11 +558,11 @@ def state_tags(
     """The ``auth`` field of a state: the freshness head (incarnation, counter), then one 16-byte tag per UAV
     in arena order (zeros where ``macs`` has None: a UAV flown by the arena's own pilot has no agent to check
     it)."""
-    aad = state_aad(
+    plain, aad = state_parts(
         run_id, batched, incarnation, counter, episode, step, t_max, phase, state, cooldown, env_ids
     )
     out = [fresh_head(incarnation, counter)]
-    out += [bytes(GMAC_SIZE) if m is None else m.tag(incarnation, counter, aad) for m in macs]
+    out += [bytes(GMAC_SIZE) if m is None else m.tag(incarnation, counter, aad, plain) for m in macs]
     return b"".join(out)
 
 
@@ -570,8 +575,10 @@ def check_state_tag(
     inc, counter = read_fresh_head(got, "state", GMAC_SIZE)
     at = FRESH_SIZE + index * GMAC_SIZE
     mine = got[at : at + GMAC_SIZE]
-    aad = state_aad(mac.run_id, batched, inc, counter, episode, step, t_max, phase, state, cooldown, env_ids)
-    if len(mine) != GMAC_SIZE or not hmac.compare_digest(mine, mac.tag(inc, counter, aad)):
+    plain, aad = state_parts(
+        mac.run_id, batched, inc, counter, episode, step, t_max, phase, state, cooldown, env_ids
+    )
+    if len(mine) != GMAC_SIZE or not hmac.compare_digest(mine, mac.tag(inc, counter, aad, plain)):
         raise AuthError(
             "bad_tag", "this UAV's tag in the state is not this run's tag of it (forged or replayed?)"
         )
