@@ -19,5 +19,5 @@ uint16 n_red                  # R: the first R names are red
 float64[] state               # [N, A, 4] x, y (arena lengths), yaw (rad, wrapped to [-pi, pi)),
                               # speed (arena lengths per second): the core's state, exactly (float64)
 uint8[] cooldown              # [N, A] steps left before the UAV may fire again (0 = ready)
-uint8[] auth                  # [16 + A * 32] freshness, then per-UAV HMAC-SHA256 tags as in ArenaState.auth,
-                              # of uav_duel_sim.auth.state_payload (batched); empty without keys
+uint8[] auth                  # [16 + A * 16] freshness, then per-UAV GMAC tags as in ArenaState.auth
+                              # (uav_duel_sim.auth.state_tags, batched); empty without keys

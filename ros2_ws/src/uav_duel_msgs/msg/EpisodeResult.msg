@@ -18,5 +18,5 @@ float32 red_return            # team returns: sums of the UAV returns
 float32 blue_return
 uint8 winner                  # WINNER_RED if red_return > blue_return, WINNER_BLUE if lower, else DRAW
 uint8[] auth                  # 16 bytes of freshness (the arena's incarnation and counter), then the
-                              # HMAC-SHA256 (32 bytes) of uav_duel_sim.auth.feed_payload under the arena's
-                              # per-run feed key (arena -> learner); empty without keys
+                              # GMAC tag (16 bytes, uav_duel_sim.auth.feed_tag) under the arena's per-run
+                              # feed key (arena -> learner); empty without keys

@@ -18,5 +18,5 @@ float32[] red_return          # [N] team returns: sums of the UAV returns
 float32[] blue_return         # [N]
 uint8[] winner                # [N] EpisodeResult.WINNER_RED / WINNER_BLUE / DRAW (the core's win rule)
 uint8[] auth                  # 16 bytes of freshness (the arena's incarnation and counter), then the
-                              # HMAC-SHA256 (32 bytes) of uav_duel_sim.auth.feed_payload under the arena's
-                              # per-run feed key (arena -> learner); empty without keys
+                              # GMAC tag (16 bytes, uav_duel_sim.auth.feed_tag) under the arena's per-run
+                              # feed key (arena -> learner); empty without keys

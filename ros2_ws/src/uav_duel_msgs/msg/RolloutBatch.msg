@@ -31,5 +31,5 @@ bool[] defaulted              # [S, A] the agent's ActionBatch was missing at th
 bool[] terminated             # [S] true terminal state after step s (no bootstrapping; never in this game)
 bool[] truncated              # [S] time limit (t_max) reached after step s: the learner bootstraps through it
 uint8[] auth                  # 16 bytes of freshness (the arena's incarnation and counter), then the
-                              # HMAC-SHA256 (32 bytes) of uav_duel_sim.auth.feed_payload under the arena's
-                              # per-run feed key (arena -> learner); empty without keys
+                              # GMAC tag (16 bytes, uav_duel_sim.auth.feed_tag) under the arena's per-run
+                              # feed key (arena -> learner); empty without keys

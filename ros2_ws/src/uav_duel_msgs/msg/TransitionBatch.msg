@@ -19,5 +19,5 @@ bool[] truncated              # [S] time limit reached (t_max): the learner boot
 uint32[] policy_versions      # [S, A] weights version that chose each action (0 = scripted/random)
 bool[] defaulted              # [S, A] action missing at the lockstep timeout and replaced by the default
 uint8[] auth                  # 16 bytes of freshness (the arena's incarnation and counter), then the
-                              # HMAC-SHA256 (32 bytes) of uav_duel_sim.auth.feed_payload under the arena's
-                              # per-run feed key (arena -> learner); empty without keys
+                              # GMAC tag (16 bytes, uav_duel_sim.auth.feed_tag) under the arena's per-run
+                              # feed key (arena -> learner); empty without keys
