@@ -213,6 +213,13 @@ def test_gmac_keys_are_per_link_run_uav_and_incarnation(tmp_path: Path) -> None:
         auth.gmac_key(bytes(32), ring.run_id, label, INC),
     }
     assert len(derived) == 5 and all(len(k) == 32 for k in derived)
+    # the nonce is the counter (uint64 LE, zero-padded to 96 bits), under the incarnation's derived key
+    from cryptography.hazmat.primitives.ciphers.aead import AESGCM
+
+    mac, gcm = auth.Gmac(key, ring.run_id, label), AESGCM(auth.gmac_key(key, ring.run_id, label, INC))
+    for counter in (1, CTR, 1 << 40):
+        want = gcm.encrypt(counter.to_bytes(8, "little") + bytes(4), b"plain", b"aad")[-16:]
+        assert mac.tag(INC, counter, b"aad", b"plain") == want, counter
     with pytest.raises(auth.KeyringError, match="expected 32"):
         auth.Gmac(b"short", ring.run_id, label)
 
