@@ -434,8 +434,9 @@ def action_batch_payload(
 
 
 # --- GMAC: what the arena sends (states to agents, the feed to the learner) ---------------------------------
-# GMAC (AES-256-GCM with no plaintext: the message is the associated data) and not HMAC-SHA256: with the
-# CPU's AES and carry-less multiply instructions it costs a quarter of SHA-256 with its SHA instructions
+# GMAC (AES-256-GCM as a MAC: the message goes in as associated data, or its few small fields as a plaintext
+# whose ciphertext is dropped) and not HMAC-SHA256: with the CPU's AES and carry-less multiply instructions
+# it costs a quarter of SHA-256 with its SHA instructions
 # per byte (49 KB, a state at N = 256: 7 vs 31 us; a 3.7 MB rollout: 0.5 vs 2.4 ms), and every agent checks
 # every state on the lockstep's critical path (docs/faults.md, Security: cost).
 #
