@@ -473,6 +473,10 @@ class Gmac:
     def __init__(self, key: bytes, run_id: bytes, label: str) -> None:
         if len(key) != KEY_SIZE:
             raise KeyringError(f"key of link {label!r}: {len(key)} bytes, expected {KEY_SIZE}")
+        # imported here, at the node's start, not in its first lockstep step (~20 ms)
+        from cryptography.hazmat.primitives.ciphers.aead import AESGCM
+
+        self._aesgcm = AESGCM
         self.key, self.run_id, self.label = key, run_id, label
         self._incarnation: int | None = None
         self._derived = b""
@@ -480,10 +484,8 @@ class Gmac:
 
     def _key_of(self, incarnation: int) -> bytes:
         if incarnation != self._incarnation:
-            from cryptography.hazmat.primitives.ciphers.aead import AESGCM
-
             self._derived = gmac_key(self.key, self.run_id, self.label, incarnation)
-            self._gcm, self._incarnation = AESGCM(self._derived), incarnation
+            self._gcm, self._incarnation = self._aesgcm(self._derived), incarnation
         return self._derived
 
     def tag(self, incarnation: int, counter: int, aad: Any, plain: bytes = b"") -> bytes:
@@ -496,7 +498,7 @@ class Gmac:
 
     def tag_chunks(self, incarnation: int, counter: int, chunks: Iterable[Any]) -> bytes:
         """``tag`` of the chunks' concatenation, fed one by one (a feed message's megabytes are not copied)."""
-        from cryptography.hazmat.primitives.ciphers import Cipher, algorithms, modes
+        from cryptography.hazmat.primitives.ciphers import Cipher, algorithms, modes  # (loaded with AESGCM)
 
         enc = Cipher(algorithms.AES(self._key_of(incarnation)), modes.GCM(_nonce(counter))).encryptor()
         for chunk in chunks:
