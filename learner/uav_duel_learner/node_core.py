@@ -206,16 +206,19 @@ class SeqTracker:
             if not (
                 isinstance(part, dict)
                 and len(part) <= self.max_arenas
-                and all(
-                    isinstance(k, str) and len(k) <= MAX_ARENA_NAME and type(v) is int and v >= 0
-                    for k, v in part.items()
-                )
+                and all(_arena_count(k, v) for k, v in part.items())
             ):
                 raise ValueError(
                     f"must be {{next_seq, last_episode}}, each at most {self.max_arenas} arena -> integer >= 0"
                 )
         self.next_seq, self.last_episode = dict(parts[0]), dict(parts[1])
         self._resumed = set(self.next_seq)
+
+
+def _arena_count(arena: Any, value: Any) -> bool:
+    """Whether a checkpoint's (arena name, integer) entry is sound: a name of at most MAX_ARENA_NAME characters
+    and an integer >= 0 (not a bool)."""
+    return isinstance(arena, str) and len(arena) <= MAX_ARENA_NAME and type(value) is int and value >= 0
 
 
 @dataclass
@@ -471,16 +474,7 @@ class LearnerCore:
         if not (
             isinstance(seen, list)
             and len(seen) <= SEEN_RESULTS
-            and all(
-                isinstance(x, list)
-                and len(x) == 2
-                and isinstance(x[0], str)
-                and len(x[0]) <= MAX_ARENA_NAME
-                and isinstance(x[1], int)
-                and not isinstance(x[1], bool)
-                and x[1] >= 0
-                for x in seen
-            )
+            and all(isinstance(x, list) and len(x) == 2 and _arena_count(*x) for x in seen)
         ):
             raise ValueError(
                 f"node.seen_results: must be a list of at most {SEEN_RESULTS} [arena, episode] pairs"
